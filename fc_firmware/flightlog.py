@@ -1,0 +1,69 @@
+"""Onboard flight log: MAVLink telemetry log (.tlog) written every loop iteration.
+
+A .tlog is a sequence of records ``[8-byte big-endian time in us][MAVLink packet]``,
+as MAVProxy and QGroundControl write them; pymavlink's ``mavlogdump.py`` reads it.
+The time stamp is simulation time, so lockstep logs are byte-identical run to run.
+
+Each iteration writes one ``DEBUG_FLOAT_ARRAY`` (name ``"FC"``, array_id 1) with the
+columns :data:`FIELDS`, plus ``STATUSTEXT`` for events. Every iteration's bytes go
+to the file in one ``write`` without user-space buffering, so the log is complete
+up to the last finished iteration whatever stops the process (even SIGKILL).
+"""
+from __future__ import annotations
+
+import os
+import struct
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+LOG_NAME = "FC"
+LOG_ARRAY_ID = 1
+
+#: column names of the per-iteration record, in order (units in the names)
+FIELDS = (
+    "roll_rad", "pitch_rad", "yaw_rad", "roll_rate_rad_s", "pitch_rate_rad_s", "yaw_rate_rad_s",
+    "roll_ref_rad", "pitch_ref_rad", "yaw_rate_ref_rad_s", "z_m", "z_ref_m",
+    "u1_n", "u2_n", "u3_n", "u4_nm", "u1_ach_n", "u2_ach_n", "u3_ach_n", "u4_ach_nm",
+    "omega1_rad_s", "omega2_rad_s", "omega3_rad_s", "omega4_rad_s",
+    "lim_u1", "lim_u2", "lim_u3", "lim_u4",
+    "roll_xi", "pitch_xi",
+    "roll_k_angle", "roll_k_rate", "roll_k_i", "pitch_k_angle", "pitch_k_rate", "pitch_k_i",
+    "armed",
+)
+MAX_FIELDS = 58  # DEBUG_FLOAT_ARRAY.data length
+assert len(FIELDS) <= MAX_FIELDS
+
+
+class FlightLog:
+    """Writes the firmware's .tlog (see module docstring)."""
+
+    def __init__(self, path: str, system_id: int = 1) -> None:
+        self.path = path
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self._mav = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=1)
+        self._pending: list[bytes] = []
+        self.records = 0
+
+    def _add(self, time_us: int, msg) -> None:
+        self._pending.append(struct.pack(">Q", time_us) + msg.pack(self._mav))
+
+    def record(self, time_us: int, values: tuple[float, ...]) -> None:
+        data = list(values) + [0.0] * (MAX_FIELDS - len(values))
+        self._add(time_us, mavlink2.MAVLink_debug_float_array_message(time_us, LOG_NAME.encode(), LOG_ARRAY_ID, data))
+        self.flush()
+        self.records += 1
+
+    def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
+        """Queue a STATUSTEXT; it is written with the next record (or on flush)."""
+        self._add(time_us, mavlink2.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0))
+
+    def flush(self) -> None:
+        if self._pending:
+            os.write(self._fd, b"".join(self._pending))
+            self._pending.clear()
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            self.flush()
+            os.close(self._fd)
+            self._fd = -1

@@ -1,0 +1,39 @@
+"""Height controller (paper footnote 2): PDT1 on the height error, PT1 prefilter, weight compensation.
+
+z points down (errata 4), so the controller acts on e = z_s - z in NED and
+
+    u1 = m g + G_z(z) e,    G_z(z) = -70 (z - 0.99) / (z - 0.7),    z_s filtered by V_z(z) = 0.02 z / (z - 0.98).
+
+The negative gain is right: a reference below the vehicle (e > 0) lowers the thrust.
+"""
+from __future__ import annotations
+
+from .filters import pdt1, pt1_prefilter
+from .params import Param, ParamGroup
+
+PARAMS = ParamGroup("HGT", [
+    Param("HGT_GAIN", -70.0, -1000.0, 0.0, "N/m", "PDT1 gain of G_z (negative with z down)"),
+    Param("HGT_ZERO", 0.99, 0.0, 0.9999, "", "PDT1 zero of G_z"),
+    Param("HGT_POLE", 0.7, 0.0, 0.9999, "", "PDT1 pole of G_z"),
+    Param("HGT_PF_POLE", 0.98, 0.0, 0.9999, "", "pole of the PT1 height prefilter V_z"),
+    Param("HGT_U1_MIN", 1.0, 0.0, 50.0, "N", "lower limit of u1 (footnote 2: 1 N)"),
+    Param("HGT_U1_MAX", 15.0, 0.0, 50.0, "N", "upper limit of u1 (footnote 2: 15 N)"),
+    Param("HGT_SP_M", 0.0, -1000.0, 1000.0, "m", "height setpoint above the start point (up positive)"),
+])
+
+
+class HeightController:
+    """PDT1 height control with prefilter and weight force compensation; output u1 [N], clamped."""
+
+    def __init__(self, gain: float, zero: float, pole: float, prefilter_pole: float,
+                 weight_n: float, u1_min_n: float, u1_max_n: float) -> None:
+        self.controller = pdt1(gain, zero, pole)
+        self.prefilter = pt1_prefilter(prefilter_pole)
+        self.weight_n = weight_n
+        self.u1_min_n, self.u1_max_n = u1_min_n, u1_max_n
+
+    def update(self, z_ref_m: float, z_m: float) -> float:
+        """u1 [N] for NED height reference and measurement (both z, down positive)."""
+        z_s = self.prefilter.update(z_ref_m)
+        u1 = self.weight_n + self.controller.update(z_s - z_m)
+        return min(max(u1, self.u1_min_n), self.u1_max_n)

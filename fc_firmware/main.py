@@ -1,0 +1,256 @@
+"""``quadsitl fc``: the flight-controller process, a thin shell around :class:`FlightController`.
+
+It connects to the plant (TCP client, PX4 convention), runs exactly one loop
+iteration per plant sample, answers with HIL_ACTUATOR_CONTROLS and writes the
+onboard log. Time comes only from the samples (integer us).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import socket
+import sys
+import time
+from collections import deque
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from .config import ConfigError, load_firmware_table
+from .flight_controller import FlightController, Sample, make_param_table
+from .flightlog import FlightLog
+from .mavlink_io import LinkClosed, MavStream
+from .params import ParamError
+
+BASE_PLANT_PORT = 4560
+ARMED_BIT = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+LOCKSTEP_FLAG = 1
+
+
+def log(msg: str) -> None:
+    print(f"fc: {msg}", file=sys.stderr, flush=True)
+
+
+class _Terminate(Exception):
+    pass
+
+
+def _on_signal(signum, frame):
+    raise _Terminate(signal.Signals(signum).name)
+
+
+class LoopStats:
+    """Per-iteration compute time and input error counters (wall-clock figures: never in the log)."""
+
+    def __init__(self) -> None:
+        self.iterations = 0
+        self.compute_ns = deque(maxlen=100_000)
+        self.bad_samples = 0
+        self.out_of_order = 0
+        self.missed_samples = 0
+
+    def summary(self) -> dict:
+        c = sorted(self.compute_ns)
+        pick = (lambda q: c[min(len(c) - 1, int(q * len(c)))] / 1e3) if c else (lambda q: 0.0)
+        return {"iterations": self.iterations, "compute_us_mean": (sum(c) / len(c) / 1e3) if c else 0.0,
+                "compute_us_p50": pick(0.5), "compute_us_p99": pick(0.99), "compute_us_max": pick(1.0),
+                "bad_samples": self.bad_samples, "out_of_order": self.out_of_order,
+                "missed_samples": self.missed_samples}
+
+
+class FirmwareProcess:
+    def __init__(self, args: argparse.Namespace, fc: FlightController) -> None:
+        self.args = args
+        self.fc = fc
+        self.system_id = 1 + args.instance
+        self.flog = FlightLog(args.log, self.system_id) if args.log else None
+        self.stats = LoopStats()
+        self.last_time_us = -1
+        self.home_alt_mm: int | None = None
+        self.last_controls = (0.0, 0.0, 0.0, 0.0)
+        self._last_print = 0.0
+        self._sensor_time = -1
+
+    def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
+        log(f"t={max(time_us, 0) / 1e6:.3f} s: {text}")
+        if self.flog:
+            self.flog.event(max(time_us, 0), text, severity)
+
+    def _sample(self, m) -> Sample | None:
+        q = tuple(m.attitude_quaternion)
+        n = math.sqrt(sum(c * c for c in q)) if all(math.isfinite(c) for c in q) else 0.0
+        rates = (m.rollspeed, m.pitchspeed, m.yawspeed)
+        if n < 0.5 or abs(n - 1.0) > 0.1 or not all(math.isfinite(r) for r in rates):
+            return None
+        if self.home_alt_mm is None:
+            self.home_alt_mm = m.alt
+        return Sample(m.time_usec, tuple(c / n for c in q), rates, -(m.alt - self.home_alt_mm) / 1000.0)
+
+    def iterate(self, link: MavStream, m) -> None:
+        """One loop iteration on HIL_STATE_QUATERNION ``m``; always answers the sample."""
+        t_us = m.time_usec
+        if t_us <= self.last_time_us:
+            self.stats.out_of_order += 1
+            self.event(t_us, f"sample t={t_us} us not after {self.last_time_us} us: ignored",
+                       mavlink2.MAV_SEVERITY_WARNING)
+            return
+        period = self.fc.params["VEH_PERIOD_US"]
+        if self.last_time_us >= 0 and t_us - self.last_time_us > period:
+            self.stats.missed_samples += (t_us - self.last_time_us) // period - 1
+        self.last_time_us = t_us
+        sample = self._sample(m)
+        if sample is None:   # hold the last command; count it
+            self.stats.bad_samples += 1
+            self.event(t_us, "invalid sample (NaN or unnormalised quaternion): holding last command",
+                       mavlink2.MAV_SEVERITY_WARNING)
+            controls = self.last_controls
+        else:
+            was_armed = self.fc.armed
+            t0 = time.perf_counter_ns()
+            out = self.fc.step(sample)
+            self.stats.compute_ns.append(time.perf_counter_ns() - t0)
+            controls = out.controls
+            if self.fc.armed != was_armed:
+                self.event(t_us, "armed" if self.fc.armed else "disarmed")
+            if self.flog:
+                self.flog.record(t_us, out.record)
+            self._progress(t_us, out.record)
+        self.stats.iterations += 1
+        self.last_controls = controls
+        mode = ARMED_BIT if self.fc.armed else 0
+        flags = LOCKSTEP_FLAG if self.args.lockstep else 0
+        link.send(mavlink2.MAVLink_hil_actuator_controls_message(
+            t_us, list(controls) + [0.0] * 12, mode, flags))
+
+    def _progress(self, t_us: int, rec: tuple) -> None:
+        now = time.monotonic()
+        if now - self._last_print >= self.args.progress_s:
+            self._last_print = now
+            print(f"t={t_us / 1e6:7.2f} s  roll={math.degrees(rec[0]):7.2f} deg  pitch={math.degrees(rec[1]):7.2f} deg"
+                  f"  ref=({math.degrees(rec[6]):5.1f}, {math.degrees(rec[7]):5.1f}) deg"
+                  f"  z={rec[9]:7.3f} m  armed={int(rec[-1])}", flush=True)
+
+    def connect(self) -> MavStream:
+        host, _, port = self.args.plant.rpartition(":")
+        deadline = time.monotonic() + self.args.connect_timeout_s
+        while True:
+            try:
+                sock = socket.create_connection((host or "127.0.0.1", int(port)), timeout=1.0)
+                log(f"connected to plant {host}:{port}")
+                return MavStream(sock, self.system_id, 1)
+            except OSError as exc:
+                if time.monotonic() > deadline:
+                    raise ConnectionError(f"no plant at {self.args.plant} within {self.args.connect_timeout_s} s: {exc}")
+                time.sleep(0.05)
+
+    def run(self) -> int:
+        while True:
+            link = self.connect()
+            try:
+                self.serve(link)
+            except LinkClosed as exc:
+                log(f"plant link closed at t={max(self.last_time_us, 0) / 1e6:.3f} s ({exc})")
+            finally:
+                link.close()
+            if self.args.once:
+                return 0
+            # a new plant session: start over, disarmed
+            self.fc.disarm()
+            self.event(self.last_time_us, "plant link lost: disarmed, waiting for a plant",
+                       mavlink2.MAV_SEVERITY_CRITICAL)
+            self.last_time_us = -1
+            self.home_alt_mm = None
+
+    def serve(self, link: MavStream) -> None:
+        silent_s = 0.0
+        timeout = self.args.sample_timeout_s
+        while True:
+            msgs = link.receive(timeout)
+            if not msgs:
+                silent_s += timeout
+                self.event(self.last_time_us, f"no plant sample for {silent_s:.1f} s "
+                           f"({'lockstep stalled: time frozen' if self.args.lockstep else 'failsafe'})",
+                           mavlink2.MAV_SEVERITY_WARNING)
+                if not self.args.lockstep and self.fc.armed:
+                    self.fc.disarm()
+                    self.event(self.last_time_us, "failsafe: samples stopped, disarmed",
+                               mavlink2.MAV_SEVERITY_CRITICAL)
+                continue
+            silent_s = 0.0
+            for m in msgs:
+                if m.get_type() == "HIL_STATE_QUATERNION":
+                    self.iterate(link, m)
+
+    def close(self) -> None:
+        if self.flog:
+            self.flog.close()
+        summary = self.stats.summary()
+        log("done: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()))
+        if self.args.stats:
+            with open(self.args.stats, "w") as f:
+                json.dump(summary, f, indent=1)
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--scenario", help="scenario/config TOML: its [firmware.params] are applied")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="set a parameter (repeatable)")
+    ap.add_argument("--instance", type=int, default=0, help="instance i: plant port 4560+i, system id 1+i")
+    ap.add_argument("--plant", help="plant address HOST:PORT (default 127.0.0.1:4560+instance)")
+    ap.add_argument("--log", help="write the onboard flight log (.tlog) here")
+    ap.add_argument("--realtime", dest="lockstep", action="store_false", help="the plant runs in real time")
+    ap.add_argument("--once", action="store_true", help="exit when the plant closes the link (end of a run)")
+    ap.add_argument("--sample-timeout-s", type=float, default=0.1, help="report/failsafe after this long without samples")
+    ap.add_argument("--connect-timeout-s", type=float, default=30.0, help="wait this long for the plant")
+    ap.add_argument("--progress-s", type=float, default=1.0, help="print a status line this often (wall s)")
+    ap.add_argument("--stats", help="write loop statistics (JSON) here at the end")
+
+
+def build_controller(args: argparse.Namespace) -> FlightController:
+    table = make_param_table()
+    if args.scenario:
+        load_firmware_table(table, args.scenario)
+    for item in args.param:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise ConfigError(f"--param {item!r}: expected NAME=VALUE")
+        try:
+            table.set(name.strip().upper(), float(value))
+        except ValueError as exc:
+            raise ConfigError(f"--param {item!r}: {exc}") from None
+    return FlightController(table)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="quadsitl fc", description=__doc__)
+    add_arguments(ap)
+    return run(ap.parse_args(argv))
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.plant is None:
+        args.plant = f"127.0.0.1:{BASE_PLANT_PORT + args.instance}"
+    try:
+        fc = build_controller(args)
+    except (ConfigError, ParamError) as exc:
+        log(f"error: {exc}")
+        return 2
+    signal.signal(signal.SIGTERM, _on_signal)
+    proc = FirmwareProcess(args, fc)
+    try:
+        return proc.run()
+    except _Terminate as exc:
+        log(f"stopped by {exc}")
+        return 0
+    except KeyboardInterrupt:
+        log("interrupted")
+        return 130
+    except ConnectionError as exc:
+        log(f"error: {exc}")
+        return 3
+    finally:
+        proc.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,30 @@
+"""``quadsitl``: the command-line entry point (plant, fc, run, ...)."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def main(argv: list[str] | None = None) -> int:
+    from fc_firmware import main as fc_main
+    from sitl_plant import main as plant_main
+
+    from . import run as run_mod
+
+    ap = argparse.ArgumentParser(prog="quadsitl", description="Software-in-the-loop quadrotor with adaptive attitude control.")
+    sub = ap.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("plant", help="run the physics process alone (HIL TCP server)", description=plant_main.__doc__)
+    plant_main.add_arguments(p)
+    p.set_defaults(func=plant_main.run)
+    p = sub.add_parser("fc", help="run the flight-controller process alone (HIL TCP client)", description=fc_main.__doc__)
+    fc_main.add_arguments(p)
+    p.set_defaults(func=fc_main.run)
+    p = sub.add_parser("run", help="fly a scenario: plant + firmware as separate processes", description=run_mod.__doc__)
+    run_mod.add_arguments(p)
+    p.set_defaults(func=run_mod.main)
+    args = ap.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,166 @@
+"""``quadsitl run``: start the plant and the firmware as separate processes, fly a scenario, stop both."""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from fc_firmware.config import ConfigError, load_firmware_table
+from fc_firmware.flight_controller import make_param_table
+from sitl_plant import scenario as scenario_mod
+
+SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+DEFAULT_SCENARIO = "default"
+
+
+def resolve_scenario(name: str) -> Path:
+    """A path, or the name of a shipped scenario (``fig4`` -> scenarios/fig4.toml)."""
+    p = Path(name)
+    if p.exists():
+        return p
+    shipped = SCENARIO_DIR / (name if name.endswith(".toml") else name + ".toml")
+    if shipped.exists():
+        return shipped
+    names = ", ".join(sorted(f.stem for f in SCENARIO_DIR.glob("*.toml")))
+    raise scenario_mod.ScenarioError(f"{name}: no such file, nor a shipped scenario ({names})")
+
+
+def validate(path: Path) -> scenario_mod.Scenario:
+    """Check both sides of a scenario before anything starts."""
+    sc = scenario_mod.load(path)
+    load_firmware_table(make_param_table(), str(path))
+    return sc
+
+
+def say(msg: str) -> None:
+    print(f"quadsitl: {msg}", file=sys.stderr, flush=True)
+
+
+class Run:
+    """Two child processes and their supervision."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.args = args
+        self.children: list[tuple[str, subprocess.Popen]] = []
+
+    def _spawn(self, name: str, module: str, argv: list[str], **kw) -> subprocess.Popen:
+        cmd = [sys.executable, "-u", "-m", module, *argv]
+        p = subprocess.Popen(cmd, **kw)
+        self.children.append((name, p))
+        return p
+
+    def stop_all(self, sig: int = signal.SIGTERM) -> None:
+        for _, p in self.children:
+            if p.poll() is None:
+                p.send_signal(sig)
+        for _, p in self.children:
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+    def start(self, path: Path, sc: scenario_mod.Scenario) -> tuple[subprocess.Popen, subprocess.Popen]:
+        a = self.args
+        t0 = time.monotonic()
+        plant_argv = [str(path), "--port", str(a.plant_port), "--instance", str(a.instance)]
+        if a.duration is not None:
+            plant_argv += ["--duration", str(a.duration)]
+        if a.realtime:
+            plant_argv.append("--realtime")
+        plant = self._spawn("plant", "sitl_plant.main", plant_argv, stdout=subprocess.PIPE, text=True)
+        line = plant.stdout.readline()     # "LISTENING host:port": no boot race
+        if not line.startswith("LISTENING"):
+            plant.wait()
+            raise ChildFailed(f"plant did not start (exit code {plant.returncode})")
+        address = line.split()[1]
+        threading.Thread(target=_drain, args=(plant.stdout,), daemon=True).start()
+        log = a.log or str(Path("logs") / f"{sc.name}.tlog")
+        Path(log).parent.mkdir(parents=True, exist_ok=True)
+        fc_argv = ["--plant", address, "--scenario", str(path), "--log", log, "--once",
+                   "--instance", str(a.instance), "--progress-s", str(a.progress_s)]
+        if a.realtime:
+            fc_argv.append("--realtime")
+        for item in a.param:
+            fc_argv += ["--param", item]
+        if a.fc_stats:
+            fc_argv += ["--stats", a.fc_stats]
+        fc = self._spawn("fc", "fc_firmware.main", fc_argv)
+        say(f"plant on {address}, firmware log {log}; started in {time.monotonic() - t0:.2f} s")
+        self.log_path = log
+        return plant, fc
+
+    def supervise(self, plant: subprocess.Popen, fc: subprocess.Popen) -> int:
+        while True:
+            rc_plant, rc_fc = plant.poll(), fc.poll()
+            if rc_plant is not None and rc_plant != 0:
+                raise ChildFailed(f"plant exited with code {rc_plant}")
+            if rc_fc is not None and rc_fc != 0:
+                raise ChildFailed(f"firmware exited with code {rc_fc}")
+            if rc_plant == 0:
+                try:
+                    rc_fc = fc.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    raise ChildFailed("firmware did not stop after the plant finished") from None
+                if rc_fc != 0:
+                    raise ChildFailed(f"firmware exited with code {rc_fc}")
+                return 0
+            if rc_fc == 0:
+                raise ChildFailed("firmware stopped before the plant finished")
+            time.sleep(0.02)
+
+
+class ChildFailed(RuntimeError):
+    pass
+
+
+def _drain(stream) -> None:
+    for line in stream:
+        sys.stdout.write(line)
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
+                    help=f"scenario file or shipped name (default: {DEFAULT_SCENARIO}; see scenarios/)")
+    ap.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    ap.add_argument("--realtime", action="store_true", help="real time instead of lockstep")
+    ap.add_argument("--log", help="firmware log path (default: logs/<scenario name>.tlog)")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="firmware parameter override")
+    ap.add_argument("--instance", type=int, default=0, help="instance number (system id 1+i)")
+    ap.add_argument("--plant-port", type=int, default=0, help="plant TCP port (default 0: a free port)")
+    ap.add_argument("--progress-s", type=float, default=1.0, help="status line period (wall s)")
+    ap.add_argument("--fc-stats", help="write the firmware's loop statistics (JSON) here")
+
+
+def main(args: argparse.Namespace) -> int:
+    try:
+        path = resolve_scenario(args.scenario)
+        sc = validate(path)
+    except (scenario_mod.ScenarioError, ConfigError) as exc:
+        say(f"error: {exc}")
+        return 2
+    run = Run(args)
+
+    def on_signal(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, on_signal)
+    try:
+        plant, fc = run.start(path, sc)
+        rc = run.supervise(plant, fc)
+        say(f"done: {sc.name}, log {run.log_path}")
+        return rc
+    except ChildFailed as exc:
+        say(f"error: {exc}; stopping")
+        return 1
+    except KeyboardInterrupt:
+        say("interrupted: stopping plant and firmware")
+        return 130
+    finally:
+        run.stop_all()
+        signal.signal(signal.SIGTERM, old)

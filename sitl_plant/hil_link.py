@@ -1,0 +1,75 @@
+"""The plant side of the PX4-style HIL link: message contract (encode samples, decode commands).
+
+Plant -> firmware, once per sample, in this order:
+  HIL_SENSOR            time_usec = simulation time [us]; gyro [rad/s], accel [m/s^2], mag [gauss],
+                        baro [hPa], pressure_alt [m], temperature [degC]; fields_updated = 0x1FFF
+  HIL_STATE_QUATERNION  same time_usec; measured attitude quaternion, body rates [rad/s],
+                        lat/lon [degE7] and alt [mm] about HOME, NED velocity [cm/s], accel [mG]
+Firmware -> plant, once per sample:
+  HIL_ACTUATOR_CONTROLS time_usec echoing the sample; controls[0..3] = omega_i / omega_max in [0, 1];
+                        mode bit MAV_MODE_FLAG_SAFETY_ARMED; flags bit 0 = lockstep
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from .sensors import Measurement
+
+#: PX4's default SITL home (Zurich), WGS-84; flat-earth projection around it
+HOME_LAT_DEG, HOME_LON_DEG, HOME_ALT_M = 47.397742, 8.545594, 488.0
+EARTH_RADIUS_M = 6_371_000.0
+FIELDS_UPDATED_ALL = 0x1FFF   # accel, gyro, mag (bits 0-8), abs/diff pressure, pressure alt, temperature
+ARMED_BIT = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+LOCKSTEP_FLAG = 1
+
+
+def _clip_i16(v: float) -> int:
+    return max(-32768, min(32767, int(round(v))))
+
+
+def sample_messages(time_us: int, m: Measurement) -> tuple:
+    """HIL_SENSOR and HIL_STATE_QUATERNION for one sample."""
+    n, e, d = m.position_ned_m
+    lat = HOME_LAT_DEG + math.degrees(n / EARTH_RADIUS_M)
+    lon = HOME_LON_DEG + math.degrees(e / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG))))
+    alt_mm = round((HOME_ALT_M - d) * 1000.0)
+    sensor = mavlink2.MAVLink_hil_sensor_message(
+        time_us, *m.accel_m_s2, *m.gyro_rad_s, *m.mag_gauss, m.pressure_hpa, 0.0, m.pressure_alt_m + HOME_ALT_M,
+        15.0, FIELDS_UPDATED_ALL, 0)
+    vn, ve, vd = m.velocity_ned_m_s
+    an, ae, ad = m.accel_ned_m_s2
+    state = mavlink2.MAVLink_hil_state_quaternion_message(
+        time_us, list(m.q), *m.gyro_rad_s, int(round(lat * 1e7)), int(round(lon * 1e7)),
+        max(-2**31, min(2**31 - 1, alt_mm)), _clip_i16(vn * 100), _clip_i16(ve * 100), _clip_i16(vd * 100),
+        0, 0, _clip_i16(an / 9.80665 * 1000), _clip_i16(ae / 9.80665 * 1000), _clip_i16(ad / 9.80665 * 1000))
+    return sensor, state
+
+
+@dataclass
+class CommandCheck:
+    """Validation of incoming HIL_ACTUATOR_CONTROLS: holds the last valid command, counts the rest."""
+
+    controls: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    armed: bool = False
+    accepted: int = 0
+    rejected_nonfinite: int = 0
+    clamped: int = 0
+
+    def accept(self, msg) -> str | None:
+        """Take a command; return a warning text when it was rejected or clamped, else None."""
+        c = list(msg.controls[:4])
+        if not all(math.isfinite(v) for v in c):
+            self.rejected_nonfinite += 1
+            return f"non-finite controls {c}: holding last valid command"
+        warning = None
+        if any(v < 0.0 or v > 1.0 for v in c):
+            self.clamped += 1
+            c = [min(max(v, 0.0), 1.0) for v in c]
+            warning = f"controls out of [0, 1]: clamped to {c}"
+        self.controls = tuple(c)
+        self.armed = bool(msg.mode & ARMED_BIT)
+        self.accepted += 1
+        return warning

@@ -1,0 +1,221 @@
+"""``quadsitl plant``: the physics process. TCP server of the HIL link (PX4 simulator convention)."""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import socket
+import sys
+import time
+
+from fc_firmware.mavlink_io import LinkClosed, MavStream
+
+from . import scenario as scenario_mod
+from .hil_link import CommandCheck, sample_messages
+from .sensors import Sensors
+from .vehicle import Vehicle
+
+BASE_PORT = 4560
+PLANT_SYSID, PLANT_COMPID = 1, 51   # as a PX4 simulator peer
+
+
+def log(msg: str) -> None:
+    print(f"plant: {msg}", file=sys.stderr, flush=True)
+
+
+class _Terminate(Exception):
+    pass
+
+
+def _on_signal(signum, frame):
+    raise _Terminate(signal.Signals(signum).name)
+
+
+class PlantProcess:
+    def __init__(self, sc: scenario_mod.Scenario, args: argparse.Namespace) -> None:
+        self.sc = sc
+        self.args = args
+        self.vehicle = Vehicle(sc)
+        self.sensors = Sensors(sc.sensors, sc.seed)
+        self.check = CommandCheck()
+        self.duration_us = round(args.duration * 1e6) if args.duration is not None else sc.duration_us
+        self.stalls = 0
+        self.missed_commands = 0
+        self.step_ns = 0
+        self.wall_start = 0.0
+        self._warned = 0
+
+    def _warn(self, text: str) -> None:
+        self._warned += 1
+        if self._warned <= 10 or self._warned % 1000 == 0:
+            log(f"t={self.vehicle.time_us / 1e6:.3f} s: {text} (warning #{self._warned})")
+
+    def _send_sample(self, link: MavStream) -> int:
+        v = self.vehicle
+        for ev in v.apply_events():
+            log(f"t={ev.time_us / 1e6:.3f} s: event: {ev.text}")
+        m = self.sensors.measure(v.x, v.xdot, v.params.gravity_m_s2)
+        link.send(*sample_messages(v.time_us, m))
+        return v.time_us
+
+    def _take(self, msgs, t_us: int) -> bool:
+        """Consume messages; True if the command answering sample ``t_us`` arrived."""
+        answered = False
+        for m in msgs:
+            if m.get_type() != "HIL_ACTUATOR_CONTROLS":
+                continue
+            if m.time_usec != t_us and self.args.mode == "lockstep":
+                self._warn(f"command for t={m.time_usec} us while waiting for {t_us} us: ignored")
+                continue
+            warning = self.check.accept(m)
+            if warning:
+                self._warn(warning)
+            answered = answered or m.time_usec == t_us
+        return answered
+
+    def _step(self) -> None:
+        w_max = self.vehicle.params.omega_max_rad_s
+        omega = [c * w_max for c in self.check.controls] if self.check.armed else [0.0] * 4
+        t0 = time.perf_counter_ns()
+        self.vehicle.step(omega)
+        self.step_ns += time.perf_counter_ns() - t0
+
+    def run_lockstep(self, link: MavStream) -> None:
+        while self.vehicle.time_us < self.duration_us:
+            t_us = self._send_sample(link)
+            waited = 0.0
+            while True:
+                if self._take(link.receive(self.args.stall_report_s), t_us):
+                    break
+                waited += self.args.stall_report_s
+                self.stalls += 1
+                log(f"lockstep stalled at t={t_us / 1e6:.3f} s: no answer from the firmware for {waited:.1f} s "
+                    "(simulation time frozen)")
+                if waited >= self.args.stall_timeout_s:
+                    raise RuntimeError(f"firmware did not answer sample t={t_us} us within "
+                                       f"{self.args.stall_timeout_s} s")
+            self._step()
+            self._progress()
+
+    def run_realtime(self, link: MavStream) -> None:
+        period_ns = self.sc.sample_period_us * 1000
+        start = time.monotonic_ns()
+        last_cmd = start
+        timeout_ns = round(self.args.actuator_timeout_s * 1e9)
+        while self.vehicle.time_us < self.duration_us:
+            deadline = start + (self.vehicle.time_us // self.sc.sample_period_us + 1) * period_ns
+            t_us = self._send_sample(link)
+            answered = False
+            while True:
+                now = time.monotonic_ns()
+                if now >= deadline:
+                    break
+                if self._take(link.receive((deadline - now) / 1e9), t_us):
+                    answered = True
+                    last_cmd = time.monotonic_ns()
+            if not answered:
+                self.missed_commands += 1
+            if time.monotonic_ns() - last_cmd > timeout_ns and self.check.armed:
+                log(f"t={t_us / 1e6:.3f} s: no actuator command for {self.args.actuator_timeout_s} s: motors stopped")
+                self.check.armed = False
+            self._step()
+            self._progress()
+
+    def _progress(self) -> None:
+        t = self.vehicle.time_us
+        if t % 1_000_000 == 0:
+            wall = time.monotonic() - self.wall_start
+            log(f"t={t / 1e6:.1f} s  real-time factor {t / 1e6 / max(wall, 1e-9):.1f}x")
+
+    def serve(self) -> int:
+        port = self.args.port if self.args.port is not None else BASE_PORT + self.args.instance
+        srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        srv.bind((self.args.bind, port))
+        srv.listen(1)
+        port = srv.getsockname()[1]
+        log(f"scenario {self.sc.name!r} ({self.sc.path}), {self.args.mode}, "
+            f"T={self.sc.sample_period_us} us x {self.sc.substeps} RK4 sub-steps, {self.duration_us / 1e6:g} s")
+        print(f"LISTENING {self.args.bind}:{port}", flush=True)
+        srv.settimeout(self.args.accept_timeout_s)
+        try:
+            conn, peer = srv.accept()
+        except socket.timeout:
+            log(f"no firmware connected within {self.args.accept_timeout_s} s")
+            return 3
+        finally:
+            srv.close()
+        log(f"firmware connected from {peer[0]}:{peer[1]}")
+        link = MavStream(conn, PLANT_SYSID, PLANT_COMPID)
+        self.wall_start = time.monotonic()
+        try:
+            (self.run_lockstep if self.args.mode == "lockstep" else self.run_realtime)(link)
+        except LinkClosed as exc:
+            log(f"firmware link lost at t={self.vehicle.time_us / 1e6:.3f} s: {exc}")
+            return 4
+        finally:
+            link.close()
+            self._report(link)
+        return 0
+
+    def _report(self, link: MavStream) -> None:
+        wall = time.monotonic() - self.wall_start
+        n = self.vehicle.time_us // self.sc.sample_period_us
+        stats = {
+            "sim_time_s": self.vehicle.time_us / 1e6, "wall_s": wall, "samples": n,
+            "rtf": self.vehicle.time_us / 1e6 / max(wall, 1e-9),
+            "physics_us_per_sample": self.step_ns / 1e3 / max(n, 1),
+            "bad_frames": link.bad_frames, "rejected_nonfinite": self.check.rejected_nonfinite,
+            "clamped": self.check.clamped, "stalls": self.stalls, "missed_commands": self.missed_commands,
+        }
+        log("done: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in stats.items()))
+        if self.args.stats:
+            with open(self.args.stats, "w") as f:
+                json.dump(stats, f, indent=1)
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("scenario", nargs="?", help="scenario TOML file (default: built-in defaults)")
+    ap.add_argument("--instance", type=int, default=0, help="instance i: listens on 4560+i (default 0)")
+    ap.add_argument("--port", type=int, help="TCP port (overrides 4560+instance; 0 picks a free port)")
+    ap.add_argument("--bind", default="127.0.0.1", help="address to listen on (default loopback only)")
+    ap.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's duration_s)")
+    ap.add_argument("--realtime", dest="mode", action="store_const", const="realtime", default="lockstep",
+                    help="pace samples to the wall clock instead of lockstep")
+    ap.add_argument("--stall-report-s", type=float, default=1.0, help="lockstep: report a stall after this long")
+    ap.add_argument("--stall-timeout-s", type=float, default=30.0, help="lockstep: give up after this long")
+    ap.add_argument("--actuator-timeout-s", type=float, default=0.1,
+                    help="real time: stop the motors after this long without a command")
+    ap.add_argument("--accept-timeout-s", type=float, default=60.0, help="wait this long for the firmware")
+    ap.add_argument("--stats", help="write run statistics (JSON) here at the end")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="quadsitl plant", description=__doc__)
+    add_arguments(ap)
+    args = ap.parse_args(argv)
+    return run(args)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        sc = scenario_mod.load(args.scenario) if args.scenario else scenario_mod.Scenario()
+    except scenario_mod.ScenarioError as exc:
+        log(f"error: {exc}")
+        return 2
+    signal.signal(signal.SIGTERM, _on_signal)
+    try:
+        return PlantProcess(sc, args).serve()
+    except _Terminate as exc:
+        log(f"stopped by {exc}")
+        return 0
+    except KeyboardInterrupt:
+        log("interrupted")
+        return 130
+    except RuntimeError as exc:
+        log(f"error: {exc}")
+        return 5
+
+
+if __name__ == "__main__":
+    sys.exit(main())

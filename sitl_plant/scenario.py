@@ -1,0 +1,195 @@
+"""Scenario files (TOML): plant parameters, initial state, sensors, timed events, firmware parameters.
+
+Every key is checked: an unknown key, a wrong type or an out-of-range value
+raises :class:`ScenarioError` naming the file, the key and what is allowed.
+The ``[firmware]`` table is checked against the firmware's parameter table
+(:func:`fc_firmware.config.firmware_settings`).
+
+Example::
+
+    [scenario]
+    name = "fig4"
+    duration_s = 5.0
+    seed = 1
+
+    [plant]
+    jx_kg_m2 = 0.01
+
+    [initial]
+    roll_deg = 70.0
+    pitch_deg = 70.0
+
+    [[events]]
+    t_s = 1.2
+    type = "torque"
+    torque_nm = [0.25, 0.25, 0.0]
+
+    [firmware.params]
+    VEH_ARM_START = 1
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, fields as dc_fields
+from pathlib import Path
+from typing import Any
+
+from .model import PlantParams
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be used; the message names file, key and allowed values."""
+
+
+@dataclass(frozen=True)
+class Key:
+    """One allowed key: type, inclusive range (numbers) or choices (strings), vector length."""
+
+    name: str
+    kind: type
+    lo: float = -math.inf
+    hi: float = math.inf
+    length: int = 0          # > 0: a list of that many numbers
+    choices: tuple[str, ...] = ()
+    desc: str = ""
+
+
+def _check_number(where: str, v: Any, k: Key) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ScenarioError(f"{where}: expected a number, got {type(v).__name__} {v!r}")
+    if k.kind is int and not isinstance(v, int):
+        raise ScenarioError(f"{where}: expected an integer, got {v!r}")
+    if not math.isfinite(v) or not k.lo <= v <= k.hi:
+        raise ScenarioError(f"{where} = {v!r}: outside allowed range [{k.lo:g}, {k.hi:g}]")
+    return v
+
+
+def check_table(path: str, section: str, data: Any, keys: list[Key]) -> dict[str, Any]:
+    """Validate one TOML table against ``keys``; return it (values unchanged)."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{path}: [{section}] must be a table, got {type(data).__name__}")
+    allowed = {k.name: k for k in keys}
+    for name, v in data.items():
+        where = f"{path}: [{section}] {name}"
+        k = allowed.get(name)
+        if k is None:
+            raise ScenarioError(f"{path}: [{section}] unknown key {name!r}; allowed: {', '.join(sorted(allowed))}")
+        if k.length:
+            if not isinstance(v, list) or len(v) != k.length:
+                raise ScenarioError(f"{where}: expected a list of {k.length} numbers, got {v!r}")
+            for i, vi in enumerate(v):
+                _check_number(f"{where}[{i}]", vi, k)
+        elif k.kind is str:
+            if not isinstance(v, str) or (k.choices and v not in k.choices):
+                raise ScenarioError(f"{where} = {v!r}: expected one of {', '.join(k.choices) or 'a string'}")
+        else:
+            _check_number(where, v, k)
+    return data
+
+
+_PLANT_RANGES = {  # name: (lo, hi)
+    "mass_kg": (1e-3, 100.0), "arm_length_m": (1e-3, 10.0),
+    "jx_kg_m2": (1e-5, 10.0), "jy_kg_m2": (1e-5, 10.0), "jz_kg_m2": (1e-5, 10.0), "jr_kg_m2": (0.0, 1.0),
+    "drag_d_nms2": (1e-12, 1.0), "thrust_b_ns2": (1e-10, 1.0), "gravity_m_s2": (0.0, 100.0),
+    "omega_max_rad_s": (1.0, 1e5),
+}
+PLANT_KEYS = [Key(f.name, float, *_PLANT_RANGES[f.name]) for f in dc_fields(PlantParams)] + [
+    Key("sample_period_us", int, 100, 1_000_000, desc="sample period T of plant and firmware loop"),
+    Key("substeps", int, 1, 1000, desc="RK4 steps per sample period"),
+]
+SCENARIO_KEYS = [Key("name", str), Key("duration_s", float, 1e-3, 1e7), Key("seed", int, 0, 2**63 - 1),
+                 Key("description", str)]
+INITIAL_KEYS = [Key("roll_deg", float, -180, 180), Key("pitch_deg", float, -90, 90), Key("yaw_deg", float, -180, 180),
+                Key("position_m", float, -1e6, 1e6, length=3), Key("velocity_m_s", float, -1e3, 1e3, length=3),
+                Key("rate_rad_s", float, -100, 100, length=3)]
+SENSOR_KEYS = [Key("gyro_noise_rad_s", float, 0, 10), Key("gyro_bias_rad_s", float, -10, 10, length=3),
+               Key("accel_noise_m_s2", float, 0, 100), Key("accel_bias_m_s2", float, -100, 100, length=3),
+               Key("attitude_noise_rad", float, 0, 1), Key("position_noise_m", float, 0, 100)]
+EVENT_TYPES = ("inertia", "torque", "motor_fault")
+EVENT_KEYS = {
+    "inertia": [Key("jx_kg_m2", float, 1e-5, 10.0), Key("jy_kg_m2", float, 1e-5, 10.0), Key("jz_kg_m2", float, 1e-5, 10.0)],
+    "torque": [Key("torque_nm", float, -100, 100, length=3)],
+    "motor_fault": [Key("motor", int, 1, 4), Key("thrust_scale", float, 0.0, 1.0)],
+}
+SECTIONS = ("scenario", "plant", "initial", "sensors", "events", "firmware")
+
+
+@dataclass(frozen=True)
+class Event:
+    time_us: int
+    kind: str
+    values: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    path: str = "<defaults>"
+    name: str = "default"
+    duration_s: float = 10.0
+    seed: int = 0
+    plant: PlantParams = PlantParams()
+    sample_period_us: int = 10_000
+    substeps: int = 4
+    initial: dict[str, Any] = field(default_factory=dict)
+    sensors: dict[str, Any] = field(default_factory=dict)
+    events: tuple[Event, ...] = ()
+    firmware: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def duration_us(self) -> int:
+        return round(self.duration_s * 1e6)
+
+
+def load(path: str | Path) -> Scenario:
+    """Read and validate a scenario file (plant side; the firmware table is checked by the firmware)."""
+    path = str(path)
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such scenario file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    return parse(data, path)
+
+
+def parse(data: dict[str, Any], path: str = "<scenario>") -> Scenario:
+    for name in data:
+        if name not in SECTIONS:
+            raise ScenarioError(f"{path}: unknown section [{name}]; allowed: {', '.join(SECTIONS)}")
+    sc = check_table(path, "scenario", data.get("scenario", {}), SCENARIO_KEYS)
+    pl = dict(check_table(path, "plant", data.get("plant", {}), PLANT_KEYS))
+    period_us = pl.pop("sample_period_us", 10_000)
+    substeps = pl.pop("substeps", 4)
+    plant = PlantParams(**{k: float(v) for k, v in pl.items()})
+    initial = check_table(path, "initial", data.get("initial", {}), INITIAL_KEYS)
+    sensors = check_table(path, "sensors", data.get("sensors", {}), SENSOR_KEYS)
+    raw_events = data.get("events", [])
+    if not isinstance(raw_events, list):
+        raise ScenarioError(f"{path}: events must be an array of tables ([[events]])")
+    events = []
+    for i, ev in enumerate(raw_events):
+        section = f"events #{i + 1}"
+        if not isinstance(ev, dict):
+            raise ScenarioError(f"{path}: [{section}] must be a table")
+        kind = ev.get("type")
+        if kind not in EVENT_TYPES:
+            raise ScenarioError(f"{path}: [{section}] type = {kind!r}: expected one of {', '.join(EVENT_TYPES)}")
+        if "t_s" not in ev:
+            raise ScenarioError(f"{path}: [{section}] missing key 't_s' (event time in s)")
+        keys = [Key("t_s", float, 0.0, 1e7), Key("type", str, choices=EVENT_TYPES)] + EVENT_KEYS[kind]
+        check_table(path, section, ev, keys)
+        missing = [k.name for k in EVENT_KEYS[kind] if kind != "inertia" and k.name not in ev]
+        if missing:
+            raise ScenarioError(f"{path}: [{section}] ({kind}) missing key(s) {', '.join(missing)}")
+        values = {k: v for k, v in ev.items() if k not in ("t_s", "type")}
+        events.append(Event(round(ev["t_s"] * 1e6), kind, values))
+    events.sort(key=lambda e: e.time_us)
+    firmware = data.get("firmware", {})
+    if not isinstance(firmware, dict):
+        raise ScenarioError(f"{path}: [firmware] must be a table")
+    return Scenario(path=path, name=sc.get("name", Path(path).stem), duration_s=float(sc.get("duration_s", 10.0)),
+                    seed=int(sc.get("seed", 0)), plant=plant, sample_period_us=int(period_us),
+                    substeps=int(substeps), initial=initial, sensors=sensors, events=tuple(events),
+                    firmware=firmware)

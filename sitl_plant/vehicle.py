@@ -1,0 +1,68 @@
+"""The simulated vehicle: model state, scenario events and one sample-period step (pure, no I/O)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+from fc_firmware.rotation import euler_to_quat
+
+from .integrator import integrate
+from .model import PlantParams, STATE_SIZE, derivative, virtual_inputs
+from .scenario import Event, Scenario
+
+
+@dataclass
+class AppliedEvent:
+    time_us: int
+    text: str
+
+
+class Vehicle:
+    """State x (13, see :mod:`sitl_plant.model`), parameters, disturbances and faults."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.params: PlantParams = scenario.plant
+        self.period_us = scenario.sample_period_us
+        self.substeps = scenario.substeps
+        self.time_us = 0
+        init = scenario.initial
+        q = euler_to_quat(math.radians(init.get("roll_deg", 0.0)), math.radians(init.get("pitch_deg", 0.0)),
+                          math.radians(init.get("yaw_deg", 0.0)))
+        v = init.get("velocity_m_s", [0.0, 0.0, 0.0])
+        w = init.get("rate_rad_s", [0.0, 0.0, 0.0])
+        r = init.get("position_m", [0.0, 0.0, 0.0])
+        self.x: list[float] = [float(c) for c in (*v, *q, *w, *r)]
+        assert len(self.x) == STATE_SIZE
+        self.torque_nm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self.thrust_scale: list[float] = [1.0, 1.0, 1.0, 1.0]
+        self._events = list(scenario.events)
+        self.omega_rad_s: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+        self.xdot: list[float] = derivative(self.x, (0.0,) * 5, self.params, self.torque_nm)
+
+    def apply_events(self) -> list[AppliedEvent]:
+        """Apply every event due at or before the current time; return what happened."""
+        done = []
+        while self._events and self._events[0].time_us <= self.time_us:
+            ev: Event = self._events.pop(0)
+            v = ev.values
+            if ev.kind == "inertia":
+                self.params = self.params.with_inertia(v.get("jx_kg_m2"), v.get("jy_kg_m2"), v.get("jz_kg_m2"))
+                text = (f"inertia Jx={self.params.jx_kg_m2:g} Jy={self.params.jy_kg_m2:g} "
+                        f"Jz={self.params.jz_kg_m2:g}")
+            elif ev.kind == "torque":
+                self.torque_nm = tuple(float(c) for c in v["torque_nm"])
+                text = "torque " + " ".join(f"{c:g}" for c in self.torque_nm) + " Nm"
+            else:
+                self.thrust_scale[v["motor"] - 1] = float(v["thrust_scale"])
+                text = f"motor {v['motor']} thrust x{v['thrust_scale']:g}"
+            done.append(AppliedEvent(self.time_us, text))
+        return done
+
+    def step(self, omega_rad_s: Sequence[float]) -> None:
+        """Advance one sample period with rotor speeds held (zero-order hold)."""
+        self.omega_rad_s = tuple(omega_rad_s)
+        u = virtual_inputs(omega_rad_s, self.params, self.thrust_scale)
+        self.x = integrate(self.x, self.period_us * 1e-6, self.substeps, u, self.params, self.torque_nm)
+        self.time_us += self.period_us
+        self.xdot = derivative(self.x, u, self.params, self.torque_nm)
