@@ -13,12 +13,19 @@ import math
 def quat_to_euler(q0: float, q1: float, q2: float, q3: float) -> tuple[float, float, float]:
     """Euler angles (phi, theta, psi) [rad] of a unit quaternion, eq. (13).
 
-    The arcsin argument is clipped to [-1, 1] so rounding at theta = +-90 deg
-    gives +-pi/2 instead of NaN.
+    The arcsin argument is clipped to [-1, 1] so rounding gives +-pi/2, not NaN.
+    At theta = +-90 deg (gimbal lock) only phi -+ psi is defined and both atan2
+    arguments of (13) vanish; there psi = 0 and phi comes from the elements
+    R12, R22 of eq. (9) that stay well conditioned.
     """
-    phi = math.atan2(2.0 * (q2 * q3 + q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
     s = 2.0 * (q1 * q3 - q0 * q2)
-    theta = -math.asin(1.0 if s > 1.0 else -1.0 if s < -1.0 else s)
+    if abs(s) >= 1.0 - 1e-15:
+        r12 = 2.0 * (q1 * q2 - q0 * q3)
+        r22 = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
+        theta = -math.copysign(0.5 * math.pi, s)
+        return (math.atan2(r12, r22) if theta > 0 else math.atan2(-r12, r22)), theta, 0.0
+    phi = math.atan2(2.0 * (q2 * q3 + q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
+    theta = -math.asin(s)
     psi = math.atan2(2.0 * (q1 * q2 + q0 * q3), q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3)
     return phi, theta, psi
 

@@ -29,7 +29,7 @@ class FlightData:
 
 def read_log(path: str) -> FlightData:
     """All per-iteration records and STATUSTEXT events of a firmware .tlog."""
-    conn = mavutil.mavlink_connection(path, dialect="common", robust_parsing=True)
+    conn = mavutil.mavlink_connection(str(path), dialect="common", robust_parsing=True)
     times, rows, events = [], [], []
     try:
         while True:

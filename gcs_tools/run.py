@@ -73,6 +73,8 @@ class Run:
             plant_argv += ["--duration", str(a.duration)]
         if a.realtime:
             plant_argv.append("--realtime")
+        if a.plant_stats:
+            plant_argv += ["--stats", a.plant_stats]
         plant = self._spawn("plant", "sitl_plant.main", plant_argv, stdout=subprocess.PIPE, text=True)
         line = plant.stdout.readline()     # "LISTENING host:port": no boot race
         if not line.startswith("LISTENING"):
@@ -110,8 +112,14 @@ class Run:
                 if rc_fc != 0:
                     raise ChildFailed(f"firmware exited with code {rc_fc}")
                 return 0
-            if rc_fc == 0:
-                raise ChildFailed("firmware stopped before the plant finished")
+            if rc_fc == 0:   # the plant may have finished in the same instant
+                try:
+                    rc_plant = plant.wait(timeout=2)
+                except subprocess.TimeoutExpired:
+                    raise ChildFailed("firmware stopped before the plant finished") from None
+                if rc_plant != 0:
+                    raise ChildFailed(f"plant exited with code {rc_plant}")
+                return 0
             time.sleep(0.02)
 
 
@@ -135,6 +143,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--plant-port", type=int, default=0, help="plant TCP port (default 0: a free port)")
     ap.add_argument("--progress-s", type=float, default=1.0, help="status line period (wall s)")
     ap.add_argument("--fc-stats", help="write the firmware's loop statistics (JSON) here")
+    ap.add_argument("--plant-stats", help="write the plant's run statistics (JSON) here")
 
 
 def main(args: argparse.Namespace) -> int:

@@ -155,6 +155,7 @@ def load(path: str | Path) -> Scenario:
 
 
 def parse(data: dict[str, Any], path: str = "<scenario>") -> Scenario:
+    path = str(path)
     for name in data:
         if name not in SECTIONS:
             raise ScenarioError(f"{path}: unknown section [{name}]; allowed: {', '.join(SECTIONS)}")

@@ -1,0 +1,154 @@
+"""Lockstep real-time factor of the two-process SITL, with baselines measured in the same run.
+
+    python bench/rtf.py [--duration 20] [--round-trips 5000]
+
+Prints:
+  * the project's lockstep RTF on the Fig. 4 scenario (simulated s per wall s), per-iteration
+    firmware compute time and plant physics time, and the MAVLink share of an iteration
+    (encode + decode of the three messages, measured in-process);
+  * a bare pymavlink ping-pong between two processes over loopback TCP with the same three
+    messages (HIL_SENSOR + HIL_STATE_QUATERNION one way, HIL_ACTUATOR_CONTROLS back);
+  * a bare-socket ping-pong of the same byte counts;
+and the ratios, so the figure holds on a noisy machine.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+ROOT = Path(__file__).resolve().parents[1]
+PERIOD_S = 0.01
+
+
+def messages():
+    sensor = mavlink2.MAVLink_hil_sensor_message(1, 0.1, 0.2, -9.8, 0.01, 0.02, 0.03, 0.2, 0.0, 0.4, 1013.0, 0, 488, 15,
+                                                 0x1FFF, 0)
+    state = mavlink2.MAVLink_hil_state_quaternion_message(1, [1, 0, 0, 0], 0.1, 0.2, 0.3, 473977420, 85455940, 488000,
+                                                          0, 0, 0, 0, 0, 0, 0, -1000)
+    ctrl = mavlink2.MAVLink_hil_actuator_controls_message(1, [0.5] * 16, 128, 1)
+    return sensor, state, ctrl
+
+
+def _echo_server(port_q, mode, n):
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    port_q.put(srv.getsockname()[1])
+    conn, _ = srv.accept()
+    conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    mav = mavlink2.MAVLink(None, 1, 51)
+    sensor, state, ctrl = messages()
+    if mode == "mavlink":
+        peer = mavlink2.MAVLink(None, 1, 1)
+        for _ in range(n):
+            conn.sendall(sensor.pack(mav) + state.pack(mav))
+            got = False
+            while not got:
+                for m in peer.parse_buffer(conn.recv(4096)) or []:
+                    got = got or m.get_type() == "HIL_ACTUATOR_CONTROLS"
+    else:
+        out = sensor.pack(mav) + state.pack(mav)
+        n_back = len(ctrl.pack(mav))
+        for _ in range(n):
+            conn.sendall(out)
+            got = 0
+            while got < n_back:
+                got += len(conn.recv(4096))
+    conn.close()
+
+
+def ping_pong(mode: str, n: int) -> float:
+    """Round trips per second between two processes on loopback TCP."""
+    q = mp.Queue()
+    p = mp.Process(target=_echo_server, args=(q, mode, n))
+    p.start()
+    sock = socket.create_connection(("127.0.0.1", q.get()))
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    mav = mavlink2.MAVLink(None, 1, 1)
+    parser = mavlink2.MAVLink(None, 1, 51)
+    _, _, ctrl = messages()
+    out_raw = ctrl.pack(mav)
+    n_in = len(messages()[0].pack(mav)) + len(messages()[1].pack(mav))
+    t0 = time.perf_counter()
+    for _ in range(n):
+        if mode == "mavlink":
+            seen = 0
+            while seen < 2:
+                seen += len(parser.parse_buffer(sock.recv(4096)) or [])
+            sock.sendall(ctrl.pack(mav))
+        else:
+            got = 0
+            while got < n_in:
+                got += len(sock.recv(4096))
+            sock.sendall(out_raw)
+    dt = time.perf_counter() - t0
+    sock.close()
+    p.join()
+    return n / dt
+
+
+def mavlink_cost_us(n: int = 3000) -> float:
+    """In-process cost of one iteration's MAVLink work: pack 3 messages and parse them."""
+    mav = mavlink2.MAVLink(None, 1, 1)
+    parser = mavlink2.MAVLink(None, 1, 51)
+    sensor, state, ctrl = messages()
+    t0 = time.perf_counter()
+    for _ in range(n):
+        parser.parse_buffer(sensor.pack(mav) + state.pack(mav))
+        parser.parse_buffer(ctrl.pack(mav))
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def project_rtf(duration: float) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        fc_stats, plant_stats = Path(tmp) / "fc.json", Path(tmp) / "plant.json"
+        cmd = [sys.executable, "-m", "gcs_tools.cli", "run", "fig4", "--duration", str(duration),
+               "--log", str(Path(tmp) / "b.tlog"), "--fc-stats", str(fc_stats), "--plant-stats", str(plant_stats),
+               "--progress-s", "1000"]
+        res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+        if res.returncode != 0:
+            raise SystemExit(res.stderr)
+        return {"fc": json.loads(fc_stats.read_text()), "plant": json.loads(plant_stats.read_text())}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds of the Fig. 4 scenario")
+    ap.add_argument("--round-trips", type=int, default=5000)
+    a = ap.parse_args()
+    print(f"machine: {os.cpu_count()} cores, python {sys.version.split()[0]}", flush=True)
+    print(f"[1/4] project: quadsitl run fig4 --duration {a.duration} (lockstep) ...", flush=True)
+    r = project_rtf(a.duration)
+    rtf = r["plant"]["rtf"]
+    print("[2/4] bare pymavlink ping-pong ...", flush=True)
+    mav_rt = ping_pong("mavlink", a.round_trips)
+    print("[3/4] bare socket ping-pong ...", flush=True)
+    raw_rt = ping_pong("raw", a.round_trips)
+    print("[4/4] MAVLink encode/decode cost ...", flush=True)
+    mav_us = mavlink_cost_us()
+    it_us = 1e6 * PERIOD_S / rtf
+    print()
+    print(f"project lockstep RTF            {rtf:8.1f} x   ({it_us:.0f} us per iteration, both processes)")
+    print(f"  firmware compute / iteration  {r['fc']['compute_us_mean']:8.1f} us mean, "
+          f"{r['fc']['compute_us_p99']:.1f} us p99")
+    print(f"  plant physics / iteration     {r['plant']['physics_us_per_sample']:8.1f} us")
+    print(f"  MAVLink pack+parse / iter.    {mav_us:8.1f} us  ({100 * mav_us / it_us:.0f} % of an iteration)")
+    print(f"bare pymavlink ping-pong        {mav_rt:8.0f} round trips/s = {mav_rt * PERIOD_S:.1f} x at 100 Hz")
+    print(f"bare socket ping-pong           {raw_rt:8.0f} round trips/s = {raw_rt * PERIOD_S:.1f} x at 100 Hz")
+    print(f"ratio project / pymavlink       {rtf / (mav_rt * PERIOD_S):8.2f}")
+    print(f"ratio project / socket          {rtf / (raw_rt * PERIOD_S):8.2f}")
+    print(f"goal (issue 7): >= 40 x         {'met' if rtf >= 40 else 'not yet'}")
+
+
+if __name__ == "__main__":
+    main()

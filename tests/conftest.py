@@ -1,0 +1,35 @@
+"""Shared fixtures: run scenarios through the real processes (lockstep, free loopback ports)."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ROOT / "scenarios"
+
+
+def run_sitl(scenario: str | Path, log: Path, *extra: str, timeout: float = 300.0) -> subprocess.CompletedProcess:
+    """``quadsitl run`` as a user would start it; returns the finished process (output captured)."""
+    cmd = [sys.executable, "-m", "gcs_tools.cli", "run", str(scenario), "--log", str(log), "--progress-s", "1000", *extra]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+
+
+@pytest.fixture(scope="session")
+def flown(tmp_path_factory):
+    """Fly a shipped scenario once per session; returns its log path."""
+    cache: dict[tuple, Path] = {}
+    base = tmp_path_factory.mktemp("flights")
+
+    def fly(name: str, *extra: str) -> Path:
+        key = (name, extra)
+        if key not in cache:
+            log = base / f"{name}-{len(cache)}.tlog"
+            res = run_sitl(SCENARIOS / f"{name}.toml", log, *extra)
+            assert res.returncode == 0, f"run {name} failed:\n{res.stderr[-3000:]}"
+            cache[key] = log
+        return cache[key]
+
+    return fly

@@ -1,0 +1,189 @@
+"""Both ends of the HIL link with a fake peer: bad input never crashes, is counted, and nothing is lost."""
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fc_firmware.mavlink_io import MavStream
+from gcs_tools.logread import read_log
+from sitl_plant.hil_link import ARMED_BIT
+
+from conftest import ROOT, SCENARIOS, run_sitl
+
+
+def start(module, *argv, **kw):
+    return subprocess.Popen([sys.executable, "-u", "-m", module, *argv], cwd=ROOT, text=True, **kw)
+
+
+def receive_until(link: MavStream, kind: str, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for m in link.receive(0.5):
+            if m.get_type() == kind:
+                return m
+    raise AssertionError(f"no {kind} within {timeout} s")
+
+
+def test_plant_survives_malformed_frames_and_bad_controls(tmp_path):
+    stats = tmp_path / "plant.json"
+    plant = start("sitl_plant.main", str(SCENARIOS / "fig4.toml"), "--port", "0", "--duration", "0.05",
+                  "--stats", str(stats), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        addr = plant.stdout.readline().split()[1]
+        host, port = addr.split(":")
+        link = MavStream(socket.create_connection((host, int(port)), timeout=5), 1, 1)
+        mav = link.mav
+        nan_sent = clamp_sent = False
+        for k in range(5):
+            m = receive_until(link, "HIL_STATE_QUATERNION")
+            t = m.time_usec
+            assert t == k * 10_000
+            good = mavlink2.MAVLink_hil_actuator_controls_message(t, [0.5] * 16, ARMED_BIT, 1).pack(mav)
+            link.sock.sendall(good[:7])                                                  # truncated frame
+            link.sock.sendall(b"\xfd\x09garbage\x00\xff" + bytes(range(256)) * 2)      # garbage
+            link.sock.sendall(good[:-2] + bytes([good[-2] ^ 0xFF, good[-1]]))            # bad CRC
+            if k == 1:
+                link.send(mavlink2.MAVLink_hil_actuator_controls_message(t, [math.nan] + [0.5] * 15, ARMED_BIT, 1))
+                nan_sent = True
+            if k == 2:
+                link.send(mavlink2.MAVLink_hil_actuator_controls_message(t, [7.0, -3.0] + [0.5] * 14, ARMED_BIT, 1))
+                clamp_sent = True
+            if k in (0, 3, 4):
+                link.send(mavlink2.MAVLink_hil_actuator_controls_message(t, [0.5] * 16, ARMED_BIT, 1))
+        assert nan_sent and clamp_sent
+        _, err = plant.communicate(timeout=20)
+    finally:
+        if plant.poll() is None:
+            plant.kill()
+            plant.wait()
+    assert plant.returncode == 0, err
+    s = json.loads(stats.read_text())
+    assert s["samples"] == 5
+    assert s["rejected_nonfinite"] == 1 and s["clamped"] == 1
+    assert s["bad_frames"] >= 5
+    assert "non-finite controls" in err and "clamped" in err
+
+
+def fake_plant_samples(conn: MavStream, times_us, bad=()):
+    """Send samples; ``bad`` times carry a NaN quaternion. Returns the answers' controls by time."""
+    answers = {}
+    for t in times_us:
+        q = [math.nan, 0, 0, 0] if t in bad else [1.0, 0.0, 0.0, 0.0]
+        conn.send(mavlink2.MAVLink_hil_sensor_message(t, 0, 0, -9.81, 0, 0, 0, 0, 0, 0, 1013, 0, 488, 15, 0x1FFF, 0),
+                  mavlink2.MAVLink_hil_state_quaternion_message(t, q, 0, 0, 0, 0, 0, 488000, 0, 0, 0, 0, 0, 0, 0, 0))
+        conn.sock.sendall(b"\xfe\x05\x00junk" + bytes(range(40)))
+        m = receive_until(conn, "HIL_ACTUATOR_CONTROLS")
+        assert m.time_usec == t
+        answers[t] = tuple(m.controls[:4])
+    return answers
+
+
+@pytest.fixture
+def fake_plant_server():
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    yield srv
+    srv.close()
+
+
+def test_firmware_survives_bad_samples_and_holds_last_command(tmp_path, fake_plant_server):
+    port = fake_plant_server.getsockname()[1]
+    log, stats = tmp_path / "fc.tlog", tmp_path / "fc.json"
+    fc = start("fc_firmware.main", "--plant", f"127.0.0.1:{port}", "--once", "--log", str(log),
+               "--stats", str(stats), "--param", "VEH_ARM_START=1", stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
+    try:
+        fake_plant_server.settimeout(20)
+        conn, _ = fake_plant_server.accept()
+        link = MavStream(conn, 1, 51)
+        times = [k * 10_000 for k in range(10)]
+        answers = fake_plant_samples(link, times, bad={50_000})
+        assert answers[50_000] == answers[40_000]              # held
+        assert all(0.0 < c < 1.0 for c in answers[90_000])       # still flying
+        link.close()
+        _, err = fc.communicate(timeout=20)
+    finally:
+        if fc.poll() is None:
+            fc.kill()
+            fc.wait()
+    assert fc.returncode == 0, err
+    s = json.loads(stats.read_text())
+    assert s["iterations"] == 10 and s["bad_samples"] == 1
+    d = read_log(log)
+    assert len(d.time_us) == 9 and 50_000 not in d.time_us
+    assert any("invalid sample" in text for _, text in d.events)
+
+
+def test_log_complete_after_sigterm(tmp_path, fake_plant_server):
+    port = fake_plant_server.getsockname()[1]
+    log = tmp_path / "fc.tlog"
+    fc = start("fc_firmware.main", "--plant", f"127.0.0.1:{port}", "--log", str(log),
+               "--param", "VEH_ARM_START=1", stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
+    try:
+        fake_plant_server.settimeout(20)
+        conn, _ = fake_plant_server.accept()
+        link = MavStream(conn, 1, 51)
+        fake_plant_samples(link, [k * 10_000 for k in range(25)])
+        fc.send_signal(signal.SIGTERM)
+        _, err = fc.communicate(timeout=20)
+        link.close()
+    finally:
+        if fc.poll() is None:
+            fc.kill()
+            fc.wait()
+    assert fc.returncode == 0, err
+    d = read_log(log)
+    assert list(d.time_us) == [k * 10_000 for k in range(25)]
+
+
+def test_lockstep_logs_are_byte_identical(tmp_path):
+    logs = []
+    for i in range(2):
+        log = tmp_path / f"run{i}.tlog"
+        res = run_sitl(SCENARIOS / "fig4.toml", log, "--duration", "2")
+        assert res.returncode == 0, res.stderr
+        logs.append(log.read_bytes())
+    assert len(logs[0]) > 200 * 100
+    assert logs[0] == logs[1]
+
+
+def test_run_reports_a_dead_plant(tmp_path):
+    """The plant dies mid-flight: run exits non-zero with a clear message and stops the firmware."""
+    proc = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", str(SCENARIOS / "default.toml"),
+                             "--log", str(tmp_path / "x.tlog"), "--realtime", "--progress-s", "1000"],
+                            cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    try:
+        time.sleep(2.0)
+        out = subprocess.run(["pgrep", "-f", f"sitl_plant.main {SCENARIOS / 'default.toml'}"],
+                             capture_output=True, text=True).stdout.split()
+        children = [int(p) for p in out]
+        assert children, "plant process not found"
+        for pid in children:
+            os.kill(pid, signal.SIGKILL)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode != 0
+    assert "plant exited with code" in err
+
+
+def test_realtime_run_paces_to_the_wall_clock(tmp_path):
+    """Real time is tested for bounds: 2 simulated s take about 2 wall s and the control result holds."""
+    log = tmp_path / "rt.tlog"
+    t0 = time.monotonic()
+    res = run_sitl(SCENARIOS / "fig4.toml", log, "--duration", "2", "--realtime")
+    wall = time.monotonic() - t0
+    assert res.returncode == 0, res.stderr
+    assert 1.95 <= wall <= 6.0
+    d = read_log(log)
+    assert len(d.time_us) >= 195                       # at most a few samples missed on a busy machine
+    assert abs(d["roll_rad"][-1]) < 0.1

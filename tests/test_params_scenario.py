@@ -1,0 +1,90 @@
+"""Parameter table and scenario files: bad values give clear errors naming file, key and range."""
+import subprocess
+import sys
+
+import pytest
+
+from fc_firmware.config import ConfigError, apply_firmware_table
+from fc_firmware.flight_controller import make_param_table
+from fc_firmware.params import Param, ParamError
+from sitl_plant.scenario import ScenarioError, load, parse
+
+from conftest import ROOT, SCENARIOS
+
+
+def test_table_declares_each_param_once_with_metadata():
+    t = make_param_table()
+    assert len(t) >= 20
+    for p in t:
+        assert len(p.name) <= 16 and p.description and p.minimum <= p.default <= p.maximum
+    assert t["ATT_POLE"] == 0.9 and t["HGT_GAIN"] == -70.0 and t["YAW_KP"] == 0.1
+
+
+def test_out_of_range_and_wrong_type_rejected():
+    t = make_param_table()
+    with pytest.raises(ParamError, match=r"ATT_POLE: value 1\.5 outside allowed range \[0, 0\.999\]"):
+        t.set("ATT_POLE", 1.5)
+    with pytest.raises(ParamError, match="not finite"):
+        t.set("ATT_POLE", float("nan"))
+    with pytest.raises(ParamError, match="expected an integer"):
+        t.set("REF_MODE", 1.5)
+    with pytest.raises(ParamError, match="expected a number"):
+        t.set("ATT_POLE", "0.9")
+    with pytest.raises(ParamError, match="unknown parameter"):
+        t.set("NOPE", 1)
+    assert t["ATT_POLE"] == 0.9
+    with pytest.raises(ParamError):
+        Param("THIS_NAME_IS_TOO_LONG", 0, 0, 1, "", "x")
+
+
+def test_update_is_all_or_nothing():
+    t = make_param_table()
+    with pytest.raises(ParamError):
+        t.update({"ATT_J_X": 0.02, "ATT_POLE": 2.0})
+    assert t["ATT_J_X"] == 0.01
+
+
+def test_shipped_scenarios_load():
+    for f in SCENARIOS.glob("*.toml"):
+        sc = load(f)
+        assert sc.duration_s > 0
+        apply_firmware_table(make_param_table(), sc.firmware, str(f))
+
+
+@pytest.mark.parametrize("text,match", [
+    ("[plant]\njx = 0.01\n", r"\[plant\] unknown key 'jx'; allowed: .*jx_kg_m2"),
+    ("[plant]\njx_kg_m2 = -1.0\n", r"\[plant\] jx_kg_m2 = -1\.0: outside allowed range \[1e-05, 10\]"),
+    ("[plant]\nsubsteps = 2.5\n", r"substeps: expected an integer"),
+    ("[initial]\nroll_deg = 'a'\n", r"roll_deg: expected a number"),
+    ("[wind]\nx = 1\n", r"unknown section \[wind\]"),
+    ("[[events]]\nt_s = 1.0\ntype = 'teleport'\n", r"type = 'teleport': expected one of inertia, torque, motor_fault"),
+    ("[[events]]\nt_s = 1.0\ntype = 'torque'\n", r"missing key\(s\) torque_nm"),
+    ("[[events]]\nt_s = 1.0\ntype = 'motor_fault'\nmotor = 5\nthrust_scale = 0.7\n", r"motor = 5: outside allowed range \[1, 4\]"),
+    ("[plant\n", r"not valid TOML"),
+])
+def test_scenario_errors_name_file_and_key(tmp_path, text, match):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    with pytest.raises(ScenarioError, match=match) as info:
+        load(f)
+    assert str(f) in str(info.value)
+
+
+@pytest.mark.parametrize("table,match", [
+    ({"params": {"ATT_POLE": 1.2}}, r"\[firmware.params\]: ATT_POLE: value 1\.2 outside allowed range \[0, 0\.999\]"),
+    ({"params": {"ATT_POOL": 0.9}}, r"unknown parameter 'ATT_POOL'"),
+    ({"armed": True}, r"\[firmware\] unknown key 'armed'"),
+])
+def test_firmware_table_errors(table, match):
+    with pytest.raises(ConfigError, match=match):
+        apply_firmware_table(make_param_table(), table, "x.toml")
+
+
+def test_run_with_bad_scenario_exits_with_clear_message(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text("[firmware.params]\nATT_J_X = 5.0\n")
+    res = subprocess.run([sys.executable, "-m", "gcs_tools.cli", "run", str(f)], capture_output=True, text=True,
+                         cwd=ROOT, timeout=60)
+    assert res.returncode == 2
+    assert "ATT_J_X: value 5 outside allowed range [0.0001, 1] kg m^2" in res.stderr
+    assert str(f) in res.stderr
