@@ -1,21 +1,22 @@
 """The per-iteration flight control law, wired from the pure parts (no I/O, no clocks).
 
 One call of :meth:`FlightController.step` is one firmware loop iteration:
-measured state in, rotor commands and a log record out. The process shell
-(:mod:`fc_firmware.main`) feeds it samples from the plant link and writes
-what it returns.
+measured state in, rotor commands, a log record and events out. The process
+shell (:mod:`fc_firmware.main`) feeds it samples from the plant link and
+writes what it returns.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-from . import attitude, height, mixer, reference, yaw
-from .attitude import IntegralStateController, tilt_gains
+from . import attitude, height, miac, mixer, mrac, reference, supervisor, yaw
+from .flightlog import ADAPT_ARRAY, CONTROL_ARRAY
 from .height import HeightController
 from .params import Param, ParamGroup, ParamTable
 from .reference import ReferenceGenerator
 from .rotation import euler_rates, quat_to_euler
+from .tilt_axis import FIXED, MODE_NAMES, AxisConfig, TiltAxis
 from .yaw import YawRateController
 
 GRAVITY_M_S2 = 9.81
@@ -27,7 +28,9 @@ PARAMS = ParamGroup("VEH", [
     Param("VEH_ARM_START", 0, 0, 1, "", "1: arm on the first plant sample (scenario start)", integer=True),
 ])
 
-ALL_GROUPS = (PARAMS, attitude.PARAMS, height.PARAMS, yaw.PARAMS, mixer.PARAMS, reference.PARAMS)
+ALL_GROUPS = (PARAMS, attitude.PARAMS, miac.PARAMS, mrac.PARAMS, supervisor.PARAMS, height.PARAMS, yaw.PARAMS,
+              mixer.PARAMS, reference.PARAMS)
+AXIS_DESIGN_PARAM = {"roll": "ATT_J_X", "pitch": "ATT_J_Y"}
 
 
 def make_param_table() -> ParamTable:
@@ -47,50 +50,61 @@ class Sample:
 
 @dataclass(frozen=True)
 class Setpoint:
-    """Pilot/GCS setpoint; ``None`` fields fall back to the onboard reference / parameter."""
+    """Pilot/GCS setpoint, added to the onboard reference."""
 
-    roll_rad: float | None = None
-    pitch_rad: float | None = None
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
     yaw_rate_rad_s: float = 0.0
 
 
 @dataclass(frozen=True)
 class StepOutput:
-    controls: tuple[float, float, float, float]   # omega_i / omega_max in [0, 1]
-    record: tuple[float, ...]                      # one row of fc_firmware.flightlog.FIELDS
+    controls: tuple[float, float, float, float]          # omega_i / omega_max in [0, 1]
+    arrays: dict[int, tuple[float, ...]]                 # log records by array id (flightlog.ARRAYS)
+    events: list[str] = field(default_factory=list)      # things to report (status text)
 
 
 class FlightController:
-    """Attitude (fixed integral state control), height and yaw-rate control, and the mixer."""
+    """Tilt control (fixed / MIAC / MRAC), height and yaw-rate control, and the mixer."""
 
     def __init__(self, params: ParamTable | None = None) -> None:
         self.params = params if params is not None else make_param_table()
         self.armed = False
         self.iteration = 0
+        self.fallback = False          # supervisor fell back to the fixed law (latched until ATT_MODE is set)
+        self._mode_param = None
         self._revision = -1
         self._limit = (0, 0, 0, 0)
+        self._u_applied = (0.0, 0.0, 0.0, 0.0)
+        self._events: list[str] = []
+        self.axes: dict[str, TiltAxis] = {}
         self.configure()
 
     # -- configuration -------------------------------------------------------------------------
     def configure(self) -> None:
-        """(Re)build the controllers from the parameter table; integrator states survive."""
+        """(Re)build from the parameter table; controller and estimator states survive."""
         p = self.params
-        period_s = p["VEH_PERIOD_US"] * 1e-6
-        poles = (p["ATT_POLE"],) * 3
-        old = getattr(self, "roll", None), getattr(self, "pitch", None)
-        self.roll = IntegralStateController(
-            tilt_gains(period_s, p["VEH_ARM_L"], p["ATT_J_X"], poles), p["ATT_U_MAX"])
-        self.pitch = IntegralStateController(
-            tilt_gains(period_s, p["VEH_ARM_L"], p["ATT_J_Y"], poles), p["ATT_U_MAX"])
-        for new, prev in zip((self.roll, self.pitch), old):
-            if prev is not None:
-                new.x_i = prev.x_i
+        freeze = bool(p["MIAC_FREEZE"])
+        for axis, j_param in AXIS_DESIGN_PARAM.items():
+            cfg = AxisConfig.from_params(p, j_param)
+            if axis in self.axes:
+                self.axes[axis].retune(cfg, freeze)
+            else:
+                self.axes[axis] = TiltAxis(cfg, freeze)
+        self.roll, self.pitch = self.axes["roll"], self.axes["pitch"]
         if not hasattr(self, "height"):
             self.height = self._make_height()
-            self.yaw = YawRateController(p["YAW_KP"], p["YAW_PF_POLE"], p["YAW_U4_MAX"])
-        else:
-            self._retune_height_yaw()
+            self.yaw = self._make_yaw()
+        else:   # new coefficients, filter states kept
+            h, y = self._make_height(), self._make_yaw()
+            h.controller.__dict__.update(x_prev=self.height.controller.x_prev, y=self.height.controller.y)
+            h.prefilter.__dict__.update(x_prev=self.height.prefilter.x_prev, y=self.height.prefilter.y)
+            y.prefilter.__dict__.update(x_prev=self.yaw.prefilter.x_prev, y=self.yaw.prefilter.y)
+            self.height, self.yaw = h, y
         self.reference = ReferenceGenerator.from_params(p)
+        if p["ATT_MODE"] != self._mode_param:        # a mode request clears a latched fallback
+            self._mode_param = p["ATT_MODE"]
+            self.fallback = False
         self._revision = p.revision
 
     def _make_height(self) -> HeightController:
@@ -98,26 +112,37 @@ class FlightController:
         return HeightController(p["HGT_GAIN"], p["HGT_ZERO"], p["HGT_POLE"], p["HGT_PF_POLE"],
                                 p["VEH_MASS"] * GRAVITY_M_S2, p["HGT_U1_MIN"], p["HGT_U1_MAX"])
 
-    def _retune_height_yaw(self) -> None:
-        """Parameter change in flight: new coefficients, filter states kept."""
+    def _make_yaw(self) -> YawRateController:
         p = self.params
-        h, y = self.height, self.yaw
-        fresh_h = self._make_height()
-        fresh_h.controller.x_prev, fresh_h.controller.y = h.controller.x_prev, h.controller.y
-        fresh_h.prefilter.x_prev, fresh_h.prefilter.y = h.prefilter.x_prev, h.prefilter.y
-        self.height = fresh_h
-        fresh_y = YawRateController(p["YAW_KP"], p["YAW_PF_POLE"], p["YAW_U4_MAX"])
-        fresh_y.prefilter.x_prev, fresh_y.prefilter.y = y.prefilter.x_prev, y.prefilter.y
-        self.yaw = fresh_y
+        return YawRateController(p["YAW_KP"], p["YAW_PF_POLE"], p["YAW_U4_MAX"])
+
+    @property
+    def active_mode(self) -> int:
+        return FIXED if self.fallback else int(self.params["ATT_MODE"])
 
     def arm(self) -> None:
         if not self.armed:
             self.armed = True
-            self.roll.reset()
-            self.pitch.reset()
+            for a in self.axes.values():
+                a.reset()
+            self._events.append("armed")
 
     def disarm(self) -> None:
-        self.armed = False
+        if self.armed:
+            self.armed = False
+            self._events.append("disarmed")
+
+    def take_events(self) -> list[str]:
+        """Events raised outside :meth:`step` (arm, disarm, apply), for the shell to report."""
+        events, self._events = self._events, []
+        return events
+
+    def apply_inertia_estimates(self) -> tuple[float, float]:
+        """Copy the current Ĵx, Ĵy into ATT_J_X, ATT_J_Y (the fixed law is then designed for them)."""
+        jx, jy = self.roll.estimator.inertia, self.pitch.estimator.inertia
+        self.params.update({"ATT_J_X": round(jx, 6), "ATT_J_Y": round(jy, 6)})
+        self._events.append(f"applied Jx={jx:.5f} Jy={jy:.5f} to ATT_J_X/ATT_J_Y")
+        return jx, jy
 
     # -- one loop iteration --------------------------------------------------------------------
     def step(self, s: Sample, setpoint: Setpoint = Setpoint()) -> StepOutput:
@@ -131,39 +156,40 @@ class FlightController:
         phi, theta, psi = quat_to_euler(*s.q)
         dphi, dtheta, dpsi = euler_rates(phi, theta, *s.rate_rad_s)   # eq. (6), errata 7
         ref_roll, ref_pitch = self.reference.roll_pitch(s.time_us)
-        if setpoint.roll_rad is not None:
-            ref_roll += setpoint.roll_rad
-        if setpoint.pitch_rad is not None:
-            ref_pitch += setpoint.pitch_rad
+        ref_roll += setpoint.roll_rad
+        ref_pitch += setpoint.pitch_rad
         z_ref = -p["HGT_SP_M"]
 
-        lim1, lim2, lim3, lim4 = self._limit
+        mode = self.active_mode
+        lim = self._limit
+        for axis, angle, rate in ((self.roll, phi, dphi), (self.pitch, theta, dtheta)):
+            if axis.mode != mode:
+                axis.set_mode(mode, angle, rate)
         if self.armed:
             u1 = self.height.update(z_ref, s.z_m)
-            u2 = self.roll.update(ref_roll, phi, dphi, lim2)
-            u3 = self.pitch.update(ref_pitch, theta, dtheta, lim3)
+            u2, why_roll = self.roll.update(ref_roll, phi, dphi, self._u_applied[1], lim[1])
+            u3, why_pitch = self.pitch.update(ref_pitch, theta, dtheta, self._u_applied[2], lim[2])
             u4 = self.yaw.update(setpoint.yaw_rate_rad_s, dpsi)
+            why = why_roll or why_pitch
+            if why:
+                self.fallback = True
+                self._events.append(f"{MODE_NAMES[mode]} fallback to fixed: "
+                                    f"{'roll' if why_roll else 'pitch'} {why}")
+                for axis, angle, rate in ((self.roll, phi, dphi), (self.pitch, theta, dtheta)):
+                    axis.set_mode(FIXED, angle, rate)
             out = mixer.mix(u1, u2, u3, u4, p["MOT_B"], p["MOT_D"], p["MOT_OMEGA_MAX"])
             self._limit = out.limit
-            omega = out.omega_rad_s
-            u_ach = out.u_achieved
+            omega, self._u_applied = out.omega_rad_s, out.u_achieved
         else:
             u1 = u2 = u3 = u4 = 0.0
-            omega = (0.0, 0.0, 0.0, 0.0)
-            u_ach = (0.0, 0.0, 0.0, 0.0)
+            omega = self._u_applied = (0.0, 0.0, 0.0, 0.0)
             self._limit = (0, 0, 0, 0)
         w_max = p["MOT_OMEGA_MAX"]
         controls = tuple(min(max(w / w_max, 0.0), 1.0) for w in omega)
         lim = self._limit
-        record = (phi, theta, psi, dphi, dtheta, dpsi, ref_roll, ref_pitch, setpoint.yaw_rate_rad_s,
-                  s.z_m, z_ref, u1, u2, u3, u4, *u_ach, *omega,
-                  float(lim[0]), float(lim[1]), float(lim[2]), float(lim[3]),
-                  self.roll.x_i, self.pitch.x_i,
-                  self.roll.gains.k_angle, self.roll.gains.k_rate, self.roll.gains.k_i,
-                  self.pitch.gains.k_angle, self.pitch.gains.k_rate, self.pitch.gains.k_i,
-                  1.0 if self.armed else 0.0)
-        return StepOutput(controls, record)
-
-
-def is_finite_sample(s: Sample) -> bool:
-    return all(math.isfinite(v) for v in (*s.q, *s.rate_rad_s, s.z_m))
+        control = (phi, theta, psi, dphi, dtheta, dpsi, ref_roll, ref_pitch, setpoint.yaw_rate_rad_s,
+                   s.z_m, z_ref, u1, u2, u3, u4, *self._u_applied, *omega,
+                   float(lim[0]), float(lim[1]), float(lim[2]), float(lim[3]),
+                   1.0 if self.armed else 0.0, 1.0 if self.fallback else 0.0)
+        return StepOutput(controls, {CONTROL_ARRAY: control,
+                                     ADAPT_ARRAY: self.roll.telemetry() + self.pitch.telemetry()}, self.take_events())

@@ -19,7 +19,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from .config import ConfigError, load_firmware_table
 from .flight_controller import FlightController, Sample, make_param_table
-from .flightlog import FlightLog
+from .flightlog import CONTROL_ARRAY, FlightLog
+from .tilt_axis import MODE_NAMES
 from .mavlink_io import LinkClosed, MavStream
 from .params import ParamError
 
@@ -106,16 +107,15 @@ class FirmwareProcess:
                        mavlink2.MAV_SEVERITY_WARNING)
             controls = self.last_controls
         else:
-            was_armed = self.fc.armed
             t0 = time.perf_counter_ns()
             out = self.fc.step(sample)
             self.stats.compute_ns.append(time.perf_counter_ns() - t0)
             controls = out.controls
-            if self.fc.armed != was_armed:
-                self.event(t_us, "armed" if self.fc.armed else "disarmed")
+            for text in out.events:
+                self.event(t_us, text)
             if self.flog:
-                self.flog.record(t_us, out.record)
-            self._progress(t_us, out.record)
+                self.flog.record(t_us, out.arrays)
+            self._progress(t_us, out)
         self.stats.iterations += 1
         self.last_controls = controls
         mode = ARMED_BIT if self.fc.armed else 0
@@ -123,13 +123,16 @@ class FirmwareProcess:
         link.send(mavlink2.MAVLink_hil_actuator_controls_message(
             t_us, list(controls) + [0.0] * 12, mode, flags))
 
-    def _progress(self, t_us: int, rec: tuple) -> None:
+    def _progress(self, t_us: int, out) -> None:
         now = time.monotonic()
         if now - self._last_print >= self.args.progress_s:
             self._last_print = now
-            print(f"t={t_us / 1e6:7.2f} s  roll={math.degrees(rec[0]):7.2f} deg  pitch={math.degrees(rec[1]):7.2f} deg"
-                  f"  ref=({math.degrees(rec[6]):5.1f}, {math.degrees(rec[7]):5.1f}) deg"
-                  f"  z={rec[9]:7.3f} m  armed={int(rec[-1])}", flush=True)
+            c = out.arrays[CONTROL_ARRAY]
+            print(f"t={t_us / 1e6:7.2f} s  {MODE_NAMES[self.fc.active_mode]:5s}"
+                  f"  roll={math.degrees(c[0]):6.2f} deg  pitch={math.degrees(c[1]):6.2f} deg"
+                  f"  ref=({math.degrees(c[6]):5.1f}, {math.degrees(c[7]):5.1f}) deg"
+                  f"  Jx_hat={self.fc.roll.estimator.inertia:.4f}  Jy_hat={self.fc.pitch.estimator.inertia:.4f} kg m^2"
+                  f"  z={c[9]:6.3f} m  {'armed' if self.fc.armed else 'disarmed'}", flush=True)
 
     def connect(self) -> MavStream:
         host, _, port = self.args.plant.rpartition(":")
@@ -157,6 +160,7 @@ class FirmwareProcess:
                 return 0
             # a new plant session: start over, disarmed
             self.fc.disarm()
+            self.fc.take_events()
             self.event(self.last_time_us, "plant link lost: disarmed, waiting for a plant",
                        mavlink2.MAV_SEVERITY_CRITICAL)
             self.last_time_us = -1
@@ -174,6 +178,7 @@ class FirmwareProcess:
                            mavlink2.MAV_SEVERITY_WARNING)
                 if not self.args.lockstep and self.fc.armed:
                     self.fc.disarm()
+                    self.fc.take_events()
                     self.event(self.last_time_us, "failsafe: samples stopped, disarmed",
                                mavlink2.MAV_SEVERITY_CRITICAL)
                 continue

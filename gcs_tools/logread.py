@@ -9,7 +9,7 @@ import numpy as np
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from fc_firmware.flightlog import FIELDS, LOG_ARRAY_ID, LOG_NAME  # noqa: E402
+from fc_firmware.flightlog import ARRAYS, LOG_NAME  # noqa: E402
 
 
 @dataclass
@@ -28,9 +28,11 @@ class FlightData:
 
 
 def read_log(path: str) -> FlightData:
-    """All per-iteration records and STATUSTEXT events of a firmware .tlog."""
+    """All per-iteration records (every array, by column name) and STATUSTEXT events of a firmware .tlog."""
     conn = mavutil.mavlink_connection(str(path), dialect="common", robust_parsing=True)
-    times, rows, events = [], [], []
+    rows: dict[int, list] = {i: [] for i in ARRAYS}
+    times: dict[int, list] = {i: [] for i in ARRAYS}
+    events = []
     try:
         while True:
             m = conn.recv_match(type=["DEBUG_FLOAT_ARRAY", "STATUSTEXT"])
@@ -38,10 +40,14 @@ def read_log(path: str) -> FlightData:
                 break
             if m.get_type() == "STATUSTEXT":
                 events.append((int(round(m._timestamp * 1e6)), m.text))
-            elif m.name == LOG_NAME and m.array_id == LOG_ARRAY_ID:
-                times.append(m.time_usec)
-                rows.append(m.data[:len(FIELDS)])
+            elif m.name == LOG_NAME and m.array_id in ARRAYS:
+                times[m.array_id].append(m.time_usec)
+                rows[m.array_id].append(m.data[:len(ARRAYS[m.array_id])])
     finally:
         conn.close()
-    arr = np.array(rows, dtype=float).reshape(-1, len(FIELDS))
-    return FlightData(np.array(times, dtype=np.int64), {n: arr[:, i] for i, n in enumerate(FIELDS)}, events)
+    n = min(len(r) for r in rows.values())    # a kill between the two arrays leaves one row short
+    columns = {}
+    for array_id, fields in ARRAYS.items():
+        arr = np.array(rows[array_id][:n], dtype=float).reshape(-1, len(fields))
+        columns.update({name: arr[:, i] for i, name in enumerate(fields)})
+    return FlightData(np.array(times[1][:n], dtype=np.int64), columns, events)

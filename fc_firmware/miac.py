@@ -1,0 +1,99 @@
+"""MIAC inertia estimation for one tilt axis (paper Sec. IV-A, eqs. 18-21, errata 9).
+
+The ZOH model (21) of the double integrator, with the known denominator
+a1 = -2, a2 = 1 moved to the left:
+
+    y(k) = phi(k) - 2 phi(k-1) + phi(k-2) = b1 u(k-1) + b2 u(k-2),    b1 = b2 = T^2 L / (2 J)
+
+is estimated by RLS (eq. 19) and J_hat = T^2 L / (b1_hat + b2_hat) (eq. 21). The
+controller is then re-synthesised by Ackermann's formula for J_hat every iteration
+(:func:`fc_firmware.attitude.tilt_gains`).
+
+Safeguards beyond the paper: updates are skipped while the regressor carries no
+information (|u(k-1)| + |u(k-2)| below a threshold: hover without excitation),
+while the input was limited (the model does not hold then), and while the
+estimator is frozen; (b1 + b2) is projected so J_hat stays in [J_MIN, J_MAX];
+the RLS covariance trace is bounded.
+"""
+from __future__ import annotations
+
+import math
+
+from .params import Param, ParamGroup
+from .rls import RecursiveLeastSquares2
+
+PARAMS = ParamGroup("MIAC", [
+    Param("MIAC_B0", 1.25e-2, 1e-7, 1.0, "rad/N", "initial b1 = b2 (paper: 1.25e-2 = 10 % of the true inertia)"),
+    Param("MIAC_LAMBDA", 0.99, 0.5, 1.0, "", "RLS forgetting factor lambda"),
+    Param("MIAC_P0", 100.0, 1e-6, 1e6, "", "initial covariance P(0) = P0 * I"),
+    Param("MIAC_P_MAX", 200.0, 1e-6, 1e8, "", "upper bound of the covariance trace (anti wind-up)"),
+    Param("MIAC_U_MIN", 0.05, 0.0, 10.0, "N", "excitation gate: update only if |u(k-1)| + |u(k-2)| exceeds this"),
+    Param("MIAC_J_MIN", 1e-3, 1e-5, 10.0, "kg m^2", "lower bound of the inertia estimate"),
+    Param("MIAC_J_MAX", 1.0, 1e-5, 10.0, "kg m^2", "upper bound of the inertia estimate"),
+    Param("MIAC_FREEZE", 0, 0, 1, "", "1: estimator frozen (self-tuning then fixed)", integer=True),
+])
+
+
+class InertiaEstimator:
+    """Estimates one axis inertia from (u, phi) samples; pure, one call per loop iteration."""
+
+    def __init__(self, period_s: float, lever_m: float, b0: float, p0: float, lam: float, trace_max: float,
+                 u_min_n: float, j_min: float, j_max: float) -> None:
+        self.c = period_s * period_s * lever_m           # T^2 L
+        self.rls = RecursiveLeastSquares2((b0, b0), p0, lam, trace_max)
+        self.u_min_n = u_min_n
+        self.j_min, self.j_max = j_min, j_max
+        self.frozen = False
+        self._phi = [0.0, 0.0]       # phi(k-1), phi(k-2)
+        self._u = [0.0, 0.0]         # u(k-1), u(k-2)
+        self._lim = [0, 0]           # input limit flags of u(k-1), u(k-2)
+        self._samples = 0
+        self.skipped = 0
+        self.raw_inertia = self._inertia_of(self.rls.theta)
+
+    def _inertia_of(self, theta) -> float:
+        s = theta[0] + theta[1]
+        return self.c / s if s > 0.0 else math.inf
+
+    @property
+    def inertia(self) -> float:
+        """J_hat [kg m^2], projected into [J_MIN, J_MAX]."""
+        return min(max(self.raw_inertia, self.j_min), self.j_max)
+
+    @property
+    def theta(self) -> tuple[float, float]:
+        return self.rls.theta[0], self.rls.theta[1]
+
+    @property
+    def ready(self) -> bool:
+        """True once the estimator has made at least one update (the controller may use it)."""
+        return self.rls.updates > 0
+
+    def update(self, phi_rad: float, u_prev_n: float, limited_prev: int) -> bool:
+        """Take phi(k) and the input u(k-1) that produced it; return True if the estimate was updated."""
+        self._u = [u_prev_n, self._u[0]]
+        self._lim = [limited_prev, self._lim[0]]
+        y = phi_rad - 2.0 * self._phi[0] + self._phi[1]
+        enough_history = self._samples >= 2
+        self._phi = [phi_rad, self._phi[0]]
+        self._samples += 1
+        u1, u2 = self._u
+        if not enough_history or self.frozen:
+            return False
+        if abs(u1) + abs(u2) < self.u_min_n or self._lim[0] or self._lim[1]:
+            self.skipped += 1
+            return False
+        self.rls.update(u1, u2, y)
+        self._project()
+        return True
+
+    def _project(self) -> None:
+        """Keep b1 + b2 within [T^2 L / J_MAX, T^2 L / J_MIN], shifting both equally."""
+        th = self.rls.theta
+        s = th[0] + th[1]
+        self.raw_inertia = self._inertia_of(th)
+        lo, hi = self.c / self.j_max, self.c / self.j_min
+        if s < lo or s > hi:
+            shift = 0.5 * ((lo if s < lo else hi) - s)
+            th[0] += shift
+            th[1] += shift

@@ -1,0 +1,164 @@
+"""One tilt axis (roll or pitch): fixed, MIAC and MRAC control laws, bumpless switching, supervision.
+
+Roll and pitch are two instances, each with its own parameters (design inertia).
+The inertia estimator runs in every mode (it identifies the plant from the
+applied input and the angle, whoever computes the input), so Ĵ is always live;
+MIAC uses it to re-synthesise the integral state controller every iteration.
+
+Bumpless transfer: on a switch between the two integral-structure laws (fixed,
+MIAC) the integrator is re-initialised so the new law's output equals the
+previous output; on a switch into MRAC the difference is carried as an offset
+that fades out with the time constant ATT_BLEND_S.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .attitude import IntegralStateController, TiltGains, is_finite_gains, tilt_gains
+from .miac import InertiaEstimator
+from .mrac import MracController
+from .supervisor import Supervisor
+
+FIXED, MIAC, MRAC = 0, 1, 2
+MODE_NAMES = {FIXED: "fixed", MIAC: "MIAC", MRAC: "MRAC"}
+ZERO_GAINS = TiltGains(0.0, 0.0, 0.0)
+
+#: per-axis telemetry columns (prefixed with the axis name in the log)
+TELEMETRY = ("j_hat", "b1", "b2", "p_trace", "est_updated", "xg_angle", "xg_rate",
+             "mrac_k_angle", "mrac_k_rate", "mrac_v", "mode", "k_angle", "k_rate", "k_i", "xi")
+
+
+@dataclass(frozen=True)
+class AxisConfig:
+    """Everything one axis needs, read from the parameter table (see :meth:`from_params`)."""
+
+    period_s: float
+    lever_m: float
+    j_design: float
+    pole: float
+    u_max_n: float
+    blend_s: float
+    miac: dict
+    mrac: dict
+    sup_enable: bool
+    sup_err_rad: float
+    sup_trip_samples: int
+
+    @classmethod
+    def from_params(cls, p, j_design_param: str) -> "AxisConfig":
+        T = p["VEH_PERIOD_US"] * 1e-6
+        return cls(period_s=T, lever_m=p["VEH_ARM_L"], j_design=p[j_design_param], pole=p["ATT_POLE"],
+                   u_max_n=p["ATT_U_MAX"], blend_s=p["ATT_BLEND_S"],
+                   miac=dict(b0=p["MIAC_B0"], p0=p["MIAC_P0"], lam=p["MIAC_LAMBDA"], trace_max=p["MIAC_P_MAX"],
+                             u_min_n=p["MIAC_U_MIN"], j_min=p["MIAC_J_MIN"], j_max=p["MIAC_J_MAX"]),
+                   mrac=dict(omega_rad_s=p["MRAC_OMEGA"], q=p["MRAC_Q"], gamma=p["MRAC_GAMMA"],
+                             sigma=p["MRAC_SIGMA"], project=bool(p["MRAC_PROJ"]), j_max=p["MIAC_J_MAX"]),
+                   sup_enable=bool(p["SUP_ENABLE"]), sup_err_rad=math.radians(p["SUP_ERR_DEG"]),
+                   sup_trip_samples=round(p["SUP_TRIP_S"] / T))
+
+
+class TiltAxis:
+    def __init__(self, cfg: AxisConfig, freeze: bool = False) -> None:
+        self.cfg = cfg
+        self.isc = IntegralStateController(self._fixed_gains(cfg), cfg.u_max_n)
+        self.estimator = InertiaEstimator(cfg.period_s, cfg.lever_m, **cfg.miac)
+        self.estimator.frozen = freeze
+        self.mrac = MracController(cfg.period_s, cfg.lever_m, j_nominal=cfg.j_design, **cfg.mrac)
+        self.supervisor = Supervisor(cfg.sup_enable, cfg.sup_err_rad, cfg.sup_trip_samples)
+        self.mode = FIXED
+        self.offset_n = 0.0         # bumpless-transfer offset into MRAC [N]
+        self.u_n = 0.0              # last commanded u (before the mixer) [N]
+        self._x = (0.0, 0.0)        # last (angle, rate), for hand-overs
+        self.est_updated = False
+
+    @staticmethod
+    def _fixed_gains(cfg: AxisConfig) -> TiltGains:
+        return tilt_gains(cfg.period_s, cfg.lever_m, cfg.j_design, (cfg.pole,) * 3)
+
+    def retune(self, cfg: AxisConfig, freeze: bool) -> None:
+        """New parameters in flight: states (integrator, estimate, adaptive gains) are kept, no bump."""
+        self.cfg = cfg
+        self.isc.u_max_n = cfg.u_max_n
+        if self.mode == FIXED:
+            self._hand_over(self._fixed_gains(cfg))
+        est = self.estimator
+        est.u_min_n, est.j_min, est.j_max, est.frozen = (cfg.miac["u_min_n"], cfg.miac["j_min"],
+                                                         cfg.miac["j_max"], freeze)
+        est.rls.lam, est.rls.trace_max = cfg.miac["lam"], cfg.miac["trace_max"]
+        old = self.mrac
+        self.mrac = MracController(cfg.period_s, cfg.lever_m, j_nominal=cfg.j_design, **cfg.mrac)
+        self.mrac.k, self.mrac.v, self.mrac.xg = old.k, old.v, old.xg
+        self.supervisor = Supervisor(cfg.sup_enable, cfg.sup_err_rad, cfg.sup_trip_samples)
+
+    def _hand_over(self, gains: TiltGains) -> None:
+        """Use ``gains`` in the integral state controller with the integrator set so u does not jump."""
+        self.isc.gains = gains
+        angle, rate = self._x
+        if gains.k_i > 0.0:
+            self.isc.x_i = (self.u_n + gains.k_angle * angle + gains.k_rate * rate) / gains.k_i
+
+    def reset(self) -> None:
+        """At arming: controller states to zero (the estimate is kept)."""
+        self.isc.reset()
+        self.mrac.reset()
+        self.offset_n = 0.0
+        self.u_n = 0.0
+
+    def set_mode(self, mode: int, angle_rad: float, rate_rad_s: float) -> None:
+        """Switch control law without a bump in u."""
+        if mode == self.mode:
+            return
+        self._x = (angle_rad, rate_rad_s)
+        if mode in (FIXED, MIAC):
+            self._hand_over(self._fixed_gains(self.cfg) if mode == FIXED else self._miac_gains())
+            self.offset_n = 0.0
+        else:
+            self.mrac.reset(angle_rad, rate_rad_s)
+            self.offset_n = self.u_n - (-self.mrac.k[0] * angle_rad - self.mrac.k[1] * rate_rad_s)
+        self.mode = mode
+        self.supervisor.reset()
+
+    def _miac_gains(self) -> TiltGains:
+        if not self.estimator.ready:
+            return ZERO_GAINS            # paper: k(0) = 0, k_I(0) = 0
+        return tilt_gains(self.cfg.period_s, self.cfg.lever_m, self.estimator.inertia, (self.cfg.pole,) * 3)
+
+    def update(self, ref_rad: float, angle_rad: float, rate_rad_s: float, u_applied_prev_n: float,
+               limited_prev: int) -> tuple[float, str | None]:
+        """u [N] for this sample, and a fallback reason if the supervisor tripped this iteration."""
+        est = self.estimator
+        self._x = (angle_rad, rate_rad_s)
+        self.est_updated = est.update(angle_rad, u_applied_prev_n, limited_prev)
+        if self.mode == MRAC:
+            u_law = self.mrac.update(ref_rad, angle_rad, rate_rad_s)
+            self.offset_n *= math.exp(-self.cfg.period_s / self.cfg.blend_s) if self.cfg.blend_s > 0 else 0.0
+            u = min(max(u_law + self.offset_n, -self.cfg.u_max_n), self.cfg.u_max_n)
+            error = self.mrac.error[0]
+            finite = math.isfinite(u) and all(math.isfinite(c) for c in (*self.mrac.k, self.mrac.v))
+        else:
+            if self.mode == MIAC:
+                self.isc.gains = self._miac_gains()
+            u = self.isc.update(ref_rad, angle_rad, rate_rad_s, limited_prev)
+            error = ref_rad - angle_rad
+            finite = math.isfinite(u) and is_finite_gains(self.isc.gains)
+        reason = None
+        if self.mode != FIXED:
+            in_bounds = self.mode != MIAC or est.j_min <= est.raw_inertia <= est.j_max
+            reason = self.supervisor.check(error, in_bounds, finite)
+            if reason is not None:
+                if not math.isfinite(u):
+                    u = self.u_n if math.isfinite(self.u_n) else 0.0
+                self.u_n = u
+                self.set_mode(FIXED, angle_rad, rate_rad_s)
+                if not math.isfinite(self.isc.x_i):
+                    self.isc.x_i = 0.0
+                return u, reason
+        self.u_n = u
+        return u, None
+
+    def telemetry(self) -> tuple[float, ...]:
+        """Values of :data:`TELEMETRY`, in order."""
+        est, m, g = self.estimator, self.mrac, self.isc.gains
+        return (est.inertia, est.theta[0], est.theta[1], est.rls.trace, float(self.est_updated),
+                m.xg[0], m.xg[1], m.k[0], m.k[1], m.v, float(self.mode), g.k_angle, g.k_rate, g.k_i, self.isc.x_i)
