@@ -1,39 +1,85 @@
 """The scenario file's ``[firmware]`` table, checked against the firmware's parameter table."""
 from __future__ import annotations
 
+import math
 import tomllib
+from dataclasses import dataclass
 from typing import Any
 
 from .params import ParamError, ParamTable
 
-FIRMWARE_KEYS = ("params",)
+FIRMWARE_KEYS = ("params", "schedule")
+SCHEDULE_KEYS = ("t_s", "params", "command")
+COMMANDS = ("apply_inertia", "arm", "disarm")
+
+
+@dataclass(frozen=True)
+class ScheduledAction:
+    """A parameter change or command at a simulation time (onboard, so lockstep runs reproduce it)."""
+
+    time_us: int
+    params: dict[str, float]
+    command: str | None
 
 
 class ConfigError(ValueError):
     """A firmware configuration that cannot be used; the message names file and key."""
 
 
-def apply_firmware_table(table: ParamTable, firmware: Any, path: str) -> None:
-    """Apply ``[firmware.params]`` to ``table``; every value is checked before any is set."""
+def apply_firmware_table(table: ParamTable, firmware: Any, path: str) -> list[ScheduledAction]:
+    """Apply ``[firmware.params]`` to ``table`` (all checked before any is set); return the schedule."""
     if not isinstance(firmware, dict):
         raise ConfigError(f"{path}: [firmware] must be a table")
     for key in firmware:
         if key not in FIRMWARE_KEYS:
             raise ConfigError(f"{path}: [firmware] unknown key {key!r}; allowed: {', '.join(FIRMWARE_KEYS)}")
     params = firmware.get("params", {})
-    if not isinstance(params, dict):
-        raise ConfigError(f"{path}: [firmware.params] must be a table of NAME = value")
-    for name in params:
-        if name not in table:
-            raise ConfigError(f"{path}: [firmware.params] unknown parameter {name!r}")
+    _check_params(table, params, f"{path}: [firmware.params]")
+    schedule = _parse_schedule(table, firmware.get("schedule", []), path)
     try:
         table.update(params, source=f"{path}: [firmware.params]")
     except ParamError as exc:
         raise ConfigError(str(exc)) from None
+    return schedule
 
 
-def load_firmware_table(table: ParamTable, path: str) -> None:
-    """Read a scenario/config TOML file and apply its ``[firmware]`` table."""
+def _check_params(table: ParamTable, params: Any, where: str) -> None:
+    if not isinstance(params, dict):
+        raise ConfigError(f"{where} must be a table of NAME = value")
+    for name, value in params.items():
+        if name not in table:
+            raise ConfigError(f"{where}: unknown parameter {name!r}")
+        try:
+            table.spec(name).check(value)
+        except ParamError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+
+
+def _parse_schedule(table: ParamTable, entries: Any, path: str) -> list[ScheduledAction]:
+    if not isinstance(entries, list):
+        raise ConfigError(f"{path}: [firmware] schedule must be an array of tables ([[firmware.schedule]])")
+    out = []
+    for i, e in enumerate(entries):
+        where = f"{path}: [firmware.schedule #{i + 1}]"
+        if not isinstance(e, dict):
+            raise ConfigError(f"{where} must be a table")
+        for key in e:
+            if key not in SCHEDULE_KEYS:
+                raise ConfigError(f"{where} unknown key {key!r}; allowed: {', '.join(SCHEDULE_KEYS)}")
+        t = e.get("t_s")
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t < 0:
+            raise ConfigError(f"{where} t_s = {t!r}: expected a time >= 0 s")
+        command = e.get("command")
+        if command is not None and command not in COMMANDS:
+            raise ConfigError(f"{where} command = {command!r}: expected one of {', '.join(COMMANDS)}")
+        params = e.get("params", {})
+        _check_params(table, params, where)
+        out.append(ScheduledAction(round(t * 1e6), dict(params), command))
+    return sorted(out, key=lambda a: a.time_us)
+
+
+def load_firmware_table(table: ParamTable, path: str) -> list[ScheduledAction]:
+    """Read a scenario/config TOML file, apply its ``[firmware]`` table and return its schedule."""
     try:
         with open(path, "rb") as f:
             data = tomllib.load(f)
@@ -41,4 +87,4 @@ def load_firmware_table(table: ParamTable, path: str) -> None:
         raise ConfigError(f"{path}: no such file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    apply_firmware_table(table, data.get("firmware", {}), path)
+    return apply_firmware_table(table, data.get("firmware", {}), path)

@@ -61,9 +61,10 @@ class LoopStats:
 
 
 class FirmwareProcess:
-    def __init__(self, args: argparse.Namespace, fc: FlightController) -> None:
+    def __init__(self, args: argparse.Namespace, fc: FlightController, schedule: list | None = None) -> None:
         self.args = args
         self.fc = fc
+        self.schedule = list(schedule or [])
         self.system_id = 1 + args.instance
         self.flog = FlightLog(args.log, self.system_id) if args.log else None
         self.stats = LoopStats()
@@ -107,6 +108,7 @@ class FirmwareProcess:
                        mavlink2.MAV_SEVERITY_WARNING)
             controls = self.last_controls
         else:
+            self._run_schedule(t_us)
             t0 = time.perf_counter_ns()
             out = self.fc.step(sample)
             self.stats.compute_ns.append(time.perf_counter_ns() - t0)
@@ -122,6 +124,20 @@ class FirmwareProcess:
         flags = LOCKSTEP_FLAG if self.args.lockstep else 0
         link.send(mavlink2.MAVLink_hil_actuator_controls_message(
             t_us, list(controls) + [0.0] * 12, mode, flags))
+
+    def _run_schedule(self, t_us: int) -> None:
+        """Scheduled parameter changes and commands due at this sample (simulation time)."""
+        while self.schedule and self.schedule[0].time_us <= t_us:
+            action = self.schedule.pop(0)
+            if action.params:
+                self.fc.params.update(action.params)
+                self.event(t_us, "schedule: " + " ".join(f"{k}={v:g}" for k, v in action.params.items()))
+            if action.command == "apply_inertia":
+                self.fc.apply_inertia_estimates()
+            elif action.command == "arm":
+                self.fc.arm()
+            elif action.command == "disarm":
+                self.fc.disarm()
 
     def _progress(self, t_us: int, out) -> None:
         now = time.monotonic()
@@ -211,10 +227,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--stats", help="write loop statistics (JSON) here at the end")
 
 
-def build_controller(args: argparse.Namespace) -> FlightController:
+def build_controller(args: argparse.Namespace) -> tuple[FlightController, list]:
     table = make_param_table()
-    if args.scenario:
-        load_firmware_table(table, args.scenario)
+    schedule = load_firmware_table(table, args.scenario) if args.scenario else []
     for item in args.param:
         name, sep, value = item.partition("=")
         if not sep:
@@ -223,7 +238,7 @@ def build_controller(args: argparse.Namespace) -> FlightController:
             table.set(name.strip().upper(), float(value))
         except ValueError as exc:
             raise ConfigError(f"--param {item!r}: {exc}") from None
-    return FlightController(table)
+    return FlightController(table), schedule
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -236,12 +251,12 @@ def run(args: argparse.Namespace) -> int:
     if args.plant is None:
         args.plant = f"127.0.0.1:{BASE_PLANT_PORT + args.instance}"
     try:
-        fc = build_controller(args)
+        fc, schedule = build_controller(args)
     except (ConfigError, ParamError) as exc:
         log(f"error: {exc}")
         return 2
     signal.signal(signal.SIGTERM, _on_signal)
-    proc = FirmwareProcess(args, fc)
+    proc = FirmwareProcess(args, fc, schedule)
     try:
         return proc.run()
     except _Terminate as exc:

@@ -10,7 +10,9 @@ controller is then re-synthesised by Ackermann's formula for J_hat every iterati
 (:func:`fc_firmware.attitude.tilt_gains`).
 
 Safeguards beyond the paper: updates are skipped while the regressor carries no
-information (|u(k-1)| + |u(k-2)| below a threshold: hover without excitation),
+information (the mean |u| over the last MIAC_EXC_S below MIAC_U_MIN: hover without
+excitation, where the input is driven by sensor noise alone and an update would fit the
+noise),
 while the input was limited (the model does not hold then), and while the
 estimator is frozen; (b1 + b2) is projected so J_hat stays in [J_MIN, J_MAX];
 the RLS covariance trace is bounded.
@@ -26,8 +28,9 @@ PARAMS = ParamGroup("MIAC", [
     Param("MIAC_B0", 1.25e-2, 1e-7, 1.0, "rad/N", "initial b1 = b2 (paper: 1.25e-2 = 10 % of the true inertia)"),
     Param("MIAC_LAMBDA", 0.99, 0.5, 1.0, "", "RLS forgetting factor lambda"),
     Param("MIAC_P0", 100.0, 1e-6, 1e6, "", "initial covariance P(0) = P0 * I"),
-    Param("MIAC_P_MAX", 200.0, 1e-6, 1e8, "", "upper bound of the covariance trace (anti wind-up)"),
-    Param("MIAC_U_MIN", 0.05, 0.0, 10.0, "N", "excitation gate: update only if |u(k-1)| + |u(k-2)| exceeds this"),
+    Param("MIAC_P_MAX", 1000.0, 1e-6, 1e8, "", "upper bound of the covariance trace (anti wind-up)"),
+    Param("MIAC_U_MIN", 0.01, 0.0, 10.0, "N", "excitation gate: update only while the mean |u| exceeds this"),
+    Param("MIAC_EXC_S", 0.2, 0.0, 10.0, "s", "time constant of the mean |u| the excitation gate uses"),
     Param("MIAC_J_MIN", 1e-3, 1e-5, 10.0, "kg m^2", "lower bound of the inertia estimate"),
     Param("MIAC_J_MAX", 1.0, 1e-5, 10.0, "kg m^2", "upper bound of the inertia estimate"),
     Param("MIAC_FREEZE", 0, 0, 1, "", "1: estimator frozen (self-tuning then fixed)", integer=True),
@@ -38,10 +41,12 @@ class InertiaEstimator:
     """Estimates one axis inertia from (u, phi) samples; pure, one call per loop iteration."""
 
     def __init__(self, period_s: float, lever_m: float, b0: float, p0: float, lam: float, trace_max: float,
-                 u_min_n: float, j_min: float, j_max: float) -> None:
+                 u_min_n: float, excitation_s: float, j_min: float, j_max: float) -> None:
         self.c = period_s * period_s * lever_m           # T^2 L
         self.rls = RecursiveLeastSquares2((b0, b0), p0, lam, trace_max)
         self.u_min_n = u_min_n
+        self.exc_alpha = 1.0 if excitation_s <= 0.0 else 1.0 - math.exp(-period_s / excitation_s)
+        self.excitation_n = 0.0      # exponential mean of |u| [N]
         self.j_min, self.j_max = j_min, j_max
         self.frozen = False
         self._phi = [0.0, 0.0]       # phi(k-1), phi(k-2)
@@ -65,14 +70,15 @@ class InertiaEstimator:
         return self.rls.theta[0], self.rls.theta[1]
 
     @property
-    def ready(self) -> bool:
-        """True once the estimator has made at least one update (the controller may use it)."""
-        return self.rls.updates > 0
+    def samples(self) -> int:
+        """Samples seen so far."""
+        return self._samples
 
     def update(self, phi_rad: float, u_prev_n: float, limited_prev: int) -> bool:
         """Take phi(k) and the input u(k-1) that produced it; return True if the estimate was updated."""
         self._u = [u_prev_n, self._u[0]]
         self._lim = [limited_prev, self._lim[0]]
+        self.excitation_n += self.exc_alpha * (abs(u_prev_n) - self.excitation_n)
         y = phi_rad - 2.0 * self._phi[0] + self._phi[1]
         enough_history = self._samples >= 2
         self._phi = [phi_rad, self._phi[0]]
@@ -80,7 +86,7 @@ class InertiaEstimator:
         u1, u2 = self._u
         if not enough_history or self.frozen:
             return False
-        if abs(u1) + abs(u2) < self.u_min_n or self._lim[0] or self._lim[1]:
+        if self.excitation_n < self.u_min_n or self._lim[0] or self._lim[1]:
             self.skipped += 1
             return False
         self.rls.update(u1, u2, y)

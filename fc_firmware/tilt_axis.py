@@ -51,7 +51,8 @@ class AxisConfig:
         return cls(period_s=T, lever_m=p["VEH_ARM_L"], j_design=p[j_design_param], pole=p["ATT_POLE"],
                    u_max_n=p["ATT_U_MAX"], blend_s=p["ATT_BLEND_S"],
                    miac=dict(b0=p["MIAC_B0"], p0=p["MIAC_P0"], lam=p["MIAC_LAMBDA"], trace_max=p["MIAC_P_MAX"],
-                             u_min_n=p["MIAC_U_MIN"], j_min=p["MIAC_J_MIN"], j_max=p["MIAC_J_MAX"]),
+                             u_min_n=p["MIAC_U_MIN"], excitation_s=p["MIAC_EXC_S"], j_min=p["MIAC_J_MIN"],
+                             j_max=p["MIAC_J_MAX"]),
                    mrac=dict(omega_rad_s=p["MRAC_OMEGA"], q=p["MRAC_Q"], gamma=p["MRAC_GAMMA"],
                              sigma=p["MRAC_SIGMA"], project=bool(p["MRAC_PROJ"]), j_max=p["MIAC_J_MAX"]),
                    sup_enable=bool(p["SUP_ENABLE"]), sup_err_rad=math.radians(p["SUP_ERR_DEG"]),
@@ -85,6 +86,8 @@ class TiltAxis:
         est = self.estimator
         est.u_min_n, est.j_min, est.j_max, est.frozen = (cfg.miac["u_min_n"], cfg.miac["j_min"],
                                                          cfg.miac["j_max"], freeze)
+        tau = cfg.miac["excitation_s"]
+        est.exc_alpha = 1.0 if tau <= 0.0 else 1.0 - math.exp(-cfg.period_s / tau)
         est.rls.lam, est.rls.trace_max = cfg.miac["lam"], cfg.miac["trace_max"]
         old = self.mrac
         self.mrac = MracController(cfg.period_s, cfg.lever_m, j_nominal=cfg.j_design, **cfg.mrac)
@@ -120,8 +123,8 @@ class TiltAxis:
         self.supervisor.reset()
 
     def _miac_gains(self) -> TiltGains:
-        if not self.estimator.ready:
-            return ZERO_GAINS            # paper: k(0) = 0, k_I(0) = 0
+        if self.estimator.samples == 0:
+            return ZERO_GAINS            # paper: k(0) = 0, k_I(0) = 0; then synthesised from b_hat
         return tilt_gains(self.cfg.period_s, self.cfg.lever_m, self.estimator.inertia, (self.cfg.pole,) * 3)
 
     def update(self, ref_rad: float, angle_rad: float, rate_rad_s: float, u_applied_prev_n: float,
@@ -161,4 +164,4 @@ class TiltAxis:
         """Values of :data:`TELEMETRY`, in order."""
         est, m, g = self.estimator, self.mrac, self.isc.gains
         return (est.inertia, est.theta[0], est.theta[1], est.rls.trace, float(self.est_updated),
-                m.xg[0], m.xg[1], m.k[0], m.k[1], m.v, float(self.mode), g.k_angle, g.k_rate, g.k_i, self.isc.x_i)
+                m.xg_k[0], m.xg_k[1], m.k[0], m.k[1], m.v, float(self.mode), g.k_angle, g.k_rate, g.k_i, self.isc.x_i)
