@@ -84,6 +84,12 @@ class MracController:
         self.xg_k = (0.0, 0.0)        # reference-model state at the current sample (what the error used)
         self._e = (0.0, 0.0)
 
+    @property
+    def at_bound(self) -> bool:
+        """True while projection holds a gain at its upper bound (adaptation asks for more than J_MAX)."""
+        hi = self.k_hi
+        return self.project and (self.k[0] >= hi[0] or self.k[1] >= hi[1] or self.v >= hi[2])
+
     def reset(self, angle_rad: float = 0.0, rate_rad_s: float = 0.0) -> None:
         self.xg = [angle_rad, rate_rad_s]
 

@@ -2,7 +2,8 @@
 
 Trips, per axis, when
   * a gain or the output is not finite (at once),
-  * the raw inertia estimate lies outside [MIAC_J_MIN, MIAC_J_MAX] (MIAC) for longer than SUP_TRIP_S,
+  * the raw inertia estimate lies outside [MIAC_J_MIN, MIAC_J_MAX] (MIAC), or projection holds an
+    adaptive gain at its bound (MRAC), for longer than SUP_TRIP_S,
   * the tracking error |ref - angle| (MIAC) or model-following error |angle - angle_g| (MRAC)
     exceeds SUP_ERR_DEG for longer than SUP_TRIP_S.
 A trip latches until the mode is set again (ATT_MODE).
@@ -31,7 +32,8 @@ class Supervisor:
     def reset(self) -> None:
         self._err_count = self._est_count = 0
 
-    def check(self, error_rad: float, estimate_in_bounds: bool, finite: bool) -> str | None:
+    def check(self, error_rad: float, estimate_in_bounds: bool, finite: bool,
+              bound_text: str = "inertia estimate outside [MIAC_J_MIN, MIAC_J_MAX]") -> str | None:
         """One iteration's verdict: None, or the reason to fall back."""
         if not self.enabled:
             return None
@@ -42,5 +44,5 @@ class Supervisor:
         if self._err_count > self.trip_samples:
             return f"tracking error {math.degrees(abs(error_rad)):.1f} deg > {math.degrees(self.err_max_rad):.1f} deg"
         if self._est_count > self.trip_samples:
-            return "inertia estimate outside [MIAC_J_MIN, MIAC_J_MAX]"
+            return bound_text
         return None

@@ -59,6 +59,11 @@ class AxisConfig:
                    sup_trip_samples=round(p["SUP_TRIP_S"] / T))
 
 
+def _blend_decay(cfg: AxisConfig) -> float:
+    """Per-sample decay of the bumpless-transfer offset (time constant ATT_BLEND_S)."""
+    return math.exp(-cfg.period_s / cfg.blend_s) if cfg.blend_s > 0 else 0.0
+
+
 class TiltAxis:
     def __init__(self, cfg: AxisConfig, freeze: bool = False) -> None:
         self.cfg = cfg
@@ -71,6 +76,8 @@ class TiltAxis:
         self.offset_n = 0.0         # bumpless-transfer offset into MRAC [N]
         self.u_n = 0.0              # last commanded u (before the mixer) [N]
         self._x = (0.0, 0.0)        # last (angle, rate), for hand-overs
+        self._blend_pending = False
+        self._blend_decay = _blend_decay(cfg)
         self.est_updated = False
 
     @staticmethod
@@ -80,6 +87,7 @@ class TiltAxis:
     def retune(self, cfg: AxisConfig, freeze: bool) -> None:
         """New parameters in flight: states (integrator, estimate, adaptive gains) are kept, no bump."""
         self.cfg = cfg
+        self._blend_decay = _blend_decay(cfg)
         self.isc.u_max_n = cfg.u_max_n
         if self.mode == FIXED:
             self._hand_over(self._fixed_gains(cfg))
@@ -116,9 +124,9 @@ class TiltAxis:
         if mode in (FIXED, MIAC):
             self._hand_over(self._fixed_gains(self.cfg) if mode == FIXED else self._miac_gains())
             self.offset_n = 0.0
-        else:
+        else:   # the offset is taken at the first MRAC update, where the law's output is known
             self.mrac.reset(angle_rad, rate_rad_s)
-            self.offset_n = self.u_n - (-self.mrac.k[0] * angle_rad - self.mrac.k[1] * rate_rad_s)
+            self._blend_pending = True
         self.mode = mode
         self.supervisor.reset()
 
@@ -135,7 +143,11 @@ class TiltAxis:
         self.est_updated = est.update(angle_rad, u_applied_prev_n, limited_prev)
         if self.mode == MRAC:
             u_law = self.mrac.update(ref_rad, angle_rad, rate_rad_s)
-            self.offset_n *= math.exp(-self.cfg.period_s / self.cfg.blend_s) if self.cfg.blend_s > 0 else 0.0
+            if self._blend_pending:
+                self.offset_n = self.u_n - u_law if self.cfg.blend_s > 0 else 0.0
+                self._blend_pending = False
+            else:
+                self.offset_n *= self._blend_decay
             u = min(max(u_law + self.offset_n, -self.cfg.u_max_n), self.cfg.u_max_n)
             error = self.mrac.error[0]
             finite = math.isfinite(u) and all(math.isfinite(c) for c in (*self.mrac.k, self.mrac.v))
@@ -147,8 +159,11 @@ class TiltAxis:
             finite = math.isfinite(u) and is_finite_gains(self.isc.gains)
         reason = None
         if self.mode != FIXED:
-            in_bounds = self.mode != MIAC or est.j_min <= est.raw_inertia <= est.j_max
-            reason = self.supervisor.check(error, in_bounds, finite)
+            if self.mode == MIAC:
+                in_bounds, text = est.j_min <= est.raw_inertia <= est.j_max, "inertia estimate outside its bounds"
+            else:
+                in_bounds, text = not self.mrac.at_bound, "MRAC gains held at their projection bound"
+            reason = self.supervisor.check(error, in_bounds, finite, text)
             if reason is not None:
                 if not math.isfinite(u):
                     u = self.u_n if math.isfinite(self.u_n) else 0.0

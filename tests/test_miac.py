@@ -1,0 +1,65 @@
+"""Inertia estimation (eqs. 18-21) on the discrete double integrator (17), computed here independently."""
+import math
+
+import numpy as np
+import pytest
+
+from fc_firmware.miac import InertiaEstimator
+
+T, L = 0.01, 0.25
+
+
+def estimator(**kw):
+    args = dict(b0=1.25e-2, p0=100.0, lam=0.99, trace_max=1000.0, u_min_n=0.01, excitation_s=0.2,
+                j_min=1e-3, j_max=1.0)
+    args.update(kw)
+    return InertiaEstimator(T, L, **args)
+
+
+def drive(est, J, u_seq):
+    x = np.zeros(2)
+    u_prev = 0.0
+    for u in u_seq:
+        est.update(x[0], u_prev, 0)
+        x = np.array([x[0] + T * x[1] + T * T * L / (2 * J) * u, x[1] + T * L / J * u])
+        u_prev = u
+    return est
+
+
+@pytest.mark.parametrize("J", [0.005, 0.01, 0.04, 0.2])
+def test_estimates_inertia_from_excited_data(J):
+    rng = np.random.default_rng(1)
+    est = drive(estimator(), J, rng.normal(0, 0.5, 1000))
+    # exact data: only the forgotten prior (weight lambda^n / P0, b0 ten times off) remains
+    assert est.inertia == pytest.approx(J, rel=1e-5)
+    # paper's initial value: b(0) = 1.25e-2 is 10 % of the true inertia 0.01
+    assert estimator().inertia == pytest.approx(T * T * L / 2.5e-2)
+
+
+def test_gate_skips_updates_without_excitation_and_when_limited():
+    est = drive(estimator(), 0.01, [1e-4] * 300)
+    assert est.rls.updates == 0 and est.skipped > 0
+    est2 = estimator()
+    x_u = 0.5
+    for k in range(50):
+        est2.update(0.0, x_u, 1)                 # input limited: the model does not hold
+    assert est2.rls.updates == 0
+
+
+def test_projection_keeps_estimate_in_bounds():
+    est = estimator(j_min=0.008, j_max=0.012)
+    est = drive(est, 0.05, np.random.default_rng(2).normal(0, 0.5, 300))
+    assert est.inertia == pytest.approx(0.012)
+    s = sum(est.theta)
+    assert T * T * L / 0.012 <= s * (1 + 1e-12) and s <= T * T * L / 0.008 * (1 + 1e-12)
+    assert est.raw_inertia > 0.012           # what the supervisor looks at
+    est = drive(estimator(j_min=0.008, j_max=0.012), 0.001, np.random.default_rng(3).normal(0, 0.5, 300))
+    assert est.inertia == pytest.approx(0.008)
+
+
+def test_frozen_estimator_does_not_move():
+    est = estimator()
+    est.frozen = True
+    drive(est, 0.02, np.random.default_rng(4).normal(0, 0.5, 200))
+    assert est.inertia == pytest.approx(1e-3) and est.rls.updates == 0
+    assert math.isfinite(est.excitation_n)
