@@ -87,4 +87,11 @@ def load_firmware_table(table: ParamTable, path: str) -> list[ScheduledAction]:
         raise ConfigError(f"{path}: no such file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    return apply_firmware_table(table, data.get("firmware", {}), path)
+    firmware = data.get("firmware", {})
+    plant = data.get("plant", {})
+    if isinstance(plant, dict) and isinstance(firmware, dict) and "sample_period_us" in plant:
+        params = firmware.get("params", {})
+        if isinstance(params, dict) and "VEH_PERIOD_US" not in params:
+            # the controllers are designed for the plant's sample period unless told otherwise
+            firmware = {**firmware, "params": {**params, "VEH_PERIOD_US": plant["sample_period_us"]}}
+    return apply_firmware_table(table, firmware, path)

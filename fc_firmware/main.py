@@ -72,7 +72,7 @@ class FirmwareProcess:
         self.home_alt_mm: int | None = None
         self.last_controls = (0.0, 0.0, 0.0, 0.0)
         self._last_print = 0.0
-        self._sensor_time = -1
+        self._period_warned = False
 
     def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         log(f"t={max(time_us, 0) / 1e6:.3f} s: {text}")
@@ -98,8 +98,14 @@ class FirmwareProcess:
                        mavlink2.MAV_SEVERITY_WARNING)
             return
         period = self.fc.params["VEH_PERIOD_US"]
-        if self.last_time_us >= 0 and t_us - self.last_time_us > period:
-            self.stats.missed_samples += (t_us - self.last_time_us) // period - 1
+        if self.last_time_us >= 0:
+            gap = t_us - self.last_time_us
+            if gap > period:
+                self.stats.missed_samples += gap // period - 1
+            if gap % period and not self._period_warned:
+                self._period_warned = True
+                self.event(t_us, f"sample spacing {gap} us differs from VEH_PERIOD_US {period} us",
+                           mavlink2.MAV_SEVERITY_WARNING)
         self.last_time_us = t_us
         sample = self._sample(m)
         if sample is None:   # hold the last command; count it

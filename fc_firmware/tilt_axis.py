@@ -25,7 +25,7 @@ MODE_NAMES = {FIXED: "fixed", MIAC: "MIAC", MRAC: "MRAC"}
 ZERO_GAINS = TiltGains(0.0, 0.0, 0.0)
 
 #: per-axis telemetry columns (prefixed with the axis name in the log)
-TELEMETRY = ("j_hat", "b1", "b2", "p_trace", "est_updated", "xg_angle", "xg_rate",
+TELEMETRY = ("j_hat", "b1", "b2", "p_trace", "est_updated", "xg_angle", "xg_rate", "mrac_e_angle", "mrac_e_rate",
              "mrac_k_angle", "mrac_k_rate", "mrac_v", "mode", "k_angle", "k_rate", "k_i", "xi")
 
 
@@ -179,4 +179,4 @@ class TiltAxis:
         """Values of :data:`TELEMETRY`, in order."""
         est, m, g = self.estimator, self.mrac, self.isc.gains
         return (est.inertia, est.theta[0], est.theta[1], est.rls.trace, float(self.est_updated),
-                m.xg_k[0], m.xg_k[1], m.k[0], m.k[1], m.v, float(self.mode), g.k_angle, g.k_rate, g.k_i, self.isc.x_i)
+                m.xg_k[0], m.xg_k[1], m.error[0], m.error[1], m.k[0], m.k[1], m.v, float(self.mode), g.k_angle, g.k_rate, g.k_i, self.isc.x_i)

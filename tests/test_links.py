@@ -187,3 +187,57 @@ def test_realtime_run_paces_to_the_wall_clock(tmp_path):
     d = read_log(log)
     assert len(d.time_us) >= 195                       # at most a few samples missed on a busy machine
     assert abs(d["roll_rad"][-1]) < 0.1
+
+
+def test_motors_stay_at_zero_until_armed(tmp_path, fake_plant_server):
+    port = fake_plant_server.getsockname()[1]
+    fc = start("fc_firmware.main", "--plant", f"127.0.0.1:{port}", "--once", stderr=subprocess.PIPE,
+               stdout=subprocess.DEVNULL)
+    try:
+        fake_plant_server.settimeout(20)
+        conn, _ = fake_plant_server.accept()
+        link = MavStream(conn, 1, 51)
+        answers = fake_plant_samples(link, [k * 10_000 for k in range(20)])
+        link.close()
+        fc.communicate(timeout=20)
+    finally:
+        if fc.poll() is None:
+            fc.kill()
+            fc.wait()
+    assert all(c == (0.0, 0.0, 0.0, 0.0) for c in answers.values())
+
+
+def test_log_is_readable_by_mavlogdump(flown):
+    log = flown("fig4")
+    res = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types", "DEBUG_FLOAT_ARRAY",
+                          str(log)], capture_output=True, text=True, timeout=120)
+    if res.returncode != 0 or "DEBUG_FLOAT_ARRAY" not in res.stdout:   # older layouts ship it as a script
+        script = subprocess.run([sys.executable, "-c", "import pymavlink, os; print(os.path.dirname(pymavlink.__file__))"],
+                                capture_output=True, text=True).stdout.strip()
+        res = subprocess.run([sys.executable, os.path.join(script, "tools", "mavlogdump.py"), "--types",
+                              "DEBUG_FLOAT_ARRAY", str(log)], capture_output=True, text=True, timeout=120)
+    lines = [ln for ln in res.stdout.splitlines() if "DEBUG_FLOAT_ARRAY" in ln]
+    assert res.returncode == 0, res.stderr
+    assert len(lines) == 2 * 500                      # two arrays per iteration, 500 iterations
+
+
+def test_sigterm_to_run_stops_every_child(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", str(SCENARIOS / "default.toml"),
+                             "--log", str(tmp_path / "x.tlog"), "--realtime", "--progress-s", "1000"],
+                            cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    try:
+        time.sleep(2.0)
+        kids = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+        assert len(kids) == 2
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130 and "stopping" in err
+    time.sleep(0.2)
+    for pid in kids:
+        assert not os.path.exists(f"/proc/{pid}") or open(f"/proc/{pid}/stat").read().split()[2] == "Z"
+    d = read_log(tmp_path / "x.tlog")
+    assert len(d.time_us) > 100                       # the log holds the flight up to the stop
