@@ -10,12 +10,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from . import attitude, height, miac, mixer, mrac, reference, supervisor, yaw
+from . import attitude, height, miac, mixer, mrac, reference, setpoints, supervisor, yaw
 from .flightlog import ADAPT_ARRAY, CONTROL_ARRAY
 from .height import HeightController
 from .params import Param, ParamGroup, ParamTable
 from .reference import ReferenceGenerator
 from .rotation import euler_rates, quat_to_euler
+from .setpoints import TiltSetpoint
 from .tilt_axis import FIXED, MODE_NAMES, AxisConfig, TiltAxis
 from .yaw import YawRateController
 
@@ -29,7 +30,8 @@ PARAMS = ParamGroup("VEH", [
 ])
 
 ALL_GROUPS = (PARAMS, attitude.PARAMS, miac.PARAMS, mrac.PARAMS, supervisor.PARAMS, height.PARAMS, yaw.PARAMS,
-              mixer.PARAMS, reference.PARAMS)
+              mixer.PARAMS, reference.PARAMS, setpoints.PARAMS)
+HEIGHT_OFFSET_MAX_M = 100.0   # how far climb commands may move the height reference from HGT_SP_M
 AXIS_DESIGN_PARAM = {"roll": "ATT_J_X", "pitch": "ATT_J_Y"}
 
 
@@ -46,15 +48,6 @@ class Sample:
     q: tuple[float, float, float, float]        # attitude quaternion (body -> NED)
     rate_rad_s: tuple[float, float, float]      # body rates (wx, wy, wz)
     z_m: float                                  # NED down position relative to the start point
-
-
-@dataclass(frozen=True)
-class Setpoint:
-    """Pilot/GCS setpoint, added to the onboard reference."""
-
-    roll_rad: float = 0.0
-    pitch_rad: float = 0.0
-    yaw_rate_rad_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -77,6 +70,8 @@ class FlightController:
         self._limit = (0, 0, 0, 0)
         self._u_applied = (0.0, 0.0, 0.0, 0.0)
         self._events: list[str] = []
+        self.height_offset_m = 0.0     # climb commands integrated [m, up positive]
+        self.last: StepOutput | None = None
         self.axes: dict[str, TiltAxis] = {}
         self.configure()
 
@@ -145,7 +140,7 @@ class FlightController:
         return jx, jy
 
     # -- one loop iteration --------------------------------------------------------------------
-    def step(self, s: Sample, setpoint: Setpoint = Setpoint()) -> StepOutput:
+    def step(self, s: Sample, setpoint: TiltSetpoint = TiltSetpoint()) -> StepOutput:
         p = self.params
         if p.revision != self._revision:
             self.configure()
@@ -158,7 +153,11 @@ class FlightController:
         ref_roll, ref_pitch = self.reference.roll_pitch(s.time_us)
         ref_roll += setpoint.roll_rad
         ref_pitch += setpoint.pitch_rad
-        z_ref = -p["HGT_SP_M"]
+        if self.armed:    # climb commands move the height reference (up positive), bounded
+            dt = p["VEH_PERIOD_US"] * 1e-6
+            self.height_offset_m = min(max(self.height_offset_m + setpoint.climb_m_s * dt, -HEIGHT_OFFSET_MAX_M),
+                                       HEIGHT_OFFSET_MAX_M)
+        z_ref = -(p["HGT_SP_M"] + self.height_offset_m)
 
         mode = self.active_mode
         lim = self._limit
@@ -191,5 +190,7 @@ class FlightController:
                    s.z_m, z_ref, u1, u2, u3, u4, *self._u_applied, *omega,
                    float(lim[0]), float(lim[1]), float(lim[2]), float(lim[3]),
                    1.0 if self.armed else 0.0, 1.0 if self.fallback else 0.0)
-        return StepOutput(controls, {CONTROL_ARRAY: control,
-                                     ADAPT_ARRAY: self.roll.telemetry() + self.pitch.telemetry()}, self.take_events())
+        self.last = StepOutput(controls, {CONTROL_ARRAY: control,
+                                          ADAPT_ARRAY: self.roll.telemetry() + self.pitch.telemetry()},
+                               self.take_events())
+        return self.last

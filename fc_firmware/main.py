@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import selectors
 import signal
 import socket
 import sys
@@ -20,11 +21,16 @@ from pymavlink.dialects.v20 import common as mavlink2
 from .config import ConfigError, load_firmware_table
 from .flight_controller import FlightController, Sample, make_param_table
 from .flightlog import CONTROL_ARRAY, FlightLog
+from .gcs_link import UdpLink
+from .gcs_protocol import GroundStationProtocol
 from .tilt_axis import MODE_NAMES
 from .mavlink_io import LinkClosed, MavStream
 from .params import ParamError
 
 BASE_PLANT_PORT = 4560
+GCS_PORT, GCS_REMOTE_PORT = 18570, 14550       # PX4 SITL: GCS link
+API_PORT, API_REMOTE_PORT = 14580, 14540       # PX4 SITL: offboard API link
+GCS_BUDGET = 64                                # datagrams drained per link and iteration
 ARMED_BIT = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
 LOCKSTEP_FLAG = 1
 
@@ -65,6 +71,14 @@ class FirmwareProcess:
         self.args = args
         self.fc = fc
         self.schedule = list(schedule or [])
+        self.gcs = GroundStationProtocol(fc, system_id=1 + args.instance)
+        self.links: list[UdpLink] = []
+        if args.gcs:
+            for name, port, remote in (("gcs", args.gcs_port, args.gcs_remote), ("api", args.api_port, args.api_remote)):
+                host, _, rport = remote.rpartition(":")
+                self.links.append(UdpLink(name, (args.bind, port), (host or "127.0.0.1", int(rport)), 1 + args.instance))
+                log(f"{name} link on udp {self.links[-1].address[0]}:{self.links[-1].address[1]} -> {remote}")
+        self._last_idle_heartbeat = 0.0
         self.system_id = 1 + args.instance
         self.flog = FlightLog(args.log, self.system_id) if args.log else None
         self.stats = LoopStats()
@@ -76,6 +90,7 @@ class FirmwareProcess:
 
     def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         log(f"t={max(time_us, 0) / 1e6:.3f} s: {text}")
+        self.gcs.status_text(text, severity)
         if self.flog:
             self.flog.event(max(time_us, 0), text, severity)
 
@@ -115,8 +130,11 @@ class FirmwareProcess:
             controls = self.last_controls
         else:
             self._run_schedule(t_us)
+            self.gcs.plant_ok = True
+            self.serve_gcs(t_us)
+            setpoint = self.gcs.setpoint(t_us)
             t0 = time.perf_counter_ns()
-            out = self.fc.step(sample)
+            out = self.fc.step(sample, setpoint)
             self.stats.compute_ns.append(time.perf_counter_ns() - t0)
             controls = out.controls
             for text in out.events:
@@ -126,6 +144,7 @@ class FirmwareProcess:
             self._progress(t_us, out)
         self.stats.iterations += 1
         self.last_controls = controls
+        self.send_telemetry(t_us)
         mode = ARMED_BIT if self.fc.armed else 0
         flags = LOCKSTEP_FLAG if self.args.lockstep else 0
         link.send(mavlink2.MAVLink_hil_actuator_controls_message(
@@ -188,28 +207,77 @@ class FirmwareProcess:
             self.last_time_us = -1
             self.home_alt_mm = None
 
+    def serve_gcs(self, now_us: int) -> None:
+        """Drain every GCS link within its budget and answer (also while the plant is silent)."""
+        for gl in self.links:
+            for m, addr in gl.poll(GCS_BUDGET):
+                for r in self.gcs.handle(m, now_us):
+                    if r.to_sender:
+                        gl.send(r.msg, addr)
+                    else:
+                        for other in self.links:
+                            other.send(r.msg)
+            self.gcs.counters.bad_frames = sum(g.bad_frames for g in self.links)
+
+    def send_telemetry(self, now_us: int) -> None:
+        if not self.links:
+            return
+        self.gcs.counters.bad_samples = self.stats.bad_samples
+        for msg in self.gcs.telemetry(now_us):
+            for gl in self.links:
+                gl.send(msg)
+
     def serve(self, link: MavStream) -> None:
-        silent_s = 0.0
+        sel = selectors.DefaultSelector()
+        sel.register(link.sock, selectors.EVENT_READ, None)
+        for gl in self.links:
+            sel.register(gl.sock, selectors.EVENT_READ, gl)
         timeout = self.args.sample_timeout_s
-        while True:
-            msgs = link.receive(timeout)
-            if not msgs:
-                silent_s += timeout
-                self.event(self.last_time_us, f"no plant sample for {silent_s:.1f} s "
-                           f"({'lockstep stalled: time frozen' if self.args.lockstep else 'failsafe'})",
-                           mavlink2.MAV_SEVERITY_WARNING)
-                if not self.args.lockstep and self.fc.armed:
-                    self.fc.disarm()
-                    self.fc.take_events()
-                    self.event(self.last_time_us, "failsafe: samples stopped, disarmed",
-                               mavlink2.MAV_SEVERITY_CRITICAL)
-                continue
-            silent_s = 0.0
-            for m in msgs:
-                if m.get_type() == "HIL_STATE_QUATERNION":
-                    self.iterate(link, m)
+        last_sample = time.monotonic()
+        reported = 0
+        try:
+            while True:
+                plant_ready = False
+                for key, _ in sel.select(timeout):
+                    if key.data is None:
+                        plant_ready = True
+                    else:
+                        self.serve_gcs(max(self.last_time_us, 0))
+                if plant_ready:
+                    for m in link.receive(0.0):
+                        if m.get_type() == "HIL_STATE_QUATERNION":
+                            self.iterate(link, m)
+                    self.gcs.counters.plant_bad_frames = link.bad_frames
+                    last_sample, reported = time.monotonic(), 0
+                    continue
+                silent = time.monotonic() - last_sample
+                if silent >= timeout * (reported + 1):
+                    reported += 1
+                    self._plant_silent(silent, reported)
+        finally:
+            sel.close()
+
+    def _plant_silent(self, silent_s: float, reports: int) -> None:
+        """No sample for ``silent_s``: lockstep reports a stall, real time fails safe; GCS stays served."""
+        if reports == 1 or reports % 10 == 0:
+            self.event(self.last_time_us, f"no plant sample for {silent_s:.1f} s "
+                       f"({'lockstep stalled: time frozen' if self.args.lockstep else 'failsafe'})",
+                       mavlink2.MAV_SEVERITY_WARNING)
+        self.gcs.plant_ok = False
+        if not self.args.lockstep and self.fc.armed:
+            self.fc.disarm()
+            self.fc.take_events()
+            self.event(self.last_time_us, "failsafe: samples stopped, disarmed", mavlink2.MAV_SEVERITY_CRITICAL)
+        now = time.monotonic()
+        if self.links and now - self._last_idle_heartbeat >= 1.0:   # heartbeat on the wall clock while idle
+            self._last_idle_heartbeat = now
+            for gl in self.links:
+                gl.send(self.gcs.heartbeat())
+        self.send_telemetry(max(self.last_time_us, 0))
 
     def close(self) -> None:
+        for gl in self.links:
+            gl.close()
         if self.flog:
             self.flog.close()
         summary = self.stats.summary()
@@ -231,6 +299,12 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--connect-timeout-s", type=float, default=30.0, help="wait this long for the plant")
     ap.add_argument("--progress-s", type=float, default=1.0, help="print a status line this often (wall s)")
     ap.add_argument("--stats", help="write loop statistics (JSON) here at the end")
+    ap.add_argument("--no-gcs", dest="gcs", action="store_false", help="no ground-station links")
+    ap.add_argument("--bind", default="127.0.0.1", help="address the GCS links bind to (default loopback only)")
+    ap.add_argument("--gcs-port", type=int, help=f"GCS link port (default {GCS_PORT}+instance; 0: free port)")
+    ap.add_argument("--gcs-remote", help=f"GCS address (default 127.0.0.1:{GCS_REMOTE_PORT}+instance)")
+    ap.add_argument("--api-port", type=int, help=f"offboard API link port (default {API_PORT}+instance)")
+    ap.add_argument("--api-remote", help=f"offboard API address (default 127.0.0.1:{API_REMOTE_PORT}+instance)")
 
 
 def build_controller(args: argparse.Namespace) -> tuple[FlightController, list]:
@@ -254,15 +328,24 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    i = args.instance
     if args.plant is None:
-        args.plant = f"127.0.0.1:{BASE_PLANT_PORT + args.instance}"
+        args.plant = f"127.0.0.1:{BASE_PLANT_PORT + i}"
+    args.gcs_port = GCS_PORT + i if args.gcs_port is None else args.gcs_port
+    args.api_port = API_PORT + i if args.api_port is None else args.api_port
+    args.gcs_remote = args.gcs_remote or f"127.0.0.1:{GCS_REMOTE_PORT + i}"
+    args.api_remote = args.api_remote or f"127.0.0.1:{API_REMOTE_PORT + i}"
     try:
         fc, schedule = build_controller(args)
     except (ConfigError, ParamError) as exc:
         log(f"error: {exc}")
         return 2
     signal.signal(signal.SIGTERM, _on_signal)
-    proc = FirmwareProcess(args, fc, schedule)
+    try:
+        proc = FirmwareProcess(args, fc, schedule)
+    except OSError as exc:
+        log(f"error: cannot open the GCS links: {exc}")
+        return 3
     try:
         return proc.run()
     except _Terminate as exc:

@@ -88,6 +88,8 @@ class Run:
                    "--instance", str(a.instance), "--progress-s", str(a.progress_s)]
         if a.realtime:
             fc_argv.append("--realtime")
+        if not a.gcs:
+            fc_argv.append("--no-gcs")
         for item in a.param:
             fc_argv += ["--param", item]
         if a.fc_stats:
@@ -142,6 +144,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--instance", type=int, default=0, help="instance number (system id 1+i)")
     ap.add_argument("--plant-port", type=int, default=0, help="plant TCP port (default 0: a free port)")
     ap.add_argument("--progress-s", type=float, default=1.0, help="status line period (wall s)")
+    ap.add_argument("--gcs", action="store_true",
+                    help="open the firmware's GCS links (UDP 18570+i -> 14550+i, 14580+i -> 14540+i)")
     ap.add_argument("--fc-stats", help="write the firmware's loop statistics (JSON) here")
     ap.add_argument("--plant-stats", help="write the plant's run statistics (JSON) here")
 

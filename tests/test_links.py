@@ -97,7 +97,7 @@ def fake_plant_server():
 def test_firmware_survives_bad_samples_and_holds_last_command(tmp_path, fake_plant_server):
     port = fake_plant_server.getsockname()[1]
     log, stats = tmp_path / "fc.tlog", tmp_path / "fc.json"
-    fc = start("fc_firmware.main", "--plant", f"127.0.0.1:{port}", "--once", "--log", str(log),
+    fc = start("fc_firmware.main", "--no-gcs", "--plant", f"127.0.0.1:{port}", "--once", "--log", str(log),
                "--stats", str(stats), "--param", "VEH_ARM_START=1", stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
     try:
         fake_plant_server.settimeout(20)
@@ -124,7 +124,7 @@ def test_firmware_survives_bad_samples_and_holds_last_command(tmp_path, fake_pla
 def test_log_complete_after_sigterm(tmp_path, fake_plant_server):
     port = fake_plant_server.getsockname()[1]
     log = tmp_path / "fc.tlog"
-    fc = start("fc_firmware.main", "--plant", f"127.0.0.1:{port}", "--log", str(log),
+    fc = start("fc_firmware.main", "--no-gcs", "--plant", f"127.0.0.1:{port}", "--log", str(log),
                "--param", "VEH_ARM_START=1", stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
     try:
         fake_plant_server.settimeout(20)
@@ -191,7 +191,7 @@ def test_realtime_run_paces_to_the_wall_clock(tmp_path):
 
 def test_motors_stay_at_zero_until_armed(tmp_path, fake_plant_server):
     port = fake_plant_server.getsockname()[1]
-    fc = start("fc_firmware.main", "--plant", f"127.0.0.1:{port}", "--once", stderr=subprocess.PIPE,
+    fc = start("fc_firmware.main", "--no-gcs", "--plant", f"127.0.0.1:{port}", "--once", stderr=subprocess.PIPE,
                stdout=subprocess.DEVNULL)
     try:
         fake_plant_server.settimeout(20)
@@ -226,7 +226,10 @@ def test_sigterm_to_run_stops_every_child(tmp_path):
                              "--log", str(tmp_path / "x.tlog"), "--realtime", "--progress-s", "1000"],
                             cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
     try:
-        time.sleep(2.0)
+        log = tmp_path / "x.tlog"
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and (not log.exists() or log.stat().st_size < 100 * 2 * 250):
+            time.sleep(0.1)                           # at least 100 iterations flown
         kids = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
         assert len(kids) == 2
         proc.send_signal(signal.SIGTERM)

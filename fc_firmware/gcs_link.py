@@ -1,0 +1,72 @@
+"""UDP links to ground stations (MAVLink 2): bind, learn peers, drain with a budget, send.
+
+Each link binds its own port on loopback and sends to a default remote (PX4's SITL layout:
+GCS link 18570+i -> 14550+i, offboard link 14580+i -> 14540+i) and to every address that has
+sent to it (up to MAX_PEERS). Datagrams are parsed one at a time; a malformed one is counted
+and dropped without disturbing the next.
+"""
+from __future__ import annotations
+
+import socket
+
+from .mavlink_io import new_mav
+
+MAX_PEERS = 8
+
+
+class UdpLink:
+    def __init__(self, name: str, bind: tuple[str, int], remote: tuple[str, int] | None,
+                 system_id: int, component_id: int = 1) -> None:
+        self.name = name
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.bind(bind)
+        self.sock.setblocking(False)
+        self.address = self.sock.getsockname()
+        self.peers: list[tuple[str, int]] = [remote] if remote else []
+        self._rx = new_mav(system_id, component_id)
+        self.tx = new_mav(system_id, component_id)
+        self.bad_frames = 0
+        self.datagrams = 0
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def poll(self, budget: int) -> list[tuple[object, tuple[str, int]]]:
+        """Up to ``budget`` datagrams' messages, with their sender; never blocks."""
+        out = []
+        for _ in range(budget):
+            try:
+                data, addr = self.sock.recvfrom(4096)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:            # e.g. ICMP port unreachable reported on a later call
+                continue
+            self.datagrams += 1
+            if addr not in self.peers and len(self.peers) < MAX_PEERS:
+                self.peers.append(addr)
+            out.extend((m, addr) for m in self._parse(data))
+        return out
+
+    def _parse(self, data: bytes) -> list:
+        rx = self._rx
+        try:
+            msgs = rx.parse_buffer(data) or []
+        except Exception:
+            msgs = []
+            self.bad_frames += 1
+        rx.buf, rx.buf_index = bytearray(), 0        # a datagram never continues into the next
+        good = [m for m in msgs if m.get_type() != "BAD_DATA"]
+        self.bad_frames += len(msgs) - len(good)
+        return good
+
+    def send(self, msg, to: tuple[str, int] | None = None) -> None:
+        data = msg.pack(self.tx)
+        for addr in ([to] if to else self.peers):
+            try:
+                self.sock.sendto(data, addr)
+            except OSError:            # nobody listening there (yet): UDP, so no error to act on
+                pass
+
+    def close(self) -> None:
+        self.sock.close()
