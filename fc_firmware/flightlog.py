@@ -16,6 +16,7 @@ import struct
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from .mavlink_io import statustext
 from .tilt_axis import TELEMETRY
 
 LOG_NAME = "FC"
@@ -45,6 +46,7 @@ class FlightLog:
         self._mav = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=1)
         self._pending: list[bytes] = []
         self.records = 0
+        self._text_id = 0
 
     def _add(self, time_us: int, msg) -> None:
         self._pending.append(struct.pack(">Q", time_us) + msg.pack(self._mav))
@@ -59,7 +61,9 @@ class FlightLog:
 
     def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         """Queue a STATUSTEXT; it is written with the next record (or on flush)."""
-        self._add(time_us, mavlink2.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0))
+        self._text_id = self._text_id % 65535 + 1
+        for msg in statustext(severity, text, self._text_id):
+            self._add(time_us, msg)
 
     def flush(self) -> None:
         if self._pending:

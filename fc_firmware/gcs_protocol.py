@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import common as mavlink2
 
 from .flightlog import CONTROL_ARRAY, CONTROL_FIELDS
+from .mavlink_io import statustext
 from .params import ParamError
 from .rotation import euler_to_quat
 from .setpoints import SetpointRejected, SetpointStream, from_attitude_target, from_manual_control
@@ -101,15 +102,20 @@ class GroundStationProtocol:
         self._j_history: list[tuple[int, float, float]] = []
         self.plant_ok = False
         self.time_us = 0
+        self._next_text_id = 0
 
     # -- events ------------------------------------------------------------------------------
     def status_text(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
         """Queue a STATUSTEXT for every GCS peer (sent with the next telemetry)."""
         self._texts.append((severity, text))
 
-    def _reject(self, kind: str, text: str) -> Reply:
+    def _reject(self, kind: str, text: str) -> list[Reply]:
         setattr(self.counters, kind, getattr(self.counters, kind) + 1)
-        return Reply(M.MAVLink_statustext_message(M.MAV_SEVERITY_WARNING, text[:50].encode(), 0, 0), True)
+        return [Reply(m, True) for m in statustext(M.MAV_SEVERITY_WARNING, text, self._text_id())]
+
+    def _text_id(self) -> int:
+        self._next_text_id = self._next_text_id % 65535 + 1
+        return self._next_text_id
 
     # -- input -------------------------------------------------------------------------------
     def handle(self, m, now_us: int) -> list[Reply]:
@@ -136,24 +142,24 @@ class GroundStationProtocol:
             index = m.param_index if m.param_index >= 0 else table.index(m.param_id)
             return [Reply(self._param_value(index))]
         except ParamError as exc:
-            return [self._reject("rejected_params", f"param read: {exc}")]
+            return self._reject("rejected_params", f"param read: {exc}")
 
     def _on_param_set(self, m, now_us):
         table = self.fc.params
         name = m.param_id
         if name not in table:
-            return [self._reject("rejected_params", f"param set: unknown parameter {name!r}")]
+            return self._reject("rejected_params", f"param set: unknown parameter {name!r}")
         spec = table.spec(name)
         index = table.index(name)
         expected = M.MAV_PARAM_TYPE_INT32 if spec.integer else M.MAV_PARAM_TYPE_REAL32
         if (m.param_type in INT_TYPES) != spec.integer or m.param_type not in (*INT_TYPES, M.MAV_PARAM_TYPE_REAL32):
-            return [self._reject("rejected_params", f"{name}: wrong type {m.param_type}, expected {expected}"),
-                    Reply(self._param_value(index))]
+            return (self._reject("rejected_params", f"{name}: wrong type {m.param_type}, expected {expected}")
+                    + [Reply(self._param_value(index))])
         value = decode_param(m.param_value, m.param_type)
         try:
             table.set(name, value)
         except ParamError as exc:
-            return [self._reject("rejected_params", str(exc)), Reply(self._param_value(index))]
+            return self._reject("rejected_params", str(exc)) + [Reply(self._param_value(index))]
         return [Reply(self._param_value(index), to_sender=False)]
 
     def _param_value(self, index: int):
@@ -170,7 +176,7 @@ class GroundStationProtocol:
             sp = from_attitude_target(m, self.setpoints.setpoint, self.fc.params)
         except SetpointRejected as exc:
             self.setpoints.rejected += 1
-            return [self._reject("rejected_setpoints", str(exc))]
+            return self._reject("rejected_setpoints", str(exc))
         self.setpoints.accept(sp, now_us, "SET_ATTITUDE_TARGET")
         return []
 
@@ -179,7 +185,7 @@ class GroundStationProtocol:
             sp = from_manual_control(m, self.fc.params)
         except SetpointRejected as exc:
             self.setpoints.rejected += 1
-            return [self._reject("rejected_setpoints", str(exc))]
+            return self._reject("rejected_setpoints", str(exc))
         self.setpoints.accept(sp, now_us, "MANUAL_CONTROL")
         return []
 
@@ -200,7 +206,7 @@ class GroundStationProtocol:
             used = p[:handler.n_params]
             if not all(math.isfinite(v) for v in used):
                 result = M.MAV_RESULT_DENIED
-                extra.append(self._reject("rejected_commands", f"command {command}: parameter not finite"))
+                extra = self._reject("rejected_commands", f"command {command}: parameter not finite")
             else:
                 result, extra = handler(self, *used)
         ack = M.MAVLink_command_ack_message(command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())
@@ -209,20 +215,20 @@ class GroundStationProtocol:
     def _cmd_arm(self, arm: float):
         if arm == 1.0:
             if not self.plant_ok:
-                return M.MAV_RESULT_TEMPORARILY_REJECTED, [self._reject("rejected_commands", "arm: no plant samples")]
+                return M.MAV_RESULT_TEMPORARILY_REJECTED, self._reject("rejected_commands", "arm: no plant samples")
             self.fc.arm()
         elif arm == 0.0:
             self.fc.disarm()
         else:
-            return M.MAV_RESULT_DENIED, [self._reject("rejected_commands", f"arm: param1 {arm:g} not 0 or 1")]
+            return M.MAV_RESULT_DENIED, self._reject("rejected_commands", f"arm: param1 {arm:g} not 0 or 1")
         return M.MAV_RESULT_ACCEPTED, []
 
     def _cmd_set_mode(self, base_mode: float, main_mode: float):
         if not int(base_mode) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or main_mode not in MODE_NAMES_PX4:
-            return M.MAV_RESULT_UNSUPPORTED, [self._reject(
-                "rejected_commands", f"mode {main_mode:g}: only STABILIZED (7) and OFFBOARD (6)")]
+            return M.MAV_RESULT_UNSUPPORTED, self._reject(
+                "rejected_commands", f"mode {main_mode:g}: only STABILIZED (7) and OFFBOARD (6)")
         if main_mode == MODE_OFFBOARD and not self.setpoints.fresh(self.time_us, self.fc.params["SP_LOSS_T"]):
-            return M.MAV_RESULT_DENIED, [self._reject("rejected_commands", "offboard: no setpoint stream")]
+            return M.MAV_RESULT_DENIED, self._reject("rejected_commands", "offboard: no setpoint stream")
         if self.nav_mode != main_mode:
             self.nav_mode = int(main_mode)
             self.status_text(f"mode {MODE_NAMES_PX4[self.nav_mode]}")
@@ -231,7 +237,7 @@ class GroundStationProtocol:
     def _cmd_message_interval(self, msg_id: float, interval_us: float):
         msg_id = int(msg_id)
         if msg_id not in DEFAULT_INTERVALS_US:
-            return M.MAV_RESULT_DENIED, [self._reject("rejected_commands", f"message {msg_id} is not streamed")]
+            return M.MAV_RESULT_DENIED, self._reject("rejected_commands", f"message {msg_id} is not streamed")
         if interval_us == 0:
             self.intervals_us[msg_id] = DEFAULT_INTERVALS_US[msg_id]
         elif interval_us < 0:
@@ -285,7 +291,7 @@ class GroundStationProtocol:
     def telemetry(self, now_us: int) -> list:
         """Messages due at ``now_us`` (simulation time) for every GCS peer, STATUSTEXTs first."""
         self.time_us = now_us
-        out = [M.MAVLink_statustext_message(sev, text[:50].encode(), 0, 0) for sev, text in self._texts]
+        out = [m for sev, text in self._texts for m in statustext(sev, text, self._text_id())]
         self._texts.clear()
         self._track_estimates(now_us)
         for msg_id, interval in self.intervals_us.items():
@@ -364,8 +370,6 @@ class GroundStationProtocol:
             return self._home_position()
         if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
             return self._sys_status()
-        if msg_id == M.MAVLINK_MSG_ID_PROTOCOL_VERSION:
-            return None
         if last is None or msg_id not in DEFAULT_INTERVALS_US:
             return None
         c = dict(zip(CONTROL_FIELDS, last.arrays[CONTROL_ARRAY]))

@@ -56,6 +56,7 @@ class LoopStats:
         self.bad_samples = 0
         self.out_of_order = 0
         self.missed_samples = 0
+        self.gcs_faults = 0
 
     def summary(self) -> dict:
         c = sorted(self.compute_ns)
@@ -63,7 +64,7 @@ class LoopStats:
         return {"iterations": self.iterations, "compute_us_mean": (sum(c) / len(c) / 1e3) if c else 0.0,
                 "compute_us_p50": pick(0.5), "compute_us_p99": pick(0.99), "compute_us_max": pick(1.0),
                 "bad_samples": self.bad_samples, "out_of_order": self.out_of_order,
-                "missed_samples": self.missed_samples}
+                "missed_samples": self.missed_samples, "gcs_faults": self.gcs_faults}
 
 
 class FirmwareProcess:
@@ -211,7 +212,12 @@ class FirmwareProcess:
         """Drain every GCS link within its budget and answer (also while the plant is silent)."""
         for gl in self.links:
             for m, addr in gl.poll(GCS_BUDGET):
-                for r in self.gcs.handle(m, now_us):
+                try:
+                    replies = self.gcs.handle(m, now_us)
+                except Exception as exc:     # a protocol fault must never take the flight loop down
+                    self._gcs_fault(f"{m.get_type()}: {exc!r}")
+                    continue
+                for r in replies:
                     if r.to_sender:
                         gl.send(r.msg, addr)
                     else:
@@ -223,9 +229,20 @@ class FirmwareProcess:
         if not self.links:
             return
         self.gcs.counters.bad_samples = self.stats.bad_samples
-        for msg in self.gcs.telemetry(now_us):
+        try:
+            msgs = self.gcs.telemetry(now_us)
+        except Exception as exc:
+            self._gcs_fault(f"telemetry: {exc!r}")
+            return
+        for msg in msgs:
             for gl in self.links:
                 gl.send(msg)
+
+    def _gcs_fault(self, text: str) -> None:
+        self.gcs.counters.rejected_commands += 1
+        self.stats.gcs_faults += 1
+        if self.stats.gcs_faults <= 10 or self.stats.gcs_faults % 1000 == 0:
+            log(f"GCS protocol fault #{self.stats.gcs_faults} (ignored, flight continues): {text}")
 
     def serve(self, link: MavStream) -> None:
         sel = selectors.DefaultSelector()

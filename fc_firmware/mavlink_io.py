@@ -16,6 +16,17 @@ def new_mav(system_id: int, component_id: int) -> mavlink2.MAVLink:
     return mav
 
 
+def statustext(severity: int, text: str, text_id: int) -> list:
+    """STATUSTEXT messages for ``text``: one if it fits in 50 characters, else MAVLink 2 chunks
+    sharing ``text_id`` (chunk_seq 0, 1, ...; the last one shorter than 50 or NUL-terminated)."""
+    data = text.encode(errors="replace")
+    if len(data) <= 50:
+        return [mavlink2.MAVLink_statustext_message(severity, data, 0, 0)]
+    chunks = [data[i:i + 50] for i in range(0, len(data), 50)]
+    return [mavlink2.MAVLink_statustext_message(severity, c, text_id, k) for k, c in enumerate(chunks)]
+
+
+
 class LinkClosed(ConnectionError):
     """The peer closed the connection."""
 

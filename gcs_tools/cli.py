@@ -9,7 +9,9 @@ def main(argv: list[str] | None = None) -> int:
     from fc_firmware import main as fc_main
     from sitl_plant import main as plant_main
 
+    from . import client
     from . import run as run_mod
+    from . import up as up_mod
 
     ap = argparse.ArgumentParser(prog="quadsitl", description="Software-in-the-loop quadrotor with adaptive attitude control.")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -22,7 +24,13 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("run", help="fly a scenario: plant + firmware as separate processes", description=run_mod.__doc__)
     run_mod.add_arguments(p)
     p.set_defaults(func=run_mod.main)
+    p = sub.add_parser("up", help="long-running headless SITL vehicles for ground stations", description=up_mod.__doc__)
+    up_mod.add_arguments(p)
+    p.set_defaults(func=up_mod.main)
+    client.add_subcommands(sub)
     args = ap.parse_args(argv)
+    if args.func.__module__ == client.__name__:
+        return client.run_client(args.func, args)
     return args.func(args)
 
 

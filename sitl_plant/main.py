@@ -81,7 +81,13 @@ class PlantProcess:
         self.step_ns += time.perf_counter_ns() - t0
 
     def run_lockstep(self, link: MavStream) -> None:
+        speed = self.args.speed
+        start = time.monotonic()
         while self.vehicle.time_us < self.duration_us:
+            if speed > 0:   # paced lockstep (as Gazebo paces PX4): no faster than speed x real time
+                wait = start + self.vehicle.time_us / 1e6 / speed - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
             t_us = self._send_sample(link)
             waited = 0.0
             while True:
@@ -182,6 +188,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's duration_s)")
     ap.add_argument("--realtime", dest="mode", action="store_const", const="realtime", default="lockstep",
                     help="pace samples to the wall clock instead of lockstep")
+    ap.add_argument("--speed", type=float, default=0.0,
+                    help="lockstep: at most this many times real time (default 0: as fast as possible)")
     ap.add_argument("--stall-report-s", type=float, default=1.0, help="lockstep: report a stall after this long")
     ap.add_argument("--stall-timeout-s", type=float, default=30.0, help="lockstep: give up after this long")
     ap.add_argument("--actuator-timeout-s", type=float, default=0.1,

@@ -97,6 +97,7 @@ _PLANT_RANGES = {  # name: (lo, hi)
 PLANT_KEYS = [Key(f.name, float, *_PLANT_RANGES[f.name]) for f in dc_fields(PlantParams)] + [
     Key("sample_period_us", int, 100, 1_000_000, desc="sample period T of plant and firmware loop"),
     Key("substeps", int, 1, 1000, desc="RK4 steps per sample period"),
+    Key("ground_z_m", float, -1e6, 1e6, desc="NED height of a flat ground (default: none, free space)"),
 ]
 SCENARIO_KEYS = [Key("name", str), Key("duration_s", float, 1e-3, 1e7), Key("seed", int, 0, 2**63 - 1),
                  Key("description", str)]
@@ -131,6 +132,7 @@ class Scenario:
     plant: PlantParams = PlantParams()
     sample_period_us: int = 10_000
     substeps: int = 4
+    ground_z_m: float | None = None
     initial: dict[str, Any] = field(default_factory=dict)
     sensors: dict[str, Any] = field(default_factory=dict)
     events: tuple[Event, ...] = ()
@@ -163,6 +165,7 @@ def parse(data: dict[str, Any], path: str = "<scenario>") -> Scenario:
     pl = dict(check_table(path, "plant", data.get("plant", {}), PLANT_KEYS))
     period_us = pl.pop("sample_period_us", 10_000)
     substeps = pl.pop("substeps", 4)
+    ground = pl.pop("ground_z_m", None)
     plant = PlantParams(**{k: float(v) for k, v in pl.items()})
     initial = check_table(path, "initial", data.get("initial", {}), INITIAL_KEYS)
     sensors = check_table(path, "sensors", data.get("sensors", {}), SENSOR_KEYS)
@@ -192,5 +195,5 @@ def parse(data: dict[str, Any], path: str = "<scenario>") -> Scenario:
         raise ScenarioError(f"{path}: [firmware] must be a table")
     return Scenario(path=path, name=sc.get("name", Path(path).stem), duration_s=float(sc.get("duration_s", 10.0)),
                     seed=int(sc.get("seed", 0)), plant=plant, sample_period_us=int(period_us),
-                    substeps=int(substeps), initial=initial, sensors=sensors, events=tuple(events),
+                    substeps=int(substeps), ground_z_m=None if ground is None else float(ground), initial=initial, sensors=sensors, events=tuple(events),
                     firmware=firmware)

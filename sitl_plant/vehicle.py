@@ -8,7 +8,7 @@ from typing import Sequence
 from fc_firmware.rotation import euler_to_quat
 
 from .integrator import integrate
-from .model import PlantParams, STATE_SIZE, derivative, virtual_inputs
+from .model import PX, PZ, VX, VZ, WX, WZ, PlantParams, STATE_SIZE, derivative, virtual_inputs
 from .scenario import Event, Scenario
 
 
@@ -25,6 +25,7 @@ class Vehicle:
         self.params: PlantParams = scenario.plant
         self.period_us = scenario.sample_period_us
         self.substeps = scenario.substeps
+        self.ground_z_m = scenario.ground_z_m
         self.time_us = 0
         init = scenario.initial
         q = euler_to_quat(math.radians(init.get("roll_deg", 0.0)), math.radians(init.get("pitch_deg", 0.0)),
@@ -59,10 +60,24 @@ class Vehicle:
             done.append(AppliedEvent(self.time_us, text))
         return done
 
+    def _ground_contact(self) -> None:
+        """Flat rigid ground with full friction: resting on it, the vehicle does not move or turn.
+
+        Taking off (net upward force) is left to the dynamics: only downward motion is removed.
+        """
+        x = self.x
+        x[PZ] = self.ground_z_m
+        if x[VZ] > 0.0:
+            x[VZ] = 0.0
+        for i in (VX, VX + 1, WX, WX + 1, WZ):
+            x[i] = 0.0
+
     def step(self, omega_rad_s: Sequence[float]) -> None:
         """Advance one sample period with rotor speeds held (zero-order hold)."""
         self.omega_rad_s = tuple(omega_rad_s)
         u = virtual_inputs(omega_rad_s, self.params, self.thrust_scale)
         self.x = integrate(self.x, self.period_us * 1e-6, self.substeps, u, self.params, self.torque_nm)
+        if self.ground_z_m is not None and self.x[PZ] >= self.ground_z_m:
+            self._ground_contact()
         self.time_us += self.period_us
         self.xdot = derivative(self.x, u, self.params, self.torque_nm)

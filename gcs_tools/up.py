@@ -1,0 +1,117 @@
+"""``quadsitl up``: long-running headless SITL vehicles (plant + firmware each) for ground stations.
+
+Instance i: plant on TCP 127.0.0.1:4560+i, firmware with system id 1+i, GCS link UDP
+18570+i -> 14550+i, offboard link 14580+i -> 14540+i (PX4's SITL layout). Lockstep paced to
+--speed x real time by default (as Gazebo paces PX4), or --realtime. A vehicle that dies is
+reported and the others keep flying; Ctrl-C or SIGTERM stops all.
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from fc_firmware.config import ConfigError
+from sitl_plant import scenario as scenario_mod
+
+from .run import resolve_scenario, validate
+
+
+def say(msg: str) -> None:
+    print(f"quadsitl up: {msg}", file=sys.stderr, flush=True)
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--instances", type=int, default=1, help="number of vehicles (default 1)")
+    ap.add_argument("--scenario", default="hover", help="scenario for every vehicle (default: hover)")
+    ap.add_argument("--realtime", action="store_true", help="free-running real time instead of paced lockstep")
+    ap.add_argument("--speed", type=float, default=1.0, help="lockstep pacing, x real time (0: as fast as possible)")
+    ap.add_argument("--log-dir", default="logs", help="firmware logs go to LOG_DIR/vehicle<sysid>.tlog")
+    ap.add_argument("--instance-base", type=int, default=0, help="first instance number (port offset)")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="firmware parameter override")
+    ap.add_argument("--gcs-remote-port", type=int, help="GCS port of instance 0 (default 14550; +i per instance)")
+    ap.add_argument("--api-remote-port", type=int, help="offboard API port of instance 0 (default 14540; +i)")
+    ap.add_argument("--gcs-port", type=int, help="firmware GCS link port of instance 0 (default 18570; +i)")
+    ap.add_argument("--api-port", type=int, help="firmware offboard link port of instance 0 (default 14580; +i)")
+    ap.add_argument("--plant-port", type=int, help="plant port of instance 0 (default 4560; +i)")
+    ap.add_argument("--duration", type=float, default=1e9, help="simulated seconds (default: until stopped)")
+
+
+def main(a: argparse.Namespace) -> int:
+    try:
+        path = resolve_scenario(a.scenario)
+        validate(path)
+    except (scenario_mod.ScenarioError, ConfigError) as exc:
+        say(f"error: {exc}")
+        return 2
+    Path(a.log_dir).mkdir(parents=True, exist_ok=True)
+    vehicles: dict[int, list[subprocess.Popen]] = {}
+
+    def stop(signum=None, frame=None):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        for k in range(a.instances):
+            i = a.instance_base + k
+            off = lambda base, dflt: (dflt if base is None else base) + k   # noqa: E731
+            plant_port = off(a.plant_port, 4560 + a.instance_base)
+            plant_argv = [str(path), "--port", str(plant_port), "--duration", str(a.duration)]
+            plant_argv += ["--realtime"] if a.realtime else ["--speed", str(a.speed)]
+            plant = subprocess.Popen([sys.executable, "-u", "-m", "sitl_plant.main", *plant_argv],
+                                     stdout=subprocess.PIPE, text=True)
+            line = plant.stdout.readline()
+            if not line.startswith("LISTENING"):
+                raise RuntimeError(f"plant {i} did not start (exit {plant.wait()})")
+            fc_argv = ["--plant", line.split()[1], "--scenario", str(path), "--instance", str(i),
+                       "--log", str(Path(a.log_dir) / f"vehicle{1 + i}.tlog"), "--progress-s", "1e9",
+                       "--gcs-port", str(off(a.gcs_port, 18570 + a.instance_base)),
+                       "--api-port", str(off(a.api_port, 14580 + a.instance_base)),
+                       "--gcs-remote", f"127.0.0.1:{off(a.gcs_remote_port, 14550 + a.instance_base)}",
+                       "--api-remote", f"127.0.0.1:{off(a.api_remote_port, 14540 + a.instance_base)}"]
+            if a.realtime:
+                fc_argv.append("--realtime")
+            for item in a.param:
+                fc_argv += ["--param", item]
+            fc = subprocess.Popen([sys.executable, "-u", "-m", "fc_firmware.main", *fc_argv])
+            vehicles[1 + i] = [plant, fc]
+            gcs = off(a.gcs_remote_port, 14550 + a.instance_base)
+            api = off(a.api_remote_port, 14540 + a.instance_base)
+            print(f"vehicle {1 + i}: GCS udpin:127.0.0.1:{gcs} (MAVProxy --master=udp:127.0.0.1:{gcs}, QGC UDP {gcs}); "
+                  f"offboard udp://127.0.0.1:{api} (MAVSDK); plant tcp 127.0.0.1:{plant_port}", flush=True)
+        say(f"{len(vehicles)} vehicle(s) up ({'real time' if a.realtime else f'lockstep at {a.speed:g}x'}); "
+            "Ctrl-C stops")
+        alive = set(vehicles)
+        while alive:
+            for sysid in sorted(alive):
+                codes = [p.poll() for p in vehicles[sysid]]
+                if any(c is not None for c in codes):
+                    say(f"vehicle {sysid} stopped (plant exit {codes[0]}, firmware exit {codes[1]}); "
+                        "the others keep flying")
+                    for p in vehicles[sysid]:
+                        if p.poll() is None:
+                            p.terminate()
+                    alive.discard(sysid)
+            time.sleep(0.2)
+        return 1
+    except KeyboardInterrupt:
+        say("stopping")
+        return 0
+    except RuntimeError as exc:
+        say(f"error: {exc}")
+        return 1
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)      # a second SIGTERM must not cut the cleanup short
+        for procs in vehicles.values():
+            for p in procs:
+                if p.poll() is None:
+                    p.terminate()
+        for procs in vehicles.values():
+            for p in procs:
+                try:
+                    p.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    p.kill()
