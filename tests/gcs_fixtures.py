@@ -1,0 +1,96 @@
+"""A running `quadsitl up` vehicle on free loopback ports, for ground-station tests."""
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+from conftest import ROOT  # noqa: E402
+
+
+def free_port(kind=socket.SOCK_DGRAM) -> int:
+    s = socket.socket(socket.AF_INET, kind)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+@dataclass
+class Vehicle:
+    proc: subprocess.Popen
+    gcs_port: int          # where a GCS listens (the firmware sends here)
+    api_port: int          # where an offboard API listens
+    fw_gcs_port: int       # the firmware's own GCS link port
+
+    @property
+    def gcs_url(self) -> str:
+        return f"udpin:127.0.0.1:{self.gcs_port}"
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+
+def start_vehicle(scenario, log_dir, *extra) -> Vehicle:
+    gcs, api, fw_gcs, fw_api = (free_port() for _ in range(4))
+    plant = free_port(socket.SOCK_STREAM)
+    cmd = [sys.executable, "-m", "gcs_tools.cli", "up", "--scenario", str(scenario), "--log-dir", str(log_dir),
+           "--gcs-remote-port", str(gcs), "--api-remote-port", str(api), "--gcs-port", str(fw_gcs),
+           "--api-port", str(fw_api), "--plant-port", str(plant), *extra]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return Vehicle(proc, gcs, api, fw_gcs)
+
+
+def gcs_connection(v: Vehicle, timeout: float = 20.0):
+    """A pymavlink GCS connection that has seen the vehicle's heartbeat."""
+    conn = mavutil.mavlink_connection(v.gcs_url, source_system=255, source_component=190, dialect="common")
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        conn.mav.heartbeat_send(6, 8, 0, 0, 0)
+        m = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        if m is not None and m.get_srcComponent() == 1:
+            conn.target_system, conn.target_component = m.get_srcSystem(), 1
+            return conn
+    conn.close()
+    raise AssertionError(f"no heartbeat from the vehicle on {v.gcs_url}; up stderr: {v.proc.stderr.read1(4000)!r}")
+
+
+def wait_for(conn, kind, pred=lambda m: True, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        m = conn.recv_match(type=kind, blocking=True, timeout=0.2)
+        if m is not None and pred(m):
+            return m
+    raise AssertionError(f"no matching {kind} within {timeout} s")
+
+
+def wait_text(conn, pred=lambda text: True, timeout=5.0):
+    """The next whole STATUSTEXT (MAVLink 2 chunks with one id reassembled) whose text matches."""
+    parts: dict[int, list[str]] = {}
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        m = conn.recv_match(type="STATUSTEXT", blocking=True, timeout=0.2)
+        if m is None:
+            continue
+        if m.id == 0:
+            text = m.text
+        else:
+            parts.setdefault(m.id, []).append(m.text)
+            if len(m.text) == 50:          # more chunks follow
+                continue
+            text = "".join(parts.pop(m.id))
+        if pred(text):
+            return text
+    raise AssertionError(f"no matching STATUSTEXT within {timeout} s")

@@ -1,0 +1,246 @@
+"""Ground-station interface end to end: pymavlink and the quadsitl CLI against a running SITL."""
+import math
+import struct
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+from pymavlink.dialects.v20 import common as M
+
+from fc_firmware.flight_controller import make_param_table
+from fc_firmware.gcs_protocol import CMD_APPLY_INERTIA, MODE_OFFBOARD, MODE_STABILIZED
+from fc_firmware.rotation import euler_to_quat
+
+from conftest import ROOT, SCENARIOS
+from gcs_fixtures import gcs_connection, start_vehicle, wait_for, wait_text
+
+
+@pytest.fixture(scope="module")
+def vehicle(tmp_path_factory):
+    """One vehicle, armed from the start, hovering in free space, lockstep paced at real time."""
+    d = tmp_path_factory.mktemp("gcs")
+    scen = d / "gcs.toml"
+    scen.write_text('[scenario]\nduration_s = 1e6\n[firmware.params]\nVEH_ARM_START = 1\n')
+    v = start_vehicle(scen, d)
+    yield v
+    v.stop()
+
+
+@pytest.fixture
+def conn(vehicle):
+    c = gcs_connection(vehicle)
+    yield c
+    c.close()
+
+
+def cli(vehicle, *args, timeout=60):
+    return subprocess.run([sys.executable, "-m", "gcs_tools.cli", *args, "--url", vehicle.gcs_url],
+                          capture_output=True, text=True, cwd=ROOT, timeout=timeout)
+
+
+def test_heartbeat_says_px4_quadrotor_armed_stabilized(conn):
+    hb = wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1)
+    assert hb.type == M.MAV_TYPE_QUADROTOR and hb.autopilot == M.MAV_AUTOPILOT_PX4
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+    assert hb.custom_mode == MODE_STABILIZED << 16
+
+
+def test_parameter_list_has_every_index_once(conn):
+    conn.mav.param_request_list_send(conn.target_system, 1)
+    table = make_param_table()
+    seen = {}
+    deadline = time.monotonic() + 10
+    while len(seen) < len(table) and time.monotonic() < deadline:
+        m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+        if m is not None:
+            assert m.param_count == len(table)
+            seen[m.param_index] = m.param_id
+    assert sorted(seen) == list(range(len(table)))
+    assert [seen[i] for i in range(len(table))] == [p.name for p in table]
+    conn.mav.param_request_read_send(conn.target_system, 1, b"", 3)         # by index
+    m = wait_for(conn, "PARAM_VALUE", lambda m: m.param_index == 3)
+    assert m.param_id == table.name_at(3)
+
+
+def test_params_round_trip_with_the_cli(vehicle):
+    assert cli(vehicle, "params", "get", "ATT_POLE").stdout.strip() == "ATT_POLE = 0.9"
+    res = cli(vehicle, "params", "set", "SUP_ERR_DEG", "12.5")
+    assert res.returncode == 0 and "SUP_ERR_DEG = 12.5" in res.stdout
+    assert cli(vehicle, "params", "get", "SUP_ERR_DEG").stdout.strip() == "SUP_ERR_DEG = 12.5"
+    res = cli(vehicle, "params", "set", "REF_AXES", "2")                   # integer, bytewise encoded
+    assert res.returncode == 0 and "REF_AXES = 2" in res.stdout
+    cli(vehicle, "params", "set", "REF_AXES", "3")
+    listing = cli(vehicle, "params", "list").stdout.splitlines()
+    assert len(listing) == len(make_param_table())
+
+
+def test_param_set_out_of_range_is_rejected_with_old_value_and_reason(vehicle):
+    res = cli(vehicle, "params", "set", "ATT_POLE", "1.5")
+    assert res.returncode == 1
+    assert "outside allowed range" in res.stdout and "ATT_POLE = 0.9" in res.stdout
+
+
+def test_param_set_with_wrong_type_is_rejected(conn):
+    raw = struct.unpack("<f", struct.pack("<i", 1))[0]
+    conn.mav.param_set_send(conn.target_system, 1, b"ATT_POLE", raw, M.MAV_PARAM_TYPE_INT32)
+    assert "wrong type" in wait_text(conn, lambda text: "ATT_POLE" in text)
+    m = wait_for(conn, "PARAM_VALUE", lambda m: m.param_id == "ATT_POLE")
+    assert m.param_value == pytest.approx(0.9)
+
+
+def _ack(conn, cmd, *params):
+    p = list(params) + [0.0] * (7 - len(params))
+    conn.mav.command_long_send(conn.target_system, 1, cmd, 0, *p)
+    return wait_for(conn, "COMMAND_ACK", lambda m: m.command == cmd).result
+
+
+def test_every_command_gets_an_ack(conn):
+    assert _ack(conn, M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_UNSUPPORTED
+    assert _ack(conn, 42424) == M.MAV_RESULT_UNSUPPORTED
+    assert _ack(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, math.nan) == M.MAV_RESULT_DENIED
+    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, 3) == M.MAV_RESULT_UNSUPPORTED        # POSCTL
+    conn.mav.command_long_send(conn.target_system, 1, M.MAV_CMD_REQUEST_MESSAGE, 0,
+                               M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+    av = wait_for(conn, "AUTOPILOT_VERSION")
+    assert av.capabilities & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    assert av.capabilities & M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    assert _ack(conn, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1) == M.MAV_RESULT_ACCEPTED
+    assert _ack(conn, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION) == M.MAV_RESULT_ACCEPTED
+    wait_for(conn, "HOME_POSITION")
+    conn.mav.mission_request_list_send(conn.target_system, 1, 0)
+    assert wait_for(conn, "MISSION_COUNT").count == 0
+
+
+def test_set_message_interval_changes_the_rate(conn):
+    assert _ack(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 20_000) == M.MAV_RESULT_ACCEPTED
+    wait_for(conn, "ATTITUDE")
+    t0, n = time.monotonic(), 0
+    while time.monotonic() - t0 < 2.0:
+        if conn.recv_match(type="ATTITUDE", blocking=True, timeout=0.2):
+            n += 1
+    assert 60 <= n <= 120                    # 50 Hz for 2 s (real-time paced; bounds, not exact)
+    assert _ack(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 0) == M.MAV_RESULT_ACCEPTED
+
+
+def test_telemetry_streams_and_inertia_estimates(conn):
+    for kind in ("SYS_STATUS", "ATTITUDE", "ATTITUDE_QUATERNION", "ATTITUDE_TARGET", "LOCAL_POSITION_NED",
+                 "ACTUATOR_OUTPUT_STATUS"):
+        wait_for(conn, kind)
+    names = set()
+    deadline = time.monotonic() + 5
+    while names != {"EST_JX", "EST_JY", "EST_CONV", "EST_MODE"} and time.monotonic() < deadline:
+        m = conn.recv_match(type="NAMED_VALUE_FLOAT", blocking=True, timeout=0.5)
+        if m is not None:
+            names.add(m.name)
+    assert names == {"EST_JX", "EST_JY", "EST_CONV", "EST_MODE"}
+    s = wait_for(conn, "SYS_STATUS")
+    assert s.onboard_control_sensors_health & M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+
+
+def _roll_deg(conn):
+    return math.degrees(wait_for(conn, "ATTITUDE").roll)
+
+
+class Streamer:
+    """SET_ATTITUDE_TARGET at 20 Hz from a thread, on its own connection (as an offboard API would)."""
+
+    def __init__(self, vehicle, roll_deg):
+        from pymavlink import mavutil
+        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{vehicle.fw_gcs_port}", source_system=254,
+                                               dialect="common")
+        self.q = list(euler_to_quat(math.radians(roll_deg), 0.0, 0.0))
+        self.running = True
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        while self.running:
+            self.conn.mav.set_attitude_target_send(0, 1, 1, 0b011, self.q, 0, 0, 0, 0.5)
+            time.sleep(0.05)
+
+    def stop(self):
+        self.running = False
+        self.thread.join()
+        self.conn.close()
+
+
+def _fresh(conn):
+    while conn.recv_match(blocking=False):
+        pass
+
+
+def test_setpoint_is_followed_then_loss_triggers_level_and_hold(vehicle, conn):
+    s = Streamer(vehicle, 10.0)
+    try:
+        time.sleep(0.5)
+        assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_OFFBOARD) == M.MAV_RESULT_ACCEPTED
+        hb = wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1 and m.custom_mode == MODE_OFFBOARD << 16,
+                      timeout=3)
+        assert hb.base_mode & M.MAV_MODE_FLAG_GUIDED_ENABLED
+        time.sleep(1.0)                                   # settling time ~0.6 s at poles 0.9
+        _fresh(conn)
+        assert _roll_deg(conn) == pytest.approx(10.0, abs=0.5)
+    finally:
+        s.stop()
+    text = wait_for(conn, "STATUSTEXT", lambda m: "setpoint stream lost" in m.text, timeout=4)   # SP_LOSS_T 1 s
+    assert text.severity == M.MAV_SEVERITY_CRITICAL
+    time.sleep(1.5)
+    _fresh(conn)
+    assert abs(_roll_deg(conn)) < 0.5
+    hb = wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1)
+    assert hb.custom_mode == MODE_STABILIZED << 16
+
+
+def test_offboard_without_setpoints_is_denied(conn):
+    time.sleep(1.2)
+    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_OFFBOARD) == M.MAV_RESULT_DENIED
+
+
+@pytest.mark.parametrize("q,thrust,why", [
+    ((math.nan, 0, 0, 0), 0.5, "not finite"),
+    ((0.5, 0.0, 0.0, 0.0), 0.5, "norm"),
+    ((0.0, 0.0, 0.0, 0.0), 0.5, "norm"),
+    (euler_to_quat(math.radians(60), 0, 0), 0.5, "SP_TILT_MAX"),
+    ((1.0, 0.0, 0.0, 0.0), 1.7, "thrust"),
+    ((1.0, 0.0, 0.0, 0.0), math.inf, "thrust"),
+])
+def test_bad_setpoints_are_rejected_without_effect(conn, q, thrust, why):
+    before = wait_for(conn, "SYS_STATUS").errors_count3            # rejected setpoints
+    conn.mav.set_attitude_target_send(0, conn.target_system, 1, 0b011, list(q), 0, 0, 0, thrust)
+    assert why in wait_text(conn, lambda text: "setpoint" in text)
+    assert wait_for(conn, "SYS_STATUS", lambda m: m.errors_count3 > before).errors_count3 == before + 1
+    assert abs(_roll_deg(conn)) < 1.0
+
+
+def test_apply_inertia_command_and_cli(vehicle, conn):
+    assert _ack(conn, CMD_APPLY_INERTIA) == M.MAV_RESULT_ACCEPTED
+    res = cli(vehicle, "apply-inertia")
+    assert res.returncode == 0 and "ATT_J_X =" in res.stdout
+
+
+def test_cli_fails_clearly_without_a_vehicle():
+    from gcs_fixtures import free_port
+    res = subprocess.run([sys.executable, "-m", "gcs_tools.cli", "params", "list", "--url",
+                          f"udpin:127.0.0.1:{free_port()}", "--timeout", "1.5"], capture_output=True, text=True,
+                         cwd=ROOT, timeout=60)
+    assert res.returncode == 1 and "no vehicle heartbeat" in res.stderr
+
+
+def test_inertia_step_moves_est_jx(tmp_path):
+    scen = tmp_path / "step.toml"
+    scen.write_text('[scenario]\nduration_s = 1e6\n[[events]]\nt_s = 4.0\ntype = "inertia"\njx_kg_m2 = 0.03\n'
+                    '[firmware.params]\nVEH_ARM_START = 1\nREF_MODE = 2\n')
+    v = start_vehicle(scen, tmp_path, "--speed", "2")
+    try:
+        conn = gcs_connection(v)
+        before = wait_for(conn, "NAMED_VALUE_FLOAT", lambda m: m.name == "EST_JX" and m.time_boot_ms > 3000,
+                          timeout=20).value
+        after = wait_for(conn, "NAMED_VALUE_FLOAT", lambda m: m.name == "EST_JX" and m.time_boot_ms > 8000,
+                         timeout=20).value
+        conn.close()
+    finally:
+        v.stop()
+    assert before == pytest.approx(0.01, rel=0.05)
+    assert after == pytest.approx(0.03, rel=0.05)
