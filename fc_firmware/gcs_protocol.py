@@ -21,11 +21,20 @@ from .flightlog import CONTROL_ARRAY, CONTROL_FIELDS
 from .mavlink_io import statustext
 from .params import ParamError
 from .rotation import euler_to_quat
-from .setpoints import SetpointRejected, SetpointStream, from_attitude_target, from_manual_control
+from .setpoints import SetpointRejected, SetpointStream, TiltSetpoint, from_attitude_target, from_manual_control
+
+HOLD_SETPOINT = TiltSetpoint()
 
 M = mavlink2
-MODE_STABILIZED, MODE_OFFBOARD = 7, 6        # PX4 main modes
-MODE_NAMES_PX4 = {MODE_STABILIZED: "STABILIZED", MODE_OFFBOARD: "OFFBOARD"}
+MODE_STABILIZED, MODE_OFFBOARD, MODE_AUTO = 7, 6, 4     # PX4 main modes
+SUB_LOITER = 3                                            # PX4 AUTO sub mode: LOITER ("hold")
+MODE_HOLD = MODE_AUTO | SUB_LOITER << 8                   # our key: main | sub << 8
+MODE_NAMES_PX4 = {MODE_STABILIZED: "STABILIZED", MODE_OFFBOARD: "OFFBOARD", MODE_HOLD: "HOLD"}
+
+
+def px4_custom_mode(mode: int) -> int:
+    """HEARTBEAT custom_mode of a mode key: main mode in bits 16-23, sub mode in bits 24-31."""
+    return (mode & 0xFF) << 16 | (mode >> 8) << 24
 CMD_APPLY_INERTIA = M.MAV_CMD_USER_1         # copy Ĵx, Ĵy into ATT_J_X, ATT_J_Y
 CMD_EXCITE = M.MAV_CMD_USER_2                # param1: 1 start the onboard square wave now, 0 stop
 FW_VERSION = (0, 1, 0)
@@ -38,7 +47,8 @@ SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | 
 INT_TYPES = (M.MAV_PARAM_TYPE_UINT8, M.MAV_PARAM_TYPE_INT8, M.MAV_PARAM_TYPE_UINT16, M.MAV_PARAM_TYPE_INT16,
              M.MAV_PARAM_TYPE_UINT32, M.MAV_PARAM_TYPE_INT32)
 INERTIA_NAMES = ("EST_JX", "EST_JY", "EST_CONV", "EST_MODE")
-CONVERGED_REL = 0.01          # Ĵ moved less than 1 % over the last second: "converged"
+CONVERGED_REL = 0.01          # Ĵ moved less than 1 % over the last second ...
+CONVERGED_UPDATES = 50        # ... after at least this many estimator updates: "converged"
 
 #: default stream intervals [us] by message id; SET_MESSAGE_INTERVAL changes them
 DEFAULT_INTERVALS_US = {
@@ -95,7 +105,8 @@ class GroundStationProtocol:
 
     def __post_init__(self) -> None:
         self.nav_mode = MODE_STABILIZED
-        self.setpoints = SetpointStream()
+        self.setpoints = SetpointStream()        # SET_ATTITUDE_TARGET: used in OFFBOARD
+        self.sticks = SetpointStream()           # MANUAL_CONTROL: used in STABILIZED
         self.intervals_us = dict(DEFAULT_INTERVALS_US)
         self._next_due: dict[int, int] = {}
         self._texts: list[tuple[int, str]] = []
@@ -184,9 +195,9 @@ class GroundStationProtocol:
         try:
             sp = from_manual_control(m, self.fc.params)
         except SetpointRejected as exc:
-            self.setpoints.rejected += 1
+            self.sticks.rejected += 1
             return self._reject("rejected_setpoints", str(exc))
-        self.setpoints.accept(sp, now_us, "MANUAL_CONTROL")
+        self.sticks.accept(sp, now_us, "MANUAL_CONTROL")
         return []
 
     def _on_command_int(self, m, now_us):
@@ -223,15 +234,16 @@ class GroundStationProtocol:
             return M.MAV_RESULT_DENIED, self._reject("rejected_commands", f"arm: param1 {arm:g} not 0 or 1")
         return M.MAV_RESULT_ACCEPTED, []
 
-    def _cmd_set_mode(self, base_mode: float, main_mode: float):
-        if not int(base_mode) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or main_mode not in MODE_NAMES_PX4:
+    def _cmd_set_mode(self, base_mode: float, main_mode: float, sub_mode: float):
+        mode = int(main_mode) | (int(sub_mode) << 8 if main_mode == MODE_AUTO else 0)
+        if not int(base_mode) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or mode not in MODE_NAMES_PX4:
             return M.MAV_RESULT_UNSUPPORTED, self._reject(
-                "rejected_commands", f"mode {main_mode:g}: only STABILIZED (7) and OFFBOARD (6)")
-        if main_mode == MODE_OFFBOARD and not self.setpoints.fresh(self.time_us, self.fc.params["SP_LOSS_T"]):
+                "rejected_commands", f"mode {main_mode:g}/{sub_mode:g}: only STABILIZED 7, OFFBOARD 6, HOLD 4/3")
+        if mode == MODE_OFFBOARD and not self.setpoints.fresh(self.time_us, self.fc.params["SP_LOSS_T"]):
             return M.MAV_RESULT_DENIED, self._reject("rejected_commands", "offboard: no setpoint stream")
-        if self.nav_mode != main_mode:
-            self.nav_mode = int(main_mode)
-            self.status_text(f"mode {MODE_NAMES_PX4[self.nav_mode]}")
+        if self.nav_mode != mode:
+            self.nav_mode = mode
+            self.status_text(f"mode {MODE_NAMES_PX4[mode]}")
         return M.MAV_RESULT_ACCEPTED, []
 
     def _cmd_message_interval(self, msg_id: float, interval_us: float):
@@ -278,14 +290,23 @@ class GroundStationProtocol:
 
     # -- the flight loop's view --------------------------------------------------------------
     def setpoint(self, now_us: int):
-        """The setpoint for this iteration (offboard stream, sticks, or the failsafe's level hold)."""
+        """The setpoint for this iteration, by mode: OFFBOARD the SET_ATTITUDE_TARGET stream,
+        STABILIZED the MANUAL_CONTROL sticks, HOLD level at constant height. A stream that stops
+        for SP_LOSS_T fails safe: offboard to HOLD (as PX4 does), sticks to level."""
         timeout = self.fc.params["SP_LOSS_T"]
-        if self.setpoints.check_loss(now_us, timeout):
-            self.status_text(f"setpoint stream lost for {timeout:g} s: failsafe level and hold",
-                             M.MAV_SEVERITY_CRITICAL)
-            if self.nav_mode == MODE_OFFBOARD:
-                self.nav_mode = MODE_STABILIZED
-        return self.setpoints.setpoint
+        if self.nav_mode == MODE_OFFBOARD:
+            if self.setpoints.check_loss(now_us, timeout):
+                self.status_text(f"setpoint stream lost for {timeout:g} s: failsafe HOLD (level, hold height)",
+                                 M.MAV_SEVERITY_CRITICAL)
+                self.nav_mode = MODE_HOLD
+            else:
+                return self.setpoints.setpoint
+        elif self.nav_mode == MODE_STABILIZED:
+            if self.sticks.check_loss(now_us, timeout):
+                self.status_text(f"manual control lost for {timeout:g} s: failsafe level, hold height",
+                                 M.MAV_SEVERITY_CRITICAL)
+            return self.sticks.setpoint
+        return HOLD_SETPOINT
 
     # -- telemetry ---------------------------------------------------------------------------
     def telemetry(self, now_us: int) -> list:
@@ -314,6 +335,8 @@ class GroundStationProtocol:
         h = self._j_history
         if len(h) < 2 or h[-1][0] - h[0][0] < 900_000:
             return False
+        if min(self.fc.roll.estimator.rls.updates, self.fc.pitch.estimator.rls.updates) < CONVERGED_UPDATES:
+            return False        # unchanged is not converged: the estimate must have seen excitation
         return all(abs(h[-1][i] / h[0][i] - 1.0) < CONVERGED_REL for i in (1, 2))
 
     def _stream(self, msg_id: int) -> list:
@@ -330,12 +353,12 @@ class GroundStationProtocol:
         base = (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
                 | (M.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
                 | (M.MAV_MODE_FLAG_GUIDED_ENABLED if self.nav_mode == MODE_OFFBOARD else 0))
-        if not self.plant_ok or self.fc.fallback or self.setpoints.lost:
+        if not self.plant_ok or self.fc.fallback or self.setpoints.lost or self.sticks.lost:
             state = M.MAV_STATE_CRITICAL if armed else M.MAV_STATE_STANDBY
         else:
             state = M.MAV_STATE_ACTIVE if armed else M.MAV_STATE_STANDBY
         return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
-                                           self.nav_mode << 16, state, 3)
+                                           px4_custom_mode(self.nav_mode), state, 3)
 
     def _autopilot_version(self):
         major, minor, patch = FW_VERSION
@@ -353,6 +376,7 @@ class GroundStationProtocol:
                                                           | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_AHRS)
         if self.fc.fallback:
             health &= ~M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+        health |= M.MAV_SYS_STATUS_GEOFENCE     # absent, so not failing (MAVProxy reads a clear bit as a breach)
         errors = c.bad_frames + c.rejected_setpoints + c.rejected_params + c.rejected_commands
         clip = lambda v: min(int(v), 65535)  # noqa: E731
         return M.MAVLink_sys_status_message(SENSORS, SENSORS, health, 0, 0, -1, -1, 0, clip(errors),
@@ -405,7 +429,7 @@ class _Command:
 
 COMMANDS = {
     M.MAV_CMD_COMPONENT_ARM_DISARM: _Command(GroundStationProtocol._cmd_arm, 1),
-    M.MAV_CMD_DO_SET_MODE: _Command(GroundStationProtocol._cmd_set_mode, 2),
+    M.MAV_CMD_DO_SET_MODE: _Command(GroundStationProtocol._cmd_set_mode, 3),
     M.MAV_CMD_SET_MESSAGE_INTERVAL: _Command(GroundStationProtocol._cmd_message_interval, 2),
     M.MAV_CMD_REQUEST_MESSAGE: _Command(GroundStationProtocol._cmd_request_message, 1),
     M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _Command(GroundStationProtocol._cmd_capabilities, 1),

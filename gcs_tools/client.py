@@ -148,7 +148,7 @@ def cmd_setpoint(a) -> int:
                                           M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
                                           | M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE,
                                           list(q), 0.0, 0.0, math.radians(a.yaw_rate), a.thrust)
-        if a.offboard and not offboard_sent and time.monotonic() > end - a.duration + 0.3:
+        if not offboard_sent and time.monotonic() > end - a.duration + 0.3:    # stream first, as PX4 wants
             r = command(conn, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_OFFBOARD)
             say(f"offboard: {result_name(r)}")
             offboard_sent = True
@@ -227,14 +227,13 @@ def add_subcommands(sub) -> None:
     p.add_argument("value", nargs="?", type=float)
     common(p)
     p.set_defaults(func=cmd_params)
-    p = sub.add_parser("setpoint", help="stream an attitude setpoint (SET_ATTITUDE_TARGET)")
+    p = sub.add_parser("setpoint", help="fly an attitude setpoint in OFFBOARD (SET_ATTITUDE_TARGET stream)")
     p.add_argument("--roll", type=float, default=0.0, help="roll [deg]")
     p.add_argument("--pitch", type=float, default=0.0, help="pitch [deg]")
     p.add_argument("--yaw-rate", type=float, default=0.0, help="yaw rate [deg/s]")
     p.add_argument("--thrust", type=float, default=0.5, help="0.5 holds height, 1 climbs, 0 sinks")
     p.add_argument("--for", dest="duration", type=float, default=5.0, help="how long to stream [s]")
     p.add_argument("--rate", type=float, default=20.0, help="stream rate [Hz]")
-    p.add_argument("--offboard", action="store_true", help="also switch the vehicle to OFFBOARD")
     common(p)
     p.set_defaults(func=cmd_setpoint)
     p = sub.add_parser("watch", help="live attitude and inertia estimates")

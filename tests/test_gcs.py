@@ -10,7 +10,7 @@ import pytest
 from pymavlink.dialects.v20 import common as M
 
 from fc_firmware.flight_controller import make_param_table
-from fc_firmware.gcs_protocol import CMD_APPLY_INERTIA, MODE_OFFBOARD, MODE_STABILIZED
+from fc_firmware.gcs_protocol import CMD_APPLY_INERTIA, MODE_HOLD, MODE_OFFBOARD, MODE_STABILIZED, px4_custom_mode
 from fc_firmware.rotation import euler_to_quat
 
 from conftest import ROOT, SCENARIOS
@@ -101,6 +101,7 @@ def test_every_command_gets_an_ack(conn):
     assert _ack(conn, 42424) == M.MAV_RESULT_UNSUPPORTED
     assert _ack(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, math.nan) == M.MAV_RESULT_DENIED
     assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, 3) == M.MAV_RESULT_UNSUPPORTED        # POSCTL
+    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, 4, 4) == M.MAV_RESULT_UNSUPPORTED     # AUTO.MISSION
     conn.mav.command_long_send(conn.target_system, 1, M.MAV_CMD_REQUEST_MESSAGE, 0,
                                M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
     av = wait_for(conn, "AUTOPILOT_VERSION")
@@ -184,13 +185,14 @@ def test_setpoint_is_followed_then_loss_triggers_level_and_hold(vehicle, conn):
         assert _roll_deg(conn) == pytest.approx(10.0, abs=0.5)
     finally:
         s.stop()
-    text = wait_for(conn, "STATUSTEXT", lambda m: "setpoint stream lost" in m.text, timeout=4)   # SP_LOSS_T 1 s
-    assert text.severity == M.MAV_SEVERITY_CRITICAL
+    text = wait_text(conn, lambda t: "setpoint stream lost" in t, timeout=4)   # SP_LOSS_T 1 s
+    assert "failsafe HOLD" in text
     time.sleep(1.5)
     _fresh(conn)
     assert abs(_roll_deg(conn)) < 0.5
     hb = wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1)
-    assert hb.custom_mode == MODE_STABILIZED << 16
+    assert hb.custom_mode == px4_custom_mode(MODE_HOLD) == (4 << 16 | 3 << 24)      # PX4 AUTO.LOITER
+    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_STABILIZED) == M.MAV_RESULT_ACCEPTED
 
 
 def test_offboard_without_setpoints_is_denied(conn):
