@@ -246,3 +246,39 @@ def test_inertia_step_moves_est_jx(tmp_path):
         v.stop()
     assert before == pytest.approx(0.01, rel=0.05)
     assert after == pytest.approx(0.03, rel=0.05)
+
+
+def test_manual_control_sticks_fly_in_stabilized(conn):
+    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_STABILIZED) == M.MAV_RESULT_ACCEPTED
+    end = time.monotonic() + 2.0
+    while time.monotonic() < end:                       # y = 400: roll 0.4 x SP_MAN_TILT = 10 deg
+        conn.mav.manual_control_send(conn.target_system, 0, 400, 500, 0, 0)
+        time.sleep(0.05)
+    _fresh(conn)
+    assert _roll_deg(conn) == pytest.approx(10.0, abs=0.5)
+    conn.mav.manual_control_send(conn.target_system, 0, 400, 1200, 0, 0)     # z out of range
+    assert "z = 1200" in wait_text(conn, lambda t: "manual control" in t)
+    text = wait_text(conn, lambda t: "manual control lost" in t, timeout=4)
+    assert "level" in text
+    time.sleep(1.5)
+    _fresh(conn)
+    assert abs(_roll_deg(conn)) < 0.5
+
+
+def test_cli_arm_setpoint_and_watch_on_the_ground(tmp_path):
+    v = start_vehicle(SCENARIOS / "hover.toml", tmp_path)
+    try:
+        res = cli(v, "arm")
+        assert res.returncode == 0 and "MAV_RESULT_ACCEPTED" in res.stdout
+        time.sleep(2.0)                                                         # climbing to 2 m
+        res = cli(v, "setpoint", "--roll", "10", "--for", "3")
+        assert res.returncode == 0, res.stderr
+        rolls = [float(ln.split()[1]) for ln in res.stdout.splitlines() if ln.startswith("roll")]
+        assert rolls and rolls[-1] == pytest.approx(10.0, abs=0.5)
+        assert "offboard: MAV_RESULT_ACCEPTED" in res.stdout
+        res = cli(v, "watch", "--for", "2", "--period", "0.5")
+        assert res.returncode == 0 and "Jx_hat" in res.stdout
+        res = cli(v, "disarm")
+        assert res.returncode == 0
+    finally:
+        v.stop()

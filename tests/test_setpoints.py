@@ -1,0 +1,75 @@
+"""Setpoint validation and mapping, parameter encoding (pure)."""
+import math
+import struct
+
+import pytest
+from hypothesis import given, strategies as st
+from pymavlink.dialects.v20 import common as M
+
+from fc_firmware.flight_controller import make_param_table
+from fc_firmware.gcs_protocol import decode_param, encode_param
+from fc_firmware.rotation import euler_to_quat
+from fc_firmware.setpoints import (SetpointRejected, SetpointStream, TiltSetpoint, from_attitude_target,
+                                   from_manual_control)
+
+P = make_param_table()
+
+
+def sat(q=(1.0, 0.0, 0.0, 0.0), yaw_rate=0.0, thrust=0.5, mask=0b011):
+    return M.MAVLink_set_attitude_target_message(0, 1, 1, mask, list(q), 0.0, 0.0, yaw_rate, thrust)
+
+
+def test_attitude_target_maps_quaternion_yaw_rate_and_thrust():
+    sp = from_attitude_target(sat(euler_to_quat(0.1, -0.2, 1.3), 0.3, 0.75), TiltSetpoint(), P)
+    assert sp.roll_rad == pytest.approx(0.1) and sp.pitch_rad == pytest.approx(-0.2)
+    assert sp.yaw_rate_rad_s == pytest.approx(0.3)
+    assert sp.climb_m_s == pytest.approx(0.5 * P["SP_CLIMB_MAX"])
+
+
+def test_type_mask_is_honoured():
+    last = TiltSetpoint(0.05, 0.07, 0.0, 0.0)
+    mask = (M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE | M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
+            | M.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE)
+    sp = from_attitude_target(sat((math.nan,) * 4, math.nan, math.nan, mask), last, P)   # ignored fields unchecked
+    assert (sp.roll_rad, sp.pitch_rad, sp.yaw_rate_rad_s, sp.climb_m_s) == (0.05, 0.07, 0.0, 0.0)
+
+
+@given(st.floats(allow_nan=True, allow_infinity=True), st.floats(allow_nan=True, allow_infinity=True),
+       st.floats(allow_nan=True, allow_infinity=True), st.floats(allow_nan=True, allow_infinity=True),
+       st.floats(allow_nan=True, allow_infinity=True), st.floats(allow_nan=True, allow_infinity=True))
+def test_any_attitude_target_is_accepted_finite_and_in_range_or_rejected(q0, q1, q2, q3, yaw_rate, thrust):
+    try:
+        sp = from_attitude_target(sat((q0, q1, q2, q3), yaw_rate, thrust), TiltSetpoint(), P)
+    except SetpointRejected:
+        return
+    tilt = math.radians(P["SP_TILT_MAX"])
+    assert all(math.isfinite(v) for v in (sp.roll_rad, sp.pitch_rad, sp.yaw_rate_rad_s, sp.climb_m_s))
+    assert abs(sp.roll_rad) <= tilt + 1e-9 and abs(sp.pitch_rad) <= tilt + 1e-9
+    assert abs(sp.yaw_rate_rad_s) <= math.radians(P["SP_YAWR_MAX"]) and abs(sp.climb_m_s) <= P["SP_CLIMB_MAX"]
+
+
+def test_manual_control_sticks():
+    m = M.MAVLink_manual_control_message(1, 1000, -400, 1000, 0, 0)
+    sp = from_manual_control(m, P)
+    assert sp.pitch_rad == pytest.approx(-math.radians(P["SP_MAN_TILT"]))       # stick forward: nose down
+    assert sp.roll_rad == pytest.approx(-0.4 * math.radians(P["SP_MAN_TILT"]))
+    assert sp.climb_m_s == pytest.approx(P["SP_CLIMB_MAX"])
+    with pytest.raises(SetpointRejected, match="x = 1500"):
+        from_manual_control(M.MAVLink_manual_control_message(1, 1500, 0, 500, 0, 0), P)
+
+
+def test_stream_loss_is_reported_once_and_levels():
+    s = SetpointStream()
+    s.accept(TiltSetpoint(0.1, 0.0, 0.0, 0.3), 1_000_000, "x")
+    assert not s.check_loss(1_900_000, 1.0)
+    assert s.check_loss(2_000_001, 1.0)
+    assert s.setpoint == TiltSetpoint() and not s.check_loss(3_000_000, 1.0)
+
+
+@pytest.mark.parametrize("value", [0, 1, 3, -7, 100000])
+def test_integer_params_are_bytewise(value):
+    raw, ptype = encode_param(value, True)
+    assert ptype == M.MAV_PARAM_TYPE_INT32
+    assert struct.pack("<f", raw) == struct.pack("<i", value)
+    assert decode_param(raw, ptype) == value
+    assert encode_param(0.25, False) == (0.25, M.MAV_PARAM_TYPE_REAL32)
