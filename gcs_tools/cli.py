@@ -9,6 +9,7 @@ def main(argv: list[str] | None = None) -> int:
     from fc_firmware import main as fc_main
     from sitl_plant import main as plant_main
 
+    from . import bridge as bridge_mod
     from . import client
     from . import run as run_mod
     from . import up as up_mod
@@ -27,8 +28,14 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("up", help="long-running headless SITL vehicles for ground stations", description=up_mod.__doc__)
     up_mod.add_arguments(p)
     p.set_defaults(func=up_mod.main)
+    p = sub.add_parser("bridge", help="publish vehicles' telemetry on zenoh (and forward setpoints back)",
+                       description=bridge_mod.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    bridge_mod.add_arguments(p)
+    p.set_defaults(func=bridge_mod.main)
     client.add_subcommands(sub)
     args = ap.parse_args(argv)
+    if args.command == "watch" and args.zenoh:
+        return bridge_mod.watch_zenoh(args)
     if args.func.__module__ == client.__name__:
         return client.run_client(args.func, args)
     return args.func(args)

@@ -239,6 +239,10 @@ def add_subcommands(sub) -> None:
     p = sub.add_parser("watch", help="live attitude and inertia estimates")
     p.add_argument("--for", dest="duration", type=float, default=0.0, help="stop after this long (0: never)")
     p.add_argument("--period", type=float, default=0.5, help="seconds between lines")
+    p.add_argument("--zenoh", action="store_true", help="from zenoh (quadsitl bridge) instead of MAVLink")
+    p.add_argument("--zenoh-connect", action="append", default=[],
+                   help="zenoh endpoint (default tcp/127.0.0.1:7447, the bridge's)")
+    p.add_argument("--key", default="quadsitl/*/inertia", help="zenoh key expression (wildcards allowed)")
     common(p)
     p.set_defaults(func=cmd_watch)
     p = sub.add_parser("excite", help="start or stop the onboard +-5 deg square wave")

@@ -47,6 +47,7 @@ class Run:
     def __init__(self, args: argparse.Namespace) -> None:
         self.args = args
         self.children: list[tuple[str, subprocess.Popen]] = []
+        self.logs: list[str] = []
 
     def _spawn(self, name: str, module: str, argv: list[str], **kw) -> subprocess.Popen:
         cmd = [sys.executable, "-u", "-m", module, *argv]
@@ -65,16 +66,18 @@ class Run:
                 p.kill()
                 p.wait()
 
-    def start(self, path: Path, sc: scenario_mod.Scenario) -> tuple[subprocess.Popen, subprocess.Popen]:
+    def start(self, path: Path, sc: scenario_mod.Scenario, k: int = 0) -> tuple[subprocess.Popen, subprocess.Popen]:
+        """Vehicle k of the run: a plant and a firmware (instance = --instance + k)."""
         a = self.args
         t0 = time.monotonic()
-        plant_argv = [str(path), "--port", str(a.plant_port), "--instance", str(a.instance)]
+        instance = a.instance + k
+        plant_argv = [str(path), "--port", str(a.plant_port + k if a.plant_port else 0), "--instance", str(instance)]
         if a.duration is not None:
             plant_argv += ["--duration", str(a.duration)]
         if a.realtime:
             plant_argv.append("--realtime")
         if a.plant_stats:
-            plant_argv += ["--stats", a.plant_stats]
+            plant_argv += ["--stats", _nth(a.plant_stats, k, a.instances)]
         plant = self._spawn("plant", "sitl_plant.main", plant_argv, stdout=subprocess.PIPE, text=True)
         line = plant.stdout.readline()     # "LISTENING host:port": no boot race
         if not line.startswith("LISTENING"):
@@ -83,9 +86,10 @@ class Run:
         address = line.split()[1]
         threading.Thread(target=_drain, args=(plant.stdout,), daemon=True).start()
         log = a.log or str(Path("logs") / f"{sc.name}.tlog")
+        log = _nth(log, k, a.instances)
         Path(log).parent.mkdir(parents=True, exist_ok=True)
         fc_argv = ["--plant", address, "--scenario", str(path), "--log", log, "--once",
-                   "--instance", str(a.instance), "--progress-s", str(a.progress_s)]
+                   "--instance", str(instance), "--progress-s", str(a.progress_s)]
         if a.realtime:
             fc_argv.append("--realtime")
         if not a.gcs:
@@ -93,36 +97,63 @@ class Run:
         for item in a.param:
             fc_argv += ["--param", item]
         if a.fc_stats:
-            fc_argv += ["--stats", a.fc_stats]
+            fc_argv += ["--stats", _nth(a.fc_stats, k, a.instances)]
         fc = self._spawn("fc", "fc_firmware.main", fc_argv)
-        say(f"plant on {address}, firmware log {log}; started in {time.monotonic() - t0:.2f} s")
-        self.log_path = log
+        say(f"vehicle {1 + instance}: plant on {address}, firmware log {log}; started in {time.monotonic() - t0:.2f} s")
+        self.logs.append(log)
         return plant, fc
 
-    def supervise(self, plant: subprocess.Popen, fc: subprocess.Popen) -> int:
-        while True:
-            rc_plant, rc_fc = plant.poll(), fc.poll()
-            if rc_plant is not None and rc_plant != 0:
-                raise ChildFailed(f"plant exited with code {rc_plant}")
-            if rc_fc is not None and rc_fc != 0:
-                raise ChildFailed(f"firmware exited with code {rc_fc}")
-            if rc_plant == 0:
-                try:
-                    rc_fc = fc.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    raise ChildFailed("firmware did not stop after the plant finished") from None
-                if rc_fc != 0:
-                    raise ChildFailed(f"firmware exited with code {rc_fc}")
-                return 0
-            if rc_fc == 0:   # the plant may have finished in the same instant
-                try:
-                    rc_plant = plant.wait(timeout=2)
-                except subprocess.TimeoutExpired:
-                    raise ChildFailed("firmware stopped before the plant finished") from None
-                if rc_plant != 0:
-                    raise ChildFailed(f"plant exited with code {rc_plant}")
-                return 0
+    @staticmethod
+    def outcome(plant: subprocess.Popen, fc: subprocess.Popen) -> str | None:
+        """None while flying, "" when finished cleanly, else what went wrong."""
+        rc_plant, rc_fc = plant.poll(), fc.poll()
+        if rc_plant is not None and rc_plant != 0:
+            return f"plant exited with code {rc_plant}"
+        if rc_fc is not None and rc_fc != 0:
+            return f"firmware exited with code {rc_fc}"
+        if rc_plant == 0:
+            try:
+                rc_fc = fc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                return "firmware did not stop after the plant finished"
+            return "" if rc_fc == 0 else f"firmware exited with code {rc_fc}"
+        if rc_fc == 0:   # the plant may have finished in the same instant
+            try:
+                rc_plant = plant.wait(timeout=2)
+            except subprocess.TimeoutExpired:
+                return "firmware stopped before the plant finished"
+            return "" if rc_plant == 0 else f"plant exited with code {rc_plant}"
+        return None
+
+    def supervise(self, pairs: list[tuple[subprocess.Popen, subprocess.Popen]]) -> int:
+        """Wait for every vehicle; one that fails is reported and the others keep flying."""
+        pending = dict(enumerate(pairs))
+        failed = 0
+        while pending:
+            for k, (plant, fc) in list(pending.items()):
+                result = self.outcome(plant, fc)
+                if result is None:
+                    continue
+                del pending[k]
+                if result:
+                    failed += 1
+                    say(f"error: vehicle {1 + self.args.instance + k}: {result}"
+                        + ("; the others keep flying" if pending else ""))
+                    for p in (plant, fc):
+                        if p.poll() is None:
+                            p.terminate()
             time.sleep(0.02)
+        if failed:
+            raise ChildFailed(f"{failed} of {len(pairs)} vehicle(s) failed")
+        return 0
+
+
+def _nth(path: str, k: int, n: int) -> str:
+    """``path`` for vehicle k of n: unchanged for a single vehicle, else with -<k+1> before the suffix."""
+    if n == 1:
+        return path
+    p = Path(path)
+    return str(p.with_name(f"{p.stem}-{k + 1}{p.suffix}"))
 
 
 class ChildFailed(RuntimeError):
@@ -141,8 +172,10 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--realtime", action="store_true", help="real time instead of lockstep")
     ap.add_argument("--log", help="firmware log path (default: logs/<scenario name>.tlog)")
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="firmware parameter override")
-    ap.add_argument("--instance", type=int, default=0, help="instance number (system id 1+i)")
-    ap.add_argument("--plant-port", type=int, default=0, help="plant TCP port (default 0: a free port)")
+    ap.add_argument("--instance", type=int, default=0, help="instance number of the first vehicle (system id 1+i)")
+    ap.add_argument("--instances", type=int, default=1,
+                    help="fly N independent vehicles, each in its own lockstep (logs get -1..-N)")
+    ap.add_argument("--plant-port", type=int, default=0, help="plant TCP port of the first vehicle (default 0: free ports)")
     ap.add_argument("--progress-s", type=float, default=1.0, help="status line period (wall s)")
     ap.add_argument("--gcs", action="store_true",
                     help="open the firmware's GCS links (UDP 18570+i -> 14550+i, 14580+i -> 14540+i)")
@@ -164,9 +197,9 @@ def main(args: argparse.Namespace) -> int:
 
     old = signal.signal(signal.SIGTERM, on_signal)
     try:
-        plant, fc = run.start(path, sc)
-        rc = run.supervise(plant, fc)
-        say(f"done: {sc.name}, log {run.log_path}")
+        pairs = [run.start(path, sc, k) for k in range(args.instances)]
+        rc = run.supervise(pairs)
+        say(f"done: {sc.name}, log{'s' if len(run.logs) > 1 else ''} {', '.join(run.logs)}")
         return rc
     except ChildFailed as exc:
         say(f"error: {exc}; stopping")

@@ -26,7 +26,8 @@ def say(msg: str) -> None:
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--instances", type=int, default=1, help="number of vehicles (default 1)")
-    ap.add_argument("--scenario", default="hover", help="scenario for every vehicle (default: hover)")
+    ap.add_argument("--scenario", action="append", default=None,
+                    help="scenario (default: hover); repeat to give vehicle k the k-th one")
     ap.add_argument("--realtime", action="store_true", help="free-running real time instead of paced lockstep")
     ap.add_argument("--speed", type=float, default=1.0, help="lockstep pacing, x real time (0: as fast as possible)")
     ap.add_argument("--log-dir", default="logs", help="firmware logs go to LOG_DIR/vehicle<sysid>.tlog")
@@ -41,9 +42,14 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
 
 
 def main(a: argparse.Namespace) -> int:
+    names = a.scenario or ["hover"]
+    if len(names) not in (1, a.instances):
+        say(f"error: {len(names)} scenarios for {a.instances} vehicles: give one, or one per vehicle")
+        return 2
     try:
-        path = resolve_scenario(a.scenario)
-        validate(path)
+        paths = [resolve_scenario(n) for n in names]
+        for path in paths:
+            validate(path)
     except (scenario_mod.ScenarioError, ConfigError) as exc:
         say(f"error: {exc}")
         return 2
@@ -57,6 +63,7 @@ def main(a: argparse.Namespace) -> int:
     try:
         for k in range(a.instances):
             i = a.instance_base + k
+            path = paths[k if len(paths) > 1 else 0]
             off = lambda base, dflt: (dflt if base is None else base) + k   # noqa: E731
             plant_port = off(a.plant_port, 4560 + a.instance_base)
             plant_argv = [str(path), "--port", str(plant_port), "--duration", str(a.duration)]
