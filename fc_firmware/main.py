@@ -346,6 +346,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(args: argparse.Namespace) -> int:
     i = args.instance
+    if not 0 <= i <= 254:
+        log(f"error: --instance {i}: must be 0..254 (MAVLink system id 1 + instance)")
+        return 2
     if args.plant is None:
         args.plant = f"127.0.0.1:{BASE_PLANT_PORT + i}"
     args.gcs_port = GCS_PORT + i if args.gcs_port is None else args.gcs_port

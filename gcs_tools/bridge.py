@@ -103,8 +103,9 @@ class VehicleState:
 
 
 class Bridge:
-    def __init__(self, urls: list[str], session, setpoints: bool) -> None:
+    def __init__(self, urls: list[str], session, setpoints: bool, stamp_wall: bool = False) -> None:
         self.session = session
+        self.stamp_wall = stamp_wall
         self.conns = []
         for url in urls:
             self.conns.append(mavutil.mavlink_connection(url, source_system=255, source_component=191,
@@ -122,6 +123,8 @@ class Bridge:
         pub = self._pubs.get(key)
         if pub is None:
             pub = self._pubs[key] = self.session.declare_publisher(key)
+        if self.stamp_wall:          # benchmark only: publish wall time, for latency
+            value = {**value, "pub_wall_ns": time.time_ns()}
         pub.put(json.dumps(value))
 
     # -- MAVLink -> zenoh --------------------------------------------------------------------
@@ -243,6 +246,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--zenoh-connect", action="append", default=[], help="zenoh endpoint to connect to (repeatable)")
     ap.add_argument("--setpoints", action="store_true", help="forward quadsitl/<sysid>/setpoint to the vehicles")
     ap.add_argument("--for", dest="duration", type=float, default=0.0, help="stop after this long (0: never)")
+    ap.add_argument("--stamp-wall", action="store_true", help="add pub_wall_ns to samples (latency benchmarks)")
 
 
 def main(a: argparse.Namespace) -> int:
@@ -255,7 +259,7 @@ def main(a: argparse.Namespace) -> int:
         say(f"error: cannot open zenoh session ({a.zenoh_mode}, listen {listen}, connect {a.zenoh_connect}): {exc}")
         return 2
     try:
-        bridge = Bridge(urls, session, a.setpoints)
+        bridge = Bridge(urls, session, a.setpoints, a.stamp_wall)
     except Exception as exc:
         session.close()
         say(f"error: cannot open MAVLink {urls}: {exc}")

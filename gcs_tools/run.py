@@ -14,6 +14,8 @@ from fc_firmware.config import ConfigError, load_firmware_table
 from fc_firmware.flight_controller import make_param_table
 from sitl_plant import scenario as scenario_mod
 
+from .ports import add_port_arguments, port_argv
+
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 DEFAULT_SCENARIO = "default"
 
@@ -84,7 +86,6 @@ class Run:
             plant.wait()
             raise ChildFailed(f"plant did not start (exit code {plant.returncode})")
         address = line.split()[1]
-        threading.Thread(target=_drain, args=(plant.stdout,), daemon=True).start()
         log = a.log or str(Path("logs") / f"{sc.name}.tlog")
         log = _nth(log, k, a.instances)
         Path(log).parent.mkdir(parents=True, exist_ok=True)
@@ -94,12 +95,19 @@ class Run:
             fc_argv.append("--realtime")
         if not a.gcs:
             fc_argv.append("--no-gcs")
+        fc_argv += port_argv(a, k)
         for item in a.param:
             fc_argv += ["--param", item]
         if a.fc_stats:
             fc_argv += ["--stats", _nth(a.fc_stats, k, a.instances)]
         fc = self._spawn("fc", "fc_firmware.main", fc_argv)
-        say(f"vehicle {1 + instance}: plant on {address}, firmware log {log}; started in {time.monotonic() - t0:.2f} s")
+        line = plant.stdout.readline()     # "CONNECTED ...": the firmware is up and flying
+        if not line.startswith("CONNECTED"):
+            raise ChildFailed(f"firmware did not connect to the plant (plant exit {plant.wait()}, "
+                              f"firmware exit {fc.poll()})")
+        threading.Thread(target=_drain, args=(plant.stdout,), daemon=True).start()
+        say(f"vehicle {1 + instance}: plant on {address}, firmware log {log}; first sample "
+            f"{time.monotonic() - t0:.2f} s after start")
         self.logs.append(log)
         return plant, fc
 
@@ -179,6 +187,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--progress-s", type=float, default=1.0, help="status line period (wall s)")
     ap.add_argument("--gcs", action="store_true",
                     help="open the firmware's GCS links (UDP 18570+i -> 14550+i, 14580+i -> 14540+i)")
+    add_port_arguments(ap)
     ap.add_argument("--fc-stats", help="write the firmware's loop statistics (JSON) here")
     ap.add_argument("--plant-stats", help="write the plant's run statistics (JSON) here")
 

@@ -11,12 +11,14 @@ import argparse
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 from fc_firmware.config import ConfigError
 from sitl_plant import scenario as scenario_mod
 
+from .ports import add_port_arguments, port_argv
 from .run import resolve_scenario, validate
 
 
@@ -33,10 +35,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--log-dir", default="logs", help="firmware logs go to LOG_DIR/vehicle<sysid>.tlog")
     ap.add_argument("--instance-base", type=int, default=0, help="first instance number (port offset)")
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="firmware parameter override")
-    ap.add_argument("--gcs-remote-port", type=int, help="GCS port of instance 0 (default 14550; +i per instance)")
-    ap.add_argument("--api-remote-port", type=int, help="offboard API port of instance 0 (default 14540; +i)")
-    ap.add_argument("--gcs-port", type=int, help="firmware GCS link port of instance 0 (default 18570; +i)")
-    ap.add_argument("--api-port", type=int, help="firmware offboard link port of instance 0 (default 14580; +i)")
+    add_port_arguments(ap)
     ap.add_argument("--plant-port", type=int, help="plant port of instance 0 (default 4560; +i)")
     ap.add_argument("--duration", type=float, default=1e9, help="simulated seconds (default: until stopped)")
 
@@ -75,16 +74,16 @@ def main(a: argparse.Namespace) -> int:
                 raise RuntimeError(f"plant {i} did not start (exit {plant.wait()})")
             fc_argv = ["--plant", line.split()[1], "--scenario", str(path), "--instance", str(i),
                        "--log", str(Path(a.log_dir) / f"vehicle{1 + i}.tlog"), "--progress-s", "1e9",
-                       "--gcs-port", str(off(a.gcs_port, 18570 + a.instance_base)),
-                       "--api-port", str(off(a.api_port, 14580 + a.instance_base)),
-                       "--gcs-remote", f"127.0.0.1:{off(a.gcs_remote_port, 14550 + a.instance_base)}",
-                       "--api-remote", f"127.0.0.1:{off(a.api_remote_port, 14540 + a.instance_base)}"]
+                       *port_argv(a, k)]
             if a.realtime:
                 fc_argv.append("--realtime")
             for item in a.param:
                 fc_argv += ["--param", item]
             fc = subprocess.Popen([sys.executable, "-u", "-m", "fc_firmware.main", *fc_argv])
             vehicles[1 + i] = [plant, fc]
+            if not plant.stdout.readline().startswith("CONNECTED"):    # one vehicle boots at a time
+                raise RuntimeError(f"firmware {i} did not connect to its plant")
+            threading.Thread(target=lambda f=plant.stdout: [None for _ in f], daemon=True).start()
             gcs = off(a.gcs_remote_port, 14550 + a.instance_base)
             api = off(a.api_remote_port, 14540 + a.instance_base)
             print(f"vehicle {1 + i}: GCS udpin:127.0.0.1:{gcs} (MAVProxy --master=udp:127.0.0.1:{gcs}, QGC UDP {gcs}); "

@@ -121,6 +121,7 @@ class PlantProcess:
                     last_cmd = time.monotonic_ns()
             if not answered:
                 self.missed_commands += 1
+                self._warn(f"no command for sample t={t_us} us within its period ({self.missed_commands} missed)")
             if time.monotonic_ns() - last_cmd > timeout_ns and self.check.armed:
                 log(f"t={t_us / 1e6:.3f} s: no actuator command for {self.args.actuator_timeout_s} s: motors stopped")
                 self.check.armed = False
@@ -152,6 +153,7 @@ class PlantProcess:
         finally:
             srv.close()
         log(f"firmware connected from {peer[0]}:{peer[1]}")
+        print(f"CONNECTED {peer[0]}:{peer[1]}", flush=True)
         link = MavStream(conn, PLANT_SYSID, PLANT_COMPID)
         self.wall_start = time.monotonic()
         try:

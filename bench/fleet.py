@@ -1,0 +1,140 @@
+"""Fleet capacity in real time, per-process CPU and memory, and zenoh latency of the inertia stream.
+
+    python bench/fleet.py [--duration 60] [--sizes 1 2 4 8 12 16]
+
+For each fleet size N (until one fails): `quadsitl run default --instances N --realtime` for
+--duration simulated (= wall) seconds, with GCS links and one zenoh bridge for all vehicles.
+A size passes with zero missed samples: no plant period without the firmware's answer
+(plant `missed_commands`) and no gap in the samples the firmware saw (`missed_samples`).
+CPU [% of one core] and RSS are read from /proc near the end of each run. The zenoh latency is
+publish (bridge) to receive (a subscriber in this process), from wall stamps the bridge adds.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+CLK = os.sysconf("SC_CLK_TCK")
+
+
+def proc_sample(pid: int) -> tuple[float, int, str]:
+    """(cpu seconds, RSS bytes, name) of a live process."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    cpu = (int(fields[11]) + int(fields[12])) / CLK
+    rss = 0
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                rss = int(line.split()[1]) * 1024
+    with open(f"/proc/{pid}/cmdline", "rb") as f:
+        cmd = f.read().split(b"\0")
+    name = "plant" if b"sitl_plant.main" in cmd else "fc" if b"fc_firmware.main" in cmd else "bridge"
+    return cpu, rss, name
+
+
+def children(pid: int) -> list[int]:
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
+    return [int(p) for p in out]
+
+
+def run_fleet(n: int, duration: float, base: int) -> dict:
+    import zenoh
+    from gcs_tools.bridge import zenoh_config
+    with tempfile.TemporaryDirectory() as tmp:
+        zport = base + 900
+        run = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", "default", "--instances", str(n),
+                                "--realtime", "--duration", str(duration), "--gcs", "--gcs-remote-port", str(base),
+                                "--api-remote-port", str(base + 100), "--gcs-port", str(base + 200),
+                                "--api-port", str(base + 300),
+                                "--log", f"{tmp}/f.tlog", "--plant-stats", f"{tmp}/p.json", "--fc-stats", f"{tmp}/f.json",
+                                "--progress-s", "1e9"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                               text=True)
+        urls = [x for i in range(n) for x in ("--url", f"udpin:127.0.0.1:{base + i}")]
+        bridge = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "bridge", *urls, "--zenoh-listen",
+                                   f"tcp/127.0.0.1:{zport}", "--stamp-wall"], cwd=ROOT,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(2.0 + 1.5 * n)              # vehicles boot one after the other
+        lat = []
+        session = zenoh.open(zenoh_config("peer", [], [f"tcp/127.0.0.1:{zport}"]))
+        sub = session.declare_subscriber(
+            "quadsitl/*/inertia", lambda s: lat.append(time.time_ns() - json.loads(s.payload.to_string())["pub_wall_ns"]))
+        t_start = time.monotonic()
+        first = {}
+        time.sleep(2.0)
+        pids = children(run.pid) + [bridge.pid]
+        for pid in pids:
+            try:
+                first[pid] = proc_sample(pid)
+            except FileNotFoundError:
+                pass
+        t_first = time.monotonic()
+        time.sleep(max(duration - 6.0, 1.0))
+        last = {}
+        for pid in first:
+            try:
+                last[pid] = proc_sample(pid)
+            except FileNotFoundError:
+                pass
+        span = time.monotonic() - t_first
+        run.wait(timeout=duration + 120)
+        if run.returncode != 0:
+            print(run.stderr.read()[-3000:], file=sys.stderr)
+        sub.undeclare()
+        session.close()
+        bridge.terminate()
+        bridge.wait()
+        per = {"plant": [], "fc": [], "bridge": []}
+        for pid, (cpu1, rss, name) in last.items():
+            per[name].append((100.0 * (cpu1 - first[pid][0]) / span, rss))
+        plant = [json.loads(Path(f"{tmp}/p-{k + 1}.json" if n > 1 else f"{tmp}/p.json").read_text()) for k in range(n)]
+        fc = [json.loads(Path(f"{tmp}/f-{k + 1}.json" if n > 1 else f"{tmp}/f.json").read_text()) for k in range(n)]
+        lat.sort()
+        return {
+            "n": n, "ok": run.returncode == 0,
+            "missed_commands": sum(p["missed_commands"] for p in plant),
+            "missed_samples": sum(f["missed_samples"] for f in fc),
+            "per_process": {k: (sum(c for c, _ in v) / len(v) if v else 0.0, max((r for _, r in v), default=0))
+                            for k, v in per.items()},
+            "total_cpu_pct": sum(c for v in per.values() for c, _ in v),
+            "latency_ms": (lat[len(lat) // 2] / 1e6, lat[int(0.99 * len(lat))] / 1e6, len(lat)) if lat else None,
+            "fc_p99_us": max(f["compute_us_p99"] for f in fc), "elapsed": time.monotonic() - t_start,
+        }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1, 2, 4, 8, 12, 16])
+    a = ap.parse_args()
+    print(f"machine: {os.cpu_count()} cores; real time, {a.duration:g} s per fleet size", flush=True)
+    best = 0
+    for n in a.sizes:
+        print(f"[N={n}] flying ...", flush=True)
+        r = run_fleet(n, a.duration, 24550 + 20 * n)
+        pp = r["per_process"]
+        lat = r["latency_ms"]
+        passed = r["ok"] and r["missed_commands"] == 0 and r["missed_samples"] == 0
+        print(f"  N={n:2d} {'PASS' if passed else 'FAIL'}: missed commands {r['missed_commands']}, missed samples "
+              f"{r['missed_samples']}; CPU total {r['total_cpu_pct']:.0f} % of a core; per process: "
+              f"plant {pp['plant'][0]:.1f} % / {pp['plant'][1] / 2**20:.0f} MiB, "
+              f"fc {pp['fc'][0]:.1f} % / {pp['fc'][1] / 2**20:.0f} MiB, "
+              f"bridge {pp['bridge'][0]:.1f} % / {pp['bridge'][1] / 2**20:.0f} MiB; "
+              + (f"zenoh latency p50 {lat[0]:.2f} ms p99 {lat[1]:.2f} ms ({lat[2]} samples)" if lat else "no zenoh samples"),
+              flush=True)
+        if not passed:
+            break
+        best = n
+    print(f"largest real-time fleet with zero missed samples: {best} (goal >= 8)")
+
+
+if __name__ == "__main__":
+    main()
