@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 from . import attitude, height, miac, mixer, mrac, reference, setpoints, supervisor, yaw
 from .flightlog import ADAPT_ARRAY, CONTROL_ARRAY
+from .gcs_params import PARAMS as GCS_PARAMS
 from .height import HeightController
 from .params import Param, ParamGroup, ParamTable
 from .reference import ReferenceGenerator
@@ -30,7 +31,7 @@ PARAMS = ParamGroup("VEH", [
 ])
 
 ALL_GROUPS = (PARAMS, attitude.PARAMS, miac.PARAMS, mrac.PARAMS, supervisor.PARAMS, height.PARAMS, yaw.PARAMS,
-              mixer.PARAMS, reference.PARAMS, setpoints.PARAMS)
+              mixer.PARAMS, reference.PARAMS, setpoints.PARAMS, GCS_PARAMS)
 HEIGHT_OFFSET_MAX_M = 100.0   # how far climb commands may move the height reference from HGT_SP_M
 AXIS_DESIGN_PARAM = {"roll": "ATT_J_X", "pitch": "ATT_J_Y"}
 

@@ -26,6 +26,7 @@ from .setpoints import SetpointRejected, SetpointStream, TiltSetpoint, from_atti
 HOLD_SETPOINT = TiltSetpoint()
 
 M = mavlink2
+
 MODE_STABILIZED, MODE_OFFBOARD, MODE_AUTO = 7, 6, 4     # PX4 main modes
 SUB_LOITER = 3                                            # PX4 AUTO sub mode: LOITER ("hold")
 MODE_HOLD = MODE_AUTO | SUB_LOITER << 8                   # our key: main | sub << 8
@@ -113,6 +114,8 @@ class GroundStationProtocol:
         self._j_history: list[tuple[int, float, float]] = []
         self.plant_ok = False
         self.time_us = 0
+        self.last_gcs_heartbeat_us: int | None = None
+        self.gcs_lost = False
         self._next_text_id = 0
 
     # -- events ------------------------------------------------------------------------------
@@ -142,6 +145,11 @@ class GroundStationProtocol:
         return handler(m, now_us) if handler else []
 
     def _on_heartbeat(self, m, now_us):
+        if m.type == M.MAV_TYPE_GCS:
+            if self.gcs_lost:
+                self.gcs_lost = False
+                self.status_text("GCS link regained")
+            self.last_gcs_heartbeat_us = now_us
         return []
 
     def _on_param_request_list(self, m, now_us):
@@ -293,6 +301,7 @@ class GroundStationProtocol:
         """The setpoint for this iteration, by mode: OFFBOARD the SET_ATTITUDE_TARGET stream,
         STABILIZED the MANUAL_CONTROL sticks, HOLD level at constant height. A stream that stops
         for SP_LOSS_T fails safe: offboard to HOLD (as PX4 does), sticks to level."""
+        self._check_gcs_link(now_us)
         timeout = self.fc.params["SP_LOSS_T"]
         if self.nav_mode == MODE_OFFBOARD:
             if self.setpoints.check_loss(now_us, timeout):
@@ -307,6 +316,19 @@ class GroundStationProtocol:
                                  M.MAV_SEVERITY_CRITICAL)
             return self.sticks.setpoint
         return HOLD_SETPOINT
+
+    def _check_gcs_link(self, now_us: int) -> None:
+        """GCS heartbeat loss (only once a GCS has been heard): report, and HOLD if GCS_LOSS_ACT = 1."""
+        p = self.fc.params
+        last = self.last_gcs_heartbeat_us
+        if last is None or self.gcs_lost or now_us - last <= p["GCS_HB_LOSS_T"] * 1e6:
+            return
+        self.gcs_lost = True
+        if p["GCS_LOSS_ACT"] == 1 and self.fc.armed:
+            self.nav_mode = MODE_HOLD
+            self.status_text(f"GCS heartbeat lost for {p['GCS_HB_LOSS_T']:g} s: failsafe HOLD", M.MAV_SEVERITY_CRITICAL)
+        else:
+            self.status_text(f"GCS heartbeat lost for {p['GCS_HB_LOSS_T']:g} s", M.MAV_SEVERITY_WARNING)
 
     # -- telemetry ---------------------------------------------------------------------------
     def telemetry(self, now_us: int) -> list:

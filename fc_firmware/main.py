@@ -262,8 +262,11 @@ class FirmwareProcess:
                         self.serve_gcs(max(self.last_time_us, 0))
                 if plant_ready:
                     for m in link.receive(0.0):
-                        if m.get_type() == "HIL_STATE_QUATERNION":
+                        kind = m.get_type()
+                        if kind == "HIL_STATE_QUATERNION":
                             self.iterate(link, m)
+                        elif kind == "STATUSTEXT":      # the simulator's scenario events
+                            self.event(max(self.last_time_us, 0), m.text, m.severity)
                     self.gcs.counters.plant_bad_frames = link.bad_frames
                     last_sample, reported = time.monotonic(), 0
                     continue

@@ -142,7 +142,11 @@ def cmd_setpoint(a) -> int:
     end = time.monotonic() + a.duration
     offboard_sent = False
     last_print = 0.0
+    last_hb = 0.0
     while time.monotonic() < end:
+        if time.monotonic() - last_hb >= 1.0:          # a GCS heartbeat, as ground stations send
+            last_hb = time.monotonic()
+            conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         t_ms = int(time.monotonic() * 1000) & 0xFFFFFFFF
         conn.mav.set_attitude_target_send(t_ms, conn.target_system, conn.target_component,
                                           M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
@@ -170,8 +174,11 @@ def cmd_watch(a) -> int:
     est: dict[str, float] = {}
     att = None
     end = time.monotonic() + a.duration if a.duration else math.inf
-    last = 0.0
+    last = last_hb = 0.0
     while time.monotonic() < end:
+        if time.monotonic() - last_hb >= 1.0:
+            last_hb = time.monotonic()
+            conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         m = conn.recv_match(type=["ATTITUDE", "NAMED_VALUE_FLOAT", "STATUSTEXT"], blocking=True, timeout=1.0)
         if m is None:
             say("(no telemetry)")

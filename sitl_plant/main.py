@@ -8,7 +8,9 @@ import socket
 import sys
 import time
 
-from fc_firmware.mavlink_io import LinkClosed, MavStream
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fc_firmware.mavlink_io import LinkClosed, MavStream, statustext
 
 from . import scenario as scenario_mod
 from .hil_link import CommandCheck, sample_messages
@@ -44,6 +46,7 @@ class PlantProcess:
         self.step_ns = 0
         self.wall_start = 0.0
         self._warned = 0
+        self._events_sent: list = []
 
     def _warn(self, text: str) -> None:
         self._warned += 1
@@ -52,10 +55,13 @@ class PlantProcess:
 
     def _send_sample(self, link: MavStream) -> int:
         v = self.vehicle
-        for ev in v.apply_events():
+        texts = []
+        for ev in v.apply_events():     # also told to the firmware (after the sample), so its log shows them
             log(f"t={ev.time_us / 1e6:.3f} s: event: {ev.text}")
+            self._events_sent.append(ev)
+            texts += statustext(mavlink2.MAV_SEVERITY_NOTICE, f"plant event: {ev.text}", len(self._events_sent))
         m = self.sensors.measure(v.x, v.xdot, v.params.gravity_m_s2)
-        link.send(*sample_messages(v.time_us, m))
+        link.send(*sample_messages(v.time_us, m), *texts)
         return v.time_us
 
     def _take(self, msgs, t_us: int) -> bool:
