@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import socket
 
-from .mavlink_io import new_mav
+from .mavlink_io import Framer, new_mav
 
 MAX_PEERS = 8
 
@@ -24,10 +24,13 @@ class UdpLink:
         self.sock.setblocking(False)
         self.address = self.sock.getsockname()
         self.peers: list[tuple[str, int]] = [remote] if remote else []
-        self._rx = new_mav(system_id, component_id)
+        self._rx = Framer(new_mav(system_id, component_id))
         self.tx = new_mav(system_id, component_id)
-        self.bad_frames = 0
         self.datagrams = 0
+
+    @property
+    def bad_frames(self) -> int:
+        return self._rx.bad
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -49,16 +52,11 @@ class UdpLink:
         return out
 
     def _parse(self, data: bytes) -> list:
-        rx = self._rx
-        try:
-            msgs = rx.parse_buffer(data) or []
-        except Exception:
-            msgs = []
-            self.bad_frames += 1
-        rx.buf, rx.buf_index = bytearray(), 0        # a datagram never continues into the next
-        good = [m for m in msgs if m.get_type() != "BAD_DATA"]
-        self.bad_frames += len(msgs) - len(good)
-        return good
+        """Every frame in one datagram; a datagram never continues into the next."""
+        msgs = self._rx.feed(data)
+        while self._rx.buf:
+            msgs += self._rx.flush()
+        return msgs
 
     def send(self, msg, to: tuple[str, int] | None = None) -> None:
         data = msg.pack(self.tx)

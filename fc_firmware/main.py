@@ -31,6 +31,7 @@ BASE_PLANT_PORT = 4560
 GCS_PORT, GCS_REMOTE_PORT = 18570, 14550       # PX4 SITL: GCS link
 API_PORT, API_REMOTE_PORT = 14580, 14540       # PX4 SITL: offboard API link
 GCS_BUDGET = 64                                # datagrams drained per link and iteration
+MAX_SAMPLE_JUMP_US = 1_000_000                 # a sample further ahead is implausible: not adopted
 ARMED_BIT = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
 LOCKSTEP_FLAG = 1
 
@@ -57,6 +58,8 @@ class LoopStats:
         self.out_of_order = 0
         self.missed_samples = 0
         self.gcs_faults = 0
+        self.repeated_samples = 0
+        self.implausible_time = 0
 
     def summary(self) -> dict:
         c = sorted(self.compute_ns)
@@ -64,7 +67,8 @@ class LoopStats:
         return {"iterations": self.iterations, "compute_us_mean": (sum(c) / len(c) / 1e3) if c else 0.0,
                 "compute_us_p50": pick(0.5), "compute_us_p99": pick(0.99), "compute_us_max": pick(1.0),
                 "bad_samples": self.bad_samples, "out_of_order": self.out_of_order,
-                "missed_samples": self.missed_samples, "gcs_faults": self.gcs_faults}
+                "missed_samples": self.missed_samples, "gcs_faults": self.gcs_faults,
+                "repeated_samples": self.repeated_samples, "implausible_time": self.implausible_time}
 
 
 class FirmwareProcess:
@@ -88,6 +92,7 @@ class FirmwareProcess:
         self.last_controls = (0.0, 0.0, 0.0, 0.0)
         self._last_print = 0.0
         self._period_warned = False
+        self._last_answer = None
 
     def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         log(f"t={max(time_us, 0) / 1e6:.3f} s: {text}")
@@ -108,10 +113,21 @@ class FirmwareProcess:
     def iterate(self, link: MavStream, m) -> None:
         """One loop iteration on HIL_STATE_QUATERNION ``m``; always answers the sample."""
         t_us = m.time_usec
+        if t_us == self.last_time_us and self._last_answer is not None:
+            self.stats.repeated_samples += 1      # the plant re-sent it (a frame was lost): answer again
+            link.send(self._last_answer)
+            return
+        if self.last_time_us >= 0 and t_us - self.last_time_us > MAX_SAMPLE_JUMP_US:
+            self.stats.implausible_time += 1      # one bad frame must not move the time base
+            if self.stats.implausible_time <= 10 or self.stats.implausible_time % 1000 == 0:
+                self.event(self.last_time_us, f"sample t={t_us} us jumps more than {MAX_SAMPLE_JUMP_US} us ahead: "
+                           f"ignored (#{self.stats.implausible_time})", mavlink2.MAV_SEVERITY_WARNING)
+            return
         if t_us <= self.last_time_us:
             self.stats.out_of_order += 1
-            self.event(t_us, f"sample t={t_us} us not after {self.last_time_us} us: ignored",
-                       mavlink2.MAV_SEVERITY_WARNING)
+            if self.stats.out_of_order <= 10 or self.stats.out_of_order % 1000 == 0:
+                self.event(self.last_time_us, f"sample t={t_us} us not after {self.last_time_us} us: ignored "
+                           f"(#{self.stats.out_of_order})", mavlink2.MAV_SEVERITY_WARNING)
             return
         period = self.fc.params["VEH_PERIOD_US"]
         if self.last_time_us >= 0:
@@ -126,8 +142,9 @@ class FirmwareProcess:
         sample = self._sample(m)
         if sample is None:   # hold the last command; count it
             self.stats.bad_samples += 1
-            self.event(t_us, "invalid sample (NaN or unnormalised quaternion): holding last command",
-                       mavlink2.MAV_SEVERITY_WARNING)
+            if self.stats.bad_samples <= 10 or self.stats.bad_samples % 1000 == 0:
+                self.event(t_us, f"invalid sample (NaN or unnormalised quaternion): holding last command "
+                           f"(#{self.stats.bad_samples})", mavlink2.MAV_SEVERITY_WARNING)
             controls = self.last_controls
         else:
             self._run_schedule(t_us)
@@ -148,8 +165,8 @@ class FirmwareProcess:
         self.send_telemetry(t_us)
         mode = ARMED_BIT if self.fc.armed else 0
         flags = LOCKSTEP_FLAG if self.args.lockstep else 0
-        link.send(mavlink2.MAVLink_hil_actuator_controls_message(
-            t_us, list(controls) + [0.0] * 12, mode, flags))
+        self._last_answer = mavlink2.MAVLink_hil_actuator_controls_message(t_us, list(controls) + [0.0] * 12, mode, flags)
+        link.send(self._last_answer)
 
     def _run_schedule(self, t_us: int) -> None:
         """Scheduled parameter changes and commands due at this sample (simulation time)."""
@@ -207,6 +224,7 @@ class FirmwareProcess:
                        mavlink2.MAV_SEVERITY_CRITICAL)
             self.last_time_us = -1
             self.home_alt_mm = None
+            self._last_answer = None
 
     def serve_gcs(self, now_us: int) -> None:
         """Drain every GCS link within its budget and answer (also while the plant is silent)."""
@@ -270,6 +288,9 @@ class FirmwareProcess:
                     self.gcs.counters.plant_bad_frames = link.bad_frames
                     last_sample, reported = time.monotonic(), 0
                     continue
+                for m in link.flush_pending():       # quiet: a pending partial frame was garbage
+                    if m.get_type() == "HIL_STATE_QUATERNION":
+                        self.iterate(link, m)
                 silent = time.monotonic() - last_sample
                 if silent >= timeout * (reported + 1):
                     reported += 1

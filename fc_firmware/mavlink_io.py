@@ -27,6 +27,69 @@ def statustext(severity: int, text: str, text_id: int) -> list:
 
 
 
+STX_V1, STX_V2 = 0xFE, 0xFD
+
+
+class Framer:
+    """Resynchronising MAVLink 1/2 framing of a byte stream.
+
+    Finds a start byte, takes the frame length from the header and lets pymavlink's
+    ``decode`` check the CRC. A candidate that fails is abandoned at its start byte only:
+    scanning resumes at the next byte, so a real frame is never lost to garbage in front of
+    it (pymavlink's own parser drops the failed candidate whole, real frames inside included).
+    """
+
+    def __init__(self, mav) -> None:
+        self.mav = mav
+        self.buf = bytearray()
+        self.bad = 0                 # garbage spans and failed candidates
+
+    def feed(self, data: bytes) -> list:
+        self.buf += data
+        return self._scan(skip_pending=False)
+
+    def flush(self) -> list:
+        """Give up on a pending (incomplete) candidate: rescan the bytes after its start byte."""
+        return self._scan(skip_pending=True) if self.buf else []
+
+    def _scan(self, skip_pending: bool) -> list:
+        buf, out, i = self.buf, [], 0
+        while True:
+            n = len(buf)
+            j2, j1 = buf.find(STX_V2, i), buf.find(STX_V1, i)
+            j = j2 if j1 < 0 else j1 if j2 < 0 else min(j1, j2)
+            if j < 0:
+                if i < n:
+                    self.bad += 1
+                i = n
+                break
+            if j > i:
+                self.bad += 1
+            if buf[j] == STX_V2:
+                total = 12 + buf[j + 1] + (13 if buf[j + 2] & 1 else 0) if n - j >= 3 else None
+            else:
+                total = 8 + buf[j + 1] if n - j >= 2 else None
+            if total is None or n - j < total:          # incomplete
+                if skip_pending:     # quiet: real frames arrive whole, so every incomplete one is garbage
+                    self.bad += 1
+                    i = j + 1
+                    continue
+                i = j
+                break
+            try:
+                m = self.mav.decode(buf[j:j + total])
+            except Exception:        # bad CRC, bad length: not a frame at this byte
+                m = None
+            if m is None or isinstance(m, mavlink2.MAVLink_unknown):   # unknown id: no CRC check possible
+                self.bad += 1
+                i = j + 1
+            else:
+                out.append(m)
+                i = j + total
+        del buf[:i]
+        return out
+
+
 class LinkClosed(ConnectionError):
     """The peer closed the connection."""
 
@@ -38,44 +101,35 @@ class MavStream:
         self.sock = sock
         self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.mav = new_mav(system_id, component_id)
-        self.bad_frames = 0
+        self.framer = Framer(self.mav)
         self.bytes_in = 0
+
+    @property
+    def bad_frames(self) -> int:
+        return self.framer.bad
 
     def send(self, *msgs) -> None:
         self.sock.sendall(b"".join(m.pack(self.mav) for m in msgs))
 
     def receive(self, timeout_s: float | None) -> list:
-        """Messages that arrive within ``timeout_s`` (at least one read); [] on timeout.
-
-        Raises :class:`LinkClosed` when the peer has closed the connection.
+        """Messages that arrive within ``timeout_s`` (at least one read); on a quiet timeout, what a
+        pending partial candidate was hiding. Raises :class:`LinkClosed` when the peer has closed.
         """
         self.sock.settimeout(timeout_s)
         try:
             data = self.sock.recv(65536)
         except (socket.timeout, BlockingIOError):
-            return []
+            return self.framer.flush() if timeout_s else []
         except (ConnectionResetError, BrokenPipeError) as exc:
             raise LinkClosed(str(exc)) from None
         if not data:
             raise LinkClosed("peer closed the connection")
         self.bytes_in += len(data)
-        return self.parse(data)
+        return self.framer.feed(data)
 
-    def parse(self, data: bytes) -> list:
-        out = []
-        try:
-            msgs = self.mav.parse_buffer(data) or []
-        except Exception:  # pymavlink raises on some malformations even in robust mode
-            self.bad_frames += 1
-            self.mav.buf = bytearray()
-            self.mav.buf_index = 0
-            return out
-        for m in msgs:
-            if m.get_type() == "BAD_DATA":
-                self.bad_frames += 1
-            else:
-                out.append(m)
-        return out
+    def flush_pending(self) -> list:
+        """After a quiet interval: a pending partial frame is garbage; return what it hid."""
+        return self.framer.flush()
 
     def close(self) -> None:
         try:

@@ -42,6 +42,7 @@ class PlantProcess:
         self.check = CommandCheck()
         self.duration_us = round(args.duration * 1e6) if args.duration is not None else sc.duration_us
         self.stalls = 0
+        self.resends = 0
         self.missed_commands = 0
         self.step_ns = 0
         self.wall_start = 0.0
@@ -61,7 +62,8 @@ class PlantProcess:
             self._events_sent.append(ev)
             texts += statustext(mavlink2.MAV_SEVERITY_NOTICE, f"plant event: {ev.text}", len(self._events_sent))
         m = self.sensors.measure(v.x, v.xdot, v.params.gravity_m_s2)
-        link.send(*sample_messages(v.time_us, m), *texts)
+        self._last_sample = sample_messages(v.time_us, m)
+        link.send(*self._last_sample, *texts)
         return v.time_us
 
     def _take(self, msgs, t_us: int) -> bool:
@@ -96,13 +98,20 @@ class PlantProcess:
                     time.sleep(wait)
             t_us = self._send_sample(link)
             waited = 0.0
+            next_report = self.args.stall_report_s
             while True:
-                if self._take(link.receive(self.args.stall_report_s), t_us):
+                if self._take(link.receive(self.args.resend_s), t_us):
                     break
-                waited += self.args.stall_report_s
-                self.stalls += 1
-                log(f"lockstep stalled at t={t_us / 1e6:.3f} s: no answer from the firmware for {waited:.1f} s "
-                    "(simulation time frozen)")
+                waited += self.args.resend_s
+                # a lost frame must not hang lockstep: send the same sample again (the firmware answers a
+                # repeated sample without running another iteration)
+                link.send(*self._last_sample)
+                self.resends += 1
+                if waited >= next_report:
+                    next_report += self.args.stall_report_s
+                    self.stalls += 1
+                    log(f"lockstep stalled at t={t_us / 1e6:.3f} s: no answer from the firmware for {waited:.1f} s "
+                        "(simulation time frozen)")
                 if waited >= self.args.stall_timeout_s:
                     raise RuntimeError(f"firmware did not answer sample t={t_us} us within "
                                        f"{self.args.stall_timeout_s} s")
@@ -180,7 +189,7 @@ class PlantProcess:
             "rtf": self.vehicle.time_us / 1e6 / max(wall, 1e-9),
             "physics_us_per_sample": self.step_ns / 1e3 / max(n, 1),
             "bad_frames": link.bad_frames, "rejected_nonfinite": self.check.rejected_nonfinite,
-            "clamped": self.check.clamped, "stalls": self.stalls, "missed_commands": self.missed_commands,
+            "clamped": self.check.clamped, "stalls": self.stalls, "resends": self.resends, "missed_commands": self.missed_commands,
         }
         log("done: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in stats.items()))
         if self.args.stats:
@@ -198,6 +207,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="pace samples to the wall clock instead of lockstep")
     ap.add_argument("--speed", type=float, default=0.0,
                     help="lockstep: at most this many times real time (default 0: as fast as possible)")
+    ap.add_argument("--resend-s", type=float, default=0.05,
+                    help="lockstep: send the sample again after this long without an answer")
     ap.add_argument("--stall-report-s", type=float, default=1.0, help="lockstep: report a stall after this long")
     ap.add_argument("--stall-timeout-s", type=float, default=30.0, help="lockstep: give up after this long")
     ap.add_argument("--actuator-timeout-s", type=float, default=0.1,

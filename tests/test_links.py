@@ -41,9 +41,13 @@ def test_plant_survives_malformed_frames_and_bad_controls(tmp_path):
         link = MavStream(socket.create_connection((host, int(port)), timeout=5), 1, 1)
         mav = link.mav
         nan_sent = clamp_sent = False
+        seen = set()
         for k in range(5):
             m = receive_until(link, "HIL_STATE_QUATERNION")
+            while m.time_usec in seen:                 # the plant re-sends a sample it got no answer for
+                m = receive_until(link, "HIL_STATE_QUATERNION")
             t = m.time_usec
+            seen.add(t)
             assert t == k * 10_000
             good = mavlink2.MAVLink_hil_actuator_controls_message(t, [0.5] * 16, ARMED_BIT, 1).pack(mav)
             link.sock.sendall(good[:7])                                                  # truncated frame
