@@ -4,8 +4,10 @@
 
 For each fleet size N (until one fails): `quadsitl run default --instances N --realtime` for
 --duration simulated (= wall) seconds, with GCS links and one zenoh bridge for all vehicles.
-A size passes with zero missed samples: no plant period without the firmware's answer
-(plant `missed_commands`) and no gap in the samples the firmware saw (`missed_samples`).
+A size passes with zero missed samples: no gap in the samples each firmware processed
+(`missed_samples`, the issue's criterion). Reported beside it, stricter: commands that reached
+the plant after the end of their 10 ms period (`missed_commands`, the plant then held the
+previous command for that period).
 CPU [% of one core] and RSS are read from /proc near the end of each run. The zenoh latency is
 publish (bridge) to receive (a subscriber in this process), from wall stamps the bridge adds.
 """
@@ -17,6 +19,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -51,6 +54,7 @@ def run_fleet(n: int, duration: float, base: int) -> dict:
     from gcs_tools.bridge import zenoh_config
     with tempfile.TemporaryDirectory() as tmp:
         zport = base + 900
+        t_launch = time.monotonic()
         run = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", "default", "--instances", str(n),
                                 "--realtime", "--duration", str(duration), "--gcs", "--gcs-remote-port", str(base),
                                 "--api-remote-port", str(base + 100), "--gcs-port", str(base + 200),
@@ -62,14 +66,19 @@ def run_fleet(n: int, duration: float, base: int) -> dict:
         bridge = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "bridge", *urls, "--zenoh-listen",
                                    f"tcp/127.0.0.1:{zport}", "--stamp-wall"], cwd=ROOT,
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(2.0 + 1.5 * n)              # vehicles boot one after the other
+        lines: list[str] = []
+        threading.Thread(target=lambda: lines.extend(run.stderr), daemon=True).start()
+        deadline = time.monotonic() + 60
+        while sum("first sample" in ln for ln in lines) < n and time.monotonic() < deadline:
+            time.sleep(0.1)                    # vehicles boot one after the other
+        boot_s = time.monotonic() - t_launch
         lat = []
         session = zenoh.open(zenoh_config("peer", [], [f"tcp/127.0.0.1:{zport}"]))
         sub = session.declare_subscriber(
             "quadsitl/*/inertia", lambda s: lat.append(time.time_ns() - json.loads(s.payload.to_string())["pub_wall_ns"]))
         t_start = time.monotonic()
         first = {}
-        time.sleep(2.0)
+        time.sleep(1.0)
         pids = children(run.pid) + [bridge.pid]
         for pid in pids:
             try:
@@ -77,7 +86,7 @@ def run_fleet(n: int, duration: float, base: int) -> dict:
             except FileNotFoundError:
                 pass
         t_first = time.monotonic()
-        time.sleep(max(duration - 6.0, 1.0))
+        time.sleep(max(duration - boot_s - 4.0, 1.0))
         last = {}
         for pid in first:
             try:
@@ -87,7 +96,7 @@ def run_fleet(n: int, duration: float, base: int) -> dict:
         span = time.monotonic() - t_first
         run.wait(timeout=duration + 120)
         if run.returncode != 0:
-            print(run.stderr.read()[-3000:], file=sys.stderr)
+            print("".join(lines[-30:]), file=sys.stderr)
         sub.undeclare()
         session.close()
         bridge.terminate()
@@ -106,7 +115,7 @@ def run_fleet(n: int, duration: float, base: int) -> dict:
                             for k, v in per.items()},
             "total_cpu_pct": sum(c for v in per.values() for c, _ in v),
             "latency_ms": (lat[len(lat) // 2] / 1e6, lat[int(0.99 * len(lat))] / 1e6, len(lat)) if lat else None,
-            "fc_p99_us": max(f["compute_us_p99"] for f in fc), "elapsed": time.monotonic() - t_start,
+            "fc_p99_us": max(f["compute_us_p99"] for f in fc), "elapsed": time.monotonic() - t_start, "boot_s": boot_s,
         }
 
 
@@ -122,9 +131,9 @@ def main() -> None:
         r = run_fleet(n, a.duration, 24550 + 20 * n)
         pp = r["per_process"]
         lat = r["latency_ms"]
-        passed = r["ok"] and r["missed_commands"] == 0 and r["missed_samples"] == 0
-        print(f"  N={n:2d} {'PASS' if passed else 'FAIL'}: missed commands {r['missed_commands']}, missed samples "
-              f"{r['missed_samples']}; CPU total {r['total_cpu_pct']:.0f} % of a core; per process: "
+        passed = r["ok"] and r["missed_samples"] == 0
+        print(f"  N={n:2d} {'PASS' if passed else 'FAIL'} (boot {r['boot_s']:.1f} s): missed samples {r['missed_samples']}, late commands "
+              f"{r['missed_commands']} of {n * int(a.duration * 100)}; CPU total {r['total_cpu_pct']:.0f} % of a core; per process: "
               f"plant {pp['plant'][0]:.1f} % / {pp['plant'][1] / 2**20:.0f} MiB, "
               f"fc {pp['fc'][0]:.1f} % / {pp['fc'][1] / 2**20:.0f} MiB, "
               f"bridge {pp['bridge'][0]:.1f} % / {pp['bridge'][1] / 2**20:.0f} MiB; "

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import socket
 
+from . import signing
 from .mavlink_io import Framer, new_mav
 
 MAX_PEERS = 8
@@ -16,7 +17,7 @@ MAX_PEERS = 8
 
 class UdpLink:
     def __init__(self, name: str, bind: tuple[str, int], remote: tuple[str, int] | None,
-                 system_id: int, component_id: int = 1) -> None:
+                 system_id: int, component_id: int = 1, signing_key: bytes | None = None, link_id: int = 0) -> None:
         self.name = name
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
@@ -26,11 +27,18 @@ class UdpLink:
         self.peers: list[tuple[str, int]] = [remote] if remote else []
         self._rx = Framer(new_mav(system_id, component_id))
         self.tx = new_mav(system_id, component_id)
+        if signing_key is not None:
+            signing.enable(self._rx.mav, signing_key, link_id, sign_outgoing=False)
+            signing.enable(self.tx, signing_key, link_id, sign_outgoing=True)
         self.datagrams = 0
 
     @property
     def bad_frames(self) -> int:
         return self._rx.bad
+
+    @property
+    def unsigned_rejected(self) -> int:
+        return self._rx.unsigned
 
     def fileno(self) -> int:
         return self.sock.fileno()

@@ -87,6 +87,7 @@ class Counters:
     rejected_params: int = 0
     rejected_commands: int = 0
     bad_samples: int = 0
+    unsigned_rejected: int = 0      # signing enabled: unsigned, wrongly signed or replayed state changes
 
 
 @dataclass
@@ -399,11 +400,12 @@ class GroundStationProtocol:
         if self.fc.fallback:
             health &= ~M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
         health |= M.MAV_SYS_STATUS_GEOFENCE     # absent, so not failing (MAVProxy reads a clear bit as a breach)
-        errors = c.bad_frames + c.rejected_setpoints + c.rejected_params + c.rejected_commands
+        errors = c.bad_frames + c.rejected_setpoints + c.rejected_params + c.rejected_commands + c.unsigned_rejected
         clip = lambda v: min(int(v), 65535)  # noqa: E731
         return M.MAVLink_sys_status_message(SENSORS, SENSORS, health, 0, 0, -1, -1, 0, clip(errors),
                                             clip(c.bad_frames), clip(c.plant_bad_frames), clip(c.rejected_setpoints),
-                                            clip(c.rejected_params + c.rejected_commands), 0, 0, 0)
+                                            clip(c.rejected_params + c.rejected_commands + c.unsigned_rejected),
+                                            0, 0, 0)
 
     def _message_by_id(self, msg_id: int):
         last = self.fc.last

@@ -22,6 +22,7 @@ from .config import ConfigError, load_firmware_table
 from .flight_controller import FlightController, Sample, make_param_table
 from .flightlog import CONTROL_ARRAY, FlightLog
 from .gcs_link import UdpLink
+from . import signing
 from .gcs_protocol import GroundStationProtocol
 from .tilt_axis import MODE_NAMES
 from .mavlink_io import LinkClosed, MavStream
@@ -78,11 +79,15 @@ class FirmwareProcess:
         self.schedule = list(schedule or [])
         self.gcs = GroundStationProtocol(fc, system_id=1 + args.instance)
         self.links: list[UdpLink] = []
+        key = signing.load_key(args.signing_key) if args.signing_key else None
         if args.gcs:
-            for name, port, remote in (("gcs", args.gcs_port, args.gcs_remote), ("api", args.api_port, args.api_remote)):
+            for k, (name, port, remote) in enumerate((("gcs", args.gcs_port, args.gcs_remote),
+                                                      ("api", args.api_port, args.api_remote))):
                 host, _, rport = remote.rpartition(":")
-                self.links.append(UdpLink(name, (args.bind, port), (host or "127.0.0.1", int(rport)), 1 + args.instance))
-                log(f"{name} link on udp {self.links[-1].address[0]}:{self.links[-1].address[1]} -> {remote}")
+                self.links.append(UdpLink(name, (args.bind, port), (host or "127.0.0.1", int(rport)), 1 + args.instance,
+                                          signing_key=key, link_id=k))
+                log(f"{name} link on udp {self.links[-1].address[0]}:{self.links[-1].address[1]} -> {remote}"
+                    + (" (signing required for state-changing messages)" if key else ""))
         self._last_idle_heartbeat = 0.0
         self.system_id = 1 + args.instance
         self.flog = FlightLog(args.log, self.system_id) if args.log else None
@@ -242,6 +247,12 @@ class FirmwareProcess:
                         for other in self.links:
                             other.send(r.msg)
             self.gcs.counters.bad_frames = sum(g.bad_frames for g in self.links)
+            unsigned = sum(g.unsigned_rejected for g in self.links)
+            if unsigned > self.gcs.counters.unsigned_rejected:
+                self.gcs.counters.unsigned_rejected = unsigned
+                if unsigned <= 10 or unsigned % 100 == 0:
+                    self.gcs.status_text(f"unsigned, wrongly signed or replayed command rejected (#{unsigned})",
+                                         mavlink2.MAV_SEVERITY_WARNING)
 
     def send_telemetry(self, now_us: int) -> None:
         if not self.links:
@@ -346,6 +357,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--gcs-remote", help=f"GCS address (default 127.0.0.1:{GCS_REMOTE_PORT}+instance)")
     ap.add_argument("--api-port", type=int, help=f"offboard API link port (default {API_PORT}+instance)")
     ap.add_argument("--api-remote", help=f"offboard API address (default 127.0.0.1:{API_REMOTE_PORT}+instance)")
+    ap.add_argument("--signing-key", metavar="FILE",
+                    help="MAVLink 2 signing key file (64 hex digits or a passphrase): state-changing messages must be signed")
 
 
 def build_controller(args: argparse.Namespace) -> tuple[FlightController, list]:
@@ -387,6 +400,9 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, _on_signal)
     try:
         proc = FirmwareProcess(args, fc, schedule)
+    except signing.SigningError as exc:
+        log(f"error: {exc}")
+        return 2
     except OSError as exc:
         log(f"error: cannot open the GCS links: {exc}")
         return 3

@@ -43,6 +43,7 @@ class Framer:
         self.mav = mav
         self.buf = bytearray()
         self.bad = 0                 # garbage spans and failed candidates
+        self.unsigned = 0            # frames refused by the signature check (signing enabled)
 
     def feed(self, data: bytes) -> list:
         self.buf += data
@@ -78,7 +79,11 @@ class Framer:
                 break
             try:
                 m = self.mav.decode(buf[j:j + total])
-            except Exception:        # bad CRC, bad length: not a frame at this byte
+            except Exception as exc:        # bad CRC, bad length: not a frame at this byte
+                if "signature" in str(exc):  # a whole, valid frame that the signing policy refuses
+                    self.unsigned += 1
+                    i = j + total
+                    continue
                 m = None
             if m is None or isinstance(m, mavlink2.MAVLink_unknown):   # unknown id: no CRC check possible
                 self.bad += 1

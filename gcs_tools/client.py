@@ -17,6 +17,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as M  # noqa: E402
 
 from fc_firmware.gcs_protocol import CMD_APPLY_INERTIA, CMD_EXCITE, MODE_OFFBOARD, decode_param, encode_param  # noqa: E402
+from fc_firmware import signing  # noqa: E402
 from fc_firmware.rotation import euler_to_quat  # noqa: E402
 
 DEFAULT_URL = "udpin:127.0.0.1:14550"
@@ -30,12 +31,17 @@ def say(msg: str) -> None:
     print(msg, flush=True)
 
 
-def connect(url: str, timeout: float):
+def connect(url: str, timeout: float, signing_key: str | None = None):
     """Open ``url`` and wait for a vehicle heartbeat; returns the pymavlink connection."""
     try:
         conn = mavutil.mavlink_connection(url, source_system=255, source_component=190, dialect="common")
     except Exception as exc:  # pymavlink raises many kinds for a bad URL or a busy port
         raise NoVehicle(f"cannot open {url}: {exc}") from None
+    if signing_key:
+        try:
+            signing.enable(conn.mav, signing.load_key(signing_key), link_id=2, sign_outgoing=True)
+        except signing.SigningError as exc:
+            raise NoVehicle(str(exc)) from None
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
@@ -113,7 +119,7 @@ def param_list(conn, timeout: float = 5.0) -> dict[str, tuple[int, float, int]]:
 
 # -- subcommands --------------------------------------------------------------------------------
 def cmd_params(a) -> int:
-    conn = connect(a.url, a.timeout)
+    conn = connect(a.url, a.timeout, a.signing_key)
     if a.action == "list":
         for name, (index, value, ptype) in sorted(param_list(conn).items(), key=lambda kv: kv[1][0]):
             say(f"{index:3d} {name:16s} {value:g}")
@@ -133,7 +139,7 @@ def cmd_params(a) -> int:
 
 
 def cmd_setpoint(a) -> int:
-    conn = connect(a.url, a.timeout)
+    conn = connect(a.url, a.timeout, a.signing_key)
     for name, v in (("roll", a.roll), ("pitch", a.pitch), ("yaw-rate", a.yaw_rate), ("thrust", a.thrust)):
         if not math.isfinite(v):
             raise NoVehicle(f"--{name} must be finite")
@@ -170,7 +176,7 @@ def cmd_setpoint(a) -> int:
 
 
 def cmd_watch(a) -> int:
-    conn = connect(a.url, a.timeout)
+    conn = connect(a.url, a.timeout, a.signing_key)
     est: dict[str, float] = {}
     att = None
     end = time.monotonic() + a.duration if a.duration else math.inf
@@ -200,14 +206,14 @@ def cmd_watch(a) -> int:
 
 
 def cmd_excite(a) -> int:
-    conn = connect(a.url, a.timeout)
+    conn = connect(a.url, a.timeout, a.signing_key)
     r = command(conn, CMD_EXCITE, 1.0 if a.action == "start" else 0.0)
     say(f"excitation {a.action}: {result_name(r)}")
     return 0 if r == M.MAV_RESULT_ACCEPTED else 1
 
 
 def cmd_apply_inertia(a) -> int:
-    conn = connect(a.url, a.timeout)
+    conn = connect(a.url, a.timeout, a.signing_key)
     r = command(conn, CMD_APPLY_INERTIA)
     if r != M.MAV_RESULT_ACCEPTED:
         say(f"apply-inertia: {result_name(r)}")
@@ -217,7 +223,7 @@ def cmd_apply_inertia(a) -> int:
 
 
 def cmd_arm(a) -> int:
-    conn = connect(a.url, a.timeout)
+    conn = connect(a.url, a.timeout, a.signing_key)
     r = command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if a.command == "arm" else 0.0)
     say(f"{a.command}: {result_name(r)}")
     return 0 if r == M.MAV_RESULT_ACCEPTED else 1
@@ -227,6 +233,7 @@ def add_subcommands(sub) -> None:
     def common(p):
         p.add_argument("--url", default=DEFAULT_URL, help=f"MAVLink connection string (default {DEFAULT_URL})")
         p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the vehicle")
+        p.add_argument("--signing-key", metavar="FILE", help="sign what is sent (MAVLink 2 signing key file)")
 
     p = sub.add_parser("params", help="list, get or set firmware parameters")
     p.add_argument("action", choices=["list", "get", "set"])

@@ -38,6 +38,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     add_port_arguments(ap)
     ap.add_argument("--plant-port", type=int, help="plant port of instance 0 (default 4560; +i)")
     ap.add_argument("--duration", type=float, default=1e9, help="simulated seconds (default: until stopped)")
+    ap.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file for every vehicle (see quadsitl fc)")
 
 
 def main(a: argparse.Namespace) -> int:
@@ -77,6 +78,8 @@ def main(a: argparse.Namespace) -> int:
                        *port_argv(a, k)]
             if a.realtime:
                 fc_argv.append("--realtime")
+            if a.signing_key:
+                fc_argv += ["--signing-key", a.signing_key]
             for item in a.param:
                 fc_argv += ["--param", item]
             fc = subprocess.Popen([sys.executable, "-u", "-m", "fc_firmware.main", *fc_argv])
