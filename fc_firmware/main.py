@@ -31,7 +31,7 @@ from .params import ParamError
 BASE_PLANT_PORT = 4560
 GCS_PORT, GCS_REMOTE_PORT = 18570, 14550       # PX4 SITL: GCS link
 API_PORT, API_REMOTE_PORT = 14580, 14540       # PX4 SITL: offboard API link
-GCS_BUDGET = 64                                # datagrams drained per link and iteration
+GCS_BUDGET = 256                               # datagrams drained per link and iteration
 MAX_SAMPLE_JUMP_US = 1_000_000                 # a sample further ahead is implausible: not adopted
 ARMED_BIT = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
 LOCKSTEP_FLAG = 1

@@ -11,6 +11,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from . import bridge as bridge_mod
     from . import client
+    from . import plot as plot_mod
     from . import run as run_mod
     from . import up as up_mod
 
@@ -32,6 +33,10 @@ def main(argv: list[str] | None = None) -> int:
                        description=bridge_mod.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     bridge_mod.add_arguments(p)
     p.set_defaults(func=bridge_mod.main)
+    p = sub.add_parser("plot", help="draw the paper's figures (4, 5, 7, 9) from firmware logs to PNG",
+                       description=plot_mod.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    plot_mod.add_arguments(p)
+    p.set_defaults(func=plot_mod.main)
     client.add_subcommands(sub)
     args = ap.parse_args(argv)
     if args.command == "watch" and args.zenoh:

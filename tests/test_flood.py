@@ -1,0 +1,81 @@
+"""A flood of GCS traffic in real time: no missed samples, setpoint latency within one loop period."""
+import json
+import math
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as M
+
+from fc_firmware.rotation import euler_to_quat
+from conftest import ROOT, SCENARIOS
+from gcs_fixtures import free_port, wait_for
+
+RATE = 10_000          # messages per second
+FLOOD_S = 4.0
+
+
+def flood(port, stop):
+    """RATE msgs/s of mixed valid traffic (requests, heartbeats, telemetry-like) for FLOOD_S at most."""
+    mav = M.MAVLink(None, 200, 190)
+    frames = [M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(mav),
+              M.MAVLink_param_request_read_message(1, 1, b"ATT_POLE", -1).pack(mav),
+              M.MAVLink_mission_request_list_message(1, 1, 0).pack(mav),
+              M.MAVLink_named_value_float_message(0, b"NOISE", 1.0).pack(mav)]
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    t0 = time.monotonic()
+    n = 0
+    while not stop.is_set() and time.monotonic() - t0 < FLOOD_S:
+        s.sendto(frames[n % len(frames)], ("127.0.0.1", port))
+        n += 1
+        ahead = n / RATE - (time.monotonic() - t0)
+        if ahead > 0.001:
+            time.sleep(ahead)
+    s.close()
+    stop.n = n
+
+
+def test_flood_in_real_time_misses_no_sample_and_keeps_setpoint_latency(tmp_path):
+    plant_stats, fc_stats = tmp_path / "p.json", tmp_path / "f.json"
+    gcs, api, fw_gcs, fw_api = (free_port() for _ in range(4))
+    run = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", str(SCENARIOS / "default.toml"), "--realtime",
+                            "--duration", "12", "--gcs", "--gcs-remote-port", str(gcs), "--api-remote-port", str(api),
+                            "--gcs-port", str(fw_gcs), "--api-port", str(fw_api), "--log", str(tmp_path / "f.tlog"),
+                            "--plant-stats", str(plant_stats), "--fc-stats", str(fc_stats), "--progress-s", "1e9",
+                            "--param", "REF_MODE=0"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                           text=True)
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs}", source_system=255, dialect="common")
+    try:
+        wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1, timeout=30)
+        conn.mav.heartbeat_send(6, 8, 0, 0, 0)
+        conn.mav.command_long_send(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, M.MAVLINK_MSG_ID_ATTITUDE_TARGET,
+                                   10_000, 0, 0, 0, 0, 0)
+        stop = threading.Event()
+        th = threading.Thread(target=flood, args=(fw_gcs, stop), daemon=True)
+        th.start()
+        time.sleep(0.5)
+        latencies = []
+        for k in range(20):                    # OFFBOARD is not needed to see the reference: STABILIZED uses sticks
+            roll = 2.0 + (k % 2) * 3.0
+            t0 = time.monotonic()
+            conn.mav.manual_control_send(1, 0, int(roll / 25.0 * 1000), 500, 0, 0)
+            m = wait_for(conn, "ATTITUDE_TARGET", lambda m: abs(math.degrees(
+                math.atan2(2 * (m.q[0] * m.q[1] + m.q[2] * m.q[3]), 1 - 2 * (m.q[1] ** 2 + m.q[2] ** 2))) - roll) < 0.05,
+                timeout=2)
+            latencies.append(time.monotonic() - t0)
+            time.sleep(0.1)
+        stop.set()
+        th.join()
+        assert stop.n >= 0.9 * RATE * (0.5 + 20 * 0.1)          # the flood really ran at ~10 k/s meanwhile
+    finally:
+        conn.close()
+        run.wait(timeout=60)
+    fc = json.loads(fc_stats.read_text())
+    assert fc["missed_samples"] == 0
+    latencies.sort()
+    # applied at the next iteration (<= 10 ms) and echoed at once; transport on loopback adds < 2 ms
+    assert latencies[int(0.9 * len(latencies))] <= 0.012, latencies
