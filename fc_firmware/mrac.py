@@ -8,6 +8,12 @@ solved once at configuration (:func:`lyapunov_p`). The firmware integrates the l
 at the loop rate (forward Euler); the reference model is (25) in the discrete form the
 sampled loop can match (:func:`matched_reference_model`).
 
+Beyond the paper, an adaptive bias d (regressor 1, law d' = -gamma (b_g^T P e), as v with r = 1)
+makes the law u = -k^T x + v r + d reject constant input disturbances (a weak motor, blade
+flapping), which the integrator gives the fixed controller (Sec. III); it starts at 0 and is
+bounded by the output limit. Off by default (MRAC_BIAS): it is not the paper's law, and with
+the square-wave excitation alone it slows the self-tuning of k and v.
+
 Safeguards beyond the paper (Ioannou & Sun, Robust Adaptive Control, Sec. 8.5):
 parameter projection onto boxes derived from [J_MIN, J_MAX] and an optional
 sigma-modification (leakage towards the nominal gains) so disturbances and noise
@@ -26,6 +32,8 @@ PARAMS = ParamGroup("MRAC", [
     Param("MRAC_GAMMA", 1.0, 0.0, 1000.0, "", "adaptation gain (paper: 1)"),
     Param("MRAC_SIGMA", 0.05, 0.0, 100.0, "1/s", "sigma-modification leakage towards the nominal gains"),
     Param("MRAC_PROJ", 1, 0, 1, "", "1: project the gains onto the bounds from [MIAC_J_MIN, MIAC_J_MAX]",
+          integer=True),
+    Param("MRAC_BIAS", 0, 0, 1, "", "1: adapt an input bias too (rejects constant disturbances; not in the paper)",
           integer=True),
 ])
 
@@ -67,7 +75,8 @@ class MracController:
     """Model reference adaptive tilt control of one axis; pure, one call per loop iteration."""
 
     def __init__(self, period_s: float, lever_m: float, omega_rad_s: float, q: float, gamma: float,
-                 sigma: float, project: bool, j_max: float, j_nominal: float) -> None:
+                 sigma: float, project: bool, j_max: float, j_nominal: float, u_max_n: float = 2.0,
+                 bias: bool = False) -> None:
         a_g, b_g = reference_model(omega_rad_s)
         P = lyapunov_p(a_g, q)
         self.bgP = tuple(float(c) for c in b_g @ P)          # row b_g^T P
@@ -80,6 +89,8 @@ class MracController:
         self.nominal = (j_nominal / lever_m * w2, j_nominal / lever_m * two_w, j_nominal / lever_m * w2)
         self.k = [0.0, 0.0]      # paper: k(0) = 0
         self.v = 0.0
+        self.d = 0.0             # adaptive input bias [N]
+        self.d_max = u_max_n if bias else 0.0
         self.xg = [0.0, 0.0]          # reference-model state for the next sample
         self.xg_k = (0.0, 0.0)        # reference-model state at the current sample (what the error used)
         self._e = (0.0, 0.0)
@@ -114,12 +125,14 @@ class MracController:
         k0 = self.k[0] + gT * s * x1 - sig * (self.k[0] - nom[0])
         k1 = self.k[1] + gT * s * x2 - sig * (self.k[1] - nom[1])
         v = self.v - gT * s * ref_rad - sig * (self.v - nom[2])
+        d = self.d - gT * s - sig * self.d
+        d = min(max(d, -self.d_max), self.d_max)
         if self.project:
             hi = self.k_hi   # gains of a positive inertia up to J_MAX; the paper starts at 0
             k0, k1, v = min(max(k0, 0.0), hi[0]), min(max(k1, 0.0), hi[1]), min(max(v, 0.0), hi[2])
         self.k = [k0, k1]
-        self.v = v
-        u = -k0 * x1 - k1 * x2 + v * ref_rad
+        self.v, self.d = v, d
+        u = -k0 * x1 - k1 * x2 + v * ref_rad + d
         ad, bd, xg = self.ad, self.bd, self.xg
         self.xg = [ad[0][0] * xg[0] + ad[0][1] * xg[1] + bd[0] * ref_rad,
                    ad[1][0] * xg[0] + ad[1][1] * xg[1] + bd[1] * ref_rad]

@@ -26,7 +26,7 @@ ZERO_GAINS = TiltGains(0.0, 0.0, 0.0)
 
 #: per-axis telemetry columns (prefixed with the axis name in the log)
 TELEMETRY = ("j_hat", "b1", "b2", "p_trace", "est_updated", "xg_angle", "xg_rate", "mrac_e_angle", "mrac_e_rate",
-             "mrac_k_angle", "mrac_k_rate", "mrac_v", "mode", "k_angle", "k_rate", "k_i", "xi")
+             "mrac_k_angle", "mrac_k_rate", "mrac_v", "mrac_d", "mode", "k_angle", "k_rate", "k_i", "xi")
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,8 @@ class AxisConfig:
                              u_min_n=p["MIAC_U_MIN"], excitation_s=p["MIAC_EXC_S"], j_min=p["MIAC_J_MIN"],
                              j_max=p["MIAC_J_MAX"]),
                    mrac=dict(omega_rad_s=p["MRAC_OMEGA"], q=p["MRAC_Q"], gamma=p["MRAC_GAMMA"],
-                             sigma=p["MRAC_SIGMA"], project=bool(p["MRAC_PROJ"]), j_max=p["MIAC_J_MAX"]),
+                             sigma=p["MRAC_SIGMA"], project=bool(p["MRAC_PROJ"]), j_max=p["MIAC_J_MAX"],
+                             u_max_n=p["ATT_U_MAX"], bias=bool(p["MRAC_BIAS"])),
                    sup_enable=bool(p["SUP_ENABLE"]), sup_err_rad=math.radians(p["SUP_ERR_DEG"]),
                    sup_trip_samples=round(p["SUP_TRIP_S"] / T))
 
@@ -99,7 +100,7 @@ class TiltAxis:
         est.rls.lam, est.rls.trace_max = cfg.miac["lam"], cfg.miac["trace_max"]
         old = self.mrac
         self.mrac = MracController(cfg.period_s, cfg.lever_m, j_nominal=cfg.j_design, **cfg.mrac)
-        self.mrac.k, self.mrac.v, self.mrac.xg = old.k, old.v, old.xg
+        self.mrac.k, self.mrac.v, self.mrac.d, self.mrac.xg = old.k, old.v, old.d, old.xg
         self.supervisor = Supervisor(cfg.sup_enable, cfg.sup_err_rad, cfg.sup_trip_samples)
 
     def _hand_over(self, gains: TiltGains) -> None:
@@ -150,7 +151,7 @@ class TiltAxis:
                 self.offset_n *= self._blend_decay
             u = min(max(u_law + self.offset_n, -self.cfg.u_max_n), self.cfg.u_max_n)
             error = self.mrac.error[0]
-            finite = math.isfinite(u) and all(math.isfinite(c) for c in (*self.mrac.k, self.mrac.v))
+            finite = math.isfinite(u) and all(math.isfinite(c) for c in (*self.mrac.k, self.mrac.v, self.mrac.d))
         else:
             if self.mode == MIAC:
                 self.isc.gains = self._miac_gains()
@@ -179,4 +180,4 @@ class TiltAxis:
         """Values of :data:`TELEMETRY`, in order."""
         est, m, g = self.estimator, self.mrac, self.isc.gains
         return (est.inertia, est.theta[0], est.theta[1], est.rls.trace, float(self.est_updated),
-                m.xg_k[0], m.xg_k[1], m.error[0], m.error[1], m.k[0], m.k[1], m.v, float(self.mode), g.k_angle, g.k_rate, g.k_i, self.isc.x_i)
+                m.xg_k[0], m.xg_k[1], m.error[0], m.error[1], m.k[0], m.k[1], m.v, m.d, float(self.mode), g.k_angle, g.k_rate, g.k_i, self.isc.x_i)

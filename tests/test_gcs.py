@@ -282,3 +282,12 @@ def test_cli_arm_setpoint_and_watch_on_the_ground(tmp_path):
         assert res.returncode == 0
     finally:
         v.stop()
+
+
+def test_cli_excite_starts_and_stops_the_square_wave(vehicle):
+    res = cli(vehicle, "excite", "start")
+    assert res.returncode == 0 and "MAV_RESULT_ACCEPTED" in res.stdout
+    assert cli(vehicle, "params", "get", "REF_MODE").stdout.strip() == "REF_MODE = 2"
+    res = cli(vehicle, "excite", "stop")
+    assert res.returncode == 0
+    assert cli(vehicle, "params", "get", "REF_MODE").stdout.strip() == "REF_MODE = 0"

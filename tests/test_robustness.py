@@ -218,13 +218,13 @@ FAULTS = """[scenario]\nduration_s = 14.0\nseed = 5
 [sensors]\ngyro_noise_rad_s = 0.002\ngyro_bias_rad_s = [0.002, -0.002, 0.0]\nattitude_noise_rad = 1e-4
 [[events]]\nt_s = 4.0\ntype = "motor_fault"\nmotor = 1\nthrust_scale = 0.7
 [[events]]\nt_s = 8.0\ntype = "inertia"\njx_kg_m2 = 0.03\njy_kg_m2 = 0.03
-[firmware.params]\nVEH_ARM_START = 1\nATT_MODE = {mode}\nREF_MODE = 2\n"""
+[firmware.params]\nVEH_ARM_START = 1\nATT_MODE = {mode}\nREF_MODE = 2\nMRAC_BIAS = {bias}\n"""
 
 
-@pytest.mark.parametrize("mode", [0, 1])
+@pytest.mark.parametrize("mode", [0, 1, 2])
 def test_motor_fault_noise_bias_and_inertia_change(tmp_path, mode):
     f = tmp_path / f"faults{mode}.toml"
-    f.write_text(FAULTS.format(mode=mode))
+    f.write_text(FAULTS.format(mode=mode, bias=int(mode == 2)))   # MRAC needs its bias term for a weak motor
     res = run_sitl(f, tmp_path / f"faults{mode}.tlog")
     assert res.returncode == 0, res.stderr
     d = read_log(tmp_path / f"faults{mode}.tlog")
@@ -237,6 +237,6 @@ def test_motor_fault_noise_bias_and_inertia_change(tmp_path, mode):
     err = np.abs(pitch - np.degrees(d["pitch_ref_rad"]))
     plateau_ends = [k for k in range(1, len(t)) if d["pitch_ref_rad"][k] != d["pitch_ref_rad"][k - 1]]
     late = [err[k - 1] for k in plateau_ends if t[k] > 11.0]
-    assert late and max(late) < (0.5 if mode == 1 else 3.0)
+    assert late and max(late) < (3.0 if mode == 0 else 0.5)
     if mode == 1:      # MIAC re-tunes to the new inertia despite the weak motor
         assert d["roll_j_hat"][-1] == pytest.approx(0.03, rel=0.1)

@@ -213,3 +213,52 @@ def test_vehicle_loss_and_return_late_subscriber_and_bad_setpoints(tmp_path):
     finally:
         stop(bridge)
         v.stop()
+
+
+def test_router_mode_and_watch_zenoh(tmp_path):
+    """The bridge as a zenoh router, a client subscriber, and `quadsitl watch --zenoh` (all on loopback)."""
+    v = start_vehicle(scenario(tmp_path, "rt"), tmp_path, "--speed", "2")
+    bridge, endpoint = start_bridge([v], "--zenoh-mode", "router")
+    try:
+        from gcs_tools.bridge import zenoh_config
+        got = []
+        session = zenoh.open(zenoh_config("client", [], [endpoint]))
+        sub = session.declare_subscriber("quadsitl/1/inertia", lambda s: got.append(json.loads(s.payload.to_string())))
+        deadline = time.monotonic() + 20
+        while not got and time.monotonic() < deadline:
+            time.sleep(0.1)
+        sub.undeclare()
+        session.close()
+        assert got and got[0]["sysid"] == 1
+        res = subprocess.run([sys.executable, "-m", "gcs_tools.cli", "watch", "--zenoh", "--zenoh-connect", endpoint,
+                              "--for", "3", "--period", "1"], capture_output=True, text=True, cwd=ROOT, timeout=60)
+        assert res.returncode == 0 and "vehicle 1:" in res.stdout and "Jx_hat" in res.stdout
+    finally:
+        stop(bridge)
+        v.stop()
+
+
+def test_a_vehicle_that_dies_is_reported_and_the_others_keep_flying(tmp_path):
+    log = tmp_path / "f.tlog"
+    proc = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", "default", "--instances", "2", "--realtime",
+                             "--duration", "6", "--log", str(log), "--progress-s", "1e9"], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while not (tmp_path / "f-2.tlog").exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(1.0)
+        pids = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+        plants = [p for p in pids if "sitl_plant.main" in open(f"/proc/{p}/cmdline").read().replace("\0", " ")]
+        assert len(plants) == 2
+        os_kill = __import__("os").kill
+        os_kill(int(plants[0]), 9)                         # vehicle 1's plant dies
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 1
+    assert "vehicle 1: plant exited with code" in err and "the others keep flying" in err
+    from gcs_tools.logread import read_log
+    assert read_log(tmp_path / "f-2.tlog").t[-1] >= 5.9          # vehicle 2 flew to the end
