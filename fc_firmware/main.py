@@ -7,6 +7,7 @@ onboard log. Time comes only from the samples (integer us).
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import math
 import selectors
@@ -59,17 +60,23 @@ class LoopStats:
         self.out_of_order = 0
         self.missed_samples = 0
         self.gcs_faults = 0
+        self.period_error_ns = deque(maxlen=100_000)   # real time: |sample spacing on the wall clock - T|
+        self.overruns = 0                              # iterations whose compute took longer than T
         self.repeated_samples = 0
         self.implausible_time = 0
 
     def summary(self) -> dict:
+        e = sorted(self.period_error_ns)
+        period = {f"period_error_us_{k}": (e[min(len(e) - 1, int(q * len(e)))] / 1e3 if e else 0.0)
+                  for k, q in (("p50", 0.5), ("p99", 0.99), ("max", 1.0))}
         c = sorted(self.compute_ns)
         pick = (lambda q: c[min(len(c) - 1, int(q * len(c)))] / 1e3) if c else (lambda q: 0.0)
         return {"iterations": self.iterations, "compute_us_mean": (sum(c) / len(c) / 1e3) if c else 0.0,
                 "compute_us_p50": pick(0.5), "compute_us_p99": pick(0.99), "compute_us_max": pick(1.0),
                 "bad_samples": self.bad_samples, "out_of_order": self.out_of_order,
                 "missed_samples": self.missed_samples, "gcs_faults": self.gcs_faults,
-                "repeated_samples": self.repeated_samples, "implausible_time": self.implausible_time}
+                "repeated_samples": self.repeated_samples, "implausible_time": self.implausible_time,
+                "overruns": self.overruns, **period}
 
 
 class FirmwareProcess:
@@ -98,6 +105,7 @@ class FirmwareProcess:
         self._last_print = 0.0
         self._period_warned = False
         self._last_answer = None
+        self._last_wall_ns = 0
 
     def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         log(f"t={max(time_us, 0) / 1e6:.3f} s: {text}")
@@ -135,6 +143,11 @@ class FirmwareProcess:
                            f"(#{self.stats.out_of_order})", mavlink2.MAV_SEVERITY_WARNING)
             return
         period = self.fc.params["VEH_PERIOD_US"]
+        if not self.args.lockstep:      # real time: how regularly the samples (our loop ticks) arrive
+            now = time.monotonic_ns()
+            if self._last_wall_ns and t_us - self.last_time_us == period:
+                self.stats.period_error_ns.append(abs(now - self._last_wall_ns - period * 1000))
+            self._last_wall_ns = now
         if self.last_time_us >= 0:
             gap = t_us - self.last_time_us
             if gap > period:
@@ -158,7 +171,10 @@ class FirmwareProcess:
             setpoint = self.gcs.setpoint(t_us)
             t0 = time.perf_counter_ns()
             out = self.fc.step(sample, setpoint)
-            self.stats.compute_ns.append(time.perf_counter_ns() - t0)
+            dt = time.perf_counter_ns() - t0
+            self.stats.compute_ns.append(dt)
+            if dt > period * 1000:
+                self.stats.overruns += 1
             controls = out.controls
             for text in out.events:
                 self.event(t_us, text)
@@ -212,6 +228,7 @@ class FirmwareProcess:
                 time.sleep(0.05)
 
     def run(self) -> int:
+        gc.freeze()       # start-up objects out of the collector's way: shorter pauses in the loop
         while True:
             link = self.connect()
             try:

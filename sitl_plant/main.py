@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import signal
 import socket
@@ -18,6 +19,7 @@ from .sensors import Sensors
 from .vehicle import Vehicle
 
 BASE_PORT = 4560
+FINE_WAIT_NS = 1_500_000      # real time: the last 1.5 ms before a deadline are slept, not polled
 PLANT_SYSID, PLANT_COMPID = 1, 51   # as a PX4 simulator peer
 
 
@@ -127,11 +129,17 @@ class PlantProcess:
             deadline = start + (self.vehicle.time_us // self.sc.sample_period_us + 1) * period_ns
             t_us = self._send_sample(link)
             answered = False
-            while True:
-                now = time.monotonic_ns()
-                if now >= deadline:
+            while True:     # socket timeouts wait in whole milliseconds (poll): coarse wait on the socket,
+                now = time.monotonic_ns()          # then sleep the last stretch (nanosleep) to the deadline
+                remaining = deadline - now
+                if remaining <= 0:
                     break
-                if self._take(link.receive((deadline - now) / 1e9), t_us):
+                if remaining > FINE_WAIT_NS:
+                    msgs = link.receive((remaining - FINE_WAIT_NS) / 1e9)
+                else:
+                    time.sleep(remaining / 1e9)
+                    msgs = link.receive(0.0)
+                if self._take(msgs, t_us):
                     answered = True
                     last_cmd = time.monotonic_ns()
             if not answered:
@@ -170,6 +178,7 @@ class PlantProcess:
         log(f"firmware connected from {peer[0]}:{peer[1]}")
         print(f"CONNECTED {peer[0]}:{peer[1]}", flush=True)
         link = MavStream(conn, PLANT_SYSID, PLANT_COMPID)
+        gc.freeze()       # start-up objects out of the collector's way: shorter pauses in the loop
         self.wall_start = time.monotonic()
         try:
             (self.run_lockstep if self.args.mode == "lockstep" else self.run_realtime)(link)

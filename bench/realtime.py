@@ -1,0 +1,132 @@
+"""Real-time loop jitter, memory over a long lockstep run, and start-up time.
+
+    python bench/realtime.py [--rt-duration 60] [--long-duration 600]
+
+1. Real time, 100 Hz, `quadsitl run default --realtime`: the firmware's sample-period error
+   (|wall spacing of consecutive samples - 10 ms|) p50/p99/max and missed samples, on an idle
+   machine and again with a CPU-bound process beside it.
+2. Lockstep, --long-duration simulated seconds (10 min by default): RSS of plant and firmware
+   near the start and near the end.
+3. Start-up: wall time from launching `quadsitl run` to its first sample (best of 3).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import re
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def burn(stop):
+    x = 0
+    while not stop.is_set():
+        x += 1
+
+
+def rt_run(duration: float, hog: bool) -> dict:
+    stop = mp.Event()
+    hogs = [mp.Process(target=burn, args=(stop,))] if hog else []
+    for h in hogs:
+        h.start()
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            subprocess.run([sys.executable, "-m", "gcs_tools.cli", "run", "default", "--realtime", "--duration",
+                            str(duration), "--log", f"{tmp}/r.tlog", "--fc-stats", f"{tmp}/f.json", "--plant-stats",
+                            f"{tmp}/p.json", "--progress-s", "1e9"], cwd=ROOT, capture_output=True, check=True)
+            f = json.loads(Path(f"{tmp}/f.json").read_text())
+            p = json.loads(Path(f"{tmp}/p.json").read_text())
+    finally:
+        stop.set()
+        for h in hogs:
+            h.join()
+    return {"p50": f["period_error_us_p50"], "p99": f["period_error_us_p99"], "max": f["period_error_us_max"],
+            "missed": f["missed_samples"], "late": p["missed_commands"], "overruns": f["overruns"]}
+
+
+def rss_mib(pid: int) -> float:
+    for line in open(f"/proc/{pid}/status"):
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return 0.0
+
+
+def long_run(duration: float) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        proc = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", "default", "--duration", str(duration),
+                                 "--log", f"{tmp}/l.tlog", "--progress-s", "1e9", "--plant-stats", f"{tmp}/p.json"],
+                                cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        lines: list[str] = []
+        threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True).start()
+        while not any("first sample" in ln for ln in lines):
+            time.sleep(0.05)
+        time.sleep(2.0)
+        kids = [int(p) for p in subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True,
+                                               text=True).stdout.split()]
+        names = {k: ("plant" if "sitl_plant" in open(f"/proc/{k}/cmdline").read() else "fc") for k in kids}
+        start = {k: rss_mib(k) for k in kids}
+        end = dict(start)
+        t0 = time.monotonic()
+        while proc.poll() is None:
+            for k in kids:
+                try:
+                    end[k] = rss_mib(k)
+                except FileNotFoundError:
+                    pass
+            time.sleep(0.5)
+        rtf = json.loads(Path(f"{tmp}/p.json").read_text())["rtf"]
+        log_mb = Path(f"{tmp}/l.tlog").stat().st_size / 2**20
+        return {"rss": {names[k]: (start[k], end[k]) for k in kids}, "wall_s": time.monotonic() - t0, "rtf": rtf,
+                "log_mib": log_mb}
+
+
+def startup() -> float:
+    best = 1e9
+    for _ in range(3):
+        t0 = time.monotonic()
+        proc = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", "fig4", "--duration", "0.5", "--log",
+                                 "/dev/null", "--progress-s", "1e9"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True)
+        for line in proc.stderr:
+            if "first sample" in line:
+                best = min(best, time.monotonic() - t0)
+                break
+        proc.wait()
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rt-duration", type=float, default=60.0)
+    ap.add_argument("--long-duration", type=float, default=600.0)
+    a = ap.parse_args()
+    print(f"[1/4] real time, idle, {a.rt_duration:g} s ...", flush=True)
+    idle = rt_run(a.rt_duration, False)
+    print(f"[2/4] real time beside a CPU-bound process, {a.rt_duration:g} s ...", flush=True)
+    busy = rt_run(a.rt_duration, True)
+    print(f"[3/4] lockstep, {a.long_duration:g} simulated s ...", flush=True)
+    lr = long_run(a.long_duration)
+    print("[4/4] start-up ...", flush=True)
+    st = startup()
+    print()
+    for name, r in (("idle", idle), ("with CPU hog", busy)):
+        print(f"real time {name:13s} period error p50 {r['p50']:.3f} ms  p99 {r['p99'] / 1e3:.3f} ms  "
+              f"max {r['max'] / 1e3:.3f} ms  missed samples {r['missed']}  late commands {r['late']}  "
+              f"overruns {r['overruns']}".replace(f"p50 {r['p50']:.3f} ms", f"p50 {r['p50'] / 1e3:.3f} ms"))
+    for name, (s0, s1) in sorted(lr["rss"].items()):
+        print(f"lockstep {a.long_duration:g} s: {name:5s} RSS start {s0:.1f} MiB, end {s1:.1f} MiB "
+              f"(growth {s1 - s0:+.1f} MiB)")
+    print(f"lockstep {a.long_duration:g} s took {lr['wall_s']:.0f} s wall (RTF {lr['rtf']:.1f}), log {lr['log_mib']:.1f} MiB")
+    print(f"start-up: quadsitl run to first sample {st:.2f} s (goal <= 2 s)")
+    print(f"goal: real-time p99 <= 0.5 ms idle: {'met' if idle['p99'] <= 500 and idle['missed'] == 0 else 'not met'}")
+
+
+if __name__ == "__main__":
+    main()
