@@ -16,7 +16,7 @@ import struct
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from .mavlink_io import statustext
+from .mavlink_io import pack, statustext
 from .tilt_axis import TELEMETRY
 
 LOG_NAME = "FC"
@@ -49,7 +49,7 @@ class FlightLog:
         self._text_id = 0
 
     def _add(self, time_us: int, msg) -> None:
-        self._pending.append(struct.pack(">Q", time_us) + msg.pack(self._mav))
+        self._pending.append(struct.pack(">Q", time_us) + pack(msg, self._mav))
 
     def record(self, time_us: int, arrays: dict[int, tuple[float, ...]]) -> None:
         """Write one iteration: ``arrays`` maps array_id to the values of :data:`ARRAYS` [array_id]."""

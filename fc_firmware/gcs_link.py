@@ -10,7 +10,7 @@ from __future__ import annotations
 import socket
 
 from . import signing
-from .mavlink_io import Framer, new_mav
+from .mavlink_io import Framer, new_mav, pack
 
 MAX_PEERS = 8
 
@@ -67,7 +67,7 @@ class UdpLink:
         return msgs
 
     def send(self, msg, to: tuple[str, int] | None = None) -> None:
-        data = msg.pack(self.tx)
+        data = pack(msg, self.tx)
         for addr in ([to] if to else self.peers):
             try:
                 self.sock.sendto(data, addr)

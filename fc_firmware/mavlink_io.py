@@ -10,6 +10,13 @@ import socket
 from pymavlink.dialects.v20 import common as mavlink2
 
 
+def pack(msg, mav) -> bytes:
+    """The frame of ``msg`` from ``mav`` with the next sequence number (pymavlink's pack alone keeps it)."""
+    data = msg.pack(mav)
+    mav.seq = (mav.seq + 1) % 256
+    return data
+
+
 def new_mav(system_id: int, component_id: int) -> mavlink2.MAVLink:
     mav = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
     mav.robust_parsing = True
@@ -114,7 +121,7 @@ class MavStream:
         return self.framer.bad
 
     def send(self, *msgs) -> None:
-        self.sock.sendall(b"".join(m.pack(self.mav) for m in msgs))
+        self.sock.sendall(b"".join(pack(m, self.mav) for m in msgs))
 
     def receive(self, timeout_s: float | None) -> list:
         """Messages that arrive within ``timeout_s`` (at least one read); on a quiet timeout, what a

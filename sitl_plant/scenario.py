@@ -131,7 +131,7 @@ class Scenario:
     seed: int = 0
     plant: PlantParams = PlantParams()
     sample_period_us: int = 10_000
-    substeps: int = 4
+    substeps: int = 2
     ground_z_m: float | None = None
     initial: dict[str, Any] = field(default_factory=dict)
     sensors: dict[str, Any] = field(default_factory=dict)
@@ -164,7 +164,7 @@ def parse(data: dict[str, Any], path: str = "<scenario>") -> Scenario:
     sc = check_table(path, "scenario", data.get("scenario", {}), SCENARIO_KEYS)
     pl = dict(check_table(path, "plant", data.get("plant", {}), PLANT_KEYS))
     period_us = pl.pop("sample_period_us", 10_000)
-    substeps = pl.pop("substeps", 4)
+    substeps = pl.pop("substeps", 2)
     ground = pl.pop("ground_z_m", None)
     plant = PlantParams(**{k: float(v) for k, v in pl.items()})
     initial = check_table(path, "initial", data.get("initial", {}), INITIAL_KEYS)

@@ -248,3 +248,16 @@ def test_sigterm_to_run_stops_every_child(tmp_path):
         assert not os.path.exists(f"/proc/{pid}") or open(f"/proc/{pid}/stat").read().split()[2] == "Z"
     d = read_log(tmp_path / "x.tlog")
     assert len(d.time_us) > 100                       # the log holds the flight up to the stop
+
+
+def test_sequence_numbers_advance_in_the_log(flown):
+    from pymavlink import mavutil
+    conn = mavutil.mavlink_connection(str(flown("fig4")), dialect="common")
+    seqs = []
+    while len(seqs) < 300:
+        m = conn.recv_match()                     # every message, in order: each takes the next number
+        if m is None:
+            break
+        seqs.append(m.get_seq())
+    conn.close()
+    assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:])), seqs[:10]
