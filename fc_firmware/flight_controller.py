@@ -7,7 +7,6 @@ writes what it returns.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 from . import attitude, height, miac, mixer, mrac, reference, setpoints, supervisor, yaw

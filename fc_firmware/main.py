@@ -11,7 +11,6 @@ import gc
 import json
 import math
 import selectors
-import signal
 import socket
 import sys
 import time
@@ -28,6 +27,7 @@ from .gcs_protocol import GroundStationProtocol
 from .tilt_axis import MODE_NAMES
 from .mavlink_io import LinkClosed, MavStream
 from .params import ParamError
+from .process import Terminate, logger, stop_on_sigterm
 
 BASE_PLANT_PORT = 4560
 GCS_PORT, GCS_REMOTE_PORT = 18570, 14550       # PX4 SITL: GCS link
@@ -38,16 +38,7 @@ ARMED_BIT = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
 LOCKSTEP_FLAG = 1
 
 
-def log(msg: str) -> None:
-    print(f"fc: {msg}", file=sys.stderr, flush=True)
-
-
-class _Terminate(Exception):
-    pass
-
-
-def _on_signal(signum, frame):
-    raise _Terminate(signal.Signals(signum).name)
+log = logger("fc")
 
 
 class LoopStats:
@@ -414,7 +405,7 @@ def run(args: argparse.Namespace) -> int:
     except (ConfigError, ParamError) as exc:
         log(f"error: {exc}")
         return 2
-    signal.signal(signal.SIGTERM, _on_signal)
+    stop_on_sigterm()
     try:
         proc = FirmwareProcess(args, fc, schedule)
     except signing.SigningError as exc:
@@ -425,7 +416,7 @@ def run(args: argparse.Namespace) -> int:
         return 3
     try:
         return proc.run()
-    except _Terminate as exc:
+    except Terminate as exc:
         log(f"stopped by {exc}")
         return 0
     except KeyboardInterrupt:

@@ -22,7 +22,7 @@ cannot make the gains drift.
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import expm, solve_continuous_lyapunov
+from scipy.linalg import solve_continuous_lyapunov
 
 from .params import Param, ParamGroup
 

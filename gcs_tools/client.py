@@ -6,7 +6,6 @@ answers within --timeout.
 """
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys

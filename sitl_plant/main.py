@@ -4,7 +4,6 @@ from __future__ import annotations
 import argparse
 import gc
 import json
-import signal
 import socket
 import sys
 import time
@@ -12,6 +11,7 @@ import time
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fc_firmware.mavlink_io import LinkClosed, MavStream, statustext
+from fc_firmware.process import Terminate, logger, stop_on_sigterm
 
 from . import scenario as scenario_mod
 from .hil_link import CommandCheck, sample_messages
@@ -23,16 +23,7 @@ FINE_WAIT_NS = 1_500_000      # real time: the last 1.5 ms before a deadline are
 PLANT_SYSID, PLANT_COMPID = 1, 51   # as a PX4 simulator peer
 
 
-def log(msg: str) -> None:
-    print(f"plant: {msg}", file=sys.stderr, flush=True)
-
-
-class _Terminate(Exception):
-    pass
-
-
-def _on_signal(signum, frame):
-    raise _Terminate(signal.Signals(signum).name)
+log = logger("plant")
 
 
 class PlantProcess:
@@ -239,10 +230,10 @@ def run(args: argparse.Namespace) -> int:
     except scenario_mod.ScenarioError as exc:
         log(f"error: {exc}")
         return 2
-    signal.signal(signal.SIGTERM, _on_signal)
+    stop_on_sigterm()
     try:
         return PlantProcess(sc, args).serve()
-    except _Terminate as exc:
+    except Terminate as exc:
         log(f"stopped by {exc}")
         return 0
     except KeyboardInterrupt:

@@ -8,7 +8,7 @@ from typing import Sequence
 from fc_firmware.rotation import euler_to_quat
 
 from .integrator import integrate
-from .model import PX, PZ, VX, VZ, WX, WZ, PlantParams, STATE_SIZE, derivative, virtual_inputs
+from .model import PZ, VX, VZ, WX, WZ, PlantParams, STATE_SIZE, derivative, virtual_inputs
 from .scenario import Event, Scenario
 
 
