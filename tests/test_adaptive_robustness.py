@@ -1,6 +1,5 @@
 """Adaptation safeguards, supervisor and bumpless switching, through the real processes (lockstep)."""
 import numpy as np
-import pytest
 
 from gcs_tools.logread import read_log
 

@@ -7,11 +7,9 @@ import sys
 import threading
 import time
 
-import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.rotation import euler_to_quat
 from conftest import ROOT, SCENARIOS
 from gcs_fixtures import free_port, wait_for
 
@@ -63,7 +61,7 @@ def test_flood_in_real_time_misses_no_sample_and_keeps_setpoint_latency(tmp_path
             roll = 2.0 + (k % 2) * 3.0
             t0 = time.monotonic()
             conn.mav.manual_control_send(1, 0, int(roll / 25.0 * 1000), 500, 0, 0)
-            m = wait_for(conn, "ATTITUDE_TARGET", lambda m: abs(math.degrees(
+            wait_for(conn, "ATTITUDE_TARGET", lambda m: abs(math.degrees(
                 math.atan2(2 * (m.q[0] * m.q[1] + m.q[2] * m.q[3]), 1 - 2 * (m.q[1] ** 2 + m.q[2] ** 2))) - roll) < 0.05,
                 timeout=2)
             latencies.append(time.monotonic() - t0)

@@ -13,7 +13,7 @@ from gcs_tools.logread import read_log
 
 from conftest import ROOT, SCENARIOS
 from fuzz_frames import frames
-from gcs_fixtures import free_port, gcs_connection, start_vehicle, wait_for
+from gcs_fixtures import gcs_connection, start_vehicle, wait_for
 
 CI_COUNT = int(os.environ.get("QUADSITL_FUZZ_COUNT", "20000"))
 

@@ -7,7 +7,7 @@ import pytest
 from fc_firmware.config import ConfigError, apply_firmware_table
 from fc_firmware.flight_controller import make_param_table
 from fc_firmware.params import Param, ParamError
-from sitl_plant.scenario import ScenarioError, load, parse
+from sitl_plant.scenario import ScenarioError, load
 
 from conftest import ROOT, SCENARIOS
 

@@ -1,6 +1,4 @@
 """Link loss, faults and kills: each detected, reported, failed safe, and nothing lost."""
-import math
-import os
 import queue
 import signal
 import socket
