@@ -4,7 +4,7 @@ import math
 import socket
 import subprocess
 import sys
-import threading
+import multiprocessing as mp
 import time
 
 from pymavlink import mavutil
@@ -13,12 +13,14 @@ from pymavlink.dialects.v20 import common as M
 from conftest import ROOT, SCENARIOS
 from gcs_fixtures import free_port, wait_for
 
-RATE = 10_000          # messages per second
-FLOOD_S = 4.0
+RATE = int(__import__("os").environ.get("FLOOD_RATE", "10000"))   # messages per second
+FLOOD_S = 9.0
 
 
-def flood(port, stop):
-    """RATE msgs/s of mixed valid traffic (requests, heartbeats, telemetry-like) for FLOOD_S at most."""
+def flood(port, stop, count):
+    """RATE msgs/s of mixed valid traffic (requests, heartbeats, telemetry-like) for FLOOD_S at most.
+
+    Runs in its own process, so the measuring test is not delayed by sharing the GIL with it."""
     mav = M.MAVLink(None, 200, 190)
     frames = [M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(mav),
               M.MAVLink_param_request_read_message(1, 1, b"ATT_POLE", -1).pack(mav),
@@ -34,14 +36,14 @@ def flood(port, stop):
         if ahead > 0.001:
             time.sleep(ahead)
     s.close()
-    stop.n = n
+    count.value = n
 
 
 def test_flood_in_real_time_misses_no_sample_and_keeps_setpoint_latency(tmp_path):
     plant_stats, fc_stats = tmp_path / "p.json", tmp_path / "f.json"
     gcs, api, fw_gcs, fw_api = (free_port() for _ in range(4))
     run = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", str(SCENARIOS / "default.toml"), "--realtime",
-                            "--duration", "12", "--gcs", "--gcs-remote-port", str(gcs), "--api-remote-port", str(api),
+                            "--duration", "16", "--gcs", "--gcs-remote-port", str(gcs), "--api-remote-port", str(api),
                             "--gcs-port", str(fw_gcs), "--api-port", str(fw_api), "--log", str(tmp_path / "f.tlog"),
                             "--plant-stats", str(plant_stats), "--fc-stats", str(fc_stats), "--progress-s", "1e9",
                             "--param", "REF_MODE=0"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
@@ -52,12 +54,13 @@ def test_flood_in_real_time_misses_no_sample_and_keeps_setpoint_latency(tmp_path
         conn.mav.heartbeat_send(6, 8, 0, 0, 0)
         conn.mav.command_long_send(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, M.MAVLINK_MSG_ID_ATTITUDE_TARGET,
                                    10_000, 0, 0, 0, 0, 0)
-        stop = threading.Event()
-        th = threading.Thread(target=flood, args=(fw_gcs, stop), daemon=True)
+        stop, count = mp.Event(), mp.Value("l", 0)
+        th = mp.Process(target=flood, args=(fw_gcs, stop, count))
         th.start()
         time.sleep(0.5)
         latencies = []
-        for k in range(20):                    # OFFBOARD is not needed to see the reference: STABILIZED uses sticks
+        rng = __import__("random").Random(7)
+        for k in range(60):                    # OFFBOARD is not needed to see the reference: STABILIZED uses sticks
             roll = 2.0 + (k % 2) * 3.0
             t0 = time.monotonic()
             conn.mav.manual_control_send(1, 0, int(roll / 25.0 * 1000), 500, 0, 0)
@@ -65,15 +68,20 @@ def test_flood_in_real_time_misses_no_sample_and_keeps_setpoint_latency(tmp_path
                 math.atan2(2 * (m.q[0] * m.q[1] + m.q[2] * m.q[3]), 1 - 2 * (m.q[1] ** 2 + m.q[2] ** 2))) - roll) < 0.05,
                 timeout=2)
             latencies.append(time.monotonic() - t0)
-            time.sleep(0.1)
+            time.sleep(0.1 + rng.uniform(0.0, 0.01))     # a random phase within the 10 ms loop period
         stop.set()
         th.join()
-        assert stop.n >= 0.9 * RATE * (0.5 + 20 * 0.1)          # the flood really ran at ~10 k/s meanwhile
+        assert count.value >= 0.9 * RATE * (0.5 + 60 * 0.1)     # the flood really ran at ~10 k/s meanwhile
     finally:
         conn.close()
         run.wait(timeout=60)
     fc = json.loads(fc_stats.read_text())
     assert fc["missed_samples"] == 0
     latencies.sort()
-    # applied at the next iteration (<= 10 ms) and echoed at once; transport on loopback adds < 2 ms
-    assert latencies[int(0.9 * len(latencies))] <= 0.012, latencies
+    print(f"flood {count.value} msgs; setpoint latency ms: p50 {1e3 * latencies[len(latencies) // 2]:.2f} "
+          f"p90 {1e3 * latencies[int(0.9 * len(latencies))]:.2f} max {1e3 * latencies[-1]:.2f}; fc stats {fc}")
+    # applied at the next iteration: on average half a period (+ ~0.5 ms transport; the median of 60
+    # uniform phases scatters by ~0.45 ms, so T/2 + 2 ms), at most one period (10 ms) plus the period
+    # jitter and loopback transport both ways (1 ms allowance); echoed in the same iteration
+    assert latencies[len(latencies) // 2] <= 0.007, latencies
+    assert latencies[-1] <= 0.011, latencies
