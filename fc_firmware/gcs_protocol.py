@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import struct
+from collections import deque
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -112,7 +113,7 @@ class GroundStationProtocol:
         self.intervals_us = dict(DEFAULT_INTERVALS_US)
         self._next_due: dict[int, int] = {}
         self._texts: list[tuple[int, str]] = []
-        self._j_history: list[tuple[int, float, float]] = []
+        self._j_history: deque[tuple[int, float, float]] = deque()
         self.plant_ok = False
         self.time_us = 0
         self.last_gcs_heartbeat_us: int | None = None
@@ -351,7 +352,7 @@ class GroundStationProtocol:
         h = self._j_history
         h.append((now_us, self.fc.roll.estimator.inertia, self.fc.pitch.estimator.inertia))
         while h and now_us - h[0][0] > 1_000_000:
-            h.pop(0)
+            h.popleft()
 
     @property
     def converged(self) -> bool:

@@ -11,6 +11,14 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
 
 
+def ensure_stopped(*procs: subprocess.Popen) -> None:
+    """Kill and reap any of ``procs`` still running (tests leave nothing behind)."""
+    for proc in procs:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
 def run_sitl(scenario: str | Path, log: Path, *extra: str, timeout: float = 300.0) -> subprocess.CompletedProcess:
     """``quadsitl run`` as a user would start it; returns the finished process (output captured)."""
     cmd = [sys.executable, "-m", "gcs_tools.cli", "run", str(scenario), "--log", str(log), "--progress-s", "1000", *extra]

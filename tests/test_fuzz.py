@@ -11,7 +11,7 @@ import pytest
 from fc_firmware.mavlink_io import MavStream
 from gcs_tools.logread import read_log
 
-from conftest import ROOT, SCENARIOS
+from conftest import ROOT, SCENARIOS, ensure_stopped
 from fuzz_frames import frames
 from gcs_fixtures import gcs_connection, start_vehicle, wait_for
 
@@ -95,9 +95,7 @@ def test_fuzz_both_ends_of_the_plant_link(tmp_path):
         link.close()
         plant.wait(timeout=20)
     finally:
-        if plant.poll() is None:
-            plant.kill()
-            plant.wait()
+        ensure_stopped(plant)
     s = json.loads(stats.read_text())
     assert s["samples"] == 200 and s["bad_frames"] > 100 and len(answered) == 200
     # firmware side: a fake plant sending samples with fuzz between them
@@ -131,8 +129,6 @@ def test_fuzz_both_ends_of_the_plant_link(tmp_path):
         assert fc.wait(timeout=20) == 0
     finally:
         srv.close()
-        if fc.poll() is None:
-            fc.kill()
-            fc.wait()
+        ensure_stopped(fc)
     f = json.loads(fstats.read_text())
     assert f["iterations"] == 200, f                   # one iteration per distinct sample, repeats answered

@@ -15,7 +15,7 @@ from fc_firmware.mavlink_io import MavStream
 from gcs_tools.logread import read_log
 from sitl_plant.hil_link import ARMED_BIT
 
-from conftest import ROOT, SCENARIOS, run_sitl
+from conftest import ROOT, SCENARIOS, ensure_stopped, run_sitl
 
 
 def start(module, *argv, **kw):
@@ -64,9 +64,7 @@ def test_plant_survives_malformed_frames_and_bad_controls(tmp_path):
         assert nan_sent and clamp_sent
         _, err = plant.communicate(timeout=20)
     finally:
-        if plant.poll() is None:
-            plant.kill()
-            plant.wait()
+        ensure_stopped(plant)
     assert plant.returncode == 0, err
     s = json.loads(stats.read_text())
     assert s["samples"] == 5
@@ -114,9 +112,7 @@ def test_firmware_survives_bad_samples_and_holds_last_command(tmp_path, fake_pla
         link.close()
         _, err = fc.communicate(timeout=20)
     finally:
-        if fc.poll() is None:
-            fc.kill()
-            fc.wait()
+        ensure_stopped(fc)
     assert fc.returncode == 0, err
     s = json.loads(stats.read_text())
     assert s["iterations"] == 10 and s["bad_samples"] == 1
@@ -139,9 +135,7 @@ def test_log_complete_after_sigterm(tmp_path, fake_plant_server):
         _, err = fc.communicate(timeout=20)
         link.close()
     finally:
-        if fc.poll() is None:
-            fc.kill()
-            fc.wait()
+        ensure_stopped(fc)
     assert fc.returncode == 0, err
     d = read_log(log)
     assert list(d.time_us) == [k * 10_000 for k in range(25)]
@@ -173,9 +167,7 @@ def test_run_reports_a_dead_plant(tmp_path):
             os.kill(pid, signal.SIGKILL)
         _, err = proc.communicate(timeout=30)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        ensure_stopped(proc)
     assert proc.returncode != 0
     assert "plant exited with code" in err
 
@@ -205,9 +197,7 @@ def test_motors_stay_at_zero_until_armed(tmp_path, fake_plant_server):
         link.close()
         fc.communicate(timeout=20)
     finally:
-        if fc.poll() is None:
-            fc.kill()
-            fc.wait()
+        ensure_stopped(fc)
     assert all(c == (0.0, 0.0, 0.0, 0.0) for c in answers.values())
 
 
@@ -239,9 +229,7 @@ def test_sigterm_to_run_stops_every_child(tmp_path):
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=30)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        ensure_stopped(proc)
     assert proc.returncode == 130 and "stopping" in err
     time.sleep(0.2)
     for pid in kids:

@@ -14,7 +14,7 @@ from pymavlink.dialects.v20 import common as M
 from fc_firmware.mavlink_io import MavStream
 from gcs_tools.logread import read_log
 
-from conftest import ROOT, SCENARIOS, run_sitl
+from conftest import ROOT, SCENARIOS, ensure_stopped, run_sitl
 from gcs_fixtures import gcs_connection, start_vehicle, wait_for, wait_text
 
 
@@ -145,9 +145,7 @@ def test_firmware_death_is_reported_by_the_plant(tmp_path):
         assert plant.wait(timeout=10) == 4
     finally:
         for p in (plant, fc):
-            if p.poll() is None:
-                p.kill()
-                p.wait()
+            ensure_stopped(p)
 
 
 def test_silent_firmware_in_real_time_stops_the_motors(tmp_path):
@@ -186,9 +184,7 @@ def test_sigkill_mid_flight_leaves_a_complete_readable_log(tmp_path, plant_serve
         fc.wait(timeout=10)
         link.close()
     finally:
-        if fc.poll() is None:
-            fc.kill()
-            fc.wait()
+        ensure_stopped(fc)
     d = read_log(log)
     assert list(d.time_us) == [k * 10_000 for k in range(37)]
 
