@@ -93,7 +93,7 @@ class FirmwareProcess:
         self.last_time_us = -1
         self.home_alt_mm: int | None = None
         self.last_controls = (0.0, 0.0, 0.0, 0.0)
-        self._last_print = 0.0
+        self._next_print_us = 0
         self._period_warned = False
         self._last_answer = None
         self._last_wall_ns = 0
@@ -195,9 +195,9 @@ class FirmwareProcess:
                 self.fc.disarm()
 
     def _progress(self, t_us: int, out) -> None:
-        now = time.monotonic()
-        if now - self._last_print >= self.args.progress_s:
-            self._last_print = now
+        """A status line every --progress-s of simulation time (lockstep runs far faster than real time)."""
+        if t_us >= self._next_print_us:
+            self._next_print_us = t_us + round(self.args.progress_s * 1e6)
             c = out.arrays[CONTROL_ARRAY]
             print(f"t={t_us / 1e6:7.2f} s  {MODE_NAMES[self.fc.active_mode]:5s}"
                   f"  roll={math.degrees(c[0]):6.2f} deg  pitch={math.degrees(c[1]):6.2f} deg"
@@ -357,7 +357,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--once", action="store_true", help="exit when the plant closes the link (end of a run)")
     ap.add_argument("--sample-timeout-s", type=float, default=0.1, help="report/failsafe after this long without samples")
     ap.add_argument("--connect-timeout-s", type=float, default=30.0, help="wait this long for the plant")
-    ap.add_argument("--progress-s", type=float, default=1.0, help="print a status line this often (wall s)")
+    ap.add_argument("--progress-s", type=float, default=1.0, help="print a status line every this many simulated s")
     ap.add_argument("--stats", help="write loop statistics (JSON) here at the end")
     ap.add_argument("--no-gcs", dest="gcs", action="store_false", help="no ground-station links")
     ap.add_argument("--bind", default="127.0.0.1", help="address the GCS links bind to (default loopback only)")

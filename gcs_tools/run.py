@@ -183,7 +183,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--instances", type=int, default=1,
                     help="fly N independent vehicles, each in its own lockstep (logs get -1..-N)")
     ap.add_argument("--plant-port", type=int, default=0, help="plant TCP port of the first vehicle (default 0: free ports)")
-    ap.add_argument("--progress-s", type=float, default=1.0, help="status line period (wall s)")
+    ap.add_argument("--progress-s", type=float, default=1.0, help="firmware status line every this many simulated s")
     ap.add_argument("--gcs", action="store_true",
                     help="open the firmware's GCS links (UDP 18570+i -> 14550+i, 14580+i -> 14540+i)")
     add_port_arguments(ap)
