@@ -16,6 +16,10 @@ class FirstOrderFilter:
         dc = (self.b0 + self.b1) / (1.0 - self.pole)
         self.y = dc * value
 
+    def take_state(self, other: "FirstOrderFilter") -> None:
+        """Continue from ``other``'s state with this filter's coefficients (retuning in flight)."""
+        self.x_prev, self.y = other.x_prev, other.y
+
     def update(self, x: float) -> float:
         self.y = self.pole * self.y + self.b0 * x + self.b1 * self.x_prev
         self.x_prev = x

@@ -87,15 +87,11 @@ class FlightController:
             else:
                 self.axes[axis] = TiltAxis(cfg, freeze)
         self.roll, self.pitch = self.axes["roll"], self.axes["pitch"]
-        if not hasattr(self, "height"):
-            self.height = self._make_height()
-            self.yaw = self._make_yaw()
-        else:   # new coefficients, filter states kept
-            h, y = self._make_height(), self._make_yaw()
-            h.controller.__dict__.update(x_prev=self.height.controller.x_prev, y=self.height.controller.y)
-            h.prefilter.__dict__.update(x_prev=self.height.prefilter.x_prev, y=self.height.prefilter.y)
-            y.prefilter.__dict__.update(x_prev=self.yaw.prefilter.x_prev, y=self.yaw.prefilter.y)
-            self.height, self.yaw = h, y
+        height, yaw = self._make_height(), self._make_yaw()
+        if hasattr(self, "height"):   # new coefficients, filter states kept
+            height.take_state(self.height)
+            yaw.take_state(self.yaw)
+        self.height, self.yaw = height, yaw
         self.reference = ReferenceGenerator.from_params(p)
         if p["ATT_MODE"] != self._mode_param:        # a mode request clears a latched fallback
             self._mode_param = p["ATT_MODE"]

@@ -32,6 +32,10 @@ class HeightController:
         self.weight_n = weight_n
         self.u1_min_n, self.u1_max_n = u1_min_n, u1_max_n
 
+    def take_state(self, other: "HeightController") -> None:
+        self.controller.take_state(other.controller)
+        self.prefilter.take_state(other.prefilter)
+
     def update(self, z_ref_m: float, z_m: float) -> float:
         """u1 [N] for NED height reference and measurement (both z, down positive)."""
         z_s = self.prefilter.update(z_ref_m)

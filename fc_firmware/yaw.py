@@ -17,6 +17,9 @@ class YawRateController:
         self.prefilter = pt1_prefilter(prefilter_pole)
         self.u4_max_nm = u4_max_nm
 
+    def take_state(self, other: "YawRateController") -> None:
+        self.prefilter.take_state(other.prefilter)
+
     def update(self, rate_ref_rad_s: float, rate_rad_s: float) -> float:
         """u4 [N m] from the yaw-rate reference and the Euler yaw rate psi_dot (eq. 6)."""
         u4 = self.kp * (self.prefilter.update(rate_ref_rad_s) - rate_rad_s)

@@ -52,6 +52,19 @@ def connect(url: str, timeout: float, signing_key: str | None = None):
     raise NoVehicle(f"no vehicle heartbeat on {url} within {timeout:g} s (is `quadsitl up` running?)")
 
 
+class Heartbeat:
+    """Sends a GCS heartbeat at most once a second, as ground stations do, from a polling loop."""
+
+    def __init__(self, conn) -> None:
+        self.conn = conn
+        self.last = 0.0
+
+    def tick(self) -> None:
+        if time.monotonic() - self.last >= 1.0:
+            self.last = time.monotonic()
+            self.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+
 def command(conn, cmd: int, *params: float, timeout: float = 3.0) -> int:
     """COMMAND_LONG and its COMMAND_ACK result (raises NoVehicle without an answer)."""
     p = list(params) + [0.0] * (7 - len(params))
@@ -147,11 +160,9 @@ def cmd_setpoint(a) -> int:
     end = time.monotonic() + a.duration
     offboard_sent = False
     last_print = 0.0
-    last_hb = 0.0
+    heartbeat = Heartbeat(conn)
     while time.monotonic() < end:
-        if time.monotonic() - last_hb >= 1.0:          # a GCS heartbeat, as ground stations send
-            last_hb = time.monotonic()
-            conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        heartbeat.tick()
         t_ms = int(time.monotonic() * 1000) & 0xFFFFFFFF
         conn.mav.set_attitude_target_send(t_ms, conn.target_system, conn.target_component,
                                           M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
@@ -179,11 +190,10 @@ def cmd_watch(a) -> int:
     est: dict[str, float] = {}
     att = None
     end = time.monotonic() + a.duration if a.duration else math.inf
-    last = last_hb = 0.0
+    last = 0.0
+    heartbeat = Heartbeat(conn)
     while time.monotonic() < end:
-        if time.monotonic() - last_hb >= 1.0:
-            last_hb = time.monotonic()
-            conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        heartbeat.tick()
         m = conn.recv_match(type=["ATTITUDE", "NAMED_VALUE_FLOAT", "STATUSTEXT"], blocking=True, timeout=1.0)
         if m is None:
             say("(no telemetry)")

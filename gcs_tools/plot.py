@@ -60,20 +60,25 @@ def figure5(plt, logs, compare):
     return fig
 
 
-def _tracking(ax, d, axis, label, style="-"):
-    ax.plot(d.t, deg(d[f"{axis}_rad"]), style, label=label)
+def _tilt_panels(axes, d, law: str, compare, reference_model: bool = False) -> None:
+    """Roll and pitch panels: reference, the law's response, optionally its reference model and a
+    comparison log (the fixed controller), one implementation for both axes."""
+    other = read_log(compare) if compare else None
+    for ax, axis, sym in ((axes[0], "roll", r"\phi"), (axes[1], "pitch", r"\theta")):
+        ax.plot(d.t, deg(d[f"{axis}_ref_rad"]), "k:", label=f"${sym}_s$")
+        if reference_model:
+            ax.plot(d.t, deg(d[f"{axis}_xg_angle"]), color="0.5", label=f"${sym}_g$ (reference model)")
+        ax.plot(d.t, deg(d[f"{axis}_rad"]), label=f"${sym}$ {law}")
+        if other is not None:
+            ax.plot(other.t, deg(other[f"{axis}_rad"]), "--", label=f"${sym}$ fixed")
+        ax.set_ylabel(f"${sym}$ [deg]")
+        ax.legend(loc="upper right", fontsize=8)
 
 
 def figure7(plt, logs, compare):
     d = read_log(logs[0])
     fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
-    for ax, axis, sym in ((axes[0], "roll", r"\phi"), (axes[1], "pitch", r"\theta")):
-        ax.plot(d.t, deg(d[f"{axis}_ref_rad"]), "k:", label=f"${sym}_s$")
-        _tracking(ax, d, axis, f"${sym}$ MIAC")
-        if compare:
-            _tracking(ax, read_log(compare), axis, f"${sym}$ fixed", "--")
-        ax.set_ylabel(f"${sym}$ [deg]")
-        ax.legend(loc="upper right", fontsize=8)
+    _tilt_panels(axes, d, "MIAC", compare)
     axes[0].set_title("Fig. 7: MIAC self-tuning, load change at 5 s")
     axes[2].plot(d.t, d["roll_j_hat"], label=r"$\hat J_x$")
     axes[2].plot(d.t, d["pitch_j_hat"], label=r"$\hat J_y$")
@@ -90,14 +95,7 @@ def figure7(plt, logs, compare):
 def figure9(plt, logs, compare):
     d = read_log(logs[0])
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    for ax, axis, sym in ((axes[0], "roll", r"\phi"), (axes[1], "pitch", r"\theta")):
-        ax.plot(d.t, deg(d[f"{axis}_ref_rad"]), "k:", label=f"${sym}_s$")
-        ax.plot(d.t, deg(d[f"{axis}_xg_angle"]), color="0.5", label=f"${sym}_g$ (reference model)")
-        _tracking(ax, d, axis, f"${sym}$ MRAC")
-        if compare:
-            _tracking(ax, read_log(compare), axis, f"${sym}$ fixed", "--")
-        ax.set_ylabel(f"${sym}$ [deg]")
-        ax.legend(loc="upper right", fontsize=8)
+    _tilt_panels(axes, d, "MRAC", compare, reference_model=True)
     axes[0].set_title("Fig. 9: MRAC self-tuning, load change at 10 s")
     axes[2].plot(d.t, deg(np.abs(d["roll_rad"] - d["roll_xg_angle"])), label=r"$|\phi - \phi_g|$")
     axes[2].plot(d.t, deg(np.abs(d["pitch_rad"] - d["pitch_xg_angle"])), label=r"$|\theta - \theta_g|$")
