@@ -3,12 +3,15 @@
     python bench/rtf.py [--duration 20] [--round-trips 5000]
 
 Prints:
-  * the project's lockstep RTF on the Fig. 4 scenario (simulated s per wall s), per-iteration
-    firmware compute time and plant physics time, and the MAVLink share of an iteration
-    (encode + decode of the three messages, measured in-process);
+  * the project's lockstep RTF at the defaults (the default scenario: 100 Hz, MIAC on, square
+    waves, load change; simulated s per wall s), per-iteration firmware compute time and plant
+    physics time, and the MAVLink share of an iteration (encode + decode of the three plant-link
+    messages, measured in-process, with pymavlink's generic path and with the project's);
   * a bare pymavlink ping-pong between two processes over loopback TCP with the same three
     messages (HIL_SENSOR + HIL_STATE_QUATERNION one way, HIL_ACTUATOR_CONTROLS back);
-  * a bare-socket ping-pong of the same byte counts;
+  * a bare-socket ping-pong of the same byte counts, blocking and polling (the project polls for
+    its lockstep peer when each process has a core: `quadsitl run --spin-us`);
+  * the project again with --spin-us 0;
 and the ratios, so the figure holds on a noisy machine.
 """
 from __future__ import annotations
@@ -39,6 +42,15 @@ def messages():
     return sensor, state, ctrl
 
 
+def _recv(sock: socket.socket) -> bytes:
+    """The next bytes: blocking, or polling when the socket is non-blocking (mode raw-poll)."""
+    while True:
+        try:
+            return sock.recv(4096)
+        except BlockingIOError:
+            pass
+
+
 def _echo_server(port_q, mode, n):
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))
@@ -46,6 +58,7 @@ def _echo_server(port_q, mode, n):
     port_q.put(srv.getsockname()[1])
     conn, _ = srv.accept()
     conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    conn.setblocking(mode != "raw-poll")
     mav = mavlink2.MAVLink(None, 1, 51)
     sensor, state, ctrl = messages()
     if mode == "mavlink":
@@ -54,7 +67,7 @@ def _echo_server(port_q, mode, n):
             conn.sendall(sensor.pack(mav) + state.pack(mav))
             got = False
             while not got:
-                for m in peer.parse_buffer(conn.recv(4096)) or []:
+                for m in peer.parse_buffer(_recv(conn)) or []:
                     got = got or m.get_type() == "HIL_ACTUATOR_CONTROLS"
     else:
         out = sensor.pack(mav) + state.pack(mav)
@@ -63,17 +76,18 @@ def _echo_server(port_q, mode, n):
             conn.sendall(out)
             got = 0
             while got < n_back:
-                got += len(conn.recv(4096))
+                got += len(_recv(conn))
     conn.close()
 
 
 def ping_pong(mode: str, n: int) -> float:
-    """Round trips per second between two processes on loopback TCP."""
+    """Round trips per second between two processes on loopback TCP (mode mavlink, raw or raw-poll)."""
     q = mp.Queue()
     p = mp.Process(target=_echo_server, args=(q, mode, n))
     p.start()
     sock = socket.create_connection(("127.0.0.1", q.get()))
     sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    sock.setblocking(mode != "raw-poll")
     mav = mavlink2.MAVLink(None, 1, 1)
     parser = mavlink2.MAVLink(None, 1, 51)
     _, _, ctrl = messages()
@@ -84,12 +98,12 @@ def ping_pong(mode: str, n: int) -> float:
         if mode == "mavlink":
             seen = 0
             while seen < 2:
-                seen += len(parser.parse_buffer(sock.recv(4096)) or [])
+                seen += len(parser.parse_buffer(_recv(sock)) or [])
             sock.sendall(ctrl.pack(mav))
         else:
             got = 0
             while got < n_in:
-                got += len(sock.recv(4096))
+                got += len(_recv(sock))
             sock.sendall(out_raw)
     dt = time.perf_counter() - t0
     sock.close()
@@ -97,8 +111,10 @@ def ping_pong(mode: str, n: int) -> float:
     return n / dt
 
 
-def mavlink_cost_us(n: int = 3000) -> float:
-    """In-process cost of one iteration's MAVLink work: pack 3 messages and parse them."""
+def mavlink_cost_us(n: int = 3000) -> tuple[float, float]:
+    """In-process cost of one iteration's plant-link MAVLink work (pack 3 messages and parse them):
+    pymavlink's generic path, and the project's (``mavlink_io.pack`` + ``Framer``)."""
+    from fc_firmware.mavlink_io import Framer, new_mav, pack
     mav = mavlink2.MAVLink(None, 1, 1)
     parser = mavlink2.MAVLink(None, 1, 51)
     sensor, state, ctrl = messages()
@@ -106,49 +122,67 @@ def mavlink_cost_us(n: int = 3000) -> float:
     for _ in range(n):
         parser.parse_buffer(sensor.pack(mav) + state.pack(mav))
         parser.parse_buffer(ctrl.pack(mav))
-    return (time.perf_counter() - t0) / n * 1e6
+    generic = (time.perf_counter() - t0) / n * 1e6
+    mav, framer = new_mav(1, 1), Framer(new_mav(1, 51))
+    t0 = time.perf_counter()
+    for _ in range(n):
+        framer.feed(pack(sensor, mav) + pack(state, mav))
+        framer.feed(pack(ctrl, mav))
+    return generic, (time.perf_counter() - t0) / n * 1e6
 
 
-def project_rtf(duration: float) -> dict:
+def project_rtf(scenario: str, duration: float, extra: list[str] = ()) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         fc_stats, plant_stats = Path(tmp) / "fc.json", Path(tmp) / "plant.json"
-        cmd = [sys.executable, "-m", "gcs_tools.cli", "run", "fig4", "--duration", str(duration),
+        cmd = [sys.executable, "-m", "gcs_tools.cli", "run", scenario, "--duration", str(duration),
                "--log", str(Path(tmp) / "b.tlog"), "--fc-stats", str(fc_stats), "--plant-stats", str(plant_stats),
-               "--progress-s", "1000"]
+               "--progress-s", "1000", *extra]
         res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
         if res.returncode != 0:
             raise SystemExit(res.stderr)
-        return {"fc": json.loads(fc_stats.read_text()), "plant": json.loads(plant_stats.read_text())}
+        return {"fc": json.loads(fc_stats.read_text()), "plant": json.loads(plant_stats.read_text()),
+                "spin_us": json.loads(plant_stats.read_text()).get("spin_us", 0.0)}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds of the Fig. 4 scenario")
+    ap.add_argument("--scenario", default="default", help="scenario (default: the defaults, MIAC on)")
+    ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds")
     ap.add_argument("--round-trips", type=int, default=5000)
     a = ap.parse_args()
     print(f"machine: {os.cpu_count()} cores, python {sys.version.split()[0]}", flush=True)
-    print(f"[1/4] project: quadsitl run fig4 --duration {a.duration} (lockstep) ...", flush=True)
-    r = project_rtf(a.duration)
+    print(f"[1/6] project: quadsitl run {a.scenario} --duration {a.duration} (lockstep, defaults) ...", flush=True)
+    r = project_rtf(a.scenario, a.duration)
     rtf = r["plant"]["rtf"]
-    print("[2/4] bare pymavlink ping-pong ...", flush=True)
+    print("[2/6] project with --spin-us 0 (each process blocks at once) ...", flush=True)
+    rtf_block = project_rtf(a.scenario, a.duration, ["--spin-us", "0"])["plant"]["rtf"]
+    print("[3/6] bare pymavlink ping-pong ...", flush=True)
     mav_rt = ping_pong("mavlink", a.round_trips)
-    print("[3/4] bare socket ping-pong ...", flush=True)
+    print("[4/6] bare socket ping-pong ...", flush=True)
     raw_rt = ping_pong("raw", a.round_trips)
-    print("[4/4] MAVLink encode/decode cost ...", flush=True)
-    mav_us = mavlink_cost_us()
+    print("[5/6] bare socket ping-pong, polling ...", flush=True)
+    poll_rt = ping_pong("raw-poll", a.round_trips)
+    print("[6/6] MAVLink encode/decode cost ...", flush=True)
+    generic_us, mav_us = mavlink_cost_us()
     it_us = 1e6 * PERIOD_S / rtf
     print()
-    print(f"project lockstep RTF            {rtf:8.1f} x   ({it_us:.0f} us per iteration, both processes)")
+    print(f"project lockstep RTF            {rtf:8.1f} x   ({it_us:.0f} us per iteration, both processes; "
+          f"spin {r['spin_us']:g} us)")
+    print(f"  same, processes block at once {rtf_block:8.1f} x   (ratio {rtf / rtf_block:.2f})")
     print(f"  firmware compute / iteration  {r['fc']['compute_us_mean']:8.1f} us mean, "
           f"{r['fc']['compute_us_p99']:.1f} us p99")
     print(f"  plant physics / iteration     {r['plant']['physics_us_per_sample']:8.1f} us")
-    print(f"  MAVLink pack+parse / iter.    {mav_us:8.1f} us  ({100 * mav_us / it_us:.0f} % of an iteration)")
-    print(f"bare pymavlink ping-pong        {mav_rt:8.0f} round trips/s = {mav_rt * PERIOD_S:.1f} x at 100 Hz")
-    print(f"bare socket ping-pong           {raw_rt:8.0f} round trips/s = {raw_rt * PERIOD_S:.1f} x at 100 Hz")
-    print(f"ratio project / pymavlink       {rtf / (mav_rt * PERIOD_S):8.2f}")
-    print(f"ratio project / socket          {rtf / (raw_rt * PERIOD_S):8.2f}")
-    print(f"goal (issue 7): >= 40 x         {'met' if rtf >= 40 else 'not yet'}")
-
+    print(f"  turnaround (critical path)    firmware {r['fc']['turnaround_us_mean']:.1f} us (sample read -> answer "
+          f"sent), plant {r['plant']['turnaround_us_mean']:.1f} us (command decoded -> next sample sent); "
+          f"the rest of {it_us:.0f} us is the two loopback hand-offs and the reads")
+    print(f"  MAVLink pack+parse / iter.    {mav_us:8.1f} us  ({100 * mav_us / it_us:.0f} % of an iteration; "
+          f"pymavlink's generic path {generic_us:.1f} us, ratio {mav_us / generic_us:.2f})")
+    for name, rt in (("bare pymavlink ping-pong", mav_rt), ("bare socket ping-pong", raw_rt),
+                     ("bare socket ping-pong, polling", poll_rt)):
+        print(f"{name:31s} {rt:8.0f} round trips/s = {rt * PERIOD_S:6.1f} x at 100 Hz; "
+              f"ratio project / it {rtf / (rt * PERIOD_S):.2f}")
+    print(f"goal (issue 7): >= 40 x         {'met' if rtf >= 40 else 'not yet'}; normalised to the issue's "
+          f"reference machine (pymavlink ping-pong 55 x): {55 * rtf / (mav_rt * PERIOD_S):.1f} x")
 
 if __name__ == "__main__":
     main()

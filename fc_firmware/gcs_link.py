@@ -31,6 +31,7 @@ class UdpLink:
             signing.enable(self._rx.mav, signing_key, link_id, sign_outgoing=False)
             signing.enable(self.tx, signing_key, link_id, sign_outgoing=True)
         self.datagrams = 0
+        self.backlogged = 0          # polls that used up their budget (the rest waited for the next poll)
 
     @property
     def bad_frames(self) -> int:
@@ -57,6 +58,8 @@ class UdpLink:
             if addr not in self.peers and len(self.peers) < MAX_PEERS:
                 self.peers.append(addr)
             out.extend((m, addr) for m in self._parse(data))
+        else:
+            self.backlogged += 1
         return out
 
     def _parse(self, data: bytes) -> list:

@@ -47,6 +47,7 @@ class LoopStats:
     def __init__(self) -> None:
         self.iterations = 0
         self.compute_ns = deque(maxlen=100_000)
+        self.turnaround_ns = 0                         # sum over iterations: sample read -> answer sent
         self.bad_samples = 0
         self.out_of_order = 0
         self.missed_samples = 0
@@ -67,7 +68,8 @@ class LoopStats:
                 "bad_samples": self.bad_samples, "out_of_order": self.out_of_order,
                 "missed_samples": self.missed_samples, "gcs_faults": self.gcs_faults,
                 "repeated_samples": self.repeated_samples, "implausible_time": self.implausible_time,
-                "overruns": self.overruns, **period}
+                "overruns": self.overruns, "turnaround_us_mean": self.turnaround_ns / 1e3 / max(self.iterations, 1),
+                **period}
 
 
 class FirmwareProcess:
@@ -97,6 +99,7 @@ class FirmwareProcess:
         self._period_warned = False
         self._last_answer = None
         self._last_wall_ns = 0
+        self._read_ns = 0                  # when the current sample was read (turnaround statistics)
 
     def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         log(f"t={max(time_us, 0) / 1e6:.3f} s: {text}")
@@ -167,18 +170,21 @@ class FirmwareProcess:
             if dt > period * 1000:
                 self.stats.overruns += 1
             controls = out.controls
+        self.last_controls = controls
+        mode = ARMED_BIT if self.fc.armed else 0
+        flags = LOCKSTEP_FLAG if self.args.lockstep else 0
+        self._last_answer = mavlink2.MAVLink_hil_actuator_controls_message(t_us, list(controls) + [0.0] * 12, mode, flags)
+        link.send(self._last_answer)
+        self.stats.turnaround_ns += time.perf_counter_ns() - self._read_ns
+        # the rest of the iteration runs while the plant integrates (lockstep waits only for the answer)
+        if sample is not None:
             for text in out.events:
                 self.event(t_us, text)
             if self.flog:
                 self.flog.record(t_us, out.arrays)
             self._progress(t_us, out)
         self.stats.iterations += 1
-        self.last_controls = controls
         self.send_telemetry(t_us)
-        mode = ARMED_BIT if self.fc.armed else 0
-        flags = LOCKSTEP_FLAG if self.args.lockstep else 0
-        self._last_answer = mavlink2.MAVLink_hil_actuator_controls_message(t_us, list(controls) + [0.0] * 12, mode, flags)
-        link.send(self._last_answer)
 
     def _run_schedule(self, t_us: int) -> None:
         """Scheduled parameter changes and commands due at this sample (simulation time)."""
@@ -292,12 +298,13 @@ class FirmwareProcess:
         try:
             while True:
                 plant_ready = False
-                for key, _ in sel.select(timeout):
+                for key, _ in self._wait(sel, timeout):
                     if key.data is None:
                         plant_ready = True
                     else:
                         self.serve_gcs(max(self.last_time_us, 0))
                 if plant_ready:
+                    self._read_ns = time.perf_counter_ns()
                     for m in link.receive(0.0):
                         kind = m.get_type()
                         if kind == "HIL_STATE_QUATERNION":
@@ -307,6 +314,7 @@ class FirmwareProcess:
                     self.gcs.counters.plant_bad_frames = link.bad_frames
                     last_sample, reported = time.monotonic(), 0
                     continue
+                self._read_ns = time.perf_counter_ns()
                 for m in link.flush_pending():       # quiet: a pending partial frame was garbage
                     if m.get_type() == "HIL_STATE_QUATERNION":
                         self.iterate(link, m)
@@ -316,6 +324,16 @@ class FirmwareProcess:
                     self._plant_silent(silent, reported)
         finally:
             sel.close()
+
+    def _wait(self, sel: selectors.BaseSelector, timeout_s: float) -> list:
+        """Ready links: polled for --spin-us first (no wake-up latency), then waited for."""
+        if self.args.spin_us > 0 and self.args.lockstep:
+            end = time.perf_counter() + self.args.spin_us * 1e-6
+            while True:
+                ready = sel.select(0)
+                if ready or time.perf_counter() >= end:
+                    return ready or sel.select(timeout_s)
+        return sel.select(timeout_s)
 
     def _plant_silent(self, silent_s: float, reports: int) -> None:
         """No sample for ``silent_s``: lockstep reports a stall, real time fails safe; GCS stays served."""
@@ -340,7 +358,8 @@ class FirmwareProcess:
             gl.close()
         if self.flog:
             self.flog.close()
-        summary = self.stats.summary()
+        summary = {**self.stats.summary(), "gcs_datagrams": sum(g.datagrams for g in self.links),
+                   "gcs_backlogged_polls": sum(g.backlogged for g in self.links)}
         log("done: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()))
         if self.args.stats:
             with open(self.args.stats, "w") as f:
@@ -359,6 +378,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--connect-timeout-s", type=float, default=30.0, help="wait this long for the plant")
     ap.add_argument("--progress-s", type=float, default=1.0, help="print a status line every this many simulated s")
     ap.add_argument("--stats", help="write loop statistics (JSON) here at the end")
+    ap.add_argument("--spin-us", type=float, default=0.0,
+                    help="lockstep: poll the links this long before blocking (0: block at once); for a core per process")
     ap.add_argument("--no-gcs", dest="gcs", action="store_false", help="no ground-station links")
     ap.add_argument("--bind", default="127.0.0.1", help="address the GCS links bind to (default loopback only)")
     ap.add_argument("--gcs-port", type=int, help=f"GCS link port (default {GCS_PORT}+instance; 0: free port)")

@@ -6,13 +6,19 @@ A thin wrapper around pymavlink's parser in robust mode: a malformed frame
 from __future__ import annotations
 
 import socket
+import time
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from .mavlink_wire import LAYOUTS, LAYOUTS_BY_ID
+
 
 def pack(msg, mav) -> bytes:
-    """The frame of ``msg`` from ``mav`` with the next sequence number (pymavlink's pack alone keeps it)."""
-    data = msg.pack(mav)
+    """The frame of ``msg`` from ``mav`` with the next sequence number (pymavlink's pack alone keeps it).
+
+    The per-iteration messages of an unsigned link take the direct wire layout (same bytes)."""
+    layout = LAYOUTS.get(type(msg))
+    data = layout.pack(msg, mav) if layout is not None and not mav.signing.sign_outgoing else msg.pack(mav)
     mav.seq = (mav.seq + 1) % 256
     return data
 
@@ -84,6 +90,17 @@ class Framer:
                     continue
                 i = j
                 break
+            layout = LAYOUTS_BY_ID.get(buf[j + 7] | buf[j + 8] << 8 | buf[j + 9] << 16) \
+                if buf[j] == STX_V2 and buf[j + 2] == 0 and self.mav.signing.secret_key is None else None
+            if layout is not None:         # a per-iteration message on an unsigned link: the direct layout
+                m = layout.decode(buf, j, total)
+                if m is None:
+                    self.bad += 1
+                    i = j + 1
+                else:
+                    out.append(m)
+                    i = j + total
+                continue
             try:
                 m = self.mav.decode(buf[j:j + total])
             except Exception as exc:        # bad CRC, bad length: not a frame at this byte
@@ -123,13 +140,16 @@ class MavStream:
     def send(self, *msgs) -> None:
         self.sock.sendall(b"".join(pack(m, self.mav) for m in msgs))
 
-    def receive(self, timeout_s: float | None) -> list:
+    def receive(self, timeout_s: float | None, spin_s: float = 0.0) -> list:
         """Messages that arrive within ``timeout_s`` (at least one read); on a quiet timeout, what a
         pending partial candidate was hiding. Raises :class:`LinkClosed` when the peer has closed.
+
+        ``spin_s`` > 0 polls the socket for that long before blocking: a blocked process is woken
+        tens of microseconds after its data arrives (more on a virtual machine), a polling one at
+        once. Worth it only when the peer has a core of its own (lockstep, see docs/benchmarks.md).
         """
-        self.sock.settimeout(timeout_s)
         try:
-            data = self.sock.recv(65536)
+            data = self._read(timeout_s, spin_s)
         except (socket.timeout, BlockingIOError):
             return self.framer.flush() if timeout_s else []
         except (ConnectionResetError, BrokenPipeError) as exc:
@@ -138,6 +158,19 @@ class MavStream:
             raise LinkClosed("peer closed the connection")
         self.bytes_in += len(data)
         return self.framer.feed(data)
+
+    def _read(self, timeout_s: float | None, spin_s: float) -> bytes:
+        if spin_s > 0.0:
+            self.sock.settimeout(0.0)
+            end = time.perf_counter() + spin_s
+            while True:
+                try:
+                    return self.sock.recv(65536)
+                except BlockingIOError:
+                    if time.perf_counter() >= end:
+                        break
+        self.sock.settimeout(timeout_s)
+        return self.sock.recv(65536)
 
     def flush_pending(self) -> list:
         """After a quiet interval: a pending partial frame is garbage; return what it hid."""

@@ -19,7 +19,7 @@ from fc_firmware.config import ConfigError
 from sitl_plant import scenario as scenario_mod
 
 from .ports import add_port_arguments, port_argv
-from .run import resolve_scenario, validate
+from .run import resolve_scenario, spin_us, validate
 
 
 def say(msg: str) -> None:
@@ -68,6 +68,8 @@ def main(a: argparse.Namespace) -> int:
             plant_port = off(a.plant_port, 4560 + a.instance_base)
             plant_argv = [str(path), "--port", str(plant_port), "--duration", str(a.duration)]
             plant_argv += ["--realtime"] if a.realtime else ["--speed", str(a.speed)]
+            spin = ["--spin-us", str(spin_us(a.instances, a.realtime, a.speed))]
+            plant_argv += spin
             plant = subprocess.Popen([sys.executable, "-u", "-m", "sitl_plant.main", *plant_argv],
                                      stdout=subprocess.PIPE, text=True)
             line = plant.stdout.readline()
@@ -75,7 +77,7 @@ def main(a: argparse.Namespace) -> int:
                 raise RuntimeError(f"plant {i} did not start (exit {plant.wait()})")
             fc_argv = ["--plant", line.split()[1], "--scenario", str(path), "--instance", str(i),
                        "--log", str(Path(a.log_dir) / f"vehicle{1 + i}.tlog"), "--progress-s", "1e9",
-                       *port_argv(a, k)]
+                       *port_argv(a, k), *spin]
             if a.realtime:
                 fc_argv.append("--realtime")
             if a.signing_key:

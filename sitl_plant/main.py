@@ -38,6 +38,7 @@ class PlantProcess:
         self.resends = 0
         self.missed_commands = 0
         self.step_ns = 0
+        self.turnaround_ns = 0           # lockstep, summed: command read -> next sample sent
         self.wall_start = 0.0
         self._warned = 0
         self._events_sent: list = []
@@ -84,16 +85,21 @@ class PlantProcess:
     def run_lockstep(self, link: MavStream) -> None:
         speed = self.args.speed
         start = time.monotonic()
+        read_ns = 0
         while self.vehicle.time_us < self.duration_us:
             if speed > 0:   # paced lockstep (as Gazebo paces PX4): no faster than speed x real time
                 wait = start + self.vehicle.time_us / 1e6 / speed - time.monotonic()
                 if wait > 0:
                     time.sleep(wait)
             t_us = self._send_sample(link)
+            if read_ns:
+                self.turnaround_ns += time.perf_counter_ns() - read_ns
             waited = 0.0
             next_report = self.args.stall_report_s
             while True:
-                if self._take(link.receive(self.args.resend_s), t_us):
+                msgs = link.receive(self.args.resend_s, spin_s=self.args.spin_us * 1e-6)
+                read_ns = time.perf_counter_ns()
+                if self._take(msgs, t_us):
                     break
                 waited += self.args.resend_s
                 # a lost frame must not hang lockstep: send the same sample again (the firmware answers a
@@ -188,6 +194,8 @@ class PlantProcess:
             "sim_time_s": self.vehicle.time_us / 1e6, "wall_s": wall, "samples": n,
             "rtf": self.vehicle.time_us / 1e6 / max(wall, 1e-9),
             "physics_us_per_sample": self.step_ns / 1e3 / max(n, 1),
+            "turnaround_us_mean": self.turnaround_ns / 1e3 / max(n, 1),
+            "spin_us": self.args.spin_us,
             "bad_frames": link.bad_frames, "rejected_nonfinite": self.check.rejected_nonfinite,
             "clamped": self.check.clamped, "stalls": self.stalls, "resends": self.resends, "missed_commands": self.missed_commands,
         }
@@ -215,6 +223,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="real time: stop the motors after this long without a command")
     ap.add_argument("--accept-timeout-s", type=float, default=60.0, help="wait this long for the firmware")
     ap.add_argument("--stats", help="write run statistics (JSON) here at the end")
+    ap.add_argument("--spin-us", type=float, default=0.0,
+                    help="lockstep: poll for the answer this long before blocking (0: block at once); for a core per process")
 
 
 def main(argv: list[str] | None = None) -> int:
