@@ -326,14 +326,35 @@ class FirmwareProcess:
             sel.close()
 
     def _wait(self, sel: selectors.BaseSelector, timeout_s: float) -> list:
-        """Ready links: polled for --spin-us first (no wake-up latency), then waited for."""
-        if self.args.spin_us > 0 and self.args.lockstep:
-            end = time.perf_counter() + self.args.spin_us * 1e-6
-            while True:
-                ready = sel.select(0)
-                if ready or time.perf_counter() >= end:
-                    return ready or sel.select(timeout_s)
+        """Ready links: in lockstep polled for --spin-us first (no wake-up latency), then waited for."""
+        if self.args.lockstep:
+            return self._poll(sel, self.args.spin_us * 1e-6) or sel.select(timeout_s)
         return sel.select(timeout_s)
+
+    @staticmethod
+    def _poll(sel: selectors.BaseSelector, duration_s: float) -> list:
+        """Ready links within ``duration_s``, polled (never blocks)."""
+        end = time.perf_counter() + duration_s
+        while True:
+            ready = sel.select(0)
+            if ready or time.perf_counter() >= end:
+                return ready
+            ready = self._poll(sel, max(due_ns - RT_POLL_NS - time.monotonic_ns(), 0) / 1e9, first=False)
+            if ready:
+                return ready
+        return self._poll(sel, 2 * RT_POLL_NS / 1e9) or sel.select(timeout_s)
+
+    @staticmethod
+    def _poll(sel: selectors.BaseSelector, duration_s: float, first: bool = True) -> list:
+        """Poll ``sel`` for up to ``duration_s``; with ``first`` False, sleep that long instead."""
+        if not first:
+            time.sleep(duration_s)
+            return sel.select(0)
+        end = time.perf_counter() + duration_s
+        while True:
+            ready = sel.select(0)
+            if ready or time.perf_counter() >= end:
+                return ready
 
     def _plant_silent(self, silent_s: float, reports: int) -> None:
         """No sample for ``silent_s``: lockstep reports a stall, real time fails safe; GCS stays served."""

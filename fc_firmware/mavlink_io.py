@@ -132,6 +132,7 @@ class MavStream:
         self.mav = new_mav(system_id, component_id)
         self.framer = Framer(self.mav)
         self.bytes_in = 0
+        self._timeout_s: float | None = self.sock.gettimeout()
 
     @property
     def bad_frames(self) -> int:
@@ -161,7 +162,7 @@ class MavStream:
 
     def _read(self, timeout_s: float | None, spin_s: float) -> bytes:
         if spin_s > 0.0:
-            self.sock.settimeout(0.0)
+            self._set_timeout(0.0)
             end = time.perf_counter() + spin_s
             while True:
                 try:
@@ -169,8 +170,13 @@ class MavStream:
                 except BlockingIOError:
                     if time.perf_counter() >= end:
                         break
-        self.sock.settimeout(timeout_s)
+        self._set_timeout(timeout_s)
         return self.sock.recv(65536)
+
+    def _set_timeout(self, timeout_s: float | None) -> None:
+        if timeout_s != self._timeout_s:         # each settimeout is a system call
+            self.sock.settimeout(timeout_s)
+            self._timeout_s = timeout_s
 
     def flush_pending(self) -> list:
         """After a quiet interval: a pending partial frame is garbage; return what it hid."""

@@ -20,6 +20,7 @@ from .vehicle import Vehicle
 
 BASE_PORT = 4560
 FINE_WAIT_NS = 1_500_000      # real time: the last 1.5 ms before a deadline are slept, not polled
+SPIN_WAIT_NS = 200_000        # ... and of those the last 0.2 ms polled (a sleeper wakes late on a VM)
 PLANT_SYSID, PLANT_COMPID = 1, 51   # as a PX4 simulator peer
 
 
@@ -133,8 +134,10 @@ class PlantProcess:
                     break
                 if remaining > FINE_WAIT_NS:
                     msgs = link.receive((remaining - FINE_WAIT_NS) / 1e9)
-                else:
-                    time.sleep(remaining / 1e9)
+                elif remaining > SPIN_WAIT_NS:
+                    time.sleep((remaining - SPIN_WAIT_NS) / 1e9)
+                    msgs = link.receive(0.0)
+                else:                              # the last stretch polled: no wake-up latency
                     msgs = link.receive(0.0)
                 if self._take(msgs, t_us):
                     answered = True

@@ -82,12 +82,13 @@ def test_plant_death_in_real_time_is_detected_within_a_tenth_and_reconnect_is_di
         link = MavStream(conn, 1, 51)
         for k in range(50):                         # 0.5 s of real-time samples
             link.send(*sample_msgs(k * 10_000))
+            t_last = time.monotonic()               # after the last one the plant stops (link open, silent)
             assert answer(link, k * 10_000).mode & M.MAV_MODE_FLAG_SAFETY_ARMED
             time.sleep(0.01)
-        t_last = time.monotonic()                   # the plant stops (link open, nothing sent)
         t_seen, line = err.expect("no plant sample")
         assert "failsafe" in line
-        assert 0.09 <= t_seen - t_last <= 0.25, f"detected after {t_seen - t_last:.3f} s"
+        # the firmware times the silence from its receipt of the last sample, which follows t_last
+        assert 0.099 <= t_seen - t_last <= 0.25, f"detected after {t_seen - t_last:.3f} s"
         err.expect("failsafe: samples stopped, disarmed")
         link.close()                                 # ... and goes away; a new plant connects
         err.expect("plant link closed")
