@@ -7,8 +7,7 @@ double integrator (17) augmented by the integrator F_I(z) = k_I / (z - 1).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 from .params import Param, ParamGroup
 
@@ -22,8 +21,7 @@ PARAMS = ParamGroup("ATT", [
 ])
 
 
-@dataclass(frozen=True)
-class TiltGains:
+class TiltGains(NamedTuple):     # immutable; built every MIAC iteration, so a light tuple
     """u = -k_angle*angle - k_rate*rate + k_i*x_i   [N, with angle in rad]."""
 
     k_angle: float  # N/rad

@@ -7,7 +7,8 @@ writes what it returns.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import NamedTuple
 
 from . import attitude, height, miac, mixer, mrac, reference, setpoints, supervisor, yaw
 from .flightlog import ADAPT_ARRAY, CONTROL_ARRAY
@@ -50,11 +51,10 @@ class Sample:
     z_m: float                                  # NED down position relative to the start point
 
 
-@dataclass(frozen=True)
-class StepOutput:
+class StepOutput(NamedTuple):
     controls: tuple[float, float, float, float]          # omega_i / omega_max in [0, 1]
     arrays: dict[int, tuple[float, ...]]                 # log records by array id (flightlog.ARRAYS)
-    events: list[str] = field(default_factory=list)      # things to report (status text)
+    events: list[str]                                    # things to report (status text)
 
 
 class FlightController:

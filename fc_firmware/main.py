@@ -218,7 +218,8 @@ class FirmwareProcess:
             try:
                 sock = socket.create_connection((host or "127.0.0.1", int(port)), timeout=1.0)
                 log(f"connected to plant {host}:{port}")
-                return MavStream(sock, self.system_id, 1)
+                # the loop controls on HIL_STATE_QUATERNION; HIL_SENSOR frames are only CRC-checked
+                return MavStream(sock, self.system_id, 1, ignore=frozenset({mavlink2.MAVLINK_MSG_ID_HIL_SENSOR}))
             except OSError as exc:
                 if time.monotonic() > deadline:
                     raise ConnectionError(f"no plant at {self.args.plant} within {self.args.connect_timeout_s} s: {exc}")

@@ -52,11 +52,13 @@ class Framer:
     it (pymavlink's own parser drops the failed candidate whole, real frames inside included).
     """
 
-    def __init__(self, mav) -> None:
+    def __init__(self, mav, ignore: frozenset[int] = frozenset()) -> None:
         self.mav = mav
         self.buf = bytearray()
         self.bad = 0                 # garbage spans and failed candidates
         self.unsigned = 0            # frames refused by the signature check (signing enabled)
+        self.ignore = ignore         # per-iteration message ids the consumer does not use: CRC-checked only
+        self.ignored = 0
 
     def feed(self, data: bytes) -> list:
         self.buf += data
@@ -93,13 +95,19 @@ class Framer:
             layout = LAYOUTS_BY_ID.get(buf[j + 7] | buf[j + 8] << 8 | buf[j + 9] << 16) \
                 if buf[j] == STX_V2 and buf[j + 2] == 0 and self.mav.signing.secret_key is None else None
             if layout is not None:         # a per-iteration message on an unsigned link: the direct layout
-                m = layout.decode(buf, j, total)
-                if m is None:
+                if layout.msg_id in self.ignore:      # validated and counted, no object built
+                    ok = layout.crc_ok(buf, j, total)
+                    self.ignored += ok
+                else:
+                    m = layout.decode(buf, j, total)
+                    ok = m is not None
+                    if ok:
+                        out.append(m)
+                if ok:
+                    i = j + total
+                else:
                     self.bad += 1
                     i = j + 1
-                else:
-                    out.append(m)
-                    i = j + total
                 continue
             try:
                 m = self.mav.decode(buf[j:j + total])
@@ -126,11 +134,12 @@ class LinkClosed(ConnectionError):
 class MavStream:
     """MAVLink messages in and out of a connected stream socket."""
 
-    def __init__(self, sock: socket.socket, system_id: int, component_id: int) -> None:
+    def __init__(self, sock: socket.socket, system_id: int, component_id: int,
+                 ignore: frozenset[int] = frozenset()) -> None:
         self.sock = sock
         self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.mav = new_mav(system_id, component_id)
-        self.framer = Framer(self.mav)
+        self.framer = Framer(self.mav, ignore)
         self.bytes_in = 0
         self._timeout_s: float | None = self.sock.gettimeout()
 

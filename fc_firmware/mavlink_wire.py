@@ -67,12 +67,17 @@ class WireLayout:
         frame = head + payload
         return frame + struct.pack("<H", _crc16(memoryview(frame)[1:], self.crc_extra))
 
+    def crc_ok(self, buf, start: int, total: int) -> bool:
+        """Whether the unsigned MAVLink 2 frame ``buf[start:start + total]`` carries a valid CRC."""
+        end = start + total - 2
+        return _crc16(memoryview(buf)[start + 1:end], self.crc_extra) == buf[end] | buf[end + 1] << 8
+
     def decode(self, buf, start: int, total: int):
         """The message in the unsigned MAVLink 2 frame ``buf[start:start + total]``, or None on a bad CRC."""
+        if not self.crc_ok(buf, start, total):
+            return None
         end = start + total - 2
         crc = buf[end] | buf[end + 1] << 8
-        if _crc16(memoryview(buf)[start + 1:end], self.crc_extra) != crc:
-            return None
         size = self.struct.size
         payload = bytes(buf[start + HEADER_LEN_V2:end]).ljust(size, b"\x00")[:size]
         t = self.struct.unpack(payload)

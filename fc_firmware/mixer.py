@@ -21,7 +21,7 @@ as ArduPilot's ``limit`` flags do.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from .params import Param, ParamGroup
 
@@ -32,8 +32,7 @@ PARAMS = ParamGroup("MOT", [
 ])
 
 
-@dataclass(frozen=True)
-class MixerOutput:
+class MixerOutput(NamedTuple):
     omega_rad_s: tuple[float, float, float, float]
     u_achieved: tuple[float, float, float, float]   # (N, N, N, N m) after saturation
     limit: tuple[int, int, int, int]                 # per u_i: +1 cut from above, -1 from below, 0 none
@@ -83,6 +82,7 @@ def mix(u1: float, u2: float, u3: float, u4: float, b: float, d: float, omega_ma
     if alpha < 1.0:
         lim4 = _sign(u4)
     f = [min(max(col + ai + alpha * yi, 0.0), f_max) for ai, yi in zip(a, y)]
-    omega = tuple(math.sqrt(fi / b) for fi in f)
-    u_ach = forward(tuple(fi / b for fi in f), b, d)
+    omega_sq = tuple([fi / b for fi in f])
+    omega = tuple([math.sqrt(w) for w in omega_sq])
+    u_ach = forward(omega_sq, b, d)
     return MixerOutput(omega, u_ach, (lim1, lim2, lim3, lim4))

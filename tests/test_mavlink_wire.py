@@ -115,3 +115,16 @@ def test_signed_links_keep_pymavlinks_path():
 
 def test_every_per_iteration_message_has_a_layout():
     assert set(LAYOUTS) == set(PER_ITERATION)
+
+
+def test_ignored_messages_are_crc_checked_and_counted_not_built():
+    tx = new_mav(1, 51)
+    sensor = M.MAVLink_hil_sensor_message(7, 0.1, 0.2, -9.8, 0.01, 0.02, 0.03, 0.2, 0.0, 0.4, 1013.0, 0, 488, 15,
+                                          0x1FFF, 0)
+    state = M.MAVLink_hil_state_quaternion_message(7, [1, 0, 0, 0], 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    bad = bytearray(pack(sensor, tx))
+    bad[-2] ^= 0x55
+    framer = Framer(new_mav(1, 1), ignore=frozenset({M.MAVLINK_MSG_ID_HIL_SENSOR}))
+    got = framer.feed(pack(sensor, tx) + pack(state, tx) + bytes(bad) + pack(state, tx))
+    assert [m.get_type() for m in got] == ["HIL_STATE_QUATERNION"] * 2
+    assert framer.ignored == 1 and framer.bad >= 1
