@@ -4,8 +4,7 @@ measured attitude and position sent in HIL_STATE_QUATERNION. Optional seeded Gau
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -17,8 +16,7 @@ from .model import PX, PZ, Q0, Q3, VX, VZ, WX, WZ
 MAG_NED_GAUSS = (0.21, 0.015, 0.43)
 
 
-@dataclass(frozen=True)
-class Measurement:
+class Measurement(NamedTuple):       # one per sample: a light immutable tuple
     gyro_rad_s: tuple[float, float, float]
     accel_m_s2: tuple[float, float, float]
     mag_gauss: tuple[float, float, float]
@@ -32,7 +30,9 @@ class Measurement:
 
 def _body(R, v):
     """R^T v: inertial vector into the body frame."""
-    return tuple(R[0][i] * v[0] + R[1][i] * v[1] + R[2][i] * v[2] for i in range(3))
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+    x, y, z = v
+    return (r00 * x + r10 * y + r20 * z, r01 * x + r11 * y + r21 * z, r02 * x + r12 * y + r22 * z)
 
 
 def _quat_mul(a, b):
