@@ -1,6 +1,6 @@
 """Cost of adaptation: per-iteration firmware compute time and lockstep RTF for fixed / MIAC / MRAC.
 
-    python bench/adaptation.py [--duration 20] [--iterations 20000]
+    python bench/adaptation.py [--duration 60] [--iterations 20000] [--repeats 7]
 
 In-process: FlightController.step on a recorded-like hover with a square-wave reference
 (perf_counter_ns per call). Through the processes: the Fig. 7 scenario flown in lockstep
@@ -61,25 +61,33 @@ def rtf(mode: int, duration: float) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--duration", type=float, default=20.0)
+    ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--iterations", type=int, default=20000)
-    ap.add_argument("--repeats", type=int, default=3, help="RTF runs per mode (best is reported)")
+    ap.add_argument("--repeats", type=int, default=7,
+                    help="rounds of one RTF run per mode; the median of each round's ratio to fixed is reported")
     a = ap.parse_args()
-    costs, rtfs = {}, {}
+    costs, runs = {}, {mode: [] for mode in MODES}
     for mode, name in MODES.items():
         print(f"[{name}] in-process step cost ({a.iterations} iterations) ...", flush=True)
         costs[mode] = step_cost_us(mode, a.iterations)
-    for r in range(a.repeats):         # interleaved, so machine noise hits every mode alike
-        for mode, name in MODES.items():
-            print(f"[{name}] lockstep run {r + 1}/{a.repeats} ...", flush=True)
-            rtfs[mode] = max(rtfs.get(mode, 0.0), rtf(mode, a.duration))
+    order = list(MODES)
+    for r in range(a.repeats):         # interleaved, order rotated: machine drift hits every mode alike
+        for mode in order[r % 3:] + order[:r % 3]:
+            print(f"[{MODES[mode]}] lockstep run {r + 1}/{a.repeats} ...", flush=True)
+            runs[mode].append(rtf(mode, a.duration))
+    rtfs = {mode: statistics.median(v) for mode, v in runs.items()}
+    # paired: each round's ratio to the fixed run of the same round, so slow drift cancels
+    ratios = {mode: statistics.median(m / f for m, f in zip(runs[mode], runs[0])) for mode in MODES}
     print()
-    print(f"{'mode':6s} {'step mean us':>12s} {'step p99 us':>12s} {'step vs fixed':>14s} {'RTF':>7s} {'RTF vs fixed':>13s}")
+    print(f"{'mode':6s} {'step mean us':>12s} {'step p99 us':>12s} {'step vs fixed':>14s} {'RTF median':>11s} "
+          f"{'RTF min-max':>12s} {'RTF vs fixed':>13s}")
     for mode, name in MODES.items():
         m, p99 = costs[mode]
-        print(f"{name:6s} {m:12.1f} {p99:12.1f} {m / costs[0][0]:14.2f} {rtfs[mode]:7.1f} {rtfs[mode] / rtfs[0]:13.3f}")
-    worst = min(rtfs[1], rtfs[2]) / rtfs[0]
-    print(f"adaptation costs {100 * (1 - worst):.1f} % of the fixed controller's RTF (goal: <= 10 %)")
+        print(f"{name:6s} {m:12.1f} {p99:12.1f} {m / costs[0][0]:14.2f} {rtfs[mode]:11.1f} "
+              f"{min(runs[mode]):5.1f}-{max(runs[mode]):<6.1f} {ratios[mode]:13.3f}")
+    worst = min(ratios[1], ratios[2])
+    print(f"adaptation costs {100 * (1 - worst):.1f} % of the fixed controller's RTF (goal: <= 10 %); "
+          "RTF vs fixed = median over rounds of the round's ratio")
 
 
 if __name__ == "__main__":

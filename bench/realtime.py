@@ -1,10 +1,11 @@
 """Real-time loop jitter, memory over a long lockstep run, and start-up time.
 
-    python bench/realtime.py [--rt-duration 60] [--long-duration 600]
+    python bench/realtime.py [--rt-duration 60] [--long-duration 600] [--rt-repeats 1]
 
 1. Real time, 100 Hz, `quadsitl run default --realtime`: the firmware's sample-period error
    (|wall spacing of consecutive samples - 10 ms|) p50/p99/max and missed samples, on an idle
-   machine and again with a CPU-bound process beside it.
+   machine (--rt-repeats runs, each reported, the median judged) and again with a CPU-bound
+   process beside it; and how late the plant sent each sample after its instant (its pacing).
 2. Lockstep, --long-duration simulated seconds (10 min by default): RSS of plant and firmware
    near the start and near the end.
 3. Start-up: wall time from launching `quadsitl run` to its first sample (best of 3).
@@ -47,7 +48,8 @@ def rt_run(duration: float, hog: bool) -> dict:
         for h in hogs:
             h.join()
     return {"p50": f["period_error_us_p50"], "p99": f["period_error_us_p99"], "max": f["period_error_us_max"],
-            "missed": f["missed_samples"], "late": p["missed_commands"], "overruns": f["overruns"]}
+            "missed": f["missed_samples"], "late": p["missed_commands"], "overruns": f["overruns"],
+            "send": (p["send_late_us_p50"], p["send_late_us_p99"], p["send_late_us_max"])}
 
 
 def rss_mib(pid: int) -> float:
@@ -105,9 +107,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rt-duration", type=float, default=60.0)
     ap.add_argument("--long-duration", type=float, default=600.0)
+    ap.add_argument("--rt-repeats", type=int, default=1, help="idle real-time runs (each reported; the median p99 judged)")
     a = ap.parse_args()
-    print(f"[1/4] real time, idle, {a.rt_duration:g} s ...", flush=True)
-    idle = rt_run(a.rt_duration, False)
+    print(f"[1/4] real time, idle, {a.rt_duration:g} s x {a.rt_repeats} ...", flush=True)
+    idles = sorted((rt_run(a.rt_duration, False) for _ in range(a.rt_repeats)), key=lambda r: r["p99"])
+    idle = idles[len(idles) // 2]
     print(f"[2/4] real time beside a CPU-bound process, {a.rt_duration:g} s ...", flush=True)
     busy = rt_run(a.rt_duration, True)
     print(f"[3/4] lockstep, {a.long_duration:g} simulated s ...", flush=True)
@@ -115,16 +119,18 @@ def main() -> None:
     print("[4/4] start-up ...", flush=True)
     st = startup()
     print()
-    for name, r in (("idle", idle), ("with CPU hog", busy)):
-        print(f"real time {name:13s} period error p50 {r['p50']:.3f} ms  p99 {r['p99'] / 1e3:.3f} ms  "
+    for name, r in [*((f"idle {k + 1}", r) for k, r in enumerate(idles)), ("with CPU hog", busy)]:
+        print(f"real time {name:13s} period error p50 {r['p50'] / 1e3:.3f} ms  p99 {r['p99'] / 1e3:.3f} ms  "
               f"max {r['max'] / 1e3:.3f} ms  missed samples {r['missed']}  late commands {r['late']}  "
-              f"overruns {r['overruns']}".replace(f"p50 {r['p50']:.3f} ms", f"p50 {r['p50'] / 1e3:.3f} ms"))
+              f"overruns {r['overruns']}; plant sent its samples late by p50/p99/max "
+              + "/".join(f"{v / 1e3:.3f}" for v in r["send"]) + " ms")
     for name, (s0, s1) in sorted(lr["rss"].items()):
         print(f"lockstep {a.long_duration:g} s: {name:5s} RSS start {s0:.1f} MiB, end {s1:.1f} MiB "
               f"(growth {s1 - s0:+.1f} MiB)")
     print(f"lockstep {a.long_duration:g} s took {lr['wall_s']:.0f} s wall (RTF {lr['rtf']:.1f}), log {lr['log_mib']:.1f} MiB")
     print(f"start-up: quadsitl run to first sample {st:.2f} s (goal <= 2 s)")
-    print(f"goal: real-time p99 <= 0.5 ms idle: {'met' if idle['p99'] <= 500 and idle['missed'] == 0 else 'not met'}")
+    print(f"goal: real-time p99 <= 0.5 ms idle (median of {len(idles)} runs: {idle['p99'] / 1e3:.3f} ms): "
+          f"{'met' if idle['p99'] <= 500 and idle['missed'] == 0 else 'not met'}")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Lockstep real-time factor of the two-process SITL, with baselines measured in the same run.
 
-    python bench/rtf.py [--duration 20] [--round-trips 5000]
+    python bench/rtf.py [--duration 60] [--round-trips 5000] [--repeats 3]
 
 Prints:
   * the project's lockstep RTF at the defaults (the default scenario: 100 Hz, MIAC on, square
@@ -21,6 +21,7 @@ import json
 import multiprocessing as mp
 import os
 import socket
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -147,28 +148,34 @@ def project_rtf(scenario: str, duration: float, extra: list[str] = ()) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenario", default="default", help="scenario (default: the defaults, MIAC on)")
-    ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds")
+    ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per project run")
     ap.add_argument("--round-trips", type=int, default=5000)
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="interleaved repeats of every measurement; medians are reported (min-max beside)")
     a = ap.parse_args()
     print(f"machine: {os.cpu_count()} cores, python {sys.version.split()[0]}", flush=True)
-    print(f"[1/6] project: quadsitl run {a.scenario} --duration {a.duration} (lockstep, defaults) ...", flush=True)
-    r = project_rtf(a.scenario, a.duration)
+    runs: dict[str, list] = {k: [] for k in ("project", "block", "mavlink", "raw", "raw-poll")}
+    for k in range(a.repeats):
+        print(f"[{k + 1}/{a.repeats}] quadsitl run {a.scenario} --duration {a.duration} (lockstep, defaults); "
+              "again with --spin-us 0; ping-pongs: pymavlink, socket, socket polling ...", flush=True)
+        runs["project"].append(project_rtf(a.scenario, a.duration))
+        runs["block"].append(project_rtf(a.scenario, a.duration, ["--spin-us", "0"])["plant"]["rtf"])
+        for mode in ("mavlink", "raw", "raw-poll"):
+            runs[mode].append(ping_pong(mode, a.round_trips))
+    order = sorted(range(a.repeats), key=lambda i: runs["project"][i]["plant"]["rtf"])
+    r = runs["project"][order[len(order) // 2]]           # the median run, with its own breakdown
     rtf = r["plant"]["rtf"]
-    print("[2/6] project with --spin-us 0 (each process blocks at once) ...", flush=True)
-    rtf_block = project_rtf(a.scenario, a.duration, ["--spin-us", "0"])["plant"]["rtf"]
-    print("[3/6] bare pymavlink ping-pong ...", flush=True)
-    mav_rt = ping_pong("mavlink", a.round_trips)
-    print("[4/6] bare socket ping-pong ...", flush=True)
-    raw_rt = ping_pong("raw", a.round_trips)
-    print("[5/6] bare socket ping-pong, polling ...", flush=True)
-    poll_rt = ping_pong("raw-poll", a.round_trips)
-    print("[6/6] MAVLink encode/decode cost ...", flush=True)
+    rtfs = [x["plant"]["rtf"] for x in runs["project"]]
+    med = {k: statistics.median(v) for k, v in runs.items() if k != "project"}
+    rtf_block, mav_rt, raw_rt, poll_rt = med["block"], med["mavlink"], med["raw"], med["raw-poll"]
+    print("MAVLink encode/decode cost ...", flush=True)
     generic_us, mav_us = mavlink_cost_us()
     it_us = 1e6 * PERIOD_S / rtf
     print()
-    print(f"project lockstep RTF            {rtf:8.1f} x   ({it_us:.0f} us per iteration, both processes; "
-          f"spin {r['spin_us']:g} us)")
-    print(f"  same, processes block at once {rtf_block:8.1f} x   (ratio {rtf / rtf_block:.2f})")
+    print(f"project lockstep RTF            {rtf:8.1f} x   median of {a.repeats} ({min(rtfs):.1f}-{max(rtfs):.1f}); "
+          f"{it_us:.0f} us per iteration, both processes; spin {r['spin_us']:g} us")
+    print(f"  same, processes block at once {rtf_block:8.1f} x   (ratio {rtf / rtf_block:.2f}; "
+          f"{min(runs['block']):.1f}-{max(runs['block']):.1f})")
     print(f"  firmware compute / iteration  {r['fc']['compute_us_mean']:8.1f} us mean, "
           f"{r['fc']['compute_us_p99']:.1f} us p99")
     print(f"  plant physics / iteration     {r['plant']['physics_us_per_sample']:8.1f} us")
@@ -179,7 +186,7 @@ def main() -> None:
           f"pymavlink's generic path {generic_us:.1f} us, ratio {mav_us / generic_us:.2f})")
     for name, rt in (("bare pymavlink ping-pong", mav_rt), ("bare socket ping-pong", raw_rt),
                      ("bare socket ping-pong, polling", poll_rt)):
-        print(f"{name:31s} {rt:8.0f} round trips/s = {rt * PERIOD_S:6.1f} x at 100 Hz; "
+        print(f"{name:31s} {rt:8.0f} round trips/s = {rt * PERIOD_S:6.1f} x at 100 Hz (median); "
               f"ratio project / it {rtf / (rt * PERIOD_S):.2f}")
     print(f"goal (issue 7): >= 40 x         {'met' if rtf >= 40 else 'not yet'}; normalised to the issue's "
           f"reference machine (pymavlink ping-pong 55 x): {55 * rtf / (mav_rt * PERIOD_S):.1f} x")

@@ -151,7 +151,8 @@ class TiltAxis:
                 self.offset_n *= self._blend_decay
             u = min(max(u_law + self.offset_n, -self.cfg.u_max_n), self.cfg.u_max_n)
             error = self.mrac.error[0]
-            finite = math.isfinite(u) and all(math.isfinite(c) for c in (*self.mrac.k, self.mrac.v, self.mrac.d))
+            m = self.mrac
+            finite = math.isfinite(u) and all(map(math.isfinite, (m.k[0], m.k[1], m.v, m.d)))
         else:
             if self.mode == MIAC:
                 self.isc.gains = self._miac_gains()

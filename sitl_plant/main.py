@@ -7,6 +7,7 @@ import json
 import socket
 import sys
 import time
+from collections import deque
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -40,6 +41,7 @@ class PlantProcess:
         self.missed_commands = 0
         self.step_ns = 0
         self.turnaround_ns = 0           # lockstep, summed: command read -> next sample sent
+        self.send_late_ns: deque[int] = deque(maxlen=100_000)   # real time: sample sent after its instant
         self.wall_start = 0.0
         self._warned = 0
         self._events_sent: list = []
@@ -126,6 +128,7 @@ class PlantProcess:
         while self.vehicle.time_us < self.duration_us:
             deadline = start + (self.vehicle.time_us // self.sc.sample_period_us + 1) * period_ns
             t_us = self._send_sample(link)
+            self.send_late_ns.append(time.monotonic_ns() - (deadline - period_ns))   # vs the sample's instant
             answered = False
             while True:     # socket timeouts wait in whole milliseconds (poll): coarse wait on the socket,
                 now = time.monotonic_ns()          # then sleep the last stretch (nanosleep) to the deadline
@@ -193,12 +196,15 @@ class PlantProcess:
     def _report(self, link: MavStream) -> None:
         wall = time.monotonic() - self.wall_start
         n = self.vehicle.time_us // self.sc.sample_period_us
+        late = sorted(self.send_late_ns)
         stats = {
             "sim_time_s": self.vehicle.time_us / 1e6, "wall_s": wall, "samples": n,
             "rtf": self.vehicle.time_us / 1e6 / max(wall, 1e-9),
             "physics_us_per_sample": self.step_ns / 1e3 / max(n, 1),
             "turnaround_us_mean": self.turnaround_ns / 1e3 / max(n, 1),
             "spin_us": self.args.spin_us,
+            **{f"send_late_us_{k}": (late[min(len(late) - 1, int(q * len(late)))] / 1e3 if late else 0.0)
+               for k, q in (("p50", 0.5), ("p99", 0.99), ("max", 1.0))},
             "bad_frames": link.bad_frames, "rejected_nonfinite": self.check.rejected_nonfinite,
             "clamped": self.check.clamped, "stalls": self.stalls, "resends": self.resends, "missed_commands": self.missed_commands,
         }
