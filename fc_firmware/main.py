@@ -35,6 +35,7 @@ API_PORT, API_REMOTE_PORT = 14580, 14540       # PX4 SITL: offboard API link
 GCS_BUDGET = 256                               # datagrams drained per link and iteration
 MAX_SAMPLE_JUMP_US = 1_000_000                 # a sample further ahead is implausible: not adopted
 ARMED_BIT = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+SETPOINT_MESSAGES = ("SET_ATTITUDE_TARGET", "MANUAL_CONTROL")
 LOCKSTEP_FLAG = 1
 
 
@@ -53,6 +54,7 @@ class LoopStats:
         self.missed_samples = 0
         self.gcs_faults = 0
         self.period_error_ns = deque(maxlen=100_000)   # real time: |sample spacing on the wall clock - T|
+        self.setpoint_latency_ns = deque(maxlen=100_000)  # GCS setpoint read -> the answer that applied it sent
         self.overruns = 0                              # iterations whose compute took longer than T
         self.repeated_samples = 0
         self.implausible_time = 0
@@ -61,6 +63,9 @@ class LoopStats:
         e = sorted(self.period_error_ns)
         period = {f"period_error_us_{k}": (e[min(len(e) - 1, int(q * len(e)))] / 1e3 if e else 0.0)
                   for k, q in (("p50", 0.5), ("p99", 0.99), ("max", 1.0))}
+        s = sorted(self.setpoint_latency_ns)
+        setpoint = {f"setpoint_latency_us_{k}": (s[min(len(s) - 1, int(q * len(s)))] / 1e3 if s else 0.0)
+                    for k, q in (("p50", 0.5), ("p99", 0.99), ("max", 1.0))}
         c = sorted(self.compute_ns)
         pick = (lambda q: c[min(len(c) - 1, int(q * len(c)))] / 1e3) if c else (lambda q: 0.0)
         return {"iterations": self.iterations, "compute_us_mean": (sum(c) / len(c) / 1e3) if c else 0.0,
@@ -69,7 +74,7 @@ class LoopStats:
                 "missed_samples": self.missed_samples, "gcs_faults": self.gcs_faults,
                 "repeated_samples": self.repeated_samples, "implausible_time": self.implausible_time,
                 "overruns": self.overruns, "turnaround_us_mean": self.turnaround_ns / 1e3 / max(self.iterations, 1),
-                **period}
+                "setpoints_timed": len(s), **period, **setpoint}
 
 
 class FirmwareProcess:
@@ -100,6 +105,7 @@ class FirmwareProcess:
         self._last_answer = None
         self._last_wall_ns = 0
         self._read_ns = 0                  # when the current sample was read (turnaround statistics)
+        self._setpoint_read_ns: int | None = None   # when a GCS setpoint was read, until it is applied
 
     def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         log(f"t={max(time_us, 0) / 1e6:.3f} s: {text}")
@@ -175,7 +181,11 @@ class FirmwareProcess:
         flags = LOCKSTEP_FLAG if self.args.lockstep else 0
         self._last_answer = mavlink2.MAVLink_hil_actuator_controls_message(t_us, list(controls) + [0.0] * 12, mode, flags)
         link.send(self._last_answer)
-        self.stats.turnaround_ns += time.perf_counter_ns() - self._read_ns
+        sent_ns = time.perf_counter_ns()
+        self.stats.turnaround_ns += sent_ns - self._read_ns
+        if self._setpoint_read_ns is not None and sample is not None:   # this iteration applied it
+            self.stats.setpoint_latency_ns.append(sent_ns - self._setpoint_read_ns)
+            self._setpoint_read_ns = None
         # the rest of the iteration runs while the plant integrates (lockstep waits only for the answer)
         if sample is not None:
             for text in out.events:
@@ -250,6 +260,8 @@ class FirmwareProcess:
         """Drain every GCS link within its budget and answer (also while the plant is silent)."""
         for gl in self.links:
             for m, addr in gl.poll(GCS_BUDGET):
+                if self._setpoint_read_ns is None and m.get_type() in SETPOINT_MESSAGES:
+                    self._setpoint_read_ns = time.perf_counter_ns()   # the first since the last iteration
                 try:
                     replies = self.gcs.handle(m, now_us)
                 except Exception as exc:     # a protocol fault must never take the flight loop down

@@ -82,11 +82,14 @@ def test_flood_in_real_time_misses_no_sample_and_keeps_setpoint_latency(tmp_path
           f"p90 {1e3 * latencies[int(0.9 * len(latencies))]:.2f} max {1e3 * latencies[-1]:.2f}; fc stats {fc}")
     # every datagram of the flood was read in the poll it arrived for: none waited for a later one
     assert fc["gcs_datagrams"] >= count.value and fc["gcs_backlogged_polls"] == 0, fc
-    # applied at the next iteration: on average half a period (+ ~0.5 ms transport; the median of 60
-    # uniform phases scatters by ~0.65 ms, so T/2 + 2 ms), at most one loop period -- the period this
-    # loop actually ran at, T plus its worst tick jitter in this run (the firmware's own statistic; the
-    # jitter itself is bounded by bench/realtime.py) -- plus loopback transport both ways (1 ms)
+    # applied at the next iteration, so within one loop period -- the period this loop actually ran
+    # at, T plus its worst tick jitter in this run (the firmware's own statistic; the jitter itself is
+    # bounded by bench/realtime.py): timed by the firmware from reading each setpoint to sending the
+    # plant the answer computed with it. End to end (the test's own clock, which adds transport both
+    # ways and this process's scheduling under the flood): about T/2 + 1 ms on average; a setpoint
+    # held for one extra iteration would put the median at 1.5 T, so the median must stay below T.
     period_s = 0.01
     jitter_s = fc["period_error_us_max"] * 1e-6
-    assert latencies[len(latencies) // 2] <= period_s / 2 + 0.002 + fc["period_error_us_p50"] * 1e-6, latencies
-    assert latencies[-1] <= period_s + jitter_s + 0.001, (latencies[-1], jitter_s)
+    assert fc["setpoints_timed"] >= 60, fc
+    assert fc["setpoint_latency_us_max"] * 1e-6 <= period_s + jitter_s, (fc["setpoint_latency_us_max"], jitter_s)
+    assert latencies[len(latencies) // 2] < period_s, latencies
