@@ -27,7 +27,7 @@ from .gcs_protocol import GroundStationProtocol
 from .tilt_axis import MODE_NAMES
 from .mavlink_io import LinkClosed, MavStream
 from .params import ParamError
-from .process import Terminate, logger, stop_on_sigterm
+from .process import Terminate, logger, percentiles_us, stop_on_sigterm
 
 BASE_PLANT_PORT = 4560
 GCS_PORT, GCS_REMOTE_PORT = 18570, 14550       # PX4 SITL: GCS link
@@ -60,21 +60,16 @@ class LoopStats:
         self.implausible_time = 0
 
     def summary(self) -> dict:
-        e = sorted(self.period_error_ns)
-        period = {f"period_error_us_{k}": (e[min(len(e) - 1, int(q * len(e)))] / 1e3 if e else 0.0)
-                  for k, q in (("p50", 0.5), ("p99", 0.99), ("max", 1.0))}
-        s = sorted(self.setpoint_latency_ns)
-        setpoint = {f"setpoint_latency_us_{k}": (s[min(len(s) - 1, int(q * len(s)))] / 1e3 if s else 0.0)
-                    for k, q in (("p50", 0.5), ("p99", 0.99), ("max", 1.0))}
-        c = sorted(self.compute_ns)
-        pick = (lambda q: c[min(len(c) - 1, int(q * len(c)))] / 1e3) if c else (lambda q: 0.0)
+        c = self.compute_ns
         return {"iterations": self.iterations, "compute_us_mean": (sum(c) / len(c) / 1e3) if c else 0.0,
-                "compute_us_p50": pick(0.5), "compute_us_p99": pick(0.99), "compute_us_max": pick(1.0),
+                **percentiles_us("compute_us", c),
                 "bad_samples": self.bad_samples, "out_of_order": self.out_of_order,
                 "missed_samples": self.missed_samples, "gcs_faults": self.gcs_faults,
                 "repeated_samples": self.repeated_samples, "implausible_time": self.implausible_time,
                 "overruns": self.overruns, "turnaround_us_mean": self.turnaround_ns / 1e3 / max(self.iterations, 1),
-                "setpoints_timed": len(s), **period, **setpoint}
+                "setpoints_timed": len(self.setpoint_latency_ns),
+                **percentiles_us("period_error_us", self.period_error_ns),
+                **percentiles_us("setpoint_latency_us", self.setpoint_latency_ns)}
 
 
 class FirmwareProcess:
@@ -340,7 +335,7 @@ class FirmwareProcess:
 
     def _wait(self, sel: selectors.BaseSelector, timeout_s: float) -> list:
         """Ready links: in lockstep polled for --spin-us first (no wake-up latency), then waited for."""
-        if self.args.lockstep:
+        if self.args.lockstep and self.args.spin_us > 0:
             return self._poll(sel, self.args.spin_us * 1e-6) or sel.select(timeout_s)
         return sel.select(timeout_s)
 

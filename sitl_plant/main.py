@@ -12,7 +12,7 @@ from collections import deque
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fc_firmware.mavlink_io import LinkClosed, MavStream, statustext
-from fc_firmware.process import Terminate, logger, stop_on_sigterm
+from fc_firmware.process import Terminate, logger, percentiles_us, stop_on_sigterm
 
 from . import scenario as scenario_mod
 from .hil_link import CommandCheck, sample_messages
@@ -196,15 +196,13 @@ class PlantProcess:
     def _report(self, link: MavStream) -> None:
         wall = time.monotonic() - self.wall_start
         n = self.vehicle.time_us // self.sc.sample_period_us
-        late = sorted(self.send_late_ns)
         stats = {
             "sim_time_s": self.vehicle.time_us / 1e6, "wall_s": wall, "samples": n,
             "rtf": self.vehicle.time_us / 1e6 / max(wall, 1e-9),
             "physics_us_per_sample": self.step_ns / 1e3 / max(n, 1),
             "turnaround_us_mean": self.turnaround_ns / 1e3 / max(n, 1),
             "spin_us": self.args.spin_us,
-            **{f"send_late_us_{k}": (late[min(len(late) - 1, int(q * len(late)))] / 1e3 if late else 0.0)
-               for k, q in (("p50", 0.5), ("p99", 0.99), ("max", 1.0))},
+            **percentiles_us("send_late_us", self.send_late_ns),
             "bad_frames": link.bad_frames, "rejected_nonfinite": self.check.rejected_nonfinite,
             "clamped": self.check.clamped, "stalls": self.stalls, "resends": self.resends, "missed_commands": self.missed_commands,
         }
