@@ -171,6 +171,10 @@ class FirmwareProcess:
             if dt > period * 1000:
                 self.stats.overruns += 1
             controls = out.controls
+            for text in out.events:
+                self.event(t_us, text)
+            if self.flog:        # logged before the plant gets the answer: whatever it applied, the log holds
+                self.flog.record(t_us, out.arrays)
         self.last_controls = controls
         mode = ARMED_BIT if self.fc.armed else 0
         flags = LOCKSTEP_FLAG if self.args.lockstep else 0
@@ -183,10 +187,6 @@ class FirmwareProcess:
             self._setpoint_read_ns = None
         # the rest of the iteration runs while the plant integrates (lockstep waits only for the answer)
         if sample is not None:
-            for text in out.events:
-                self.event(t_us, text)
-            if self.flog:
-                self.flog.record(t_us, out.arrays)
             self._progress(t_us, out)
         self.stats.iterations += 1
         self.send_telemetry(t_us)

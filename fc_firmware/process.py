@@ -28,6 +28,7 @@ def percentiles_us(name: str, values_ns: Iterable[int]) -> dict[str, float]:
 
 def logger(prefix: str) -> Callable[[str], None]:
     """``log(msg)`` printing ``prefix: msg`` to stderr, flushed (progress is read live)."""
-    def log(msg: str) -> None:
-        print(f"{prefix}: {msg}", file=sys.stderr, flush=True)
+    def log(msg: str) -> None:      # one write per line: processes sharing a stderr pipe do not interleave
+        sys.stderr.write(f"{prefix}: {msg}\n")
+        sys.stderr.flush()
     return log

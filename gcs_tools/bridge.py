@@ -34,6 +34,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as M  # noqa: E402
 
+from fc_firmware.process import logger  # noqa: E402
 from fc_firmware.flight_controller import make_param_table  # noqa: E402
 from fc_firmware.rotation import euler_to_quat  # noqa: E402
 from fc_firmware.setpoints import SetpointRejected, from_attitude_target, TiltSetpoint  # noqa: E402
@@ -45,8 +46,7 @@ LINK_LOST_S = 3.0
 SETPOINT_KEYS = {"roll_deg", "pitch_deg", "yaw_rate_deg_s", "thrust"}
 
 
-def say(msg: str) -> None:
-    print(f"quadsitl bridge: {msg}", file=sys.stderr, flush=True)
+say = logger("quadsitl bridge")          # one write per line (children share this stderr)
 
 
 def zenoh_config(mode: str = "peer", listen: list[str] | None = None, connect: list[str] | None = None):

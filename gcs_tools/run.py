@@ -10,6 +10,7 @@ import threading
 import time
 from pathlib import Path
 
+from fc_firmware.process import logger
 from fc_firmware.config import ConfigError, load_firmware_table
 from fc_firmware.flight_controller import make_param_table
 from sitl_plant import scenario as scenario_mod
@@ -53,8 +54,7 @@ def validate(path: Path) -> scenario_mod.Scenario:
     return sc
 
 
-def say(msg: str) -> None:
-    print(f"quadsitl: {msg}", file=sys.stderr, flush=True)
+say = logger("quadsitl")          # one write per line (children share this stderr)
 
 
 class Run:

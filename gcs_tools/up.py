@@ -15,6 +15,7 @@ import threading
 import time
 from pathlib import Path
 
+from fc_firmware.process import logger
 from fc_firmware.config import ConfigError
 from sitl_plant import scenario as scenario_mod
 
@@ -22,8 +23,7 @@ from .ports import add_port_arguments, port_argv
 from .run import resolve_scenario, spin_us, validate
 
 
-def say(msg: str) -> None:
-    print(f"quadsitl up: {msg}", file=sys.stderr, flush=True)
+say = logger("quadsitl up")          # one write per line (children share this stderr)
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
