@@ -1,6 +1,6 @@
 """Cost of adaptation: per-iteration firmware compute time and lockstep RTF for fixed / MIAC / MRAC.
 
-    python bench/adaptation.py [--duration 60] [--iterations 20000] [--repeats 7]
+    python bench/adaptation.py [--duration 30] [--iterations 20000] [--repeats 15]
 
 In-process: FlightController.step on a recorded-like hover with a square-wave reference
 (perf_counter_ns per call). Through the processes: the Fig. 7 scenario flown in lockstep
@@ -61,9 +61,9 @@ def rtf(mode: int, duration: float) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--iterations", type=int, default=20000)
-    ap.add_argument("--repeats", type=int, default=7,
+    ap.add_argument("--repeats", type=int, default=15,
                     help="rounds of one RTF run per mode; the median of each round's ratio to fixed is reported")
     a = ap.parse_args()
     costs, runs = {}, {mode: [] for mode in MODES}

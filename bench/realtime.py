@@ -78,9 +78,11 @@ def long_run(duration: float) -> dict:
         while proc.poll() is None:
             for k in kids:
                 try:
-                    end[k] = rss_mib(k)
+                    rss = rss_mib(k)
                 except FileNotFoundError:
-                    pass
+                    continue
+                if rss > 0:             # an exiting (zombie) process has no VmRSS any more
+                    end[k] = rss
             time.sleep(0.5)
         rtf = json.loads(Path(f"{tmp}/p.json").read_text())["rtf"]
         log_mb = Path(f"{tmp}/l.tlog").stat().st_size / 2**20
