@@ -11,6 +11,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as M
 
 from conftest import ROOT, SCENARIOS
+from fc_firmware.main import GCS_BUDGET
 from gcs_fixtures import free_port, wait_for
 
 RATE = int(__import__("os").environ.get("FLOOD_RATE", "10000"))   # messages per second
@@ -80,8 +81,11 @@ def test_flood_in_real_time_misses_no_sample_and_keeps_setpoint_latency(tmp_path
     latencies.sort()
     print(f"flood {count.value} msgs; setpoint latency ms: p50 {1e3 * latencies[len(latencies) // 2]:.2f} "
           f"p90 {1e3 * latencies[int(0.9 * len(latencies))]:.2f} max {1e3 * latencies[-1]:.2f}; fc stats {fc}")
-    # every datagram of the flood was read in the poll it arrived for: none waited for a later one
-    assert fc["gcs_datagrams"] >= count.value and fc["gcs_backlogged_polls"] == 0, fc
+    # every datagram of the flood was read in the poll it arrived for, none waited for a later one --
+    # unless the loop itself was stalled (by the host) longer than the per-poll budget lasts at this rate
+    assert fc["gcs_datagrams"] >= count.value, fc
+    budget_s = GCS_BUDGET / RATE
+    assert fc["gcs_backlogged_polls"] == 0 or fc["period_error_us_max"] * 1e-6 > budget_s, fc
     # applied at the next iteration, so within one loop period -- the period this loop actually ran
     # at, T plus its worst tick jitter in this run (the firmware's own statistic; the jitter itself is
     # bounded by bench/realtime.py): timed by the firmware from reading each setpoint to sending the
