@@ -10,7 +10,7 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from .mavlink_wire import LAYOUTS, LAYOUTS_BY_ID
+from .mavlink_wire import LAYOUTS, LAYOUTS_BY_ID, STX_V2
 
 
 def pack(msg, mav) -> bytes:
@@ -40,7 +40,7 @@ def statustext(severity: int, text: str, text_id: int) -> list:
 
 
 
-STX_V1, STX_V2 = 0xFE, 0xFD
+STX_V1 = 0xFE
 
 
 class Framer:
@@ -96,7 +96,7 @@ class Framer:
                 if buf[j] == STX_V2 and buf[j + 2] == 0 and self.mav.signing.secret_key is None else None
             if layout is not None:         # a per-iteration message on an unsigned link: the direct layout
                 if layout.msg_id in self.ignore:      # validated and counted, no object built
-                    ok = layout.crc_ok(buf, j, total)
+                    ok = layout.checked_crc(buf, j, total) is not None
                     self.ignored += ok
                 else:
                     m = layout.decode(buf, j, total)

@@ -67,17 +67,18 @@ class WireLayout:
         frame = head + payload
         return frame + struct.pack("<H", _crc16(memoryview(frame)[1:], self.crc_extra))
 
-    def crc_ok(self, buf, start: int, total: int) -> bool:
-        """Whether the unsigned MAVLink 2 frame ``buf[start:start + total]`` carries a valid CRC."""
+    def checked_crc(self, buf, start: int, total: int) -> int | None:
+        """The CRC of the unsigned MAVLink 2 frame ``buf[start:start + total]`` if it is valid, else None."""
         end = start + total - 2
-        return _crc16(memoryview(buf)[start + 1:end], self.crc_extra) == buf[end] | buf[end + 1] << 8
+        crc = buf[end] | buf[end + 1] << 8
+        return crc if _crc16(memoryview(buf)[start + 1:end], self.crc_extra) == crc else None
 
     def decode(self, buf, start: int, total: int):
         """The message in the unsigned MAVLink 2 frame ``buf[start:start + total]``, or None on a bad CRC."""
-        if not self.crc_ok(buf, start, total):
+        crc = self.checked_crc(buf, start, total)
+        if crc is None:
             return None
         end = start + total - 2
-        crc = buf[end] | buf[end + 1] << 8
         size = self.struct.size
         payload = bytes(buf[start + HEADER_LEN_V2:end]).ljust(size, b"\x00")[:size]
         t = self.struct.unpack(payload)

@@ -137,10 +137,9 @@ class PlantProcess:
                     break
                 if remaining > FINE_WAIT_NS:
                     msgs = link.receive((remaining - FINE_WAIT_NS) / 1e9)
-                elif remaining > SPIN_WAIT_NS:
-                    time.sleep((remaining - SPIN_WAIT_NS) / 1e9)
-                    msgs = link.receive(0.0)
-                else:                              # the last stretch polled: no wake-up latency
+                else:                              # the last SPIN_WAIT_NS polled: no wake-up latency
+                    if remaining > SPIN_WAIT_NS:
+                        time.sleep((remaining - SPIN_WAIT_NS) / 1e9)
                     msgs = link.receive(0.0)
                 if self._take(msgs, t_us):
                     answered = True
