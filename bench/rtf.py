@@ -115,7 +115,7 @@ def ping_pong(mode: str, n: int) -> float:
 def mavlink_cost_us(n: int = 3000) -> tuple[float, float]:
     """In-process cost of one iteration's plant-link MAVLink work (pack 3 messages and parse them):
     pymavlink's generic path, and the project's (``mavlink_io.pack`` + ``Framer``)."""
-    from fc_firmware.mavlink_io import Framer, new_mav, pack
+    from simlink.framing import Framer, new_mav, pack
     mav = mavlink2.MAVLink(None, 1, 1)
     parser = mavlink2.MAVLink(None, 1, 51)
     sensor, state, ctrl = messages()

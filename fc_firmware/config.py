@@ -6,7 +6,7 @@ import tomllib
 from dataclasses import dataclass
 from typing import Any
 
-from .params import ParamError, ParamTable
+from fc_firmware.params import ParamError, ParamTable
 
 FIRMWARE_KEYS = ("params", "schedule")
 SCHEDULE_KEYS = ("t_s", "params", "command")

@@ -10,16 +10,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from . import attitude, height, miac, mixer, mrac, reference, setpoints, supervisor, yaw
-from .flightlog import ADAPT_ARRAY, CONTROL_ARRAY
-from .gcs_params import PARAMS as GCS_PARAMS
-from .height import HeightController
-from .params import Param, ParamGroup, ParamTable
-from .reference import ReferenceGenerator
-from .rotation import euler_rates, quat_to_euler
-from .setpoints import TiltSetpoint
-from .tilt_axis import FIXED, MODE_NAMES, AxisConfig, TiltAxis
-from .yaw import YawRateController
+from fc_firmware.control import attitude, height, miac, mixer, mrac, reference, supervisor, yaw
+from fc_firmware import setpoints
+from fc_firmware.flightlog import ADAPT_ARRAY, CONTROL_ARRAY
+from fc_firmware.mavlink.gcs_params import PARAMS as GCS_PARAMS
+from fc_firmware.control.height import HeightController
+from fc_firmware.params import Param, ParamGroup, ParamTable
+from fc_firmware.control.reference import ReferenceGenerator
+from simlink.rotation import euler_rates, quat_to_euler
+from fc_firmware.setpoints import TiltSetpoint
+from fc_firmware.control.tilt_axis import FIXED, MODE_NAMES, AxisConfig, TiltAxis
+from fc_firmware.control.yaw import YawRateController
 
 GRAVITY_M_S2 = 9.81
 

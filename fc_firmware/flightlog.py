@@ -16,8 +16,8 @@ import struct
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from .mavlink_io import pack, statustext
-from .tilt_axis import TELEMETRY
+from simlink.framing import pack, statustext
+from fc_firmware.control.tilt_axis import TELEMETRY
 
 LOG_NAME = "FC"
 CONTROL_ARRAY, ADAPT_ARRAY = 1, 2

@@ -18,16 +18,16 @@ from collections import deque
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from .config import ConfigError, load_firmware_table
-from .flight_controller import FlightController, Sample, make_param_table
-from .flightlog import CONTROL_ARRAY, FlightLog
-from .gcs_link import UdpLink
-from . import signing
-from .gcs_protocol import GroundStationProtocol
-from .tilt_axis import MODE_NAMES
-from .mavlink_io import LinkClosed, MavStream
-from .params import ParamError
-from .process import Terminate, logger, percentiles_us, stop_on_sigterm
+from fc_firmware.config import ConfigError, load_firmware_table
+from fc_firmware.flight_controller import FlightController, Sample, make_param_table
+from fc_firmware.flightlog import CONTROL_ARRAY, FlightLog
+from fc_firmware.mavlink.link import UdpLink
+from fc_firmware.mavlink import signing
+from fc_firmware.mavlink.protocol import GroundStationProtocol
+from fc_firmware.control.tilt_axis import MODE_NAMES
+from simlink.framing import LinkClosed, MavStream
+from fc_firmware.params import ParamError
+from simlink.process import Terminate, logger, percentiles_us, stop_on_sigterm
 
 BASE_PLANT_PORT = 4560
 GCS_PORT, GCS_REMOTE_PORT = 18570, 14550       # PX4 SITL: GCS link
@@ -342,22 +342,6 @@ class FirmwareProcess:
     @staticmethod
     def _poll(sel: selectors.BaseSelector, duration_s: float) -> list:
         """Ready links within ``duration_s``, polled (never blocks)."""
-        end = time.perf_counter() + duration_s
-        while True:
-            ready = sel.select(0)
-            if ready or time.perf_counter() >= end:
-                return ready
-            ready = self._poll(sel, max(due_ns - RT_POLL_NS - time.monotonic_ns(), 0) / 1e9, first=False)
-            if ready:
-                return ready
-        return self._poll(sel, 2 * RT_POLL_NS / 1e9) or sel.select(timeout_s)
-
-    @staticmethod
-    def _poll(sel: selectors.BaseSelector, duration_s: float, first: bool = True) -> list:
-        """Poll ``sel`` for up to ``duration_s``; with ``first`` False, sleep that long instead."""
-        if not first:
-            time.sleep(duration_s)
-            return sel.select(0)
         end = time.perf_counter() + duration_s
         while True:
             ready = sel.select(0)

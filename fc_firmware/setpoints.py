@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from .params import Param, ParamGroup
-from .rotation import quat_to_euler
+from fc_firmware.params import Param, ParamGroup
+from simlink.rotation import quat_to_euler
 
 PARAMS = ParamGroup("SP", [
     Param("SP_LOSS_T", 1.0, 0.05, 60.0, "s", "setpoint stream timeout before the failsafe (as COM_OF_LOSS_T)"),

@@ -26,7 +26,6 @@ import math
 import os
 import queue
 import selectors
-import sys
 import time
 from dataclasses import dataclass, field
 
@@ -34,9 +33,9 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as M  # noqa: E402
 
-from fc_firmware.process import logger  # noqa: E402
+from simlink.process import logger  # noqa: E402
 from fc_firmware.flight_controller import make_param_table  # noqa: E402
-from fc_firmware.rotation import euler_to_quat  # noqa: E402
+from simlink.rotation import euler_to_quat  # noqa: E402
 from fc_firmware.setpoints import SetpointRejected, from_attitude_target, TiltSetpoint  # noqa: E402
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"

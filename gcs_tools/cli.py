@@ -9,11 +9,11 @@ def main(argv: list[str] | None = None) -> int:
     from fc_firmware import main as fc_main
     from sitl_plant import main as plant_main
 
-    from . import bridge as bridge_mod
-    from . import client
-    from . import plot as plot_mod
-    from . import run as run_mod
-    from . import up as up_mod
+    from gcs_tools import bridge as bridge_mod
+    from gcs_tools import client
+    from gcs_tools import plot as plot_mod
+    from gcs_tools import run as run_mod
+    from gcs_tools import up as up_mod
 
     ap = argparse.ArgumentParser(prog="quadsitl", description="Software-in-the-loop quadrotor with adaptive attitude control.")
     sub = ap.add_subparsers(dest="command", required=True)

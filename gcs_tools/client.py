@@ -15,9 +15,9 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as M  # noqa: E402
 
-from fc_firmware.gcs_protocol import CMD_APPLY_INERTIA, CMD_EXCITE, MODE_OFFBOARD, decode_param, encode_param  # noqa: E402
-from fc_firmware import signing  # noqa: E402
-from fc_firmware.rotation import euler_to_quat  # noqa: E402
+from fc_firmware.mavlink.protocol import CMD_APPLY_INERTIA, CMD_EXCITE, MODE_OFFBOARD, decode_param, encode_param  # noqa: E402
+from fc_firmware.mavlink import signing  # noqa: E402
+from simlink.rotation import euler_to_quat  # noqa: E402
 
 DEFAULT_URL = "udpin:127.0.0.1:14550"
 

@@ -12,7 +12,7 @@ import sys
 
 import numpy as np
 
-from .logread import read_log
+from gcs_tools.logread import read_log
 
 
 def _plt():

@@ -10,12 +10,12 @@ import threading
 import time
 from pathlib import Path
 
-from fc_firmware.process import logger
+from simlink.process import logger
 from fc_firmware.config import ConfigError, load_firmware_table
 from fc_firmware.flight_controller import make_param_table
 from sitl_plant import scenario as scenario_mod
 
-from .ports import add_port_arguments, port_argv
+from gcs_tools.ports import add_port_arguments, port_argv
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 DEFAULT_SCENARIO = "default"

@@ -15,12 +15,12 @@ import threading
 import time
 from pathlib import Path
 
-from fc_firmware.process import logger
+from simlink.process import logger
 from fc_firmware.config import ConfigError
 from sitl_plant import scenario as scenario_mod
 
-from .ports import add_port_arguments, port_argv
-from .run import resolve_scenario, spin_us, validate
+from gcs_tools.ports import add_port_arguments, port_argv
+from gcs_tools.run import resolve_scenario, spin_us, validate
 
 
 say = logger("quadsitl up")          # one write per line (children share this stderr)

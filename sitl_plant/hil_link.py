@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from .sensors import Measurement
+from sitl_plant.sensors import Measurement
 
 #: PX4's default SITL home (Zurich), WGS-84; flat-earth projection around it
 HOME_LAT_DEG, HOME_LON_DEG, HOME_ALT_M = 47.397742, 8.545594, 488.0

@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from .model import Q0, Q3, PlantParams, derivative
+from sitl_plant.model import Q0, Q3, PlantParams, derivative
 
 
 def rk4_step(x: list[float], h: float, u: Sequence[float], p: PlantParams, torque: Sequence[float]) -> list[float]:

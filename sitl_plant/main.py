@@ -11,13 +11,13 @@ from collections import deque
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fc_firmware.mavlink_io import LinkClosed, MavStream, statustext
-from fc_firmware.process import Terminate, logger, percentiles_us, stop_on_sigterm
+from simlink.framing import LinkClosed, MavStream, statustext
+from simlink.process import Terminate, logger, percentiles_us, stop_on_sigterm
 
-from . import scenario as scenario_mod
-from .hil_link import CommandCheck, sample_messages
-from .sensors import Sensors
-from .vehicle import Vehicle
+from sitl_plant import scenario as scenario_mod
+from sitl_plant.hil_link import CommandCheck, sample_messages
+from sitl_plant.sensors import Sensors
+from sitl_plant.vehicle import Vehicle
 
 BASE_PORT = 4560
 FINE_WAIT_NS = 1_500_000      # real time: the last 1.5 ms before a deadline are slept, not polled

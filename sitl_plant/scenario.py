@@ -35,7 +35,7 @@ from dataclasses import dataclass, field, fields as dc_fields
 from pathlib import Path
 from typing import Any
 
-from .model import PlantParams
+from sitl_plant.model import PlantParams
 
 
 class ScenarioError(ValueError):

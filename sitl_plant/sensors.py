@@ -8,9 +8,9 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from fc_firmware.rotation import rotation_matrix
+from simlink.rotation import rotation_matrix
 
-from .model import PX, PZ, Q0, Q3, VX, VZ, WX, WZ
+from sitl_plant.model import PX, PZ, Q0, Q3, VX, VZ, WX, WZ
 
 #: Earth field in NED [gauss] (roughly central Europe)
 MAG_NED_GAUSS = (0.21, 0.015, 0.43)

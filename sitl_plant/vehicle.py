@@ -5,11 +5,11 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
-from fc_firmware.rotation import euler_to_quat
+from simlink.rotation import euler_to_quat
 
-from .integrator import integrate
-from .model import PZ, VX, VZ, WX, WZ, PlantParams, STATE_SIZE, derivative, virtual_inputs
-from .scenario import Event, Scenario
+from sitl_plant.integrator import integrate
+from sitl_plant.model import PZ, VX, VZ, WX, WZ, PlantParams, STATE_SIZE, derivative, virtual_inputs
+from sitl_plant.scenario import Event, Scenario
 
 
 @dataclass

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.signal import place_poles
 
-from fc_firmware.attitude import IntegralStateController, TiltGains, augmented_model, tilt_gains
+from fc_firmware.control.attitude import IntegralStateController, TiltGains, augmented_model, tilt_gains
 
 
 def closed_loop(T, L, J, g: TiltGains):

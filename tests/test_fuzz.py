@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from fc_firmware.mavlink_io import MavStream
+from simlink.framing import MavStream
 from gcs_tools.logread import read_log
 
 from conftest import ROOT, SCENARIOS, ensure_stopped

@@ -10,8 +10,8 @@ import pytest
 from pymavlink.dialects.v20 import common as M
 
 from fc_firmware.flight_controller import make_param_table
-from fc_firmware.gcs_protocol import CMD_APPLY_INERTIA, MODE_HOLD, MODE_OFFBOARD, MODE_STABILIZED, px4_custom_mode
-from fc_firmware.rotation import euler_to_quat
+from fc_firmware.mavlink.protocol import CMD_APPLY_INERTIA, MODE_HOLD, MODE_OFFBOARD, MODE_STABILIZED, px4_custom_mode
+from simlink.rotation import euler_to_quat
 
 from conftest import ROOT, SCENARIOS
 from gcs_fixtures import gcs_connection, start_vehicle, wait_for, wait_text

@@ -5,7 +5,7 @@ from hypothesis import given, settings, strategies as st
 from pymavlink.dialects.v20 import common as M
 
 from fc_firmware.flight_controller import FlightController
-from fc_firmware.gcs_protocol import GroundStationProtocol, decode_param
+from fc_firmware.mavlink.protocol import GroundStationProtocol, decode_param
 
 FC = FlightController()
 NAMES = [p.name for p in FC.params]

@@ -11,7 +11,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fc_firmware.mavlink_io import MavStream
+from simlink.framing import MavStream
 from gcs_tools.logread import read_log
 from sitl_plant.hil_link import ARMED_BIT
 

@@ -5,9 +5,9 @@ import struct
 from hypothesis import given, settings, strategies as st
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.mavlink_io import Framer, new_mav, pack
-from fc_firmware.mavlink_wire import LAYOUTS, PER_ITERATION
-from fc_firmware import signing
+from simlink.framing import Framer, new_mav, pack
+from simlink.wire import LAYOUTS, PER_ITERATION
+from fc_firmware.mavlink import signing
 
 INT_RANGES = {"uint8_t": (0, 2**8 - 1), "uint16_t": (0, 2**16 - 1), "uint32_t": (0, 2**32 - 1),
               "uint64_t": (0, 2**64 - 1), "int8_t": (-2**7, 2**7 - 1), "int16_t": (-2**15, 2**15 - 1),

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from fc_firmware.miac import InertiaEstimator
+from fc_firmware.control.miac import InertiaEstimator
 
 T, L = 0.01, 0.25
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from fc_firmware.mixer import mix
+from fc_firmware.control.mixer import mix
 
 B, D, WMAX = 1.55e-5, 2.82e-7, 600.0
 FMAX = B * WMAX ** 2

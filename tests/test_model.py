@@ -6,7 +6,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
-from fc_firmware.rotation import euler_to_quat, quat_to_euler
+from simlink.rotation import euler_to_quat, quat_to_euler
 from gcs_tools.logread import read_log
 from sitl_plant.integrator import integrate
 from sitl_plant.model import PlantParams, virtual_inputs

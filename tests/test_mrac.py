@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from fc_firmware.mrac import MracController, lyapunov_p, matched_reference_model, reference_model
+from fc_firmware.control.mrac import MracController, lyapunov_p, matched_reference_model, reference_model
 
 T, L = 0.01, 0.25
 

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from fc_firmware.reference import OFF, SQUARE, STEP, SWEEP, ReferenceGenerator
+from fc_firmware.control.reference import OFF, SQUARE, STEP, SWEEP, ReferenceGenerator
 
 A = math.radians(5)
 

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from fc_firmware.rls import RecursiveLeastSquares2
+from fc_firmware.control.rls import RecursiveLeastSquares2
 
 
 def test_recovers_known_parameters_from_noisy_data():

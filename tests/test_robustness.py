@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.mavlink_io import MavStream
+from simlink.framing import MavStream
 from gcs_tools.logread import read_log
 
 from conftest import ROOT, SCENARIOS, ensure_stopped, run_sitl

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.spatial.transform import Rotation
 
-from fc_firmware.rotation import euler_rates, euler_to_quat, quat_to_euler, rotation_matrix
+from simlink.rotation import euler_rates, euler_to_quat, quat_to_euler, rotation_matrix
 
 angles = st.tuples(st.floats(-math.pi + 1e-9, math.pi - 1e-9), st.floats(-math.pi / 2 + 1e-6, math.pi / 2 - 1e-6),
                    st.floats(-math.pi + 1e-9, math.pi - 1e-9))

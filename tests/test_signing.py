@@ -8,7 +8,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware import signing
+from fc_firmware.mavlink import signing
 
 from conftest import ROOT
 from gcs_fixtures import gcs_connection, start_vehicle, wait_for, wait_text

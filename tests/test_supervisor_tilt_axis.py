@@ -4,7 +4,7 @@ import math
 import pytest
 
 from fc_firmware.flight_controller import FlightController, Sample, make_param_table
-from fc_firmware.supervisor import Supervisor
+from fc_firmware.control.supervisor import Supervisor
 
 
 def test_supervisor_trips_only_after_the_trip_time():

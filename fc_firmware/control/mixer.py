@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from .params import Param, ParamGroup
+from fc_firmware.params import Param, ParamGroup
 
 PARAMS = ParamGroup("MOT", [
     Param("MOT_B", 1.55e-5, 1e-8, 1e-2, "N s^2", "rotor thrust factor b (Table I)"),

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import socket
 
-from . import signing
-from .mavlink_io import Framer, new_mav, pack
+from fc_firmware.mavlink import signing
+from simlink.framing import Framer, new_mav, pack
 
 MAX_PEERS = 8
 

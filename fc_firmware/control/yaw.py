@@ -1,8 +1,8 @@
 """Yaw-rate controller (paper footnote 2): gain k_p = 0.1 on the prefiltered yaw-rate error; output u4 [N m]."""
 from __future__ import annotations
 
-from .filters import pt1_prefilter
-from .params import Param, ParamGroup
+from fc_firmware.control.filters import pt1_prefilter
+from fc_firmware.params import Param, ParamGroup
 
 PARAMS = ParamGroup("YAW", [
     Param("YAW_KP", 0.1, 0.0, 10.0, "N m s/rad", "yaw-rate gain k_p"),

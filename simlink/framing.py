@@ -10,7 +10,7 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from .mavlink_wire import LAYOUTS, LAYOUTS_BY_ID, STX_V2
+from simlink.wire import LAYOUTS, LAYOUTS_BY_ID, STX_V2
 
 
 def pack(msg, mav) -> bytes:

@@ -7,7 +7,7 @@ a1 = -2, a2 = 1 moved to the left:
 
 is estimated by RLS (eq. 19) and J_hat = T^2 L / (b1_hat + b2_hat) (eq. 21). The
 controller is then re-synthesised by Ackermann's formula for J_hat every iteration
-(:func:`fc_firmware.attitude.tilt_gains`).
+(:func:`fc_firmware.control.attitude.tilt_gains`).
 
 Safeguards beyond the paper: updates are skipped while the regressor carries no
 information (the mean |u| over the last MIAC_EXC_S below MIAC_U_MIN: hover without
@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import math
 
-from .params import Param, ParamGroup
-from .rls import RecursiveLeastSquares2
+from fc_firmware.params import Param, ParamGroup
+from fc_firmware.control.rls import RecursiveLeastSquares2
 
 PARAMS = ParamGroup("MIAC", [
     Param("MIAC_B0", 1.25e-2, 1e-7, 1.0, "rad/N", "initial b1 = b2 (paper: 1.25e-2 = 10 % of the true inertia)"),

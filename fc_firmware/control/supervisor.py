@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from .params import Param, ParamGroup
+from fc_firmware.params import Param, ParamGroup
 
 PARAMS = ParamGroup("SUP", [
     Param("SUP_ENABLE", 1, 0, 1, "", "1: fall back to the fixed controller when adaptation misbehaves", integer=True),

@@ -15,10 +15,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .attitude import IntegralStateController, TiltGains, is_finite_gains, tilt_gains
-from .miac import InertiaEstimator
-from .mrac import MracController
-from .supervisor import Supervisor
+from fc_firmware.control.attitude import IntegralStateController, TiltGains, is_finite_gains, tilt_gains
+from fc_firmware.control.miac import InertiaEstimator
+from fc_firmware.control.mrac import MracController
+from fc_firmware.control.supervisor import Supervisor
 
 FIXED, MIAC, MRAC = 0, 1, 2
 MODE_NAMES = {FIXED: "fixed", MIAC: "MIAC", MRAC: "MRAC"}

@@ -2,7 +2,7 @@
 
 No sockets and no clocks: :meth:`GroundStationProtocol.handle` takes a received message and the
 simulation time and returns the replies; :meth:`GroundStationProtocol.telemetry` returns the
-streams due at that time. The link shell (:mod:`fc_firmware.gcs_link`) moves the bytes.
+streams due at that time. The link shell (:mod:`fc_firmware.mavlink.link`) moves the bytes.
 
 The firmware presents itself as a PX4 quadrotor (autopilot MAV_AUTOPILOT_PX4), so stock clients
 use PX4's conventions: ``custom_mode`` = main mode << 16 (STABILIZED = 7, OFFBOARD = 6, what MAVSDK's
@@ -18,11 +18,11 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from .flightlog import CONTROL_ARRAY, CONTROL_FIELDS
-from .mavlink_io import statustext
-from .params import ParamError
-from .rotation import euler_to_quat
-from .setpoints import SetpointRejected, SetpointStream, TiltSetpoint, from_attitude_target, from_manual_control
+from fc_firmware.flightlog import CONTROL_ARRAY, CONTROL_FIELDS
+from simlink.framing import statustext
+from fc_firmware.params import ParamError
+from simlink.rotation import euler_to_quat
+from fc_firmware.setpoints import SetpointRejected, SetpointStream, TiltSetpoint, from_attitude_target, from_manual_control
 
 HOLD_SETPOINT = TiltSetpoint()
 
