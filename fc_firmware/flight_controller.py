@@ -12,8 +12,8 @@ from typing import NamedTuple
 
 from fc_firmware.control import attitude, height, miac, mixer, mrac, reference, supervisor, yaw
 from fc_firmware import setpoints
-from fc_firmware.flightlog import ADAPT_ARRAY, CONTROL_ARRAY
-from fc_firmware.mavlink.gcs_params import PARAMS as GCS_PARAMS
+from fc_firmware.records import AxisTelemetry, ControlRecord
+from fc_firmware.commander import PARAMS as COMMANDER_PARAMS
 from fc_firmware.control.height import HeightController
 from fc_firmware.params import Param, ParamGroup, ParamTable
 from fc_firmware.control.reference import ReferenceGenerator
@@ -32,7 +32,7 @@ PARAMS = ParamGroup("VEH", [
 ])
 
 ALL_GROUPS = (PARAMS, attitude.PARAMS, miac.PARAMS, mrac.PARAMS, supervisor.PARAMS, height.PARAMS, yaw.PARAMS,
-              mixer.PARAMS, reference.PARAMS, setpoints.PARAMS, GCS_PARAMS)
+              mixer.PARAMS, reference.PARAMS, setpoints.PARAMS, COMMANDER_PARAMS)
 HEIGHT_OFFSET_MAX_M = 100.0   # how far climb commands may move the height reference from HGT_SP_M
 AXIS_DESIGN_PARAM = {"roll": "ATT_J_X", "pitch": "ATT_J_Y"}
 
@@ -53,8 +53,10 @@ class Sample:
 
 
 class StepOutput(NamedTuple):
-    controls: tuple[float, float, float, float]          # omega_i / omega_max in [0, 1]
-    arrays: dict[int, tuple[float, ...]]                 # log records by array id (flightlog.ARRAYS)
+    controls: tuple[float, ...]                          # omega_i / omega_max in [0, 1], four rotors
+    control: ControlRecord                               # the log's control columns
+    roll: AxisTelemetry                                  # the log's roll_* adaptation columns
+    pitch: AxisTelemetry                                 # ... and pitch_*
     events: list[str]                                    # things to report (status text)
 
 
@@ -66,7 +68,7 @@ class FlightController:
         self.armed = False
         self.iteration = 0
         self.fallback = False          # supervisor fell back to the fixed law (latched until ATT_MODE is set)
-        self._mode_param = None
+        self._mode_param: float | None = None
         self._revision = -1
         self._limit = (0, 0, 0, 0)
         self._u_applied = (0.0, 0.0, 0.0, 0.0)
@@ -74,11 +76,13 @@ class FlightController:
         self.height_offset_m = 0.0     # climb commands integrated [m, up positive]
         self.last: StepOutput | None = None
         self.axes: dict[str, TiltAxis] = {}
+        self.height, self.yaw = self._make_height(), self._make_yaw()
         self.configure()
 
     # -- configuration -------------------------------------------------------------------------
     def configure(self) -> None:
-        """(Re)build from the parameter table; controller and estimator states survive."""
+        """(Re)build from the parameter table: every controller, estimator and supervisor state
+        survives, and a part whose parameters did not change is not touched."""
         p = self.params
         freeze = bool(p["MIAC_FREEZE"])
         for axis, j_param in AXIS_DESIGN_PARAM.items():
@@ -88,10 +92,9 @@ class FlightController:
             else:
                 self.axes[axis] = TiltAxis(cfg, freeze)
         self.roll, self.pitch = self.axes["roll"], self.axes["pitch"]
-        height, yaw = self._make_height(), self._make_yaw()
-        if hasattr(self, "height"):   # new coefficients, filter states kept
-            height.take_state(self.height)
-            yaw.take_state(self.yaw)
+        height, yaw = self._make_height(), self._make_yaw()   # new coefficients, filter states kept
+        height.take_state(self.height)
+        yaw.take_state(self.yaw)
         self.height, self.yaw = height, yaw
         self.reference = ReferenceGenerator.from_params(p)
         if p["ATT_MODE"] != self._mode_param:        # a mode request clears a latched fallback
@@ -183,11 +186,9 @@ class FlightController:
         w_max = p["MOT_OMEGA_MAX"]
         controls = tuple(min(max(w / w_max, 0.0), 1.0) for w in omega)
         lim = self._limit
-        control = (phi, theta, psi, dphi, dtheta, dpsi, ref_roll, ref_pitch, setpoint.yaw_rate_rad_s,
-                   s.z_m, z_ref, u1, u2, u3, u4, *self._u_applied, *omega,
-                   float(lim[0]), float(lim[1]), float(lim[2]), float(lim[3]),
-                   1.0 if self.armed else 0.0, 1.0 if self.fallback else 0.0)
-        self.last = StepOutput(controls, {CONTROL_ARRAY: control,
-                                          ADAPT_ARRAY: self.roll.telemetry() + self.pitch.telemetry()},
-                               self.take_events())
+        control = ControlRecord(phi, theta, psi, dphi, dtheta, dpsi, ref_roll, ref_pitch, setpoint.yaw_rate_rad_s,
+                                s.z_m, z_ref, u1, u2, u3, u4, *self._u_applied, *omega,
+                                float(lim[0]), float(lim[1]), float(lim[2]), float(lim[3]),
+                                1.0 if self.armed else 0.0, 1.0 if self.fallback else 0.0)
+        self.last = StepOutput(controls, control, self.roll.telemetry(), self.pitch.telemetry(), self.take_events())
         return self.last

@@ -5,7 +5,8 @@ as MAVProxy and QGroundControl write them; pymavlink's ``mavlogdump.py`` reads i
 The time stamp is simulation time, so lockstep logs are byte-identical run to run.
 
 Each iteration writes two ``DEBUG_FLOAT_ARRAY`` messages (name ``"FC"``): array_id 1 with
-:data:`CONTROL_FIELDS` and array_id 2 with :data:`ADAPT_FIELDS`, plus ``STATUSTEXT`` for events. Every iteration's bytes go
+:class:`~fc_firmware.records.ControlRecord` and array_id 2 with both axes'
+:class:`~fc_firmware.records.AxisTelemetry` (columns ``roll_*``, ``pitch_*``), plus ``STATUSTEXT`` for events. Every iteration's bytes go
 to the file in one ``write`` without user-space buffering, so the log is complete
 up to the last finished iteration whatever stops the process (even SIGKILL).
 """
@@ -17,21 +18,11 @@ import struct
 from pymavlink.dialects.v20 import common as mavlink2
 
 from simlink.framing import pack, statustext
-from fc_firmware.control.tilt_axis import TELEMETRY
+from fc_firmware.records import ADAPT_FIELDS, CONTROL_FIELDS
 
 LOG_NAME = "FC"
 CONTROL_ARRAY, ADAPT_ARRAY = 1, 2
 
-#: columns of the per-iteration control record (DEBUG_FLOAT_ARRAY array_id 1), units in the names
-CONTROL_FIELDS = (
-    "roll_rad", "pitch_rad", "yaw_rad", "roll_rate_rad_s", "pitch_rate_rad_s", "yaw_rate_rad_s",
-    "roll_ref_rad", "pitch_ref_rad", "yaw_rate_ref_rad_s", "z_m", "z_ref_m",
-    "u1_n", "u2_n", "u3_n", "u4_nm", "u1_ach_n", "u2_ach_n", "u3_ach_n", "u4_ach_nm",
-    "omega1_rad_s", "omega2_rad_s", "omega3_rad_s", "omega4_rad_s",
-    "lim_u1", "lim_u2", "lim_u3", "lim_u4", "armed", "fallback",
-)
-#: columns of the adaptation record (array_id 2): each axis's TiltAxis.telemetry()
-ADAPT_FIELDS = tuple(f"{axis}_{name}" for axis in ("roll", "pitch") for name in TELEMETRY)
 ARRAYS = {CONTROL_ARRAY: CONTROL_FIELDS, ADAPT_ARRAY: ADAPT_FIELDS}
 MAX_FIELDS = 58  # DEBUG_FLOAT_ARRAY.data length
 assert all(len(f) <= MAX_FIELDS for f in ARRAYS.values())
@@ -51,9 +42,9 @@ class FlightLog:
     def _add(self, time_us: int, msg) -> None:
         self._pending.append(struct.pack(">Q", time_us) + pack(msg, self._mav))
 
-    def record(self, time_us: int, arrays: dict[int, tuple[float, ...]]) -> None:
-        """Write one iteration: ``arrays`` maps array_id to the values of :data:`ARRAYS` [array_id]."""
-        for array_id, values in arrays.items():
+    def record(self, time_us: int, control: tuple[float, ...], adapt: tuple[float, ...]) -> None:
+        """Write one iteration: the values of :data:`CONTROL_FIELDS` and :data:`ADAPT_FIELDS`."""
+        for array_id, values in ((CONTROL_ARRAY, control), (ADAPT_ARRAY, adapt)):
             data = list(values) + [0.0] * (MAX_FIELDS - len(values))
             self._add(time_us, mavlink2.MAVLink_debug_float_array_message(time_us, LOG_NAME.encode(), array_id, data))
         self.flush()

@@ -52,7 +52,8 @@ class Param:
             raise ParamError(f"parameter {self.name}: default {self.default} outside [{self.minimum}, {self.maximum}]")
 
     def check(self, value: float) -> float:
-        """Return ``value`` as this parameter's type, or raise :class:`ParamError` naming the range."""
+        """Return ``value`` as this parameter's type (``int`` for integer parameters, else ``float``),
+        or raise :class:`ParamError` naming the range."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParamError(f"{self.name}: expected a number, got {type(value).__name__} {value!r}")
         value = float(value)
@@ -63,7 +64,7 @@ class Param:
         if not self.minimum <= value <= self.maximum:
             raise ParamError(f"{self.name}: value {value:g} outside allowed range "
                              f"[{self.minimum:g}, {self.maximum:g}] {self.unit}".rstrip())
-        return value
+        return int(value) if self.integer else value
 
 
 @dataclass(frozen=True)
@@ -92,7 +93,7 @@ class ParamTable:
                     raise ParamError(f"parameter {p.name} declared twice")
                 self._params[p.name] = p
         self._names = list(self._params)
-        self._values = {name: p.default for name, p in self._params.items()}
+        self._values = {name: p.check(p.default) for name, p in self._params.items()}
         #: incremented on every accepted change, so users can cache derived values
         self.revision = 0
 

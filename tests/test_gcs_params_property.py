@@ -5,7 +5,8 @@ from hypothesis import given, settings, strategies as st
 from pymavlink.dialects.v20 import common as M
 
 from fc_firmware.flight_controller import FlightController
-from fc_firmware.mavlink.protocol import GroundStationProtocol, decode_param
+from fc_firmware.mavlink.param_service import decode_param
+from fc_firmware.mavlink.protocol import GroundStationProtocol
 
 FC = FlightController()
 NAMES = [p.name for p in FC.params]
@@ -22,7 +23,7 @@ def test_any_param_set_leaves_every_value_finite_and_in_range(name, raw, ptype):
     for p in FC.params:
         v = FC.params[p.name]
         assert math.isfinite(v) and p.minimum <= v <= p.maximum
-        assert not p.integer or v == int(v)
+        assert type(v) is (int if p.integer else float)      # integers stay int end to end
     values = [r.msg for r in replies if r.msg.get_type() == "PARAM_VALUE"]
     if decoded.param_id in FC.params:
         assert values and all(decode_param(m.param_value, m.param_type) == FC.params[m.param_id] for m in values)

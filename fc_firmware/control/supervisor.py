@@ -23,11 +23,15 @@ PARAMS = ParamGroup("SUP", [
 
 class Supervisor:
     def __init__(self, enabled: bool, err_max_rad: float, trip_samples: int) -> None:
+        self._err_count = 0
+        self._est_count = 0
+        self.configure(enabled, err_max_rad, trip_samples)
+
+    def configure(self, enabled: bool, err_max_rad: float, trip_samples: int) -> None:
+        """New limits; the trip counters run on (a retune must not restart the trip time)."""
         self.enabled = enabled
         self.err_max_rad = err_max_rad
         self.trip_samples = trip_samples
-        self._err_count = 0
-        self._est_count = 0
 
     def reset(self) -> None:
         self._err_count = self._est_count = 0

@@ -19,15 +19,11 @@ from fc_firmware.control.attitude import IntegralStateController, TiltGains, is_
 from fc_firmware.control.miac import InertiaEstimator
 from fc_firmware.control.mrac import MracController
 from fc_firmware.control.supervisor import Supervisor
+from fc_firmware.records import AxisTelemetry
 
 FIXED, MIAC, MRAC = 0, 1, 2
 MODE_NAMES = {FIXED: "fixed", MIAC: "MIAC", MRAC: "MRAC"}
 ZERO_GAINS = TiltGains(0.0, 0.0, 0.0)
-
-#: per-axis telemetry columns (prefixed with the axis name in the log)
-TELEMETRY = ("j_hat", "b1", "b2", "p_trace", "est_updated", "xg_angle", "xg_rate", "mrac_e_angle", "mrac_e_rate",
-             "mrac_k_angle", "mrac_k_rate", "mrac_v", "mrac_d", "mode", "k_angle", "k_rate", "k_i", "xi")
-
 
 @dataclass(frozen=True)
 class AxisConfig:
@@ -86,22 +82,28 @@ class TiltAxis:
         return tilt_gains(cfg.period_s, cfg.lever_m, cfg.j_design, (cfg.pole,) * 3)
 
     def retune(self, cfg: AxisConfig, freeze: bool) -> None:
-        """New parameters in flight: states (integrator, estimate, adaptive gains) are kept, no bump."""
-        self.cfg = cfg
+        """New parameters in flight: every state (integrator, estimate, adaptive gains, supervisor
+        trip counters) is kept and u does not jump; only what the changed parameters affect is
+        rebuilt. The same configuration again changes nothing."""
+        old_cfg, self.cfg = self.cfg, cfg
+        est = self.estimator
+        est.frozen = freeze
+        if cfg == old_cfg:
+            return
         self._blend_decay = _blend_decay(cfg)
         self.isc.u_max_n = cfg.u_max_n
-        if self.mode == FIXED:
+        if self.mode == FIXED and self._fixed_gains(cfg) != self.isc.gains:
             self._hand_over(self._fixed_gains(cfg))
-        est = self.estimator
-        est.u_min_n, est.j_min, est.j_max, est.frozen = (cfg.miac["u_min_n"], cfg.miac["j_min"],
-                                                         cfg.miac["j_max"], freeze)
+        est.u_min_n, est.j_min, est.j_max = cfg.miac["u_min_n"], cfg.miac["j_min"], cfg.miac["j_max"]
         tau = cfg.miac["excitation_s"]
         est.exc_alpha = 1.0 if tau <= 0.0 else 1.0 - math.exp(-cfg.period_s / tau)
         est.rls.lam, est.rls.trace_max = cfg.miac["lam"], cfg.miac["trace_max"]
-        old = self.mrac
-        self.mrac = MracController(cfg.period_s, cfg.lever_m, j_nominal=cfg.j_design, **cfg.mrac)
-        self.mrac.k, self.mrac.v, self.mrac.d, self.mrac.xg = old.k, old.v, old.d, old.xg
-        self.supervisor = Supervisor(cfg.sup_enable, cfg.sup_err_rad, cfg.sup_trip_samples)
+        if (cfg.period_s, cfg.lever_m, cfg.j_design, cfg.mrac) != (old_cfg.period_s, old_cfg.lever_m,
+                                                                   old_cfg.j_design, old_cfg.mrac):
+            old = self.mrac
+            self.mrac = MracController(cfg.period_s, cfg.lever_m, j_nominal=cfg.j_design, **cfg.mrac)
+            self.mrac.k, self.mrac.v, self.mrac.d, self.mrac.xg = old.k, old.v, old.d, old.xg
+        self.supervisor.configure(cfg.sup_enable, cfg.sup_err_rad, cfg.sup_trip_samples)
 
     def _hand_over(self, gains: TiltGains) -> None:
         """Use ``gains`` in the integral state controller with the integrator set so u does not jump."""
@@ -177,8 +179,9 @@ class TiltAxis:
         self.u_n = u
         return u, None
 
-    def telemetry(self) -> tuple[float, ...]:
-        """Values of :data:`TELEMETRY`, in order."""
+    def telemetry(self) -> AxisTelemetry:
+        """This axis's estimator and adaptive-law state (the log's ``roll_*`` / ``pitch_*`` columns)."""
         est, m, g = self.estimator, self.mrac, self.isc.gains
-        return (est.inertia, est.theta[0], est.theta[1], est.rls.trace, float(self.est_updated),
-                m.xg_k[0], m.xg_k[1], m.error[0], m.error[1], m.k[0], m.k[1], m.v, m.d, float(self.mode), g.k_angle, g.k_rate, g.k_i, self.isc.x_i)
+        return AxisTelemetry(est.inertia, est.theta[0], est.theta[1], est.rls.trace, float(self.est_updated),
+                             m.xg_k[0], m.xg_k[1], m.error[0], m.error[1], m.k[0], m.k[1], m.v, m.d,
+                             float(self.mode), g.k_angle, g.k_rate, g.k_i, self.isc.x_i)

@@ -1,0 +1,332 @@
+"""The flight-controller process shell: the loop that wires the pure units to the links.
+
+One iteration per plant sample (HIL_STATE_QUATERNION): the time base decides whether the sample is
+run (:mod:`fc_firmware.sample_gate`), the schedule and the ground-station messages are applied,
+:class:`~fc_firmware.flight_controller.FlightController` computes the rotor commands, the log is
+written, the plant answered, telemetry sent. Everything here is wiring, timing statistics and
+I/O; every decision lives in a pure unit.
+"""
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import math
+import selectors
+import socket
+import time
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fc_firmware import schedule as schedule_mod
+from fc_firmware.config import ScheduledAction
+from fc_firmware.control.tilt_axis import MODE_NAMES
+from fc_firmware.flight_controller import FlightController, StepOutput
+from fc_firmware.flightlog import FlightLog
+from fc_firmware.loop_stats import LoopStats, report_due
+from fc_firmware.mavlink import signing
+from fc_firmware.mavlink.link import UdpLink
+from fc_firmware.mavlink.protocol import GroundStationProtocol
+from fc_firmware.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, Verdict, to_sample
+from simlink.framing import LinkClosed, MavStream
+from simlink.hil import ARMED_BIT, LOCKSTEP_FLAG
+from simlink.process import logger
+
+GCS_BUDGET = 256                               # datagrams drained per link and iteration
+SETPOINT_MESSAGES = ("SET_ATTITUDE_TARGET", "MANUAL_CONTROL")
+
+log = logger("fc")
+
+
+class FirmwareProcess:
+    def __init__(self, args: argparse.Namespace, fc: FlightController,
+                 schedule: list[ScheduledAction] | None = None) -> None:
+        self.args = args
+        self.fc = fc
+        self.schedule = schedule_mod.Schedule(schedule)
+        self.clock = TimeBase()
+        self.gcs = GroundStationProtocol(fc, system_id=1 + args.instance)
+        self.links: list[UdpLink] = []
+        key = signing.load_key(args.signing_key) if args.signing_key else None
+        if args.gcs:
+            for k, (name, port, remote) in enumerate((("gcs", args.gcs_port, args.gcs_remote),
+                                                      ("api", args.api_port, args.api_remote))):
+                host, _, rport = remote.rpartition(":")
+                self.links.append(UdpLink(name, (args.bind, port), (host or "127.0.0.1", int(rport)), 1 + args.instance,
+                                          signing_key=key, link_id=k))
+                log(f"{name} link on udp {self.links[-1].address[0]}:{self.links[-1].address[1]} -> {remote}"
+                    + (" (signing required for state-changing messages)" if key else ""))
+        self._last_idle_heartbeat = 0.0
+        self.system_id = 1 + args.instance
+        self.flog = FlightLog(args.log, self.system_id) if args.log else None
+        self.stats = LoopStats()
+        self.home_alt_mm: int | None = None
+        self.last_controls: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+        self._next_print_us = 0
+        self._period_warned = False
+        self._last_answer: object | None = None
+        self._last_wall_ns = 0
+        self._read_ns = 0                  # when the current sample was read (turnaround statistics)
+        self._setpoint_read_ns: int | None = None   # when a GCS setpoint was read, until it is applied
+
+    def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
+        log(f"t={max(time_us, 0) / 1e6:.3f} s: {text}")
+        self.gcs.status_text(text, severity)
+        if self.flog:
+            self.flog.event(max(time_us, 0), text, severity)
+
+    @property
+    def last_time_us(self) -> int:
+        return self.clock.last_us
+
+    def _refused(self, time_us: int, step, count: int) -> None:
+        """A sample time the clock did not adopt: reported (rate-limited), never run."""
+        if report_due(count):
+            last = self.clock.last_us
+            why = (f"jumps more than {MAX_SAMPLE_JUMP_US} us ahead" if step.verdict is Verdict.IMPLAUSIBLE
+                   else f"not after {last} us")
+            self.event(last, f"sample t={time_us} us {why}: ignored (#{count})", mavlink2.MAV_SEVERITY_WARNING)
+
+    def iterate(self, link: MavStream, m) -> None:
+        """One loop iteration on HIL_STATE_QUATERNION ``m``; always answers a sample it adopts."""
+        t_us = m.time_usec
+        period = self.fc.params["VEH_PERIOD_US"]
+        last_us = self.clock.last_us
+        step = self.clock.check(t_us, period)
+        if step.verdict is Verdict.REPEATED:
+            if self._last_answer is not None:   # the plant re-sent it (a frame was lost): answer again
+                link.send(self._last_answer)
+            return
+        if step.verdict is not Verdict.NEW:
+            self._refused(t_us, step, self.clock.implausible if step.verdict is Verdict.IMPLAUSIBLE
+                          else self.clock.out_of_order)
+            return
+        if not self.args.lockstep:      # real time: how regularly the samples (our loop ticks) arrive
+            now = time.monotonic_ns()
+            if self._last_wall_ns and t_us - last_us == period:
+                self.stats.period_error_ns.append(abs(now - self._last_wall_ns - period * 1000))
+            self._last_wall_ns = now
+        if step.odd_spacing:
+            self.event(t_us, f"sample spacing {t_us - last_us} us differs from VEH_PERIOD_US {period} us",
+                       mavlink2.MAV_SEVERITY_WARNING)
+        sample = to_sample(m, m.alt if self.home_alt_mm is None else self.home_alt_mm)
+        out: StepOutput | None = None
+        if sample is None:   # hold the last command; count it
+            self.stats.bad_samples += 1
+            if report_due(self.stats.bad_samples):
+                self.event(t_us, f"invalid sample (NaN or unnormalised quaternion): holding last command "
+                           f"(#{self.stats.bad_samples})", mavlink2.MAV_SEVERITY_WARNING)
+            controls = self.last_controls
+        else:
+            if self.home_alt_mm is None:
+                self.home_alt_mm = m.alt
+            for action in self.schedule.due(t_us):
+                for text in schedule_mod.apply(action, self.fc):
+                    self.event(t_us, text)
+            self.gcs.plant_ok = True
+            self.serve_gcs(t_us)
+            setpoint = self.gcs.setpoint(t_us)
+            t0 = time.perf_counter_ns()
+            out = self.fc.step(sample, setpoint)
+            dt = time.perf_counter_ns() - t0
+            self.stats.compute_ns.append(dt)
+            if dt > period * 1000:
+                self.stats.overruns += 1
+            controls = out.controls
+            for text in out.events:
+                self.event(t_us, text)
+            if self.flog:        # logged before the plant gets the answer: whatever it applied, the log holds
+                self.flog.record(t_us, out.control, out.roll + out.pitch)
+        self.last_controls = controls
+        mode = ARMED_BIT if self.fc.armed else 0
+        flags = LOCKSTEP_FLAG if self.args.lockstep else 0
+        self._last_answer = mavlink2.MAVLink_hil_actuator_controls_message(t_us, list(controls) + [0.0] * 12, mode, flags)
+        link.send(self._last_answer)
+        sent_ns = time.perf_counter_ns()
+        self.stats.turnaround_ns += sent_ns - self._read_ns
+        if self._setpoint_read_ns is not None and out is not None:   # this iteration applied it
+            self.stats.setpoint_latency_ns.append(sent_ns - self._setpoint_read_ns)
+            self._setpoint_read_ns = None
+        # the rest of the iteration runs while the plant integrates (lockstep waits only for the answer)
+        if out is not None:
+            self._progress(t_us, out)
+        self.stats.iterations += 1
+        self.send_telemetry(t_us)
+
+    def _progress(self, t_us: int, out: StepOutput) -> None:
+        """A status line every --progress-s of simulation time (lockstep runs far faster than real time)."""
+        if t_us >= self._next_print_us:
+            self._next_print_us = t_us + round(self.args.progress_s * 1e6)
+            c = out.control
+            print(f"t={t_us / 1e6:7.2f} s  {MODE_NAMES[self.fc.active_mode]:5s}"
+                  f"  roll={math.degrees(c.roll_rad):6.2f} deg  pitch={math.degrees(c.pitch_rad):6.2f} deg"
+                  f"  ref=({math.degrees(c.roll_ref_rad):5.1f}, {math.degrees(c.pitch_ref_rad):5.1f}) deg"
+                  f"  Jx_hat={self.fc.roll.estimator.inertia:.4f}  Jy_hat={self.fc.pitch.estimator.inertia:.4f} kg m^2"
+                  f"  z={c.z_m:6.3f} m  {'armed' if self.fc.armed else 'disarmed'}", flush=True)
+
+    def connect(self) -> MavStream:
+        host, _, port = self.args.plant.rpartition(":")
+        deadline = time.monotonic() + self.args.connect_timeout_s
+        while True:
+            try:
+                sock = socket.create_connection((host or "127.0.0.1", int(port)), timeout=1.0)
+                log(f"connected to plant {host}:{port}")
+                # the loop controls on HIL_STATE_QUATERNION; HIL_SENSOR frames are only CRC-checked
+                return MavStream(sock, self.system_id, 1, ignore=frozenset({mavlink2.MAVLINK_MSG_ID_HIL_SENSOR}))
+            except OSError as exc:
+                if time.monotonic() > deadline:
+                    raise ConnectionError(f"no plant at {self.args.plant} within {self.args.connect_timeout_s} s: {exc}")
+                time.sleep(0.05)
+
+    def run(self) -> int:
+        gc.freeze()       # start-up objects out of the collector's way: shorter pauses in the loop
+        while True:
+            link = self.connect()
+            try:
+                self.serve(link)
+            except LinkClosed as exc:
+                log(f"plant link closed at t={max(self.last_time_us, 0) / 1e6:.3f} s ({exc})")
+            finally:
+                link.close()
+            if self.args.once:
+                return 0
+            # a new plant session: start over, disarmed
+            self.fc.disarm()
+            self.fc.take_events()
+            self.event(self.last_time_us, "plant link lost: disarmed, waiting for a plant",
+                       mavlink2.MAV_SEVERITY_CRITICAL)
+            self.clock.reset()
+            self.home_alt_mm = None
+            self._last_answer = None
+
+    def serve_gcs(self, now_us: int) -> None:
+        """Drain every GCS link within its budget and answer (also while the plant is silent)."""
+        for gl in self.links:
+            for m, addr in gl.poll(GCS_BUDGET):
+                if self._setpoint_read_ns is None and m.get_type() in SETPOINT_MESSAGES:
+                    self._setpoint_read_ns = time.perf_counter_ns()   # the first since the last iteration
+                try:
+                    replies = self.gcs.handle(m, now_us)
+                except Exception as exc:     # a protocol fault must never take the flight loop down
+                    self._gcs_fault(f"{m.get_type()}: {exc!r}")
+                    continue
+                for r in replies:
+                    if r.to_sender:
+                        gl.send(r.msg, addr)
+                    else:
+                        for other in self.links:
+                            other.send(r.msg)
+            self.gcs.counters.bad_frames = sum(g.bad_frames for g in self.links)
+            unsigned = sum(g.unsigned_rejected for g in self.links)
+            if unsigned > self.gcs.counters.unsigned_rejected:
+                self.gcs.counters.unsigned_rejected = unsigned
+                if unsigned <= 10 or unsigned % 100 == 0:
+                    self.gcs.status_text(f"unsigned, wrongly signed or replayed command rejected (#{unsigned})",
+                                         mavlink2.MAV_SEVERITY_WARNING)
+
+    def send_telemetry(self, now_us: int) -> None:
+        if not self.links:
+            return
+        self.gcs.counters.bad_samples = self.stats.bad_samples
+        try:
+            msgs = self.gcs.telemetry(now_us)
+        except Exception as exc:
+            self._gcs_fault(f"telemetry: {exc!r}")
+            return
+        for msg in msgs:
+            for gl in self.links:
+                gl.send(msg)
+
+    def _gcs_fault(self, text: str) -> None:
+        self.gcs.counters.rejected_commands += 1
+        self.stats.gcs_faults += 1
+        if report_due(self.stats.gcs_faults):
+            log(f"GCS protocol fault #{self.stats.gcs_faults} (ignored, flight continues): {text}")
+
+    def serve(self, link: MavStream) -> None:
+        sel = selectors.DefaultSelector()
+        sel.register(link.sock, selectors.EVENT_READ, None)
+        for gl in self.links:
+            sel.register(gl.sock, selectors.EVENT_READ, gl)
+        timeout = self.args.sample_timeout_s
+        last_sample = time.monotonic()
+        reported = 0
+        try:
+            while True:
+                plant_ready = False
+                for key, _ in self._wait(sel, timeout):
+                    if key.data is None:
+                        plant_ready = True
+                    else:
+                        self.serve_gcs(max(self.last_time_us, 0))
+                if plant_ready:
+                    self._read_ns = time.perf_counter_ns()
+                    for m in link.receive(0.0):
+                        kind = m.get_type()
+                        if kind == "HIL_STATE_QUATERNION":
+                            self.iterate(link, m)
+                        elif kind == "STATUSTEXT":      # the simulator's scenario events
+                            self.event(max(self.last_time_us, 0), m.text, m.severity)
+                    self.gcs.counters.plant_bad_frames = link.bad_frames
+                    last_sample, reported = time.monotonic(), 0
+                    continue
+                self._read_ns = time.perf_counter_ns()
+                for m in link.flush_pending():       # quiet: a pending partial frame was garbage
+                    if m.get_type() == "HIL_STATE_QUATERNION":
+                        self.iterate(link, m)
+                silent = time.monotonic() - last_sample
+                if silent >= timeout * (reported + 1):
+                    reported += 1
+                    self._plant_silent(silent, reported)
+        finally:
+            sel.close()
+
+    def _wait(self, sel: selectors.BaseSelector, timeout_s: float) -> list:
+        """Ready links: in lockstep polled for --spin-us first (no wake-up latency), then waited for."""
+        if self.args.lockstep and self.args.spin_us > 0:
+            return self._poll(sel, self.args.spin_us * 1e-6) or sel.select(timeout_s)
+        return sel.select(timeout_s)
+
+    @staticmethod
+    def _poll(sel: selectors.BaseSelector, duration_s: float) -> list:
+        """Ready links within ``duration_s``, polled (never blocks)."""
+        end = time.perf_counter() + duration_s
+        while True:
+            ready = sel.select(0)
+            if ready or time.perf_counter() >= end:
+                return ready
+
+    def _plant_silent(self, silent_s: float, reports: int) -> None:
+        """No sample for ``silent_s``: lockstep reports a stall, real time fails safe; GCS stays served."""
+        if reports == 1 or reports % 10 == 0:
+            self.event(self.last_time_us, f"no plant sample for {silent_s:.1f} s "
+                       f"({'lockstep stalled: time frozen' if self.args.lockstep else 'failsafe'})",
+                       mavlink2.MAV_SEVERITY_WARNING)
+        self.gcs.plant_ok = False
+        if not self.args.lockstep and self.fc.armed:
+            self.fc.disarm()
+            self.fc.take_events()
+            self.event(self.last_time_us, "failsafe: samples stopped, disarmed", mavlink2.MAV_SEVERITY_CRITICAL)
+        now = time.monotonic()
+        if self.links and now - self._last_idle_heartbeat >= 1.0:   # heartbeat on the wall clock while idle
+            self._last_idle_heartbeat = now
+            for gl in self.links:
+                gl.send(self.gcs.heartbeat())
+        self.send_telemetry(max(self.last_time_us, 0))
+
+    def close(self) -> None:
+        for gl in self.links:
+            gl.close()
+        if self.flog:
+            self.flog.close()
+        c = self.clock
+        summary = {**self.stats.summary({"out_of_order": c.out_of_order, "missed_samples": c.missed,
+                                         "repeated_samples": c.repeated, "implausible_time": c.implausible}),
+                   "gcs_datagrams": sum(g.datagrams for g in self.links),
+                   "gcs_backlogged_polls": sum(g.backlogged for g in self.links)}
+        log("done: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()))
+        if self.args.stats:
+            with open(self.args.stats, "w") as f:
+                json.dump(summary, f, indent=1)
+
+

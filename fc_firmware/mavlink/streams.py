@@ -1,0 +1,71 @@
+"""Telemetry stream schedule: which message is due when, and SET/GET_MESSAGE_INTERVAL (pure).
+
+Intervals are in simulation time, so lockstep runs stream at the same simulated rates at any
+speed. A stream cannot be faster than the loop: an interval below the loop period is clamped to
+it, and the actual interval is reported back (MESSAGE_INTERVAL, as PX4 does).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+M = mavlink2
+DISABLED = -1
+NOT_AVAILABLE = 0        # MESSAGE_INTERVAL interval_us for a message that is not streamed
+
+#: default stream intervals [us] by message id; SET_MESSAGE_INTERVAL changes them
+DEFAULT_INTERVALS_US = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: 1_000_000,
+    M.MAVLINK_MSG_ID_SYS_STATUS: 1_000_000,
+    M.MAVLINK_MSG_ID_ATTITUDE: 100_000,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 100_000,
+    M.MAVLINK_MSG_ID_ATTITUDE_TARGET: 100_000,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 200_000,
+    M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 200_000,
+    M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 200_000,
+}
+
+
+class IntervalChange(NamedTuple):
+    accepted: bool
+    interval_us: int            # in effect after the request (-1 disabled)
+    clamped: bool = False       # asked faster than the loop: set to the loop period
+
+
+class StreamSchedule:
+    def __init__(self) -> None:
+        self.intervals_us = dict(DEFAULT_INTERVALS_US)
+        self._next_due: dict[int, int] = {}
+
+    def interval(self, msg_id: int) -> int:
+        """Interval in effect [us]: -1 disabled, 0 not a stream (MESSAGE_INTERVAL's convention)."""
+        return self.intervals_us.get(msg_id, NOT_AVAILABLE)
+
+    def set_interval(self, msg_id: int, interval_us: float, period_us: int) -> IntervalChange:
+        """SET_MESSAGE_INTERVAL: 0 restores the default, < 0 disables, else at most one per loop."""
+        if msg_id not in DEFAULT_INTERVALS_US:
+            return IntervalChange(False, NOT_AVAILABLE)
+        clamped = False
+        if interval_us == 0:
+            value = DEFAULT_INTERVALS_US[msg_id]
+        elif interval_us < 0:
+            value = DISABLED
+        else:
+            value = int(interval_us)
+            if value < period_us:
+                value, clamped = period_us, True
+        self.intervals_us[msg_id] = value
+        self._next_due.pop(msg_id, None)
+        return IntervalChange(True, value, clamped)
+
+    def due(self, now_us: int) -> list[int]:
+        """Message ids due at ``now_us``; each is then scheduled one interval later."""
+        out = []
+        for msg_id, interval in self.intervals_us.items():
+            if interval <= 0:
+                continue
+            if now_us >= self._next_due.get(msg_id, now_us):
+                self._next_due[msg_id] = now_us + interval
+                out.append(msg_id)
+        return out

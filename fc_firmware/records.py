@@ -1,0 +1,73 @@
+"""The firmware's per-iteration records: named tuples whose fields are the log columns (pure).
+
+One :class:`ControlRecord` and one :class:`AxisTelemetry` per tilt axis come out of every loop
+iteration (:class:`fc_firmware.flight_controller.StepOutput`). The onboard log writes their
+values in field order (:mod:`fc_firmware.flightlog`), the telemetry streams read them by name,
+and the log reader (``gcs_tools.logread``) names the columns from the same field lists, so a
+column is declared once, here. Units are in the names.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+
+class ControlRecord(NamedTuple):
+    """The control loop's state, references, virtual inputs and rotor speeds (log array 1)."""
+
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    roll_rate_rad_s: float           # Euler-angle rates, eq. (6)
+    pitch_rate_rad_s: float
+    yaw_rate_rad_s: float
+    roll_ref_rad: float
+    pitch_ref_rad: float
+    yaw_rate_ref_rad_s: float
+    z_m: float                       # NED down, relative to the start point
+    z_ref_m: float
+    u1_n: float                      # commanded virtual inputs, eq. (7)
+    u2_n: float
+    u3_n: float
+    u4_nm: float
+    u1_ach_n: float                  # achieved by the saturating mixer
+    u2_ach_n: float
+    u3_ach_n: float
+    u4_ach_nm: float
+    omega1_rad_s: float
+    omega2_rad_s: float
+    omega3_rad_s: float
+    omega4_rad_s: float
+    lim_u1: float                    # mixer limit flags: -1 lower, 0 none, +1 upper
+    lim_u2: float
+    lim_u3: float
+    lim_u4: float
+    armed: float                     # 1.0 armed
+    fallback: float                  # 1.0 the supervisor fell back to the fixed law
+
+
+class AxisTelemetry(NamedTuple):
+    """One tilt axis's estimator and adaptive-law state (log array 2, prefixed roll_ / pitch_)."""
+
+    j_hat: float                     # inertia estimate [kg m^2]
+    b1: float                        # RLS parameters
+    b2: float
+    p_trace: float                   # RLS covariance trace
+    est_updated: float               # 1.0 the estimator took this sample
+    xg_angle: float                  # MRAC reference-model state
+    xg_rate: float
+    mrac_e_angle: float              # MRAC model-following error
+    mrac_e_rate: float
+    mrac_k_angle: float              # MRAC adaptive gains
+    mrac_k_rate: float
+    mrac_v: float
+    mrac_d: float
+    mode: float                      # control law: 0 fixed, 1 MIAC, 2 MRAC
+    k_angle: float                   # integral state controller gains in use
+    k_rate: float
+    k_i: float
+    xi: float                        # its integrator state
+
+
+CONTROL_FIELDS: tuple[str, ...] = ControlRecord._fields
+AXES = ("roll", "pitch")
+ADAPT_FIELDS: tuple[str, ...] = tuple(f"{axis}_{name}" for axis in AXES for name in AxisTelemetry._fields)
