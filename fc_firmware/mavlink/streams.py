@@ -60,12 +60,16 @@ class StreamSchedule:
         return IntervalChange(True, value, clamped)
 
     def due(self, now_us: int) -> list[int]:
-        """Message ids due at ``now_us``; each is then scheduled one interval later."""
+        """Message ids due at ``now_us``. Each is next due one interval after its previous due time
+        (so an interval that is not a multiple of the loop period keeps its mean rate), or one
+        interval from now after a pause that skipped whole intervals (no burst to catch up)."""
         out = []
         for msg_id, interval in self.intervals_us.items():
             if interval <= 0:
                 continue
-            if now_us >= self._next_due.get(msg_id, now_us):
-                self._next_due[msg_id] = now_us + interval
+            due = self._next_due.get(msg_id, now_us)
+            if now_us >= due:
+                due += interval
+                self._next_due[msg_id] = due if due > now_us else now_us + interval
                 out.append(msg_id)
         return out

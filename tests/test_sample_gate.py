@@ -1,0 +1,64 @@
+"""The firmware's time base and sample validation, and the onboard schedule (pure)."""
+import math
+from types import SimpleNamespace
+
+import pytest
+
+from fc_firmware.config import ScheduledAction
+from fc_firmware.flight_controller import FlightController, make_param_table
+from fc_firmware.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, Verdict, to_sample
+from fc_firmware.schedule import Schedule, apply
+
+T = 10_000
+
+
+def test_new_samples_count_missed_periods_and_report_odd_spacing_once():
+    c = TimeBase()
+    assert c.check(0, T).verdict is Verdict.NEW
+    assert c.check(T, T) == (Verdict.NEW, 0, False)
+    assert c.check(4 * T, T) == (Verdict.NEW, 2, False)           # two samples missed
+    assert c.check(5 * T + 1, T) == (Verdict.NEW, 0, True)        # spacing not a whole period: said once
+    assert c.check(6 * T + 2, T).odd_spacing is False
+    assert c.missed == 2 and c.last_us == 6 * T + 2
+
+
+def test_repeated_out_of_order_and_implausible_times_do_not_move_the_clock():
+    c = TimeBase()
+    c.check(5 * T, T)
+    assert c.check(5 * T, T).verdict is Verdict.REPEATED
+    assert c.check(3 * T, T).verdict is Verdict.OUT_OF_ORDER
+    assert c.check(5 * T + MAX_SAMPLE_JUMP_US + 1, T).verdict is Verdict.IMPLAUSIBLE
+    assert c.check(5 * T + MAX_SAMPLE_JUMP_US, T).verdict is Verdict.NEW   # exactly the limit: adopted
+    assert (c.repeated, c.out_of_order, c.implausible) == (1, 1, 1)
+    c.reset()
+    assert c.check(0, T).verdict is Verdict.NEW                    # a new plant session starts over
+
+
+def state(q, rates=(0.0, 0.0, 0.0), alt_mm=488_000):
+    return SimpleNamespace(time_usec=T, attitude_quaternion=list(q), rollspeed=rates[0], pitchspeed=rates[1],
+                           yawspeed=rates[2], alt=alt_mm)
+
+
+def test_valid_samples_are_normalised_and_height_is_relative_to_home():
+    s = to_sample(state((1.05, 0.0, 0.0, 0.0), alt_mm=490_500), 488_000)
+    assert s.q == (1.0, 0.0, 0.0, 0.0) and s.z_m == pytest.approx(-2.5)
+
+
+@pytest.mark.parametrize("q, rates", [((math.nan, 0, 0, 0), (0, 0, 0)), ((1.0, 0, 0, 0), (0, math.inf, 0)),
+                                      ((0.5, 0, 0, 0), (0, 0, 0)), ((1.2, 0, 0, 0), (0, 0, 0)),
+                                      ((0, 0, 0, 0), (0, 0, 0))])
+def test_unusable_samples_are_refused(q, rates):
+    assert to_sample(state(q, rates), 0) is None
+
+
+def test_schedule_gives_each_action_once_in_time_order_and_applies_it():
+    fc = FlightController(make_param_table())
+    s = Schedule([ScheduledAction(2 * T, {}, "arm"), ScheduledAction(T, {"ATT_MODE": 1}, None)])
+    assert s.due(0) == []
+    first = s.due(T)
+    assert [a.time_us for a in first] == [T]
+    assert apply(first[0], fc) == ["schedule: ATT_MODE=1"] and fc.params["ATT_MODE"] == 1
+    later = s.due(10 * T)
+    assert [a.command for a in later] == ["arm"] and s.due(20 * T) == []
+    apply(later[0], fc)
+    assert fc.armed
