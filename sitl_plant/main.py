@@ -16,6 +16,7 @@ from simlink.process import Terminate, logger, percentiles_us, stop_on_sigterm
 
 from sitl_plant import scenario as scenario_mod
 from sitl_plant.hil_link import CommandCheck, sample_messages
+from sitl_plant.lockstep import LockstepWait
 from sitl_plant.sensors import Sensors
 from sitl_plant.vehicle import Vehicle
 
@@ -35,9 +36,9 @@ class PlantProcess:
         self.vehicle = Vehicle(sc)
         self.sensors = Sensors(sc.sensors, sc.seed)
         self.check = CommandCheck()
+        self.wait = LockstepWait(args.resend_s)
         self.duration_us = round(args.duration * 1e6) if args.duration is not None else sc.duration_us
         self.stalls = 0
-        self.resends = 0
         self.missed_commands = 0
         self.step_ns = 0
         self.turnaround_ns = 0           # lockstep, summed: command read -> next sample sent
@@ -64,13 +65,10 @@ class PlantProcess:
         return v.time_us
 
     def _take(self, msgs, t_us: int) -> bool:
-        """Consume messages; True if the command answering sample ``t_us`` arrived."""
+        """Real time: apply every command read (the newest wins); True if the one answering ``t_us`` came."""
         answered = False
         for m in msgs:
             if m.get_type() != "HIL_ACTUATOR_CONTROLS":
-                continue
-            if m.time_usec != t_us and self.args.mode == "lockstep":
-                self._warn(f"command for t={m.time_usec} us while waiting for {t_us} us: ignored")
                 continue
             warning = self.check.accept(m)
             if warning:
@@ -89,34 +87,43 @@ class PlantProcess:
         speed = self.args.speed
         start = time.monotonic()
         read_ns = 0
+        wait = self.wait
         while self.vehicle.time_us < self.duration_us:
             if speed > 0:   # paced lockstep (as Gazebo paces PX4): no faster than speed x real time
-                wait = start + self.vehicle.time_us / 1e6 / speed - time.monotonic()
-                if wait > 0:
-                    time.sleep(wait)
+                pause_s = start + self.vehicle.time_us / 1e6 / speed - time.monotonic()
+                if pause_s > 0:
+                    time.sleep(pause_s)
             t_us = self._send_sample(link)
+            wait.sent(t_us, time.monotonic())
             if read_ns:
                 self.turnaround_ns += time.perf_counter_ns() - read_ns
-            waited = 0.0
             next_report = self.args.stall_report_s
             while True:
-                msgs = link.receive(self.args.resend_s, spin_s=self.args.spin_us * 1e-6)
+                now = time.monotonic()
+                if wait.resend_due(now):
+                    # a lost frame must not hang lockstep: send the same sample again (the firmware answers a
+                    # repeated sample without running another iteration)
+                    link.send(*self._last_sample)
+                    wait.resent(now)
+                    waited = wait.waited_s(now)
+                    if waited >= next_report:
+                        next_report += self.args.stall_report_s
+                        self.stalls += 1
+                        log(f"lockstep stalled at t={t_us / 1e6:.3f} s: no answer from the firmware for "
+                            f"{waited:.1f} s (simulation time frozen)")
+                    if waited >= self.args.stall_timeout_s:
+                        raise RuntimeError(f"firmware did not answer sample t={t_us} us within "
+                                           f"{self.args.stall_timeout_s} s")
+                msgs = link.receive(wait.remaining_s(now), spin_s=self.args.spin_us * 1e-6)
                 read_ns = time.perf_counter_ns()
-                if self._take(msgs, t_us):
+                answer, warnings = wait.take(msgs)
+                for text in warnings:
+                    self._warn(text)
+                if answer is not None:
+                    warning = self.check.accept(answer)
+                    if warning:
+                        self._warn(warning)
                     break
-                waited += self.args.resend_s
-                # a lost frame must not hang lockstep: send the same sample again (the firmware answers a
-                # repeated sample without running another iteration)
-                link.send(*self._last_sample)
-                self.resends += 1
-                if waited >= next_report:
-                    next_report += self.args.stall_report_s
-                    self.stalls += 1
-                    log(f"lockstep stalled at t={t_us / 1e6:.3f} s: no answer from the firmware for {waited:.1f} s "
-                        "(simulation time frozen)")
-                if waited >= self.args.stall_timeout_s:
-                    raise RuntimeError(f"firmware did not answer sample t={t_us} us within "
-                                       f"{self.args.stall_timeout_s} s")
             self._step()
             self._progress()
 
@@ -203,7 +210,8 @@ class PlantProcess:
             "spin_us": self.args.spin_us,
             **percentiles_us("send_late_us", self.send_late_ns),
             "bad_frames": link.bad_frames, "rejected_nonfinite": self.check.rejected_nonfinite,
-            "clamped": self.check.clamped, "stalls": self.stalls, "resends": self.resends, "missed_commands": self.missed_commands,
+            "clamped": self.check.clamped, "stalls": self.stalls, "resends": self.wait.resends,
+            "duplicate_answers": self.wait.duplicate_answers, "missed_commands": self.missed_commands,
         }
         log("done: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in stats.items()))
         if self.args.stats:
