@@ -2,9 +2,12 @@
 
 Plant -> firmware, once per sample, in this order:
   HIL_SENSOR            time_usec = simulation time [us]; gyro [rad/s], accel [m/s^2], mag [gauss],
-                        baro [hPa], pressure_alt [m], temperature [degC]; fields_updated = 0x1FFF
+                        abs_pressure [hPa], pressure_alt [m AMSL], temperature [degC]: all three the ISA
+                        atmosphere (sitl_plant.atmosphere) at the altitude HOME_ALT_M - NED z of the
+                        measured position; fields_updated = 0x1FFF
   HIL_STATE_QUATERNION  same time_usec; measured attitude quaternion, body rates [rad/s],
-                        lat/lon [degE7] and alt [mm] about HOME, NED velocity [cm/s], accel [mG]
+                        lat/lon [degE7] and alt [mm AMSL] (the same altitude) about HOME,
+                        NED velocity [cm/s], accel [mG]
 Firmware -> plant, once per sample:
   HIL_ACTUATOR_CONTROLS time_usec echoing the sample; controls[0..3] = omega_i / omega_max in [0, 1];
                         mode bit MAV_MODE_FLAG_SAFETY_ARMED; flags bit 0 = lockstep
@@ -16,6 +19,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from sitl_plant import atmosphere
 from sitl_plant.sensors import Measurement
 
 #: PX4's default SITL home (Zurich), WGS-84; flat-earth projection around it
@@ -35,10 +39,11 @@ def sample_messages(time_us: int, m: Measurement) -> tuple:
     n, e, d = m.position_ned_m
     lat = HOME_LAT_DEG + math.degrees(n / EARTH_RADIUS_M)
     lon = HOME_LON_DEG + math.degrees(e / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG))))
-    alt_mm = round((HOME_ALT_M - d) * 1000.0)
+    alt_amsl_m = HOME_ALT_M - d         # one altitude for the barometer and HIL_STATE_QUATERNION's alt
+    alt_mm = round(alt_amsl_m * 1000.0)
     sensor = mavlink2.MAVLink_hil_sensor_message(
-        time_us, *m.accel_m_s2, *m.gyro_rad_s, *m.mag_gauss, m.pressure_hpa, 0.0, m.pressure_alt_m + HOME_ALT_M,
-        15.0, FIELDS_UPDATED_ALL, 0)
+        time_us, *m.accel_m_s2, *m.gyro_rad_s, *m.mag_gauss, atmosphere.pressure_hpa(alt_amsl_m), 0.0, alt_amsl_m,
+        atmosphere.temperature_c(alt_amsl_m), FIELDS_UPDATED_ALL, 0)
     vn, ve, vd = m.velocity_ned_m_s
     an, ae, ad = m.accel_ned_m_s2
     state = mavlink2.MAVLink_hil_state_quaternion_message(

@@ -1,5 +1,7 @@
-"""Sensor models: body-frame gyro, accelerometer (specific force), magnetometer, barometer, and the
-measured attitude and position sent in HIL_STATE_QUATERNION. Optional seeded Gaussian noise and bias.
+"""Sensor models: body-frame gyro, accelerometer (specific force), magnetometer, and the measured
+attitude and position sent in HIL_STATE_QUATERNION. Optional seeded Gaussian noise and bias.
+The barometer (pressure, pressure altitude, temperature) follows from the measured position's altitude
+above sea level (``hil_link.sample_messages``, ISA model in ``atmosphere``).
 """
 from __future__ import annotations
 
@@ -20,8 +22,6 @@ class Measurement(NamedTuple):       # one per sample: a light immutable tuple
     gyro_rad_s: tuple[float, float, float]
     accel_m_s2: tuple[float, float, float]
     mag_gauss: tuple[float, float, float]
-    pressure_hpa: float
-    pressure_alt_m: float
     q: tuple[float, float, float, float]
     position_ned_m: tuple[float, float, float]
     velocity_ned_m_s: tuple[float, float, float]
@@ -76,7 +76,5 @@ class Sensors:
             n = math.sqrt(sum(c * c for c in qm))
             q = tuple(c / n for c in qm)
         pos = tuple(p + n for p, n in zip(x[PX:PZ + 1], self._noise(self.pos_noise, 3)))
-        alt = -pos[2]
         return Measurement(gyro_rad_s=gyro, accel_m_s2=accel, mag_gauss=_body(R, MAG_NED_GAUSS),
-                           pressure_hpa=1013.25 * max(0.0, 1.0 - 2.25577e-5 * alt) ** 5.25588, pressure_alt_m=alt,
                            q=q, position_ned_m=pos, velocity_ned_m_s=tuple(x[VX:VZ + 1]), accel_ned_m_s2=acc_ned)
