@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from simlink.hil import ARMED_BIT
 from sitl_plant import atmosphere
 from sitl_plant.sensors import Measurement
 
@@ -26,8 +27,6 @@ from sitl_plant.sensors import Measurement
 HOME_LAT_DEG, HOME_LON_DEG, HOME_ALT_M = 47.397742, 8.545594, 488.0
 EARTH_RADIUS_M = 6_371_000.0
 FIELDS_UPDATED_ALL = 0x1FFF   # accel, gyro, mag (bits 0-8), abs/diff pressure, pressure alt, temperature
-ARMED_BIT = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
-LOCKSTEP_FLAG = 1
 
 
 def _clip_i16(v: float) -> int:

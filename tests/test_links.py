@@ -13,7 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from simlink.framing import MavStream
 from gcs_tools.logread import read_log
-from sitl_plant.hil_link import ARMED_BIT
+from simlink.hil import ARMED_BIT
 
 from conftest import ROOT, SCENARIOS, ensure_stopped, run_sitl
 
