@@ -7,12 +7,16 @@ simulation time (from ``time_boot_ms``/``time_usec``), and ``sysid``:
   quadsitl/<sysid>/attitude   {"roll_deg", "pitch_deg", "yaw_deg", "p_deg_s", "q_deg_s", "r_deg_s"}  (10 Hz)
   quadsitl/<sysid>/motors     {"omega_rad_s": [w1, w2, w3, w4]}                                         (5 Hz)
   quadsitl/<sysid>/status     {"link": "up|lost", "armed", "mode", "system_status", "errors"}          (1 Hz + changes)
-  quadsitl/bridge/status      {"vehicles": [...], "setpoints_forwarded", "setpoints_rejected", "last_rejection"}
+  quadsitl/bridge/status      {"vehicles": [...], "setpoints_forwarded", "setpoints_rejected", "last_rejection",
+                               "limits": {"<sysid>": {"SP_TILT_MAX", "SP_YAWR_MAX", "SP_CLIMB_MAX", "from_vehicle"}}}
 
 Reverse path (``--setpoints``, off by default): JSON on ``quadsitl/<sysid>/setpoint``
 ``{"roll_deg": .., "pitch_deg": .., "yaw_rate_deg_s": .., "thrust": ..}`` is validated by the same
-function the firmware applies to SET_ATTITUDE_TARGET (fc_firmware.setpoints) and forwarded as one;
-malformed or invalid JSON is rejected and counted.
+function the firmware applies to SET_ATTITUDE_TARGET (fc_firmware.setpoints), with that vehicle's
+limits (LIMIT_PARAMS: read with PARAM_REQUEST_READ when the vehicle is first seen and again after
+its link came back, re-requested with each of its heartbeats until all have arrived, updated from
+every PARAM_VALUE for them; the firmware's defaults until then), and forwarded as one; malformed or
+invalid JSON is rejected and counted.
 
 Zenoh: by default an embedded peer listening on tcp/127.0.0.1:7447 with multicast scouting off;
 ``--zenoh-listen``/``--zenoh-connect`` set endpoints, ``--zenoh-mode router`` makes the bridge a
@@ -35,6 +39,7 @@ from pymavlink.dialects.v20 import common as M  # noqa: E402
 
 from simlink.process import logger  # noqa: E402
 from fc_firmware.flight_controller import make_param_table  # noqa: E402
+from fc_firmware.mavlink.protocol import decode_param  # noqa: E402
 from simlink.rotation import euler_to_quat  # noqa: E402
 from fc_firmware.setpoints import SetpointRejected, from_attitude_target, TiltSetpoint  # noqa: E402
 
@@ -43,6 +48,9 @@ LAW_NAMES = {0: "fixed", 1: "MIAC", 2: "MRAC"}
 PX4_MODES = {7: "STABILIZED", 6: "OFFBOARD", 4: "HOLD"}
 LINK_LOST_S = 3.0
 SETPOINT_KEYS = {"roll_deg", "pitch_deg", "yaw_rate_deg_s", "thrust"}
+LIMIT_PARAMS = ("SP_TILT_MAX", "SP_YAWR_MAX", "SP_CLIMB_MAX")    # what from_attitude_target reads
+_DEFAULTS = make_param_table()
+DEFAULT_LIMITS = {n: _DEFAULTS[n] for n in LIMIT_PARAMS}
 
 
 say = logger("quadsitl bridge")          # one write per line (children share this stderr)
@@ -61,8 +69,9 @@ def zenoh_config(mode: str = "peer", listen: list[str] | None = None, connect: l
     return conf
 
 
-def parse_setpoint(payload: str):
-    """SET_ATTITUDE_TARGET for a JSON setpoint, validated as the firmware validates; raises ValueError."""
+def parse_setpoint(payload: str, limits: dict | None = None):
+    """SET_ATTITUDE_TARGET for a JSON setpoint, validated as the firmware validates with ``limits``
+    (LIMIT_PARAMS -> value; default: the firmware's defaults); raises ValueError."""
     try:
         d = json.loads(payload)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
@@ -84,7 +93,7 @@ def parse_setpoint(payload: str):
         0, 0, 1, M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE | M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE,
         list(q), 0.0, 0.0, math.radians(values["yaw_rate_deg_s"]), values["thrust"])
     try:
-        from_attitude_target(msg, TiltSetpoint(), make_param_table())
+        from_attitude_target(msg, TiltSetpoint(), limits or DEFAULT_LIMITS)
     except SetpointRejected as exc:
         raise ValueError(str(exc)) from None
     return msg
@@ -99,6 +108,8 @@ class VehicleState:
     link: str = "up"
     inertia: dict = field(default_factory=dict)
     status: dict = field(default_factory=dict)
+    limits: dict = field(default_factory=lambda: dict(DEFAULT_LIMITS))   # the setpoint limits in force
+    limits_read: set = field(default_factory=set)                        # the ones the vehicle has sent
 
 
 class Bridge:
@@ -132,15 +143,21 @@ class Bridge:
         if m.get_srcComponent() != 1 or sysid == 255:
             return
         v = self.vehicles.get(sysid)
-        if v is None:
+        new = v is None
+        if new:
             v = self.vehicles[sysid] = VehicleState(sysid, conn)
             say(f"vehicle {sysid} seen")
         v.conn, v.last_seen = conn, time.monotonic()
         if v.link == "lost":
             v.link = "up"
+            v.limits_read.clear()            # it may have restarted with other parameters: read again
             say(f"vehicle {sysid} back")
             self._publish_status(v)
         kind = m.get_type()
+        if kind == "PARAM_VALUE" and m.param_id in LIMIT_PARAMS:
+            self._on_limit(v, m)
+        if new or (v.limits_read != set(LIMIT_PARAMS) and v.link == "up" and kind == "HEARTBEAT"):
+            self.request_limits(v)           # on first sight, then with each heartbeat until all arrived
         base = f"quadsitl/{sysid}"
         if hasattr(m, "time_boot_ms"):
             v.time_s = m.time_boot_ms / 1000.0
@@ -169,6 +186,20 @@ class Bridge:
         elif kind == "SYS_STATUS":
             v.status["errors"] = m.errors_comm
 
+    def request_limits(self, v: VehicleState) -> None:
+        for name in LIMIT_PARAMS:
+            if name not in v.limits_read:
+                v.conn.mav.param_request_read_send(v.sysid, 1, name.encode(), -1)
+
+    def _on_limit(self, v: VehicleState, m) -> None:
+        value = decode_param(m.param_value, m.param_type)
+        if not math.isfinite(value):
+            return
+        if m.param_id not in v.limits_read or v.limits[m.param_id] != value:
+            say(f"vehicle {v.sysid}: setpoint limit {m.param_id} = {value:g}")
+        v.limits[m.param_id] = value
+        v.limits_read.add(m.param_id)
+
     def _publish_status(self, v: VehicleState) -> None:
         self.put(f"quadsitl/{v.sysid}/status", {"sysid": v.sysid, "time_s": v.time_s, "link": v.link, **v.status})
 
@@ -185,7 +216,10 @@ class Bridge:
                 c.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
             self.put("quadsitl/bridge/status", {"vehicles": sorted(self.vehicles), "setpoints_forwarded": self.forwarded,
                                                 "setpoints_rejected": self.rejected,
-                                                "last_rejection": self.last_rejection})
+                                                "last_rejection": self.last_rejection,
+                                                "limits": {str(v.sysid): {**v.limits,
+                                                                          "from_vehicle": v.limits_read == set(LIMIT_PARAMS)}
+                                                           for v in self.vehicles.values()}})
 
     # -- zenoh -> MAVLink (optional) ---------------------------------------------------------
     def _on_setpoint(self, sample) -> None:   # zenoh's thread: only queue
@@ -206,7 +240,7 @@ class Bridge:
             try:
                 if v is None:
                     raise ValueError(f"no vehicle with system id {sysid}")
-                msg = parse_setpoint(payload)
+                msg = parse_setpoint(payload, v.limits)
             except ValueError as exc:
                 self.rejected += 1
                 self.last_rejection = f"quadsitl/{sysid}/setpoint: {exc}"

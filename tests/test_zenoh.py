@@ -215,6 +215,31 @@ def test_vehicle_loss_and_return_late_subscriber_and_bad_setpoints(tmp_path):
         v.stop()
 
 
+def test_bridge_checks_setpoints_against_the_vehicles_own_limits(tmp_path):
+    """SP_TILT_MAX=10 on the vehicle: the bridge reads it, rejects 20 deg, forwards 5 deg, and follows a PARAM_SET."""
+    v = start_vehicle(scenario(tmp_path, "lim", excite=False), tmp_path, "--param", "SP_TILT_MAX=10")
+    bridge, endpoint = start_bridge([v], "--setpoints")
+    sub = Subscriber(endpoint, "quadsitl/bridge/status")
+    key, status = "quadsitl/1/setpoint", "quadsitl/bridge/status"
+    try:
+        st = sub.wait(status, lambda d: d.get("limits", {}).get("1", {}).get("from_vehicle"), timeout=15)
+        assert st["limits"]["1"]["SP_TILT_MAX"] == 10.0 and st["limits"]["1"]["SP_YAWR_MAX"] == 90.0
+        sub.put(key, json.dumps({"roll_deg": 20.0}))
+        st = sub.wait(status, lambda d: d["setpoints_rejected"] == 1, timeout=5)
+        assert "SP_TILT_MAX 10" in st["last_rejection"] and st["setpoints_forwarded"] == 0
+        sub.put(key, json.dumps({"roll_deg": 5.0}))
+        sub.wait(status, lambda d: d["setpoints_forwarded"] == 1 and d["setpoints_rejected"] == 1, timeout=5)
+        conn = gcs_connection(v)                         # a GCS raises the limit: the vehicle broadcasts PARAM_VALUE
+        conn.mav.param_set_send(1, 1, b"SP_TILT_MAX", 25.0, 9)    # MAV_PARAM_TYPE_REAL32
+        conn.close()
+        sub.wait(status, lambda d: d["limits"]["1"]["SP_TILT_MAX"] == 25.0, timeout=5)
+        sub.put(key, json.dumps({"roll_deg": 20.0}))
+        sub.wait(status, lambda d: d["setpoints_forwarded"] == 2 and d["setpoints_rejected"] == 1, timeout=5)
+    finally:
+        sub.close()
+        stop(bridge)
+        v.stop()
+
 def test_router_mode_and_watch_zenoh(tmp_path):
     """The bridge as a zenoh router, a client subscriber, and `quadsitl watch --zenoh` (all on loopback)."""
     v = start_vehicle(scenario(tmp_path, "rt"), tmp_path, "--speed", "2")
