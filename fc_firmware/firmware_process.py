@@ -90,7 +90,7 @@ class FirmwareProcess:
     def iterate(self, link: MavStream, m) -> None:
         """One loop iteration on HIL_STATE_QUATERNION ``m``; always answers a sample it adopts."""
         t_us = m.time_usec
-        period = self.fc.params["VEH_PERIOD_US"]
+        period = self.fc.params.integer("VEH_PERIOD_US")
         last_us = self.clock.last_us
         step = self.clock.check(t_us, period)
         if step.verdict is Verdict.REPEATED:

@@ -109,6 +109,12 @@ class ParamTable:
     def __getitem__(self, name: str) -> float:
         return self._values[name]
 
+    def integer(self, name: str) -> int:
+        """The value of the integer parameter ``name``, typed as ``int``."""
+        value = self._values[name]
+        assert isinstance(value, int), f"{name} is not an integer parameter"
+        return value
+
     def spec(self, name: str) -> Param:
         try:
             return self._params[name]

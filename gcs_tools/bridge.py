@@ -32,6 +32,7 @@ import queue
 import selectors
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
@@ -39,7 +40,7 @@ from pymavlink.dialects.v20 import common as M  # noqa: E402
 
 from simlink.process import logger  # noqa: E402
 from fc_firmware.flight_controller import make_param_table  # noqa: E402
-from fc_firmware.mavlink.protocol import decode_param  # noqa: E402
+from fc_firmware.mavlink.param_service import decode_param  # noqa: E402
 from simlink.rotation import euler_to_quat  # noqa: E402
 from fc_firmware.setpoints import SetpointRejected, from_attitude_target, TiltSetpoint  # noqa: E402
 
@@ -102,7 +103,7 @@ def parse_setpoint(payload: str, limits: dict | None = None):
 @dataclass
 class VehicleState:
     sysid: int
-    conn: object
+    conn: Any
     time_s: float = 0.0
     last_seen: float = 0.0
     link: str = "up"
@@ -121,7 +122,7 @@ class Bridge:
             self.conns.append(mavutil.mavlink_connection(url, source_system=255, source_component=191,
                                                          dialect="common"))
         self.vehicles: dict[int, VehicleState] = {}
-        self._pubs: dict[str, object] = {}
+        self._pubs: dict[str, Any] = {}
         self.forwarded = 0
         self.rejected = 0
         self.last_rejection = ""
@@ -144,7 +145,7 @@ class Bridge:
             return
         v = self.vehicles.get(sysid)
         new = v is None
-        if new:
+        if v is None:
             v = self.vehicles[sysid] = VehicleState(sysid, conn)
             say(f"vehicle {sysid} seen")
         v.conn, v.last_seen = conn, time.monotonic()

@@ -19,13 +19,13 @@ MAG_NED_GAUSS = (0.21, 0.015, 0.43)
 
 
 class Measurement(NamedTuple):       # one per sample: a light immutable tuple
-    gyro_rad_s: tuple[float, float, float]
-    accel_m_s2: tuple[float, float, float]
-    mag_gauss: tuple[float, float, float]
-    q: tuple[float, float, float, float]
-    position_ned_m: tuple[float, float, float]
-    velocity_ned_m_s: tuple[float, float, float]
-    accel_ned_m_s2: tuple[float, float, float]
+    gyro_rad_s: tuple[float, ...]          # body (x, y, z)
+    accel_m_s2: tuple[float, ...]          # specific force, body
+    mag_gauss: tuple[float, ...]           # body
+    q: tuple[float, ...]                   # attitude quaternion (q0 scalar), body -> NED
+    position_ned_m: tuple[float, ...]
+    velocity_ned_m_s: tuple[float, ...]
+    accel_ned_m_s2: tuple[float, ...]
 
 
 def _body(R, v):

@@ -52,7 +52,8 @@ class Vehicle:
                 text = (f"inertia Jx={self.params.jx_kg_m2:g} Jy={self.params.jy_kg_m2:g} "
                         f"Jz={self.params.jz_kg_m2:g}")
             elif ev.kind == "torque":
-                self.torque_nm = tuple(float(c) for c in v["torque_nm"])
+                tx, ty, tz = (float(c) for c in v["torque_nm"])
+                self.torque_nm = (tx, ty, tz)
                 text = "torque " + " ".join(f"{c:g}" for c in self.torque_nm) + " Nm"
             else:
                 self.thrust_scale[v["motor"] - 1] = float(v["thrust_scale"])
@@ -66,6 +67,7 @@ class Vehicle:
         Taking off (net upward force) is left to the dynamics: only downward motion is removed.
         """
         x = self.x
+        assert self.ground_z_m is not None      # only called with a ground
         x[PZ] = self.ground_z_m
         if x[VZ] > 0.0:
             x[VZ] = 0.0

@@ -64,7 +64,9 @@ def gcs_connection(v: Vehicle, timeout: float = 20.0):
             conn.target_system, conn.target_component = m.get_srcSystem(), 1
             return conn
     conn.close()
-    raise AssertionError(f"no heartbeat from the vehicle on {v.gcs_url}; up stderr: {v.proc.stderr.read1(4000)!r}")
+    if v.proc.poll() is None:
+        v.stop()
+    raise AssertionError(f"no heartbeat from the vehicle on {v.gcs_url}; up stderr: {v.proc.stderr.read()[-4000:]}")
 
 
 def wait_for(conn, kind, pred=lambda m: True, timeout=5.0):

@@ -7,6 +7,8 @@ import sys
 import multiprocessing as mp
 import time
 
+import pytest
+
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as M
 
@@ -40,6 +42,7 @@ def flood(port, stop, count):
     count.value = n
 
 
+@pytest.mark.realtime
 def test_flood_in_real_time_misses_no_sample_and_keeps_setpoint_latency(tmp_path):
     plant_stats, fc_stats = tmp_path / "p.json", tmp_path / "f.json"
     gcs, api, fw_gcs, fw_api = (free_port() for _ in range(4))

@@ -18,10 +18,11 @@ from conftest import ROOT, SCENARIOS
 from gcs_fixtures import gcs_connection, start_vehicle, wait_for, wait_text
 
 
-@pytest.fixture(scope="module")
-def vehicle(tmp_path_factory):
-    """One vehicle, armed from the start, hovering in free space, lockstep paced at real time."""
-    d = tmp_path_factory.mktemp("gcs")
+@pytest.fixture
+def vehicle(tmp_path):
+    """A vehicle of its own for each test (no state leaks between tests): armed from the start,
+    hovering in free space, lockstep paced at real time."""
+    d = tmp_path
     scen = d / "gcs.toml"
     scen.write_text('[scenario]\nduration_s = 1e6\n[firmware.params]\nVEH_ARM_START = 1\n')
     v = start_vehicle(scen, d)
@@ -115,7 +116,10 @@ def test_every_command_gets_an_ack(conn):
     assert wait_for(conn, "MISSION_COUNT").count == 0
 
 
+@pytest.mark.realtime
 def test_set_message_interval_changes_the_rate(conn):
+    """The rate on the wall clock (bounds); the schedule itself is tested on synthetic time in
+    test_gcs_protocol.py."""
     assert _ack(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 20_000) == M.MAV_RESULT_ACCEPTED
     wait_for(conn, "ATTITUDE")
     t0, n = time.monotonic(), 0
@@ -197,7 +201,6 @@ def test_setpoint_is_followed_then_loss_triggers_level_and_hold(vehicle, conn):
 
 
 def test_offboard_without_setpoints_is_denied(conn):
-    time.sleep(1.2)
     assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_OFFBOARD) == M.MAV_RESULT_DENIED
 
 

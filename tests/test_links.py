@@ -184,6 +184,7 @@ def test_run_reports_a_dead_plant(tmp_path):
     assert "plant exited with code" in err
 
 
+@pytest.mark.realtime
 def test_realtime_run_paces_to_the_wall_clock(tmp_path):
     """Real time is tested for bounds: 2 simulated s take about 2 wall s and the control result holds."""
     log = tmp_path / "rt.tlog"

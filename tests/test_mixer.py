@@ -3,7 +3,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 
 from fc_firmware.control.mixer import mix
 
@@ -20,9 +20,9 @@ def eq7(omega):
 @given(st.floats(2.0, 12.0), st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-0.02, 0.02))
 def test_round_trip_unsaturated(u1, u2, u3, u4):
     out = mix(u1, u2, u3, u4, B, D, WMAX)
-    if out.limit == (0, 0, 0, 0):
-        assert np.allclose(eq7(out.omega_rad_s), [u1, u2, u3, u4], rtol=1e-9, atol=1e-12)
-        assert np.allclose(out.u_achieved, [u1, u2, u3, u4], rtol=1e-9, atol=1e-12)
+    assume(out.limit == (0, 0, 0, 0))       # the saturated cases have their own property below
+    assert np.allclose(eq7(out.omega_rad_s), [u1, u2, u3, u4], rtol=1e-9, atol=1e-12)
+    assert np.allclose(out.u_achieved, [u1, u2, u3, u4], rtol=1e-9, atol=1e-12)
 
 
 def test_paper_operating_region_is_unsaturated():

@@ -71,6 +71,7 @@ def plant_server():
     srv.close()
 
 
+@pytest.mark.realtime
 def test_plant_death_in_real_time_is_detected_within_a_tenth_and_reconnect_is_disarmed(tmp_path, plant_server):
     port = plant_server.getsockname()[1]
     fc = start("fc_firmware.main", "--no-gcs", "--realtime", "--plant", f"127.0.0.1:{port}", "--log",
@@ -149,6 +150,7 @@ def test_firmware_death_is_reported_by_the_plant(tmp_path):
             ensure_stopped(p)
 
 
+@pytest.mark.realtime
 def test_silent_firmware_in_real_time_stops_the_motors(tmp_path):
     plant = start("sitl_plant.main", "--port", "0", "--duration", "30", "--realtime", stdout=subprocess.PIPE,
                   stderr=subprocess.PIPE)

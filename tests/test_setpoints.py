@@ -8,7 +8,7 @@ from pymavlink.dialects.v20 import common as M
 
 from fc_firmware.flight_controller import make_param_table
 from fc_firmware.mavlink.param_service import decode_param, encode_param
-from simlink.rotation import euler_to_quat
+from simlink.rotation import euler_to_quat, quat_to_euler
 from fc_firmware.setpoints import (SetpointRejected, SetpointStream, TiltSetpoint, from_attitude_target,
                                    from_manual_control)
 
@@ -34,14 +34,41 @@ def test_type_mask_is_honoured():
     assert (sp.roll_rad, sp.pitch_rad, sp.yaw_rate_rad_s, sp.climb_m_s) == (0.05, 0.07, 0.0, 0.0)
 
 
-@given(st.floats(allow_nan=True, allow_infinity=True), st.floats(allow_nan=True, allow_infinity=True),
-       st.floats(allow_nan=True, allow_infinity=True), st.floats(allow_nan=True, allow_infinity=True),
-       st.floats(allow_nan=True, allow_infinity=True), st.floats(allow_nan=True, allow_infinity=True))
-def test_any_attitude_target_is_accepted_finite_and_in_range_or_rejected(q0, q1, q2, q3, yaw_rate, thrust):
+ANY = st.floats(allow_nan=True, allow_infinity=True)
+
+
+@st.composite
+def unit_quaternions(draw, tilt_max_deg=None):
+    """Unit quaternions from Euler angles (roll and pitch within ``tilt_max_deg`` if given)."""
+    lim = math.radians(tilt_max_deg) if tilt_max_deg is not None else math.pi
+    roll, pitch = (draw(st.floats(-lim, lim)) for _ in range(2))
+    yaw = draw(st.floats(-math.pi, math.pi))
+    return euler_to_quat(roll, min(max(pitch, -1.5), 1.5), yaw)
+
+
+@given(unit_quaternions(P["SP_TILT_MAX"] - 0.01), st.floats(-1.5, 1.5), st.floats(0.0, 1.0))
+def test_valid_attitude_targets_are_accepted_as_sent(q, yaw_rate, thrust):
+    """Every unit quaternion within the tilt limit, with yaw rate and thrust in range, is accepted
+    and mapped exactly (roll, pitch of eq. 13; climb linear in thrust)."""
+    sp = from_attitude_target(sat(q, yaw_rate, thrust), TiltSetpoint(), P)
+    roll, pitch, _ = quat_to_euler(*q)
+    assert sp.roll_rad == pytest.approx(roll, abs=1e-12) and sp.pitch_rad == pytest.approx(pitch, abs=1e-12)
+    assert sp.yaw_rate_rad_s == yaw_rate
+    assert sp.climb_m_s == pytest.approx((thrust - 0.5) * 2.0 * P["SP_CLIMB_MAX"])
+
+
+@given(st.one_of(st.tuples(ANY, ANY, ANY, ANY), unit_quaternions()), ANY, ANY)
+def test_invalid_attitude_targets_are_rejected_and_anything_accepted_is_in_range(q, yaw_rate, thrust):
+    """Whatever arrives: rejected with a reason, or accepted finite and within every limit; the
+    reason matches what is wrong."""
+    norm_ok = all(map(math.isfinite, q)) and abs(math.sqrt(sum(c * c for c in q)) - 1.0) <= 1e-3
     try:
-        sp = from_attitude_target(sat((q0, q1, q2, q3), yaw_rate, thrust), TiltSetpoint(), P)
-    except SetpointRejected:
+        sp = from_attitude_target(sat(q, yaw_rate, thrust), TiltSetpoint(), P)
+    except SetpointRejected as exc:
+        if not norm_ok:
+            assert "quaternion" in str(exc)
         return
+    assert norm_ok and math.isfinite(yaw_rate) and 0.0 <= thrust <= 1.0
     tilt = math.radians(P["SP_TILT_MAX"])
     assert all(math.isfinite(v) for v in (sp.roll_rad, sp.pitch_rad, sp.yaw_rate_rad_s, sp.climb_m_s))
     assert abs(sp.roll_rad) <= tilt + 1e-9 and abs(sp.pitch_rad) <= tilt + 1e-9

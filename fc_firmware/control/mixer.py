@@ -82,7 +82,7 @@ def mix(u1: float, u2: float, u3: float, u4: float, b: float, d: float, omega_ma
     if alpha < 1.0:
         lim4 = _sign(u4)
     f = [min(max(col + ai + alpha * yi, 0.0), f_max) for ai, yi in zip(a, y)]
-    omega_sq = tuple([fi / b for fi in f])
-    omega = tuple([math.sqrt(w) for w in omega_sq])
+    omega_sq = (f[0] / b, f[1] / b, f[2] / b, f[3] / b)
+    omega = (math.sqrt(omega_sq[0]), math.sqrt(omega_sq[1]), math.sqrt(omega_sq[2]), math.sqrt(omega_sq[3]))
     u_ach = forward(omega_sq, b, d)
     return MixerOutput(omega, u_ach, (lim1, lim2, lim3, lim4))

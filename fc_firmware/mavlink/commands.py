@@ -56,7 +56,7 @@ def set_mode(g: GroundStationProtocol, base_mode: float, main_mode: float, sub_m
 
 
 def set_message_interval(g: GroundStationProtocol, msg_id: float, interval_us: float) -> Outcome:
-    period = g.fc.params["VEH_PERIOD_US"]
+    period = g.fc.params.integer("VEH_PERIOD_US")
     change = g.streams.set_interval(int(msg_id), interval_us, period)
     if not change.accepted:
         return g.refuse(M.MAV_RESULT_DENIED, f"message {int(msg_id)} is not streamed")

@@ -8,6 +8,7 @@ and dropped without disturbing the next.
 from __future__ import annotations
 
 import socket
+from typing import Any
 
 from fc_firmware.mavlink import signing
 from simlink.framing import Framer, new_mav, pack
@@ -44,9 +45,9 @@ class UdpLink:
     def fileno(self) -> int:
         return self.sock.fileno()
 
-    def poll(self, budget: int) -> list[tuple[object, tuple[str, int]]]:
+    def poll(self, budget: int) -> list[tuple[Any, tuple[str, int]]]:
         """Up to ``budget`` datagrams' messages, with their sender; never blocks."""
-        out = []
+        out: list[tuple[Any, tuple[str, int]]] = []
         for _ in range(budget):
             try:
                 data, addr = self.sock.recvfrom(4096)
