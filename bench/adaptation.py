@@ -5,7 +5,7 @@
 In-process: FlightController.step on a recorded-like hover with a square-wave reference
 (perf_counter_ns per call). Through the processes: the Fig. 7 scenario flown in lockstep
 with ATT_MODE = 0, 1, 2 in the same run; the ratio against fixed is the figure of merit
-(issue 3: adaptation may cost at most 10 % of the real-time factor).
+(the goal: adaptation may cost at most 10 % of the real-time factor).
 """
 from __future__ import annotations
 

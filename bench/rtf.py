@@ -114,7 +114,7 @@ def ping_pong(mode: str, n: int) -> float:
 
 def mavlink_cost_us(n: int = 3000) -> tuple[float, float]:
     """In-process cost of one iteration's plant-link MAVLink work (pack 3 messages and parse them):
-    pymavlink's generic path, and the project's (``mavlink_io.pack`` + ``Framer``)."""
+    pymavlink's generic path, and the project's (``simlink.framing.pack`` + ``Framer``)."""
     from simlink.framing import Framer, new_mav, pack
     mav = mavlink2.MAVLink(None, 1, 1)
     parser = mavlink2.MAVLink(None, 1, 51)
@@ -188,8 +188,8 @@ def main() -> None:
                      ("bare socket ping-pong, polling", poll_rt)):
         print(f"{name:31s} {rt:8.0f} round trips/s = {rt * PERIOD_S:6.1f} x at 100 Hz (median); "
               f"ratio project / it {rtf / (rt * PERIOD_S):.2f}")
-    print(f"goal (issue 7): >= 40 x         {'met' if rtf >= 40 else 'not yet'}; normalised to the issue's "
-          f"reference machine (pymavlink ping-pong 55 x): {55 * rtf / (mav_rt * PERIOD_S):.1f} x")
+    print(f"goal: >= 40 x real time  {'met' if rtf >= 40 else 'not yet'}; normalised to a reference machine "
+          f"(pymavlink ping-pong 55 x): {55 * rtf / (mav_rt * PERIOD_S):.1f} x")
 
 if __name__ == "__main__":
     main()

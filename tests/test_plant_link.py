@@ -15,7 +15,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from simlink.framing import LinkClosed, MavStream
-from sitl_plant.hil_link import LOCKSTEP_FLAG
+from simlink.hil import LOCKSTEP_FLAG
 from sitl_plant.lockstep import LockstepWait
 
 from conftest import ROOT, SCENARIOS, ensure_stopped
