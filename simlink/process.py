@@ -6,6 +6,8 @@ import signal
 import sys
 from typing import Callable, Iterable
 
+import numpy as np
+
 
 class Terminate(Exception):
     """Raised in the main thread on SIGTERM, so ``finally`` blocks close logs and links."""
@@ -20,10 +22,17 @@ def stop_on_sigterm() -> None:
 
 
 def percentiles_us(name: str, values_ns: Iterable[int]) -> dict[str, float]:
-    """``{name_p50, name_p99, name_max}`` of nanosecond values, in microseconds (0.0 when empty)."""
-    v = sorted(values_ns)
-    return {f"{name}_{k}": (v[min(len(v) - 1, int(q * len(v)))] / 1e3 if v else 0.0)
-            for k, q in (("p50", 0.5), ("p99", 0.99), ("max", 1.0))}
+    """``{name_p50, name_p99, name_max}`` of nanosecond values, in microseconds (0.0 when empty).
+
+    Nearest rank (numpy's ``method="inverted_cdf"``): the pXX is the smallest sample with at least
+    XX % of the samples at or below it, always a measured value, never an interpolation; for the
+    values 1..100 p50 = 50 and p99 = 99.
+    """
+    v = np.fromiter(values_ns, dtype=np.int64)
+    if v.size == 0:
+        return {f"{name}_{k}": 0.0 for k in ("p50", "p99", "max")}
+    p50, p99, top = np.percentile(v, [50.0, 99.0, 100.0], method="inverted_cdf")
+    return {f"{name}_p50": float(p50) / 1e3, f"{name}_p99": float(p99) / 1e3, f"{name}_max": float(top) / 1e3}
 
 
 def logger(prefix: str) -> Callable[[str], None]:
