@@ -2,17 +2,21 @@
 from __future__ import annotations
 
 import argparse
+import difflib
 import os
+import queue
 import signal
 import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
+from typing import Iterable, TextIO
 
 from simlink.process import logger
 from fc_firmware.config import ConfigError, load_firmware_table
 from fc_firmware.flight_controller import make_param_table
+from fc_firmware.params import ParamError, ParamTable
 from sitl_plant import scenario as scenario_mod
 
 from gcs_tools.ports import add_port_arguments, port_argv
@@ -20,6 +24,8 @@ from gcs_tools.ports import add_port_arguments, port_argv
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 DEFAULT_SCENARIO = "default"
 LOCKSTEP_SPIN_US = 2000.0     # poll this long for the peer before blocking (see spin_us)
+START_TIMEOUT_S = 90.0        # last resort: the firmware gives up connecting after 30 s, the plant after 60 s
+POLL_S = 0.02                 # how often a waiting launcher looks at its children
 
 
 def spin_us(instances: int, realtime: bool, speed: float = 0.0) -> float:
@@ -47,11 +53,132 @@ def resolve_scenario(name: str) -> Path:
     raise scenario_mod.ScenarioError(f"{name}: no such file, nor a shipped scenario ({names})")
 
 
-def validate(path: Path) -> scenario_mod.Scenario:
-    """Check both sides of a scenario before anything starts."""
+def validate(path: Path, params: Iterable[str] = ()) -> scenario_mod.Scenario:
+    """Check both sides of a scenario and the ``--param NAME=VALUE`` overrides before anything starts.
+
+    Raises :class:`ScenarioError` or :class:`ConfigError` naming the file or the flag, the
+    parameter and the allowed range: exactly what the firmware would refuse at its start.
+    """
     sc = scenario_mod.load(path)
-    load_firmware_table(make_param_table(), str(path))
+    table = make_param_table()
+    load_firmware_table(table, str(path))
+    check_params(table, params)
     return sc
+
+
+def check_params(table: ParamTable, items: Iterable[str]) -> None:
+    """Apply ``--param NAME=VALUE`` items to ``table`` as the firmware does (after the scenario's
+    ``[firmware.params]``, names upper-cased), checking each name, type and range."""
+    names = [p.name for p in table]
+    for item in items:
+        where = f"--param {item!r}"
+        name, sep, text = item.partition("=")
+        name = name.strip().upper()
+        if not sep or not name:
+            raise ConfigError(f"{where}: expected NAME=VALUE")
+        if name not in table:
+            near = difflib.get_close_matches(name, names, n=3)
+            raise ConfigError(f"{where}: unknown parameter {name!r}"
+                              + (f" (did you mean {', '.join(near)}?)" if near else "")
+                              + "; the parameters are listed in docs/mavlink.md")
+        spec = table.spec(name)
+        allowed = (f"{name} takes {'an integer' if spec.integer else 'a number'} in "
+                   f"[{spec.minimum:g}, {spec.maximum:g}] {spec.unit}").rstrip()
+        try:
+            value = float(text)
+        except ValueError:
+            raise ConfigError(f"{where}: {text.strip()!r} is not a number; {allowed}") from None
+        try:
+            table.set(name, value)
+        except ParamError as exc:
+            raise ConfigError(f"{where}: {exc}" + ("" if "allowed range" in str(exc) else f"; {allowed}")) from None
+
+
+class ChildFailed(RuntimeError):
+    pass
+
+
+#: what the processes' exit codes mean (sitl_plant.main.run, fc_firmware.main.run)
+EXIT_REASONS = {
+    "plant": {2: "bad scenario", 3: "no firmware connected", 4: "firmware link lost", 5: "lockstep stalled",
+              130: "interrupted"},
+    "firmware": {2: "bad configuration", 3: "cannot open its GCS links or reach the plant", 130: "interrupted"},
+}
+
+
+def describe_exit(name: str, rc: int) -> str:
+    """``firmware exited with code 3 (cannot open ...)``, ``plant was killed by SIGKILL``."""
+    if rc < 0:
+        try:
+            return f"{name} was killed by {signal.Signals(-rc).name}"
+        except ValueError:
+            return f"{name} was killed by signal {-rc}"
+    reason = EXIT_REASONS.get(name, {}).get(rc)
+    return f"{name} exited with code {rc}" + (f" ({reason}; its message is above)" if reason else "")
+
+
+class ChildLines:
+    """A child's stdout lines, read by a thread, so that waiting for one can watch the children too."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self._queue: queue.Queue[str | None] = queue.Queue()
+        self._lock = threading.Lock()
+        self._queueing = True
+        self._out: TextIO | None = None
+        threading.Thread(target=self._read, args=(stream,), daemon=True).start()
+
+    def _read(self, stream: TextIO) -> None:
+        for line in stream:
+            with self._lock:
+                if self._queueing:
+                    self._queue.put(line)
+                elif self._out is not None:
+                    self._out.write(line)
+        self._queue.put(None)                     # end of file: the child is exiting
+
+    def get(self, timeout_s: float) -> str | None:
+        """The next line (None at end of file); raises :class:`queue.Empty` after ``timeout_s``."""
+        return self._queue.get(timeout=timeout_s)
+
+    def release(self, out: TextIO | None) -> None:
+        """From now on the lines go to ``out`` (None: dropped) instead of being queued."""
+        with self._lock:
+            self._queueing, self._out = False, out
+            while True:
+                try:
+                    line = self._queue.get_nowait()
+                except queue.Empty:
+                    break
+                if line is not None and out is not None:
+                    out.write(line)
+
+
+def wait_for_line(lines: ChildLines, prefix: str, children: list[tuple[str, subprocess.Popen]],
+                  timeout_s: float = START_TIMEOUT_S, what: str = "") -> str:
+    """The first line starting with ``prefix``, while watching ``children``: one that exits first
+    raises :class:`ChildFailed` at once with its exit code (no waiting for the plant's timeouts)."""
+    what = what or f"the {prefix} line"
+    deadline = time.monotonic() + timeout_s
+    eof = False
+    while True:
+        if eof:
+            time.sleep(POLL_S)
+        else:
+            try:
+                line = lines.get(POLL_S)
+            except queue.Empty:
+                pass
+            else:
+                if line is None:
+                    eof = True
+                elif line.startswith(prefix):
+                    return line
+        for name, p in children:
+            rc = p.poll()
+            if rc is not None:
+                raise ChildFailed(f"{describe_exit(name, rc)} while waiting for {what}")
+        if time.monotonic() >= deadline:
+            raise ChildFailed(f"no {what} within {timeout_s:g} s")
 
 
 say = logger("quadsitl")          # one write per line (children share this stderr)
@@ -97,10 +224,8 @@ class Run:
         if a.plant_stats:
             plant_argv += ["--stats", _nth(a.plant_stats, k, a.instances)]
         plant = self._spawn("plant", "sitl_plant.main", plant_argv, stdout=subprocess.PIPE, text=True)
-        line = plant.stdout.readline()     # "LISTENING host:port": no boot race
-        if not line.startswith("LISTENING"):
-            plant.wait()
-            raise ChildFailed(f"plant did not start (exit code {plant.returncode})")
+        lines = ChildLines(plant.stdout)
+        line = wait_for_line(lines, "LISTENING", [("plant", plant)], what="the plant to listen")   # no boot race
         address = line.split()[1]
         log = a.log or str(Path("logs") / f"{sc.name}.tlog")
         log = _nth(log, k, a.instances)
@@ -117,11 +242,9 @@ class Run:
         if a.fc_stats:
             fc_argv += ["--stats", _nth(a.fc_stats, k, a.instances)]
         fc = self._spawn("fc", "fc_firmware.main", fc_argv)
-        line = plant.stdout.readline()     # "CONNECTED ...": the firmware is up and flying
-        if not line.startswith("CONNECTED"):
-            raise ChildFailed(f"firmware did not connect to the plant (plant exit {plant.wait()}, "
-                              f"firmware exit {fc.poll()})")
-        threading.Thread(target=_drain, args=(plant.stdout,), daemon=True).start()
+        # "CONNECTED ...": the firmware is up and flying; either child dying first is reported at once
+        wait_for_line(lines, "CONNECTED", [("plant", plant), ("firmware", fc)], what="the firmware to connect")
+        lines.release(sys.stdout)
         say(f"vehicle {1 + instance}: plant on {address}, firmware log {log}; first sample "
             f"{time.monotonic() - t0:.2f} s after start")
         self.logs.append(log)
@@ -132,21 +255,21 @@ class Run:
         """None while flying, "" when finished cleanly, else what went wrong."""
         rc_plant, rc_fc = plant.poll(), fc.poll()
         if rc_plant is not None and rc_plant != 0:
-            return f"plant exited with code {rc_plant}"
+            return describe_exit("plant", rc_plant)
         if rc_fc is not None and rc_fc != 0:
-            return f"firmware exited with code {rc_fc}"
+            return describe_exit("firmware", rc_fc)
         if rc_plant == 0:
             try:
                 rc_fc = fc.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 return "firmware did not stop after the plant finished"
-            return "" if rc_fc == 0 else f"firmware exited with code {rc_fc}"
+            return "" if rc_fc == 0 else describe_exit("firmware", rc_fc)
         if rc_fc == 0:   # the plant may have finished in the same instant
             try:
                 rc_plant = plant.wait(timeout=2)
             except subprocess.TimeoutExpired:
                 return "firmware stopped before the plant finished"
-            return "" if rc_plant == 0 else f"plant exited with code {rc_plant}"
+            return "" if rc_plant == 0 else describe_exit("plant", rc_plant)
         return None
 
     def supervise(self, pairs: list[tuple[subprocess.Popen, subprocess.Popen]]) -> int:
@@ -180,15 +303,6 @@ def _nth(path: str, k: int, n: int) -> str:
     return str(p.with_name(f"{p.stem}-{k + 1}{p.suffix}"))
 
 
-class ChildFailed(RuntimeError):
-    pass
-
-
-def _drain(stream) -> None:
-    for line in stream:
-        sys.stdout.write(line)
-
-
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
                     help=f"scenario file or shipped name (default: {DEFAULT_SCENARIO}; see scenarios/)")
@@ -214,7 +328,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     try:
         path = resolve_scenario(args.scenario)
-        sc = validate(path)
+        sc = validate(path, args.param)
     except (scenario_mod.ScenarioError, ConfigError) as exc:
         say(f"error: {exc}")
         return 2

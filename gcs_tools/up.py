@@ -11,7 +11,6 @@ import argparse
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -20,7 +19,7 @@ from fc_firmware.config import ConfigError
 from sitl_plant import scenario as scenario_mod
 
 from gcs_tools.ports import add_port_arguments, port_argv
-from gcs_tools.run import resolve_scenario, spin_us, validate
+from gcs_tools.run import ChildLines, resolve_scenario, spin_us, validate, wait_for_line
 
 
 say = logger("quadsitl up")          # one write per line (children share this stderr)
@@ -49,7 +48,7 @@ def main(a: argparse.Namespace) -> int:
     try:
         paths = [resolve_scenario(n) for n in names]
         for path in paths:
-            validate(path)
+            validate(path, a.param)
     except (scenario_mod.ScenarioError, ConfigError) as exc:
         say(f"error: {exc}")
         return 2
@@ -72,9 +71,9 @@ def main(a: argparse.Namespace) -> int:
             plant_argv += spin
             plant = subprocess.Popen([sys.executable, "-u", "-m", "sitl_plant.main", *plant_argv],
                                      stdout=subprocess.PIPE, text=True)
-            line = plant.stdout.readline()
-            if not line.startswith("LISTENING"):
-                raise RuntimeError(f"plant {i} did not start (exit {plant.wait()})")
+            vehicles[1 + i] = [plant]
+            lines = ChildLines(plant.stdout)
+            line = wait_for_line(lines, "LISTENING", [("plant", plant)], what=f"plant {i} to listen")
             fc_argv = ["--plant", line.split()[1], "--scenario", str(path), "--instance", str(i),
                        "--log", str(Path(a.log_dir) / f"vehicle{1 + i}.tlog"), "--progress-s", "1e9",
                        *port_argv(a, k), *spin]
@@ -86,9 +85,10 @@ def main(a: argparse.Namespace) -> int:
                 fc_argv += ["--param", item]
             fc = subprocess.Popen([sys.executable, "-u", "-m", "fc_firmware.main", *fc_argv])
             vehicles[1 + i] = [plant, fc]
-            if not plant.stdout.readline().startswith("CONNECTED"):    # one vehicle boots at a time
-                raise RuntimeError(f"firmware {i} did not connect to its plant")
-            threading.Thread(target=lambda f=plant.stdout: [None for _ in f], daemon=True).start()
+            # one vehicle boots at a time; either child dying first is reported at once
+            wait_for_line(lines, "CONNECTED", [("plant", plant), ("firmware", fc)],
+                          what=f"firmware {i} to connect to its plant")
+            lines.release(None)
             gcs = off(a.gcs_remote_port, 14550 + a.instance_base)
             api = off(a.api_remote_port, 14540 + a.instance_base)
             print(f"vehicle {1 + i}: GCS udpin:127.0.0.1:{gcs} (MAVProxy --master=udp:127.0.0.1:{gcs}, QGC UDP {gcs}); "

@@ -1,0 +1,149 @@
+"""Launching: `quadsitl run` / `quadsitl up` refuse a bad --param before any process starts, and
+notice a child that dies while they wait for it (no 60 s accept timeout)."""
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import ROOT
+
+BOUND_S = 5.0          # a generous bound: the checks take well under a second, the old hang 60 s
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def loopback_ports() -> list[str]:
+    """Free GCS ports, so a (wrongly) started vehicle never talks to anybody else's tests."""
+    return ["--gcs-port", "0", "--api-port", "0", "--gcs-remote-port", str(free_udp_port()),
+            "--api-remote-port", str(free_udp_port())]
+
+
+def quadsitl(*argv: str, cwd=ROOT, timeout: float = 30.0) -> tuple[int | None, str, float]:
+    """(exit code or None if it had to be killed, stderr, wall seconds); nothing is left running."""
+    t0 = time.monotonic()
+    proc = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", *argv], cwd=cwd, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        _, err = proc.communicate(timeout=timeout)
+        rc = proc.returncode
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        _, err = proc.communicate()
+        rc = None
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)         # children of a run that went wrong
+        except ProcessLookupError:
+            pass
+    return rc, err, time.monotonic() - t0
+
+
+def command(kind: str, *extra: str) -> list[str]:
+    if kind == "run":
+        return ["run", "fig4", "--log", os.devnull, "--progress-s", "1000", *extra]
+    return ["up", "--plant-port", "0", *extra]           # logs in ./logs (the test's tmp dir)
+
+
+BAD_PARAMS = [
+    ("BOGUS=1", ["BOGUS", "unknown parameter"]),
+    ("ATT_POLE=1.5", ["ATT_POLE", "outside allowed range [0, 0.999]"]),
+    ("VEH_PERIOD_US=5000.5", ["VEH_PERIOD_US", "expected an integer"]),
+    ("ATT_POLE=fast", ["ATT_POLE", "not a number"]),
+    ("ATT_POLE", ["ATT_POLE", "NAME=VALUE"]),
+]
+
+
+@pytest.mark.parametrize("kind", ["run", "up"])
+@pytest.mark.parametrize("param,expected", BAD_PARAMS, ids=[p for p, _ in BAD_PARAMS])
+def test_bad_param_exits_2_at_once_naming_it(tmp_path, kind, param, expected):
+    rc, err, wall = quadsitl(*command(kind, "--param", param, *loopback_ports()), cwd=tmp_path)
+    assert rc == 2, err
+    assert wall < BOUND_S, f"{wall:.1f} s"
+    assert "--param" in err
+    for text in expected:
+        assert text in err, err
+    assert "plant:" not in err and "fc:" not in err        # no process was started
+    assert not (tmp_path / "logs").exists()
+
+
+def test_param_checked_after_the_scenario_and_accepted_when_valid(tmp_path):
+    from gcs_tools.run import ConfigError, validate
+    from sitl_plant.scenario import ScenarioError
+    path = ROOT / "sitl_plant" / "scenarios" / "fig4.toml"
+    if not path.exists():
+        path = ROOT / "scenarios" / "fig4.toml"
+    validate(path, ["att_pole=0.5", "VEH_PERIOD_US=10000", "REF_MODE=0"])   # names as the firmware reads them
+    with pytest.raises(ConfigError, match=r"--param 'VEH_PERIOD_US=5000\.5': VEH_PERIOD_US: expected an integer"):
+        validate(path, ["VEH_PERIOD_US=5000.5"])
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[plant]\nnope = 1\n")
+    with pytest.raises(ScenarioError, match="nope"):
+        validate(bad, ["ATT_POLE=0.5"])
+
+
+@pytest.mark.parametrize("kind", ["run", "up"])
+def test_firmware_dying_at_start_fails_at_once(tmp_path, kind):
+    """The firmware cannot open its GCS link (port taken) and exits 3: reported at once, plant stopped."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        busy.bind(("127.0.0.1", 0))
+        port = busy.getsockname()[1]
+        extra = ["--gcs-port", str(port), "--api-port", "0", "--gcs-remote-port", str(free_udp_port()),
+                 "--api-remote-port", str(free_udp_port())]
+        if kind == "run":
+            extra.append("--gcs")
+        rc, err, wall = quadsitl(*command(kind, *extra), cwd=tmp_path, timeout=90)
+    assert rc == 1, err
+    assert wall < 15.0, f"{wall:.1f} s"          # not the plant's 60 s accept timeout
+    assert "firmware exited with code 3" in err, err
+    assert "Traceback" not in err
+
+
+def _child(code: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+
+
+def test_waiting_for_the_plant_notices_a_dead_firmware():
+    from gcs_tools.run import ChildFailed, ChildLines, wait_for_line
+    plant = _child("import time; print('LISTENING 127.0.0.1:1', flush=True); time.sleep(60)")
+    fc = subprocess.Popen([sys.executable, "-c", "import sys; sys.exit(3)"])
+    try:
+        lines = ChildLines(plant.stdout)
+        assert wait_for_line(lines, "LISTENING", [("plant", plant)], timeout_s=30).split()[1] == "127.0.0.1:1"
+        t0 = time.monotonic()
+        with pytest.raises(ChildFailed, match="firmware exited with code 3") as info:
+            wait_for_line(lines, "CONNECTED", [("plant", plant), ("firmware", fc)], timeout_s=30)
+        assert time.monotonic() - t0 < BOUND_S
+        assert "CONNECTED" in str(info.value) or "connect" in str(info.value)
+        assert plant.poll() is None                   # the caller stops the survivors
+    finally:
+        for p in (plant, fc):
+            p.kill()
+            p.wait()
+
+
+def test_waiting_for_the_plant_returns_its_line_and_reports_its_death():
+    from gcs_tools.run import ChildFailed, ChildLines, wait_for_line
+    plant = _child("import time; time.sleep(0.3); print('noise'); print('CONNECTED a:b', flush=True); time.sleep(60)")
+    fc = _child("import time; time.sleep(60)")
+    dead = _child("import sys; print('LISTEN', flush=True); sys.exit(5)")
+    try:
+        line = wait_for_line(ChildLines(plant.stdout), "CONNECTED", [("plant", plant), ("firmware", fc)], timeout_s=30)
+        assert line.strip() == "CONNECTED a:b"
+        with pytest.raises(ChildFailed, match="plant exited with code 5"):
+            wait_for_line(ChildLines(dead.stdout), "LISTENING", [("plant", dead)], timeout_s=30)
+        with pytest.raises(ChildFailed, match="within 0.2 s"):          # a child alive but silent: a bound
+            wait_for_line(ChildLines(fc.stdout), "LISTENING", [("firmware", fc)], timeout_s=0.2)
+    finally:
+        for p in (plant, fc, dead):
+            p.kill()
+            p.wait()
