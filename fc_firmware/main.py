@@ -27,7 +27,7 @@ from fc_firmware.mavlink.protocol import GroundStationProtocol
 from fc_firmware.control.tilt_axis import MODE_NAMES
 from simlink.framing import LinkClosed, MavStream
 from fc_firmware.params import ParamError
-from simlink.process import Terminate, logger, percentiles_us, stop_on_sigterm
+from simlink.process import Terminate, logger, percentiles_us, stop_on_sigterm, stopping
 
 BASE_PLANT_PORT = 4560
 GCS_PORT, GCS_REMOTE_PORT = 18570, 14550       # PX4 SITL: GCS link
@@ -460,6 +460,7 @@ def run(args: argparse.Namespace) -> int:
         log(f"error: {exc}")
         return 3
     finally:
+        stopping()            # a SIGTERM from now on must not cut close() and its summary short
         proc.close()
 
 

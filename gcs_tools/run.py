@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import Iterable, TextIO
 
-from simlink.process import logger
+from simlink.process import Terminate, logger, stop_on_sigterm, stopping
 from fc_firmware.config import ConfigError, load_firmware_table
 from fc_firmware.flight_controller import make_param_table
 from fc_firmware.params import ParamError, ParamTable
@@ -107,12 +107,12 @@ EXIT_REASONS = {
 
 
 def describe_exit(name: str, rc: int) -> str:
-    """``firmware exited with code 3 (cannot open ...)``, ``plant was killed by SIGKILL``."""
+    """``firmware exited with code 3 (cannot open ...)``, ``plant exited with code -9 (killed by SIGKILL)``."""
     if rc < 0:
         try:
-            return f"{name} was killed by {signal.Signals(-rc).name}"
+            return f"{name} exited with code {rc} (killed by {signal.Signals(-rc).name})"
         except ValueError:
-            return f"{name} was killed by signal {-rc}"
+            return f"{name} exited with code {rc} (killed by signal {-rc})"
     reason = EXIT_REASONS.get(name, {}).get(rc)
     return f"{name} exited with code {rc}" + (f" ({reason}; its message is above)" if reason else "")
 
@@ -198,7 +198,12 @@ class Run:
         self.children.append((name, p))
         return p
 
-    def stop_all(self, sig: int = signal.SIGTERM) -> None:
+    def stop_all(self, sig: int = signal.SIGTERM, report: bool = False) -> None:
+        """Stop every child still running and reap them all; ``report``: log their exit codes.
+
+        A child that is already stopping (the whole process group got the signal) ignores the
+        extra one (simlink.process): it finishes its cleanup and its summary undisturbed.
+        """
         for _, p in self.children:
             if p.poll() is None:
                 p.send_signal(sig)
@@ -208,6 +213,11 @@ class Run:
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+        if report and self.children:
+            codes = [f"{'firmware' if name == 'fc' else name} exit {p.returncode}" for name, p in self.children]
+            pairs = [", ".join(codes[i:i + 2]) for i in range(0, len(codes), 2)]
+            say("stopped: " + (pairs[0] if len(pairs) == 1 else
+                               "; ".join(f"vehicle {1 + self.args.instance + k}: {t}" for k, t in enumerate(pairs))))
 
     def start(self, path: Path, sc: scenario_mod.Scenario, k: int = 0) -> tuple[subprocess.Popen, subprocess.Popen]:
         """Vehicle k of the run: a plant and a firmware (instance = --instance + k)."""
@@ -333,22 +343,24 @@ def main(args: argparse.Namespace) -> int:
         say(f"error: {exc}")
         return 2
     run = Run(args)
-
-    def on_signal(signum, frame):
-        raise KeyboardInterrupt
-
-    old = signal.signal(signal.SIGTERM, on_signal)
+    old = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    stop_on_sigterm()          # the first SIGTERM / Ctrl-C stops the run; later ones cannot cut its cleanup short
+    report = False
     try:
         pairs = [run.start(path, sc, k) for k in range(args.instances)]
         rc = run.supervise(pairs)
         say(f"done: {sc.name}, log{'s' if len(run.logs) > 1 else ''} {', '.join(run.logs)}")
         return rc
     except ChildFailed as exc:
+        report = True
         say(f"error: {exc}; stopping")
         return 1
-    except KeyboardInterrupt:
+    except (Terminate, KeyboardInterrupt):
+        report = True
         say("interrupted: stopping plant and firmware")
         return 130
     finally:
-        run.stop_all()
-        signal.signal(signal.SIGTERM, old)
+        stopping()
+        run.stop_all(report=report)
+        signal.signal(signal.SIGTERM, old[0])
+        signal.signal(signal.SIGINT, old[1])

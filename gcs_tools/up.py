@@ -8,13 +8,12 @@ reported and the others keep flying; Ctrl-C or SIGTERM stops all.
 from __future__ import annotations
 
 import argparse
-import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-from simlink.process import logger
+from simlink.process import Terminate, logger, stop_on_sigterm, stopping
 from fc_firmware.config import ConfigError
 from sitl_plant import scenario as scenario_mod
 
@@ -55,10 +54,7 @@ def main(a: argparse.Namespace) -> int:
     Path(a.log_dir).mkdir(parents=True, exist_ok=True)
     vehicles: dict[int, list[subprocess.Popen]] = {}
 
-    def stop(signum=None, frame=None):
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, stop)
+    stop_on_sigterm()     # the first SIGTERM / Ctrl-C stops everything; later ones cannot cut the cleanup short
     try:
         for k in range(a.instances):
             i = a.instance_base + k
@@ -108,14 +104,14 @@ def main(a: argparse.Namespace) -> int:
                     alive.discard(sysid)
             time.sleep(0.2)
         return 1
-    except KeyboardInterrupt:
+    except (Terminate, KeyboardInterrupt):
         say("stopping")
         return 0
     except RuntimeError as exc:
         say(f"error: {exc}")
         return 1
     finally:
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)      # a second SIGTERM must not cut the cleanup short
+        stopping()                # a second SIGTERM must not cut the cleanup short
         for procs in vehicles.values():
             for p in procs:
                 if p.poll() is None:

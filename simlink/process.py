@@ -13,12 +13,35 @@ class Terminate(Exception):
     """Raised in the main thread on SIGTERM, so ``finally`` blocks close logs and links."""
 
 
+_stopping = False
+
+
 def _on_signal(signum, frame):
+    """The first SIGTERM raises :class:`Terminate` (SIGINT: ``KeyboardInterrupt``); any later one is
+    ignored, so a process group signalled at once (``kill -- -PGID``: the launcher then signals its
+    children once more) or a second Ctrl-C cannot cut the cleanup and its summary short."""
+    global _stopping
+    if _stopping:
+        return
+    _stopping = True
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
     raise Terminate(signal.Signals(signum).name)
 
 
 def stop_on_sigterm() -> None:
+    """SIGTERM and SIGINT stop the process once, cleanly (see :func:`_on_signal`)."""
+    global _stopping
+    _stopping = False
     signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGINT, _on_signal)
+
+
+def stopping() -> None:
+    """The process has begun its cleanup (e.g. after a normal end): a SIGTERM or SIGINT from now on
+    is ignored instead of interrupting it. Call it first thing in the ``finally`` that closes."""
+    global _stopping
+    _stopping = True
 
 
 def percentiles_us(name: str, values_ns: Iterable[int]) -> dict[str, float]:

@@ -12,7 +12,7 @@ from collections import deque
 from pymavlink.dialects.v20 import common as mavlink2
 
 from simlink.framing import LinkClosed, MavStream, statustext
-from simlink.process import Terminate, logger, percentiles_us, stop_on_sigterm
+from simlink.process import Terminate, logger, percentiles_us, stop_on_sigterm, stopping
 
 from sitl_plant import scenario as scenario_mod
 from sitl_plant.hil_link import CommandCheck, sample_messages
@@ -188,6 +188,7 @@ class PlantProcess:
             log(f"firmware link lost at t={self.vehicle.time_us / 1e6:.3f} s: {exc}")
             return 4
         finally:
+            stopping()            # a SIGTERM from now on must not cut the report short
             link.close()
             self._report(link)
         return 0

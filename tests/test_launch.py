@@ -147,3 +147,42 @@ def test_waiting_for_the_plant_returns_its_line_and_reports_its_death():
         for p in (plant, fc, dead):
             p.kill()
             p.wait()
+
+
+def test_sigterm_to_the_process_group_stops_everything_cleanly(tmp_path):
+    """`kill -- -PGID` (service managers, CI runners): every process gets SIGTERM at once, and the
+    launcher's own stop must not cut the children's closing short."""
+    import re
+    import threading
+    proc = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", "default", "--duration", "200",
+                             "--log", str(tmp_path / "x.tlog"), "--progress-s", "1000"], cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    lines: list[str] = []
+    flown = threading.Event()
+
+    def read():
+        for line in proc.stderr:
+            lines.append(line)
+            m = re.match(r"plant: t=(\d+\.\d) s", line)
+            if m and float(m.group(1)) >= 20.0:
+                flown.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        assert flown.wait(120), "".join(lines[-20:])
+        os.killpg(proc.pid, signal.SIGTERM)
+        rc = proc.wait(timeout=60)
+        reader.join(10)
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.wait()
+    err = "".join(lines)
+    assert "Traceback" not in err, err[-3000:]
+    assert rc == 130, err[-3000:]                                 # docs/running.md: 130 interrupted
+    assert len(re.findall(r"^fc: done: ", err, re.M)) == 1, err[-3000:]
+    assert len(re.findall(r"^plant: done: ", err, re.M)) == 1, err[-3000:]
+    assert re.search(r"^quadsitl: stopped: plant exit 0, firmware exit 0$", err, re.M), err[-3000:]

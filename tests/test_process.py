@@ -27,3 +27,83 @@ def test_percentiles_match_the_nearest_rank_definition():
 
 def test_percentiles_of_nothing_are_zero():
     assert percentiles_us("e", []) == {"e_p50": 0.0, "e_p99": 0.0, "e_max": 0.0}
+
+
+# -- SIGTERM (and Ctrl-C) as one clean stop ------------------------------------------------------------
+import os  # noqa: E402
+import signal  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+
+import pytest  # noqa: E402
+
+CHILD = r"""
+import sys, time
+from simlink.process import Terminate, stop_on_sigterm, stopping
+stop_on_sigterm()
+print("READY", flush=True)
+try:
+    if "--normal-end" in sys.argv:
+        time.sleep(0.2)
+    else:
+        while True:
+            time.sleep(0.01)
+except Terminate as exc:
+    sys.stderr.write(f"stopped by {exc}\n")
+except KeyboardInterrupt:
+    sys.stderr.write("interrupted\n")
+finally:
+    if "--normal-end" in sys.argv:
+        stopping()
+    print("CLEANUP", flush=True)          # the parent signals again now, while the cleanup runs
+    sys.stdin.readline()                  # ... and tells us when it has
+    data = list(range(300_000, 0, -1))
+    for _ in range(5):
+        sorted(data)                      # a slow summary, as the firmware's 100 000-sample statistics
+    sys.stderr.write("done: summary\n")
+"""
+
+
+def _child(*argv: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", CHILD, *argv], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.parametrize("first", [signal.SIGTERM, signal.SIGINT])
+def test_second_signal_during_cleanup_is_ignored(first):
+    """kill -- -PGID: the shell gets SIGTERM, then its parent sends one more while it closes."""
+    proc = _child()
+    try:
+        assert proc.stdout.readline().strip() == "READY"
+        proc.send_signal(first)
+        assert proc.stdout.readline().strip() == "CLEANUP"
+        for _ in range(3):
+            proc.send_signal(signal.SIGTERM)
+        proc.send_signal(signal.SIGINT)
+        os.kill(proc.pid, 0)                        # still alive: the signals were handled, not fatal
+        _, err = proc.communicate("go\n", timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err, err
+    assert err.count("done: summary") == 1
+    assert err.count("stopped by SIGTERM" if first == signal.SIGTERM else "interrupted") == 1
+
+
+def test_sigterm_after_stopping_began_is_ignored():
+    """A normal end that has begun closing (stopping()) is not cut short by a first, late SIGTERM."""
+    proc = _child("--normal-end")
+    try:
+        assert proc.stdout.readline().strip() == "READY"
+        assert proc.stdout.readline().strip() == "CLEANUP"
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate("go\n", timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err and "stopped by" not in err, err
+    assert err.count("done: summary") == 1
