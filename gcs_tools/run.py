@@ -21,7 +21,6 @@ from sitl_plant import scenario as scenario_mod
 
 from gcs_tools.ports import add_port_arguments, port_argv
 
-SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 DEFAULT_SCENARIO = "default"
 LOCKSTEP_SPIN_US = 2000.0     # poll this long for the peer before blocking (see spin_us)
 START_TIMEOUT_S = 90.0        # last resort: the firmware gives up connecting after 30 s, the plant after 60 s
@@ -42,15 +41,8 @@ def spin_us(instances: int, realtime: bool, speed: float = 0.0) -> float:
 
 
 def resolve_scenario(name: str) -> Path:
-    """A path, or the name of a shipped scenario (``fig4`` -> scenarios/fig4.toml)."""
-    p = Path(name)
-    if p.exists():
-        return p
-    shipped = SCENARIO_DIR / (name if name.endswith(".toml") else name + ".toml")
-    if shipped.exists():
-        return shipped
-    names = ", ".join(sorted(f.stem for f in SCENARIO_DIR.glob("*.toml")))
-    raise scenario_mod.ScenarioError(f"{name}: no such file, nor a shipped scenario ({names})")
+    """A path, or the name of a shipped scenario (``fig4`` -> sitl_plant/scenarios/fig4.toml)."""
+    return scenario_mod.resolve(name)
 
 
 def validate(path: Path, params: Iterable[str] = ()) -> scenario_mod.Scenario:
@@ -315,7 +307,8 @@ def _nth(path: str, k: int, n: int) -> str:
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
-                    help=f"scenario file or shipped name (default: {DEFAULT_SCENARIO}; see scenarios/)")
+                    help=f"scenario file or shipped name (default: {DEFAULT_SCENARIO}; shipped: "
+                         f"{', '.join(scenario_mod.shipped())})")
     ap.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     ap.add_argument("--realtime", action="store_true", help="real time instead of lockstep")
     ap.add_argument("--log", help="firmware log path (default: logs/<scenario name>.tlog)")

@@ -213,7 +213,8 @@ class PlantProcess:
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
-    ap.add_argument("scenario", nargs="?", help="scenario TOML file (default: built-in defaults)")
+    ap.add_argument("scenario", nargs="?",
+                    help="scenario TOML file or shipped name, e.g. fig4 (default: built-in defaults)")
     ap.add_argument("--instance", type=int, default=0, help="instance i: listens on 4560+i (default 0)")
     ap.add_argument("--port", type=int, help="TCP port (overrides 4560+instance; 0 picks a free port)")
     ap.add_argument("--bind", default="127.0.0.1", help="address to listen on (default loopback only)")
@@ -243,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        sc = scenario_mod.load(args.scenario) if args.scenario else scenario_mod.Scenario()
+        sc = scenario_mod.load(scenario_mod.resolve(args.scenario)) if args.scenario else scenario_mod.Scenario()
     except scenario_mod.ScenarioError as exc:
         log(f"error: {exc}")
         return 2

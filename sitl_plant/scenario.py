@@ -29,6 +29,7 @@ Example::
 """
 from __future__ import annotations
 
+import importlib.resources
 import math
 import tomllib
 from dataclasses import dataclass, field, fields as dc_fields
@@ -40,6 +41,29 @@ from sitl_plant.model import PlantParams
 
 class ScenarioError(ValueError):
     """A scenario file that cannot be used; the message names file, key and allowed values."""
+
+
+def shipped_dir() -> Path:
+    """Where the shipped scenarios are: ``sitl_plant/scenarios/``, package data of any install."""
+    # a regular package on the file system (a wheel, an editable install, the source tree): a real path
+    return Path(str(importlib.resources.files("sitl_plant") / "scenarios"))
+
+
+def shipped() -> list[str]:
+    """The names of the shipped scenarios (``default``, ``fig4``, ...), sorted."""
+    return sorted(f.stem for f in shipped_dir().glob("*.toml"))
+
+
+def resolve(name: str | Path) -> Path:
+    """A scenario file: ``name`` itself if it is a file, else the shipped scenario of that name
+    (``fig4`` or ``fig4.toml`` -> ``sitl_plant/scenarios/fig4.toml``)."""
+    p = Path(name)
+    if p.is_file():
+        return p
+    stem = p.name[:-len(".toml")] if p.name.endswith(".toml") else p.name
+    if p.name == str(name) and stem in shipped():      # a bare name, not a path to a missing file
+        return shipped_dir() / f"{stem}.toml"
+    raise ScenarioError(f"{name}: no such file, nor a shipped scenario ({', '.join(shipped())})")
 
 
 @dataclass(frozen=True)

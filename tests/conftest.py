@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENARIOS = ROOT / "scenarios"
+SCENARIOS = ROOT / "sitl_plant" / "scenarios"      # the shipped scenarios (package data)
 
 
 def ensure_stopped(*procs: subprocess.Popen) -> None:

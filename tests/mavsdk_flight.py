@@ -17,7 +17,7 @@ from mavsdk.offboard import Attitude  # noqa: E402
 
 from gcs_fixtures import free_port, start_vehicle  # noqa: E402
 
-SCENARIO = os.path.join(os.path.dirname(__file__), "..", "scenarios", "hover.toml")
+SCENARIO = os.path.join(os.path.dirname(__file__), "..", "sitl_plant", "scenarios", "hover.toml")
 
 
 async def fly(api_port: int, grpc_port: int, out: dict) -> None:

@@ -80,8 +80,6 @@ def test_param_checked_after_the_scenario_and_accepted_when_valid(tmp_path):
     from gcs_tools.run import ConfigError, validate
     from sitl_plant.scenario import ScenarioError
     path = ROOT / "sitl_plant" / "scenarios" / "fig4.toml"
-    if not path.exists():
-        path = ROOT / "scenarios" / "fig4.toml"
     validate(path, ["att_pole=0.5", "VEH_PERIOD_US=10000", "REF_MODE=0"])   # names as the firmware reads them
     with pytest.raises(ConfigError, match=r"--param 'VEH_PERIOD_US=5000\.5': VEH_PERIOD_US: expected an integer"):
         validate(path, ["VEH_PERIOD_US=5000.5"])

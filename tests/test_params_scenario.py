@@ -88,3 +88,27 @@ def test_run_with_bad_scenario_exits_with_clear_message(tmp_path):
     assert res.returncode == 2
     assert "ATT_J_X: value 5 outside allowed range [0.0001, 1] kg m^2" in res.stderr
     assert str(f) in res.stderr
+
+
+def test_shipped_names_resolve_to_package_data(tmp_path, monkeypatch):
+    from sitl_plant import scenario
+    names = scenario.shipped()
+    assert {"default", "fig4", "fig5_1x", "fig7", "fig9", "hover"} <= set(names)
+    assert scenario.shipped_dir() == SCENARIOS                 # inside the package, not the repository root
+    monkeypatch.chdir(tmp_path)                                # any directory
+    assert scenario.resolve("fig4") == SCENARIOS / "fig4.toml" == scenario.resolve("fig4.toml")
+    (tmp_path / "fig4").mkdir()                                # a directory of that name is not a scenario file
+    assert scenario.resolve("fig4") == SCENARIOS / "fig4.toml"
+    own = tmp_path / "mine.toml"
+    own.write_text("[scenario]\nduration_s = 1.0\n")
+    assert scenario.resolve(str(own)) == own
+    for bad in ("nope", "sub/fig4.toml"):
+        with pytest.raises(ScenarioError, match=r"no such file, nor a shipped scenario \(default, .*fig4"):
+            scenario.resolve(bad)
+
+
+def test_plant_takes_a_shipped_name(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "gcs_tools.cli", "plant", "fig4", "--port", "0",
+                          "--accept-timeout-s", "0.1"], capture_output=True, text=True, cwd=tmp_path, timeout=60)
+    assert res.returncode == 3, res.stderr                    # loaded, listened, nobody connected
+    assert "scenario 'fig4'" in res.stderr and str(SCENARIOS / "fig4.toml") in res.stderr
