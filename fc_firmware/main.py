@@ -16,7 +16,7 @@ from fc_firmware.firmware_process import FirmwareProcess, log
 from fc_firmware.flight_controller import FlightController, make_param_table
 from fc_firmware.mavlink import signing
 from fc_firmware.params import ParamError
-from simlink.process import Terminate, stop_on_sigterm
+from simlink.process import Terminate, stop_on_sigterm, stopping
 
 BASE_PLANT_PORT = 4560
 GCS_PORT, GCS_REMOTE_PORT = 18570, 14550       # PX4 SITL: GCS link
@@ -104,6 +104,7 @@ def run(args: argparse.Namespace) -> int:
         log(f"error: {exc}")
         return 3
     finally:
+        stopping()            # a SIGTERM from now on must not cut close() and its summary short
         proc.close()
 
 

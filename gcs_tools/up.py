@@ -8,19 +8,17 @@ reported and the others keep flying; Ctrl-C or SIGTERM stops all.
 from __future__ import annotations
 
 import argparse
-import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
-from simlink.process import logger
+from simlink.process import Terminate, logger, stop_on_sigterm, stopping
 from fc_firmware.config import ConfigError
 from sitl_plant import scenario as scenario_mod
 
 from gcs_tools.ports import add_port_arguments, port_argv
-from gcs_tools.run import resolve_scenario, spin_us, validate
+from gcs_tools.run import ChildLines, resolve_scenario, spin_us, validate, wait_for_line
 
 
 say = logger("quadsitl up")          # one write per line (children share this stderr)
@@ -49,17 +47,14 @@ def main(a: argparse.Namespace) -> int:
     try:
         paths = [resolve_scenario(n) for n in names]
         for path in paths:
-            validate(path)
+            validate(path, a.param)
     except (scenario_mod.ScenarioError, ConfigError) as exc:
         say(f"error: {exc}")
         return 2
     Path(a.log_dir).mkdir(parents=True, exist_ok=True)
     vehicles: dict[int, list[subprocess.Popen]] = {}
 
-    def stop(signum=None, frame=None):
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, stop)
+    stop_on_sigterm()     # the first SIGTERM / Ctrl-C stops everything; later ones cannot cut the cleanup short
     try:
         for k in range(a.instances):
             i = a.instance_base + k
@@ -72,9 +67,9 @@ def main(a: argparse.Namespace) -> int:
             plant_argv += spin
             plant = subprocess.Popen([sys.executable, "-u", "-m", "sitl_plant.main", *plant_argv],
                                      stdout=subprocess.PIPE, text=True)
-            line = plant.stdout.readline()
-            if not line.startswith("LISTENING"):
-                raise RuntimeError(f"plant {i} did not start (exit {plant.wait()})")
+            vehicles[1 + i] = [plant]
+            lines = ChildLines(plant.stdout)
+            line = wait_for_line(lines, "LISTENING", [("plant", plant)], what=f"plant {i} to listen")
             fc_argv = ["--plant", line.split()[1], "--scenario", str(path), "--instance", str(i),
                        "--log", str(Path(a.log_dir) / f"vehicle{1 + i}.tlog"), "--progress-s", "1e9",
                        *port_argv(a, k), *spin]
@@ -86,9 +81,10 @@ def main(a: argparse.Namespace) -> int:
                 fc_argv += ["--param", item]
             fc = subprocess.Popen([sys.executable, "-u", "-m", "fc_firmware.main", *fc_argv])
             vehicles[1 + i] = [plant, fc]
-            if not plant.stdout.readline().startswith("CONNECTED"):    # one vehicle boots at a time
-                raise RuntimeError(f"firmware {i} did not connect to its plant")
-            threading.Thread(target=lambda f=plant.stdout: [None for _ in f], daemon=True).start()
+            # one vehicle boots at a time; either child dying first is reported at once
+            wait_for_line(lines, "CONNECTED", [("plant", plant), ("firmware", fc)],
+                          what=f"firmware {i} to connect to its plant")
+            lines.release(None)
             gcs = off(a.gcs_remote_port, 14550 + a.instance_base)
             api = off(a.api_remote_port, 14540 + a.instance_base)
             print(f"vehicle {1 + i}: GCS udpin:127.0.0.1:{gcs} (MAVProxy --master=udp:127.0.0.1:{gcs}, QGC UDP {gcs}); "
@@ -108,14 +104,14 @@ def main(a: argparse.Namespace) -> int:
                     alive.discard(sysid)
             time.sleep(0.2)
         return 1
-    except KeyboardInterrupt:
+    except (Terminate, KeyboardInterrupt):
         say("stopping")
         return 0
     except RuntimeError as exc:
         say(f"error: {exc}")
         return 1
     finally:
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)      # a second SIGTERM must not cut the cleanup short
+        stopping()                # a second SIGTERM must not cut the cleanup short
         for procs in vehicles.values():
             for p in procs:
                 if p.poll() is None:

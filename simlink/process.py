@@ -6,24 +6,56 @@ import signal
 import sys
 from typing import Callable, Iterable
 
+import numpy as np
+
 
 class Terminate(Exception):
     """Raised in the main thread on SIGTERM, so ``finally`` blocks close logs and links."""
 
 
+_stopping = False
+
+
 def _on_signal(signum, frame):
+    """The first SIGTERM raises :class:`Terminate` (SIGINT: ``KeyboardInterrupt``); any later one is
+    ignored, so a process group signalled at once (``kill -- -PGID``: the launcher then signals its
+    children once more) or a second Ctrl-C cannot cut the cleanup and its summary short."""
+    global _stopping
+    if _stopping:
+        return
+    _stopping = True
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
     raise Terminate(signal.Signals(signum).name)
 
 
 def stop_on_sigterm() -> None:
+    """SIGTERM and SIGINT stop the process once, cleanly (see :func:`_on_signal`)."""
+    global _stopping
+    _stopping = False
     signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGINT, _on_signal)
+
+
+def stopping() -> None:
+    """The process has begun its cleanup (e.g. after a normal end): a SIGTERM or SIGINT from now on
+    is ignored instead of interrupting it. Call it first thing in the ``finally`` that closes."""
+    global _stopping
+    _stopping = True
 
 
 def percentiles_us(name: str, values_ns: Iterable[int]) -> dict[str, float]:
-    """``{name_p50, name_p99, name_max}`` of nanosecond values, in microseconds (0.0 when empty)."""
-    v = sorted(values_ns)
-    return {f"{name}_{k}": (v[min(len(v) - 1, int(q * len(v)))] / 1e3 if v else 0.0)
-            for k, q in (("p50", 0.5), ("p99", 0.99), ("max", 1.0))}
+    """``{name_p50, name_p99, name_max}`` of nanosecond values, in microseconds (0.0 when empty).
+
+    Nearest rank (numpy's ``method="inverted_cdf"``): the pXX is the smallest sample with at least
+    XX % of the samples at or below it, always a measured value, never an interpolation; for the
+    values 1..100 p50 = 50 and p99 = 99.
+    """
+    v = np.fromiter(values_ns, dtype=np.int64)
+    if v.size == 0:
+        return {f"{name}_{k}": 0.0 for k in ("p50", "p99", "max")}
+    p50, p99, top = np.percentile(v, [50.0, 99.0, 100.0], method="inverted_cdf")
+    return {f"{name}_p50": float(p50) / 1e3, f"{name}_p99": float(p99) / 1e3, f"{name}_max": float(top) / 1e3}
 
 
 def logger(prefix: str) -> Callable[[str], None]:

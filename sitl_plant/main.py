@@ -12,7 +12,7 @@ from collections import deque
 from pymavlink.dialects.v20 import common as mavlink2
 
 from simlink.framing import LinkClosed, MavStream, statustext
-from simlink.process import Terminate, logger, percentiles_us, stop_on_sigterm
+from simlink.process import Terminate, logger, percentiles_us, stop_on_sigterm, stopping
 
 from sitl_plant import scenario as scenario_mod
 from sitl_plant.hil_link import CommandCheck, sample_messages
@@ -195,6 +195,7 @@ class PlantProcess:
             log(f"firmware link lost at t={self.vehicle.time_us / 1e6:.3f} s: {exc}")
             return 4
         finally:
+            stopping()            # a SIGTERM from now on must not cut the report short
             link.close()
             self._report(link)
         return 0
@@ -220,7 +221,8 @@ class PlantProcess:
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
-    ap.add_argument("scenario", nargs="?", help="scenario TOML file (default: built-in defaults)")
+    ap.add_argument("scenario", nargs="?",
+                    help="scenario TOML file or shipped name, e.g. fig4 (default: built-in defaults)")
     ap.add_argument("--instance", type=int, default=0, help="instance i: listens on 4560+i (default 0)")
     ap.add_argument("--port", type=int, help="TCP port (overrides 4560+instance; 0 picks a free port)")
     ap.add_argument("--bind", default="127.0.0.1", help="address to listen on (default loopback only)")
@@ -250,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        sc = scenario_mod.load(args.scenario) if args.scenario else scenario_mod.Scenario()
+        sc = scenario_mod.load(scenario_mod.resolve(args.scenario)) if args.scenario else scenario_mod.Scenario()
     except scenario_mod.ScenarioError as exc:
         log(f"error: {exc}")
         return 2
