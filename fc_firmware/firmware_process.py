@@ -24,16 +24,13 @@ from fc_firmware.control.tilt_axis import MODE_NAMES
 from fc_firmware.flight_controller import FlightController, StepOutput
 from fc_firmware.flightlog import FlightLog
 from fc_firmware.loop_stats import LoopStats, report_due
-from fc_firmware.mavlink import signing
-from fc_firmware.mavlink.link import UdpLink
+from fc_firmware.mavlink.gcs_links import GcsLinks
 from fc_firmware.mavlink.protocol import GroundStationProtocol
 from fc_firmware.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, Verdict, to_sample
 from simlink.framing import LinkClosed, MavStream
 from simlink.hil import ARMED_BIT, LOCKSTEP_FLAG
 from simlink.process import logger
 
-GCS_BUDGET = 256                               # datagrams drained per link and iteration
-SETPOINT_MESSAGES = ("SET_ATTITUDE_TARGET", "MANUAL_CONTROL")
 
 log = logger("fc")
 
@@ -45,29 +42,21 @@ class FirmwareProcess:
         self.fc = fc
         self.schedule = schedule_mod.Schedule(schedule)
         self.clock = TimeBase()
-        self.gcs = GroundStationProtocol(fc, system_id=1 + args.instance)
-        self.links: list[UdpLink] = []
-        key = signing.load_key(args.signing_key) if args.signing_key else None
-        if args.gcs:
-            for k, (name, port, remote) in enumerate((("gcs", args.gcs_port, args.gcs_remote),
-                                                      ("api", args.api_port, args.api_remote))):
-                host, _, rport = remote.rpartition(":")
-                self.links.append(UdpLink(name, (args.bind, port), (host or "127.0.0.1", int(rport)), 1 + args.instance,
-                                          signing_key=key, link_id=k))
-                log(f"{name} link on udp {self.links[-1].address[0]}:{self.links[-1].address[1]} -> {remote}"
-                    + (" (signing required for state-changing messages)" if key else ""))
-        self._last_idle_heartbeat = 0.0
         self.system_id = 1 + args.instance
+        self.gcs = GroundStationProtocol(fc, system_id=self.system_id)
+        self.links = GcsLinks(self.gcs, log)
+        if args.gcs:
+            self.links.open(args.bind, [("gcs", args.gcs_port, args.gcs_remote), ("api", args.api_port, args.api_remote)],
+                            self.system_id, args.signing_key)
+        self._last_idle_heartbeat = 0.0
         self.flog = FlightLog(args.log, self.system_id) if args.log else None
         self.stats = LoopStats()
         self.home_alt_mm: int | None = None
         self.last_controls: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
         self._next_print_us = 0
-        self._period_warned = False
         self._last_answer: object | None = None
         self._last_wall_ns = 0
         self._read_ns = 0                  # when the current sample was read (turnaround statistics)
-        self._setpoint_read_ns: int | None = None   # when a GCS setpoint was read, until it is applied
 
     def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         log(f"t={max(time_us, 0) / 1e6:.3f} s: {text}")
@@ -124,7 +113,7 @@ class FirmwareProcess:
                 for text in schedule_mod.apply(action, self.fc):
                     self.event(t_us, text)
             self.gcs.plant_ok = True
-            self.serve_gcs(t_us)
+            self.links.serve(t_us)
             setpoint = self.gcs.setpoint(t_us)
             t0 = time.perf_counter_ns()
             out = self.fc.step(sample, setpoint)
@@ -144,9 +133,9 @@ class FirmwareProcess:
         link.send(self._last_answer)
         sent_ns = time.perf_counter_ns()
         self.stats.turnaround_ns += sent_ns - self._read_ns
-        if self._setpoint_read_ns is not None and out is not None:   # this iteration applied it
-            self.stats.setpoint_latency_ns.append(sent_ns - self._setpoint_read_ns)
-            self._setpoint_read_ns = None
+        setpoint_read_ns = self.links.take_setpoint_read_ns() if out is not None else None
+        if setpoint_read_ns is not None:     # this iteration applied it
+            self.stats.setpoint_latency_ns.append(sent_ns - setpoint_read_ns)
         # the rest of the iteration runs while the plant integrates (lockstep waits only for the answer)
         if out is not None:
             self._progress(t_us, out)
@@ -199,54 +188,14 @@ class FirmwareProcess:
             self.home_alt_mm = None
             self._last_answer = None
 
-    def serve_gcs(self, now_us: int) -> None:
-        """Drain every GCS link within its budget and answer (also while the plant is silent)."""
-        for gl in self.links:
-            for m, addr in gl.poll(GCS_BUDGET):
-                if self._setpoint_read_ns is None and m.get_type() in SETPOINT_MESSAGES:
-                    self._setpoint_read_ns = time.perf_counter_ns()   # the first since the last iteration
-                try:
-                    replies = self.gcs.handle(m, now_us)
-                except Exception as exc:     # a protocol fault must never take the flight loop down
-                    self._gcs_fault(f"{m.get_type()}: {exc!r}")
-                    continue
-                for r in replies:
-                    if r.to_sender:
-                        gl.send(r.msg, addr)
-                    else:
-                        for other in self.links:
-                            other.send(r.msg)
-            self.gcs.counters.bad_frames = sum(g.bad_frames for g in self.links)
-            unsigned = sum(g.unsigned_rejected for g in self.links)
-            if unsigned > self.gcs.counters.unsigned_rejected:
-                self.gcs.counters.unsigned_rejected = unsigned
-                if unsigned <= 10 or unsigned % 100 == 0:
-                    self.gcs.status_text(f"unsigned, wrongly signed or replayed command rejected (#{unsigned})",
-                                         mavlink2.MAV_SEVERITY_WARNING)
-
     def send_telemetry(self, now_us: int) -> None:
-        if not self.links:
-            return
         self.gcs.counters.bad_samples = self.stats.bad_samples
-        try:
-            msgs = self.gcs.telemetry(now_us)
-        except Exception as exc:
-            self._gcs_fault(f"telemetry: {exc!r}")
-            return
-        for msg in msgs:
-            for gl in self.links:
-                gl.send(msg)
-
-    def _gcs_fault(self, text: str) -> None:
-        self.gcs.counters.rejected_commands += 1
-        self.stats.gcs_faults += 1
-        if report_due(self.stats.gcs_faults):
-            log(f"GCS protocol fault #{self.stats.gcs_faults} (ignored, flight continues): {text}")
+        self.links.send_telemetry(now_us)
 
     def serve(self, link: MavStream) -> None:
         sel = selectors.DefaultSelector()
         sel.register(link.sock, selectors.EVENT_READ, None)
-        for gl in self.links:
+        for gl in self.links.links:
             sel.register(gl.sock, selectors.EVENT_READ, gl)
         timeout = self.args.sample_timeout_s
         last_sample = time.monotonic()
@@ -258,7 +207,7 @@ class FirmwareProcess:
                     if key.data is None:
                         plant_ready = True
                     else:
-                        self.serve_gcs(max(self.last_time_us, 0))
+                        self.links.serve(max(self.last_time_us, 0))
                 if plant_ready:
                     self._read_ns = time.perf_counter_ns()
                     for m in link.receive(0.0):
@@ -308,22 +257,20 @@ class FirmwareProcess:
             self.fc.take_events()
             self.event(self.last_time_us, "failsafe: samples stopped, disarmed", mavlink2.MAV_SEVERITY_CRITICAL)
         now = time.monotonic()
-        if self.links and now - self._last_idle_heartbeat >= 1.0:   # heartbeat on the wall clock while idle
+        if now - self._last_idle_heartbeat >= 1.0:   # heartbeat on the wall clock while idle
             self._last_idle_heartbeat = now
-            for gl in self.links:
-                gl.send(self.gcs.heartbeat())
+            self.links.send(self.gcs.heartbeat())
         self.send_telemetry(max(self.last_time_us, 0))
 
     def close(self) -> None:
-        for gl in self.links:
-            gl.close()
+        self.links.close()
         if self.flog:
             self.flog.close()
         c = self.clock
         summary = {**self.stats.summary({"out_of_order": c.out_of_order, "missed_samples": c.missed,
-                                         "repeated_samples": c.repeated, "implausible_time": c.implausible}),
-                   "gcs_datagrams": sum(g.datagrams for g in self.links),
-                   "gcs_backlogged_polls": sum(g.backlogged for g in self.links)}
+                                         "repeated_samples": c.repeated, "implausible_time": c.implausible,
+                                         "gcs_faults": self.links.faults}),
+                   **self.links.summary()}
         log("done: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()))
         if self.args.stats:
             with open(self.args.stats, "w") as f:

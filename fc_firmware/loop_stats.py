@@ -21,7 +21,6 @@ class LoopStats:
         self.compute_ns: deque[int] = deque(maxlen=STATS_WINDOW)
         self.turnaround_ns = 0                  # sum over iterations: sample read -> answer sent
         self.bad_samples = 0
-        self.gcs_faults = 0
         self.overruns = 0                       # iterations whose compute took longer than T
         self.period_error_ns: deque[int] = deque(maxlen=STATS_WINDOW)      # real time: |sample spacing - T|
         self.setpoint_latency_ns: deque[int] = deque(maxlen=STATS_WINDOW)  # GCS setpoint read -> answer sent
@@ -31,7 +30,7 @@ class LoopStats:
         c = self.compute_ns
         return {"iterations": self.iterations, "compute_us_mean": (sum(c) / len(c) / 1e3) if c else 0.0,
                 **percentiles_us("compute_us", c), "bad_samples": self.bad_samples, **counters,
-                "gcs_faults": self.gcs_faults, "overruns": self.overruns,
+                "overruns": self.overruns,
                 "turnaround_us_mean": self.turnaround_ns / 1e3 / max(self.iterations, 1),
                 "setpoints_timed": len(self.setpoint_latency_ns),
                 **percentiles_us("period_error_us", self.period_error_ns),

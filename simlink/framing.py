@@ -1,7 +1,10 @@
 """MAVLink 2 framing over a byte stream (TCP) or datagrams, with error counting (no policy).
 
-A thin wrapper around pymavlink's parser in robust mode: a malformed frame
-(bad CRC, bad length, garbage) is counted and skipped, never raised.
+:class:`Framer` is this project's own resynchronising framer (pymavlink's parser drops a failed
+candidate frame whole, real frames inside it included): it finds each start byte, takes the
+length from the header, and checks the CRC with pymavlink's ``decode`` (or, for the
+per-iteration messages, :mod:`simlink.wire`). A malformed frame (bad CRC, bad length, garbage)
+is counted and skipped, never raised; scanning resumes one byte after its start.
 """
 from __future__ import annotations
 

@@ -2,8 +2,10 @@
 
 Every key is checked: an unknown key, a wrong type or an out-of-range value
 raises :class:`ScenarioError` naming the file, the key and what is allowed.
-The ``[firmware]`` table is checked against the firmware's parameter table
-(:func:`fc_firmware.config.firmware_settings`).
+This module checks the plant's sections; the ``[firmware]`` table belongs to the firmware, which
+checks it against its own parameter table when it reads the same file
+(:func:`fc_firmware.config.load_firmware_table`; ``quadsitl run`` and ``up`` check both sides
+before any process starts). The plant never imports the firmware.
 
 Example::
 

@@ -13,7 +13,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as M
 
 from conftest import ROOT, SCENARIOS
-from fc_firmware.firmware_process import GCS_BUDGET
+from fc_firmware.mavlink.gcs_links import BUDGET as GCS_BUDGET
 from gcs_fixtures import free_port, wait_for
 
 RATE = int(__import__("os").environ.get("FLOOD_RATE", "10000"))   # messages per second
