@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-from fc_firmware.config import ConfigError, apply_firmware_table
+from fc_firmware.config import ConfigError, apply_firmware_table, load_firmware_table
 from fc_firmware.flight_controller import make_param_table
 from fc_firmware.params import Param, ParamError
 from sitl_plant.scenario import ScenarioError, load
@@ -112,3 +112,20 @@ def test_plant_takes_a_shipped_name(tmp_path):
                           "--accept-timeout-s", "0.1"], capture_output=True, text=True, cwd=tmp_path, timeout=60)
     assert res.returncode == 3, res.stderr                    # loaded, listened, nobody connected
     assert "scenario 'fig4'" in res.stderr and str(SCENARIOS / "fig4.toml") in res.stderr
+
+
+def test_integer_parameters_stay_int_from_every_source(tmp_path):
+    """Defaults, a set with a float of integral value, the scenario's [firmware.params] and the
+    plant's sample period: integer parameters are ``int``, floats ``float``."""
+    t = make_param_table()
+    assert all(type(t[p.name]) is (int if p.integer else float) for p in t)
+    t.set("VEH_PERIOD_US", 5000.0)
+    t.set("ATT_J_X", 1)
+    assert type(t["VEH_PERIOD_US"]) is int and type(t["ATT_J_X"]) is float
+    apply_firmware_table(t, {"params": {"REF_MODE": 2.0, "VEH_PERIOD_US": 4000}}, "x.toml")
+    assert type(t["REF_MODE"]) is int and t["VEH_PERIOD_US"] == 4000
+    f = tmp_path / "s.toml"
+    f.write_text("[plant]\nsample_period_us = 2500\n[firmware.params]\nSUP_ENABLE = 1.0\n")
+    t2 = make_param_table()
+    load_firmware_table(t2, str(f))
+    assert type(t2["VEH_PERIOD_US"]) is int and t2["VEH_PERIOD_US"] == 2500 and type(t2["SUP_ENABLE"]) is int
