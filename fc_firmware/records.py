@@ -68,6 +68,37 @@ class AxisTelemetry(NamedTuple):
     xi: float                        # its integrator state
 
 
+class NavRecord(NamedTuple):
+    """Position, velocity, their references, flight phase, battery and home (log array 3).
+
+    NED metres from the local origin (the first plant sample's position; z is ControlRecord.z_m).
+    A reference that is not controlled in the current mode is NaN (PX4's convention)."""
+
+    north_m: float
+    east_m: float
+    vn_m_s: float
+    ve_m_s: float
+    vd_m_s: float
+    north_ref_m: float
+    east_ref_m: float
+    down_ref_m: float
+    vn_ref_m_s: float
+    ve_ref_m_s: float
+    vd_ref_m_s: float
+    yaw_ref_rad: float
+    nav_state: float                 # the commander's mode key (fc_firmware.commander: main | sub << 8)
+    landed_state: float              # MAV_LANDED_STATE: 1 on ground, 2 in air, 3 taking off, 4 landing
+    failsafe: float                  # 0 none, else the failsafe in effect (fc_firmware.commander.FAILSAFES)
+    battery_v: float
+    battery_a: float
+    battery_used_mah: float
+    battery_remaining: float         # 0..1
+    home_north_m: float              # NaN until home is set (at arming)
+    home_east_m: float
+    home_down_m: float
+
+
 CONTROL_FIELDS: tuple[str, ...] = ControlRecord._fields
+NAV_FIELDS: tuple[str, ...] = NavRecord._fields
 AXES = ("roll", "pitch")
 ADAPT_FIELDS: tuple[str, ...] = tuple(f"{axis}_{name}" for axis in AXES for name in AxisTelemetry._fields)

@@ -19,13 +19,14 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from simlink.geo import PX4_SITL_HOME, to_global
 from simlink.hil import ARMED_BIT
 from sitl_plant import atmosphere
 from sitl_plant.sensors import Measurement
 
-#: PX4's default SITL home (Zurich), WGS-84; flat-earth projection around it
-HOME_LAT_DEG, HOME_LON_DEG, HOME_ALT_M = 47.397742, 8.545594, 488.0
-EARTH_RADIUS_M = 6_371_000.0
+#: the NED origin: PX4's default SITL home (Zurich), WGS-84; flat-earth projection around it
+HOME = PX4_SITL_HOME
+HOME_ALT_M = HOME.alt_m
 FIELDS_UPDATED_ALL = 0x1FFF   # accel, gyro, mag (bits 0-8), abs/diff pressure, pressure alt, temperature
 
 
@@ -35,10 +36,7 @@ def _clip_i16(v: float) -> int:
 
 def sample_messages(time_us: int, m: Measurement) -> tuple:
     """HIL_SENSOR and HIL_STATE_QUATERNION for one sample."""
-    n, e, d = m.position_ned_m
-    lat = HOME_LAT_DEG + math.degrees(n / EARTH_RADIUS_M)
-    lon = HOME_LON_DEG + math.degrees(e / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG))))
-    alt_amsl_m = HOME_ALT_M - d         # one altitude for the barometer and HIL_STATE_QUATERNION's alt
+    lat, lon, alt_amsl_m = to_global(HOME, *m.position_ned_m)   # one altitude for baro and HIL_STATE_QUATERNION
     alt_mm = round(alt_amsl_m * 1000.0)
     sensor = mavlink2.MAVLink_hil_sensor_message(
         time_us, *m.accel_m_s2, *m.gyro_rad_s, *m.mag_gauss, atmosphere.pressure_hpa(alt_amsl_m), 0.0, alt_amsl_m,
