@@ -1,24 +1,42 @@
-"""Commander: flight modes, setpoint sources and failsafes (pure, simulation time).
+"""Commander: arming, flight modes, setpoint sources and failsafes (pure, simulation time).
 
-As PX4's commander, one place decides which mode the vehicle is in and which failsafe is in
-effect; inputs are flags and times (``now_us``), outputs are the mode, the setpoint for the
-iteration and notices to report. No sockets, no clocks: unit-tested on synthetic time.
+As PX4's commander, one place decides whether the vehicle may arm or disarm, which mode it is
+in and which failsafe is in effect. Inputs are flags and times (``now_us``), outputs are the
+mode, actions (disarm) and notices to report. No sockets, no clocks: unit-tested on synthetic
+time. The navigator and the position controller carry a mode out (:mod:`fc_firmware.autopilot`).
 
-Modes (PX4's main modes, keyed ``main | sub << 8``):
+Modes (PX4's main modes and AUTO sub modes, keyed ``main | sub << 8``):
 
-============  ============================================================================
-STABILIZED    tilt and yaw rate from MANUAL_CONTROL sticks (level when there are none)
-OFFBOARD      SET_ATTITUDE_TARGET stream; entered only with a fresh stream
-HOLD          AUTO.LOITER: level, hold height, no yaw rate
-============  ============================================================================
+=============  ==========================================================================
+STABILIZED     tilt, yaw rate and climb rate from MANUAL_CONTROL sticks (the paper's height
+               loop; level and holding height without sticks)
+ALTCTL         tilt and yaw rate from the sticks, climb rate from the throttle stick through
+               the vertical position loop (altitude held at centre)
+POSCTL         horizontal and vertical speed from the sticks; position held at centre
+OFFBOARD       SET_POSITION_TARGET_* or SET_ATTITUDE_TARGET stream; entered only with a fresh
+               stream
+AUTO.TAKEOFF   climb to MIS_TAKEOFF_ALT, then AUTO.LOITER
+AUTO.LOITER    hold position and heading ("hold"; also the goto target)
+AUTO.RTL       climb to RTL_RETURN_ALT, fly home, land
+AUTO.LAND      land where it is, disarm after COM_DISARM_LAND
+=============  ==========================================================================
+
+Arming: only with plant samples and on the ground; on the ground the motors idle until a
+take-off (a take-off command, a climb from the sticks or an offboard setpoint). Auto-disarm:
+COM_DISARM_PRFLT after arming without taking off, COM_DISARM_LAND after landing. A disarm
+request in the air is denied unless forced (param2 = 21196, as PX4).
 
 Failsafes, each in effect until the vehicle is disarmed, the operator selects a mode, or (where
-stated) the input returns:
+stated) the input returns; ``system_status`` is CRITICAL while one is in effect:
 
-* OFFBOARD setpoints silent for SP_LOSS_T: switch to HOLD (as PX4's COM_OF_LOSS_T).
-* MANUAL_CONTROL silent for SP_LOSS_T in STABILIZED: level, hold height; ends when sticks return.
-* GCS heartbeats silent for GCS_HB_LOSS_T (once a GCS has been heard): reported; with
-  GCS_LOSS_ACT = 1 and armed, HOLD. Ends when heartbeats return.
+* OFFBOARD setpoints silent for SP_LOSS_T: COM_OBL_ACT (0 HOLD, then LAND after COM_OF_HOLD_T;
+  1 HOLD; 2 LAND; 3 RTL).
+* MANUAL_CONTROL silent for SP_LOSS_T in a stick mode: level, hold height (STABILIZED) or hold
+  position (ALTCTL, POSCTL); ends when sticks return.
+* GCS heartbeats silent for GCS_HB_LOSS_T (once a GCS has been heard): GCS_LOSS_ACT (0 report,
+  1 HOLD, 2 RTL, 3 LAND) while in the air. Ends when heartbeats return.
+* Battery at BAT_CRIT_THR / BAT_EMERGEN_THR: COM_LOW_BAT_ACT (0 warn, 1 RTL at critical, 2 LAND
+  at critical, 3 RTL at critical then LAND at emergency).
 """
 from __future__ import annotations
 
@@ -27,20 +45,43 @@ from typing import NamedTuple
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fc_firmware.params import Param, ParamGroup, ParamTable
-from fc_firmware.setpoints import SetpointStream, TiltSetpoint
+from fc_firmware.setpoints import SetpointStream
 
-PARAMS = ParamGroup("GCS", [
-    Param("GCS_HB_LOSS_T", 10.0, 0.5, 600.0, "s", "GCS heartbeat silence counted as a lost link (as COM_DL_LOSS_T)"),
-    Param("GCS_LOSS_ACT", 0, 0, 1, "", "on GCS link loss: 0 report only (PX4's default), 1 HOLD", integer=True),
-])
+PARAMS = [
+    ParamGroup("GCS", [
+        Param("GCS_HB_LOSS_T", 10.0, 0.5, 600.0, "s", "GCS heartbeat silence counted as a lost link (as COM_DL_LOSS_T)"),
+        Param("GCS_LOSS_ACT", 0, 0, 3, "", "on GCS link loss in the air (as NAV_DLL_ACT): 0 report only (PX4's "
+              "default), 1 HOLD, 2 RTL, 3 LAND", integer=True),
+    ]),
+    ParamGroup("COM", [
+        Param("COM_DISARM_LAND", 2.0, 0.0, 20.0, "s", "disarm this long after landing (0: never)"),
+        Param("COM_DISARM_PRFLT", 10.0, 0.0, 60.0, "s", "disarm this long after arming without a take-off (0: never)"),
+        Param("COM_OBL_ACT", 0, 0, 3, "", "offboard loss: 0 HOLD then LAND after COM_OF_HOLD_T, 1 HOLD, 2 LAND, "
+              "3 RTL", integer=True),
+        Param("COM_OF_HOLD_T", 5.0, 0.0, 600.0, "s", "offboard loss: how long to hold before landing (COM_OBL_ACT 0)"),
+        Param("COM_LOW_BAT_ACT", 3, 0, 3, "", "battery failsafe: 0 warn, 1 RTL at critical, 2 LAND at critical, "
+              "3 RTL at critical then LAND at emergency", integer=True),
+    ]),
+]
 
-MODE_STABILIZED, MODE_OFFBOARD, MODE_AUTO = 7, 6, 4     # PX4 main modes
-SUB_LOITER = 3                                            # PX4 AUTO sub mode: LOITER ("hold")
-MODE_HOLD = MODE_AUTO | SUB_LOITER << 8                   # our key: main | sub << 8
-MODE_NAMES_PX4 = {MODE_STABILIZED: "STABILIZED", MODE_OFFBOARD: "OFFBOARD", MODE_HOLD: "HOLD"}
-HOLD_SETPOINT = TiltSetpoint()
+MODE_ALTCTL, MODE_POSCTL, MODE_AUTO, MODE_OFFBOARD, MODE_STABILIZED = 2, 3, 4, 6, 7     # PX4 main modes
+SUB_TAKEOFF, SUB_LOITER, SUB_RTL, SUB_LAND = 2, 3, 5, 6                                   # PX4 AUTO sub modes
+MODE_TAKEOFF = MODE_AUTO | SUB_TAKEOFF << 8
+MODE_HOLD = MODE_AUTO | SUB_LOITER << 8
+MODE_RTL = MODE_AUTO | SUB_RTL << 8
+MODE_LAND = MODE_AUTO | SUB_LAND << 8
+MODE_NAMES_PX4 = {MODE_STABILIZED: "STABILIZED", MODE_ALTCTL: "ALTCTL", MODE_POSCTL: "POSCTL",
+                  MODE_OFFBOARD: "OFFBOARD", MODE_TAKEOFF: "AUTO.TAKEOFF", MODE_HOLD: "HOLD",
+                  MODE_RTL: "AUTO.RTL", MODE_LAND: "AUTO.LAND"}
+STICK_MODES = (MODE_STABILIZED, MODE_ALTCTL, MODE_POSCTL)
+POSITION_MODES = (MODE_POSCTL, MODE_TAKEOFF, MODE_HOLD, MODE_RTL, MODE_LAND)
+FORCE_DISARM = 21196            # MAV_CMD_COMPONENT_ARM_DISARM param2: disarm even in the air (PX4)
+
+#: failsafe codes in the log (NavRecord.failsafe)
+FAILSAFES = {None: 0, "offboard": 1, "sticks": 2, "gcs": 3, "battery": 4}
 
 INFO, WARNING, CRITICAL = mavlink2.MAV_SEVERITY_INFO, mavlink2.MAV_SEVERITY_WARNING, mavlink2.MAV_SEVERITY_CRITICAL
+BAT_LOW, BAT_CRITICAL, BAT_EMERGENCY = 1, 2, 3                  # fc_firmware.battery warning levels
 
 
 def px4_custom_mode(mode: int) -> int:
@@ -53,31 +94,51 @@ def mode_key(main_mode: int, sub_mode: int) -> int:
     return main_mode | (sub_mode << 8 if main_mode == MODE_AUTO else 0)
 
 
+def mode_of_custom(custom_mode: int) -> int:
+    """The mode key of a HEARTBEAT / SET_MODE ``custom_mode`` (PX4 encoding)."""
+    return mode_key((custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)
+
+
 class Notice(NamedTuple):
     severity: int
     text: str
 
 
-class ModeRequest(NamedTuple):
+class Verdict(NamedTuple):
     accepted: bool
     reason: str = ""        # why not
 
 
+class Situation(NamedTuple):
+    """What the commander is told every iteration."""
+
+    armed: bool
+    landed: bool
+    plant_ok: bool
+    battery_warning: int = 0
+
+
 class Commander:
-    """Mode and failsafe state machine; the flight loop calls :meth:`update` once per iteration."""
+    """Arming, mode and failsafe state machine; :meth:`update` runs once per iteration."""
 
     def __init__(self, params: ParamTable) -> None:
         self.params = params
         self.nav_mode = MODE_STABILIZED
-        self.offboard = SetpointStream()         # SET_ATTITUDE_TARGET: used in OFFBOARD
-        self.sticks = SetpointStream()           # MANUAL_CONTROL: used in STABILIZED
+        self.offboard = SetpointStream()         # SET_ATTITUDE_TARGET / SET_POSITION_TARGET_*: OFFBOARD
+        self.sticks = SetpointStream()           # MANUAL_CONTROL: the stick modes
         self.failsafe: str | None = None         # the failsafe in effect, if any
         self.last_gcs_heartbeat_us: int | None = None
         self.gcs_lost = False
+        self.took_off = False                    # since arming
         self._armed = False
+        self._landed_since_us: int | None = None
+        self._armed_since_us = 0
+        self._offboard_hold_since_us: int | None = None
+        self._battery_level = 0
         self._notices: list[Notice] = []
+        self._disarm = False
 
-    # -- inputs --------------------------------------------------------------------------------
+    # -- requests ------------------------------------------------------------------------------
     def gcs_heartbeat(self, now_us: int) -> None:
         if self.gcs_lost:
             self.gcs_lost = False
@@ -86,52 +147,142 @@ class Commander:
                 self.failsafe = None
         self.last_gcs_heartbeat_us = now_us
 
-    def request_mode(self, mode: int, now_us: int) -> ModeRequest:
+    def may_arm(self, sit: Situation) -> Verdict:
+        if not sit.plant_ok:
+            return Verdict(False, "arm: no plant samples")
+        if not sit.landed:
+            return Verdict(False, "arm: not on the ground")
+        if sit.battery_warning >= BAT_CRITICAL:
+            return Verdict(False, "arm: battery critical")
+        return Verdict(True)
+
+    def may_disarm(self, sit: Situation, force: bool) -> Verdict:
+        if sit.landed or force:
+            return Verdict(True)
+        return Verdict(False, "disarm: in the air (force with param2 = 21196)")
+
+    def request_mode(self, mode: int, now_us: int, sit: Situation) -> Verdict:
         """The operator asks for ``mode`` (a mode key)."""
         if mode not in MODE_NAMES_PX4:
-            return ModeRequest(False, "unsupported mode")
+            return Verdict(False, "unsupported mode")
         if mode == MODE_OFFBOARD and not self.offboard.fresh(now_us, self.params["SP_LOSS_T"]):
-            return ModeRequest(False, "offboard: no setpoint stream")
+            return Verdict(False, "offboard: no setpoint stream")
+        if mode == MODE_TAKEOFF and not sit.armed:
+            return Verdict(False, "takeoff: disarmed")
+        if mode in (MODE_LAND, MODE_RTL) and sit.landed and sit.armed:
+            return Verdict(False, f"{MODE_NAMES_PX4[mode]}: already landed")
         self.failsafe = None                     # the operator has taken over
-        if self.nav_mode != mode:
-            self.nav_mode = mode
-            self._notify(INFO, f"mode {MODE_NAMES_PX4[mode]}")
-        return ModeRequest(True)
+        self._offboard_hold_since_us = None
+        self._set_mode(mode)
+        return Verdict(True)
+
+    def take_disarm(self) -> bool:
+        """True once when the commander decided to disarm (auto-disarm)."""
+        d, self._disarm = self._disarm, False
+        return d
 
     # -- once per iteration --------------------------------------------------------------------
-    def update(self, now_us: int, armed: bool) -> TiltSetpoint:
-        """Failsafe checks at ``now_us``; the setpoint for this iteration, by mode."""
-        if self._armed and not armed:            # disarmed: nothing is failing any more
+    def update(self, now_us: int, sit: Situation) -> None:
+        """Arming edges, auto-disarm, failsafe checks at ``now_us``."""
+        if sit.armed and not self._armed:
+            self._armed_since_us, self.took_off = now_us, False
+        if self._armed and not sit.armed:        # disarmed: nothing is failing any more
             self.failsafe = None
-        self._armed = armed
-        self._check_gcs_link(now_us, armed)
-        timeout = self.params["SP_LOSS_T"]
-        if self.nav_mode == MODE_OFFBOARD:
-            if not self.offboard.check_loss(now_us, timeout):
-                return self.offboard.setpoint
-            self._notify(CRITICAL, f"setpoint stream lost for {timeout:g} s: failsafe HOLD (level, hold height)")
-            self.nav_mode, self.failsafe = MODE_HOLD, "offboard"
-        elif self.nav_mode == MODE_STABILIZED:
-            if self.sticks.check_loss(now_us, timeout):
-                self._notify(CRITICAL, f"manual control lost for {timeout:g} s: failsafe level, hold height")
-                if armed:
-                    self.failsafe = "sticks"
-            elif self.failsafe == "sticks" and not self.sticks.lost:
-                self.failsafe = None             # sticks are back
-            return self.sticks.setpoint
-        return HOLD_SETPOINT
+            self._offboard_hold_since_us = None
+        self._armed = sit.armed
+        if sit.armed and not sit.landed:
+            self.took_off = True
+        self._auto_disarm(now_us, sit)
+        self._check_gcs_link(now_us, sit)
+        self._check_offboard(now_us, sit)
+        self._check_sticks(now_us, sit)
+        self._check_battery(sit)
 
-    def _check_gcs_link(self, now_us: int, armed: bool) -> None:
+    def takeoff_done(self) -> None:
+        """The navigator reached the take-off altitude: hold there (PX4: AUTO.LOITER)."""
+        if self.nav_mode == MODE_TAKEOFF:
+            self._set_mode(MODE_HOLD)
+
+    def _auto_disarm(self, now_us: int, sit: Situation) -> None:
+        if not (sit.armed and sit.landed):
+            self._landed_since_us = None
+            return
+        if self._landed_since_us is None:
+            self._landed_since_us = now_us
+        p = self.params
+        wait_s, since = ((p["COM_DISARM_LAND"], self._landed_since_us) if self.took_off
+                         else (p["COM_DISARM_PRFLT"], self._armed_since_us))
+        if wait_s > 0.0 and now_us - since >= wait_s * 1e6:
+            self._disarm = True
+            self._notify(INFO, "landed: auto-disarm" if self.took_off else "no take-off: auto-disarm")
+
+    def _check_offboard(self, now_us: int, sit: Situation) -> None:
+        p = self.params
+        if self.nav_mode == MODE_OFFBOARD and self.offboard.check_loss(now_us, p["SP_LOSS_T"]):
+            action = int(p["COM_OBL_ACT"])
+            mode = {0: MODE_HOLD, 1: MODE_HOLD, 2: MODE_LAND, 3: MODE_RTL}[action]
+            self._notify(CRITICAL, f"setpoint stream lost for {p['SP_LOSS_T']:g} s: failsafe "
+                         f"{MODE_NAMES_PX4[mode]}" + (" (level, hold height)" if mode == MODE_HOLD else ""))
+            self._set_mode(mode)
+            self.failsafe = "offboard"
+            self._offboard_hold_since_us = now_us if action == 0 else None
+        hold = self._offboard_hold_since_us
+        if (hold is not None and self.failsafe == "offboard" and self.nav_mode == MODE_HOLD
+                and now_us - hold >= p["COM_OF_HOLD_T"] * 1e6):
+            self._offboard_hold_since_us = None
+            if sit.armed and not sit.landed:
+                self._notify(CRITICAL, "offboard still lost: failsafe LAND")
+                self._set_mode(MODE_LAND)
+
+    def _check_sticks(self, now_us: int, sit: Situation) -> None:
+        timeout = self.params["SP_LOSS_T"]
+        if self.nav_mode not in STICK_MODES:
+            return
+        if self.sticks.check_loss(now_us, timeout):
+            self._notify(CRITICAL, f"manual control lost for {timeout:g} s: failsafe level, hold height")
+            if sit.armed:
+                self.failsafe = "sticks"
+        elif self.failsafe == "sticks" and not self.sticks.lost:
+            self.failsafe = None             # sticks are back
+
+    def _check_gcs_link(self, now_us: int, sit: Situation) -> None:
         p = self.params
         last = self.last_gcs_heartbeat_us
         if last is None or self.gcs_lost or now_us - last <= p["GCS_HB_LOSS_T"] * 1e6:
             return
         self.gcs_lost = True
-        if p["GCS_LOSS_ACT"] == 1 and armed:
-            self.nav_mode, self.failsafe = MODE_HOLD, "gcs"
-            self._notify(CRITICAL, f"GCS heartbeat lost for {p['GCS_HB_LOSS_T']:g} s: failsafe HOLD")
+        action = int(p["GCS_LOSS_ACT"])
+        mode = {1: MODE_HOLD, 2: MODE_RTL, 3: MODE_LAND}.get(action)
+        if mode is not None and sit.armed and not (sit.landed and mode != MODE_HOLD):
+            self._set_mode(mode)
+            self.failsafe = "gcs"
+            self._notify(CRITICAL, f"GCS heartbeat lost for {p['GCS_HB_LOSS_T']:g} s: failsafe "
+                         f"{MODE_NAMES_PX4[mode]}")
         else:
             self._notify(WARNING, f"GCS heartbeat lost for {p['GCS_HB_LOSS_T']:g} s")
+
+    def _check_battery(self, sit: Situation) -> None:
+        level = sit.battery_warning
+        if level <= self._battery_level:
+            if level < self._battery_level:
+                self._battery_level = level
+            return
+        self._battery_level = level
+        names = {BAT_LOW: "low", BAT_CRITICAL: "critical", BAT_EMERGENCY: "emergency"}
+        action = int(self.params["COM_LOW_BAT_ACT"])
+        mode = None
+        if level >= BAT_CRITICAL and action in (1, 3):
+            mode = MODE_RTL
+        if (level >= BAT_CRITICAL and action == 2) or (level >= BAT_EMERGENCY and action == 3):
+            mode = MODE_LAND
+        text = f"battery {names.get(level, level)}"
+        if mode is not None and sit.armed and not sit.landed and self.nav_mode != mode \
+                and not (mode == MODE_RTL and self.nav_mode == MODE_LAND):
+            self._set_mode(mode)
+            self.failsafe = "battery"
+            self._notify(CRITICAL, f"{text}: failsafe {MODE_NAMES_PX4[mode]}")
+        else:
+            self._notify(WARNING if level == BAT_LOW else CRITICAL, text)
 
     # -- outputs -------------------------------------------------------------------------------
     def critical(self, armed: bool, plant_ok: bool, fallback: bool) -> bool:
@@ -141,6 +292,11 @@ class Commander:
     def take_notices(self) -> list[Notice]:
         notices, self._notices = self._notices, []
         return notices
+
+    def _set_mode(self, mode: int) -> None:
+        if self.nav_mode != mode:
+            self.nav_mode = mode
+            self._notify(INFO, f"mode {MODE_NAMES_PX4[mode]}")
 
     def _notify(self, severity: int, text: str) -> None:
         self._notices.append(Notice(severity, text))

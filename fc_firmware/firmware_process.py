@@ -26,7 +26,7 @@ from fc_firmware.flightlog import FlightLog
 from fc_firmware.loop_stats import LoopStats, report_due
 from fc_firmware.mavlink.gcs_links import GcsLinks
 from fc_firmware.mavlink.protocol import GroundStationProtocol
-from fc_firmware.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, Verdict, to_sample
+from fc_firmware.sample_gate import MAX_SAMPLE_JUMP_US, Origin, TimeBase, Verdict, to_sample
 from simlink.framing import LinkClosed, MavStream
 from simlink.hil import ARMED_BIT, LOCKSTEP_FLAG
 from simlink.process import logger
@@ -51,7 +51,7 @@ class FirmwareProcess:
         self._last_idle_heartbeat = 0.0
         self.flog = FlightLog(args.log, self.system_id) if args.log else None
         self.stats = LoopStats()
-        self.home_alt_mm: int | None = None
+        self.origin: Origin | None = None          # the local NED origin: the first usable sample
         self.last_controls: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
         self._next_print_us = 0
         self._last_answer: object | None = None
@@ -98,7 +98,7 @@ class FirmwareProcess:
         if step.odd_spacing:
             self.event(t_us, f"sample spacing {t_us - last_us} us differs from VEH_PERIOD_US {period} us",
                        mavlink2.MAV_SEVERITY_WARNING)
-        sample = to_sample(m, m.alt if self.home_alt_mm is None else self.home_alt_mm)
+        sample = to_sample(m, Origin.of(m) if self.origin is None else self.origin)
         out: StepOutput | None = None
         if sample is None:   # hold the last command; count it
             self.stats.bad_samples += 1
@@ -107,8 +107,8 @@ class FirmwareProcess:
                            f"(#{self.stats.bad_samples})", mavlink2.MAV_SEVERITY_WARNING)
             controls = self.last_controls
         else:
-            if self.home_alt_mm is None:
-                self.home_alt_mm = m.alt
+            if self.origin is None:
+                self.origin = Origin.of(m)
             for action in self.schedule.due(t_us):
                 for text in schedule_mod.apply(action, self.fc):
                     self.event(t_us, text)
@@ -185,7 +185,7 @@ class FirmwareProcess:
             self.event(self.last_time_us, "plant link lost: disarmed, waiting for a plant",
                        mavlink2.MAV_SEVERITY_CRITICAL)
             self.clock.reset()
-            self.home_alt_mm = None
+            self.origin = None
             self._last_answer = None
 
     def send_telemetry(self, now_us: int) -> None:

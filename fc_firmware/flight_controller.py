@@ -10,10 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from fc_firmware.control import attitude, height, miac, mixer, mrac, reference, supervisor, yaw
-from fc_firmware import setpoints
-from fc_firmware.records import AxisTelemetry, ControlRecord
-from fc_firmware.commander import PARAMS as COMMANDER_PARAMS
+from fc_firmware.control import mixer
+from fc_firmware.records import AxisTelemetry, ControlRecord, NavRecord
 from fc_firmware.control.height import HeightController
 from fc_firmware.params import Param, ParamGroup, ParamTable
 from fc_firmware.control.reference import ReferenceGenerator
@@ -31,15 +29,8 @@ PARAMS = ParamGroup("VEH", [
     Param("VEH_ARM_START", 0, 0, 1, "", "1: arm on the first plant sample (scenario start)", integer=True),
 ])
 
-ALL_GROUPS = (PARAMS, attitude.PARAMS, miac.PARAMS, mrac.PARAMS, supervisor.PARAMS, height.PARAMS, yaw.PARAMS,
-              mixer.PARAMS, reference.PARAMS, setpoints.PARAMS, COMMANDER_PARAMS)
 HEIGHT_OFFSET_MAX_M = 100.0   # how far climb commands may move the height reference from HGT_SP_M
 AXIS_DESIGN_PARAM = {"roll": "ATT_J_X", "pitch": "ATT_J_Y"}
-
-
-def make_param_table() -> ParamTable:
-    """The firmware's one parameter table, from every module's declaration."""
-    return ParamTable(ALL_GROUPS)
 
 
 @dataclass
@@ -50,6 +41,8 @@ class Sample:
     q: tuple[float, float, float, float]        # attitude quaternion (body -> NED)
     rate_rad_s: tuple[float, float, float]      # body rates (wx, wy, wz)
     z_m: float                                  # NED down position relative to the start point
+    north_east_m: tuple[float, float] = (0.0, 0.0)               # NED position relative to the start point
+    velocity_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 class StepOutput(NamedTuple):
@@ -58,13 +51,14 @@ class StepOutput(NamedTuple):
     roll: AxisTelemetry                                  # the log's roll_* adaptation columns
     pitch: AxisTelemetry                                 # ... and pitch_*
     events: list[str]                                    # things to report (status text)
+    nav: NavRecord | None = None                         # the log's navigation columns (the autopilot's)
 
 
 class FlightController:
     """Tilt control (fixed / MIAC / MRAC), height and yaw-rate control, and the mixer."""
 
-    def __init__(self, params: ParamTable | None = None) -> None:
-        self.params = params if params is not None else make_param_table()
+    def __init__(self, params: ParamTable) -> None:
+        self.params = params
         self.armed = False
         self.iteration = 0
         self.fallback = False          # supervisor fell back to the fixed law (latched until ATT_MODE is set)
@@ -140,7 +134,10 @@ class FlightController:
         return jx, jy
 
     # -- one loop iteration --------------------------------------------------------------------
-    def step(self, s: Sample, setpoint: TiltSetpoint = TiltSetpoint()) -> StepOutput:
+    def step(self, s: Sample, setpoint: TiltSetpoint = TiltSetpoint(), idle: bool = False) -> StepOutput:
+        """One iteration. ``setpoint``: tilt references, yaw rate, and either a climb rate for the
+        paper's height loop or (``thrust_n`` set) the collective thrust of the position loops.
+        ``idle``: armed on the ground, rotors at MOT_IDLE, control laws held at zero."""
         p = self.params
         if p.revision != self._revision:
             self.configure()
@@ -164,8 +161,17 @@ class FlightController:
         for axis, angle, rate in ((self.roll, phi, dphi), (self.pitch, theta, dtheta)):
             if axis.mode != mode:
                 axis.set_mode(mode, angle, rate)
-        if self.armed:
-            u1 = self.height.update(z_ref, s.z_m)
+        if self.armed and idle:
+            u1 = u2 = u3 = u4 = 0.0
+            for a in self.axes.values():
+                a.reset()
+            w_idle = p["MOT_IDLE"] * p["MOT_OMEGA_MAX"]
+            omega = (w_idle, w_idle, w_idle, w_idle)
+            w2 = w_idle * w_idle
+            self._u_applied = mixer.forward((w2, w2, w2, w2), p["MOT_B"], p["MOT_D"])
+            self._limit = (0, 0, 0, 0)
+        elif self.armed:
+            u1 = self.height.update(z_ref, s.z_m) if setpoint.thrust_n is None else setpoint.thrust_n
             u2, why_roll = self.roll.update(ref_roll, phi, dphi, self._u_applied[1], lim[1])
             u3, why_pitch = self.pitch.update(ref_pitch, theta, dtheta, self._u_applied[2], lim[2])
             u4 = self.yaw.update(setpoint.yaw_rate_rad_s, dpsi)

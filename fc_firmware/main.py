@@ -13,7 +13,8 @@ import sys
 
 from fc_firmware.config import ConfigError, load_firmware_table
 from fc_firmware.firmware_process import FirmwareProcess, log
-from fc_firmware.flight_controller import FlightController, make_param_table
+from fc_firmware.flight_controller import FlightController
+from fc_firmware.param_table import make_param_table
 from fc_firmware.mavlink import signing
 from fc_firmware.params import ParamError
 from simlink.process import Terminate, stop_on_sigterm, stopping

@@ -20,6 +20,7 @@ from enum import Enum
 from typing import Any, NamedTuple
 
 from fc_firmware.flight_controller import Sample
+from simlink.geo import GeoPoint, to_local
 
 MAX_SAMPLE_JUMP_US = 1_000_000
 QUAT_NORM_TOLERANCE = 0.1
@@ -73,10 +74,27 @@ class TimeBase:
         return TimeStep(Verdict.NEW, missed, odd)
 
 
-def to_sample(m: Any, home_alt_mm: int) -> Sample | None:
+class Origin(NamedTuple):
+    """The local NED origin: the first usable sample's position, as it came on the wire."""
+
+    lat_e7: int
+    lon_e7: int
+    alt_mm: int
+
+    @classmethod
+    def of(cls, m: Any) -> "Origin":
+        return cls(m.lat, m.lon, m.alt)
+
+    @property
+    def geo(self) -> GeoPoint:
+        return GeoPoint(self.lat_e7 * 1e-7, self.lon_e7 * 1e-7, self.alt_mm / 1000.0)
+
+
+def to_sample(m: Any, origin: Origin) -> Sample | None:
     """The measured state of HIL_STATE_QUATERNION ``m``, or None if it is not usable.
 
-    Height is NED down relative to ``home_alt_mm`` (the altitude of the first usable sample)."""
+    Position is NED relative to ``origin`` (height from the integer millimetres, so the paper's
+    height loop sees exactly what it always did), velocity from the cm/s fields."""
     q = tuple(m.attitude_quaternion)
     rates = (m.rollspeed, m.pitchspeed, m.yawspeed)
     if not all(math.isfinite(c) for c in (*q, *rates)):
@@ -84,4 +102,6 @@ def to_sample(m: Any, home_alt_mm: int) -> Sample | None:
     n = math.sqrt(sum(c * c for c in q))
     if abs(n - 1.0) > QUAT_NORM_TOLERANCE:
         return None
-    return Sample(m.time_usec, (q[0] / n, q[1] / n, q[2] / n, q[3] / n), rates, -(m.alt - home_alt_mm) / 1000.0)
+    north, east, _ = to_local(origin.geo, GeoPoint(m.lat * 1e-7, m.lon * 1e-7, m.alt / 1000.0))
+    return Sample(m.time_usec, (q[0] / n, q[1] / n, q[2] / n, q[3] / n), rates, -(m.alt - origin.alt_mm) / 1000.0,
+                  (north, east), (m.vx / 100.0, m.vy / 100.0, m.vz / 100.0))

@@ -39,10 +39,14 @@ ATTITUDE_IGNORE = mavlink2.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
 
 @dataclass(frozen=True)
 class TiltSetpoint:
+    """An attitude-level setpoint: tilt references, yaw rate, and the vertical channel as either a
+    climb rate for the paper's height loop or a collective thrust from the position loops."""
+
     roll_rad: float = 0.0
     pitch_rad: float = 0.0
     yaw_rate_rad_s: float = 0.0
     climb_m_s: float = 0.0          # up positive
+    thrust_n: float | None = None   # set: u1 [N] directly (the height loop is not used)
 
 
 class SetpointRejected(ValueError):

@@ -39,7 +39,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as M  # noqa: E402
 
 from simlink.process import logger  # noqa: E402
-from fc_firmware.flight_controller import make_param_table  # noqa: E402
+from fc_firmware.param_table import make_param_table  # noqa: E402
 from fc_firmware.mavlink.param_service import decode_param  # noqa: E402
 from simlink.rotation import euler_to_quat  # noqa: E402
 from fc_firmware.setpoints import SetpointRejected, from_attitude_target, TiltSetpoint  # noqa: E402

@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from fc_firmware.flight_controller import make_param_table
+from fc_firmware.param_table import make_param_table
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "mavlink.md"
 BEGIN, END = "<!-- BEGIN PARAMS (generated: python -m gcs_tools.docgen) -->", "<!-- END PARAMS -->"

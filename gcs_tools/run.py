@@ -15,7 +15,7 @@ from typing import IO, Iterable, TextIO
 
 from simlink.process import Terminate, logger, stop_on_sigterm, stopping
 from fc_firmware.config import ConfigError, load_firmware_table
-from fc_firmware.flight_controller import make_param_table
+from fc_firmware.param_table import make_param_table
 from fc_firmware.params import ParamError, ParamTable
 from sitl_plant import scenario as scenario_mod
 

@@ -3,7 +3,7 @@ import pytest
 
 from fc_firmware.commander import (MODE_HOLD, MODE_OFFBOARD, MODE_STABILIZED, Commander, mode_key,
                                    px4_custom_mode)
-from fc_firmware.flight_controller import make_param_table
+from fc_firmware.param_table import make_param_table
 from fc_firmware.setpoints import TiltSetpoint
 
 S = 1_000_000     # us

@@ -5,10 +5,11 @@ from hypothesis import given, settings, strategies as st
 from pymavlink.dialects.v20 import common as M
 
 from fc_firmware.flight_controller import FlightController
+from fc_firmware.param_table import make_param_table
 from fc_firmware.mavlink.param_service import decode_param
 from fc_firmware.mavlink.protocol import GroundStationProtocol
 
-FC = FlightController()
+FC = FlightController(make_param_table())
 NAMES = [p.name for p in FC.params]
 
 

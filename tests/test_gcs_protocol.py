@@ -5,7 +5,8 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.flight_controller import FlightController, Sample, make_param_table
+from fc_firmware.flight_controller import FlightController, Sample
+from fc_firmware.param_table import make_param_table
 from fc_firmware.mavlink.param_service import decode_param, encode_param
 from fc_firmware.mavlink.protocol import GroundStationProtocol, addressed_to
 from fc_firmware.mavlink.reporter import StatusReporter, reason_of

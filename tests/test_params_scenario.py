@@ -5,7 +5,7 @@ import sys
 import pytest
 
 from fc_firmware.config import ConfigError, apply_firmware_table, load_firmware_table
-from fc_firmware.flight_controller import make_param_table
+from fc_firmware.param_table import make_param_table
 from fc_firmware.params import Param, ParamError
 from sitl_plant.scenario import ScenarioError, load
 

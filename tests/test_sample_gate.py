@@ -5,8 +5,10 @@ from types import SimpleNamespace
 import pytest
 
 from fc_firmware.config import ScheduledAction
-from fc_firmware.flight_controller import FlightController, make_param_table
-from fc_firmware.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, Verdict, to_sample
+from fc_firmware.flight_controller import FlightController
+from fc_firmware.param_table import make_param_table
+from fc_firmware.sample_gate import MAX_SAMPLE_JUMP_US, Origin, TimeBase, Verdict, to_sample
+from simlink.geo import to_global
 from fc_firmware.schedule import Schedule, apply
 
 T = 10_000
@@ -34,21 +36,34 @@ def test_repeated_out_of_order_and_implausible_times_do_not_move_the_clock():
     assert c.check(0, T).verdict is Verdict.NEW                    # a new plant session starts over
 
 
-def state(q, rates=(0.0, 0.0, 0.0), alt_mm=488_000):
+def state(q, rates=(0.0, 0.0, 0.0), alt_mm=488_000, lat_e7=473977420, lon_e7=85455940, v_cm_s=(0, 0, 0)):
     return SimpleNamespace(time_usec=T, attitude_quaternion=list(q), rollspeed=rates[0], pitchspeed=rates[1],
-                           yawspeed=rates[2], alt=alt_mm)
+                           yawspeed=rates[2], alt=alt_mm, lat=lat_e7, lon=lon_e7, vx=v_cm_s[0], vy=v_cm_s[1],
+                           vz=v_cm_s[2])
 
 
-def test_valid_samples_are_normalised_and_height_is_relative_to_home():
-    s = to_sample(state((1.05, 0.0, 0.0, 0.0), alt_mm=490_500), 488_000)
+ORIGIN = Origin(473977420, 85455940, 488_000)
+
+
+def test_valid_samples_are_normalised_and_position_is_relative_to_the_origin():
+    s = to_sample(state((1.05, 0.0, 0.0, 0.0), alt_mm=490_500, v_cm_s=(150, -20, 5)), ORIGIN)
     assert s.q == (1.0, 0.0, 0.0, 0.0) and s.z_m == pytest.approx(-2.5)
+    assert s.velocity_ned_m_s == (1.5, -0.2, 0.05) and s.north_east_m == (0.0, 0.0)
+
+
+def test_position_comes_back_from_the_plant_projection_to_the_wire_resolution():
+    """The plant's HIL position (simlink.geo.to_global, degE7) read back: within 1.2 cm."""
+    for north, east in ((20.0, 0.0), (-30.0, 12.5), (0.0, -1000.0)):
+        p = to_global(ORIGIN.geo, north, east, 0.0)
+        s = to_sample(state((1, 0, 0, 0), lat_e7=round(p.lat_deg * 1e7), lon_e7=round(p.lon_deg * 1e7)), ORIGIN)
+        assert s.north_east_m == pytest.approx((north, east), abs=0.012)
 
 
 @pytest.mark.parametrize("q, rates", [((math.nan, 0, 0, 0), (0, 0, 0)), ((1.0, 0, 0, 0), (0, math.inf, 0)),
                                       ((0.5, 0, 0, 0), (0, 0, 0)), ((1.2, 0, 0, 0), (0, 0, 0)),
                                       ((0, 0, 0, 0), (0, 0, 0))])
 def test_unusable_samples_are_refused(q, rates):
-    assert to_sample(state(q, rates), 0) is None
+    assert to_sample(state(q, rates), ORIGIN) is None
 
 
 def test_schedule_gives_each_action_once_in_time_order_and_applies_it():

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, strategies as st
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.flight_controller import make_param_table
+from fc_firmware.param_table import make_param_table
 from fc_firmware.mavlink.param_service import decode_param, encode_param
 from simlink.rotation import euler_to_quat, quat_to_euler
 from fc_firmware.setpoints import (SetpointRejected, SetpointStream, TiltSetpoint, from_attitude_target,

@@ -29,6 +29,7 @@ PARAMS = ParamGroup("MOT", [
     Param("MOT_B", 1.55e-5, 1e-8, 1e-2, "N s^2", "rotor thrust factor b (Table I)"),
     Param("MOT_D", 2.82e-7, 1e-10, 1e-3, "N m s^2", "rotor drag factor d (Table I)"),
     Param("MOT_OMEGA_MAX", 600.0, 10.0, 10000.0, "rad/s", "maximum rotor speed, = control 1.0"),
+    Param("MOT_IDLE", 0.15, 0.0, 0.5, "", "rotor speed when armed on the ground, as a fraction of MOT_OMEGA_MAX"),
 ])
 
 

@@ -1,0 +1,22 @@
+"""The firmware's one parameter table, collected from every module's declaration.
+
+Each module declares its parameters next to the code that uses them (a ``PARAMS`` group, or a list
+of groups); this is the one place that lists the modules, in the order of MAVLink's
+``param_index`` (new groups are appended, so existing indices stay).
+"""
+from __future__ import annotations
+
+from fc_firmware import commander, flight_controller, navigator, setpoints
+from fc_firmware.control import attitude, height, miac, mixer, mrac, position, reference, supervisor, yaw
+from fc_firmware.params import ParamGroup, ParamTable
+
+ALL_GROUPS: tuple[ParamGroup, ...] = (
+    flight_controller.PARAMS, attitude.PARAMS, miac.PARAMS, mrac.PARAMS, supervisor.PARAMS, height.PARAMS,
+    yaw.PARAMS, mixer.PARAMS, reference.PARAMS, setpoints.PARAMS, *commander.PARAMS, position.PARAMS,
+    *navigator.PARAMS,
+)
+
+
+def make_param_table() -> ParamTable:
+    """A table with every parameter at its default."""
+    return ParamTable(ALL_GROUPS)
