@@ -163,6 +163,7 @@ class FlightController:
                 axis.set_mode(mode, angle, rate)
         if self.armed and idle:
             u1 = u2 = u3 = u4 = 0.0
+            self.height_offset_m = 0.0      # a later climb in STABILIZED starts from the ground
             for a in self.axes.values():
                 a.reset()
             w_idle = p["MOT_IDLE"] * p["MOT_OMEGA_MAX"]

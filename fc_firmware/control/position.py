@@ -112,8 +112,12 @@ class PositionController:
         p = self.params
         return Limits(p["MPC_XY_VEL_MAX"], p["MPC_Z_VEL_MAX_UP"], p["MPC_Z_VEL_MAX_DN"])
 
-    def update(self, state: State, sp: Setpoint, dt_s: float, limits: Limits | None = None) -> AttitudeSetpoint:
-        """One iteration: the attitude and thrust that fly ``sp`` from ``state``."""
+    def update(self, state: State, sp: Setpoint, dt_s: float, limits: Limits | None = None,
+               tilt_rad: tuple[float, float] | None = None) -> AttitudeSetpoint:
+        """One iteration: the attitude and thrust that fly ``sp`` from ``state``.
+
+        ``tilt_rad`` (roll, pitch) given: the tilt is the operator's (ALTCTL) and only the
+        vertical channel is controlled, its thrust compensating that tilt."""
         p = self.params
         lim = limits or self.limits()
         lim = Limits(min(lim.xy_m_s, p["MPC_XY_VEL_MAX"]), min(lim.up_m_s, p["MPC_Z_VEL_MAX_UP"]),
@@ -123,9 +127,13 @@ class PositionController:
         d_vel = ((0.0, 0.0, 0.0) if self._last_velocity is None or dt_s <= 0.0 else
                  tuple((v - w) / dt_s for v, w in zip(state.velocity_m_s, self._last_velocity)))
         self._last_velocity = state.velocity_m_s
-        ax, ay = self._horizontal(state, vel_sp, acc_ff, d_vel, dt_s)
         az_unlimited = self._vertical_acceleration(state, vel_sp, acc_ff, d_vel)
-        roll, pitch, thrust, saturated = self._attitude(ax, ay, az_unlimited, state.yaw_rad)
+        if tilt_rad is None:
+            ax, ay = self._horizontal(state, vel_sp, acc_ff, d_vel, dt_s)
+            roll, pitch, thrust, saturated = self._attitude(ax, ay, az_unlimited, state.yaw_rad)
+        else:
+            roll, pitch = tilt_rad
+            thrust, saturated = self._thrust(max(GRAVITY_M_S2 - az_unlimited, 0.1 * GRAVITY_M_S2), roll, pitch)
         self._integrate_z(state, vel_sp, dt_s, saturated)
         return AttitudeSetpoint(roll, pitch, self._yaw_rate(state, sp), thrust, vel_sp)
 
@@ -199,10 +207,17 @@ class PositionController:
         a_fwd, a_right = c * ax + s_ * ay, -s_ * ax + c * ay
         pitch = math.atan(-a_fwd / lift)
         roll = math.atan(a_right * math.cos(pitch) / lift)
-        thrust = p["VEH_MASS"] * lift / (math.cos(roll) * math.cos(pitch))
+        thrust, saturated = self._thrust(lift, roll, pitch)
+        return roll, pitch, thrust, saturated
+
+    def _thrust(self, lift_m_s2: float, roll: float, pitch: float) -> tuple[float, int]:
+        """u1 [N] giving the vertical specific force ``lift_m_s2`` at this tilt, limited; and the
+        side it saturated on (+1 upper, -1 lower, 0 none)."""
+        p = self.params
+        thrust = p["VEH_MASS"] * lift_m_s2 / max(math.cos(roll) * math.cos(pitch), 0.1)
         lo, hi = p["HGT_U1_MIN"], p["HGT_U1_MAX"]
         saturated = 1 if thrust >= hi else -1 if thrust <= lo else 0
-        return roll, pitch, min(max(thrust, lo), hi), saturated
+        return min(max(thrust, lo), hi), saturated
 
     def _yaw_rate(self, s: State, sp: Setpoint) -> float:
         p = self.params

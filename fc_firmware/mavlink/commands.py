@@ -6,11 +6,12 @@ uses must be finite (checked before the handler runs).
 """
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any, Callable, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fc_firmware.commander import mode_key
+from fc_firmware.commander import FORCE_DISARM, MODE_LAND, MODE_NAMES_PX4, MODE_RTL, Verdict, mode_key
 from fc_firmware.mavlink import messages
 
 if TYPE_CHECKING:
@@ -19,6 +20,10 @@ if TYPE_CHECKING:
 M = mavlink2
 CMD_APPLY_INERTIA = M.MAV_CMD_USER_1         # copy Ĵx, Ĵy into ATT_J_X, ATT_J_Y
 CMD_EXCITE = M.MAV_CMD_USER_2                # param1: 1 start the onboard square wave now, 0 stop
+MAX_TAKEOFF_M = 500.0                        # highest take-off altitude above home accepted
+MAX_GOTO_M = 10_000.0                        # farthest goto target accepted
+SUPPORTED_MODES = ", ".join(f"{name} {key & 0xFF}" + (f"/{key >> 8}" if key >> 8 else "")
+                            for key, name in MODE_NAMES_PX4.items())
 
 
 class Outcome(NamedTuple):
@@ -31,13 +36,17 @@ def _accepted(*replies: Any) -> Outcome:
     return Outcome(M.MAV_RESULT_ACCEPTED, list(replies))
 
 
-def arm(g: GroundStationProtocol, param1: float) -> Outcome:
+def arm(g: GroundStationProtocol, param1: float, param2: float) -> Outcome:
+    """param1 1 arm (on the ground, with plant samples), 0 disarm (on the ground; in the air only
+    with param2 = 21196, as PX4)."""
     if param1 == 1.0:
-        if not g.plant_ok:
-            return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, "arm: no plant samples")
-        g.fc.arm()
+        verdict = g.ap.arm()
+        if not verdict.accepted:
+            return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, verdict.reason)
     elif param1 == 0.0:
-        g.fc.disarm()
+        verdict = g.ap.disarm(force=param2 == FORCE_DISARM)
+        if not verdict.accepted:
+            return g.refuse(M.MAV_RESULT_DENIED, verdict.reason)
     else:
         return g.refuse(M.MAV_RESULT_DENIED, f"arm: param1 {param1:g} not 0 or 1")
     return _accepted()
@@ -46,13 +55,57 @@ def arm(g: GroundStationProtocol, param1: float) -> Outcome:
 def set_mode(g: GroundStationProtocol, base_mode: float, main_mode: float, sub_mode: float) -> Outcome:
     if not int(base_mode) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
         return g.refuse(M.MAV_RESULT_UNSUPPORTED, f"mode {main_mode:g}/{sub_mode:g}: custom mode flag not set")
-    request = g.commander.request_mode(mode_key(int(main_mode), int(sub_mode)), g.time_us)
-    if request.accepted:
+    return _mode_outcome(g, g.ap.set_mode(mode_key(int(main_mode), int(sub_mode)), g.time_us),
+                         f"mode {main_mode:g}/{sub_mode:g}")
+
+
+def _mode_outcome(g: GroundStationProtocol, verdict: Verdict, what: str) -> Outcome:
+    if verdict.accepted:
         return _accepted()
-    if request.reason == "unsupported mode":
-        return g.refuse(M.MAV_RESULT_UNSUPPORTED,
-                        f"mode {main_mode:g}/{sub_mode:g}: only STABILIZED 7, OFFBOARD 6, HOLD 4/3")
-    return g.refuse(M.MAV_RESULT_DENIED, request.reason)
+    if verdict.reason == "unsupported mode":
+        return g.refuse(M.MAV_RESULT_UNSUPPORTED, f"{what}: unsupported (supported: {SUPPORTED_MODES})")
+    return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, verdict.reason)
+
+
+def takeoff(g: GroundStationProtocol, *params: float) -> Outcome:
+    """param7: altitude AMSL (PX4); NaN: MIS_TAKEOFF_ALT above home; a value below home's altitude
+    is taken as relative to home (what MAVProxy's ``takeoff 5`` sends)."""
+    alt = params[6]
+    if math.isinf(alt):
+        return g.refuse(M.MAV_RESULT_DENIED, "takeoff: altitude not finite")
+    relative = None
+    if math.isfinite(alt):
+        home_amsl = g.ap.home_amsl_m()
+        relative = alt - home_amsl if home_amsl is not None and alt > home_amsl else alt
+        if not 0.5 <= relative <= MAX_TAKEOFF_M:
+            return g.refuse(M.MAV_RESULT_DENIED, f"takeoff: altitude {relative:.1f} m above home outside "
+                            f"[0.5, {MAX_TAKEOFF_M:g}] m")
+    if not g.fc.armed:
+        return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, "takeoff: disarmed")
+    return _mode_outcome(g, g.ap.takeoff(g.time_us, relative), "takeoff")
+
+
+def land(g: GroundStationProtocol) -> Outcome:
+    return _mode_outcome(g, g.ap.set_mode(MODE_LAND, g.time_us), "land")
+
+
+def return_to_launch(g: GroundStationProtocol) -> Outcome:
+    return _mode_outcome(g, g.ap.set_mode(MODE_RTL, g.time_us), "RTL")
+
+
+def reposition(g: GroundStationProtocol, speed: float, flags: float, _p3: float, yaw_deg: float,
+               lat_deg: float, lon_deg: float, alt_amsl_m: float) -> Outcome:
+    """MAV_CMD_DO_REPOSITION (MAVSDK's goto_location): fly to lat, lon, alt (AMSL) and hold there;
+    NaN fields keep the current value (PX4)."""
+    target = g.ap.global_to_local(lat_deg, lon_deg, alt_amsl_m)
+    if target is None:
+        return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, "goto: no position yet")
+    if any(math.isinf(v) for v in (lat_deg, lon_deg, alt_amsl_m, yaw_deg)):
+        return g.refuse(M.MAV_RESULT_DENIED, "goto: parameter not finite")
+    if math.hypot(target[0] - g.ap.state.position_m[0], target[1] - g.ap.state.position_m[1]) > MAX_GOTO_M:
+        return g.refuse(M.MAV_RESULT_DENIED, f"goto: target more than {MAX_GOTO_M:g} m away")
+    yaw = math.radians(yaw_deg) if math.isfinite(yaw_deg) else math.nan
+    return _mode_outcome(g, g.ap.goto(g.time_us, target, yaw), "goto")
 
 
 def set_message_interval(g: GroundStationProtocol, msg_id: float, interval_us: float) -> Outcome:
@@ -106,10 +159,15 @@ def excite(g: GroundStationProtocol, start: float) -> Outcome:
 class Command(NamedTuple):
     handler: Callable[..., Outcome]
     n_params: int                    # how many of param1..7 it uses
+    nan_ok: frozenset[int] = frozenset()   # which of them (0-based) may be NaN ("unset", MAVLink's convention)
 
 
 COMMANDS = {
-    M.MAV_CMD_COMPONENT_ARM_DISARM: Command(arm, 1),
+    M.MAV_CMD_COMPONENT_ARM_DISARM: Command(arm, 2, frozenset({1})),
+    M.MAV_CMD_NAV_TAKEOFF: Command(takeoff, 7, frozenset(range(7))),
+    M.MAV_CMD_NAV_LAND: Command(land, 0),
+    M.MAV_CMD_NAV_RETURN_TO_LAUNCH: Command(return_to_launch, 0),
+    M.MAV_CMD_DO_REPOSITION: Command(reposition, 7, frozenset(range(7))),
     M.MAV_CMD_DO_SET_MODE: Command(set_mode, 3),
     M.MAV_CMD_SET_MESSAGE_INTERVAL: Command(set_message_interval, 2),
     M.MAV_CMD_GET_MESSAGE_INTERVAL: Command(get_message_interval, 1),

@@ -19,9 +19,8 @@ from typing import Any, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fc_firmware.commander import Commander
+from fc_firmware.autopilot import Autopilot
 from fc_firmware.estimate_monitor import ConvergenceMonitor
-from fc_firmware.flight_controller import FlightController
 from fc_firmware.mavlink import messages
 from fc_firmware.mavlink.commands import COMMANDS, Outcome
 from fc_firmware.mavlink.param_service import ParamAnswer, ParamService
@@ -32,6 +31,9 @@ from simlink.framing import statustext
 
 M = mavlink2
 INERTIA_NAMES = ("EST_JX", "EST_JY", "EST_CONV", "EST_MODE")
+GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_INT,
+                 M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+RELATIVE_ALT_FRAMES = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 
 
 @dataclass
@@ -71,20 +73,28 @@ def addressed_to(m: Any, system_id: int, component_id: int) -> bool:
 
 
 class GroundStationProtocol:
-    def __init__(self, fc: FlightController, system_id: int = 1, component_id: int = 1) -> None:
-        self.fc = fc
+    def __init__(self, autopilot: Autopilot, system_id: int = 1, component_id: int = 1) -> None:
+        self.ap = autopilot
+        self.fc = autopilot.fc                 # the inner loop (attitude, estimates, mixer)
         self.system_id = system_id
         self.component_id = component_id
         self.counters = Counters()
-        self.commander = Commander(fc.params)
-        self.params = ParamService(fc.params)
+        self.commander = autopilot.commander
+        self.params = ParamService(autopilot.params)
         self.streams = StreamSchedule()
         self.reporter = StatusReporter()
         self.estimates = ConvergenceMonitor()
-        self.plant_ok = False
         self.time_us = 0
         self.ignored = 0                # messages for another system or component
         self._text_id = 0
+
+    @property
+    def plant_ok(self) -> bool:
+        return self.ap.plant_ok
+
+    @plant_ok.setter
+    def plant_ok(self, ok: bool) -> None:
+        self.ap.plant_ok = ok
 
     # -- events ------------------------------------------------------------------------------
     def status_text(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
@@ -159,7 +169,20 @@ class GroundStationProtocol:
         return []
 
     def _on_command_int(self, m: Any) -> list[Reply]:
-        return self._command(m.command, (m.param1, m.param2, m.param3, m.param4, float(m.x), float(m.y), m.z), m)
+        """COMMAND_INT: x, y are degE7 in the global frames (given to the handlers in degrees), z is
+        AMSL in MAV_FRAME_GLOBAL(_INT), relative to home in the *_RELATIVE_ALT frames."""
+        x, y, z = float(m.x), float(m.y), m.z
+        if m.frame in GLOBAL_FRAMES:
+            x, y = x * 1e-7, y * 1e-7
+            home = self.ap.home_amsl_m()
+            if m.frame in RELATIVE_ALT_FRAMES and home is not None:
+                z = z + home
+        return self._command(m.command, (m.param1, m.param2, m.param3, m.param4, x, y, z), m)
+
+    def _on_set_mode(self, m: Any) -> list[Reply]:
+        """The legacy SET_MODE message (custom mode in PX4's encoding); answered like DO_SET_MODE."""
+        return self._command(M.MAV_CMD_DO_SET_MODE, (float(m.base_mode), float((m.custom_mode >> 16) & 0xFF),
+                                                     float((m.custom_mode >> 24) & 0xFF), 0.0, 0.0, 0.0, 0.0), m)
 
     def _on_command_long(self, m: Any) -> list[Reply]:
         return self._command(m.command, (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7), m)
@@ -169,7 +192,7 @@ class GroundStationProtocol:
         if entry is None:
             self.counters.rejected_commands += 1
             outcome = Outcome(M.MAV_RESULT_UNSUPPORTED, [])
-        elif not all(math.isfinite(v) for v in p[:entry.n_params]):
+        elif not all(math.isfinite(v) or k in entry.nan_ok for k, v in enumerate(p[:entry.n_params])):
             outcome = self.refuse(M.MAV_RESULT_DENIED, f"command {command}: parameter not finite")
         else:
             outcome = entry.handler(self, *p[:entry.n_params])
@@ -178,13 +201,6 @@ class GroundStationProtocol:
                 + [Reply(b, to_sender=False) for b in outcome.broadcast])
 
     # -- the flight loop's view --------------------------------------------------------------
-    def setpoint(self, now_us: int):
-        """The setpoint for this iteration, by mode and failsafe (see :mod:`fc_firmware.commander`)."""
-        sp = self.commander.update(now_us, self.fc.armed)
-        for notice in self.commander.take_notices():
-            self.reporter.say(notice.severity, notice.text)
-        return sp
-
     # -- telemetry ---------------------------------------------------------------------------
     def telemetry(self, now_us: int) -> list:
         """Messages due at ``now_us`` (simulation time) for every GCS peer, STATUSTEXTs first."""

@@ -1,0 +1,264 @@
+"""The autopilot: PX4's roles around the paper's attitude loop, one step per iteration (pure).
+
+    commander ── mode, failsafes, arming ──┐
+    navigator (auto modes) ─┐               │
+    sticks / offboard ──────┴─> trajectory ─┴─> position control ─> tilt refs + thrust ─┐
+                                     (attitude modes: tilt refs + climb rate) ──────────┴─> FlightController
+    land detector <── thrust, speeds                      battery <── rotor speeds ─────┘
+
+Whatever the mode, :class:`~fc_firmware.flight_controller.FlightController` (fixed, MIAC or
+MRAC tilt control, the mixer) is the inner loop, and its inertia estimates stay live. STABILIZED
+and attitude OFFBOARD setpoints keep the paper's height loop, so the paper's figure scenarios fly
+exactly as before; position modes command the thrust from the vertical velocity loop instead.
+No I/O, no clocks: time is the sample's.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from fc_firmware.battery import BatterySim, BatteryState
+from fc_firmware.commander import (FAILSAFES, MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_OFFBOARD, MODE_POSCTL,
+                                   MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF, Commander, Situation, Verdict)
+from fc_firmware.control.position import AttitudeSetpoint, Limits, PositionController, Setpoint, State
+from fc_firmware.flight_controller import FlightController, Sample, StepOutput
+from fc_firmware.land_detector import LandDetector, LandInput
+from fc_firmware.manual_tasks import altitude_task, position_task
+from fc_firmware.navigator import Navigator, NavOutput, Task
+from fc_firmware.params import ParamTable
+from fc_firmware.records import NavRecord
+from fc_firmware.setpoints import TiltSetpoint
+from simlink.geo import GeoPoint, to_global, to_local
+from simlink.rotation import quat_to_euler
+
+GRAVITY_M_S2 = 9.81
+NAN = math.nan
+LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 1, 2, 3, 4     # MAV_LANDED_STATE
+STICK_TAKEOFF_M_S = 0.3       # a climb command above this takes off from the ground in a stick mode
+
+
+class Home(NamedTuple):
+    north_m: float
+    east_m: float
+    down_m: float
+    yaw_rad: float
+
+
+class Autopilot:
+    def __init__(self, params: ParamTable) -> None:
+        self.params = params
+        self.fc = FlightController(params)
+        self.commander = Commander(params)
+        self.navigator = Navigator(params)
+        self.position = PositionController(params)
+        self.land = LandDetector(params)
+        self.battery = BatterySim(params)
+        self.battery_state: BatteryState = self.battery.state
+        self.home: Home | None = None
+        self.origin: GeoPoint | None = None      # the local NED origin (set by the shell from the first sample)
+        self.plant_ok = False
+        self.state = State((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
+        self.last: StepOutput | None = None
+        self._started = False
+        self._mode_seen: int | None = None
+        self._hold: tuple[float, float, float] = (NAN, NAN, NAN)    # stick modes: position held at centre
+        self._pos_out: AttitudeSetpoint | None = None
+        self._traj: Setpoint | None = None
+        self._nav: NavOutput | None = None
+
+    # -- requests (ground station, schedule) ---------------------------------------------------
+    def situation(self) -> Situation:
+        return Situation(self.fc.armed, self.land.landed, self.plant_ok, self.battery_state.warning)
+
+    def arm(self) -> Verdict:
+        verdict = self.commander.may_arm(self.situation())
+        if verdict.accepted and not self.fc.armed:
+            self.fc.arm()
+            self.position.reset()
+            self._set_home()
+        return verdict
+
+    def disarm(self, force: bool = False) -> Verdict:
+        verdict = self.commander.may_disarm(self.situation(), force)
+        if verdict.accepted:
+            self.fc.disarm()
+        return verdict
+
+    def set_mode(self, mode: int, now_us: int) -> Verdict:
+        return self.commander.request_mode(mode, now_us, self.situation())
+
+    def takeoff(self, now_us: int, altitude_m: float | None = None) -> Verdict:
+        verdict = self.set_mode(MODE_TAKEOFF, now_us)
+        if verdict.accepted:
+            self._mode_seen = MODE_TAKEOFF
+            self.navigator.takeoff(self.state, self._home_down(), altitude_m)
+        return verdict
+
+    def goto(self, now_us: int, target_m: tuple[float, float, float], yaw_rad: float = NAN) -> Verdict:
+        """Fly to ``target_m`` (NED) and hold there (MAV_CMD_DO_REPOSITION); only in the air."""
+        if not self.fc.armed or self.land.landed:
+            return Verdict(False, "goto: not flying")
+        verdict = self.set_mode(MODE_HOLD, now_us)
+        if verdict.accepted:
+            self._mode_seen = MODE_HOLD
+            self.navigator.loiter(self.state, target_m, yaw_rad)
+        return verdict
+
+    # -- one iteration -------------------------------------------------------------------------
+    def step(self, s: Sample) -> StepOutput:
+        p = self.params
+        dt = p["VEH_PERIOD_US"] * 1e-6
+        if not self._started:
+            self._started = True
+            if p["VEH_ARM_START"]:        # the scenario starts armed in the air (the paper's figures)
+                self.fc.arm()
+                self.land.reset(landed=False)
+                self._set_home(s)
+        phi, theta, psi = quat_to_euler(*s.q)
+        self.state = State((s.north_east_m[0], s.north_east_m[1], s.z_m), s.velocity_ned_m_s, psi)
+        c = self.commander
+        c.update(s.time_us, self.situation())
+        if c.take_disarm():
+            self.fc.disarm()
+        if c.nav_mode != self._mode_seen:
+            self._enter(c.nav_mode)
+        setpoint, idle = self._setpoint(s, dt)
+        out = self.fc.step(s, setpoint, idle=idle)
+        self._update_land_detector(s.time_us, out)
+        self.battery_state = self.battery.update(dt, (out.control.omega1_rad_s, out.control.omega2_rad_s,
+                                                      out.control.omega3_rad_s, out.control.omega4_rad_s),
+                                                 p["MOT_D"])
+        self.last = out._replace(nav=self._record())
+        return self.last
+
+    def _enter(self, mode: int) -> None:
+        """Start what ``mode`` needs (the navigator's task, the stick modes' hold point)."""
+        self._mode_seen = mode
+        s, nav = self.state, self.navigator
+        self._hold = s.position_m
+        if mode == MODE_TAKEOFF:
+            nav.takeoff(s, self._home_down())
+        elif mode == MODE_HOLD:
+            nav.loiter(s)
+        elif mode == MODE_LAND:
+            nav.land(s)
+        elif mode == MODE_RTL:
+            home = self.home or Home(0.0, 0.0, 0.0, 0.0)
+            nav.rtl(s, (home.north_m, home.east_m, home.down_m))
+        else:
+            nav.stop()
+
+    def _setpoint(self, s: Sample, dt: float) -> tuple[TiltSetpoint, bool]:
+        """The inner loop's setpoint for this iteration, and whether the rotors only idle."""
+        c, mode = self.commander, self.commander.nav_mode
+        landed = self.fc.armed and self.land.landed
+        self._pos_out, self._nav = None, None
+        if mode == MODE_STABILIZED:
+            sp = c.sticks.setpoint
+            return sp, landed and not sp.climb_m_s > STICK_TAKEOFF_M_S
+        if mode == MODE_OFFBOARD:
+            sp = c.offboard.setpoint
+            if isinstance(sp, TiltSetpoint):
+                return sp, landed and not sp.climb_m_s > STICK_TAKEOFF_M_S
+            return self._fly(sp, None, dt), landed and not _climbs(sp, self.state)
+        if mode in (MODE_ALTCTL, MODE_POSCTL):
+            sticks = c.sticks.setpoint
+            if landed and not sticks.climb_m_s > STICK_TAKEOFF_M_S:
+                self._hold = self.state.position_m
+                return TiltSetpoint(), True
+            task = altitude_task if mode == MODE_ALTCTL else position_task
+            traj, self._hold, tilt = task(self.params, self.state, sticks, self._hold)
+            return self._fly(traj, None, dt, tilt), False
+        nav = self.navigator.update(self.state, self.land.landed, self._home_down())
+        self._nav = nav
+        if nav.task is Task.TAKEOFF and nav.done:
+            c.takeoff_done()
+            self._mode_seen = MODE_HOLD
+            self.navigator.hold_target(self.state)
+        if landed and (nav.task in (Task.LAND, Task.RTL_LAND, Task.IDLE) or mode == MODE_HOLD):
+            return TiltSetpoint(), True
+        return self._fly(nav.setpoint, nav.limits, dt), False
+
+    def _fly(self, sp: Setpoint, limits: Limits | None, dt: float,
+             tilt: tuple[float, float] | None = None) -> TiltSetpoint:
+        if self.land.landed:               # leaving the ground: start the integrators from zero
+            self.position.reset()
+        out = self.position.update(self.state, sp, dt, limits, tilt)
+        self._pos_out = out
+        self._traj = sp
+        return TiltSetpoint(out.roll_rad, out.pitch_rad, out.yaw_rate_rad_s, 0.0, out.thrust_n)
+
+    def _update_land_detector(self, now_us: int, out: StepOutput) -> None:
+        p = self.params
+        hover_n = p["VEH_MASS"] * GRAVITY_M_S2
+        v = self.state.velocity_m_s
+        nav = self._nav
+        climbing = bool(nav and nav.climbing) or out.control.u1_n > hover_n * 1.05 and not self.land.landed
+        climbing = climbing or (self.land.landed and self._wants_up())
+        self.land.update(now_us, LandInput(self.fc.armed, v[2], math.hypot(v[0], v[1]),
+                                           out.control.u1_n / hover_n if self.fc.armed else 0.0,
+                                           bool(nav and nav.descending), climbing))
+
+    def _wants_up(self) -> bool:
+        """A take-off is commanded from the ground (thrust above hover from a position loop)."""
+        out = self._pos_out
+        return out is not None and out.thrust_n > self.params["VEH_MASS"] * GRAVITY_M_S2
+
+    # -- bookkeeping ---------------------------------------------------------------------------
+    def _set_home(self, s: Sample | None = None) -> None:
+        pos = self.state.position_m if s is None else (s.north_east_m[0], s.north_east_m[1], s.z_m)
+        yaw = self.state.yaw_rad if s is None else quat_to_euler(*s.q)[2]
+        self.home = Home(pos[0], pos[1], pos[2], yaw)
+
+    def _home_down(self) -> float:
+        return self.home.down_m if self.home else self.state.position_m[2]
+
+    def home_amsl_m(self) -> float | None:
+        """Home's altitude above mean sea level (the origin's before arming), or None."""
+        if self.origin is None:
+            return None
+        return self.origin.alt_m - (self.home.down_m if self.home else 0.0)
+
+    def home_global(self) -> GeoPoint | None:
+        if self.origin is None or self.home is None:
+            return None
+        return to_global(self.origin, self.home.north_m, self.home.east_m, self.home.down_m)
+
+    def global_to_local(self, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> tuple[float, float, float] | None:
+        """NED of a geographic point; a NaN coordinate keeps the vehicle's current one. None without an origin."""
+        if self.origin is None:
+            return None
+        here = self.state.position_m
+        north, east, down = to_local(self.origin, GeoPoint(lat_deg if math.isfinite(lat_deg) else self.origin.lat_deg,
+                                                          lon_deg if math.isfinite(lon_deg) else self.origin.lon_deg,
+                                                          alt_amsl_m if math.isfinite(alt_amsl_m) else 0.0))
+        return (north if math.isfinite(lat_deg) else here[0], east if math.isfinite(lon_deg) else here[1],
+                down if math.isfinite(alt_amsl_m) else here[2])
+
+    def landed_state(self) -> int:
+        if not self.fc.armed or self.land.landed:
+            return LANDED_ON_GROUND
+        nav = self._nav
+        if nav is not None and nav.task is Task.TAKEOFF:
+            return LANDED_TAKEOFF
+        if nav is not None and nav.descending:
+            return LANDED_LANDING
+        return LANDED_IN_AIR
+
+    def _record(self) -> NavRecord:
+        s, b, home = self.state, self.battery_state, self.home
+        traj = self._traj if self._pos_out is not None else None
+        pos_ref = traj.position_m if traj is not None else (NAN, NAN, NAN)
+        vel_ref = self._pos_out.velocity_sp_m_s if self._pos_out is not None else (NAN, NAN, NAN)
+        yaw_ref = traj.yaw_rad if traj is not None else NAN
+        h = (home.north_m, home.east_m, home.down_m) if home else (NAN, NAN, NAN)
+        return NavRecord(s.position_m[0], s.position_m[1], *s.velocity_m_s, *pos_ref, *vel_ref, yaw_ref,
+                         float(self.commander.nav_mode), float(self.landed_state()),
+                         float(FAILSAFES[self.commander.failsafe]), b.voltage_v, b.current_a, b.used_mah,
+                         b.remaining, *h)
+
+
+def _climbs(sp: Setpoint, s: State) -> bool:
+    """Does this trajectory setpoint ask to leave the ground (upwards position or velocity)?"""
+    z, vz = sp.position_m[2], sp.velocity_m_s[2]
+    return (math.isfinite(z) and z < s.position_m[2] - 0.1) or (math.isfinite(vz) and vz < -0.1)
