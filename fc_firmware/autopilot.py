@@ -15,6 +15,7 @@ No I/O, no clocks: time is the sample's.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import NamedTuple
 
 from fc_firmware.battery import BatterySim, BatteryState
@@ -35,6 +36,7 @@ GRAVITY_M_S2 = 9.81
 NAN = math.nan
 LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 1, 2, 3, 4     # MAV_LANDED_STATE
 STICK_TAKEOFF_M_S = 0.3       # a climb command above this takes off from the ground in a stick mode
+TOUCHDOWN_THRUST = 0.2        # thrust / hover thrust once a descent has ground contact (below LNDMC_LOW_T_THR)
 
 
 class Home(NamedTuple):
@@ -64,6 +66,7 @@ class Autopilot:
         self._hold: tuple[float, float, float] = (NAN, NAN, NAN)    # stick modes: position held at centre
         self._pos_out: AttitudeSetpoint | None = None
         self._traj: Setpoint | None = None
+        self._scripted: Setpoint | None = None   # an onboard offboard setpoint (scenario schedule)
         self._nav: NavOutput | None = None
 
     # -- requests (ground station, schedule) ---------------------------------------------------
@@ -104,26 +107,38 @@ class Autopilot:
             self.navigator.loiter(self.state, target_m, yaw_rad)
         return verdict
 
+    def fly_scripted(self, now_us: int, sp: Setpoint) -> Verdict:
+        """From now on feed ``sp`` as the offboard setpoint every iteration and fly OFFBOARD."""
+        self._scripted = sp
+        self.commander.offboard.accept(sp, now_us, "schedule")
+        return self.set_mode(MODE_OFFBOARD, now_us)
+
     # -- one iteration -------------------------------------------------------------------------
     def step(self, s: Sample) -> StepOutput:
         p = self.params
         dt = p["VEH_PERIOD_US"] * 1e-6
         if not self._started:
             self._started = True
+            self._set_home(s)             # home: the first position (PX4), set again at arming
             if p["VEH_ARM_START"]:        # the scenario starts armed in the air (the paper's figures)
                 self.fc.arm()
                 self.land.reset(landed=False)
-                self._set_home(s)
         phi, theta, psi = quat_to_euler(*s.q)
         self.state = State((s.north_east_m[0], s.north_east_m[1], s.z_m), s.velocity_ned_m_s, psi)
         c = self.commander
+        if self._scripted is not None and c.nav_mode == MODE_OFFBOARD:
+            c.offboard.accept(self._scripted, s.time_us, "schedule")
         c.update(s.time_us, self.situation())
         if c.take_disarm():
             self.fc.disarm()
         if c.nav_mode != self._mode_seen:
             self._enter(c.nav_mode)
         setpoint, idle = self._setpoint(s, dt)
-        out = self.fc.step(s, setpoint, idle=idle)
+        if self.land.ground_contact and self._nav is not None and self._nav.descending:
+            # touching down: thrust to the land detector's "maybe landed" level (as PX4), so landing
+            # is confirmed within LNDMC_TRIG_TIME instead of waiting for the integrator to unwind
+            setpoint = replace(setpoint, thrust_n=TOUCHDOWN_THRUST * p["VEH_MASS"] * GRAVITY_M_S2)
+        out = self.fc.step(s, setpoint, idle=idle, estimate=not self.land.ground_contact)
         self._update_land_detector(s.time_us, out)
         self.battery_state = self.battery.update(dt, (out.control.omega1_rad_s, out.control.omega2_rad_s,
                                                       out.control.omega3_rad_s, out.control.omega4_rad_s),
@@ -153,16 +168,15 @@ class Autopilot:
         c, mode = self.commander, self.commander.nav_mode
         landed = self.fc.armed and self.land.landed
         self._pos_out, self._nav = None, None
+        sticks = c.sticks.setpoint if isinstance(c.sticks.setpoint, TiltSetpoint) else TiltSetpoint()
         if mode == MODE_STABILIZED:
-            sp = c.sticks.setpoint
-            return sp, landed and not sp.climb_m_s > STICK_TAKEOFF_M_S
+            return sticks, landed and not sticks.climb_m_s > STICK_TAKEOFF_M_S
         if mode == MODE_OFFBOARD:
             sp = c.offboard.setpoint
             if isinstance(sp, TiltSetpoint):
                 return sp, landed and not sp.climb_m_s > STICK_TAKEOFF_M_S
             return self._fly(sp, None, dt), landed and not _climbs(sp, self.state)
         if mode in (MODE_ALTCTL, MODE_POSCTL):
-            sticks = c.sticks.setpoint
             if landed and not sticks.climb_m_s > STICK_TAKEOFF_M_S:
                 self._hold = self.state.position_m
                 return TiltSetpoint(), True

@@ -3,14 +3,19 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from fc_firmware.params import ParamError, ParamTable
 
 FIRMWARE_KEYS = ("params", "schedule")
-SCHEDULE_KEYS = ("t_s", "params", "command")
-COMMANDS = ("apply_inertia", "arm", "disarm")
+SCHEDULE_KEYS = ("t_s", "params", "command", "target_m", "velocity_m_s", "altitude_m", "yaw_deg")
+COMMANDS = ("apply_inertia", "arm", "disarm", "takeoff", "land", "rtl", "hold", "goto", "offboard_velocity",
+            "offboard_position")
+#: the extra keys each command takes (vectors of 3 numbers, NED), all others refused
+COMMAND_KEYS = {"takeoff": ("altitude_m",), "goto": ("target_m", "yaw_deg"),
+                "offboard_velocity": ("velocity_m_s", "yaw_deg"), "offboard_position": ("target_m", "yaw_deg")}
+VECTOR_LIMIT = 10_000.0
 
 
 @dataclass(frozen=True)
@@ -20,6 +25,7 @@ class ScheduledAction:
     time_us: int
     params: dict[str, float]
     command: str | None
+    args: dict[str, Any] = field(default_factory=dict)     # the command's keys (COMMAND_KEYS)
 
 
 class ConfigError(ValueError):
@@ -72,10 +78,30 @@ def _parse_schedule(table: ParamTable, entries: Any, path: str) -> list[Schedule
         command = e.get("command")
         if command is not None and command not in COMMANDS:
             raise ConfigError(f"{where} command = {command!r}: expected one of {', '.join(COMMANDS)}")
+        args = {k: v for k, v in e.items() if k not in ("t_s", "params", "command")}
+        allowed = COMMAND_KEYS.get(command or "", ())
+        for key, value in args.items():
+            if key not in allowed:
+                raise ConfigError(f"{where} {key!r} does not go with command {command!r}"
+                                  + (f" (it takes: {', '.join(allowed)})" if allowed else ""))
+            _check_arg(where, key, value)
+        for key in ("target_m", "velocity_m_s"):
+            if key in allowed and key not in args:
+                raise ConfigError(f"{where} command {command!r} needs {key} = [north, east, down]")
         params = e.get("params", {})
         _check_params(table, params, where)
-        out.append(ScheduledAction(round(t * 1e6), dict(params), command))
+        out.append(ScheduledAction(round(t * 1e6), dict(params), command, args))
     return sorted(out, key=lambda a: a.time_us)
+
+
+def _check_arg(where: str, key: str, value: Any) -> None:
+    def number(v: Any) -> bool:
+        return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) and abs(v) <= VECTOR_LIMIT
+    if key in ("target_m", "velocity_m_s"):
+        if not (isinstance(value, list) and len(value) == 3 and all(number(v) for v in value)):
+            raise ConfigError(f"{where} {key} = {value!r}: expected [north, east, down], finite, |v| <= {VECTOR_LIMIT:g}")
+    elif not number(value):
+        raise ConfigError(f"{where} {key} = {value!r}: expected a finite number")
 
 
 def load_firmware_table(table: ParamTable, path: str) -> list[ScheduledAction]:

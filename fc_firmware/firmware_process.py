@@ -21,7 +21,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fc_firmware import schedule as schedule_mod
 from fc_firmware.config import ScheduledAction
 from fc_firmware.control.tilt_axis import MODE_NAMES
-from fc_firmware.flight_controller import FlightController, StepOutput
+from fc_firmware.autopilot import Autopilot
+from fc_firmware.flight_controller import StepOutput
 from fc_firmware.flightlog import FlightLog
 from fc_firmware.loop_stats import LoopStats, report_due
 from fc_firmware.mavlink.gcs_links import GcsLinks
@@ -36,14 +37,15 @@ log = logger("fc")
 
 
 class FirmwareProcess:
-    def __init__(self, args: argparse.Namespace, fc: FlightController,
+    def __init__(self, args: argparse.Namespace, ap: Autopilot,
                  schedule: list[ScheduledAction] | None = None) -> None:
         self.args = args
-        self.fc = fc
+        self.ap = ap
+        self.fc = ap.fc                    # the inner loop
         self.schedule = schedule_mod.Schedule(schedule)
         self.clock = TimeBase()
         self.system_id = 1 + args.instance
-        self.gcs = GroundStationProtocol(fc, system_id=self.system_id)
+        self.gcs = GroundStationProtocol(ap, system_id=self.system_id)
         self.links = GcsLinks(self.gcs, log)
         if args.gcs:
             self.links.open(args.bind, [("gcs", args.gcs_port, args.gcs_remote), ("api", args.api_port, args.api_remote)],
@@ -109,14 +111,14 @@ class FirmwareProcess:
         else:
             if self.origin is None:
                 self.origin = Origin.of(m)
+                self.ap.origin = self.origin.geo
+            self.ap.plant_ok = True
             for action in self.schedule.due(t_us):
-                for text in schedule_mod.apply(action, self.fc):
+                for text in schedule_mod.apply(action, self.ap, t_us):
                     self.event(t_us, text)
-            self.gcs.plant_ok = True
             self.links.serve(t_us)
-            setpoint = self.gcs.setpoint(t_us)
             t0 = time.perf_counter_ns()
-            out = self.fc.step(sample, setpoint)
+            out = self.ap.step(sample)
             dt = time.perf_counter_ns() - t0
             self.stats.compute_ns.append(dt)
             if dt > period * 1000:
@@ -124,8 +126,10 @@ class FirmwareProcess:
             controls = out.controls
             for text in out.events:
                 self.event(t_us, text)
+            for notice in self.ap.commander.take_notices():
+                self.event(t_us, notice.text, notice.severity)
             if self.flog:        # logged before the plant gets the answer: whatever it applied, the log holds
-                self.flog.record(t_us, out.control, out.roll + out.pitch)
+                self.flog.record(t_us, out.control, out.roll + out.pitch, out.nav)
         self.last_controls = controls
         mode = ARMED_BIT if self.fc.armed else 0
         flags = LOCKSTEP_FLAG if self.args.lockstep else 0

@@ -134,10 +134,12 @@ class FlightController:
         return jx, jy
 
     # -- one loop iteration --------------------------------------------------------------------
-    def step(self, s: Sample, setpoint: TiltSetpoint = TiltSetpoint(), idle: bool = False) -> StepOutput:
+    def step(self, s: Sample, setpoint: TiltSetpoint = TiltSetpoint(), idle: bool = False,
+             estimate: bool = True) -> StepOutput:
         """One iteration. ``setpoint``: tilt references, yaw rate, and either a climb rate for the
         paper's height loop or (``thrust_n`` set) the collective thrust of the position loops.
-        ``idle``: armed on the ground, rotors at MOT_IDLE, control laws held at zero."""
+        ``idle``: armed on the ground, rotors at MOT_IDLE, control laws held at zero. ``estimate``
+        False: the inertia estimates hold (ground contact: the samples are not free flight)."""
         p = self.params
         if p.revision != self._revision:
             self.configure()
@@ -173,8 +175,8 @@ class FlightController:
             self._limit = (0, 0, 0, 0)
         elif self.armed:
             u1 = self.height.update(z_ref, s.z_m) if setpoint.thrust_n is None else setpoint.thrust_n
-            u2, why_roll = self.roll.update(ref_roll, phi, dphi, self._u_applied[1], lim[1])
-            u3, why_pitch = self.pitch.update(ref_pitch, theta, dtheta, self._u_applied[2], lim[2])
+            u2, why_roll = self.roll.update(ref_roll, phi, dphi, self._u_applied[1], lim[1], estimate)
+            u3, why_pitch = self.pitch.update(ref_pitch, theta, dtheta, self._u_applied[2], lim[2], estimate)
             u4 = self.yaw.update(setpoint.yaw_rate_rad_s, dpsi)
             why = why_roll or why_pitch
             if why:

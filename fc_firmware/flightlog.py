@@ -18,12 +18,12 @@ import struct
 from pymavlink.dialects.v20 import common as mavlink2
 
 from simlink.framing import pack, statustext
-from fc_firmware.records import ADAPT_FIELDS, CONTROL_FIELDS
+from fc_firmware.records import ADAPT_FIELDS, CONTROL_FIELDS, NAV_FIELDS
 
 LOG_NAME = "FC"
-CONTROL_ARRAY, ADAPT_ARRAY = 1, 2
+CONTROL_ARRAY, ADAPT_ARRAY, NAV_ARRAY = 1, 2, 3
 
-ARRAYS = {CONTROL_ARRAY: CONTROL_FIELDS, ADAPT_ARRAY: ADAPT_FIELDS}
+ARRAYS = {CONTROL_ARRAY: CONTROL_FIELDS, ADAPT_ARRAY: ADAPT_FIELDS, NAV_ARRAY: NAV_FIELDS}
 MAX_FIELDS = 58  # DEBUG_FLOAT_ARRAY.data length
 assert all(len(f) <= MAX_FIELDS for f in ARRAYS.values())
 
@@ -42,9 +42,12 @@ class FlightLog:
     def _add(self, time_us: int, msg) -> None:
         self._pending.append(struct.pack(">Q", time_us) + pack(msg, self._mav))
 
-    def record(self, time_us: int, control: tuple[float, ...], adapt: tuple[float, ...]) -> None:
-        """Write one iteration: the values of :data:`CONTROL_FIELDS` and :data:`ADAPT_FIELDS`."""
-        for array_id, values in ((CONTROL_ARRAY, control), (ADAPT_ARRAY, adapt)):
+    def record(self, time_us: int, control: tuple[float, ...], adapt: tuple[float, ...],
+               nav: tuple[float, ...] | None = None) -> None:
+        """Write one iteration: the values of :data:`CONTROL_FIELDS`, :data:`ADAPT_FIELDS` and
+        (when given) :data:`NAV_FIELDS`."""
+        arrays = ((CONTROL_ARRAY, control), (ADAPT_ARRAY, adapt)) + (((NAV_ARRAY, nav),) if nav is not None else ())
+        for array_id, values in arrays:
             data = list(values) + [0.0] * (MAX_FIELDS - len(values))
             self._add(time_us, mavlink2.MAVLink_debug_float_array_message(time_us, LOG_NAME.encode(), array_id, data))
         self.flush()

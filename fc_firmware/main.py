@@ -13,7 +13,7 @@ import sys
 
 from fc_firmware.config import ConfigError, load_firmware_table
 from fc_firmware.firmware_process import FirmwareProcess, log
-from fc_firmware.flight_controller import FlightController
+from fc_firmware.autopilot import Autopilot
 from fc_firmware.param_table import make_param_table
 from fc_firmware.mavlink import signing
 from fc_firmware.params import ParamError
@@ -48,7 +48,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="MAVLink 2 signing key file (64 hex digits or a passphrase): state-changing messages must be signed")
 
 
-def build_controller(args: argparse.Namespace) -> tuple[FlightController, list]:
+def build_controller(args: argparse.Namespace) -> tuple[Autopilot, list]:
     table = make_param_table()
     schedule = load_firmware_table(table, args.scenario) if args.scenario else []
     for item in args.param:
@@ -59,7 +59,7 @@ def build_controller(args: argparse.Namespace) -> tuple[FlightController, list]:
             table.set(name.strip().upper(), float(value))
         except ValueError as exc:
             raise ConfigError(f"--param {item!r}: {exc}") from None
-    return FlightController(table), schedule
+    return Autopilot(table), schedule
 
 
 def main(argv: list[str] | None = None) -> int:

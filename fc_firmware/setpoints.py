@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fc_firmware.control.position import Setpoint as Trajectory
 from fc_firmware.params import Param, ParamGroup
 from simlink.rotation import quat_to_euler
 
@@ -102,17 +103,18 @@ def from_manual_control(m, p) -> TiltSetpoint:
 
 
 class SetpointStream:
-    """The newest accepted setpoint and its proof of life (simulation time, us)."""
+    """The newest accepted setpoint and its proof of life (simulation time, us). Sticks give tilt
+    setpoints; an offboard stream either kind (the newest wins)."""
 
     def __init__(self) -> None:
-        self.setpoint = TiltSetpoint()
+        self.setpoint: TiltSetpoint | Trajectory = TiltSetpoint()
         self.last_us: int | None = None
         self.source = ""
         self.lost = False
         self.accepted = 0
         self.rejected = 0
 
-    def accept(self, sp: TiltSetpoint, now_us: int, source: str) -> None:
+    def accept(self, sp: TiltSetpoint | Trajectory, now_us: int, source: str) -> None:
         self.setpoint, self.last_us, self.source, self.lost = sp, now_us, source, False
         self.accepted += 1
 

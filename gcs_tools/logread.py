@@ -45,9 +45,12 @@ def read_log(path: str) -> FlightData:
                 rows[m.array_id].append(m.data[:len(ARRAYS[m.array_id])])
     finally:
         conn.close()
-    n = min(len(r) for r in rows.values())    # a kill between the two arrays leaves one row short
+    present = {i: r for i, r in rows.items() if r}         # logs from before an array existed lack it
+    n = min((len(r) for r in present.values()), default=0)   # a kill between two arrays leaves one row short
     columns = {}
     for array_id, fields in ARRAYS.items():
+        if array_id not in present:
+            continue
         arr = np.array(rows[array_id][:n], dtype=float).reshape(-1, len(fields))
         columns.update({name: arr[:, i] for i, name in enumerate(fields)})
     return FlightData(np.array(times[1][:n], dtype=np.int64), columns, events)

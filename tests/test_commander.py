@@ -1,13 +1,17 @@
-"""Commander: modes, failsafes and the CRITICAL state on synthetic simulation time (pure)."""
+"""Commander: arming, modes, failsafes and the CRITICAL state on synthetic simulation time (pure)."""
 import pytest
 
-from fc_firmware.commander import (MODE_HOLD, MODE_OFFBOARD, MODE_STABILIZED, Commander, mode_key,
-                                   px4_custom_mode)
+from fc_firmware.commander import (MODE_HOLD, MODE_LAND, MODE_OFFBOARD, MODE_POSCTL, MODE_RTL, MODE_STABILIZED,
+                                   MODE_TAKEOFF, Commander, Situation, mode_key, mode_of_custom, px4_custom_mode)
 from fc_firmware.param_table import make_param_table
 from fc_firmware.setpoints import TiltSetpoint
 
 S = 1_000_000     # us
+T = 10_000
 TILT = TiltSetpoint(roll_rad=0.1)
+FLYING = Situation(armed=True, landed=False, plant_ok=True)
+ON_GROUND = Situation(armed=True, landed=True, plant_ok=True)
+DISARMED = Situation(armed=False, landed=True, plant_ok=True)
 
 
 def commander(**params) -> Commander:
@@ -16,77 +20,150 @@ def commander(**params) -> Commander:
     return Commander(p)
 
 
-def offboard_flight(c: Commander, until_us: int, step_us: int = 10_000, armed: bool = True) -> None:
-    """Setpoints every iteration up to ``until_us``, in OFFBOARD."""
-    for t in range(0, until_us, step_us):
+def offboard_flight(c: Commander, until_us: int) -> None:
+    """Setpoints every iteration up to ``until_us``, in OFFBOARD, flying."""
+    for t in range(0, until_us, T):
         c.offboard.accept(TILT, t, "test")
         if t == 0:
-            assert c.request_mode(MODE_OFFBOARD, t).accepted
-        assert c.update(t, armed) == TILT
+            assert c.request_mode(MODE_OFFBOARD, t, FLYING).accepted
+        c.update(t, FLYING)
+
+
+def texts(c: Commander) -> list[str]:
+    return [n.text for n in c.take_notices()]
 
 
 def test_px4_mode_encoding():
     assert px4_custom_mode(MODE_OFFBOARD) == 6 << 16
     assert px4_custom_mode(MODE_HOLD) == 4 << 16 | 3 << 24
     assert mode_key(4, 3) == MODE_HOLD and mode_key(7, 5) == MODE_STABILIZED
+    for mode in (MODE_TAKEOFF, MODE_LAND, MODE_RTL, MODE_POSCTL):
+        assert mode_of_custom(px4_custom_mode(mode)) == mode
 
 
 def test_offboard_needs_a_fresh_stream_and_unknown_modes_are_refused():
     c = commander()
-    assert c.request_mode(MODE_OFFBOARD, 0) == (False, "offboard: no setpoint stream")
-    assert not c.request_mode(mode_key(4, 4), 0).accepted             # AUTO.MISSION: not supported
+    assert c.request_mode(MODE_OFFBOARD, 0, FLYING) == (False, "offboard: no setpoint stream")
+    assert not c.request_mode(mode_key(4, 4), 0, FLYING).accepted             # AUTO.MISSION: not supported
     c.offboard.accept(TILT, 0, "test")
-    assert not c.request_mode(MODE_OFFBOARD, round(1.5 * S)).accepted  # older than SP_LOSS_T = 1 s
-    assert c.request_mode(MODE_OFFBOARD, S // 2).accepted and c.nav_mode == MODE_OFFBOARD
+    assert not c.request_mode(MODE_OFFBOARD, round(1.5 * S), FLYING).accepted  # older than SP_LOSS_T = 1 s
+    assert c.request_mode(MODE_OFFBOARD, S // 2, FLYING).accepted and c.nav_mode == MODE_OFFBOARD
 
 
-def test_offboard_loss_holds_at_the_timeout_and_is_critical_until_disarmed():
-    c = commander(SP_LOSS_T=0.5)
+def test_arming_needs_plant_and_ground_and_disarm_in_the_air_needs_force():
+    c = commander()
+    assert c.may_arm(Situation(False, True, False)) == (False, "arm: no plant samples")
+    assert c.may_arm(Situation(False, False, True)) == (False, "arm: not on the ground")
+    assert c.may_arm(Situation(False, True, True, battery_warning=2)).reason == "arm: battery critical"
+    assert c.may_arm(DISARMED).accepted
+    assert not c.may_disarm(FLYING, force=False).accepted
+    assert c.may_disarm(FLYING, force=True).accepted and c.may_disarm(ON_GROUND, force=False).accepted
+    assert c.request_mode(MODE_TAKEOFF, 0, DISARMED) == (False, "takeoff: disarmed")
+    assert not c.request_mode(MODE_LAND, 0, ON_GROUND).accepted
+
+
+@pytest.mark.parametrize("took_off, param, wait_s", [(False, "COM_DISARM_PRFLT", 10.0), (True, "COM_DISARM_LAND", 2.0)])
+def test_auto_disarm_after_the_parameter_s_time_on_the_ground(took_off, param, wait_s):
+    c = commander()
+    assert make_param_table()[param] == wait_s
+    c.update(0, ON_GROUND)                        # armed at 0
+    t = 0
+    if took_off:
+        for t in range(T, 5 * S, T):
+            c.update(t, FLYING)
+        t += T
+        c.update(t, ON_GROUND)                    # touchdown
+    since = t                                     # landed (or armed) since
+    while not c.take_disarm():
+        t += T
+        c.update(t, ON_GROUND)
+        assert t - since <= wait_s * S, "no auto-disarm"
+    assert t - since == round(wait_s * S)
+
+
+def test_offboard_loss_holds_then_lands_and_is_critical_until_disarmed():
+    c = commander(SP_LOSS_T=0.5, COM_OF_HOLD_T=2.0)
     offboard_flight(c, S)
-    last = S - 10_000
-    assert c.update(last + S // 2, True) == TILT                      # exactly at the timeout: still fresh
+    last = S - T
+    c.update(last + S // 2, FLYING)                        # exactly at the timeout: still fresh
     assert c.nav_mode == MODE_OFFBOARD and not c.critical(True, True, False)
-    assert c.update(last + S // 2 + 10_000, True) == TiltSetpoint()   # one iteration later: HOLD
+    lost = last + S // 2 + T
+    c.update(lost, FLYING)                                 # one iteration later: HOLD
     assert c.nav_mode == MODE_HOLD and c.critical(True, True, False)
-    assert [n.text for n in c.take_notices()][-1].startswith("setpoint stream lost for 0.5 s")
-    c.update(2 * S, False)                                            # disarmed
+    assert texts(c)[-2].startswith("setpoint stream lost for 0.5 s: failsafe HOLD")
+    c.update(lost + 2 * S - T, FLYING)
+    assert c.nav_mode == MODE_HOLD
+    c.update(lost + 2 * S, FLYING)                         # COM_OF_HOLD_T later: LAND
+    assert c.nav_mode == MODE_LAND and c.critical(True, True, False)
+    c.update(lost + 3 * S, DISARMED)
     assert not c.critical(False, True, False)
-    c.update(3 * S, True)                                             # re-armed: nothing fails now
-    assert not c.critical(True, True, False) and c.nav_mode == MODE_HOLD
+    c.update(lost + 4 * S, ON_GROUND)                      # re-armed: nothing fails now
+    assert not c.critical(True, True, False)
+
+
+@pytest.mark.parametrize("action, mode", [(1, MODE_HOLD), (2, MODE_LAND), (3, MODE_RTL)])
+def test_offboard_loss_action_by_parameter(action, mode):
+    c = commander(COM_OBL_ACT=action)
+    offboard_flight(c, S)
+    c.update(3 * S, FLYING)
+    assert c.nav_mode == mode and c.failsafe == "offboard"
 
 
 def test_an_operator_mode_change_ends_the_failsafe():
     c = commander()
     offboard_flight(c, S)
-    c.update(3 * S, True)
+    c.update(3 * S, FLYING)
     assert c.critical(True, True, False)
-    assert c.request_mode(MODE_STABILIZED, 3 * S).accepted
+    assert c.request_mode(MODE_STABILIZED, 3 * S, FLYING).accepted
     assert not c.critical(True, True, False)
 
 
-def test_stick_loss_levels_and_ends_when_sticks_return():
+def test_stick_loss_is_critical_until_sticks_return():
     c = commander()
     c.sticks.accept(TILT, 0, "test")
-    assert c.update(10_000, True) == TILT
-    assert c.update(S + 20_000, True) == TiltSetpoint() and c.critical(True, True, False)
-    c.sticks.accept(TILT, S + 30_000, "test")
-    assert c.update(S + 30_000, True) == TILT and not c.critical(True, True, False)
+    c.update(T, FLYING)
+    c.update(S + 2 * T, FLYING)
+    assert c.critical(True, True, False) and c.sticks.setpoint == TiltSetpoint()
+    c.sticks.accept(TILT, S + 3 * T, "test")
+    c.update(S + 3 * T, FLYING)
+    assert not c.critical(True, True, False)
 
 
-@pytest.mark.parametrize("action, mode_after", [(0, MODE_STABILIZED), (1, MODE_HOLD)])
-def test_gcs_heartbeat_loss_reports_and_holds_by_parameter(action, mode_after):
+@pytest.mark.parametrize("action, mode_after", [(0, MODE_STABILIZED), (1, MODE_HOLD), (2, MODE_RTL), (3, MODE_LAND)])
+def test_gcs_heartbeat_loss_reports_and_acts_by_parameter(action, mode_after):
     c = commander(GCS_HB_LOSS_T=2.0, GCS_LOSS_ACT=action)
-    c.update(0, True)
-    assert not c.gcs_lost                                             # no GCS heard yet: nothing to lose
+    c.update(0, FLYING)
+    assert not c.gcs_lost                                  # no GCS heard yet: nothing to lose
     c.gcs_heartbeat(S)
-    c.update(3 * S, True)
-    assert not c.gcs_lost                                             # 2 s silent: not yet
-    c.update(3 * S + 1, True)
+    c.update(3 * S, FLYING)
+    assert not c.gcs_lost                                  # 2 s silent: not yet
+    c.update(3 * S + 1, FLYING)
     assert c.gcs_lost and c.nav_mode == mode_after
     assert c.critical(True, True, False) == bool(action)
     c.gcs_heartbeat(4 * S)
     assert not c.gcs_lost and not c.critical(True, True, False)
-    assert [n.text for n in c.take_notices()][-1] == "GCS link regained"
+    assert texts(c)[-1] == "GCS link regained"
+
+
+@pytest.mark.parametrize("action, at_critical, at_emergency", [(0, MODE_STABILIZED, MODE_STABILIZED),
+                                                               (1, MODE_RTL, MODE_RTL), (2, MODE_LAND, MODE_LAND),
+                                                               (3, MODE_RTL, MODE_LAND)])
+def test_battery_failsafe_by_parameter(action, at_critical, at_emergency):
+    c = commander(COM_LOW_BAT_ACT=action)
+    c.update(0, Situation(True, False, True, battery_warning=1))
+    assert c.nav_mode == MODE_STABILIZED and texts(c)[-1] == "battery low"
+    c.update(T, Situation(True, False, True, battery_warning=2))
+    assert c.nav_mode == at_critical
+    c.update(2 * T, Situation(True, False, True, battery_warning=3))
+    assert c.nav_mode == at_emergency
+    assert c.critical(True, True, False) == (action != 0)
+
+
+def test_takeoff_done_holds():
+    c = commander()
+    assert c.request_mode(MODE_TAKEOFF, 0, ON_GROUND).accepted
+    c.takeoff_done()
+    assert c.nav_mode == MODE_HOLD
 
 
 def test_critical_reflects_plant_and_fallback_only_while_armed():

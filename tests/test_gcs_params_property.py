@@ -4,12 +4,12 @@ import math
 from hypothesis import given, settings, strategies as st
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.flight_controller import FlightController
+from fc_firmware.autopilot import Autopilot
 from fc_firmware.param_table import make_param_table
 from fc_firmware.mavlink.param_service import decode_param
 from fc_firmware.mavlink.protocol import GroundStationProtocol
 
-FC = FlightController(make_param_table())
+FC = Autopilot(make_param_table())
 NAMES = [p.name for p in FC.params]
 
 

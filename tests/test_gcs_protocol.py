@@ -5,7 +5,8 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.flight_controller import FlightController, Sample
+from fc_firmware.autopilot import Autopilot
+from fc_firmware.flight_controller import Sample
 from fc_firmware.param_table import make_param_table
 from fc_firmware.mavlink.param_service import decode_param, encode_param
 from fc_firmware.mavlink.protocol import GroundStationProtocol, addressed_to
@@ -22,9 +23,13 @@ def wire(msg):
 def protocol(**params) -> GroundStationProtocol:
     p = make_param_table()
     p.update(params)
-    g = GroundStationProtocol(FlightController(p))
+    g = GroundStationProtocol(Autopilot(p))
     g.plant_ok = True
     return g
+
+
+def level(t_us: int) -> Sample:
+    return Sample(t_us, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
 
 
 def command(g, cmd, *params, target_component=1, now_us=0):
@@ -120,7 +125,7 @@ def test_message_interval_faster_than_the_loop_is_clamped_and_said():
 def test_streams_follow_their_interval_in_simulation_time(interval_us, expected):
     g = protocol()
     command(g, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, float(interval_us))
-    g.fc.step(Sample(0, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0))
+    g.ap.step(level(0))
     times = [t for t in range(0, 1_000_000, 10_000)
              if any(m.get_type() == "ATTITUDE" for m in g.telemetry(t))]
     assert len(times) == 1_000_000 // expected                         # the mean rate is the one asked for
@@ -128,7 +133,7 @@ def test_streams_follow_their_interval_in_simulation_time(interval_us, expected)
 
 
 def heartbeat_state(g, now_us):
-    g.setpoint(now_us)
+    g.ap.step(level(now_us))
     return g.heartbeat().system_status
 
 

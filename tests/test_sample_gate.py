@@ -5,7 +5,7 @@ from types import SimpleNamespace
 import pytest
 
 from fc_firmware.config import ScheduledAction
-from fc_firmware.flight_controller import FlightController
+from fc_firmware.autopilot import Autopilot
 from fc_firmware.param_table import make_param_table
 from fc_firmware.sample_gate import MAX_SAMPLE_JUMP_US, Origin, TimeBase, Verdict, to_sample
 from simlink.geo import to_global
@@ -67,13 +67,15 @@ def test_unusable_samples_are_refused(q, rates):
 
 
 def test_schedule_gives_each_action_once_in_time_order_and_applies_it():
-    fc = FlightController(make_param_table())
-    s = Schedule([ScheduledAction(2 * T, {}, "arm"), ScheduledAction(T, {"ATT_MODE": 1}, None)])
+    ap = Autopilot(make_param_table())
+    ap.plant_ok = True
+    s = Schedule([ScheduledAction(2 * T, {}, "arm"), ScheduledAction(T, {"ATT_MODE": 1}, None),
+                  ScheduledAction(3 * T, {}, "land")])
     assert s.due(0) == []
     first = s.due(T)
     assert [a.time_us for a in first] == [T]
-    assert apply(first[0], fc) == ["schedule: ATT_MODE=1"] and fc.params["ATT_MODE"] == 1
+    assert apply(first[0], ap, T) == ["schedule: ATT_MODE=1"] and ap.params["ATT_MODE"] == 1
     later = s.due(10 * T)
-    assert [a.command for a in later] == ["arm"] and s.due(20 * T) == []
-    apply(later[0], fc)
-    assert fc.armed
+    assert [a.command for a in later] == ["arm", "land"] and s.due(20 * T) == []
+    assert apply(later[0], ap, 10 * T) == [] and ap.fc.armed
+    assert apply(later[1], ap, 10 * T) == ["schedule: land refused: AUTO.LAND: already landed"]

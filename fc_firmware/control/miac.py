@@ -74,8 +74,11 @@ class InertiaEstimator:
         """Samples seen so far."""
         return self._samples
 
-    def update(self, phi_rad: float, u_prev_n: float, limited_prev: int) -> bool:
-        """Take phi(k) and the input u(k-1) that produced it; return True if the estimate was updated."""
+    def update(self, phi_rad: float, u_prev_n: float, limited_prev: int, hold: bool = False) -> bool:
+        """Take phi(k) and the input u(k-1) that produced it; return True if the estimate was updated.
+
+        ``hold``: the sample does not follow the free rigid body (e.g. the vehicle touches the
+        ground): the history moves on, the estimate is not updated."""
         self._u = [u_prev_n, self._u[0]]
         self._lim = [limited_prev, self._lim[0]]
         self.excitation_n += self.exc_alpha * (abs(u_prev_n) - self.excitation_n)
@@ -84,7 +87,7 @@ class InertiaEstimator:
         self._phi = [phi_rad, self._phi[0]]
         self._samples += 1
         u1, u2 = self._u
-        if not enough_history or self.frozen:
+        if not enough_history or self.frozen or hold:
             return False
         if self.excitation_n < self.u_min_n or self._lim[0] or self._lim[1]:
             self.skipped += 1

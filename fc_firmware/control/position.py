@@ -18,6 +18,14 @@ a_f = cos psi a_x + sin psi a_y and a_r = -sin psi a_x + cos psi a_y, and
 (the rigid-body translation of eq. 12 solved for the attitude). The horizontal acceleration is
 limited so that the tilt stays within MPC_TILTMAX_AIR, and u1 within [HGT_U1_MIN, HGT_U1_MAX].
 
+Smoothness (the role of PX4's trajectory generator): a horizontal position or velocity setpoint
+is not flown directly but through :class:`Trajectory`, a reference point that moves towards it
+with speed, acceleration (MPC_ACC_HOR) and jerk (MPC_JERK_MAX) limits; the controller tracks the
+reference point with its velocity and acceleration as feed-forward. So the tilt references are
+ramps the paper's attitude loop (settling ~0.6 s) follows closely, its supervisor's
+tracking-error limit is not a bound on how hard the vehicle manoeuvres, and since the reference
+runs open loop, its limits add no lag inside the feedback loop.
+
 Anti-windup. Horizontal: tracking anti-windup (Astrom & Hagglund, *Advanced PID Control*,
 sec. 3.5, as PX4's ``PositionControl::_velocityControl``): the integrator is fed the velocity
 error less the part of the acceleration the limit removed, (a_unlimited - a_limited) / K_p.
@@ -45,6 +53,10 @@ PARAMS = ParamGroup("MPC", [
     Param("MPC_Z_VEL_MAX_UP", 3.0, 0.5, 8.0, "m/s", "largest climb rate"),
     Param("MPC_Z_VEL_MAX_DN", 1.5, 0.5, 4.0, "m/s", "largest descent rate"),
     Param("MPC_ACC_HOR_MAX", 5.0, 2.0, 15.0, "m/s^2", "largest horizontal acceleration"),
+    Param("MPC_ACC_HOR", 2.0, 0.5, 15.0, "m/s^2", "how fast the horizontal velocity setpoint may change"),
+    Param("MPC_JERK_MAX", 2.0, 0.5, 80.0, "m/s^3", "how fast the horizontal acceleration may change: keeps "
+          "the tilt references a ramp the attitude loop can follow"),
+    Param("MPC_ACC_UP_MAX", 2.0, 0.5, 15.0, "m/s^2", "how fast a vertical position reference may accelerate"),
     Param("MPC_TILTMAX_AIR", 35.0, 10.0, 80.0, "deg", "largest tilt the position loops command"),
     Param("MPC_YAW_P", 1.0, 0.0, 5.0, "1/s", "yaw angle error to yaw-rate gain (as MC_YAW_P)"),
     Param("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "deg/s", "largest yaw rate the yaw angle loop commands"),
@@ -91,22 +103,114 @@ def wrap_pi(angle_rad: float) -> float:
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def _finite(v: tuple[float, ...]) -> bool:
-    return all(math.isfinite(c) for c in v)
+Vec2 = tuple[float, float]
+# The references' own gains: velocity follows its target with TRACK, near a position target the
+# speed is APPROACH times the distance. Chosen (by simulation of the reference alone) so that it
+# does not overshoot a target at any distance from 0.5 to 20 m by more than 5 cm under its jerk
+# limit: horizontally the low MPC_JERK_MAX keeps the tilt rate within what the attitude loop
+# follows; vertically (no tilt involved) a higher jerk allows the faster gains.
+TRACK_XY, APPROACH_XY = 1.5, 0.5          # 1/s
+TRACK_Z, APPROACH_Z = 3.0, 1.0            # 1/s
+JERK_Z_M_S3 = 8.0
+
+
+def _limit_norm(v: Vec2, limit: float) -> Vec2:
+    n = math.hypot(v[0], v[1])
+    return (v[0] * limit / n, v[1] * limit / n) if n > limit else v
+
+
+class Trajectory:
+    """A horizontal reference point that moves towards a position or velocity target with limited
+    speed, acceleration and jerk (open loop: the vehicle's state only starts it)."""
+
+    def __init__(self) -> None:
+        self.kind = ""                           # "position" or "velocity": what it follows now
+        self.p: Vec2 = (0.0, 0.0)
+        self.v: Vec2 = (0.0, 0.0)
+        self.a: Vec2 = (0.0, 0.0)
+
+    def _start(self, kind: str, here: Vec2, velocity: Vec2) -> None:
+        if self.kind != kind:
+            if not self.kind:                    # from nothing: from where the vehicle is
+                self.p, self.v, self.a = here, velocity, (0.0, 0.0)
+            elif kind == "position":             # from a velocity: on from here at the same speed
+                self.p = here
+            self.kind = kind
+
+    def _accelerate(self, v_des: Vec2, dt: float, a_max: float, j_max: float) -> None:
+        """Towards ``v_des`` with gain TRACK_XY, acceleration and jerk limited (a well-damped second
+        order: an infinite gain would chatter against the jerk limit)."""
+        a_des = _limit_norm((TRACK_XY * (v_des[0] - self.v[0]), TRACK_XY * (v_des[1] - self.v[1])), a_max)
+        self.a = _slew(self.a, a_des, j_max * dt)
+        self.v = (self.v[0] + self.a[0] * dt, self.v[1] + self.a[1] * dt)
+
+    def to_position(self, target: Vec2, here: Vec2, velocity: Vec2, dt: float, v_max: float, a_max: float,
+                    j_max: float) -> tuple[Vec2, Vec2, Vec2]:
+        self._start("position", here, velocity)
+        if dt <= 0.0:
+            return self.p, self.v, self.a
+        dx, dy = target[0] - self.p[0], target[1] - self.p[1]
+        d = math.hypot(dx, dy)
+        # approach: linear near the target, and never faster than half the acceleration limit can
+        # brake within d
+        speed = min(v_max, APPROACH_XY * d, math.sqrt(a_max * d))
+        v_des = (dx / d * speed, dy / d * speed) if d > 1e-9 else (0.0, 0.0)
+        self._accelerate(v_des, dt, a_max, j_max)
+        self.p = (self.p[0] + self.v[0] * dt, self.p[1] + self.v[1] * dt)
+        return self.p, self.v, self.a
+
+    def to_velocity(self, target: Vec2, velocity: Vec2, dt: float, a_max: float, j_max: float) -> tuple[Vec2, Vec2]:
+        self._start("velocity", (0.0, 0.0), velocity)
+        if dt > 0.0:
+            self._accelerate(target, dt, a_max, j_max)
+        return self.v, self.a
+
+
+class VerticalTrajectory:
+    """The vertical position reference, as :class:`Trajectory` in one axis (NED: down positive)."""
+
+    def __init__(self) -> None:
+        self.active = False
+        self.z = self.v = self.a = 0.0
+
+    def to_position(self, target: float, here: float, velocity: float, dt: float, up_m_s: float, down_m_s: float,
+                    a_max: float, j_max: float) -> tuple[float, float, float]:
+        if not self.active:
+            self.active, self.z, self.v, self.a = True, here, velocity, 0.0
+        if dt > 0.0:
+            d = target - self.z
+            speed = min(APPROACH_Z * abs(d), math.sqrt(a_max * abs(d)), down_m_s if d > 0 else up_m_s)
+            v_des = math.copysign(speed, d)
+            a_des = min(max(TRACK_Z * (v_des - self.v), -a_max), a_max)
+            self.a += min(max(a_des - self.a, -j_max * dt), j_max * dt)
+            self.v += self.a * dt
+            self.z += self.v * dt
+        return self.z, self.v, self.a
+
+
+def _slew(last: tuple[float, float], target: tuple[float, float], step: float) -> tuple[float, float]:
+    """``target``, moved at most ``step`` (vector length) from ``last``."""
+    dx, dy = target[0] - last[0], target[1] - last[1]
+    d = math.hypot(dx, dy)
+    if d <= step:
+        return target
+    k = step / d
+    return last[0] + dx * k, last[1] + dy * k
 
 
 class PositionController:
     def __init__(self, params: ParamTable) -> None:
         self.params = params
+        self._dt = 0.0
+        self.reset()
+
+    def reset(self) -> None:
+        """Integrators, derivative memory and the slew-limited setpoints to zero (on the ground)."""
         self.integral_xy = [0.0, 0.0]          # [m/s^2]
         self.integral_z = 0.0
         self._last_velocity: tuple[float, float, float] | None = None
-
-    def reset(self) -> None:
-        """Integrators and derivative memory to zero (at arming, on the ground)."""
-        self.integral_xy = [0.0, 0.0]
-        self.integral_z = 0.0
-        self._last_velocity = None
+        self.trajectory = Trajectory()
+        self.vertical = VerticalTrajectory()
 
     def limits(self) -> Limits:
         p = self.params
@@ -122,6 +226,8 @@ class PositionController:
         lim = limits or self.limits()
         lim = Limits(min(lim.xy_m_s, p["MPC_XY_VEL_MAX"]), min(lim.up_m_s, p["MPC_Z_VEL_MAX_UP"]),
                      min(lim.down_m_s, p["MPC_Z_VEL_MAX_DN"]))
+        self._dt = dt_s
+        sp = self._smoothed(state, sp, lim, dt_s)
         vel_sp = self._velocity_setpoint(state, sp, lim)
         acc_ff = tuple(c if math.isfinite(c) else 0.0 for c in sp.acceleration_m_s2)
         d_vel = ((0.0, 0.0, 0.0) if self._last_velocity is None or dt_s <= 0.0 else
@@ -155,6 +261,7 @@ class PositionController:
             if speed > lim.xy_m_s:
                 k = lim.xy_m_s / speed
                 v[0], v[1] = v[0] * k, v[1] * k
+
         if math.isfinite(v[2]):
             v[2] = min(max(v[2], -lim.up_m_s), lim.down_m_s)
         return (v[0], v[1], v[2])
@@ -177,6 +284,33 @@ class PositionController:
         a_max = self.params["MPC_ACC_HOR_MAX"]
         k = a_max / norm if norm > a_max else 1.0
         return ax * k, ay * k
+
+    def _smoothed(self, s: State, sp: Setpoint, lim: Limits, dt_s: float) -> Setpoint:
+        """``sp`` with its horizontal position or velocity replaced by the trajectory's reference."""
+        p, t = self.params, self.trajectory
+        if math.isfinite(sp.position_m[2]):
+            z, vz, az = self.vertical.to_position(sp.position_m[2], s.position_m[2], s.velocity_m_s[2], dt_s,
+                                                  lim.up_m_s, lim.down_m_s, p["MPC_ACC_UP_MAX"], JERK_Z_M_S3)
+            sp = sp._replace(position_m=(sp.position_m[0], sp.position_m[1], z),
+                             velocity_m_s=(sp.velocity_m_s[0], sp.velocity_m_s[1], vz),
+                             acceleration_m_s2=(sp.acceleration_m_s2[0], sp.acceleration_m_s2[1], az))
+        else:
+            self.vertical.active = False
+        pos, vel = sp.position_m, sp.velocity_m_s
+        a_max, j_max = p["MPC_ACC_HOR"], p["MPC_JERK_MAX"]
+        here = (s.position_m[0], s.position_m[1])
+        if math.isfinite(pos[0]) and math.isfinite(pos[1]):
+            rp, rv, ra = t.to_position((pos[0], pos[1]), here, (s.velocity_m_s[0], s.velocity_m_s[1]),
+                                       dt_s, lim.xy_m_s, a_max, j_max)
+            return sp._replace(position_m=(rp[0], rp[1], pos[2]), velocity_m_s=(rv[0], rv[1], vel[2]),
+                               acceleration_m_s2=(ra[0], ra[1], sp.acceleration_m_s2[2]))
+        if math.isfinite(vel[0]) and math.isfinite(vel[1]):
+            target = _limit_norm((vel[0], vel[1]), lim.xy_m_s)
+            rv, ra = t.to_velocity(target, (s.velocity_m_s[0], s.velocity_m_s[1]), dt_s, a_max, j_max)
+            return sp._replace(velocity_m_s=(rv[0], rv[1], vel[2]),
+                               acceleration_m_s2=(ra[0], ra[1], sp.acceleration_m_s2[2]))
+        t.kind = ""
+        return sp
 
 
     def _vertical_acceleration(self, s: State, vel_sp, acc_ff, d_vel) -> float:

@@ -133,7 +133,8 @@ def capabilities(g: GroundStationProtocol, flag: float) -> Outcome:
 
 
 def home(g: GroundStationProtocol) -> Outcome:
-    return _accepted(messages.home_position(g.time_us))
+    msg = g.message_by_id(M.MAVLINK_MSG_ID_HOME_POSITION)
+    return Outcome(M.MAV_RESULT_TEMPORARILY_REJECTED, []) if msg is None else _accepted(msg)
 
 
 def apply_inertia(g: GroundStationProtocol) -> Outcome:

@@ -23,9 +23,6 @@ SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | 
            | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
            | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | M.MAV_SYS_STATUS_AHRS)
 SENSORS_FROM_PLANT = M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_AHRS
-#: PX4's default SITL home (Zurich), WGS-84, as the plant reports it
-HOME_LAT_E7, HOME_LON_E7, HOME_ALT_MM = 473977420, 85455940, 488000
-UINT16_MAX = 65535
 
 
 def heartbeat(armed: bool, nav_mode: int, critical: bool) -> Any:
@@ -42,22 +39,6 @@ def autopilot_version(system_id: int) -> Any:
     version = (major << 24) | (minor << 16) | (patch << 8) | M.FIRMWARE_VERSION_TYPE_OFFICIAL
     return M.MAVLink_autopilot_version_message(CAPABILITIES, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
                                                0, 0, system_id, [0] * 18)
-
-
-def home_position(time_us: int) -> Any:
-    return M.MAVLink_home_position_message(HOME_LAT_E7, HOME_LON_E7, HOME_ALT_MM, 0.0, 0.0, 0.0,
-                                           [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, time_us)
-
-
-def sys_status(plant_ok: bool, fallback: bool, errors: dict[str, int]) -> Any:
-    """SYS_STATUS: sensor health and the error counters (``errors``: comm, and errors_count1..4)."""
-    health = SENSORS if plant_ok else SENSORS & ~SENSORS_FROM_PLANT
-    if fallback:
-        health &= ~M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-    health |= M.MAV_SYS_STATUS_GEOFENCE     # absent, so not failing (MAVProxy reads a clear bit as a breach)
-    c = {k: min(int(v), UINT16_MAX) for k, v in errors.items()}
-    return M.MAVLink_sys_status_message(SENSORS, SENSORS, health, 0, 0, -1, -1, 0, c["comm"], c["count1"],
-                                        c["count2"], c["count3"], c["count4"], 0, 0, 0)
 
 
 def attitude(ms: int, c: ControlRecord) -> Any:
@@ -77,10 +58,6 @@ def attitude_target(ms: int, c: ControlRecord, u1_max_n: float) -> Any:
     return M.MAVLink_attitude_target_message(ms, M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
                                              | M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE, list(q),
                                              0.0, 0.0, c.yaw_rate_ref_rad_s, thrust)
-
-
-def local_position_ned(ms: int, c: ControlRecord) -> Any:
-    return M.MAVLink_local_position_ned_message(ms, 0.0, 0.0, c.z_m, 0.0, 0.0, 0.0)
 
 
 def actuator_output_status(time_us: int, c: ControlRecord) -> Any:

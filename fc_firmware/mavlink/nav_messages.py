@@ -56,7 +56,7 @@ class NavView(NamedTuple):
     time_us: int                       # simulation time
     armed: bool
     origin: GeoPoint | None            # the local NED origin (first plant sample), None before it
-    home: GeoPoint | None              # set at arming (PX4), None before
+    home: GeoPoint | None              # the first position, set again at arming (PX4); None before
     home_ned_m: tuple[float, float, float] | None
     control: ControlRecord             # attitude, rates, z_m (NED down from origin), u1_n, omega1..4_rad_s
     nav: NavRecord                     # north_m, east_m, vn/ve/vd_m_s, landed_state, battery_*, ...

@@ -15,22 +15,37 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fc_firmware.autopilot import Autopilot
 from fc_firmware.estimate_monitor import ConvergenceMonitor
-from fc_firmware.mavlink import messages
+from fc_firmware import position_setpoints
+from fc_firmware.mavlink import messages, nav_messages, time_services
 from fc_firmware.mavlink.commands import COMMANDS, Outcome
+from fc_firmware.mavlink.nav_messages import NavView
 from fc_firmware.mavlink.param_service import ParamAnswer, ParamService
 from fc_firmware.mavlink.reporter import StatusReporter
 from fc_firmware.mavlink.streams import DEFAULT_INTERVALS_US, StreamSchedule
-from fc_firmware.setpoints import SetpointRejected, from_attitude_target, from_manual_control
+from fc_firmware.setpoints import SetpointRejected, TiltSetpoint, from_attitude_target, from_manual_control
 from simlink.framing import statustext
 
 M = mavlink2
 INERTIA_NAMES = ("EST_JX", "EST_JY", "EST_CONV", "EST_MODE")
+GRAVITY_M_S2 = 9.81
+#: the streams built from the navigation view (fc_firmware.mavlink.nav_messages)
+NAV_BUILDERS: dict[int, Callable[[NavView], Any]] = {
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: nav_messages.global_position_int,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: nav_messages.gps_raw_int,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: nav_messages.local_position_ned,
+    M.MAVLINK_MSG_ID_HOME_POSITION: nav_messages.home_position,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: nav_messages.extended_sys_state,
+    M.MAVLINK_MSG_ID_VFR_HUD: nav_messages.vfr_hud,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: nav_messages.battery_status,
+    M.MAVLINK_MSG_ID_SYSTEM_TIME: nav_messages.system_time,
+    M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: nav_messages.servo_output_raw,
+}
 GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_INT,
                  M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 RELATIVE_ALT_FRAMES = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
@@ -145,17 +160,43 @@ class GroundStationProtocol:
     def _on_param_set(self, m: Any) -> list[Reply]:
         return self._param_replies(self.params.set(m.param_id, m.param_value, m.param_type))
 
+    def _on_timesync(self, m: Any) -> list[Reply]:
+        reply = time_services.timesync_reply(m, self.time_us)
+        return [Reply(reply)] if reply is not None else []
+
+    def _on_ping(self, m: Any) -> list[Reply]:
+        reply = time_services.ping_reply(m, self.time_us, self.system_id, self.component_id)
+        return [Reply(reply)] if reply is not None else []
+
     def _on_mission_request_list(self, m: Any) -> list[Reply]:
         return [Reply(M.MAVLink_mission_count_message(m.get_srcSystem(), m.get_srcComponent(), 0, m.mission_type))]
 
     def _on_set_attitude_target(self, m: Any) -> list[Reply]:
         stream = self.commander.offboard
         try:
-            sp = from_attitude_target(m, stream.setpoint, self.fc.params)
+            last = stream.setpoint if isinstance(stream.setpoint, TiltSetpoint) else TiltSetpoint()
+            sp = from_attitude_target(m, last, self.fc.params)
         except SetpointRejected as exc:
             stream.rejected += 1
             return self._reject("rejected_setpoints", str(exc))
         stream.accept(sp, self.time_us, "SET_ATTITUDE_TARGET")
+        return []
+
+    def _on_set_position_target_local_ned(self, m: Any) -> list[Reply]:
+        return self._trajectory(m, lambda: position_setpoints.from_local_ned(m, self.ap.params, self.ap.state))
+
+    def _on_set_position_target_global_int(self, m: Any) -> list[Reply]:
+        return self._trajectory(m, lambda: position_setpoints.from_global_int(
+            m, self.ap.params, self.ap.state, self.ap.global_to_local, self.ap.home_amsl_m()))
+
+    def _trajectory(self, m: Any, convert: Callable[[], Any]) -> list[Reply]:
+        stream = self.commander.offboard
+        try:
+            sp = convert()
+        except SetpointRejected as exc:
+            stream.rejected += 1
+            return self._reject("rejected_setpoints", str(exc))
+        stream.accept(sp, self.time_us, m.get_type())
         return []
 
     def _on_manual_control(self, m: Any) -> list[Reply]:
@@ -232,19 +273,38 @@ class GroundStationProtocol:
         return messages.heartbeat(fc.armed, self.commander.nav_mode,
                                   self.commander.critical(fc.armed, self.plant_ok, fc.fallback))
 
+    def view(self) -> NavView | None:
+        """The vehicle as the navigation messages read it, or None before the first iteration."""
+        ap, last = self.ap, self.ap.last
+        if last is None or last.nav is None:
+            return None
+        home = ap.home
+        return NavView(self.time_us, self.fc.armed, ap.origin, ap.home_global(),
+                       (home.north_m, home.east_m, home.down_m) if home else None, last.control, last.nav,
+                       ap.params["MOT_OMEGA_MAX"], ap.params["VEH_MASS"] * GRAVITY_M_S2)
+
+    def _sys_status(self) -> Any:
+        ap = self.ap
+        view = self.view()
+        armable = self.fc.armed or ap.commander.may_arm(ap.situation()).accepted
+        return nav_messages.sys_status(self.plant_ok, self.fc.fallback, self.counters.sys_status_errors(),
+                                       nav_messages.battery_of(view.nav) if view else None,
+                                       self.plant_ok and ap.origin is not None, ap.home is not None, armable)
+
     def message_by_id(self, msg_id: int) -> Any:
         """The message ``msg_id`` now (streams and MAV_CMD_REQUEST_MESSAGE), or None if not available."""
         if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
             return self.heartbeat()
         if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return messages.autopilot_version(self.system_id)
-        if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
-            return messages.home_position(self.time_us)
         if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
-            return messages.sys_status(self.plant_ok, self.fc.fallback, self.counters.sys_status_errors())
-        last = self.fc.last
-        if last is None or msg_id not in DEFAULT_INTERVALS_US:
+            return self._sys_status()
+        last, view = self.fc.last, self.view()
+        if last is None or view is None or msg_id not in DEFAULT_INTERVALS_US:
             return None
+        builder = NAV_BUILDERS.get(msg_id)
+        if builder is not None:
+            return builder(view)
         c, ms = last.control, self.time_us // 1000
         if msg_id == M.MAVLINK_MSG_ID_ATTITUDE:
             return messages.attitude(ms, c)
@@ -252,8 +312,6 @@ class GroundStationProtocol:
             return messages.attitude_quaternion(ms, c)
         if msg_id == M.MAVLINK_MSG_ID_ATTITUDE_TARGET:
             return messages.attitude_target(ms, c, self.fc.params["HGT_U1_MAX"])
-        if msg_id == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-            return messages.local_position_ned(ms, c)
         if msg_id == M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
             return messages.actuator_output_status(self.time_us, c)
         return None
