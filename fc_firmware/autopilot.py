@@ -36,6 +36,7 @@ GRAVITY_M_S2 = 9.81
 NAN = math.nan
 LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 1, 2, 3, 4     # MAV_LANDED_STATE
 STICK_TAKEOFF_M_S = 0.3       # a climb command above this takes off from the ground in a stick mode
+BATTERY_EVERY = 10            # iterations per battery update
 TOUCHDOWN_THRUST = 0.2        # thrust / hover thrust once a descent has ground contact (below LNDMC_LOW_T_THR)
 
 
@@ -67,6 +68,8 @@ class Autopilot:
         self._pos_out: AttitudeSetpoint | None = None
         self._traj: Setpoint | None = None
         self._scripted: Setpoint | None = None   # an onboard offboard setpoint (scenario schedule)
+        self._shaft_j = 0.0                      # rotor shaft energy since the last battery update [J]
+        self._drain_steps = 0
         self._nav: NavOutput | None = None
 
     # -- requests (ground station, schedule) ---------------------------------------------------
@@ -140,9 +143,7 @@ class Autopilot:
             setpoint = replace(setpoint, thrust_n=TOUCHDOWN_THRUST * p["VEH_MASS"] * GRAVITY_M_S2)
         out = self.fc.step(s, setpoint, idle=idle, estimate=not self.land.ground_contact)
         self._update_land_detector(s.time_us, out)
-        self.battery_state = self.battery.update(dt, (out.control.omega1_rad_s, out.control.omega2_rad_s,
-                                                      out.control.omega3_rad_s, out.control.omega4_rad_s),
-                                                 p["MOT_D"])
+        self._drain(out, dt)
         self.last = out._replace(nav=self._record())
         return self.last
 
@@ -217,6 +218,18 @@ class Autopilot:
         """A take-off is commanded from the ground (thrust above hover from a position loop)."""
         out = self._pos_out
         return out is not None and out.thrust_n > self.params["VEH_MASS"] * GRAVITY_M_S2
+
+    def _drain(self, out: StepOutput, dt: float) -> None:
+        """The rotors' shaft power d w^3 summed every iteration; the battery drawn every
+        BATTERY_EVERY iterations with the mean (a battery changes slowly; this keeps the loop cheap)."""
+        c = out.control
+        w1, w2, w3, w4 = c.omega1_rad_s, c.omega2_rad_s, c.omega3_rad_s, c.omega4_rad_s
+        self._shaft_j += (w1 * w1 * w1 + w2 * w2 * w2 + w3 * w3 * w3 + w4 * w4 * w4) * self.params["MOT_D"] * dt
+        self._drain_steps += 1
+        if self._drain_steps >= BATTERY_EVERY:
+            span = self._drain_steps * dt
+            self.battery_state = self.battery.draw(span, self._shaft_j / span / self.params["SIM_BAT_EFF"])
+            self._shaft_j, self._drain_steps = 0.0, 0
 
     # -- bookkeeping ---------------------------------------------------------------------------
     def _set_home(self, s: Sample | None = None) -> None:

@@ -142,8 +142,12 @@ class BatterySim:
         drag_d_nms2 : float
             Rotor drag factor d [N m s^2]: drag torque = d w^2.
         """
+        return self.draw(dt_s, self.electrical_power_w(rotor_omega_rad_s, drag_d_nms2))
+
+    def draw(self, dt_s: float, power_w: float) -> BatteryState:
+        """Draw ``power_w`` [W] (electrical, e.g. a mean over several loop iterations) for ``dt_s``."""
         dt_s = self._sanitize(dt_s)
-        self.power_w = self.electrical_power_w(rotor_omega_rad_s, drag_d_nms2)
+        self.power_w = self._sanitize(power_w)
         v_oc = self.open_circuit_voltage_v()
         current_a = self._current_a(self.power_w, v_oc)
         capacity_mah = self.params["BAT1_CAPACITY"]

@@ -229,10 +229,12 @@ class PositionController:
         self._dt = dt_s
         sp = self._smoothed(state, sp, lim, dt_s)
         vel_sp = self._velocity_setpoint(state, sp, lim)
-        acc_ff = tuple(c if math.isfinite(c) else 0.0 for c in sp.acceleration_m_s2)
-        d_vel = ((0.0, 0.0, 0.0) if self._last_velocity is None or dt_s <= 0.0 else
-                 tuple((v - w) / dt_s for v, w in zip(state.velocity_m_s, self._last_velocity)))
-        self._last_velocity = state.velocity_m_s
+        a0, a1, a2 = sp.acceleration_m_s2
+        acc_ff = (a0 if a0 == a0 else 0.0, a1 if a1 == a1 else 0.0, a2 if a2 == a2 else 0.0)   # NaN -> 0
+        v, last = state.velocity_m_s, self._last_velocity
+        d_vel = ((0.0, 0.0, 0.0) if last is None or dt_s <= 0.0 else
+                 ((v[0] - last[0]) / dt_s, (v[1] - last[1]) / dt_s, (v[2] - last[2]) / dt_s))
+        self._last_velocity = v
         az_unlimited = self._vertical_acceleration(state, vel_sp, acc_ff, d_vel)
         if tilt_rad is None:
             ax, ay = self._horizontal(state, vel_sp, acc_ff, d_vel, dt_s)
@@ -288,29 +290,23 @@ class PositionController:
     def _smoothed(self, s: State, sp: Setpoint, lim: Limits, dt_s: float) -> Setpoint:
         """``sp`` with its horizontal position or velocity replaced by the trajectory's reference."""
         p, t = self.params, self.trajectory
-        if math.isfinite(sp.position_m[2]):
-            z, vz, az = self.vertical.to_position(sp.position_m[2], s.position_m[2], s.velocity_m_s[2], dt_s,
+        (x, y, z), (vx, vy, vz), (ax, ay, az) = sp.position_m, sp.velocity_m_s, sp.acceleration_m_s2
+        if math.isfinite(z):
+            z, vz, az = self.vertical.to_position(z, s.position_m[2], s.velocity_m_s[2], dt_s,
                                                   lim.up_m_s, lim.down_m_s, p["MPC_ACC_UP_MAX"], JERK_Z_M_S3)
-            sp = sp._replace(position_m=(sp.position_m[0], sp.position_m[1], z),
-                             velocity_m_s=(sp.velocity_m_s[0], sp.velocity_m_s[1], vz),
-                             acceleration_m_s2=(sp.acceleration_m_s2[0], sp.acceleration_m_s2[1], az))
         else:
             self.vertical.active = False
-        pos, vel = sp.position_m, sp.velocity_m_s
         a_max, j_max = p["MPC_ACC_HOR"], p["MPC_JERK_MAX"]
-        here = (s.position_m[0], s.position_m[1])
-        if math.isfinite(pos[0]) and math.isfinite(pos[1]):
-            rp, rv, ra = t.to_position((pos[0], pos[1]), here, (s.velocity_m_s[0], s.velocity_m_s[1]),
-                                       dt_s, lim.xy_m_s, a_max, j_max)
-            return sp._replace(position_m=(rp[0], rp[1], pos[2]), velocity_m_s=(rv[0], rv[1], vel[2]),
-                               acceleration_m_s2=(ra[0], ra[1], sp.acceleration_m_s2[2]))
-        if math.isfinite(vel[0]) and math.isfinite(vel[1]):
-            target = _limit_norm((vel[0], vel[1]), lim.xy_m_s)
-            rv, ra = t.to_velocity(target, (s.velocity_m_s[0], s.velocity_m_s[1]), dt_s, a_max, j_max)
-            return sp._replace(velocity_m_s=(rv[0], rv[1], vel[2]),
-                               acceleration_m_s2=(ra[0], ra[1], sp.acceleration_m_s2[2]))
-        t.kind = ""
-        return sp
+        if math.isfinite(x) and math.isfinite(y):
+            (x, y), (vx, vy), (ax, ay) = t.to_position((x, y), (s.position_m[0], s.position_m[1]),
+                                                       (s.velocity_m_s[0], s.velocity_m_s[1]),
+                                                       dt_s, lim.xy_m_s, a_max, j_max)
+        elif math.isfinite(vx) and math.isfinite(vy):
+            (vx, vy), (ax, ay) = t.to_velocity(_limit_norm((vx, vy), lim.xy_m_s),
+                                               (s.velocity_m_s[0], s.velocity_m_s[1]), dt_s, a_max, j_max)
+        else:
+            t.kind = ""
+        return Setpoint((x, y, z), (vx, vy, vz), (ax, ay, az), sp.yaw_rad, sp.yaw_rate_rad_s)
 
 
     def _vertical_acceleration(self, s: State, vel_sp, acc_ff, d_vel) -> float:
