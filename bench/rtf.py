@@ -12,6 +12,8 @@ Prints:
   * a bare-socket ping-pong of the same byte counts, blocking and polling (the project polls for
     its lockstep peer when each process has a core: `quadsitl run --spin-us`);
   * the project again with --spin-us 0;
+  * the project on a flight with position control on (the shipped ``flight`` scenario: take-off,
+    goto legs under the position loops, MIAC inside), beside the attitude-only figure;
 and the ratios, so the figure holds on a noisy machine.
 """
 from __future__ import annotations
@@ -149,24 +151,30 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenario", default="default", help="scenario (default: the defaults, MIAC on)")
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per project run")
+    ap.add_argument("--position-scenario", default="flight",
+                    help="scenario flown under position control, reported beside --scenario (default: flight)")
     ap.add_argument("--round-trips", type=int, default=5000)
     ap.add_argument("--repeats", type=int, default=3,
                     help="interleaved repeats of every measurement; medians are reported (min-max beside)")
     a = ap.parse_args()
     print(f"machine: {os.cpu_count()} cores, python {sys.version.split()[0]}", flush=True)
-    runs: dict[str, list] = {k: [] for k in ("project", "block", "mavlink", "raw", "raw-poll")}
+    runs: dict[str, list] = {k: [] for k in ("project", "block", "position", "mavlink", "raw", "raw-poll")}
     for k in range(a.repeats):
         print(f"[{k + 1}/{a.repeats}] quadsitl run {a.scenario} --duration {a.duration} (lockstep, defaults); "
               "again with --spin-us 0; ping-pongs: pymavlink, socket, socket polling ...", flush=True)
         runs["project"].append(project_rtf(a.scenario, a.duration))
         runs["block"].append(project_rtf(a.scenario, a.duration, ["--spin-us", "0"])["plant"]["rtf"])
+        runs["position"].append(project_rtf(a.position_scenario, a.duration))
         for mode in ("mavlink", "raw", "raw-poll"):
             runs[mode].append(ping_pong(mode, a.round_trips))
     order = sorted(range(a.repeats), key=lambda i: runs["project"][i]["plant"]["rtf"])
     r = runs["project"][order[len(order) // 2]]           # the median run, with its own breakdown
     rtf = r["plant"]["rtf"]
     rtfs = [x["plant"]["rtf"] for x in runs["project"]]
-    med = {k: statistics.median(v) for k, v in runs.items() if k != "project"}
+    med = {k: statistics.median(v) for k, v in runs.items() if k not in ("project", "position")}
+    pos_order = sorted(range(a.repeats), key=lambda i: runs["position"][i]["plant"]["rtf"])
+    pos = runs["position"][pos_order[len(pos_order) // 2]]
+    pos_rtfs = [x["plant"]["rtf"] for x in runs["position"]]
     rtf_block, mav_rt, raw_rt, poll_rt = med["block"], med["mavlink"], med["raw"], med["raw-poll"]
     print("MAVLink encode/decode cost ...", flush=True)
     generic_us, mav_us = mavlink_cost_us()
@@ -179,6 +187,10 @@ def main() -> None:
     print(f"  firmware compute / iteration  {r['fc']['compute_us_mean']:8.1f} us mean, "
           f"{r['fc']['compute_us_p99']:.1f} us p99")
     print(f"  plant physics / iteration     {r['plant']['physics_us_per_sample']:8.1f} us")
+    print(f"position control on ({a.position_scenario}) {pos['plant']['rtf']:6.1f} x   median ({min(pos_rtfs):.1f}-"
+          f"{max(pos_rtfs):.1f}); firmware compute {pos['fc']['compute_us_mean']:.1f} us mean; "
+          f"ratio to attitude only {pos['plant']['rtf'] / rtf:.2f}; goal >= 40 x "
+          f"{'met' if pos['plant']['rtf'] >= 40 else 'not yet'}")
     print(f"  turnaround (critical path)    firmware {r['fc']['turnaround_us_mean']:.1f} us (sample read -> answer "
           f"sent), plant {r['plant']['turnaround_us_mean']:.1f} us (command decoded -> next sample sent); "
           f"the rest of {it_us:.0f} us is the two loopback hand-offs and the reads")

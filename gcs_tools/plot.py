@@ -4,6 +4,7 @@
     quadsitl plot logs/fig5_1x.tlog logs/fig5_2x.tlog logs/fig5_4x.tlog --figure 5 -o fig5.png
     quadsitl plot logs/fig7.tlog --compare logs/fig7_fixed.tlog --figure 7 -o fig7.png
     quadsitl plot logs/fig9.tlog --compare logs/fig7_fixed.tlog --figure 9 -o fig9.png
+    quadsitl plot logs/flight.tlog --figure track -o track.png     # a flight's track and phases
 """
 from __future__ import annotations
 
@@ -105,12 +106,68 @@ def figure9(plt, logs, compare):
     return fig
 
 
-FIGURES = {4: figure4, 5: figure5, 7: figure7, 9: figure9}
+PHASE_NAMES = {7: "STABILIZED", 2: "ALTCTL", 3: "POSCTL", 6: "OFFBOARD", 4 | 2 << 8: "TAKEOFF",
+               4 | 3 << 8: "HOLD", 4 | 5 << 8: "RTL", 4 | 6 << 8: "LAND"}
+
+
+def _phases(d) -> list[tuple[float, float, str, bool]]:
+    """(start s, end s, mode name, armed) spans of the flight."""
+    spans: list[tuple[float, float, str, bool]] = []
+    mode, armed = d["nav_state"], d["armed"] > 0.5
+    start = 0
+    for k in range(1, len(mode) + 1):
+        if k == len(mode) or mode[k] != mode[start] or armed[k] != armed[start]:
+            spans.append((d.t[start], d.t[k - 1], PHASE_NAMES.get(int(mode[start]), str(int(mode[start]))),
+                          bool(armed[start])))
+            start = k
+    return spans
+
+
+def track(plt, logs, compare):
+    """The flown track (north over east, coloured by flight phase), height and phases over time."""
+    d = read_log(logs[0])
+    if "north_m" not in d.columns:
+        raise KeyError("the log has no navigation columns (written before flight phases existed)")
+    fig = plt.figure(figsize=(11, 6))
+    top = fig.add_subplot(1, 2, 1)
+    right = fig.add_subplot(2, 2, 2)
+    low = fig.add_subplot(2, 2, 4, sharex=right)
+    spans = _phases(d)
+    colours = {name: f"C{i}" for i, name in enumerate(dict.fromkeys(name for _, _, name, _ in spans))}
+    for t0, t1, name, armed in spans:
+        k = (d.t >= t0) & (d.t <= t1)
+        top.plot(d["east_m"][k], d["north_m"][k], color=colours[name], lw=1.5 if armed else 0.6)
+        low.axvspan(t0, t1, color=colours[name], alpha=0.25 if armed else 0.08, lw=0)
+        if t1 - t0 > 0.05 * (d.t[-1] - d.t[0] + 1e-9):
+            low.text((t0 + t1) / 2, 0.5, name if armed else f"{name}\n(disarmed)", ha="center", va="center",
+                     fontsize=7, rotation=90, transform=low.get_xaxis_transform())
+    home_n, home_e = d["home_north_m"][-1], d["home_east_m"][-1]
+    top.plot([home_e], [home_n], "k^", label="home")
+    top.set_xlabel("east [m]")
+    top.set_ylabel("north [m]")
+    top.set_aspect("equal", adjustable="datalim")
+    top.set_title("track (colour: flight phase)")
+    for name, c in colours.items():
+        top.plot([], [], color=c, label=name)
+    top.legend(fontsize=7)
+    right.plot(d.t, -d["z_m"], label="height")
+    right.plot(d.t, -d["down_ref_m"], "--", lw=0.8, label="reference")
+    right.set_ylabel("height [m]")
+    right.legend(fontsize=7)
+    low.plot(d.t, np.hypot(d["vn_m_s"], d["ve_m_s"]), lw=0.8, label="ground speed [m/s]")
+    low.plot(d.t, d["landed_state"], lw=0.8, label="landed state (1 ground, 2 air, 3 take-off, 4 landing)")
+    low.set_xlabel("t [s]")
+    low.legend(fontsize=7, loc="upper right")
+    return fig
+
+
+FIGURES = {"4": figure4, "5": figure5, "7": figure7, "9": figure9, "track": track}
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("logs", nargs="+", help="firmware log(s); Fig. 5 takes one per inertia")
-    ap.add_argument("--figure", type=int, choices=sorted(FIGURES), required=True)
+    ap.add_argument("--figure", choices=list(FIGURES), required=True,
+                    help="a paper figure (4, 5, 7, 9) or a flight's track and phases (track)")
     ap.add_argument("--compare", help="a second log to overlay (the fixed controller in Figs. 7 and 9)")
     ap.add_argument("-o", "--output", help="PNG file (default: fig<N>.png)")
 

@@ -99,10 +99,10 @@ def _ack(conn, cmd, *params):
 
 
 def test_every_command_gets_an_ack(conn):
-    assert _ack(conn, M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_UNSUPPORTED
+    assert _ack(conn, M.MAV_CMD_DO_SET_SERVO, 1, 1500) == M.MAV_RESULT_UNSUPPORTED
     assert _ack(conn, 42424) == M.MAV_RESULT_UNSUPPORTED
     assert _ack(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, math.nan) == M.MAV_RESULT_DENIED
-    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, 3) == M.MAV_RESULT_UNSUPPORTED        # POSCTL
+    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, 5) == M.MAV_RESULT_UNSUPPORTED        # ACRO
     assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, 4, 4) == M.MAV_RESULT_UNSUPPORTED     # AUTO.MISSION
     conn.mav.command_long_send(conn.target_system, 1, M.MAV_CMD_REQUEST_MESSAGE, 0,
                                M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
@@ -177,7 +177,9 @@ def _fresh(conn):
         pass
 
 
-def test_setpoint_is_followed_then_loss_triggers_level_and_hold(vehicle, conn):
+def test_setpoint_is_followed_then_loss_triggers_hold(vehicle, conn):
+    """OFFBOARD attitude at 10 deg roll; the stream stops: after SP_LOSS_T the vehicle switches to
+    HOLD (PX4's AUTO.LOITER), brakes from the speed the roll built up and holds still, level."""
     s = Streamer(vehicle, 10.0)
     try:
         time.sleep(0.5)
@@ -192,16 +194,16 @@ def test_setpoint_is_followed_then_loss_triggers_level_and_hold(vehicle, conn):
         s.stop()
     text = wait_text(conn, lambda t: "setpoint stream lost" in t, timeout=4)   # SP_LOSS_T 1 s
     assert "failsafe HOLD" in text
-    time.sleep(1.5)
-    _fresh(conn)
-    assert abs(_roll_deg(conn)) < 0.5
     hb = wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1)
     assert hb.custom_mode == px4_custom_mode(MODE_HOLD) == (4 << 16 | 3 << 24)      # PX4 AUTO.LOITER
+    wait_for(conn, "LOCAL_POSITION_NED", lambda m: math.hypot(m.vx, m.vy) < 0.05, timeout=15)
+    _fresh(conn)
+    assert abs(_roll_deg(conn)) < 0.5
     assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_STABILIZED) == M.MAV_RESULT_ACCEPTED
 
 
-def test_offboard_without_setpoints_is_denied(conn):
-    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_OFFBOARD) == M.MAV_RESULT_DENIED
+def test_offboard_without_setpoints_is_refused(conn):
+    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_OFFBOARD) == M.MAV_RESULT_TEMPORARILY_REJECTED
 
 
 @pytest.mark.parametrize("q,thrust,why", [
@@ -269,12 +271,19 @@ def test_manual_control_sticks_fly_in_stabilized(conn):
     assert abs(_roll_deg(conn)) < 0.5
 
 
-def test_cli_arm_setpoint_and_watch_on_the_ground(tmp_path):
+def test_cli_arm_takeoff_setpoint_watch_and_land(tmp_path):
+    """On the ground: arming idles (no climb); a take-off climbs to MIS_TAKEOFF_ALT; the setpoint
+    CLI flies 10 deg roll in OFFBOARD; disarm in the air is refused; a landing disarms by itself."""
     v = start_vehicle(SCENARIOS / "hover.toml", tmp_path)
     try:
         res = cli(v, "arm")
         assert res.returncode == 0 and "MAV_RESULT_ACCEPTED" in res.stdout
-        time.sleep(2.0)                                                         # climbing to 2 m
+        conn = gcs_connection(v)
+        time.sleep(1.0)
+        assert wait_for(conn, "LOCAL_POSITION_NED").z > -0.05                   # idling on the ground
+        assert _ack(conn, M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_ACCEPTED
+        up = wait_for(conn, "LOCAL_POSITION_NED", lambda m: m.z < -2.3, timeout=10)
+        assert up.z > -2.5 - 0.3
         res = cli(v, "setpoint", "--roll", "10", "--for", "3")
         assert res.returncode == 0, res.stderr
         rolls = [float(ln.split()[1]) for ln in res.stdout.splitlines() if ln.startswith("roll")]
@@ -283,7 +292,11 @@ def test_cli_arm_setpoint_and_watch_on_the_ground(tmp_path):
         res = cli(v, "watch", "--for", "2", "--period", "0.5")
         assert res.returncode == 0 and "Jx_hat" in res.stdout
         res = cli(v, "disarm")
-        assert res.returncode == 0
+        assert res.returncode == 1 and "MAV_RESULT_DENIED" in res.stdout
+        assert _ack(conn, M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_ACCEPTED
+        wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1
+                 and not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, timeout=25)
+        conn.close()
     finally:
         v.stop()
 

@@ -11,6 +11,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fc_firmware.flightlog import ARRAYS
 from simlink.framing import MavStream
 from gcs_tools.logread import read_log
 from simlink.hil import ARMED_BIT
@@ -225,7 +226,7 @@ def test_log_is_readable_by_mavlogdump(flown):
                               "DEBUG_FLOAT_ARRAY", str(log)], capture_output=True, text=True, timeout=120)
     lines = [ln for ln in res.stdout.splitlines() if "DEBUG_FLOAT_ARRAY" in ln]
     assert res.returncode == 0, res.stderr
-    assert len(lines) == 2 * 500                      # two arrays per iteration, 500 iterations
+    assert len(lines) == len(ARRAYS) * 500            # every array every iteration, 500 iterations
 
 
 def test_sigterm_to_run_stops_every_child(tmp_path):

@@ -106,8 +106,8 @@ def wrap_pi(angle_rad: float) -> float:
 Vec2 = tuple[float, float]
 # The references' own gains: velocity follows its target with TRACK, near a position target the
 # speed is APPROACH times the distance. Chosen (by simulation of the reference alone) so that it
-# does not overshoot a target at any distance from 0.5 to 20 m by more than 5 cm under its jerk
-# limit: horizontally the low MPC_JERK_MAX keeps the tilt rate within what the attitude loop
+# does not overshoot a target at any distance from 0.5 to 50 m by more than 3 cm under its jerk
+# limit (tests/test_position_control.py): horizontally the low MPC_JERK_MAX keeps the tilt rate within what the attitude loop
 # follows; vertically (no tilt involved) a higher jerk allows the faster gains.
 TRACK_XY, APPROACH_XY = 1.5, 0.5          # 1/s
 TRACK_Z, APPROACH_Z = 3.0, 1.0            # 1/s
@@ -151,9 +151,9 @@ class Trajectory:
             return self.p, self.v, self.a
         dx, dy = target[0] - self.p[0], target[1] - self.p[1]
         d = math.hypot(dx, dy)
-        # approach: linear near the target, and never faster than half the acceleration limit can
-        # brake within d
-        speed = min(v_max, APPROACH_XY * d, math.sqrt(a_max * d))
+        # approach: linear near the target, and never faster than a quarter of the acceleration
+        # limit can brake within d (the rest is the margin the tracking gain and jerk limit need)
+        speed = min(v_max, APPROACH_XY * d, math.sqrt(0.5 * a_max * d))
         v_des = (dx / d * speed, dy / d * speed) if d > 1e-9 else (0.0, 0.0)
         self._accelerate(v_des, dt, a_max, j_max)
         self.p = (self.p[0] + self.v[0] * dt, self.p[1] + self.v[1] * dt)

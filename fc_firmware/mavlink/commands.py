@@ -68,13 +68,13 @@ def _mode_outcome(g: GroundStationProtocol, verdict: Verdict, what: str) -> Outc
 
 
 def takeoff(g: GroundStationProtocol, *params: float) -> Outcome:
-    """param7: altitude AMSL (PX4); NaN: MIS_TAKEOFF_ALT above home; a value below home's altitude
-    is taken as relative to home (what MAVProxy's ``takeoff 5`` sends)."""
+    """param7: altitude AMSL (PX4); NaN or 0: MIS_TAKEOFF_ALT above home; a value below home's
+    altitude is taken as relative to home (what MAVProxy's ``takeoff 5`` sends)."""
     alt = params[6]
     if math.isinf(alt):
         return g.refuse(M.MAV_RESULT_DENIED, "takeoff: altitude not finite")
     relative = None
-    if math.isfinite(alt):
+    if math.isfinite(alt) and alt != 0.0:
         home_amsl = g.ap.home_amsl_m()
         relative = alt - home_amsl if home_amsl is not None and alt > home_amsl else alt
         if not 0.5 <= relative <= MAX_TAKEOFF_M:
