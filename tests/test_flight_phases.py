@@ -137,3 +137,41 @@ def test_loiter_60_s_drifts_less_than_0_1_m_with_sensor_noise(hover):
     assert np.hypot(n - n0, e - e0).max() <= 0.1
     assert np.abs(h - P["MIS_TAKEOFF_ALT"] - (-d["home_down_m"][hold][0])).max() <= 0.1
     assert np.all(d["nav_state"][hold] == d["nav_state"][hold][0])          # HOLD throughout
+
+
+@pytest.fixture(scope="module")
+def low_battery(tmp_path_factory):
+    """A flight on a nearly empty pack (7.1 % at take-off, BAT_CRIT_THR 7 %, BAT_EMERGEN_THR 5 %)."""
+    d = tmp_path_factory.mktemp("battery")
+    scen = d / "battery.toml"
+    scen.write_text('[scenario]\nduration_s = 120.0\n[plant]\nground_z_m = 0.0\n'
+                    '[firmware.params]\nSIM_BAT_START = 0.071\nRTL_RETURN_ALT = 10.0\n'
+                    '[[firmware.schedule]]\nt_s = 0.5\ncommand = "arm"\n'
+                    '[[firmware.schedule]]\nt_s = 1.0\ncommand = "takeoff"\n'
+                    '[[firmware.schedule]]\nt_s = 8.0\ncommand = "goto"\ntarget_m = [15.0, 0.0, -2.5]\n')
+    log = d / "battery.tlog"
+    res = run_sitl(scen, log)
+    assert res.returncode == 0, res.stderr[-2000:]
+    return read_log(log)
+
+
+def test_low_battery_returns_at_critical_and_lands_at_emergency(low_battery):
+    """COM_LOW_BAT_ACT 3 (the default): RTL at BAT_CRIT_THR, LAND at BAT_EMERGEN_THR; the pack
+    drains from the rotors' power (hover ~45 W for the paper's quad: 3.7 A at 12 V)."""
+    d = low_battery
+    rem = d["battery_remaining"]
+    assert np.all(np.diff(rem) <= 0.0) and rem[0] == pytest.approx(0.071, abs=1e-6)
+    texts = [(t / 1e6, text) for t, text in d.events]
+    crit = next(t for t, text in texts if text.startswith("battery critical"))
+    k = at(d, crit + 0.02)
+    assert rem[at(d, crit - 0.05)] >= P["BAT_CRIT_THR"] > rem[k]
+    assert int(d["nav_state"][k]) == 4 | 5 << 8                                # AUTO.RTL
+    hover = window(d, 5.0, 7.5)
+    current = d["battery_a"][hover].mean()
+    assert 3.0 < current < 4.5
+    assert d["battery_v"][hover].mean() < d["battery_v"][0]                    # sags under load
+    emergency = [t for t, text in texts if text.startswith("battery emergency")]
+    landed = next(t for t, text in texts if text == "landed: auto-disarm")
+    if emergency and emergency[0] < landed:
+        assert int(d["nav_state"][at(d, emergency[0] + 0.02)]) == 4 | 6 << 8   # AUTO.LAND
+    assert d["armed"][-1] == 0.0 and -d["z_m"][-1] < 0.05
