@@ -37,6 +37,7 @@ NAN = math.nan
 LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 1, 2, 3, 4     # MAV_LANDED_STATE
 STICK_TAKEOFF_M_S = 0.3       # a climb command above this takes off from the ground in a stick mode
 BATTERY_EVERY = 10            # iterations per battery update
+CLIMB_THRUST = 1.05           # thrust / hover thrust above which the land detector sees a climb
 TOUCHDOWN_THRUST = 0.2        # thrust / hover thrust once a descent has ground contact (below LNDMC_LOW_T_THR)
 
 
@@ -204,20 +205,14 @@ class Autopilot:
         return TiltSetpoint(out.roll_rad, out.pitch_rad, out.yaw_rate_rad_s, 0.0, out.thrust_n)
 
     def _update_land_detector(self, now_us: int, out: StepOutput) -> None:
-        p = self.params
-        hover_n = p["VEH_MASS"] * GRAVITY_M_S2
-        v = self.state.velocity_m_s
-        nav = self._nav
-        climbing = bool(nav and nav.climbing) or out.control.u1_n > hover_n * 1.05 and not self.land.landed
-        climbing = climbing or (self.land.landed and self._wants_up())
+        """A climb is commanded while a task climbs (take-off, RTL's climb) or the thrust exceeds
+        CLIMB_THRUST x hover (a take-off from the ground in any mode: idling gives u1 = 0)."""
+        hover_n = self.params["VEH_MASS"] * GRAVITY_M_S2
+        v, nav, u1 = self.state.velocity_m_s, self._nav, out.control.u1_n
+        climbing = bool(nav and nav.climbing) or u1 > CLIMB_THRUST * hover_n
         self.land.update(now_us, LandInput(self.fc.armed, v[2], math.hypot(v[0], v[1]),
-                                           out.control.u1_n / hover_n if self.fc.armed else 0.0,
+                                           u1 / hover_n if self.fc.armed else 0.0,
                                            bool(nav and nav.descending), climbing))
-
-    def _wants_up(self) -> bool:
-        """A take-off is commanded from the ground (thrust above hover from a position loop)."""
-        out = self._pos_out
-        return out is not None and out.thrust_n > self.params["VEH_MASS"] * GRAVITY_M_S2
 
     def _drain(self, out: StepOutput, dt: float) -> None:
         """The rotors' shaft power d w^3 summed every iteration; the battery drawn every

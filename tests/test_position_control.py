@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.control.position import (GRAVITY_M_S2, PositionController, Setpoint, State, Trajectory,
-                                          VerticalTrajectory)
+from fc_firmware.control.position import GRAVITY_M_S2, PositionController, Setpoint, State
+from fc_firmware.control.trajectory import Trajectory, VerticalTrajectory
 from fc_firmware.manual_tasks import altitude_task, position_task
 from fc_firmware.navigator import Navigator, Task
 from fc_firmware.param_table import make_param_table
