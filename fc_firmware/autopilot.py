@@ -172,11 +172,11 @@ class Autopilot:
         self._pos_out, self._nav = None, None
         sticks = c.sticks.setpoint if isinstance(c.sticks.setpoint, TiltSetpoint) else TiltSetpoint()
         if mode == MODE_STABILIZED:
-            return sticks, landed and not sticks.climb_m_s > STICK_TAKEOFF_M_S
+            return sticks, landed and not self._lifts(sticks)
         if mode == MODE_OFFBOARD:
             sp = c.offboard.setpoint
             if isinstance(sp, TiltSetpoint):
-                return sp, landed and not sp.climb_m_s > STICK_TAKEOFF_M_S
+                return sp, landed and not self._lifts(sp)
             return self._fly(sp, None, dt), landed and not _climbs(sp, self.state)
         if mode in (MODE_ALTCTL, MODE_POSCTL):
             if landed and not sticks.climb_m_s > STICK_TAKEOFF_M_S:
@@ -194,6 +194,12 @@ class Autopilot:
         if landed and (nav.task in (Task.LAND, Task.RTL_LAND, Task.IDLE) or mode == MODE_HOLD):
             return TiltSetpoint(), True
         return self._fly(nav.setpoint, nav.limits, dt), False
+
+    def _lifts(self, sp: TiltSetpoint) -> bool:
+        """Does this attitude-level setpoint ask to leave the ground (a climb, or thrust above hover)?"""
+        if sp.thrust_n is not None:
+            return sp.thrust_n > CLIMB_THRUST * self.params["VEH_MASS"] * GRAVITY_M_S2
+        return sp.climb_m_s > STICK_TAKEOFF_M_S
 
     def _fly(self, sp: Setpoint, limits: Limits | None, dt: float,
              tilt: tuple[float, float] | None = None) -> TiltSetpoint:

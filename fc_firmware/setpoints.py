@@ -3,7 +3,8 @@
 SET_ATTITUDE_TARGET (offboard): the quaternion gives the roll and pitch references (eq. 13; yaw
 is rate-controlled, so the quaternion's yaw is not used), ``body_yaw_rate`` the yaw-rate reference,
 ``thrust`` in [0, 1] a climb command for the paper's height controller: 0.5 holds the height,
-1 climbs and 0 sinks at SP_CLIMB_MAX. type_mask: bit 2 (yaw rate ignore) -> 0 rad/s, bit 6
+1 climbs and 0 sinks at SP_CLIMB_MAX (SP_THR_MODE 0), or, with SP_THR_MODE 1, PX4's meaning:
+normalised collective thrust, u1 = thrust x HGT_U1_MAX (the height loop is not used). type_mask: bit 2 (yaw rate ignore) -> 0 rad/s, bit 6
 (throttle ignore) -> hold height, bit 7 (attitude ignore) -> keep the last tilt references;
 roll/pitch rate fields are not used (the tilt loops are attitude loops).
 
@@ -31,6 +32,8 @@ PARAMS = ParamGroup("SP", [
     Param("SP_MAN_TILT", 25.0, 1.0, 80.0, "deg", "tilt reference at full MANUAL_CONTROL stick"),
     Param("SP_YAWR_MAX", 90.0, 1.0, 1000.0, "deg/s", "largest yaw-rate setpoint accepted / at full stick"),
     Param("SP_CLIMB_MAX", 1.0, 0.0, 10.0, "m/s", "climb rate at thrust 1 (sink at 0); 0.5 holds height"),
+    Param("SP_THR_MODE", 0, 0, 1, "", "SET_ATTITUDE_TARGET thrust: 0 climb command for the paper's height loop "
+          "(0.5 holds), 1 PX4's normalised collective thrust (u1 = thrust x HGT_U1_MAX)", integer=True),
 ])
 
 YAW_RATE_IGNORE = mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
@@ -82,12 +85,15 @@ def from_attitude_target(m, last: TiltSetpoint, p) -> TiltSetpoint:
             raise SetpointRejected(f"attitude setpoint: yaw rate {math.degrees(m.body_yaw_rate):.1f} deg/s "
                                    f"beyond SP_YAWR_MAX {p['SP_YAWR_MAX']:g}")
         yaw_rate = m.body_yaw_rate
-    climb = 0.0
+    climb, thrust_n = 0.0, None
     if not mask & THROTTLE_IGNORE:
         if not _finite(m.thrust) or not 0.0 <= m.thrust <= 1.0:
             raise SetpointRejected(f"attitude setpoint: thrust {m.thrust!r} outside [0, 1]")
-        climb = (m.thrust - 0.5) * 2.0 * p["SP_CLIMB_MAX"]
-    return TiltSetpoint(roll, pitch, yaw_rate, climb)
+        if p["SP_THR_MODE"] == 1:
+            thrust_n = m.thrust * p["HGT_U1_MAX"]
+        else:
+            climb = (m.thrust - 0.5) * 2.0 * p["SP_CLIMB_MAX"]
+    return TiltSetpoint(roll, pitch, yaw_rate, climb, thrust_n)
 
 
 def from_manual_control(m, p) -> TiltSetpoint:

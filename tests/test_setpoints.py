@@ -100,3 +100,11 @@ def test_integer_params_are_bytewise(value):
     assert struct.pack("<f", raw) == struct.pack("<i", value)
     assert decode_param(raw, ptype) == value
     assert encode_param(0.25, False) == (0.25, M.MAV_PARAM_TYPE_REAL32)
+
+
+def test_thrust_means_a_climb_rate_or_px4_s_collective_thrust_by_parameter():
+    p = make_param_table()
+    assert from_attitude_target(sat(thrust=0.75), TiltSetpoint(), p) == TiltSetpoint(climb_m_s=0.5 * p["SP_CLIMB_MAX"])
+    p.set("SP_THR_MODE", 1)
+    sp = from_attitude_target(sat(thrust=0.5), TiltSetpoint(), p)
+    assert sp.thrust_n == 0.5 * p["HGT_U1_MAX"] and sp.climb_m_s == 0.0
