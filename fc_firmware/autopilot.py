@@ -141,6 +141,8 @@ class Autopilot:
             # touching down: thrust to the land detector's "maybe landed" level (as PX4), so landing
             # is confirmed within LNDMC_TRIG_TIME instead of waiting for the integrator to unwind
             setpoint = replace(setpoint, thrust_n=TOUCHDOWN_THRUST * p["VEH_MASS"] * GRAVITY_M_S2)
+        if setpoint.thrust_n is not None and not idle:
+            self._track_height(s.z_m)
         out = self.fc.step(s, setpoint, idle=idle, estimate=not self.land.ground_contact)
         self._update_land_detector(s.time_us, out)
         self._drain(out, dt)
@@ -202,6 +204,15 @@ class Autopilot:
         self._pos_out = out
         self._traj = sp
         return TiltSetpoint(out.roll_rad, out.pitch_rad, out.yaw_rate_rad_s, 0.0, out.thrust_n)
+
+    def _track_height(self, z_m: float) -> None:
+        """While the position loops command the thrust, keep the paper's height loop (STABILIZED,
+        attitude OFFBOARD) at the height flown, so switching to it holds that height instead of
+        flying back to HGT_SP_M (a mode switch in the air)."""
+        fc = self.fc
+        fc.height_offset_m = -z_m - self.params["HGT_SP_M"]
+        fc.height.prefilter.reset(z_m)
+        fc.height.controller.reset(0.0)
 
     def _update_land_detector(self, now_us: int, out: StepOutput) -> None:
         p = self.params

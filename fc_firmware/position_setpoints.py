@@ -10,8 +10,8 @@ relative to the vehicle in the heading frame. GLOBAL_INT (lat, lon degE7, alt AM
 GLOBAL_RELATIVE_ALT_INT (alt above home), GLOBAL_TERRAIN_ALT_INT is refused (no terrain).
 
 Refused whole, with the reason (nothing of it reaches the controller): a used field not
-finite, nothing to control, the force bit, an unknown frame, a target beyond MAX_DISTANCE_M,
-a speed beyond MPC_XY_VEL_MAX / MPC_Z_VEL_MAX_UP / _DN, an acceleration beyond
+finite, nothing to control, the force bit with an acceleration used (with every acceleration
+ignored the bit means nothing), an unknown frame, a target beyond MAX_DISTANCE_M, a speed beyond MPC_XY_VEL_MAX / MPC_Z_VEL_MAX_UP / _DN, an acceleration beyond
 MAX_ACCELERATION_M_S2, a yaw rate beyond SP_YAWR_MAX.
 """
 from __future__ import annotations
@@ -62,10 +62,12 @@ def _heading_to_ned(v: Vec, yaw_rad: float) -> Vec:
 
 def _common(m: Any, p: ParamTable, position: Vec, state: State, frame: int) -> Setpoint:
     mask = m.type_mask
-    if mask & FORCE_SET:
-        raise SetpointRejected("position target: force setpoints are not supported")
     vel = _masked(mask, VEL_IGNORE, (m.vx, m.vy, m.vz), "velocity")
     acc = _masked(mask, ACC_IGNORE, (m.afx, m.afy, m.afz), "acceleration")
+    if mask & FORCE_SET and not all(math.isnan(c) for c in acc):
+        # the bit only says how afx..afz are read: with them ignored it means nothing (MAVProxy's
+        # `velocity` sends type_mask 4039, the bit set with every acceleration ignored)
+        raise SetpointRejected("position target: force setpoints are not supported")
     if frame == M.MAV_FRAME_BODY_NED or frame == M.MAV_FRAME_BODY_OFFSET_NED:
         vel, acc = _heading_to_ned(vel, state.yaw_rad), _heading_to_ned(acc, state.yaw_rad)
     yaw = NAN if mask & YAW_IGNORE else float(m.yaw)

@@ -117,7 +117,7 @@ def test_message_interval_faster_than_the_loop_is_clamped_and_said():
     command(g, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, -1.0)
     assert [r.msg.interval_us for r in command(g, M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE)
             if r.msg.get_type() == "MESSAGE_INTERVAL"] == [-1]
-    unknown = command(g, M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_GPS_RAW_INT)
+    unknown = command(g, M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_RC_CHANNELS)   # not streamed
     assert [r.msg.interval_us for r in unknown if r.msg.get_type() == "MESSAGE_INTERVAL"] == [0]
 
 
