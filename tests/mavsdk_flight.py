@@ -1,7 +1,13 @@
-"""MAVSDK-Python flight against `quadsitl up`, run by test_stock_clients.py in a private network
-namespace (mavsdk_server's gRPC server binds 0.0.0.0; there only loopback exists). Prints JSON."""
+"""MAVSDK-Python flights against `quadsitl up`, run by the tests in a private network namespace
+(mavsdk_server's gRPC server binds 0.0.0.0; there only loopback exists). Prints one JSON RESULT line.
+
+``python3 tests/mavsdk_flight.py`` (test_stock_clients.py): connect, parameters, offboard attitude.
+``python3 tests/mavsdk_flight.py flight`` (test_flight_clients.py): the MAVSDK examples' flows in
+one flight, real time: health, arm, take-off, offboard velocity and position legs, goto, land.
+"""
 import asyncio
 import json
+import math
 import os
 import subprocess
 import sys
@@ -13,7 +19,8 @@ sys.path.insert(0, os.path.dirname(__file__))
 
 import mavsdk  # noqa: E402
 from mavsdk import System  # noqa: E402
-from mavsdk.offboard import Attitude  # noqa: E402
+from mavsdk.offboard import Attitude, PositionNedYaw, VelocityNedYaw  # noqa: E402
+from mavsdk.telemetry import FlightMode, LandedState  # noqa: E402
 
 from gcs_fixtures import free_port, start_vehicle  # noqa: E402
 
@@ -35,11 +42,14 @@ async def fly(api_port: int, grpc_port: int, out: dict) -> None:
     out["SUP_ERR_DEG"] = await drone.param.get_param_float("SUP_ERR_DEG")
     out["REF_AXES"] = await drone.param.get_param_int("REF_AXES")
     await drone.action.arm()
-    out["armed"] = True
-    await asyncio.sleep(3.0)                         # climbs to 2 m (hover scenario)
-    await drone.offboard.set_attitude(Attitude(8.0, 0.0, 0.0, 0.5))
-    await drone.offboard.start()
+    out["armed"] = True                              # armed on the ground, the rotors idle
+    await drone.offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.75))
+    await drone.offboard.start()                     # thrust 0.75: climb at half SP_CLIMB_MAX
     out["offboard_started"] = True
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 2.0:
+        await drone.offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.75))
+        await asyncio.sleep(0.05)
     t0 = time.monotonic()
     while time.monotonic() - t0 < 2.0:
         await drone.offboard.set_attitude(Attitude(8.0, 0.0, 0.0, 0.5))
@@ -54,17 +64,109 @@ async def fly(api_port: int, grpc_port: int, out: dict) -> None:
     out["offboard_stopped"] = True
 
 
+TAKEOFF_ALT_M = 2.0
+#: `quadsitl up --param` for the real-time flight: a low take-off, a quick disarm after landing
+FLIGHT_PARAMS = ("--realtime", "--param", f"MIS_TAKEOFF_ALT={TAKEOFF_ALT_M:g}", "--param", "COM_DISARM_LAND=0.5")
+M_PER_DEG_LAT = 111_320.0
+
+
+async def first(aiter):
+    async for x in aiter:
+        return x
+
+
+async def until(aiter, pred, timeout_s: float, what: str):
+    """The first item of ``aiter`` for which ``pred`` holds, or TimeoutError naming ``what``."""
+    async def scan():
+        async for x in aiter:
+            if pred(x):
+                return x
+    try:
+        return await asyncio.wait_for(scan(), timeout_s)
+    except asyncio.TimeoutError:
+        raise TimeoutError(f"{what} within {timeout_s:g} s") from None
+
+
+async def ned(drone) -> tuple[float, float, float]:
+    p = (await first(drone.telemetry.position_velocity_ned())).position
+    return p.north_m, p.east_m, p.down_m
+
+
+async def flight(api_port: int, grpc_port: int, out: dict) -> None:
+    """What takeoff_and_land, offboard_velocity_ned, offboard_position_ned and goto do, in one flight."""
+    drone = System(mavsdk_server_address="127.0.0.1", port=grpc_port)
+    await asyncio.wait_for(drone.connect(), 20)
+    await until(drone.core.connection_state(), lambda s: s.is_connected, 20, "connected")
+    t0 = time.monotonic()
+    await until(drone.telemetry.health(), lambda h: h.is_global_position_ok and h.is_home_position_ok
+                and h.is_local_position_ok and h.is_armable, 20, "health ok")
+    out["health_s"] = round(time.monotonic() - t0, 2)
+    home = await first(drone.telemetry.home())
+    out["home"] = [home.latitude_deg, home.longitude_deg, home.absolute_altitude_m]
+    await drone.action.arm()
+    await until(drone.telemetry.armed(), bool, 5, "armed")
+    out["in_air_after_arming"] = await first(drone.telemetry.in_air())
+    await drone.action.takeoff()
+    await until(drone.telemetry.in_air(), bool, 5, "in air")
+    await until(drone.telemetry.flight_mode(), lambda m: m == FlightMode.HOLD, 15, "take-off done (HOLD)")
+    await asyncio.sleep(0.5)
+    out["takeoff_alt_m"] = (await first(drone.telemetry.position())).relative_altitude_m
+    out["landed_state_flying"] = str(await first(drone.telemetry.landed_state()))
+
+    await drone.offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
+    await drone.offboard.start()
+    out["mode_offboard"] = str(await first(drone.telemetry.flight_mode()))
+    n0, e0, d0 = await ned(drone)
+    await drone.offboard.set_velocity_ned(VelocityNedYaw(1.5, 0.0, 0.0, 0.0))   # north 1.5 m/s
+    await asyncio.sleep(3.0)
+    n1, e1, _ = await ned(drone)
+    out["velocity_leg_north_m"] = n1 - n0
+    out["velocity_leg_speed_m_s"] = (await first(drone.telemetry.velocity_ned())).north_m_s
+    target = (n1, e1 + 3.0, d0 - 1.0)                                          # 3 m east, 1 m up
+    await drone.offboard.set_position_ned(PositionNedYaw(*target, 0.0))
+    await asyncio.sleep(5.0)
+    here = await ned(drone)
+    out["position_leg_error_m"] = math.dist(here, target)
+    await drone.offboard.stop()
+    await until(drone.telemetry.flight_mode(), lambda m: m == FlightMode.HOLD, 3, "HOLD after offboard.stop()")
+    out["mode_after_offboard_stop"] = "HOLD"
+
+    lat = home.latitude_deg - 3.0 / M_PER_DEG_LAT                               # 3 m south of home
+    lon = home.longitude_deg
+    alt = home.absolute_altitude_m + TAKEOFF_ALT_M
+    await drone.action.goto_location(lat, lon, alt, 0.0)
+
+    def near(p) -> bool:
+        dn = (p.latitude_deg - lat) * M_PER_DEG_LAT
+        de = (p.longitude_deg - lon) * M_PER_DEG_LAT * math.cos(math.radians(lat))
+        return math.hypot(dn, de) < 0.5 and abs(p.absolute_altitude_m - alt) < 0.5
+    await until(drone.telemetry.position(), near, 15, "goto target reached")
+    p = await first(drone.telemetry.position())
+    out["goto_error_m"] = math.hypot((p.latitude_deg - lat) * M_PER_DEG_LAT,
+                                     (p.longitude_deg - lon) * M_PER_DEG_LAT * math.cos(math.radians(lat)))
+    out["goto_mode"] = str(await first(drone.telemetry.flight_mode()))
+
+    await drone.action.land()
+    await until(drone.telemetry.flight_mode(), lambda m: m == FlightMode.LAND, 3, "LAND")
+    await until(drone.telemetry.landed_state(), lambda s: s == LandedState.ON_GROUND, 15, "landed")
+    out["in_air_after_landing"] = await first(drone.telemetry.in_air())
+    await until(drone.telemetry.armed(), lambda a: not a, 5, "auto-disarm")
+    out["disarmed"] = True
+    out["flight_s"] = round(time.monotonic() - t0, 1)
+
+
 def main() -> None:
     import tempfile
     out: dict = {}
+    flow = sys.argv[1] if len(sys.argv) > 1 else "attitude"
     with tempfile.TemporaryDirectory() as tmp:
-        v = start_vehicle(SCENARIO, tmp)
+        v = start_vehicle(SCENARIO, tmp, *(FLIGHT_PARAMS if flow == "flight" else ()))
         grpc = free_port(__import__("socket").SOCK_STREAM)
         server = os.path.join(os.path.dirname(mavsdk.__file__), "bin", "mavsdk_server")
         srv = subprocess.Popen([server, "-p", str(grpc), f"udpin://127.0.0.1:{v.api_port}"],
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
-            asyncio.run(asyncio.wait_for(fly(v.api_port, grpc, out), 90))
+            asyncio.run(asyncio.wait_for((flight if flow == "flight" else fly)(v.api_port, grpc, out), 90))
         except Exception as exc:     # reported, the test asserts on what was reached
             out["error"] = repr(exc)
         finally:
