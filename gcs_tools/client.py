@@ -15,7 +15,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as M  # noqa: E402
 
-from fc_firmware.commander import MODE_OFFBOARD  # noqa: E402
+from fc_firmware.commander import FORCE_DISARM, MODE_OFFBOARD  # noqa: E402
 from fc_firmware.mavlink.commands import CMD_APPLY_INERTIA, CMD_EXCITE  # noqa: E402
 from fc_firmware.mavlink.param_service import decode_param, encode_param  # noqa: E402
 from fc_firmware.mavlink import signing  # noqa: E402
@@ -235,7 +235,9 @@ def cmd_apply_inertia(a) -> int:
 
 def cmd_arm(a) -> int:
     conn = connect(a.url, a.timeout, a.signing_key)
-    r = command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if a.command == "arm" else 0.0)
+    force = a.command == "disarm" and a.force
+    r = command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if a.command == "arm" else 0.0,
+                float(FORCE_DISARM) if force else 0.0)
     say(f"{a.command}: {result_name(r)}")
     return 0 if r == M.MAV_RESULT_ACCEPTED else 1
 
@@ -279,6 +281,9 @@ def add_subcommands(sub) -> None:
     p.set_defaults(func=cmd_apply_inertia)
     for name in ("arm", "disarm"):
         p = sub.add_parser(name, help=f"{name} the vehicle")
+        if name == "disarm":
+            p.add_argument("--force", action="store_true",
+                           help="disarm in the air too (param2 21196, as PX4): the rotors stop")
         common(p)
         p.set_defaults(func=cmd_arm)
 
