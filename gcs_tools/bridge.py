@@ -39,6 +39,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as M  # noqa: E402
 
 from simlink.process import logger  # noqa: E402
+from fc_firmware.commander import MODE_NAMES_PX4, mode_of_custom  # noqa: E402
 from fc_firmware.param_table import make_param_table  # noqa: E402
 from fc_firmware.mavlink.param_service import decode_param  # noqa: E402
 from simlink.rotation import euler_to_quat  # noqa: E402
@@ -46,12 +47,12 @@ from fc_firmware.setpoints import SetpointRejected, from_attitude_target, TiltSe
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 LAW_NAMES = {0: "fixed", 1: "MIAC", 2: "MRAC"}
-PX4_MODES = {7: "STABILIZED", 6: "OFFBOARD", 4: "HOLD"}
 LINK_LOST_S = 3.0
 SETPOINT_KEYS = {"roll_deg", "pitch_deg", "yaw_rate_deg_s", "thrust"}
 LIMIT_PARAMS = ("SP_TILT_MAX", "SP_YAWR_MAX", "SP_CLIMB_MAX")    # what from_attitude_target reads
 _DEFAULTS = make_param_table()
 DEFAULT_LIMITS = {n: _DEFAULTS[n] for n in LIMIT_PARAMS}
+FIRMWARE_DEFAULTS = {p.name: _DEFAULTS[p.name] for p in _DEFAULTS}
 
 
 say = logger("quadsitl bridge")          # one write per line (children share this stderr)
@@ -94,7 +95,8 @@ def parse_setpoint(payload: str, limits: dict | None = None):
         0, 0, 1, M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE | M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE,
         list(q), 0.0, 0.0, math.radians(values["yaw_rate_deg_s"]), values["thrust"])
     try:
-        from_attitude_target(msg, TiltSetpoint(), limits or DEFAULT_LIMITS)
+        # the vehicle's limits over the firmware's defaults (what from_attitude_target reads beyond them)
+        from_attitude_target(msg, TiltSetpoint(), {**FIRMWARE_DEFAULTS, **(limits or DEFAULT_LIMITS)})
     except SetpointRejected as exc:
         raise ValueError(str(exc)) from None
     return msg
@@ -180,7 +182,7 @@ class Bridge:
             self.put(f"{base}/motors", {"sysid": sysid, "time_s": v.time_s, "omega_rad_s": list(m.actuator[:4])})
         elif kind == "HEARTBEAT":
             v.status.update(armed=bool(m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED),
-                            mode=PX4_MODES.get((m.custom_mode >> 16) & 0xFF, str(m.custom_mode)),
+                            mode=MODE_NAMES_PX4.get(mode_of_custom(m.custom_mode), str(m.custom_mode)),
                             system_status=M.enums["MAV_STATE"][m.system_status].name
                             if m.system_status in M.enums["MAV_STATE"] else m.system_status)
             self._publish_status(v)
