@@ -232,7 +232,7 @@ def test_bridge_checks_setpoints_against_the_vehicles_own_limits(tmp_path):
         conn = gcs_connection(v)                         # a GCS raises the limit: the vehicle broadcasts PARAM_VALUE
         conn.mav.param_set_send(1, 1, b"SP_TILT_MAX", 25.0, 9)    # MAV_PARAM_TYPE_REAL32
         conn.close()
-        sub.wait(status, lambda d: d["limits"]["1"]["SP_TILT_MAX"] == 25.0, timeout=5)
+        sub.wait(status, lambda d: d.get("limits", {}).get("1", {}).get("SP_TILT_MAX") == 25.0, timeout=5)
         sub.put(key, json.dumps({"roll_deg": 20.0}))
         sub.wait(status, lambda d: d["setpoints_forwarded"] == 2 and d["setpoints_rejected"] == 1, timeout=5)
     finally:
