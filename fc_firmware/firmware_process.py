@@ -9,7 +9,6 @@ I/O; every decision lives in a pure unit.
 from __future__ import annotations
 
 import argparse
-import gc
 import json
 import math
 import selectors
@@ -30,7 +29,7 @@ from fc_firmware.mavlink.protocol import GroundStationProtocol
 from fc_firmware.sample_gate import MAX_SAMPLE_JUMP_US, Origin, TimeBase, Verdict, to_sample
 from simlink.framing import LinkClosed, MavStream
 from simlink.hil import ARMED_BIT, LOCKSTEP_FLAG
-from simlink.process import logger
+from simlink.process import logger, quiet_gc
 
 
 log = logger("fc")
@@ -172,7 +171,7 @@ class FirmwareProcess:
                 time.sleep(0.05)
 
     def run(self) -> int:
-        gc.freeze()       # start-up objects out of the collector's way: shorter pauses in the loop
+        quiet_gc()
         while True:
             link = self.connect()
             try:

@@ -7,7 +7,6 @@ writes what it returns.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import NamedTuple
 
 from fc_firmware.control import mixer
@@ -33,8 +32,7 @@ HEIGHT_OFFSET_MAX_M = 100.0   # how far climb commands may move the height refer
 AXIS_DESIGN_PARAM = {"roll": "ATT_J_X", "pitch": "ATT_J_Y"}
 
 
-@dataclass
-class Sample:
+class Sample(NamedTuple):
     """One plant sample as the firmware sees it (the measured state)."""
 
     time_us: int

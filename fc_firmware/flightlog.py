@@ -18,6 +18,7 @@ import struct
 from pymavlink.dialects.v20 import common as mavlink2
 
 from simlink.framing import pack, statustext
+from simlink.wire import LAYOUTS
 from fc_firmware.records import ADAPT_FIELDS, CONTROL_FIELDS, NAV_FIELDS
 
 LOG_NAME = "FC"
@@ -25,6 +26,8 @@ CONTROL_ARRAY, ADAPT_ARRAY, NAV_ARRAY = 1, 2, 3
 
 ARRAYS = {CONTROL_ARRAY: CONTROL_FIELDS, ADAPT_ARRAY: ADAPT_FIELDS, NAV_ARRAY: NAV_FIELDS}
 MAX_FIELDS = 58  # DEBUG_FLOAT_ARRAY.data length
+ZEROS = (0.0,) * MAX_FIELDS
+NAME_RAW = LOG_NAME.encode()
 assert all(len(f) <= MAX_FIELDS for f in ARRAYS.values())
 
 
@@ -38,6 +41,10 @@ class FlightLog:
         self._pending: list[bytes] = []
         self.records = 0
         self._text_id = 0
+        self._layout = LAYOUTS[mavlink2.MAVLink_debug_float_array_message]
+        # DEBUG_FLOAT_ARRAY in wire order: time_usec, array_id, name, then data[58], an extension field
+        assert self._layout.wire_fields == (("time_usec", 0), ("array_id", 0), ("_name_raw", 0),
+                                            ("data", MAX_FIELDS))
 
     def _add(self, time_us: int, msg) -> None:
         self._pending.append(struct.pack(">Q", time_us) + pack(msg, self._mav))
@@ -47,9 +54,11 @@ class FlightLog:
         """Write one iteration: the values of :data:`CONTROL_FIELDS`, :data:`ADAPT_FIELDS` and
         (when given) :data:`NAV_FIELDS`."""
         arrays = ((CONTROL_ARRAY, control), (ADAPT_ARRAY, adapt)) + (((NAV_ARRAY, nav),) if nav is not None else ())
-        for array_id, values in arrays:
-            data = list(values) + [0.0] * (MAX_FIELDS - len(values))
-            self._add(time_us, mavlink2.MAVLink_debug_float_array_message(time_us, LOG_NAME.encode(), array_id, data))
+        stamp, mav, layout = struct.pack(">Q", time_us), self._mav, self._layout
+        for array_id, values in arrays:      # packed straight from the values (same bytes as pymavlink)
+            frame = layout.pack_values((time_us, array_id, NAME_RAW, *values, *ZEROS[len(values):]), mav)
+            mav.seq = (mav.seq + 1) % 256
+            self._pending.append(stamp + frame)
         self.flush()
         self.records += 1
 

@@ -24,10 +24,13 @@ class Schedule:
 
     def due(self, time_us: int) -> list[ScheduledAction]:
         """The actions due at ``time_us`` (each returned once, in time order)."""
+        actions = self._actions
+        if not actions or actions[0].time_us > time_us:      # the common case: nothing due
+            return []
         n = 0
-        while n < len(self._actions) and self._actions[n].time_us <= time_us:
+        while n < len(actions) and actions[n].time_us <= time_us:
             n += 1
-        due, self._actions = self._actions[:n], self._actions[n:]
+        due, self._actions = actions[:n], actions[n:]
         return due
 
 

@@ -2,6 +2,7 @@
 percentiles of its wall-clock statistics."""
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 from typing import Callable, Iterable
@@ -64,3 +65,16 @@ def logger(prefix: str) -> Callable[[str], None]:
         sys.stderr.write(f"{prefix}: {msg}\n")
         sys.stderr.flush()
     return log
+
+
+#: the loops allocate short-lived, acyclic objects (reference counting frees them at once); the
+#: cyclic collector is only for stray cycles, so generation 0 is collected every 50 000
+#: allocations instead of every 700
+GC_THRESHOLDS = (50_000, 20, 20)
+
+
+def quiet_gc() -> None:
+    """Before a process's loop: start-up objects frozen out of the collector's way, and the
+    collector run rarely (shorter, fewer pauses in the loop; measured in bench/rtf.py)."""
+    gc.freeze()
+    gc.set_threshold(*GC_THRESHOLDS)

@@ -52,6 +52,11 @@ class WireLayout:
             n = cls.lengths[w]
             self._unpack_fields.append((starts[w], n if n > 1 else 0, name in chars))
 
+    @property
+    def wire_fields(self) -> tuple[tuple[str, int], ...]:
+        """The fields in wire order, each with its array length (0: scalar); ``_name_raw`` for chars."""
+        return tuple(self._pack_fields)
+
     def pack(self, msg, mav) -> bytes:
         """The frame of ``msg`` with ``mav``'s system, component and current sequence number."""
         values = []
@@ -61,6 +66,11 @@ class WireLayout:
                 values.extend(v[:n])
             else:
                 values.append(v)
+        return self.pack_values(values, mav)
+
+    def pack_values(self, values, mav) -> bytes:
+        """The frame of a message whose field values are given flat in wire order (:attr:`wire_fields`;
+        arrays expanded, chars as bytes): no message object built (the onboard log's hot path)."""
         payload = self.struct.pack(*values).rstrip(b"\x00") or b"\x00"   # MAVLink 2 truncates trailing zeros
         head = _HEADER.pack(STX_V2, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
                             self.msg_id & 0xFFFF, self.msg_id >> 16)

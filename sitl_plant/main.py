@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import argparse
-import gc
 import json
 import socket
 import sys
@@ -12,7 +11,7 @@ from collections import deque
 from pymavlink.dialects.v20 import common as mavlink2
 
 from simlink.framing import LinkClosed, MavStream, statustext
-from simlink.process import Terminate, logger, percentiles_us, stop_on_sigterm, stopping
+from simlink.process import Terminate, logger, percentiles_us, quiet_gc, stop_on_sigterm, stopping
 
 from sitl_plant import scenario as scenario_mod
 from sitl_plant.hil_link import CommandCheck, sample_messages
@@ -187,7 +186,7 @@ class PlantProcess:
         log(f"firmware connected from {peer[0]}:{peer[1]}")
         print(f"CONNECTED {peer[0]}:{peer[1]}", flush=True)
         link = MavStream(conn, PLANT_SYSID, PLANT_COMPID)
-        gc.freeze()       # start-up objects out of the collector's way: shorter pauses in the loop
+        quiet_gc()
         self.wall_start = time.monotonic()
         try:
             (self.run_lockstep if self.args.mode == "lockstep" else self.run_realtime)(link)
