@@ -128,3 +128,20 @@ def test_ignored_messages_are_crc_checked_and_counted_not_built():
     got = framer.feed(pack(sensor, tx) + pack(state, tx) + bytes(bad) + pack(state, tx))
     assert [m.get_type() for m in got] == ["HIL_STATE_QUATERNION"] * 2
     assert framer.ignored == 1 and framer.bad >= 1
+
+
+def test_the_log_packs_its_arrays_as_pymavlink_does(tmp_path):
+    """FlightLog packs DEBUG_FLOAT_ARRAY straight from the values: the bytes are pymavlink's."""
+    from fc_firmware.flightlog import FlightLog
+    log = FlightLog(str(tmp_path / "x.tlog"))
+    control, adapt, nav = tuple(float(i) for i in range(29)), (0.5,) * 36, (1.0, float("nan")) + (2.0,) * 20
+    log.record(123_456, control, adapt, nav)
+    log.close()
+    data = (tmp_path / "x.tlog").read_bytes()
+    ref = M.MAVLink(None, srcSystem=1, srcComponent=1)
+    expected = b""
+    for array_id, values in ((1, control), (2, adapt), (3, nav)):
+        msg = M.MAVLink_debug_float_array_message(123_456, b"FC", array_id, list(values) + [0.0] * (58 - len(values)))
+        expected += struct.pack(">Q", 123_456) + msg.pack(ref)
+        ref.seq = (ref.seq + 1) % 256                     # the log's frames carry consecutive sequence numbers
+    assert data == expected
