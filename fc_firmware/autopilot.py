@@ -119,7 +119,7 @@ class Autopilot:
 
     # -- one iteration -------------------------------------------------------------------------
     def step(self, s: Sample) -> StepOutput:
-        p = self.params
+        p = self.params.values
         dt = p["VEH_PERIOD_US"] * 1e-6
         if not self._started:
             self._started = True

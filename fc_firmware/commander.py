@@ -209,7 +209,7 @@ class Commander:
             return
         if self._landed_since_us is None:
             self._landed_since_us = now_us
-        p = self.params
+        p = self.params.values
         wait_s, since = ((p["COM_DISARM_LAND"], self._landed_since_us) if self.took_off
                          else (p["COM_DISARM_PRFLT"], self._armed_since_us))
         if wait_s > 0.0 and now_us - since >= wait_s * 1e6:
@@ -217,7 +217,7 @@ class Commander:
             self._notify(INFO, "landed: auto-disarm" if self.took_off else "no take-off: auto-disarm")
 
     def _check_offboard(self, now_us: int, sit: Situation) -> None:
-        p = self.params
+        p = self.params.values
         if self.nav_mode == MODE_OFFBOARD and self.offboard.check_loss(now_us, p["SP_LOSS_T"]):
             action = int(p["COM_OBL_ACT"])
             mode = {0: MODE_HOLD, 1: MODE_HOLD, 2: MODE_LAND, 3: MODE_RTL}[action]
@@ -246,7 +246,7 @@ class Commander:
             self.failsafe = None             # sticks are back
 
     def _check_gcs_link(self, now_us: int, sit: Situation) -> None:
-        p = self.params
+        p = self.params.values
         last = self.last_gcs_heartbeat_us
         if last is None or self.gcs_lost or now_us - last <= p["GCS_HB_LOSS_T"] * 1e6:
             return

@@ -75,7 +75,7 @@ class FlightController:
     def configure(self) -> None:
         """(Re)build from the parameter table: every controller, estimator and supervisor state
         survives, and a part whose parameters did not change is not touched."""
-        p = self.params
+        p = self.params.values
         freeze = bool(p["MIAC_FREEZE"])
         for axis, j_param in AXIS_DESIGN_PARAM.items():
             cfg = AxisConfig.from_params(p, j_param)
@@ -92,15 +92,15 @@ class FlightController:
         if p["ATT_MODE"] != self._mode_param:        # a mode request clears a latched fallback
             self._mode_param = p["ATT_MODE"]
             self.fallback = False
-        self._revision = p.revision
+        self._revision = self.params.revision
 
     def _make_height(self) -> HeightController:
-        p = self.params
+        p = self.params.values
         return HeightController(p["HGT_GAIN"], p["HGT_ZERO"], p["HGT_POLE"], p["HGT_PF_POLE"],
                                 p["VEH_MASS"] * GRAVITY_M_S2, p["HGT_U1_MIN"], p["HGT_U1_MAX"])
 
     def _make_yaw(self) -> YawRateController:
-        p = self.params
+        p = self.params.values
         return YawRateController(p["YAW_KP"], p["YAW_PF_POLE"], p["YAW_U4_MAX"])
 
     @property
@@ -138,8 +138,8 @@ class FlightController:
         paper's height loop or (``thrust_n`` set) the collective thrust of the position loops.
         ``idle``: armed on the ground, rotors at MOT_IDLE, control laws held at zero. ``estimate``
         False: the inertia estimates hold (ground contact: the samples are not free flight)."""
-        p = self.params
-        if p.revision != self._revision:
+        p = self.params.values
+        if self.params.revision != self._revision:
             self.configure()
         if self.iteration == 0 and p["VEH_ARM_START"]:
             self.arm()

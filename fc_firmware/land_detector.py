@@ -118,7 +118,7 @@ class LandDetector:
         if not inp.armed:
             self.reset(landed=True)
             return True
-        p = self.params
+        p = self.params.values
         stage_us = round(p["LNDMC_TRIG_TIME"] * 1e6 / STAGES)
         # comparisons written so that NaN fails them (see the module docstring)
         low_thrust = inp.thrust_ratio < p["LNDMC_LOW_T_THR"]

@@ -108,7 +108,7 @@ class Navigator:
 
     # -- every iteration -----------------------------------------------------------------------
     def update(self, s: State, landed: bool, home_down_m: float) -> NavOutput:
-        p = self.params
+        p = self.params.values
         cruise = Limits(p["MPC_XY_CRUISE"], p["MPC_Z_VEL_MAX_UP"], p["MPC_Z_VEL_MAX_DN"])
         t = self.task
         if t is Task.RTL_CLIMB and abs(s.position_m[2] - self.target_m[2]) <= p["NAV_MC_ALT_RAD"]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Iterable, Iterator
+from typing import Iterable, Iterator, Mapping
 
 #: MAVLink ``param_id`` is a 16-byte char array.
 PARAM_NAME_MAX = 16
@@ -108,6 +108,12 @@ class ParamTable:
 
     def __getitem__(self, name: str) -> float:
         return self._values[name]
+
+    @property
+    def values(self) -> Mapping[str, float]:
+        """The live values by name, read-only (a plain mapping: the loop's hot paths read it
+        without a Python-level ``__getitem__`` call; changes go through :meth:`set`)."""
+        return self._values
 
     def integer(self, name: str) -> int:
         """The value of the integer parameter ``name``, typed as ``int``."""

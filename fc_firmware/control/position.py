@@ -119,7 +119,7 @@ class PositionController:
         self.vertical = VerticalTrajectory()
 
     def limits(self) -> Limits:
-        p = self.params
+        p = self.params.values
         return Limits(p["MPC_XY_VEL_MAX"], p["MPC_Z_VEL_MAX_UP"], p["MPC_Z_VEL_MAX_DN"])
 
     def update(self, state: State, sp: Setpoint, dt_s: float, limits: Limits | None = None,
@@ -128,7 +128,7 @@ class PositionController:
 
         ``tilt_rad`` (roll, pitch) given: the tilt is the operator's (ALTCTL) and only the
         vertical channel is controlled, its thrust compensating that tilt."""
-        p = self.params
+        p = self.params.values
         lim = limits or self.limits()
         lim = Limits(min(lim.xy_m_s, p["MPC_XY_VEL_MAX"]), min(lim.up_m_s, p["MPC_Z_VEL_MAX_UP"]),
                      min(lim.down_m_s, p["MPC_Z_VEL_MAX_DN"]))
@@ -153,7 +153,7 @@ class PositionController:
 
     # -- position -> velocity ------------------------------------------------------------------
     def _velocity_setpoint(self, s: State, sp: Setpoint, lim: Limits) -> tuple[float, float, float]:
-        p = self.params
+        p = self.params.values
         ff = sp.velocity_m_s
         pos = sp.position_m
         v = [NAN, NAN, NAN]        # NaN: the channel's velocity is not controlled (acceleration only)
@@ -176,7 +176,7 @@ class PositionController:
 
     # -- velocity -> acceleration --------------------------------------------------------------
     def _horizontal(self, s: State, vel_sp, acc_ff, d_vel, dt_s: float) -> tuple[float, float]:
-        p = self.params
+        p = self.params.values
         kp, ki, kd = p["MPC_XY_VEL_P_ACC"], p["MPC_XY_VEL_I_ACC"], p["MPC_XY_VEL_D_ACC"]
         if not (math.isfinite(vel_sp[0]) and math.isfinite(vel_sp[1])):
             return self._limit_xy(acc_ff[0], acc_ff[1])          # acceleration only: no velocity loop
@@ -195,7 +195,7 @@ class PositionController:
 
     def _smoothed(self, s: State, sp: Setpoint, lim: Limits, dt_s: float) -> Setpoint:
         """``sp`` with its horizontal position or velocity replaced by the trajectory's reference."""
-        p, t = self.params, self.trajectory
+        p, t = self.params.values, self.trajectory
         (x, y, z), (vx, vy, vz), (ax, ay, az) = sp.position_m, sp.velocity_m_s, sp.acceleration_m_s2
         if math.isfinite(z):
             z, vz, az = self.vertical.to_position(z, s.position_m[2], s.velocity_m_s[2], dt_s,
@@ -216,7 +216,7 @@ class PositionController:
 
 
     def _vertical_acceleration(self, s: State, vel_sp, acc_ff, d_vel) -> float:
-        p = self.params
+        p = self.params.values
         if not math.isfinite(vel_sp[2]):
             return acc_ff[2]
         err = vel_sp[2] - s.velocity_m_s[2]
@@ -231,7 +231,7 @@ class PositionController:
 
     # -- acceleration -> attitude and thrust ---------------------------------------------------
     def _attitude(self, ax: float, ay: float, az: float, yaw: float) -> tuple[float, float, float, int]:
-        p = self.params
+        p = self.params.values
         lift = GRAVITY_M_S2 - az                     # specific force the rotors must give, vertical part
         lift = max(lift, 0.1 * GRAVITY_M_S2)         # never command thrust downwards (a rotor cannot)
         tilt_max = math.radians(p["MPC_TILTMAX_AIR"])
@@ -249,14 +249,14 @@ class PositionController:
     def _thrust(self, lift_m_s2: float, roll: float, pitch: float) -> tuple[float, int]:
         """u1 [N] giving the vertical specific force ``lift_m_s2`` at this tilt, limited; and the
         side it saturated on (+1 upper, -1 lower, 0 none)."""
-        p = self.params
+        p = self.params.values
         thrust = p["VEH_MASS"] * lift_m_s2 / max(math.cos(roll) * math.cos(pitch), 0.1)
         lo, hi = p["HGT_U1_MIN"], p["HGT_U1_MAX"]
         saturated = 1 if thrust >= hi else -1 if thrust <= lo else 0
         return min(max(thrust, lo), hi), saturated
 
     def _yaw_rate(self, s: State, sp: Setpoint) -> float:
-        p = self.params
+        p = self.params.values
         ff = sp.yaw_rate_rad_s if math.isfinite(sp.yaw_rate_rad_s) else 0.0
         if not math.isfinite(sp.yaw_rad):
             return ff
