@@ -1,7 +1,9 @@
 """A running `quadsitl up` vehicle on free loopback ports, for ground-station tests."""
 from __future__ import annotations
 
+import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -96,3 +98,21 @@ def wait_text(conn, pred=lambda text: True, timeout=5.0):
         if pred(text):
             return text
     raise AssertionError(f"no matching STATUSTEXT within {timeout} s")
+
+
+def run_mavsdk_flow(flow: str | None = None, timeout: float = 180.0) -> dict:
+    """Run a flow of tests/mavsdk_flight.py (MAVSDK-Python with its own mavsdk_server and vehicle)
+    in a private network namespace, so its fixed UDP ports meet nothing else; its RESULT line."""
+    script = f"{sys.executable} tests/mavsdk_flight.py" + (f" {flow}" if flow else "")
+    proc = subprocess.Popen(["unshare", "-n", "sh", "-c", f"ip link set lo up && exec {script}"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+    lines = [ln for ln in out.splitlines() if ln.startswith("RESULT ")]
+    assert lines, f"no result; stderr: {err[-3000:]}"
+    result = json.loads(lines[-1][7:])
+    assert "error" not in result, result
+    return result

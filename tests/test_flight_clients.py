@@ -6,18 +6,13 @@ pymavlink for PX4's refusals (result codes, STATUSTEXTs, SYS_STATUS counters). E
 its own `quadsitl up --realtime` on free loopback ports with a low take-off altitude, so flights
 stay short.
 """
-import json
 import math
-import os
-import signal
-import subprocess
-import sys
 import time
 
 import pytest
 
-from conftest import ROOT, SCENARIOS
-from gcs_fixtures import gcs_connection, start_vehicle, wait_for, wait_text
+from conftest import SCENARIOS
+from gcs_fixtures import gcs_connection, run_mavsdk_flow, start_vehicle, wait_for, wait_text
 from pymavlink.dialects.v20 import common as M
 
 TAKEOFF_ALT_M = 1.5
@@ -27,18 +22,7 @@ FORCE_DISARM = 21196
 
 @pytest.mark.realtime
 def test_mavsdk_takes_off_flies_offboard_velocity_and_position_goes_to_and_lands():
-    cmd = ["unshare", "-n", "sh", "-c", f"ip link set lo up && exec {sys.executable} tests/mavsdk_flight.py flight"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    try:
-        out, err = proc.communicate(timeout=150)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        out, err = proc.communicate()
-    lines = [ln for ln in out.splitlines() if ln.startswith("RESULT ")]
-    assert lines, f"no result; stderr: {err[-3000:]}"
-    r = json.loads(lines[-1][7:])
-    assert "error" not in r, r
+    r = run_mavsdk_flow("flight", timeout=150)
     assert r["health_s"] < 10.0                              # global position, home, armable
     assert r["home"][0] == pytest.approx(47.397742) and r["home"][2] == pytest.approx(488.0, abs=0.5)
     assert r["in_air_after_arming"] is False                 # arming idles on the ground

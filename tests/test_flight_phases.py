@@ -115,18 +115,25 @@ def test_arming_on_the_ground_idles_without_climbing(flight):
     assert np.allclose(d["omega1_rad_s"][idle], w_idle, rtol=1e-6)
 
 
-@pytest.fixture(scope="module")
-def hover(tmp_path_factory):
-    """The hover scenario (its sensor noise) with a take-off, then 60 s of AUTO.LOITER."""
-    d = tmp_path_factory.mktemp("hover")
-    scen = d / "hover60.toml"
-    scen.write_text((SCENARIOS / "hover.toml").read_text().replace("duration_s = 1e6", "duration_s = 75.0")
-                    + '\n[[firmware.schedule]]\nt_s = 0.5\ncommand = "arm"\n'
+ARM_AND_TAKE_OFF = ('[[firmware.schedule]]\nt_s = 0.5\ncommand = "arm"\n'
                     '[[firmware.schedule]]\nt_s = 1.0\ncommand = "takeoff"\n')
-    log = d / "hover60.tlog"
+
+
+def fly(tmp_path_factory, name: str, scenario_text: str):
+    """Fly ``scenario_text`` in lockstep; its log."""
+    d = tmp_path_factory.mktemp(name)
+    scen, log = d / f"{name}.toml", d / f"{name}.tlog"
+    scen.write_text(scenario_text)
     res = run_sitl(scen, log)
     assert res.returncode == 0, res.stderr[-2000:]
     return read_log(log)
+
+
+@pytest.fixture(scope="module")
+def hover(tmp_path_factory):
+    """The hover scenario (its sensor noise) with a take-off, then 60 s of AUTO.LOITER."""
+    return fly(tmp_path_factory, "hover60", (SCENARIOS / "hover.toml").read_text().replace(
+        "duration_s = 1e6", "duration_s = 75.0") + "\n" + ARM_AND_TAKE_OFF)
 
 
 def test_loiter_60_s_drifts_less_than_0_1_m_with_sensor_noise(hover):
@@ -142,17 +149,9 @@ def test_loiter_60_s_drifts_less_than_0_1_m_with_sensor_noise(hover):
 @pytest.fixture(scope="module")
 def low_battery(tmp_path_factory):
     """A flight on a nearly empty pack (7.1 % at take-off, BAT_CRIT_THR 7 %, BAT_EMERGEN_THR 5 %)."""
-    d = tmp_path_factory.mktemp("battery")
-    scen = d / "battery.toml"
-    scen.write_text('[scenario]\nduration_s = 120.0\n[plant]\nground_z_m = 0.0\n'
-                    '[firmware.params]\nSIM_BAT_START = 0.071\nRTL_RETURN_ALT = 10.0\n'
-                    '[[firmware.schedule]]\nt_s = 0.5\ncommand = "arm"\n'
-                    '[[firmware.schedule]]\nt_s = 1.0\ncommand = "takeoff"\n'
-                    '[[firmware.schedule]]\nt_s = 8.0\ncommand = "goto"\ntarget_m = [15.0, 0.0, -2.5]\n')
-    log = d / "battery.tlog"
-    res = run_sitl(scen, log)
-    assert res.returncode == 0, res.stderr[-2000:]
-    return read_log(log)
+    return fly(tmp_path_factory, "battery", '[scenario]\nduration_s = 120.0\n[plant]\nground_z_m = 0.0\n'
+               '[firmware.params]\nSIM_BAT_START = 0.071\nRTL_RETURN_ALT = 10.0\n' + ARM_AND_TAKE_OFF
+               + '[[firmware.schedule]]\nt_s = 8.0\ncommand = "goto"\ntarget_m = [15.0, 0.0, -2.5]\n')
 
 
 def test_low_battery_returns_at_critical_and_lands_at_emergency(low_battery):

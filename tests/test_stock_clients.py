@@ -1,5 +1,4 @@
 """Stock clients fly it: MAVProxy (headless, through stdin) and MAVSDK-Python (bundled mavsdk_server)."""
-import json
 import os
 import queue
 import signal
@@ -11,7 +10,7 @@ import time
 import pytest
 
 from conftest import ROOT, SCENARIOS
-from gcs_fixtures import start_vehicle
+from gcs_fixtures import run_mavsdk_flow, start_vehicle
 
 
 @pytest.fixture
@@ -89,18 +88,7 @@ def test_mavproxy_connects_fetches_and_sets_params_and_shows_est_jx(vehicle, tmp
 
 
 def test_mavsdk_connects_streams_params_and_flies_offboard_attitude():
-    cmd = ["unshare", "-n", "sh", "-c", f"ip link set lo up && exec {sys.executable} tests/mavsdk_flight.py"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    try:
-        out, err = proc.communicate(timeout=180)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        out, err = proc.communicate()
-    result_lines = [ln for ln in out.splitlines() if ln.startswith("RESULT ")]
-    assert result_lines, f"no result; stderr: {err[-3000:]}"
-    r = json.loads(result_lines[-1][7:])
-    assert "error" not in r, r
+    r = run_mavsdk_flow()
     assert r["connected"] and r["armed"] and r["offboard_started"] and r["offboard_stopped"]
     assert r["ATT_POLE"] == pytest.approx(0.9)
     assert r["SUP_ERR_DEG"] == pytest.approx(11.0) and r["REF_AXES"] == 3
