@@ -37,6 +37,8 @@ import sys  # noqa: E402
 
 import pytest  # noqa: E402
 
+from conftest import ensure_stopped  # noqa: E402
+
 CHILD = r"""
 import sys, time
 from simlink.process import Terminate, stop_on_sigterm, stopping
@@ -83,9 +85,7 @@ def test_second_signal_during_cleanup_is_ignored(first):
         os.kill(proc.pid, 0)                        # still alive: the signals were handled, not fatal
         _, err = proc.communicate("go\n", timeout=60)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        ensure_stopped(proc)
     assert proc.returncode == 0, err
     assert "Traceback" not in err, err
     assert err.count("done: summary") == 1
@@ -101,9 +101,7 @@ def test_sigterm_after_stopping_began_is_ignored():
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate("go\n", timeout=60)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        ensure_stopped(proc)
     assert proc.returncode == 0, err
     assert "Traceback" not in err and "stopped by" not in err, err
     assert err.count("done: summary") == 1

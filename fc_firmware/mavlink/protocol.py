@@ -28,7 +28,8 @@ from fc_firmware.mavlink.nav_messages import NavView
 from fc_firmware.mavlink.param_service import ParamAnswer, ParamService
 from fc_firmware.mavlink.reporter import StatusReporter
 from fc_firmware.mavlink.streams import DEFAULT_INTERVALS_US, StreamSchedule
-from fc_firmware.setpoints import SetpointRejected, TiltSetpoint, from_attitude_target, from_manual_control
+from fc_firmware.setpoints import (SetpointRejected, SetpointStream, TiltSetpoint, from_attitude_target,
+                                   from_manual_control)
 from simlink.framing import statustext
 
 M = mavlink2
@@ -173,40 +174,28 @@ class GroundStationProtocol:
 
     def _on_set_attitude_target(self, m: Any) -> list[Reply]:
         stream = self.commander.offboard
-        try:
-            last = stream.setpoint if isinstance(stream.setpoint, TiltSetpoint) else TiltSetpoint()
-            sp = from_attitude_target(m, last, self.fc.params)
-        except SetpointRejected as exc:
-            stream.rejected += 1
-            return self._reject("rejected_setpoints", str(exc))
-        stream.accept(sp, self.time_us, "SET_ATTITUDE_TARGET")
-        return []
+        last = stream.setpoint if isinstance(stream.setpoint, TiltSetpoint) else TiltSetpoint()
+        return self._setpoint(stream, m, lambda: from_attitude_target(m, last, self.fc.params))
 
     def _on_set_position_target_local_ned(self, m: Any) -> list[Reply]:
-        return self._trajectory(m, lambda: position_setpoints.from_local_ned(m, self.ap.params, self.ap.state))
+        return self._setpoint(self.commander.offboard, m,
+                              lambda: position_setpoints.from_local_ned(m, self.ap.params, self.ap.state))
 
     def _on_set_position_target_global_int(self, m: Any) -> list[Reply]:
-        return self._trajectory(m, lambda: position_setpoints.from_global_int(
+        return self._setpoint(self.commander.offboard, m, lambda: position_setpoints.from_global_int(
             m, self.ap.params, self.ap.state, self.ap.global_to_local, self.ap.home_amsl_m()))
 
-    def _trajectory(self, m: Any, convert: Callable[[], Any]) -> list[Reply]:
-        stream = self.commander.offboard
+    def _on_manual_control(self, m: Any) -> list[Reply]:
+        return self._setpoint(self.commander.sticks, m, lambda: from_manual_control(m, self.fc.params))
+
+    def _setpoint(self, stream: SetpointStream, m: Any, convert: Callable[[], Any]) -> list[Reply]:
+        """A setpoint message into ``stream``: accepted, or refused whole with the reason."""
         try:
             sp = convert()
         except SetpointRejected as exc:
             stream.rejected += 1
             return self._reject("rejected_setpoints", str(exc))
         stream.accept(sp, self.time_us, m.get_type())
-        return []
-
-    def _on_manual_control(self, m: Any) -> list[Reply]:
-        stream = self.commander.sticks
-        try:
-            sp = from_manual_control(m, self.fc.params)
-        except SetpointRejected as exc:
-            stream.rejected += 1
-            return self._reject("rejected_setpoints", str(exc))
-        stream.accept(sp, self.time_us, "MANUAL_CONTROL")
         return []
 
     def _on_command_int(self, m: Any) -> list[Reply]:
