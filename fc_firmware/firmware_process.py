@@ -14,6 +14,7 @@ import math
 import selectors
 import socket
 import time
+from typing import Protocol
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -33,6 +34,16 @@ from simlink.process import logger, quiet_gc
 
 
 log = logger("fc")
+
+class PlantLink(Protocol):
+    """Where the loop's answers go: the HIL link (:class:`~simlink.framing.MavStream`) or the
+    in-process engine's mailbox."""
+
+    def send(self, *msgs) -> None: ...
+
+
+#: plant messages the loop does not read: only CRC-checked on the link, skipped by the in-process engine
+IGNORED_PLANT_MESSAGES = frozenset({mavlink2.MAVLINK_MSG_ID_HIL_SENSOR})
 
 
 class FirmwareProcess:
@@ -57,7 +68,7 @@ class FirmwareProcess:
         self._next_print_us = 0
         self._last_answer: object | None = None
         self._last_wall_ns = 0
-        self._read_ns = 0                  # when the current sample was read (turnaround statistics)
+        self.read_ns = 0                  # when the current sample was read (turnaround statistics)
 
     def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         log(f"t={max(time_us, 0) / 1e6:.3f} s: {text}")
@@ -77,7 +88,15 @@ class FirmwareProcess:
                    else f"not after {last} us")
             self.event(last, f"sample t={time_us} us {why}: ignored (#{count})", mavlink2.MAV_SEVERITY_WARNING)
 
-    def iterate(self, link: MavStream, m) -> None:
+    def handle(self, link: PlantLink, m) -> None:
+        """One message from the plant (decoded): a sample runs an iteration, a text is an event."""
+        kind = m.get_type()
+        if kind == "HIL_STATE_QUATERNION":
+            self.iterate(link, m)
+        elif kind == "STATUSTEXT":      # the simulator's scenario events
+            self.event(max(self.last_time_us, 0), m.text, m.severity)
+
+    def iterate(self, link: PlantLink, m) -> None:
         """One loop iteration on HIL_STATE_QUATERNION ``m``; always answers a sample it adopts."""
         t_us = m.time_usec
         period = self.fc.params.integer("VEH_PERIOD_US")
@@ -135,7 +154,7 @@ class FirmwareProcess:
         self._last_answer = mavlink2.MAVLink_hil_actuator_controls_message(t_us, list(controls) + [0.0] * 12, mode, flags)
         link.send(self._last_answer)
         sent_ns = time.perf_counter_ns()
-        self.stats.turnaround_ns += sent_ns - self._read_ns
+        self.stats.turnaround_ns += sent_ns - self.read_ns
         setpoint_read_ns = self.links.take_setpoint_read_ns() if out is not None else None
         if setpoint_read_ns is not None:     # this iteration applied it
             self.stats.setpoint_latency_ns.append(sent_ns - setpoint_read_ns)
@@ -164,7 +183,7 @@ class FirmwareProcess:
                 sock = socket.create_connection((host or "127.0.0.1", int(port)), timeout=1.0)
                 log(f"connected to plant {host}:{port}")
                 # the loop controls on HIL_STATE_QUATERNION; HIL_SENSOR frames are only CRC-checked
-                return MavStream(sock, self.system_id, 1, ignore=frozenset({mavlink2.MAVLINK_MSG_ID_HIL_SENSOR}))
+                return MavStream(sock, self.system_id, 1, ignore=IGNORED_PLANT_MESSAGES)
             except OSError as exc:
                 if time.monotonic() > deadline:
                     raise ConnectionError(f"no plant at {self.args.plant} within {self.args.connect_timeout_s} s: {exc}")
@@ -212,17 +231,13 @@ class FirmwareProcess:
                     else:
                         self.links.serve(max(self.last_time_us, 0))
                 if plant_ready:
-                    self._read_ns = time.perf_counter_ns()
+                    self.read_ns = time.perf_counter_ns()
                     for m in link.receive(0.0):
-                        kind = m.get_type()
-                        if kind == "HIL_STATE_QUATERNION":
-                            self.iterate(link, m)
-                        elif kind == "STATUSTEXT":      # the simulator's scenario events
-                            self.event(max(self.last_time_us, 0), m.text, m.severity)
+                        self.handle(link, m)
                     self.gcs.counters.plant_bad_frames = link.bad_frames
                     last_sample, reported = time.monotonic(), 0
                     continue
-                self._read_ns = time.perf_counter_ns()
+                self.read_ns = time.perf_counter_ns()
                 for m in link.flush_pending():       # quiet: a pending partial frame was garbage
                     if m.get_type() == "HIL_STATE_QUATERNION":
                         self.iterate(link, m)

@@ -312,6 +312,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                          f"{', '.join(scenario_mod.shipped())})")
     ap.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     ap.add_argument("--realtime", action="store_true", help="real time instead of lockstep")
+    ap.add_argument("--inprocess", action="store_true",
+                    help="plant and firmware in this one process, no sockets (same log, byte for byte; no GCS links)")
     ap.add_argument("--log", help="firmware log path (default: logs/<scenario name>.tlog)")
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="firmware parameter override")
     ap.add_argument("--instance", type=int, default=0, help="instance number of the first vehicle (system id 1+i)")
@@ -336,6 +338,8 @@ def main(args: argparse.Namespace) -> int:
     except (scenario_mod.ScenarioError, ConfigError) as exc:
         say(f"error: {exc}")
         return 2
+    if args.inprocess:
+        return run_inprocess(args, path, sc)
     run = Run(args)
     old = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
     stop_on_sigterm()          # the first SIGTERM / Ctrl-C stops the run; later ones cannot cut its cleanup short
@@ -358,3 +362,35 @@ def main(args: argparse.Namespace) -> int:
         run.stop_all(report=report)
         signal.signal(signal.SIGTERM, old[0])
         signal.signal(signal.SIGINT, old[1])
+
+
+#: what the in-process engine cannot do (the two-process path can): option -> why
+INPROCESS_UNAVAILABLE = {"gcs": "--gcs (the GCS links need the firmware process: fly without --inprocess)",
+                         "realtime": "--realtime (the in-process engine is lockstep only)",
+                         "plant_stats": "--plant-stats (there is no plant process)"}
+
+
+def run_inprocess(args: argparse.Namespace, path: Path, sc: scenario_mod.Scenario) -> int:
+    """``quadsitl run --inprocess``: one process, the same onboard log (gcs_tools.engine)."""
+    from gcs_tools import engine
+
+    refused = [why for flag, why in INPROCESS_UNAVAILABLE.items() if getattr(args, flag)]
+    if args.instances != 1:
+        refused.append("--instances (one vehicle per in-process run)")
+    if refused:
+        say(f"error: --inprocess cannot take {'; '.join(refused)}")
+        return 2
+    log = args.log or str(Path("logs") / f"{sc.name}.tlog")
+    say(f"vehicle {1 + args.instance}: in-process engine (no GCS links), firmware log {log}")
+    try:
+        summary = engine.fly_inprocess(path, log, args.param, args.duration, args.progress_s, args.instance,
+                                       args.fc_stats)
+    except engine.FlightFailed as exc:
+        say(f"error: {exc}")
+        return 1
+    except KeyboardInterrupt:
+        say("interrupted")
+        return 130
+    say(f"done: {sc.name}, log {log}; {summary.sim_time_s:g} s simulated in {summary.wall_s:.2f} s "
+        f"(real-time factor {summary.rtf:.0f}x)")
+    return 0

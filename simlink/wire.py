@@ -57,8 +57,8 @@ class WireLayout:
         """The fields in wire order, each with its array length (0: scalar); ``_name_raw`` for chars."""
         return tuple(self._pack_fields)
 
-    def pack(self, msg, mav) -> bytes:
-        """The frame of ``msg`` with ``mav``'s system, component and current sequence number."""
+    def values(self, msg) -> list:
+        """The field values of ``msg`` flat in wire order (:attr:`wire_fields`)."""
         values = []
         for attr, n in self._pack_fields:
             v = getattr(msg, attr)
@@ -66,7 +66,29 @@ class WireLayout:
                 values.extend(v[:n])
             else:
                 values.append(v)
-        return self.pack_values(values, mav)
+        return values
+
+    def pack(self, msg, mav) -> bytes:
+        """The frame of ``msg`` with ``mav``'s system, component and current sequence number."""
+        return self.pack_values(self.values(msg), mav)
+
+    def through(self, msg):
+        """``msg`` as its receiver decodes it, without a frame: every field packed to its wire type
+        and unpacked (float fields rounded to float32, chars to bytes), a new message object.
+        What the in-process engine hands over instead of a frame (same values, same types)."""
+        return self.cls(*self._fields_of(self.struct.unpack(self.struct.pack(*self.values(msg)))))
+
+    def _fields_of(self, t: tuple) -> list:
+        """Constructor arguments (declared order) from the unpacked payload ``t`` (wire order)."""
+        args = []
+        for tip, n, char in self._unpack_fields:
+            if n:
+                args.append(list(t[tip:tip + n]))
+            elif char:
+                args.append(t[tip].rstrip(b"\x00"))
+            else:
+                args.append(t[tip])
+        return args
 
     def pack_values(self, values, mav) -> bytes:
         """The frame of a message whose field values are given flat in wire order (:attr:`wire_fields`;
@@ -91,16 +113,7 @@ class WireLayout:
         end = start + total - 2
         size = self.struct.size
         payload = bytes(buf[start + HEADER_LEN_V2:end]).ljust(size, b"\x00")[:size]
-        t = self.struct.unpack(payload)
-        args = []
-        for tip, n, char in self._unpack_fields:
-            if n:
-                args.append(list(t[tip:tip + n]))
-            elif char:
-                args.append(t[tip].rstrip(b"\x00"))
-            else:
-                args.append(t[tip])
-        m = self.cls(*args)
+        m = self.cls(*self._fields_of(self.struct.unpack(payload)))
         m._msgbuf = bytearray(buf[start:start + total])
         m._payload = m._msgbuf[6:-2]
         m._crc = crc
@@ -114,3 +127,15 @@ PER_ITERATION = (mavlink2.MAVLink_hil_sensor_message, mavlink2.MAVLink_hil_state
                  mavlink2.MAVLink_hil_actuator_controls_message, mavlink2.MAVLink_debug_float_array_message)
 LAYOUTS = {cls: WireLayout(cls) for cls in PER_ITERATION}
 LAYOUTS_BY_ID = {layout.msg_id: layout for layout in LAYOUTS.values()}
+
+
+_OTHER_LAYOUTS: dict[type, WireLayout] = {}
+
+
+def through_wire(msg):
+    """``msg`` with exactly the values and types a MAVLink receiver decodes (see :meth:`WireLayout.through`)."""
+    cls = type(msg)
+    layout = LAYOUTS.get(cls) or _OTHER_LAYOUTS.get(cls)
+    if layout is None:
+        layout = _OTHER_LAYOUTS[cls] = WireLayout(cls)
+    return layout.through(msg)

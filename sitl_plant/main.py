@@ -8,16 +8,13 @@ import sys
 import time
 from collections import deque
 
-from pymavlink.dialects.v20 import common as mavlink2
 
-from simlink.framing import LinkClosed, MavStream, statustext
+from simlink.framing import LinkClosed, MavStream
 from simlink.process import Terminate, logger, percentiles_us, quiet_gc, stop_on_sigterm, stopping
 
 from sitl_plant import scenario as scenario_mod
-from sitl_plant.hil_link import CommandCheck, sample_messages
 from sitl_plant.lockstep import LockstepWait
-from sitl_plant.sensors import Sensors
-from sitl_plant.vehicle import Vehicle
+from sitl_plant.simulator import Simulator
 
 BASE_PORT = 4560
 FINE_WAIT_NS = 1_500_000      # real time: the last 1.5 ms before a deadline are slept, not polled
@@ -32,9 +29,9 @@ class PlantProcess:
     def __init__(self, sc: scenario_mod.Scenario, args: argparse.Namespace) -> None:
         self.sc = sc
         self.args = args
-        self.vehicle = Vehicle(sc)
-        self.sensors = Sensors(sc.sensors, sc.seed)
-        self.check = CommandCheck()
+        self.sim = Simulator(sc)
+        self.vehicle = self.sim.vehicle
+        self.check = self.sim.check
         self.wait = LockstepWait(args.resend_s)
         self.duration_us = round(args.duration * 1e6) if args.duration is not None else sc.duration_us
         self.stalls = 0
@@ -44,7 +41,6 @@ class PlantProcess:
         self.send_late_ns: deque[int] = deque(maxlen=100_000)   # real time: sample sent after its instant
         self.wall_start = 0.0
         self._warned = 0
-        self._events_sent: list = []
 
     def _warn(self, text: str) -> None:
         self._warned += 1
@@ -52,16 +48,12 @@ class PlantProcess:
             log(f"t={self.vehicle.time_us / 1e6:.3f} s: {text} (warning #{self._warned})")
 
     def _send_sample(self, link: MavStream) -> int:
-        v = self.vehicle
-        texts = []
-        for ev in v.apply_events():     # also told to the firmware (after the sample), so its log shows them
+        out = self.sim.sample()
+        for ev in out.events:
             log(f"t={ev.time_us / 1e6:.3f} s: event: {ev.text}")
-            self._events_sent.append(ev)
-            texts += statustext(mavlink2.MAV_SEVERITY_NOTICE, f"plant event: {ev.text}", len(self._events_sent))
-        m = self.sensors.measure(v.x, v.xdot, v.params.gravity_m_s2)
-        self._last_sample = sample_messages(v.time_us, m)
-        link.send(*self._last_sample, *texts)
-        return v.time_us
+        self._last_sample = out.messages
+        link.send(*out.messages, *out.texts)
+        return out.time_us
 
     def _take(self, msgs, t_us: int) -> bool:
         """Real time: apply every command read (the newest wins); True if the one answering ``t_us`` came."""
@@ -69,17 +61,15 @@ class PlantProcess:
         for m in msgs:
             if m.get_type() != "HIL_ACTUATOR_CONTROLS":
                 continue
-            warning = self.check.accept(m)
+            warning = self.sim.command(m)
             if warning:
                 self._warn(warning)
             answered = answered or m.time_usec == t_us
         return answered
 
     def _step(self) -> None:
-        w_max = self.vehicle.params.omega_max_rad_s
-        omega = [c * w_max for c in self.check.controls] if self.check.armed else [0.0] * 4
         t0 = time.perf_counter_ns()
-        self.vehicle.step(omega)
+        self.sim.step()
         self.step_ns += time.perf_counter_ns() - t0
 
     def run_lockstep(self, link: MavStream) -> None:
@@ -119,7 +109,7 @@ class PlantProcess:
                 for text in warnings:
                     self._warn(text)
                 if answer is not None:
-                    warning = self.check.accept(answer)
+                    warning = self.sim.command(answer)
                     if warning:
                         self._warn(warning)
                     break

@@ -1,0 +1,117 @@
+"""The in-process engine: plant and firmware stepped in one process, no sockets, no framing.
+
+``quadsitl run --inprocess`` and ``quadsitl check`` (by default) fly a scenario here. It drives
+the same two shells as the two-process lockstep (:class:`sitl_plant.simulator.Simulator` and
+:class:`fc_firmware.firmware_process.FirmwareProcess`) through the same contract: every message
+crosses as :func:`simlink.wire.through_wire` makes it, with exactly the values a MAVLink receiver
+decodes (float32 fields, integer time, chars as bytes), in the order the plant sends them. So the
+firmware computes the same numbers and its onboard log is byte-identical to the two-process
+lockstep log of the same scenario (``tests/test_engine.py`` asserts it for every shipped scenario).
+
+What the two-process path has and this one has not: the ground-station links (``--gcs``), real
+time, and the plant's resend of a lost sample (nothing is lost here).
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import NamedTuple, Sequence
+
+from fc_firmware import main as fc_main
+from fc_firmware.config import ConfigError
+from fc_firmware.firmware_process import IGNORED_PLANT_MESSAGES, FirmwareProcess
+from fc_firmware.params import ParamError
+from simlink.process import logger, quiet_gc
+from simlink.wire import through_wire
+from sitl_plant import scenario as scenario_mod
+from sitl_plant.simulator import Simulator
+
+say = logger("engine")
+PLANT_WARNINGS_SHOWN = 10      # plant warnings printed in full; the rest counted
+
+
+class FlightFailed(RuntimeError):
+    """A flight that could not be flown to its end (bad input, no answer from the firmware)."""
+
+
+class FlightSummary(NamedTuple):
+    scenario: str
+    log: str
+    sim_time_s: float
+    wall_s: float
+    samples: int
+    plant_warnings: int
+
+    @property
+    def rtf(self) -> float:
+        return self.sim_time_s / max(self.wall_s, 1e-9)
+
+
+class Mailbox:
+    """Stands in for the HIL link on the firmware's side: keeps what the loop sends."""
+
+    def __init__(self) -> None:
+        self.sent: list = []
+
+    def send(self, *msgs) -> None:
+        self.sent.extend(msgs)
+
+
+def firmware_args(path: Path, log: str, params: Sequence[str], progress_s: float, instance: int = 0,
+                  stats: str | None = None) -> argparse.Namespace:
+    """The firmware's command line for this flight, parsed by its own parser (same defaults)."""
+    ap = argparse.ArgumentParser(prog="quadsitl fc")
+    fc_main.add_arguments(ap)
+    argv = ["--scenario", str(path), "--log", log, "--once", "--no-gcs", "--instance", str(instance),
+            "--progress-s", str(progress_s)]
+    for item in params:
+        argv += ["--param", item]
+    if stats:
+        argv += ["--stats", stats]
+    return ap.parse_args(argv)
+
+
+def fly_inprocess(path: Path, log: str, params: Sequence[str] = (), duration_s: float | None = None,
+                  progress_s: float = 1.0, instance: int = 0, stats: str | None = None) -> FlightSummary:
+    """Fly scenario file ``path`` to its end in this process, writing the firmware's log to ``log``.
+
+    Raises :class:`FlightFailed` with the reason for a scenario or parameter the firmware or the
+    plant refuses, or a sample the firmware does not answer."""
+    try:
+        sc = scenario_mod.load(path)
+        args = firmware_args(path, log, params, progress_s, instance, stats)
+        ap, schedule = fc_main.build_controller(args)
+    except (scenario_mod.ScenarioError, ConfigError, ParamError) as exc:
+        raise FlightFailed(str(exc)) from None
+    Path(log).parent.mkdir(parents=True, exist_ok=True)
+    duration_us = sc.duration_us if duration_s is None else round(duration_s * 1e6)
+    sim = Simulator(sc)
+    fw = FirmwareProcess(args, ap, schedule)
+    box = Mailbox()
+    warnings = 0
+    quiet_gc()
+    start = time.monotonic()
+    try:
+        while sim.time_us < duration_us:
+            out = sim.sample()
+            for ev in out.events:
+                say(f"t={ev.time_us / 1e6:.3f} s: event: {ev.text}")
+            fw.read_ns = time.perf_counter_ns()
+            for msg in (*out.messages, *out.texts):
+                if type(msg).id not in IGNORED_PLANT_MESSAGES:
+                    fw.handle(box, through_wire(msg))
+            answer = next((m for m in reversed(box.sent) if m.time_usec == out.time_us), None)
+            box.sent.clear()
+            if answer is None:
+                raise FlightFailed(f"the firmware did not answer sample t={out.time_us} us")
+            warning = sim.command(through_wire(answer))
+            if warning:
+                warnings += 1
+                if warnings <= PLANT_WARNINGS_SHOWN:
+                    say(f"t={out.time_us / 1e6:.3f} s: plant: {warning}")
+            sim.step()
+    finally:
+        fw.close()
+    wall = time.monotonic() - start
+    return FlightSummary(sc.name, log, sim.time_us / 1e6, wall, sim.time_us // sc.sample_period_us, warnings)

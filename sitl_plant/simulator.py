@@ -1,0 +1,65 @@
+"""The plant's side of one lockstep iteration, without I/O: sample out, command in, step.
+
+:class:`Simulator` is what both engines drive: the plant process (``sitl_plant.main``) sends
+:meth:`Simulator.sample`'s messages over the HIL link and feeds the decoded answer to
+:meth:`Simulator.command`; the in-process engine (``gcs_tools.engine``) hands the same messages to
+the firmware through :func:`simlink.wire.through_wire` (the values the wire would deliver) and back.
+Scenario events are applied at the sample time and told to the firmware as STATUSTEXT after
+the sample, so its log shows them.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from simlink.framing import statustext
+
+from sitl_plant.hil_link import CommandCheck, sample_messages
+from sitl_plant.scenario import Scenario
+from sitl_plant.sensors import Sensors
+from sitl_plant.vehicle import AppliedEvent, Vehicle
+
+
+class SampleOut(NamedTuple):
+    """One sample: the HIL messages (sent in this order), then the event texts."""
+
+    time_us: int
+    messages: tuple            # HIL_SENSOR, HIL_STATE_QUATERNION (hil_link's contract)
+    texts: tuple               # STATUSTEXT chunks of the events applied at this sample
+    events: tuple[AppliedEvent, ...]
+
+
+class Simulator:
+    """Vehicle, sensors and command validation for one scenario (pure: no sockets, no clocks)."""
+
+    def __init__(self, sc: Scenario) -> None:
+        self.vehicle = Vehicle(sc)
+        self.sensors = Sensors(sc.sensors, sc.seed)
+        self.check = CommandCheck()
+        self.events_applied = 0
+
+    @property
+    def time_us(self) -> int:
+        return self.vehicle.time_us
+
+    def sample(self) -> SampleOut:
+        """Apply the events due now, measure, and encode the sample's messages."""
+        v = self.vehicle
+        events = tuple(v.apply_events())
+        texts: list = []
+        for ev in events:
+            self.events_applied += 1
+            texts += statustext(mavlink2.MAV_SEVERITY_NOTICE, f"plant event: {ev.text}", self.events_applied)
+        m = self.sensors.measure(v.x, v.xdot, v.params.gravity_m_s2)
+        return SampleOut(v.time_us, sample_messages(v.time_us, m), tuple(texts), events)
+
+    def command(self, msg) -> str | None:
+        """Take a HIL_ACTUATOR_CONTROLS; a warning text when it was rejected or clamped."""
+        return self.check.accept(msg)
+
+    def step(self) -> None:
+        """Advance one sample period on the last valid command (motors stopped when disarmed)."""
+        w_max = self.vehicle.params.omega_max_rad_s
+        omega = [c * w_max for c in self.check.controls] if self.check.armed else [0.0] * 4
+        self.vehicle.step(omega)

@@ -1,0 +1,87 @@
+"""The in-process engine (gcs_tools.engine): the same flight as the two-process lockstep, byte for byte."""
+from __future__ import annotations
+
+import random
+import subprocess
+import sys
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from conftest import ROOT, SCENARIOS
+from gcs_tools.engine import FlightFailed, fly_inprocess
+from simlink.framing import new_mav, statustext
+from simlink.wire import through_wire
+from sitl_plant import scenario as scenario_mod
+
+#: shipped scenarios too long to fly whole in CI, flown this long in both engines
+SHORTENED_S = {"hover": 20.0}
+
+
+@pytest.mark.parametrize("name", scenario_mod.shipped())
+def test_inprocess_log_is_byte_identical_to_the_two_process_lockstep(name, flown, tmp_path):
+    duration = SHORTENED_S.get(name)
+    extra = ("--duration", str(duration)) if duration else ()
+    two_process = flown(name, *extra).read_bytes()
+    log = tmp_path / f"{name}.tlog"
+    summary = fly_inprocess(SCENARIOS / f"{name}.toml", str(log), duration_s=duration, progress_s=1000)
+    one_process = log.read_bytes()
+    assert len(one_process) > 1000 and summary.samples > 0
+    assert one_process == two_process, f"{name}: logs differ from byte {_first_difference(one_process, two_process)}"
+
+
+def _first_difference(a: bytes, b: bytes) -> int:
+    return next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
+
+
+def _decoded(msg):
+    """``msg`` through pymavlink's own frame encoder and parser: what a MAVLink receiver gets."""
+    frame = msg.pack(new_mav(1, 1))
+    out = mavlink2.MAVLink(None).parse_buffer(frame)
+    assert out and len(out) == 1
+    return out[0]
+
+
+def _fields(msg):
+    return {name: getattr(msg, name) for name in msg.get_fieldnames()}
+
+
+def test_through_wire_gives_the_values_and_types_pymavlink_decodes():
+    rng = random.Random(3)
+    for _ in range(200):
+        f = [rng.uniform(-1e4, 1e4) for _ in range(16)]
+        msgs = [
+            mavlink2.MAVLink_hil_sensor_message(rng.randrange(2**63), *f[:13], 0x1FFF, 0),
+            mavlink2.MAVLink_hil_state_quaternion_message(
+                rng.randrange(2**63), f[:4], *f[4:7], rng.randrange(-2**31, 2**31), rng.randrange(-2**31, 2**31),
+                rng.randrange(-2**31, 2**31), *(rng.randrange(-32768, 32768) for _ in range(3)),
+                rng.randrange(65536), rng.randrange(65536), *(rng.randrange(-32768, 32768) for _ in range(3))),
+            mavlink2.MAVLink_hil_actuator_controls_message(rng.randrange(2**63), f, rng.randrange(256),
+                                                           rng.randrange(2**63)),
+            *statustext(rng.randrange(8), "plant event: " + "x" * rng.randrange(80), rng.randrange(1, 65536)),
+        ]
+        for msg in msgs:
+            got, want = through_wire(msg), _decoded(msg)
+            assert type(got) is type(want)
+            assert _fields(got) == _fields(want)
+            for name, value in _fields(want).items():          # float32 values, ints stay ints, text stays str
+                assert type(getattr(got, name)) is type(value), name
+    # the float fields really are rounded to float32: 0.1 does not survive
+    assert through_wire(mavlink2.MAVLink_hil_actuator_controls_message(0, [0.1] * 16, 0, 0)).controls[0] != 0.1
+
+
+def test_a_parameter_the_firmware_refuses_is_a_failed_flight(tmp_path):
+    with pytest.raises(FlightFailed, match="ATT_MODE"):
+        fly_inprocess(SCENARIOS / "fig4.toml", str(tmp_path / "x.tlog"), params=["ATT_MODE=7"])
+
+
+def test_run_inprocess_flies_and_refuses_what_it_cannot_do(tmp_path):
+    log = tmp_path / "fig4.tlog"
+    cmd = [sys.executable, "-m", "gcs_tools.cli", "run", "fig5_1x", "--inprocess", "--log", str(log),
+           "--progress-s", "1000"]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "real-time factor" in res.stderr and log.stat().st_size > 1000
+    res = subprocess.run(cmd + ["--gcs"], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert res.returncode == 2
+    assert "--inprocess cannot take --gcs" in res.stderr and "Traceback" not in res.stderr
