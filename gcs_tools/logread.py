@@ -3,13 +3,25 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from typing import Callable, NamedTuple
 
 import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from fc_firmware.flightlog import ARRAYS, LOG_NAME  # noqa: E402
+from fc_firmware.flightlog import ARRAYS, CONTROL_ARRAY, LOG_NAME  # noqa: E402
+
+STATUSTEXT_LEN = 50          # STATUSTEXT.text: a full chunk of a longer text has exactly this many bytes
+PROGRESS_RECORDS = 10_000    # read_log's progress callback: every this many records
+
+
+class StatusText(NamedTuple):
+    """One STATUSTEXT event, its MAVLink 2 chunks joined (see :func:`read_log`)."""
+
+    time_us: int                     # the log's time stamp of its first chunk
+    severity: int                    # MAV_SEVERITY: 0 emergency .. 7 debug
+    text: str
 
 
 @dataclass
@@ -17,6 +29,7 @@ class FlightData:
     time_us: np.ndarray
     columns: dict[str, np.ndarray]
     events: list[tuple[int, str]] = field(default_factory=list)
+    statustexts: list[StatusText] = field(default_factory=list)
 
     @property
     def t(self) -> np.ndarray:
@@ -27,22 +40,44 @@ class FlightData:
         return self.columns[name]
 
 
-def read_log(path: str) -> FlightData:
-    """All per-iteration records (every array, by column name) and STATUSTEXT events of a firmware .tlog."""
-    conn = mavutil.mavlink_connection(str(path), dialect="common", robust_parsing=True)
+def read_log(path: str, progress: Callable[[int], None] | None = None) -> FlightData:
+    """All per-iteration records (every array, by column name) and STATUSTEXT events of a firmware .tlog.
+
+    ``events`` has one ``(time_us, text)`` per STATUSTEXT message (a text longer than 50 bytes is
+    several MAVLink 2 chunks, so several events); ``statustexts`` has one :class:`StatusText` per
+    text, its chunks (same nonzero id, consecutive chunk_seq, all but the last 50 bytes long)
+    joined. ``progress``, if given, is called with the number of records read so far every
+    :data:`PROGRESS_RECORDS` records."""
+    # The reader mavlink_connection picks for an existing file, opened by itself: mavlink_connection
+    # chooses by the name and would read a .tlog named *.log or *.bin as a DataFlash log, open a
+    # socket for a name with a colon and execute a file whose path contains /bin/.
+    mavutil.set_dialect("common")
+    conn = mavutil.mavmmaplog(str(path))
     rows: dict[int, list] = {i: [] for i in ARRAYS}
     times: dict[int, list] = {i: [] for i in ARRAYS}
     events = []
+    texts: list[StatusText] = []
+    open_text: tuple[int, int] | None = None      # (id, chunk_seq) of a full chunk that a next one may continue
     try:
         while True:
             m = conn.recv_match(type=["DEBUG_FLOAT_ARRAY", "STATUSTEXT"])
             if m is None:
                 break
             if m.get_type() == "STATUSTEXT":
-                events.append((int(round(m._timestamp * 1e6)), m.text))
+                time_us = int(round(m._timestamp * 1e6))
+                events.append((time_us, m.text))
+                if open_text is not None and open_text == (m.id, m.chunk_seq - 1):
+                    first = texts[-1]
+                    texts[-1] = first._replace(text=first.text + m.text)
+                else:
+                    texts.append(StatusText(time_us, m.severity, m.text))
+                full = m.id != 0 and len(m.text.encode(errors="replace")) >= STATUSTEXT_LEN
+                open_text = (m.id, m.chunk_seq) if full else None
             elif m.name == LOG_NAME and m.array_id in ARRAYS:
                 times[m.array_id].append(m.time_usec)
                 rows[m.array_id].append(m.data[:len(ARRAYS[m.array_id])])
+                if progress is not None and m.array_id == CONTROL_ARRAY and len(rows[CONTROL_ARRAY]) % PROGRESS_RECORDS == 0:
+                    progress(len(rows[CONTROL_ARRAY]))
     finally:
         conn.close()
     present = {i: r for i, r in rows.items() if r}         # logs from before an array existed lack it
@@ -53,4 +88,4 @@ def read_log(path: str) -> FlightData:
             continue
         arr = np.array(rows[array_id][:n], dtype=float).reshape(-1, len(fields))
         columns.update({name: arr[:, i] for i, name in enumerate(fields)})
-    return FlightData(np.array(times[1][:n], dtype=np.int64), columns, events)
+    return FlightData(np.array(times[CONTROL_ARRAY][:n], dtype=np.int64), columns, events, texts)
