@@ -11,6 +11,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from gcs_tools import bridge as bridge_mod
     from gcs_tools import client
+    from gcs_tools import logexport
     from gcs_tools import plot as plot_mod
     from gcs_tools import run as run_mod
     from gcs_tools import up as up_mod
@@ -37,6 +38,9 @@ def main(argv: list[str] | None = None) -> int:
                        description=plot_mod.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     plot_mod.add_arguments(p)
     p.set_defaults(func=plot_mod.main)
+    p = sub.add_parser("log", help="export firmware logs as CSV, Parquet or ULog (log export LOG --format F)",
+                       description=logexport.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    logexport.add_arguments(p)
     client.add_subcommands(sub)
     args = ap.parse_args(argv)
     if args.command == "watch" and args.zenoh:
