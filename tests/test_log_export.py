@@ -10,7 +10,10 @@ import sys
 import tomllib
 
 import numpy as np
+import pyarrow.parquet as pq            # the export extra, also in the test extra
 import pytest
+from pyulog import ULog
+from pyulog.info import show_info
 
 from conftest import ROOT, run_sitl
 from fc_firmware.flightlog import ARRAYS, FlightLog
@@ -18,11 +21,6 @@ from fc_firmware.param_table import make_param_table
 from gcs_tools import cli, logread, ulog
 from gcs_tools.logexport import TOPICS, events_path
 from gcs_tools.logread import StatusText, read_log
-
-pq = pytest.importorskip("pyarrow.parquet")
-pyulog = pytest.importorskip("pyulog")
-from pyulog import ULog  # noqa: E402
-from pyulog.info import show_info  # noqa: E402
 
 # A 1 s flight whose log has every array, events before and after arming, and a schedule text
 # longer than one STATUSTEXT (sent as two chunks).
