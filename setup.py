@@ -14,26 +14,15 @@ editable installs: compiled modules beside the sources would shadow later edits 
 from __future__ import annotations
 
 import os
+import tomllib
 
 from setuptools import setup
 
-#: the modules every loop iteration runs (pure units and their wiring), compiled when asked.
-#: Not compiled: parameter tables and configuration (they keep Python's int/float distinction,
-#: which mypyc's float type erases), process shells with sockets, command-line tools.
-COMPILED = [
-    "simlink/geo.py", "simlink/rotation.py", "simlink/wire.py",
-    "sitl_plant/atmosphere.py", "sitl_plant/hil_link.py", "sitl_plant/integrator.py", "sitl_plant/model.py",
-    "sitl_plant/sensors.py", "sitl_plant/simulator.py", "sitl_plant/vehicle.py",
-    "fc_firmware/autopilot.py", "fc_firmware/battery.py", "fc_firmware/commander.py", "fc_firmware/estimate_monitor.py",
-    "fc_firmware/flight_controller.py", "fc_firmware/flightlog.py", "fc_firmware/land_detector.py",
-    "fc_firmware/manual_tasks.py", "fc_firmware/navigator.py", "fc_firmware/position_setpoints.py",
-    "fc_firmware/sample_gate.py", "fc_firmware/schedule.py", "fc_firmware/setpoints.py",
-    "fc_firmware/control/attitude.py", "fc_firmware/control/filters.py", "fc_firmware/control/height.py",
-    "fc_firmware/control/miac.py", "fc_firmware/control/mixer.py", "fc_firmware/control/mrac.py",
-    "fc_firmware/control/position.py", "fc_firmware/control/reference.py", "fc_firmware/control/rls.py",
-    "fc_firmware/control/supervisor.py", "fc_firmware/control/tilt_axis.py", "fc_firmware/control/trajectory.py",
-    "fc_firmware/control/yaw.py",
-]
+
+def compiled_modules() -> list[str]:
+    """The modules to compile: ``[tool.quadsitl] compiled`` in pyproject.toml."""
+    with open(os.path.join(os.path.dirname(os.path.abspath(__file__)), "pyproject.toml"), "rb") as f:
+        return tomllib.load(f)["tool"]["quadsitl"]["compiled"]
 
 
 def ext_modules() -> list:
@@ -41,7 +30,7 @@ def ext_modules() -> list:
         return []
     from mypyc.build import mypycify      # the compile extra (mypy); only needed for this build
 
-    return mypycify(COMPILED, opt_level="3")
+    return mypycify(compiled_modules(), opt_level="3")
 
 
 setup(ext_modules=ext_modules())

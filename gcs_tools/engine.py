@@ -25,7 +25,7 @@ from fc_firmware.params import ParamError
 from simlink.process import logger, quiet_gc
 from simlink.wire import through_wire
 from sitl_plant import scenario as scenario_mod
-from sitl_plant.simulator import Simulator
+from sitl_plant.simulator import SampleOut, Simulator
 
 say = logger("engine")
 PLANT_WARNINGS_SHOWN = 10      # plant warnings printed in full; the rest counted
@@ -72,46 +72,84 @@ def firmware_args(path: Path, log: str, params: Sequence[str], progress_s: float
     return ap.parse_args(argv)
 
 
+class InProcessFlight:
+    """One scenario flown in this process, one iteration at a time (the phases timed by bench/inprocess.py).
+
+    Raises :class:`FlightFailed` with the reason for a scenario or parameter the firmware or the
+    plant refuses."""
+
+    def __init__(self, path: Path, log: str, params: Sequence[str] = (), duration_s: float | None = None,
+                 progress_s: float = 1.0, instance: int = 0, stats: str | None = None) -> None:
+        try:
+            sc = scenario_mod.load(path)
+            args = firmware_args(path, log, params, progress_s, instance, stats)
+            ap, schedule = fc_main.build_controller(args)
+        except (scenario_mod.ScenarioError, ConfigError, ParamError) as exc:
+            raise FlightFailed(str(exc)) from None
+        Path(log).parent.mkdir(parents=True, exist_ok=True)
+        self.scenario = sc
+        self.log = log
+        self.duration_us = sc.duration_us if duration_s is None else round(duration_s * 1e6)
+        self.sim = Simulator(sc)
+        self.fw = FirmwareProcess(args, ap, schedule)
+        self.box = Mailbox()
+        self.plant_warnings = 0
+
+    @property
+    def done(self) -> bool:
+        return self.sim.time_us >= self.duration_us
+
+    def sample(self) -> SampleOut:
+        """The plant's sample (events applied, sensors read, messages encoded)."""
+        out = self.sim.sample()
+        for ev in out.events:
+            say(f"t={ev.time_us / 1e6:.3f} s: event: {ev.text}")
+        return out
+
+    def firmware(self, out: SampleOut):
+        """The sample's messages handed to the firmware as decoded values; its answer."""
+        fw, box = self.fw, self.box
+        fw.read_ns = time.perf_counter_ns()
+        for msg in (*out.messages, *out.texts):
+            if type(msg).id not in IGNORED_PLANT_MESSAGES:
+                fw.handle(box, through_wire(msg))
+        answer = next((m for m in reversed(box.sent) if m.time_usec == out.time_us), None)
+        box.sent.clear()
+        if answer is None:
+            raise FlightFailed(f"the firmware did not answer sample t={out.time_us} us")
+        return answer
+
+    def command(self, answer) -> None:
+        """The answer handed back to the plant as decoded values."""
+        warning = self.sim.command(through_wire(answer))
+        if warning:
+            self.plant_warnings += 1
+            if self.plant_warnings <= PLANT_WARNINGS_SHOWN:
+                say(f"t={self.sim.time_us / 1e6:.3f} s: plant: {warning}")
+
+    def step(self) -> None:
+        """The physics: one sample period."""
+        self.sim.step()
+
+    def run(self) -> FlightSummary:
+        """Fly to the end; close the log (also when a step raises)."""
+        quiet_gc()
+        start = time.monotonic()
+        try:
+            while not self.done:
+                self.command(self.firmware(self.sample()))
+                self.step()
+        finally:
+            self.fw.close()
+        sc = self.scenario
+        return FlightSummary(sc.name, self.log, self.sim.time_us / 1e6, time.monotonic() - start,
+                             self.sim.time_us // sc.sample_period_us, self.plant_warnings)
+
+
 def fly_inprocess(path: Path, log: str, params: Sequence[str] = (), duration_s: float | None = None,
                   progress_s: float = 1.0, instance: int = 0, stats: str | None = None) -> FlightSummary:
     """Fly scenario file ``path`` to its end in this process, writing the firmware's log to ``log``.
 
     Raises :class:`FlightFailed` with the reason for a scenario or parameter the firmware or the
     plant refuses, or a sample the firmware does not answer."""
-    try:
-        sc = scenario_mod.load(path)
-        args = firmware_args(path, log, params, progress_s, instance, stats)
-        ap, schedule = fc_main.build_controller(args)
-    except (scenario_mod.ScenarioError, ConfigError, ParamError) as exc:
-        raise FlightFailed(str(exc)) from None
-    Path(log).parent.mkdir(parents=True, exist_ok=True)
-    duration_us = sc.duration_us if duration_s is None else round(duration_s * 1e6)
-    sim = Simulator(sc)
-    fw = FirmwareProcess(args, ap, schedule)
-    box = Mailbox()
-    warnings = 0
-    quiet_gc()
-    start = time.monotonic()
-    try:
-        while sim.time_us < duration_us:
-            out = sim.sample()
-            for ev in out.events:
-                say(f"t={ev.time_us / 1e6:.3f} s: event: {ev.text}")
-            fw.read_ns = time.perf_counter_ns()
-            for msg in (*out.messages, *out.texts):
-                if type(msg).id not in IGNORED_PLANT_MESSAGES:
-                    fw.handle(box, through_wire(msg))
-            answer = next((m for m in reversed(box.sent) if m.time_usec == out.time_us), None)
-            box.sent.clear()
-            if answer is None:
-                raise FlightFailed(f"the firmware did not answer sample t={out.time_us} us")
-            warning = sim.command(through_wire(answer))
-            if warning:
-                warnings += 1
-                if warnings <= PLANT_WARNINGS_SHOWN:
-                    say(f"t={out.time_us / 1e6:.3f} s: plant: {warning}")
-            sim.step()
-    finally:
-        fw.close()
-    wall = time.monotonic() - start
-    return FlightSummary(sc.name, log, sim.time_us / 1e6, wall, sim.time_us // sc.sample_period_us, warnings)
+    return InProcessFlight(path, log, params, duration_s, progress_s, instance, stats).run()

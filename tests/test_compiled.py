@@ -1,0 +1,60 @@
+"""The optional compiled build (setup.py, mypyc): the same onboard logs, byte for byte."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT
+from sitl_plant import scenario as scenario_mod
+from test_engine import SHORTENED_S
+
+PACKAGES = ("simlink", "fc_firmware", "sitl_plant", "gcs_tools")
+
+
+@pytest.fixture(scope="module")
+def compiled_tree(tmp_path_factory) -> Path:
+    """A copy of the sources with the per-iteration modules compiled in place (setup.py's list)."""
+    if not (shutil.which("cc") or shutil.which("gcc")):
+        pytest.skip("no C compiler on this machine: the compiled build needs one")
+    pytest.importorskip("mypyc")
+    tree = tmp_path_factory.mktemp("compiled")
+    for name in PACKAGES:
+        shutil.copytree(ROOT / name, tree / name, ignore=shutil.ignore_patterns("__pycache__", "*.so"))
+    for name in ("setup.py", "pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, tree / name)
+    env = {**os.environ, "QUADSITL_COMPILE": "1"}
+    res = subprocess.run([sys.executable, "setup.py", "-q", "build_ext", "--inplace"], cwd=tree, env=env,
+                         capture_output=True, text=True, timeout=900)
+    assert res.returncode == 0, res.stderr[-3000:]
+    return tree
+
+
+def test_the_compiled_build_compiles_what_setup_py_lists(compiled_tree):
+    with open(ROOT / "pyproject.toml", "rb") as f:
+        compiled = tomllib.load(f)["tool"]["quadsitl"]["compiled"]
+    assert len(compiled) > 30
+    for source in compiled:
+        stem = compiled_tree / source[:-len(".py")]
+        assert list(stem.parent.glob(stem.name + ".*.so")), f"{source} was not compiled"
+
+
+@pytest.mark.parametrize("name", scenario_mod.shipped())
+def test_compiled_logs_are_byte_identical(name, compiled_tree, flown, tmp_path):
+    duration = SHORTENED_S.get(name)
+    extra = ["--duration", str(duration)] if duration else []
+    log = tmp_path / f"{name}.tlog"
+    env = {**os.environ, "PYTHONPATH": str(compiled_tree)}
+    probe = subprocess.run([sys.executable, "-c", "import fc_firmware.autopilot as m; print(m.__file__)"],
+                           cwd=compiled_tree, env=env, capture_output=True, text=True, timeout=60)
+    assert probe.stdout.strip().endswith(".so"), probe.stdout + probe.stderr     # the compiled module runs
+    res = subprocess.run([sys.executable, "-m", "gcs_tools.cli", "run", name, "--inprocess", "--log", str(log),
+                          "--progress-s", "1000", *extra], cwd=compiled_tree, env=env, capture_output=True,
+                         text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert log.read_bytes() == flown(name, *extra).read_bytes()
