@@ -42,6 +42,8 @@ class PlantLink(Protocol):
     def send(self, *msgs) -> None: ...
 
 
+PLANT_HEARTBEAT_US = 1_000_000     # HEARTBEAT to the plant every simulated second (and at connect)
+
 #: plant messages the loop does not read: only CRC-checked on the link, skipped by the in-process engine
 IGNORED_PLANT_MESSAGES = frozenset({mavlink2.MAVLINK_MSG_ID_HIL_SENSOR})
 
@@ -66,6 +68,8 @@ class FirmwareProcess:
         self.origin: Origin | None = None          # the local NED origin: the first usable sample
         self.last_controls: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
         self._next_print_us = 0
+        self._next_plant_heartbeat_us = 0
+        self._plant_link: MavStream | None = None
         self._last_answer: object | None = None
         self._last_wall_ns = 0
         self.read_ns = 0                  # when the current sample was read (turnaround statistics)
@@ -159,6 +163,9 @@ class FirmwareProcess:
         if setpoint_read_ns is not None:     # this iteration applied it
             self.stats.setpoint_latency_ns.append(sent_ns - setpoint_read_ns)
         # the rest of the iteration runs while the plant integrates (lockstep waits only for the answer)
+        if t_us >= self._next_plant_heartbeat_us:      # PX4 heartbeats its simulator once a second
+            self._next_plant_heartbeat_us = t_us + PLANT_HEARTBEAT_US
+            link.send(self.gcs.heartbeat())
         if out is not None:
             self._progress(t_us, out)
         self.stats.iterations += 1
@@ -183,7 +190,9 @@ class FirmwareProcess:
                 sock = socket.create_connection((host or "127.0.0.1", int(port)), timeout=1.0)
                 log(f"connected to plant {host}:{port}")
                 # the loop controls on HIL_STATE_QUATERNION; HIL_SENSOR frames are only CRC-checked
-                return MavStream(sock, self.system_id, 1, ignore=IGNORED_PLANT_MESSAGES)
+                link = MavStream(sock, self.system_id, 1, ignore=IGNORED_PLANT_MESSAGES)
+                link.send(self.gcs.heartbeat())   # as PX4 does at connect: some simulators wait for it
+                return link
             except OSError as exc:
                 if time.monotonic() > deadline:
                     raise ConnectionError(f"no plant at {self.args.plant} within {self.args.connect_timeout_s} s: {exc}")
@@ -209,12 +218,14 @@ class FirmwareProcess:
             self.clock.reset()
             self.origin = None
             self._last_answer = None
+            self._next_plant_heartbeat_us = 0
 
     def send_telemetry(self, now_us: int) -> None:
         self.gcs.counters.bad_samples = self.stats.bad_samples
         self.links.send_telemetry(now_us)
 
     def serve(self, link: MavStream) -> None:
+        self._plant_link = link
         sel = selectors.DefaultSelector()
         sel.register(link.sock, selectors.EVENT_READ, None)
         for gl in self.links.links:
@@ -247,6 +258,7 @@ class FirmwareProcess:
                     self._plant_silent(silent, reported)
         finally:
             sel.close()
+            self._plant_link = None
 
     def _wait(self, sel: selectors.BaseSelector, timeout_s: float) -> list:
         """Ready links: in lockstep polled for --spin-us first (no wake-up latency), then waited for."""
@@ -278,6 +290,8 @@ class FirmwareProcess:
         if now - self._last_idle_heartbeat >= 1.0:   # heartbeat on the wall clock while idle
             self._last_idle_heartbeat = now
             self.links.send(self.gcs.heartbeat())
+            if self._plant_link is not None:
+                self._plant_link.send(self.gcs.heartbeat())
         self.send_telemetry(max(self.last_time_us, 0))
 
     def close(self) -> None:

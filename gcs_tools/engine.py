@@ -18,6 +18,8 @@ import time
 from pathlib import Path
 from typing import NamedTuple, Sequence
 
+from pymavlink.dialects.v20 import common as mavlink2
+
 from fc_firmware import main as fc_main
 from fc_firmware.config import ConfigError
 from fc_firmware.firmware_process import IGNORED_PLANT_MESSAGES, FirmwareProcess
@@ -28,6 +30,7 @@ from sitl_plant import scenario as scenario_mod
 from sitl_plant.simulator import SampleOut, Simulator
 
 say = logger("engine")
+ANSWER = mavlink2.MAVLink_hil_actuator_controls_message    # what answers a sample (HEARTBEATs are not)
 PLANT_WARNINGS_SHOWN = 10      # plant warnings printed in full; the rest counted
 
 
@@ -113,7 +116,7 @@ class InProcessFlight:
         for msg in (*out.messages, *out.texts):
             if type(msg).id not in IGNORED_PLANT_MESSAGES:
                 fw.handle(box, through_wire(msg))
-        answer = next((m for m in reversed(box.sent) if m.time_usec == out.time_us), None)
+        answer = next((m for m in reversed(box.sent) if type(m) is ANSWER and m.time_usec == out.time_us), None)
         box.sent.clear()
         if answer is None:
             raise FlightFailed(f"the firmware did not answer sample t={out.time_us} us")
