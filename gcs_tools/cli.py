@@ -10,6 +10,7 @@ def main(argv: list[str] | None = None) -> int:
     from sitl_plant import main as plant_main
 
     from gcs_tools import bridge as bridge_mod
+    from gcs_tools import check as check_mod
     from gcs_tools import client
     from gcs_tools import plot as plot_mod
     from gcs_tools import run as run_mod
@@ -26,6 +27,10 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("run", help="fly a scenario: plant + firmware as separate processes", description=run_mod.__doc__)
     run_mod.add_arguments(p)
     p.set_defaults(func=run_mod.main)
+    p = sub.add_parser("check", help="fly scenarios in parallel and judge their [[expect]] tables (CI reports)",
+                       description=check_mod.__doc__)
+    check_mod.add_arguments(p)
+    p.set_defaults(func=check_mod.main)
     p = sub.add_parser("up", help="long-running headless SITL vehicles for ground stations", description=up_mod.__doc__)
     up_mod.add_arguments(p)
     p.set_defaults(func=up_mod.main)

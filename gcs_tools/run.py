@@ -19,6 +19,8 @@ from fc_firmware.param_table import make_param_table
 from fc_firmware.params import ParamError, ParamTable
 from sitl_plant import scenario as scenario_mod
 
+from gcs_tools import expectations
+from gcs_tools import report as report_mod
 from gcs_tools.ports import add_port_arguments, port_argv
 
 DEFAULT_SCENARIO = "default"
@@ -49,12 +51,14 @@ def validate(path: Path, params: Iterable[str] = ()) -> scenario_mod.Scenario:
     """Check both sides of a scenario and the ``--param NAME=VALUE`` overrides before anything starts.
 
     Raises :class:`ScenarioError` or :class:`ConfigError` naming the file or the flag, the
-    parameter and the allowed range: exactly what the firmware would refuse at its start.
+    parameter and the allowed range: exactly what the firmware would refuse at its start; and
+    :class:`~gcs_tools.expectations.ExpectationError` (a ScenarioError) for its ``[[expect]]`` tables.
     """
     sc = scenario_mod.load(path)
     table = make_param_table()
     load_firmware_table(table, str(path))
     check_params(table, params)
+    expectations.for_scenario(sc)
     return sc
 
 
@@ -306,6 +310,17 @@ def _nth(path: str, k: int, n: int) -> str:
     return str(p.with_name(f"{p.stem}-{k + 1}{p.suffix}"))
 
 
+def judged(sc: scenario_mod.Scenario, duration_s: float | None) -> tuple[expectations.Expectation, ...]:
+    """The expectations ``run`` judges the flight by: the scenario's, unless ``--duration`` ends the
+    flight before one of their windows (then none, with a note: they were written for the whole flight)."""
+    try:
+        return expectations.for_scenario(sc, duration_s)
+    except expectations.ExpectationError as exc:      # validate() passed them for the scenario's duration
+        say(f"note: the scenario's expectations are not evaluated: --duration {duration_s:g} s shortens the "
+            f"flight ({exc})")
+        return ()
+
+
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
                     help=f"scenario file or shipped name (default: {DEFAULT_SCENARIO}; shipped: "
@@ -327,6 +342,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                          f"{LOCKSTEP_SPIN_US:g} when there are two cores per vehicle, else 0)")
     ap.add_argument("--fc-stats", help="write the firmware's loop statistics (JSON) here")
     ap.add_argument("--plant-stats", help="write the plant's run statistics (JSON) here")
+    ap.add_argument("--no-expect", action="store_true",
+                    help="do not judge the flight by the scenario's [[expect]] tables (by default a failed one exits 1)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -336,6 +353,7 @@ def main(args: argparse.Namespace) -> int:
     except (scenario_mod.ScenarioError, ConfigError) as exc:
         say(f"error: {exc}")
         return 2
+    expect = () if args.no_expect else judged(sc, args.duration)
     run = Run(args)
     old = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
     stop_on_sigterm()          # the first SIGTERM / Ctrl-C stops the run; later ones cannot cut its cleanup short
@@ -344,6 +362,10 @@ def main(args: argparse.Namespace) -> int:
         pairs = [run.start(path, sc, k) for k in range(args.instances)]
         rc = run.supervise(pairs)
         say(f"done: {sc.name}, log{'s' if len(run.logs) > 1 else ''} {', '.join(run.logs)}")
+        if expect:            # the scenario's [[expect]] tables, judged on each log (docs/expectations.md)
+            reports = [report_mod.assess(sc, expect, log, duration_s=args.duration) for log in run.logs]
+            report_mod.print_report(reports, sys.stdout)
+            rc = rc or (0 if all(r.passed for r in reports) else 1)
         return rc
     except ChildFailed as exc:
         report = True

@@ -5,7 +5,9 @@ raises :class:`ScenarioError` naming the file, the key and what is allowed.
 This module checks the plant's sections; the ``[firmware]`` table belongs to the firmware, which
 checks it against its own parameter table when it reads the same file
 (:func:`fc_firmware.config.load_firmware_table`; ``quadsitl run`` and ``up`` check both sides
-before any process starts). The plant never imports the firmware.
+before any process starts). The plant never imports the firmware. The ``[[expect]]`` tables
+(what the flight must achieve) are kept raw in :attr:`Scenario.expect` for
+``gcs_tools.expectations``, which checks and evaluates them; the plant ignores them.
 
 Example::
 
@@ -139,7 +141,7 @@ EVENT_KEYS = {
     "torque": [Key("torque_nm", float, -100, 100, length=3)],
     "motor_fault": [Key("motor", int, 1, 4), Key("thrust_scale", float, 0.0, 1.0)],
 }
-SECTIONS = ("scenario", "plant", "initial", "sensors", "events", "firmware")
+SECTIONS = ("scenario", "plant", "initial", "sensors", "events", "firmware", "expect")
 
 
 @dataclass(frozen=True)
@@ -163,6 +165,7 @@ class Scenario:
     sensors: dict[str, Any] = field(default_factory=dict)
     events: tuple[Event, ...] = ()
     firmware: dict[str, Any] = field(default_factory=dict)
+    expect: Any = ()         # the raw [[expect]] tables: never read here (gcs_tools.expectations checks them)
 
     @property
     def duration_us(self) -> int:
@@ -222,4 +225,4 @@ def parse(data: dict[str, Any], path: str = "<scenario>") -> Scenario:
     return Scenario(path=path, name=sc.get("name", Path(path).stem), duration_s=float(sc.get("duration_s", 10.0)),
                     seed=int(sc.get("seed", 0)), plant=plant, sample_period_us=int(period_us),
                     substeps=int(substeps), ground_z_m=None if ground is None else float(ground), initial=initial, sensors=sensors, events=tuple(events),
-                    firmware=firmware)
+                    firmware=firmware, expect=data.get("expect", ()))

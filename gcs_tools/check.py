@@ -1,0 +1,289 @@
+"""``quadsitl check``: fly scenarios in parallel and judge each against its ``[[expect]]`` tables.
+
+Every scenario is validated first (a bad one exits 2 before anything flies), then flown, each in
+its own child process, ``--jobs`` at a time; its log is read and its expectations evaluated. A
+table (scenario, expectation, measured, bound, result) and a one-line summary follow; ``--junit``
+and ``--json`` write the same for CI. Exit 0 only if every flight completed and every
+expectation passed, 1 otherwise, 2 for bad input, 130 interrupted. A crashing child, a timeout
+or a missing or short log is a failed test case with its reason, never a hang or a pass.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from functools import partial
+from pathlib import Path
+from typing import Callable, NamedTuple, Sequence
+
+from simlink.process import Terminate, logger, stop_on_sigterm, stopping
+from fc_firmware.config import ConfigError
+from sitl_plant import scenario as scenario_mod
+
+from gcs_tools import expectations as ex
+from gcs_tools import report
+from gcs_tools.run import describe_exit, spin_us, validate
+
+DEFAULT_TIMEOUT_S = 600.0     # wall clock per scenario
+DEFAULT_OUT = "logs/check"
+STOP_GRACE_S = 5.0            # after SIGTERM, before SIGKILL
+
+say = logger("quadsitl check")
+
+
+class FlightFailed(RuntimeError):
+    """A flight that did not complete; the message says why (exit code, signal, timeout)."""
+
+
+#: how a scenario is flown: (scenario file, log path, wall-clock timeout [s]); returns when the
+#: flight completed, raises :class:`FlightFailed` otherwise
+Flyer = Callable[[Path, Path, float], None]
+
+
+class Children:
+    """The child processes running now, so that an interrupted check stops them all."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._procs: set[subprocess.Popen] = set()
+        self._closed = False
+
+    def open(self) -> None:
+        with self._lock:
+            self._closed = False
+
+    def add(self, p: subprocess.Popen) -> bool:
+        """Track ``p``; False once :meth:`stop_all` has run (the caller stops ``p`` at once)."""
+        with self._lock:
+            if not self._closed:
+                self._procs.add(p)
+            return not self._closed
+
+    def discard(self, p: subprocess.Popen) -> None:
+        with self._lock:
+            self._procs.discard(p)
+
+    def stop_all(self) -> None:
+        with self._lock:
+            self._closed = True
+            procs = list(self._procs)
+        for p in procs:
+            stop_group(p)
+
+
+CHILDREN = Children()
+
+
+def stop_group(p: subprocess.Popen) -> None:
+    """Stop a child and everything it started (its own process group): SIGTERM, then SIGKILL."""
+    for sig, wait_s in ((signal.SIGTERM, STOP_GRACE_S), (signal.SIGKILL, None)):
+        try:
+            os.killpg(p.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            p.wait(timeout=wait_s)
+            if sig == signal.SIGTERM:
+                os.killpg(p.pid, signal.SIGKILL)     # anything of the group left behind
+            return
+        except subprocess.TimeoutExpired:
+            continue
+        except ProcessLookupError:
+            return
+
+
+def last_error(stderr: str) -> str:
+    """The child's own explanation: its last line mentioning an error, else its last line."""
+    lines = [line.strip() for line in stderr.splitlines() if line.strip()]
+    for line in reversed(lines):
+        if "error" in line.lower():
+            return line
+    return lines[-1] if lines else "no output"
+
+
+def run_child(argv: Sequence[str], timeout_s: float) -> None:
+    """Run one flight's child process (in its own process group) to its end; raise
+    :class:`FlightFailed` if it exits non-zero, is killed or outlives ``timeout_s``."""
+    p = subprocess.Popen(list(argv), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                         text=True, start_new_session=True)
+    try:
+        if not CHILDREN.add(p):
+            raise FlightFailed("interrupted")
+        try:
+            _, err = p.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            stop_group(p)
+            p.communicate()
+            raise FlightFailed(f"timed out after {timeout_s:g} s (wall clock); stopped") from None
+    finally:
+        CHILDREN.discard(p)
+        if p.poll() is None:
+            stop_group(p)
+    if p.returncode != 0:
+        raise FlightFailed(f"{describe_exit('the flight', p.returncode)}: {last_error(err)}")
+
+
+def fly_processes(path: Path, log: Path, timeout_s: float, spin: float = 0.0) -> None:
+    """Plant and firmware as two processes over MAVLink: ``quadsitl run SCENARIO --no-expect``
+    (``spin``: its ``--spin-us``)."""
+    run_child([sys.executable, "-m", "gcs_tools.cli", "run", str(path), "--log", str(log), "--no-expect",
+               "--progress-s", "1e9", "--spin-us", str(spin)], timeout_s)
+
+
+#: --processes selects "processes"; without it check flies with DEFAULT_ENGINE.
+#: INTEGRATOR: when gcs_tools.engine lands, add "inprocess" here (e.g. a child running
+#: engine.fly_inprocess, or `quadsitl run --inprocess`) and make it the DEFAULT_ENGINE.
+ENGINES: dict[str, Callable[[int], Flyer]] = {
+    "processes": lambda jobs: partial(fly_processes, spin=spin_us(jobs, realtime=False)),
+}
+DEFAULT_ENGINE = "processes"
+
+
+class Item(NamedTuple):
+    """One scenario to check: its file, its checked contents and expectations, where its log goes."""
+
+    path: Path
+    scenario: scenario_mod.Scenario
+    expectations: tuple[ex.Expectation, ...]
+    log: Path
+
+
+class BadInput(ValueError):
+    pass
+
+
+def collect(paths: Sequence[str]) -> list[Path]:
+    """Scenario files: each path a file, a folder (its ``*.toml``, sorted) or a shipped name; none:
+    the shipped scenarios that carry ``[[expect]]`` tables."""
+    if not paths:
+        files = sorted(scenario_mod.shipped_dir().glob("*.toml"))
+        return [f for f in files if scenario_mod.load(f).expect]
+    out: list[Path] = []
+    for p in paths:
+        if Path(p).is_dir():
+            found = sorted(Path(p).glob("*.toml"))
+            if not found:
+                raise BadInput(f"{p}: no *.toml scenario files in this folder")
+            out += found
+        else:
+            out.append(scenario_mod.resolve(p))
+    unique: dict[Path, Path] = {}
+    for f in out:
+        unique.setdefault(f.resolve(), f)
+    return list(unique.values())
+
+
+def prepare(files: Sequence[Path], out_dir: Path) -> list[Item]:
+    """Validate every scenario (both sides and the expectations); raise :class:`BadInput` listing
+    every bad one. Logs: ``out_dir/<name>.tlog`` (``-2``, ``-3`` for repeated names)."""
+    items: list[Item] = []
+    problems: list[str] = []
+    names: dict[str, int] = {}
+    for f in files:
+        try:
+            sc = validate(f)
+            expect = ex.for_scenario(sc)
+        except (scenario_mod.ScenarioError, ConfigError) as exc:
+            problems.append(str(exc))
+            continue
+        n = names[sc.name] = names.get(sc.name, 0) + 1
+        items.append(Item(f, sc, expect, out_dir / f"{sc.name}{'' if n == 1 else f'-{n}'}.tlog"))
+    if problems:
+        raise BadInput("\n".join(problems))
+    return items
+
+
+def check_one(item: Item, flyer: Flyer, timeout_s: float) -> report.ScenarioReport:
+    """Fly one scenario and judge its log; never raises for a failed flight (it is in the report)."""
+    t0 = time.monotonic()
+    item.log.unlink(missing_ok=True)               # a stale log must not stand in for a missing one
+    try:
+        flyer(item.path, item.log, timeout_s)
+    except FlightFailed as exc:
+        return report.not_evaluated(item.scenario, item.expectations, str(item.log), str(exc),
+                                    time.monotonic() - t0)
+    rep = report.assess(item.scenario, item.expectations, item.log)
+    return rep._replace(time_s=time.monotonic() - t0)
+
+
+def check(items: Sequence[Item], flyer: Flyer, jobs: int, timeout_s: float,
+          progress: Callable[[str], None] = say) -> list[report.ScenarioReport]:
+    """Check ``items``, ``jobs`` at a time (the longest flights first); a progress line as each
+    finishes; the reports in input order."""
+    reports: list[report.ScenarioReport | None] = [None] * len(items)
+    CHILDREN.open()
+    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+        longest_first = sorted(range(len(items)), key=lambda i: -items[i].scenario.duration_s)
+        futures = {pool.submit(check_one, items[i], flyer, timeout_s): i for i in longest_first}
+        try:
+            for done, fut in enumerate(as_completed(futures), 1):
+                rep = reports[futures[fut]] = fut.result()
+                status = ("ERROR: " + rep.error if rep.error else
+                          f"{'pass' if rep.passed else 'FAIL'} {len(rep.results) - rep.failures}/{len(rep.results)}")
+                progress(f"[{done}/{len(items)}] {rep.name}: {status} ({rep.time_s:.1f} s)")
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            CHILDREN.stop_all()
+            raise
+    return [r for r in reports if r is not None]
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("paths", nargs="*", metavar="PATH",
+                    help="scenario files, folders (their *.toml) or shipped names "
+                         "(default: the shipped scenarios with [[expect]] tables)")
+    ap.add_argument("--jobs", "-j", type=int, default=os.cpu_count() or 1,
+                    help="scenarios flown at once (default: the number of cores)")
+    ap.add_argument("--junit", metavar="FILE", help="write a JUnit XML report here")
+    ap.add_argument("--json", metavar="FILE", help="write a JSON report here")
+    ap.add_argument("--processes", action="store_true",
+                    help="fly each scenario as two processes over MAVLink, as quadsitl run does"
+                         + (" (the default for now)" if DEFAULT_ENGINE == "processes" else ""))
+    ap.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
+                    help=f"folder for the flights' logs (default: {DEFAULT_OUT})")
+    ap.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="S",
+                    help=f"wall-clock limit per scenario; beyond it the flight fails (default: {DEFAULT_TIMEOUT_S:g})")
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.jobs < 1 or not args.timeout > 0:
+        say("error: --jobs must be >= 1 and --timeout > 0")
+        return 2
+    out_dir = Path(args.out)
+    try:
+        items = prepare(collect(args.paths), out_dir)
+        if not items:
+            raise BadInput("no scenarios to check")
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except (BadInput, scenario_mod.ScenarioError, OSError) as exc:
+        say(f"error: {exc}")
+        return 2
+    flyer = ENGINES["processes" if args.processes else DEFAULT_ENGINE](args.jobs)
+    say(f"{len(items)} scenario(s), {sum(len(i.expectations) for i in items)} expectation(s), "
+        f"{args.jobs} at a time, logs in {out_dir}")
+    old = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    stop_on_sigterm()
+    t0 = time.monotonic()
+    try:
+        reports = check(items, flyer, args.jobs, args.timeout)
+    except (Terminate, KeyboardInterrupt):
+        say("interrupted: flights stopped")
+        return 130
+    finally:
+        stopping()
+        signal.signal(signal.SIGTERM, old[0])
+        signal.signal(signal.SIGINT, old[1])
+    wall_s = time.monotonic() - t0
+    report.print_report(reports, sys.stdout, wall_s)
+    if args.junit:
+        report.junit(reports, wall_s).write(args.junit, encoding="utf-8", xml_declaration=True)
+    if args.json:
+        Path(args.json).write_text(json.dumps(report.to_json(reports, wall_s), indent=2) + "\n")
+    return 0 if all(r.passed for r in reports) else 1

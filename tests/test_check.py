@@ -1,0 +1,170 @@
+"""``quadsitl check`` and ``quadsitl run``'s verdict: real short flights, JUnit/JSON read back,
+bad input before flying, and flights that crash, hang or leave no log reported as failures."""
+import json
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, run_sitl
+from fc_firmware.flightlog import FlightLog
+from fc_firmware.records import ADAPT_FIELDS, CONTROL_FIELDS
+from gcs_tools import check as check_mod
+from gcs_tools import report
+from gcs_tools.logread import read_log
+
+STEP = '''[scenario]
+name = "{name}"
+duration_s = 2.0
+[plant]
+jx_kg_m2 = {jx}
+[firmware.params]
+VEH_ARM_START = 1
+ATT_J_X = 0.01
+REF_MODE = 1
+REF_AXES = 1
+REF_AMP_DEG = 10.0
+REF_START_S = 0.5
+[[expect]]
+metric = "overshoot_pct"
+column = "roll_rad"
+unit = "deg"
+reference = 10.0
+step_s = 0.5
+max = 5.0
+[[expect]]
+metric = "event"
+text = "armed"
+'''
+
+
+def step_scenarios(folder: Path) -> None:
+    """ok: the design inertia (no overshoot); over: 4 x (about 15 %, beyond the 5 % bound)."""
+    folder.mkdir()
+    (folder / "ok.toml").write_text(STEP.format(name="ok", jx=0.01))
+    (folder / "over.toml").write_text(STEP.format(name="over", jx=0.04))
+
+
+def quadsitl(*args: str, timeout: float = 300.0) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "gcs_tools.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT)
+
+
+def overshoot_pct(log: Path) -> float:
+    """Independently of the engine: the largest roll past 10 deg after 0.5 s, in % of the step."""
+    d = read_log(str(log))
+    return float((np.degrees(d["roll_rad"][d.t >= 0.5]).max() - 10.0) / 10.0 * 100.0)
+
+
+def test_check_folder_one_passing_one_failing(tmp_path):
+    step_scenarios(tmp_path / "sc")
+    out, junit, js = tmp_path / "logs", tmp_path / "report.xml", tmp_path / "report.json"
+    res = quadsitl("check", str(tmp_path / "sc"), "--jobs", "2", "--processes", "--out", str(out),
+                   "--junit", str(junit), "--json", str(js))
+    assert res.returncode == 1, res.stderr
+    assert "[1/2]" in res.stderr and "[2/2]" in res.stderr
+    measured = {name: overshoot_pct(out / f"{name}.tlog") for name in ("ok", "over")}
+    assert measured["ok"] <= 5.0 < measured["over"]
+
+    root = ET.parse(junit).getroot()
+    assert root.tag == "testsuites"
+    assert (root.get("tests"), root.get("failures"), root.get("errors")) == ("6", "1", "0")
+    suites = {s.get("name"): s for s in root.findall("testsuite")}
+    assert list(suites) == ["ok", "over"]                      # input order (sorted files)
+    for name, suite in suites.items():
+        cases = suite.findall("testcase")
+        assert [c.get("name") for c in cases][0] == "flight" and len(cases) == int(suite.get("tests")) == 3
+        assert all(c.get("classname") == f"quadsitl.{name}" and float(c.get("time")) >= 0 for c in cases)
+        assert float(suite.get("time")) > 0 and suite.get("errors") == "0"
+    assert suites["ok"].get("failures") == "0" and not suites["ok"].findall(".//failure")
+    (failure,) = suites["over"].findall(".//failure")
+    assert f"measured {measured['over']:.4g} %" in failure.get("message") and "bound <= 5 %" in failure.get("message")
+
+    data = json.loads(js.read_text())
+    assert data["passed"] is False and data["summary"]["failed"] == 1 and data["summary"]["passed"] == 3
+    by_name = {s["name"]: s for s in data["scenarios"]}
+    assert by_name["ok"]["passed"] and not by_name["over"]["passed"]
+    for name in ("ok", "over"):
+        first = by_name[name]["expectations"][0]
+        assert first["measured"] == pytest.approx(measured[name], abs=1e-9) and first["unit"] == "%"
+        assert first["passed"] == (name == "ok")
+        assert by_name[name]["expectations"][1]["measured"] == 1.0   # armed, once
+    # the table and the summary
+    assert "over" in res.stdout and "FAIL: above the maximum 5" in res.stdout
+    assert "FAIL: 2 scenario(s) (1 failed), 4 expectation(s): 3 passed, 1 failed" in res.stdout
+
+
+def test_run_judges_its_flight_and_no_expect_turns_it_off(tmp_path):
+    step_scenarios(tmp_path / "sc")
+    res = run_sitl(tmp_path / "sc" / "over.toml", tmp_path / "a.tlog")
+    assert res.returncode == 1, res.stderr
+    assert "#1 overshoot_pct(roll_rad, step at 0.5 s 0 -> 10 deg)" in res.stdout and "FAIL" in res.stdout
+    res = run_sitl(tmp_path / "sc" / "over.toml", tmp_path / "b.tlog", "--no-expect")
+    assert res.returncode == 0 and "overshoot_pct" not in res.stdout
+    assert (tmp_path / "a.tlog").read_bytes() == (tmp_path / "b.tlog").read_bytes()   # judging changes nothing
+
+
+def test_bad_input_exits_2_before_flying(tmp_path):
+    step_scenarios(tmp_path / "sc")
+    (tmp_path / "sc" / "zbad.toml").write_text(
+        STEP.format(name="bad", jx=0.01) + '[[expect]]\nmetric = "max"\ncolumn = "roll_rad"\nunit = "deg"\n'
+        't_s = [1.0, 9.0]\nmax = 1\n')
+    out = tmp_path / "logs"
+    res = quadsitl("check", str(tmp_path / "sc"), "--out", str(out))
+    assert res.returncode == 2
+    assert f"{tmp_path / 'sc' / 'zbad.toml'}: [expect #3] t_s = [1.0, 9.0]: window outside the flight" in res.stderr
+    assert not out.exists()                                   # nothing flew
+    (tmp_path / "empty").mkdir()
+    for args in ([str(tmp_path / "empty")], [str(tmp_path / "missing.toml")], [str(tmp_path / "sc" / "ok.toml"), "--jobs", "0"]):
+        res = quadsitl("check", *args, "--out", str(out))
+        assert res.returncode == 2 and "error:" in res.stderr, args
+
+
+def write_log(path: Path, samples: int) -> None:
+    log = FlightLog(str(path))
+    for k in range(samples):
+        log.record(k * 10_000, (0.0,) * len(CONTROL_FIELDS), (0.0,) * len(ADAPT_FIELDS))
+    log.close()
+
+
+def test_crash_timeout_missing_and_short_logs_are_failed_cases_with_reasons(tmp_path):
+    step_scenarios(tmp_path / "sc")
+    (item,) = check_mod.prepare([tmp_path / "sc" / "ok.toml"], tmp_path / "logs")
+    (tmp_path / "logs").mkdir()
+    python = sys.executable
+
+    def crashing(path, log, timeout_s):
+        check_mod.run_child([python, "-c", "import os, signal, sys; sys.stderr.write('error: boom\\n');"
+                             " os.kill(os.getpid(), signal.SIGKILL)"], timeout_s)
+
+    def hanging(path, log, timeout_s):
+        check_mod.run_child([python, "-c", "import time; time.sleep(60)"], 1.0)
+
+    def silent(path, log, timeout_s):
+        check_mod.run_child([python, "-c", "pass"], timeout_s)
+
+    def short(path, log, timeout_s):
+        write_log(log, 120)                                  # 1.2 s of a 2 s flight
+
+    reasons = {}
+    for flyer in (crashing, hanging, silent, short):
+        (rep,) = check_mod.check([item], flyer, jobs=1, timeout_s=30.0, progress=lambda line: None)
+        assert not rep.passed and rep.error and all(not r.passed for r in rep.results)
+        reasons[flyer.__name__] = rep.error
+        tree = report.junit([rep])
+        root = ET.fromstring(ET.tostring(tree.getroot()))
+        assert (root.get("failures"), root.get("errors")) == ("0", "3")   # the flight and its 2 expectations
+        flight = root.find("testsuite/testcase[@name='flight']/error")
+        assert flight is not None and flight.get("message") == rep.error
+    assert "killed by SIGKILL" in reasons["crashing"] and "error: boom" in reasons["crashing"]
+    assert reasons["hanging"].startswith("timed out after 1 s")
+    assert reasons["silent"].startswith("no log written at")
+    assert "the log is incomplete: it ends at 1.19 s of a 2 s flight" in reasons["short"]
+    write_log(item.log, 200)                                  # a stale full log must not count
+    (rep,) = check_mod.check([item], silent, jobs=1, timeout_s=30.0, progress=lambda line: None)
+    assert rep.error.startswith("no log written at")
+    assert report.summary([rep]).startswith("FAIL: 1 scenario(s) (1 failed), 2 expectation(s): 0 passed, 0 failed, "
+                                            "2 not evaluated; 1 flight(s) failed")
