@@ -35,9 +35,22 @@ def flown(tmp_path_factory):
         key = (name, extra)
         if key not in cache:
             log = base / f"{name}-{len(cache)}.tlog"
-            res = run_sitl(SCENARIOS / f"{name}.toml", log, *extra)
+            res = run_sitl(SCENARIOS / f"{name}.toml", log, "--no-expect", *extra)   # judged by the tests
             assert res.returncode == 0, f"run {name} failed:\n{res.stderr[-3000:]}"
             cache[key] = log
         return cache[key]
 
     return fly
+
+
+def judge_shipped(name: str, log: Path):
+    """The shipped scenario's [[expect]] tables evaluated on ``log`` (the engine ``quadsitl check``
+    uses); prints the results and asserts every one passed. Returns the report."""
+    from gcs_tools import expectations, report
+    from sitl_plant import scenario
+
+    sc = scenario.load(SCENARIOS / f"{name}.toml")
+    rep = report.assess(sc, expectations.for_scenario(sc), log)
+    print(report.table([rep]))
+    assert rep.results and rep.passed, report.table([rep])
+    return rep

@@ -123,6 +123,11 @@ def test_bad_input_exits_2_before_flying(tmp_path):
         assert res.returncode == 2 and "error:" in res.stderr, args
 
 
+def test_default_is_the_shipped_scenarios_with_expectations():
+    names = [p.stem for p in check_mod.collect([])]
+    assert names == ["fig4", "fig5_1x", "fig5_2x", "fig5_4x", "fig7", "fig7_fixed", "fig9"]
+
+
 def write_log(path: Path, samples: int) -> None:
     log = FlightLog(str(path))
     for k in range(samples):

@@ -7,9 +7,12 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from fc_firmware.config import load_firmware_table
+from fc_firmware.param_table import make_param_table
 from gcs_tools import expectations as ex
 from gcs_tools import run as run_mod
 from gcs_tools.logread import FlightData
+from sitl_plant import scenario as scenario_mod
 
 T_US = 10_000          # sample period of the synthetic flights
 T = T_US / 1e6
@@ -265,6 +268,15 @@ def test_run_does_not_judge_a_flight_shortened_below_a_window(tmp_path):
     assert ("note: the scenario's expectations are not evaluated: --duration 1 s shortens the flight "
             f"({f}: [expect #1] t_s = [3.0, 5.0]: window outside the flight; the flight lasts 1 s") in res.stderr
     assert "max_abs" not in res.stdout
+
+
+def test_shipped_figure_scenarios_carry_expectations_the_firmware_ignores():
+    figures = ("fig4", "fig5_1x", "fig5_2x", "fig5_4x", "fig7", "fig7_fixed", "fig9")
+    for name in scenario_mod.shipped():
+        path = scenario_mod.resolve(name)
+        sc = run_mod.validate(path)
+        assert bool(ex.for_scenario(sc)) == (name in figures), name
+        load_firmware_table(make_param_table(), str(path))     # the firmware reads the same file
 
 
 def test_the_examples_in_the_docs_are_valid(tmp_path):
