@@ -11,7 +11,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import IO, Iterable, TextIO
+from typing import IO, Iterable, Sequence, TextIO
 
 from simlink.process import Terminate, logger, stop_on_sigterm, stopping
 from fc_firmware.config import ConfigError, load_firmware_table
@@ -321,12 +321,24 @@ def judged(sc: scenario_mod.Scenario, duration_s: float | None) -> tuple[expecta
         return ()
 
 
+def judge(sc: scenario_mod.Scenario, expect: Sequence[expectations.Expectation], logs: Sequence[str],
+          duration_s: float | None) -> int:
+    """The scenario's [[expect]] tables evaluated on each log, printed as a table: 0 all passed, else 1."""
+    if not expect:
+        return 0
+    reports = [report_mod.assess(sc, expect, log, duration_s=duration_s) for log in logs]
+    report_mod.print_report(reports, sys.stdout)
+    return 0 if all(r.passed for r in reports) else 1
+
+
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
                     help=f"scenario file or shipped name (default: {DEFAULT_SCENARIO}; shipped: "
                          f"{', '.join(scenario_mod.shipped())})")
     ap.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     ap.add_argument("--realtime", action="store_true", help="real time instead of lockstep")
+    ap.add_argument("--inprocess", action="store_true",
+                    help="plant and firmware in this one process, no sockets (same log, byte for byte; no GCS links)")
     ap.add_argument("--log", help="firmware log path (default: logs/<scenario name>.tlog)")
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="firmware parameter override")
     ap.add_argument("--instance", type=int, default=0, help="instance number of the first vehicle (system id 1+i)")
@@ -354,6 +366,9 @@ def main(args: argparse.Namespace) -> int:
         say(f"error: {exc}")
         return 2
     expect = () if args.no_expect else judged(sc, args.duration)
+    if args.inprocess:
+        rc = run_inprocess(args, path, sc)
+        return rc or judge(sc, expect, [args.log or str(Path("logs") / f"{sc.name}.tlog")], args.duration)
     run = Run(args)
     old = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
     stop_on_sigterm()          # the first SIGTERM / Ctrl-C stops the run; later ones cannot cut its cleanup short
@@ -362,11 +377,7 @@ def main(args: argparse.Namespace) -> int:
         pairs = [run.start(path, sc, k) for k in range(args.instances)]
         rc = run.supervise(pairs)
         say(f"done: {sc.name}, log{'s' if len(run.logs) > 1 else ''} {', '.join(run.logs)}")
-        if expect:            # the scenario's [[expect]] tables, judged on each log (docs/expectations.md)
-            reports = [report_mod.assess(sc, expect, log, duration_s=args.duration) for log in run.logs]
-            report_mod.print_report(reports, sys.stdout)
-            rc = rc or (0 if all(r.passed for r in reports) else 1)
-        return rc
+        return rc or judge(sc, expect, run.logs, args.duration)
     except ChildFailed as exc:
         report = True
         say(f"error: {exc}; stopping")
@@ -380,3 +391,35 @@ def main(args: argparse.Namespace) -> int:
         run.stop_all(report=report)
         signal.signal(signal.SIGTERM, old[0])
         signal.signal(signal.SIGINT, old[1])
+
+
+#: what the in-process engine cannot do (the two-process path can): option -> why
+INPROCESS_UNAVAILABLE = {"gcs": "--gcs (the GCS links need the firmware process: fly without --inprocess)",
+                         "realtime": "--realtime (the in-process engine is lockstep only)",
+                         "plant_stats": "--plant-stats (there is no plant process)"}
+
+
+def run_inprocess(args: argparse.Namespace, path: Path, sc: scenario_mod.Scenario) -> int:
+    """``quadsitl run --inprocess``: one process, the same onboard log (gcs_tools.engine)."""
+    from gcs_tools import engine
+
+    refused = [why for flag, why in INPROCESS_UNAVAILABLE.items() if getattr(args, flag)]
+    if args.instances != 1:
+        refused.append("--instances (one vehicle per in-process run)")
+    if refused:
+        say(f"error: --inprocess cannot take {'; '.join(refused)}")
+        return 2
+    log = args.log or str(Path("logs") / f"{sc.name}.tlog")
+    say(f"vehicle {1 + args.instance}: in-process engine (no GCS links), firmware log {log}")
+    try:
+        summary = engine.fly_inprocess(path, log, args.param, args.duration, args.progress_s, args.instance,
+                                       args.fc_stats)
+    except engine.FlightFailed as exc:
+        say(f"error: {exc}")
+        return 1
+    except KeyboardInterrupt:
+        say("interrupted")
+        return 130
+    say(f"done: {sc.name}, log {log}; {summary.sim_time_s:g} s simulated in {summary.wall_s:.2f} s "
+        f"(real-time factor {summary.rtf:.0f}x)")
+    return 0
