@@ -136,13 +136,20 @@ def fly_processes(path: Path, log: Path, timeout_s: float, spin: float = 0.0) ->
                "--progress-s", "1e9", "--spin-us", str(spin)], timeout_s)
 
 
-#: --processes selects "processes"; without it check flies with DEFAULT_ENGINE.
-#: INTEGRATOR: when gcs_tools.engine lands, add "inprocess" here (e.g. a child running
-#: engine.fly_inprocess, or `quadsitl run --inprocess`) and make it the DEFAULT_ENGINE.
+def fly_inprocess(path: Path, log: Path, timeout_s: float) -> None:
+    """The in-process engine (``gcs_tools.engine``, the same log byte for byte), in a child process
+    so that flights run in parallel and a hanging one can be stopped: ``quadsitl run --inprocess``."""
+    run_child([sys.executable, "-m", "gcs_tools.cli", "run", str(path), "--inprocess", "--log", str(log),
+               "--no-expect", "--progress-s", "1e9"], timeout_s)
+
+
+#: how check flies a scenario (made for ``--jobs`` flights at once): --processes selects
+#: "processes", the default is DEFAULT_ENGINE
 ENGINES: dict[str, Callable[[int], Flyer]] = {
     "processes": lambda jobs: partial(fly_processes, spin=spin_us(jobs, realtime=False)),
+    "inprocess": lambda jobs: fly_inprocess,
 }
-DEFAULT_ENGINE = "processes"
+DEFAULT_ENGINE = "inprocess"
 
 
 class Item(NamedTuple):
@@ -244,8 +251,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--junit", metavar="FILE", help="write a JUnit XML report here")
     ap.add_argument("--json", metavar="FILE", help="write a JSON report here")
     ap.add_argument("--processes", action="store_true",
-                    help="fly each scenario as two processes over MAVLink, as quadsitl run does"
-                         + (" (the default for now)" if DEFAULT_ENGINE == "processes" else ""))
+                    help="fly each scenario as two processes over MAVLink, as quadsitl run does "
+                         "(default: the in-process engine, the same log byte for byte)")
     ap.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
                     help=f"folder for the flights' logs (default: {DEFAULT_OUT})")
     ap.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="S",

@@ -526,7 +526,8 @@ def _matches(e: Expectation, text: str) -> bool:
 
 
 def _events(e: Expectation, data: FlightData, period_us: int) -> tuple[float, str]:
-    hits = [(t, text) for t, text in data.events if e.t0_us <= t < e.t1_us and _matches(e, text)]
+    """STATUSTEXTs with their chunks joined (a long text matches whole), at the time of their first chunk."""
+    hits = [(m.time_us, m.text) for m in data.statustexts if e.t0_us <= m.time_us < e.t1_us and _matches(e, m.text)]
     detail = f"first {hits[0][1]!r} at {hits[0][0] / 1e6:g} s" if hits else ""
     return float(len(hits)), detail
 

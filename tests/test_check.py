@@ -96,6 +96,19 @@ def test_check_folder_one_passing_one_failing(tmp_path):
     assert "over" in res.stdout and "FAIL: above the maximum 5" in res.stdout
     assert "FAIL: 2 scenario(s) (1 failed), 4 expectation(s): 3 passed, 1 failed" in res.stdout
 
+    # the default engine (in-process): the same logs byte for byte, the same verdicts
+    out2, js2 = tmp_path / "logs2", tmp_path / "report2.json"
+    res = quadsitl("check", str(tmp_path / "sc" / "over.toml"), str(tmp_path / "sc" / "ok.toml"), "--jobs", "1",
+                   "--out", str(out2), "--json", str(js2))
+    assert res.returncode == 1, res.stderr
+    for name in ("ok", "over"):
+        assert (out2 / f"{name}.tlog").read_bytes() == (out / f"{name}.tlog").read_bytes()
+    again = json.loads(js2.read_text())
+    assert [s["name"] for s in again["scenarios"]] == ["over", "ok"]              # the order given
+    for sc in again["scenarios"]:
+        assert sc["expectations"] == by_name[sc["name"]]["expectations"]
+        assert (sc["passed"], sc["flight"]) == (by_name[sc["name"]]["passed"], by_name[sc["name"]]["flight"])
+
 
 def test_run_judges_its_flight_and_no_expect_turns_it_off(tmp_path):
     step_scenarios(tmp_path / "sc")
@@ -105,6 +118,10 @@ def test_run_judges_its_flight_and_no_expect_turns_it_off(tmp_path):
     res = run_sitl(tmp_path / "sc" / "over.toml", tmp_path / "b.tlog", "--no-expect")
     assert res.returncode == 0 and "overshoot_pct" not in res.stdout
     assert (tmp_path / "a.tlog").read_bytes() == (tmp_path / "b.tlog").read_bytes()   # judging changes nothing
+    res = run_sitl(tmp_path / "sc" / "over.toml", tmp_path / "c.tlog", "--inprocess")
+    assert res.returncode == 1 and "#1 overshoot_pct" in res.stdout and "FAIL" in res.stdout, res.stderr
+    res = run_sitl(tmp_path / "sc" / "ok.toml", tmp_path / "d.tlog", "--inprocess")
+    assert res.returncode == 0 and "PASS: 1 scenario(s) (0 failed), 2 expectation(s): 2 passed" in res.stdout
 
 
 def test_bad_input_exits_2_before_flying(tmp_path):

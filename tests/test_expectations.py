@@ -11,7 +11,7 @@ from fc_firmware.config import load_firmware_table
 from fc_firmware.param_table import make_param_table
 from gcs_tools import expectations as ex
 from gcs_tools import run as run_mod
-from gcs_tools.logread import FlightData
+from gcs_tools.logread import FlightData, StatusText
 from sitl_plant import scenario as scenario_mod
 
 T_US = 10_000          # sample period of the synthetic flights
@@ -23,7 +23,8 @@ def flight(n: int, events=(), time_us=None, **columns) -> FlightData:
     cols = {c: np.zeros(n) for c in ex.COLUMNS}
     cols.update({k: np.asarray(v, dtype=float) for k, v in columns.items()})
     t = np.arange(n, dtype=np.int64) * T_US if time_us is None else np.asarray(time_us, dtype=np.int64)
-    return FlightData(t, cols, list(events))
+    texts = [StatusText(time_us, 6, text) for time_us, text in events]
+    return FlightData(t, cols, list(events), texts)
 
 
 def expect(duration_s: float = 2.0, **table) -> ex.Expectation:
@@ -152,7 +153,8 @@ def test_converged_within_s_matches_the_exponential():
 
 
 def test_events_by_text_and_regex_in_the_window():
-    events = [(0, "armed"), (1_500_000, "MIAC fallback to fixed: roll saturated"), (2_500_000, "disarmed")]
+    long = "MIAC fallback to fixed: roll " + "x" * 40 + " saturated"            # two chunks in the log
+    events = [(0, "armed"), (1_500_000, long), (2_500_000, "disarmed")]
     d = flight(300, events=events)
     assert judge(d, metric="event", text="armed").measured == 2      # "armed" and "disarmed"
     assert judge(d, metric="event", regex="^armed$").measured == 1
@@ -161,6 +163,26 @@ def test_events_by_text_and_regex_in_the_window():
     assert not r.passed and r.measured == 1 and "1.5 s" in r.reason
     assert judge(d, metric="no_event", text="fallback", t_s=[2.0, 3.0]).passed
     assert judge(d, metric="event", regex="arm", min=2, max=2).passed
+    assert judge(d, metric="event", regex="fallback.*saturated$").measured == 1   # the joined text
+
+
+def test_a_long_statustext_in_a_real_log_matches_whole(tmp_path):
+    """The firmware's log splits a text longer than 50 bytes into chunks; the reader joins them."""
+    from fc_firmware.flightlog import FlightLog
+    from fc_firmware.records import ADAPT_FIELDS, CONTROL_FIELDS
+    from gcs_tools.logread import read_log
+    path = tmp_path / "t.tlog"
+    log = FlightLog(str(path))
+    text = "MRAC fallback to fixed: pitch " + "rate limit exceeded for longer than SUP_TRIP_S " * 2
+    for k in range(100):
+        if k == 42:
+            log.event(k * T_US, text)
+        log.record(k * T_US, (0.0,) * len(CONTROL_FIELDS), (0.0,) * len(ADAPT_FIELDS))
+    log.close()
+    d = read_log(str(path))
+    assert len(d.events) == 3                                   # 112 bytes: three chunks
+    r = judge(d, metric="event", regex=r"^MRAC fallback.*SUP_TRIP_S $", min=1, max=1)
+    assert r.passed and "0.42 s" in r.reason
 
 
 def test_saturated_and_missed_samples_are_counted():
