@@ -73,29 +73,33 @@ class Children:
         with self._lock:
             self._closed = True
             procs = list(self._procs)
-        for p in procs:
-            stop_group(p)
+        stop_groups(procs)
 
 
 CHILDREN = Children()
 
 
-def stop_group(p: subprocess.Popen) -> None:
-    """Stop a child and everything it started (its own process group): SIGTERM, then SIGKILL."""
-    for sig, wait_s in ((signal.SIGTERM, STOP_GRACE_S), (signal.SIGKILL, None)):
+def _signal_group(p: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(p.pid, sig)
+    except ProcessLookupError:       # the group is empty: nothing left to stop
+        pass
+
+
+def stop_groups(procs: Sequence[subprocess.Popen]) -> None:
+    """Stop children and everything they started (each its own process group): SIGTERM to all,
+    up to STOP_GRACE_S for them to finish, then SIGKILL to whatever of their groups is left."""
+    for p in procs:
+        _signal_group(p, signal.SIGTERM)
+    deadline = time.monotonic() + STOP_GRACE_S
+    for p in procs:
         try:
-            os.killpg(p.pid, sig)
-        except ProcessLookupError:
-            return
-        try:
-            p.wait(timeout=wait_s)
-            if sig == signal.SIGTERM:
-                os.killpg(p.pid, signal.SIGKILL)     # anything of the group left behind
-            return
+            p.wait(timeout=max(0.0, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
-            continue
-        except ProcessLookupError:
-            return
+            pass
+    for p in procs:
+        _signal_group(p, signal.SIGKILL)
+        p.wait()
 
 
 def last_error(stderr: str) -> str:
@@ -118,13 +122,13 @@ def run_child(argv: Sequence[str], timeout_s: float) -> None:
         try:
             _, err = p.communicate(timeout=timeout_s)
         except subprocess.TimeoutExpired:
-            stop_group(p)
+            stop_groups([p])
             p.communicate()
             raise FlightFailed(f"timed out after {timeout_s:g} s (wall clock); stopped") from None
     finally:
         CHILDREN.discard(p)
         if p.poll() is None:
-            stop_group(p)
+            stop_groups([p])
     if p.returncode != 0:
         raise FlightFailed(f"{describe_exit('the flight', p.returncode)}: {last_error(err)}")
 
