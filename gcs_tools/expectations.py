@@ -249,6 +249,8 @@ def _parse_one(tb: _Table, index: int, duration_s: float, period_us: int) -> Exp
                             or isinstance(raw.get("reference"), (int, float)) or "band" in raw)
         if metric in STEP_METRICS:
             kw.update(_step(tb, metric, base, duration_s))
+            if "step_us" in kw and not t0_us <= kw["step_us"] < t1_us:
+                raise tb.error("step_s", f"outside the window t_s = [{t0_us / 1e6:g}, {t1_us / 1e6:g}]")
         elif metric == "converged_within_s":
             kw["reference"] = tb.number("value")
             if kw["reference"] is None or kw["reference"] == 0:

@@ -254,6 +254,8 @@ BASE = '[scenario]\nduration_s = 5.0\n[firmware.params]\nVEH_ARM_START = 1\n'
     ('metric = "overshoot_pct"\ncolumn = "roll_rad"\nreference = 10.0\nstep_s = 1.0\nmax = 1', r"missing key 'unit'"),
     ('metric = "overshoot_pct"\ncolumn = "roll_rad"\nunit = "deg"\nreference = 10.0\nstep_s = 9.0\nmax = 1',
      r"step_s = 9.0: outside the flight"),
+    ('metric = "overshoot_pct"\ncolumn = "roll_rad"\nunit = "deg"\nreference = 10.0\nstep_s = 1.0\nt_s = [2.0, 5.0]\nmax = 1',
+     r"step_s = 1.0: outside the window t_s = \[2, 5\]"),
     ('metric = "overshoot_pct"\ncolumn = "roll_rad"\nreference = "roll_ref_rad"\nstep_s = 1.0\nmax = 1',
      r"step_s = 1.0: only with a numeric reference"),
     ('metric = "overshoot_pct"\ncolumn = "roll_rad"\nreference = "z_ref_m"\nmax = 1', r"z_ref_m is in m, the column in rad"),
