@@ -11,7 +11,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
+import multiprocessing.context
+import multiprocessing.process
 import os
+import pickle
 import signal
 import subprocess
 import sys
@@ -20,7 +24,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from functools import partial
 from pathlib import Path
-from typing import Callable, NamedTuple, Sequence
+from typing import Callable, NamedTuple, Sequence, Union
 
 from simlink.process import Terminate, logger, stop_on_sigterm, stopping
 from fc_firmware.config import ConfigError
@@ -44,6 +48,20 @@ class FlightFailed(RuntimeError):
 #: how a scenario is flown: (scenario file, log path, wall-clock timeout [s]); returns when the
 #: flight completed, raises :class:`FlightFailed` otherwise
 Flyer = Callable[[Path, Path, float], None]
+#: how a scenario is flown and judged: (item, wall-clock timeout [s]) -> its report; raises
+#: :class:`FlightFailed` for a flight that did not complete
+Judge = Callable[["Item", float], report.ScenarioReport]
+
+
+def judged(fly: Flyer) -> Judge:
+    """A judge that flies with ``fly`` and reads the log here (the two-process path)."""
+    def judge(item: Item, timeout_s: float) -> report.ScenarioReport:
+        fly(item.path, item.log, timeout_s)
+        return report.assess(item.scenario, item.expectations, item.log)
+    return judge
+
+
+Child = Union[subprocess.Popen, "ForkedFlight"]
 
 
 class Children:
@@ -51,21 +69,21 @@ class Children:
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._procs: set[subprocess.Popen] = set()
+        self._procs: set[Child] = set()
         self._closed = False
 
     def open(self) -> None:
         with self._lock:
             self._closed = False
 
-    def add(self, p: subprocess.Popen) -> bool:
+    def add(self, p: Child) -> bool:
         """Track ``p``; False once :meth:`stop_all` has run (the caller stops ``p`` at once)."""
         with self._lock:
             if not self._closed:
                 self._procs.add(p)
             return not self._closed
 
-    def discard(self, p: subprocess.Popen) -> None:
+    def discard(self, p: Child) -> None:
         with self._lock:
             self._procs.discard(p)
 
@@ -79,14 +97,17 @@ class Children:
 CHILDREN = Children()
 
 
-def _signal_group(p: subprocess.Popen, sig: int) -> None:
+def _signal_group(p: Child, sig: int) -> None:
+    if isinstance(p, ForkedFlight):
+        p.send_signal(sig)
+        return
     try:
         os.killpg(p.pid, sig)
     except ProcessLookupError:       # the group is empty: nothing left to stop
         pass
 
 
-def stop_groups(procs: Sequence[subprocess.Popen]) -> None:
+def stop_groups(procs: Sequence[Child]) -> None:
     """Stop children and everything they started (each its own process group): SIGTERM to all,
     up to STOP_GRACE_S for them to finish, then SIGKILL to whatever of their groups is left."""
     for p in procs:
@@ -140,18 +161,119 @@ def fly_processes(path: Path, log: Path, timeout_s: float, spin: float = 0.0) ->
                "--progress-s", "1e9", "--spin-us", str(spin)], timeout_s)
 
 
-def fly_inprocess(path: Path, log: Path, timeout_s: float) -> None:
-    """The in-process engine (``gcs_tools.engine``, the same log byte for byte), in a child process
-    so that flights run in parallel and a hanging one can be stopped: ``quadsitl run --inprocess``."""
-    run_child([sys.executable, "-m", "gcs_tools.cli", "run", str(path), "--inprocess", "--log", str(log),
-               "--no-expect", "--progress-s", "1e9"], timeout_s)
+class ForkedFlight:
+    """An in-process flight's child, forked from a server that has the engine imported already
+    (no interpreter start-up and imports per flight: about 0.6 s saved each). Looks like a
+    :class:`subprocess.Popen` to :func:`stop_groups`; it starts nothing of its own, so signalling
+    it is signalling its group."""
+
+    def __init__(self, proc: multiprocessing.process.BaseProcess) -> None:
+        self.proc = proc
+        assert proc.pid is not None, "started first"
+        self.pid: int = proc.pid
+
+    def poll(self) -> int | None:
+        return self.proc.exitcode
+
+    @property
+    def returncode(self) -> int | None:
+        return self.proc.exitcode
+
+    def wait(self, timeout: float | None = None) -> int:
+        self.proc.join(timeout)
+        if self.proc.exitcode is None:
+            raise subprocess.TimeoutExpired("in-process flight", timeout or 0.0)
+        return self.proc.exitcode
+
+    def send_signal(self, sig: int) -> None:
+        try:
+            os.kill(self.pid, sig)
+        except ProcessLookupError:
+            pass
+
+
+_forks: multiprocessing.context.ForkServerContext | None = None
+
+
+def forks() -> multiprocessing.context.ForkServerContext:
+    """The fork server the in-process flights start from (started once, the engine preloaded)."""
+    global _forks
+    if _forks is None:
+        _forks = multiprocessing.get_context("forkserver")
+        _forks.set_forkserver_preload(["gcs_tools.engine"])
+    return _forks
+
+
+def start_forks() -> None:
+    """Start the fork server now (it imports the engine while the caller goes on)."""
+    import multiprocessing.forkserver
+
+    forks()
+    multiprocessing.forkserver.ensure_running()
+
+
+def _inprocess_child(item: Item, err_path: str, report_path: str) -> None:
+    """One in-process flight, in its forked child, judged there too (reading a log takes as long as
+    flying it: in the parent the judging would run one at a time). stdout discarded, stderr to
+    ``err_path``, the report pickled to ``report_path``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)      # the parent stops its children itself
+    err = os.open(err_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    os.dup2(err, 2)
+    os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+    from gcs_tools import engine
+
+    try:
+        engine.fly_inprocess(item.path, str(item.log), progress_s=1e9)
+    except engine.FlightFailed as exc:
+        sys.stderr.write(f"error: {exc}\n")
+        sys.stderr.flush()
+        os._exit(1)
+    rep = report.assess(item.scenario, item.expectations, item.log)
+    tmp = report_path + ".part"
+    with open(tmp, "wb") as f:
+        pickle.dump(rep, f)
+    os.replace(tmp, report_path)
+
+
+def judge_inprocess(item: Item, timeout_s: float) -> report.ScenarioReport:
+    """The in-process engine (``gcs_tools.engine``, the same log byte for byte), flown and judged in a
+    child process (forked from :func:`forks`), so that flights run in parallel and a hanging one
+    can be stopped."""
+    err_path = Path(str(item.log) + ".stderr")
+    report_path = Path(str(item.log) + ".report")
+    report_path.unlink(missing_ok=True)
+    proc = forks().Process(target=_inprocess_child, args=(item, str(err_path), str(report_path)), daemon=True)
+    proc.start()
+    p = ForkedFlight(proc)
+    try:
+        if not CHILDREN.add(p):
+            raise FlightFailed("interrupted")
+        try:
+            p.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            stop_groups([p])
+            raise FlightFailed(f"timed out after {timeout_s:g} s (wall clock); stopped") from None
+    finally:
+        CHILDREN.discard(p)
+        if p.poll() is None:
+            stop_groups([p])
+    err = err_path.read_text(errors="replace") if err_path.exists() else ""
+    err_path.unlink(missing_ok=True)
+    if p.returncode != 0:
+        raise FlightFailed(f"{describe_exit('the flight', p.returncode or 0)}: {last_error(err)}")
+    if not report_path.exists():
+        raise FlightFailed(f"the flight's child exited without its report: {last_error(err)}")
+    with open(report_path, "rb") as f:
+        rep: report.ScenarioReport = pickle.load(f)
+    report_path.unlink()
+    return rep
 
 
 #: how check flies a scenario (made for ``--jobs`` flights at once): --processes selects
 #: "processes", the default is DEFAULT_ENGINE
-ENGINES: dict[str, Callable[[int], Flyer]] = {
-    "processes": lambda jobs: partial(fly_processes, spin=spin_us(jobs, realtime=False)),
-    "inprocess": lambda jobs: fly_inprocess,
+ENGINES: dict[str, Callable[[int], Judge]] = {
+    "processes": lambda jobs: judged(partial(fly_processes, spin=spin_us(jobs, realtime=False))),
+    "inprocess": lambda jobs: judge_inprocess,
 }
 DEFAULT_ENGINE = "inprocess"
 
@@ -210,20 +332,19 @@ def prepare(files: Sequence[Path], out_dir: Path) -> list[Item]:
     return items
 
 
-def check_one(item: Item, flyer: Flyer, timeout_s: float) -> report.ScenarioReport:
+def check_one(item: Item, judge: Judge, timeout_s: float) -> report.ScenarioReport:
     """Fly one scenario and judge its log; never raises for a failed flight (it is in the report)."""
     t0 = time.monotonic()
     item.log.unlink(missing_ok=True)               # a stale log must not stand in for a missing one
     try:
-        flyer(item.path, item.log, timeout_s)
+        rep = judge(item, timeout_s)
     except FlightFailed as exc:
         return report.not_evaluated(item.scenario, item.expectations, str(item.log), str(exc),
                                     time.monotonic() - t0)
-    rep = report.assess(item.scenario, item.expectations, item.log)
     return rep._replace(time_s=time.monotonic() - t0)
 
 
-def check(items: Sequence[Item], flyer: Flyer, jobs: int, timeout_s: float,
+def check(items: Sequence[Item], judge: Judge, jobs: int, timeout_s: float,
           progress: Callable[[str], None] = say) -> list[report.ScenarioReport]:
     """Check ``items``, ``jobs`` at a time (the longest flights first); a progress line as each
     finishes; the reports in input order."""
@@ -231,7 +352,7 @@ def check(items: Sequence[Item], flyer: Flyer, jobs: int, timeout_s: float,
     CHILDREN.open()
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
         longest_first = sorted(range(len(items)), key=lambda i: -items[i].scenario.duration_s)
-        futures = {pool.submit(check_one, items[i], flyer, timeout_s): i for i in longest_first}
+        futures = {pool.submit(check_one, items[i], judge, timeout_s): i for i in longest_first}
         try:
             for done, fut in enumerate(as_completed(futures), 1):
                 rep = reports[futures[fut]] = fut.result()
@@ -268,6 +389,8 @@ def main(args: argparse.Namespace) -> int:
         say("error: --jobs must be >= 1 and --timeout > 0")
         return 2
     out_dir = Path(args.out)
+    if not args.processes:
+        start_forks()          # its imports overlap the validation below
     try:
         items = prepare(collect(args.paths), out_dir)
         if not items:
@@ -276,14 +399,14 @@ def main(args: argparse.Namespace) -> int:
     except (BadInput, scenario_mod.ScenarioError, OSError) as exc:
         say(f"error: {exc}")
         return 2
-    flyer = ENGINES["processes" if args.processes else DEFAULT_ENGINE](args.jobs)
+    judge = ENGINES["processes" if args.processes else DEFAULT_ENGINE](args.jobs)
     say(f"{len(items)} scenario(s), {sum(len(i.expectations) for i in items)} expectation(s), "
         f"{args.jobs} at a time, logs in {out_dir}")
     old = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
     stop_on_sigterm()
     t0 = time.monotonic()
     try:
-        reports = check(items, flyer, args.jobs, args.timeout)
+        reports = check(items, judge, args.jobs, args.timeout)
     except (Terminate, KeyboardInterrupt):
         say("interrupted: flights stopped")
         return 130

@@ -173,7 +173,7 @@ def test_crash_timeout_missing_and_short_logs_are_failed_cases_with_reasons(tmp_
 
     reasons = {}
     for flyer in (crashing, hanging, silent, short):
-        (rep,) = check_mod.check([item], flyer, jobs=1, timeout_s=30.0, progress=lambda line: None)
+        (rep,) = check_mod.check([item], check_mod.judged(flyer), jobs=1, timeout_s=30.0, progress=lambda line: None)
         assert not rep.passed and rep.error and all(not r.passed for r in rep.results)
         reasons[flyer.__name__] = rep.error
         tree = report.junit([rep])
@@ -186,7 +186,7 @@ def test_crash_timeout_missing_and_short_logs_are_failed_cases_with_reasons(tmp_
     assert reasons["silent"].startswith("no log written at")
     assert "the log is incomplete: it ends at 1.19 s of a 2 s flight" in reasons["short"]
     write_log(item.log, 200)                                  # a stale full log must not count
-    (rep,) = check_mod.check([item], silent, jobs=1, timeout_s=30.0, progress=lambda line: None)
+    (rep,) = check_mod.check([item], check_mod.judged(silent), jobs=1, timeout_s=30.0, progress=lambda line: None)
     assert rep.error.startswith("no log written at")
     assert report.summary([rep]).startswith("FAIL: 1 scenario(s) (1 failed), 2 expectation(s): 0 passed, 0 failed, "
                                             "2 not evaluated; 1 flight(s) failed")
