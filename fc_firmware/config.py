@@ -1,4 +1,9 @@
-"""The scenario file's ``[firmware]`` table, checked against the firmware's parameter table."""
+"""The scenario file's ``[firmware]`` table, checked against the firmware's parameter table.
+
+The scenario's airframe (``[plant] airframe``, :mod:`simlink.airframe`) reaches the firmware as
+parameters (:func:`airframe_params`), under the file's own ``[firmware.params]``: the firmware
+never imports the plant.
+"""
 from __future__ import annotations
 
 import math
@@ -6,7 +11,9 @@ import tomllib
 from dataclasses import dataclass, field
 from typing import Any
 
+from fc_firmware.control import mixer
 from fc_firmware.params import ParamError, ParamTable
+from simlink import airframe as airframe_mod
 
 FIRMWARE_KEYS = ("params", "schedule")
 SCHEDULE_KEYS = ("t_s", "params", "command", "target_m", "velocity_m_s", "altitude_m", "yaw_deg")
@@ -32,6 +39,35 @@ class ConfigError(ValueError):
     """A firmware configuration that cannot be used; the message names file and key."""
 
 
+def airframe_params(af: airframe_mod.Airframe) -> dict[str, float]:
+    """The firmware parameters of airframe ``af``.
+
+    Its physics: VEH_MASS, VEH_ARM_L (the lever L), ATT_J_X, ATT_J_Y (the design inertia), MOT_B,
+    MOT_D, MOT_OMEGA_MAX, MOT_TAU_S and the rotor table CA_ROTOR{n}_PX/PY/DIR. And the designs that
+    follow from it, scaled from the paper's values so each loop keeps the paper's dynamics: the tilt
+    limits and the MIAC start value, gate and bounds with J/L (the same angular acceleration per
+    newton of u), the height loop's gain and thrust limits with the mass, the yaw-rate gain and limit
+    with Jz. ``paper_plus`` gives the defaults exactly (every factor is 1.0)."""
+    ref = airframe_mod.PAPER_PLUS
+    j, j_ref = 0.5 * (af.jx_kg_m2 + af.jy_kg_m2), 0.5 * (ref.jx_kg_m2 + ref.jy_kg_m2)
+    per_lever = (j / af.lever_m) / (j_ref / ref.lever_m)      # u [N] for the same angular acceleration
+    inertia = j / j_ref
+    mass = af.mass_kg / ref.mass_kg
+    yaw = af.jz_kg_m2 / ref.jz_kg_m2
+    out: dict[str, float] = {
+        "VEH_MASS": af.mass_kg, "VEH_ARM_L": af.lever_m, "ATT_J_X": af.jx_kg_m2, "ATT_J_Y": af.jy_kg_m2,
+        "MOT_B": af.thrust_b_ns2, "MOT_D": af.drag_d_nms2, "MOT_OMEGA_MAX": af.omega_max_rad_s,
+        "MOT_TAU_S": af.motor_tau_s,
+        "ATT_U_MAX": 2.0 * per_lever, "MIAC_B0": 1.25e-2 / per_lever, "MIAC_U_MIN": 0.01 * per_lever,
+        "MIAC_J_MIN": 1e-3 * inertia, "MIAC_J_MAX": 1.0 * inertia,
+        "HGT_GAIN": -70.0 * mass, "HGT_U1_MIN": 1.0 * mass, "HGT_U1_MAX": 15.0 * mass,
+        "YAW_KP": 0.1 * yaw, "YAW_U4_MAX": 0.05 * yaw,
+    }
+    for n, r in enumerate(af.rotors):
+        out.update({f"CA_ROTOR{n}_PX": r.x_m, f"CA_ROTOR{n}_PY": r.y_m, f"CA_ROTOR{n}_DIR": r.spin})
+    return out
+
+
 def apply_firmware_table(table: ParamTable, firmware: Any, path: str) -> list[ScheduledAction]:
     """Apply ``[firmware.params]`` to ``table`` (all checked before any is set); return the schedule."""
     if not isinstance(firmware, dict):
@@ -46,6 +82,10 @@ def apply_firmware_table(table: ParamTable, firmware: Any, path: str) -> list[Sc
         table.update(params, source=f"{path}: [firmware.params]")
     except ParamError as exc:
         raise ConfigError(str(exc)) from None
+    try:
+        mixer.Allocation.from_params(table.values)
+    except mixer.AllocationError as exc:
+        raise ConfigError(f"{path}: [firmware.params] CA_ROTOR*, VEH_ARM_L: {exc}") from None
     return schedule
 
 
@@ -115,9 +155,16 @@ def load_firmware_table(table: ParamTable, path: str) -> list[ScheduledAction]:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
     firmware = data.get("firmware", {})
     plant = data.get("plant", {})
-    if isinstance(plant, dict) and isinstance(firmware, dict) and "sample_period_us" in plant:
-        params = firmware.get("params", {})
-        if isinstance(params, dict) and "VEH_PERIOD_US" not in params:
+    if isinstance(plant, dict) and isinstance(firmware, dict) and isinstance(firmware.get("params", {}), dict):
+        derived: dict[str, Any] = {}
+        if "airframe" in plant:       # the airframe's parameters, under the file's own
+            try:
+                derived.update(airframe_params(airframe_mod.get(plant["airframe"])))
+            except airframe_mod.AirframeError as exc:
+                raise ConfigError(f"{path}: [plant] airframe: {exc}") from None
+        if "sample_period_us" in plant:
             # the controllers are designed for the plant's sample period unless told otherwise
-            firmware = {**firmware, "params": {**params, "VEH_PERIOD_US": plant["sample_period_us"]}}
+            derived["VEH_PERIOD_US"] = plant["sample_period_us"]
+        if derived:
+            firmware = {**firmware, "params": {**derived, **firmware.get("params", {})}}
     return apply_firmware_table(table, firmware, path)

@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from fc_firmware.control import mixer
+from fc_firmware.control.motors import MotorModel
 from fc_firmware.records import AxisTelemetry, ControlRecord, NavRecord
 from fc_firmware.control.height import HeightController
 from fc_firmware.params import Param, ParamGroup, ParamTable
@@ -68,6 +69,10 @@ class FlightController:
         self.height_offset_m = 0.0     # climb commands integrated [m, up positive]
         self.last: StepOutput | None = None
         self.axes: dict[str, TiltAxis] = {}
+        self.allocation = mixer.PLUS
+        self.motors: MotorModel | None = None      # MOT_TAU_S > 0: the rotors' lag, for MIAC's regression
+        self._u_moments: tuple[float, float, float, float] | None = None   # with it: the last interval's
+        #                                                   head means of u2, u3, then their tail means
         self.height, self.yaw = self._make_height(), self._make_yaw()
         self.configure()
 
@@ -89,6 +94,20 @@ class FlightController:
         yaw.take_state(self.yaw)
         self.height, self.yaw = height, yaw
         self.reference = ReferenceGenerator.from_params(p)
+        tau, period = p["MOT_TAU_S"], p["VEH_PERIOD_US"] * 1e-6
+        if tau <= 0.0:
+            self.motors, self._u_moments = None, None
+        elif self.motors is None or (self.motors.tau_s, self.motors.period_s) != (tau, period):
+            motors = MotorModel(tau, period)
+            if self.motors is not None:
+                motors.take_state(self.motors)
+            self.motors = motors
+        geometry = mixer.geometry_of(p)
+        if geometry != self.allocation.geometry:
+            try:
+                self.allocation = mixer.Allocation(*geometry)
+            except mixer.AllocationError as exc:     # e.g. half-way through setting a new frame: keep flying
+                self._events.append(f"rotor geometry refused ({exc}): mixer unchanged")
         if p["ATT_MODE"] != self._mode_param:        # a mode request clears a latched fallback
             self._mode_param = p["ATT_MODE"]
             self.fallback = False
@@ -169,12 +188,16 @@ class FlightController:
             w_idle = p["MOT_IDLE"] * p["MOT_OMEGA_MAX"]
             omega = (w_idle, w_idle, w_idle, w_idle)
             w2 = w_idle * w_idle
-            self._u_applied = mixer.forward((w2, w2, w2, w2), p["MOT_B"], p["MOT_D"])
+            self._u_applied = self.allocation.forward((w2, w2, w2, w2), p["MOT_B"], p["MOT_D"])
             self._limit = (0, 0, 0, 0)
         elif self.armed:
             u1 = self.height.update(z_ref, s.z_m) if setpoint.thrust_n is None else setpoint.thrust_n
-            u2, why_roll = self.roll.update(ref_roll, phi, dphi, self._u_applied[1], lim[1], estimate)
-            u3, why_pitch = self.pitch.update(ref_pitch, theta, dtheta, self._u_applied[2], lim[2], estimate)
+            if self._u_moments is None:     # the rotors held the last u over the interval
+                h2, h3, t2, t3 = self._u_applied[1], self._u_applied[2], None, None
+            else:
+                h2, h3, t2, t3 = self._u_moments
+            u2, why_roll = self.roll.update(ref_roll, phi, dphi, h2, lim[1], estimate, t2)
+            u3, why_pitch = self.pitch.update(ref_pitch, theta, dtheta, h3, lim[2], estimate, t3)
             u4 = self.yaw.update(setpoint.yaw_rate_rad_s, dpsi)
             why = why_roll or why_pitch
             if why:
@@ -183,13 +206,18 @@ class FlightController:
                                     f"{'roll' if why_roll else 'pitch'} {why}")
                 for axis, angle, rate in ((self.roll, phi, dphi), (self.pitch, theta, dtheta)):
                     axis.set_mode(FIXED, angle, rate)
-            out = mixer.mix(u1, u2, u3, u4, p["MOT_B"], p["MOT_D"], p["MOT_OMEGA_MAX"])
+            out = self.allocation.mix(u1, u2, u3, u4, p["MOT_B"], p["MOT_D"], p["MOT_OMEGA_MAX"])
             self._limit = out.limit
             omega, self._u_applied = out.omega_rad_s, out.u_achieved
         else:
             u1 = u2 = u3 = u4 = 0.0
             omega = self._u_applied = (0.0, 0.0, 0.0, 0.0)
             self._limit = (0, 0, 0, 0)
+        if self.motors is not None:       # what the lagging rotors will deliver over the coming interval
+            head_sq, tail_sq = self.motors.interval(omega)
+            head = self.allocation.forward(head_sq, p["MOT_B"], p["MOT_D"])
+            tail = self.allocation.forward(tail_sq, p["MOT_B"], p["MOT_D"])
+            self._u_moments = (head[1], head[2], tail[1], tail[2])
         w_max = p["MOT_OMEGA_MAX"]
         controls = tuple(min(max(w / w_max, 0.0), 1.0) for w in omega)
         lim = self._limit

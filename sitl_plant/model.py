@@ -2,11 +2,18 @@
 
 State x (13): (vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, x, y, z), NED inertial frame
 with z down (errata 3, 4), body rates in the body frame.
+
+The rotor geometry comes from an airframe (:mod:`simlink.airframe`) as per-rotor coefficients of
+eq. (7): u2 = b sum(-y_i/L omega_i^2), u3 = b sum(x_i/L omega_i^2), u4 = d sum(spin_i omega_i^2),
+g(u) = sum(gyro_i omega_i). Terms with a zero coefficient are left out, so the paper's '+' gives
+exactly eq. (7)'s sums (u2 = b (w2 - w4), ...), bit for bit.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Sequence
+
+from simlink.airframe import Airframe
 
 #: indices into the 13-state vector
 VX, VY, VZ, Q0, Q1, Q2, Q3, WX, WY, WZ, PX, PY, PZ = range(13)
@@ -27,6 +34,28 @@ class PlantParams:
     thrust_b_ns2: float = 1.55e-5
     gravity_m_s2: float = 9.81
     omega_max_rad_s: float = 600.0
+    motor_tau_s: float = 0.0        # first-order rotor-speed lag (0: the rotors follow the command at once)
+    # per rotor (PX4 motor order), the paper's '+' by default (simlink.airframe.PAPER_PLUS):
+    roll_arm: tuple[float, ...] = (0.0, 1.0, 0.0, -1.0)       # -y_i / L
+    pitch_arm: tuple[float, ...] = (1.0, 0.0, -1.0, 0.0)      # x_i / L
+    spin: tuple[float, ...] = (1.0, -1.0, 1.0, -1.0)          # drag torque sign (+1: CCW seen from above)
+    gyro: tuple[float, ...] = (1.0, -1.0, 1.0, -1.0)          # g(u) coefficients (Airframe.gyro_signs)
+    _rows: tuple = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        rows = tuple(tuple((i, float(c)) for i, c in enumerate(coefs) if c != 0.0)
+                     for coefs in ((1.0, 1.0, 1.0, 1.0), self.roll_arm, self.pitch_arm, self.spin))
+        object.__setattr__(self, "_rows", rows)
+
+    @classmethod
+    def from_airframe(cls, af: Airframe) -> "PlantParams":
+        """The plant of airframe ``af`` (L = its lever; the rotor positions relative to it)."""
+        L = af.lever_m
+        return cls(mass_kg=af.mass_kg, arm_length_m=L, jx_kg_m2=af.jx_kg_m2, jy_kg_m2=af.jy_kg_m2,
+                   jz_kg_m2=af.jz_kg_m2, jr_kg_m2=af.jr_kg_m2, drag_d_nms2=af.drag_d_nms2,
+                   thrust_b_ns2=af.thrust_b_ns2, omega_max_rad_s=af.omega_max_rad_s, motor_tau_s=af.motor_tau_s,
+                   roll_arm=tuple(-r.y_m / L for r in af.rotors), pitch_arm=tuple(r.x_m / L for r in af.rotors),
+                   spin=tuple(float(r.spin) for r in af.rotors), gyro=af.gyro_signs)
 
     def with_inertia(self, jx: float | None = None, jy: float | None = None, jz: float | None = None) -> "PlantParams":
         return replace(self, jx_kg_m2=self.jx_kg_m2 if jx is None else jx,
@@ -34,17 +63,34 @@ class PlantParams:
                        jz_kg_m2=self.jz_kg_m2 if jz is None else jz)
 
 
+def _row(terms: tuple, w: Sequence[float]) -> float:
+    """sum(c_i w_i) over a row's nonzero coefficients, in rotor order."""
+    if not terms:
+        return 0.0
+    i, c = terms[0]
+    acc = c * w[i]
+    for i, c in terms[1:]:
+        acc = acc + c * w[i]
+    return acc
+
+
+def inputs_of(omega_sq: Sequence[float], omega_eff: Sequence[float], p: PlantParams) -> tuple[float, float, float, float, float]:
+    """(u1, u2, u3, u4, g(u)) of the rotors' omega^2 [rad^2/s^2] and (for g(u)) speeds [rad/s], eq. (7)."""
+    b, d = p.thrust_b_ns2, p.drag_d_nms2
+    thrust, roll, pitch, yaw = p._rows
+    g_u = sum(s * w for s, w in zip(p.gyro, omega_eff))
+    return b * _row(thrust, omega_sq), b * _row(roll, omega_sq), b * _row(pitch, omega_sq), d * _row(yaw, omega_sq), g_u
+
+
 def virtual_inputs(omega: Sequence[float], p: PlantParams,
                    thrust_scale: Sequence[float] = (1.0, 1.0, 1.0, 1.0)) -> tuple[float, float, float, float, float]:
-    """(u1, u2, u3, u4, g(u)) of rotor speeds [rad/s], eq. (7) and g(u) = w1 - w2 + w3 - w4.
+    """(u1, u2, u3, u4, g(u)) of rotor speeds [rad/s], eq. (7) and g(u) (paper: w1 - w2 + w3 - w4).
 
     ``thrust_scale`` multiplies each rotor's omega^2 (a weak motor, e.g. 0.7);
     its effective speed, used in g(u), is omega * sqrt(scale).
     """
-    b, d = p.thrust_b_ns2, p.drag_d_nms2
-    w1, w2, w3, w4 = (w * w * k for w, k in zip(omega, thrust_scale))
-    g_u = sum(s * (wsq ** 0.5) for s, wsq in zip((1.0, -1.0, 1.0, -1.0), (w1, w2, w3, w4)))
-    return b * (w1 + w2 + w3 + w4), b * (w2 - w4), b * (w1 - w3), d * (w1 - w2 + w3 - w4), g_u
+    wsq = [w * w * k for w, k in zip(omega, thrust_scale)]
+    return inputs_of(wsq, [v ** 0.5 for v in wsq], p)
 
 
 def derivative(x: Sequence[float], u: Sequence[float], p: PlantParams,

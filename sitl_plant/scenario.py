@@ -36,10 +36,11 @@ from __future__ import annotations
 import importlib.resources
 import math
 import tomllib
-from dataclasses import dataclass, field, fields as dc_fields
+from dataclasses import dataclass, field, fields as dc_fields, replace
 from pathlib import Path
 from typing import Any
 
+from simlink import airframe as airframe_mod
 from sitl_plant.model import PlantParams
 
 
@@ -120,9 +121,13 @@ _PLANT_RANGES = {  # name: (lo, hi)
     "mass_kg": (1e-3, 100.0), "arm_length_m": (1e-3, 10.0),
     "jx_kg_m2": (1e-5, 10.0), "jy_kg_m2": (1e-5, 10.0), "jz_kg_m2": (1e-5, 10.0), "jr_kg_m2": (0.0, 1.0),
     "drag_d_nms2": (1e-12, 1.0), "thrust_b_ns2": (1e-10, 1.0), "gravity_m_s2": (0.0, 100.0),
-    "omega_max_rad_s": (1.0, 1e5),
+    "omega_max_rad_s": (1.0, 1e5), "motor_tau_s": (0.0, 1.0),
 }
-PLANT_KEYS = [Key(f.name, float, *_PLANT_RANGES[f.name]) for f in dc_fields(PlantParams)] + [
+#: the airframe's values, overridden by any of the keys above (the plant flies these; the firmware's
+#: parameters keep the airframe's, as a design that does not know the plant exactly)
+PLANT_KEYS = [Key("airframe", str, choices=tuple(airframe_mod.AIRFRAMES),
+                  desc="the vehicle (simlink/airframe.py); the other keys override its values")] + [
+    Key(f.name, float, *_PLANT_RANGES[f.name]) for f in dc_fields(PlantParams) if f.name in _PLANT_RANGES] + [
     Key("sample_period_us", int, 100, 1_000_000, desc="sample period T of plant and firmware loop"),
     Key("substeps", int, 1, 1000, desc="RK4 steps per sample period"),
     Key("ground_z_m", float, -1e6, 1e6, desc="NED height of a flat ground (default: none, free space)"),
@@ -195,7 +200,8 @@ def parse(data: dict[str, Any], path: str = "<scenario>") -> Scenario:
     period_us = pl.pop("sample_period_us", 10_000)
     substeps = pl.pop("substeps", 2)
     ground = pl.pop("ground_z_m", None)
-    plant = PlantParams(**{k: float(v) for k, v in pl.items()})
+    frame = airframe_mod.get(pl.pop("airframe", airframe_mod.DEFAULT))
+    plant = replace(PlantParams.from_airframe(frame), **{k: float(v) for k, v in pl.items()})
     initial = check_table(path, "initial", data.get("initial", {}), INITIAL_KEYS)
     sensors = check_table(path, "sensors", data.get("sensors", {}), SENSOR_KEYS)
     raw_events = data.get("events", [])

@@ -7,8 +7,9 @@ from typing import Sequence
 
 from simlink.rotation import euler_to_quat
 
-from sitl_plant.integrator import integrate
-from sitl_plant.model import PZ, VX, VZ, WX, WZ, PlantParams, STATE_SIZE, derivative, virtual_inputs
+from sitl_plant.integrator import integrate, normalise_quaternion, rk4_step
+from sitl_plant.model import PZ, VX, VZ, WX, WZ, PlantParams, STATE_SIZE, derivative, inputs_of, virtual_inputs
+from sitl_plant.motors import Motors
 from sitl_plant.scenario import Event, Scenario
 
 
@@ -38,7 +39,9 @@ class Vehicle:
         self.torque_nm: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.thrust_scale: list[float] = [1.0, 1.0, 1.0, 1.0]
         self._events = list(scenario.events)
-        self.omega_rad_s: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+        self.omega_rad_s: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)   # the rotors' speeds after the last step
+        tau = self.params.motor_tau_s
+        self.motors = Motors(tau, self.period_us * 1e-6 / self.substeps) if tau > 0.0 else None
         self.xdot: list[float] = derivative(self.x, (0.0,) * 5, self.params, self.torque_nm)
 
     def apply_events(self) -> list[AppliedEvent]:
@@ -75,11 +78,31 @@ class Vehicle:
             x[i] = 0.0
 
     def step(self, omega_rad_s: Sequence[float]) -> None:
-        """Advance one sample period with rotor speeds held (zero-order hold)."""
-        self.omega_rad_s = tuple(omega_rad_s)
-        u = virtual_inputs(omega_rad_s, self.params, self.thrust_scale)
-        self.x = integrate(self.x, self.period_us * 1e-6, self.substeps, u, self.params, self.torque_nm)
+        """Advance one sample period with the rotor speed command held (zero-order hold); without a
+        motor model the rotors run at the commanded speeds, with one they follow it with lag."""
+        if self.motors is None:
+            self.omega_rad_s = tuple(omega_rad_s)
+            u = virtual_inputs(omega_rad_s, self.params, self.thrust_scale)
+            self.x = integrate(self.x, self.period_us * 1e-6, self.substeps, u, self.params, self.torque_nm)
+        else:
+            u = self._step_motors(omega_rad_s)
         if self.ground_z_m is not None and self.x[PZ] >= self.ground_z_m:
             self._ground_contact()
         self.time_us += self.period_us
         self.xdot = derivative(self.x, u, self.params, self.torque_nm)
+
+    def _step_motors(self, cmd: Sequence[float]) -> tuple[float, float, float, float, float]:
+        """One period through the motor model: each RK4 sub-step with its mean rotor thrusts; returns
+        the virtual inputs of the rotor speeds at the end (for the measured acceleration)."""
+        assert self.motors is not None
+        p, k, h = self.params, self.thrust_scale, self.period_us * 1e-6 / self.substeps
+        roots = [c ** 0.5 for c in k]
+        x = self.x
+        for _ in range(self.substeps):
+            mean_sq, mean = self.motors.substep(cmd)
+            u = inputs_of([w * s for w, s in zip(mean_sq, k)], [w * r for w, r in zip(mean, roots)], p)
+            x = rk4_step(x, h, u, p, self.torque_nm)
+            normalise_quaternion(x)
+        self.x = x
+        self.omega_rad_s = tuple(self.motors.omega)
+        return virtual_inputs(self.omega_rad_s, p, k)

@@ -5,7 +5,9 @@ a1 = -2, a2 = 1 moved to the left:
 
     y(k) = phi(k) - 2 phi(k-1) + phi(k-2) = b1 u(k-1) + b2 u(k-2),    b1 = b2 = T^2 L / (2 J)
 
-is estimated by RLS (eq. 19) and J_hat = T^2 L / (b1_hat + b2_hat) (eq. 21). The
+is estimated by RLS (eq. 19) and J_hat = T^2 L / (b1_hat + b2_hat) (eq. 21). With a motor lag
+(MOT_TAU_S) the regressors are the modelled input's head and tail means over the intervals
+instead of the held u (``fc_firmware.control.motors``), which keeps the regression exact. The
 controller is then re-synthesised by Ackermann's formula for J_hat every iteration
 (:func:`fc_firmware.control.attitude.tilt_gains`).
 
@@ -50,7 +52,8 @@ class InertiaEstimator:
         self.j_min, self.j_max = j_min, j_max
         self.frozen = False
         self._phi = [0.0, 0.0]       # phi(k-1), phi(k-2)
-        self._u = [0.0, 0.0]         # u(k-1), u(k-2)
+        self._u = [0.0, 0.0]         # u(k-1), u(k-2) (with lag: head(k-1), tail(k-2))
+        self._tail = 0.0             # tail mean of the last interval's input (= its u when held)
         self._lim = [0, 0]           # input limit flags of u(k-1), u(k-2)
         self._samples = 0
         self.skipped = 0
@@ -74,12 +77,17 @@ class InertiaEstimator:
         """Samples seen so far."""
         return self._samples
 
-    def update(self, phi_rad: float, u_prev_n: float, limited_prev: int, hold: bool = False) -> bool:
+    def update(self, phi_rad: float, u_prev_n: float, limited_prev: int, hold: bool = False,
+               u_prev_tail_n: float | None = None) -> bool:
         """Take phi(k) and the input u(k-1) that produced it; return True if the estimate was updated.
 
         ``hold``: the sample does not follow the free rigid body (e.g. the vehicle touches the
-        ground): the history moves on, the estimate is not updated."""
-        self._u = [u_prev_n, self._u[0]]
+        ground): the history moves on, the estimate is not updated. With lagging motors the input
+        is not held over the interval: ``u_prev_n`` and ``u_prev_tail_n`` are then its head and tail
+        means (``fc_firmware.control.motors``), regressors psi1 = head(k-1), psi2 = tail(k-2); None:
+        held (head = tail = u(k-1)), the paper's regression."""
+        self._u = [u_prev_n, self._tail]
+        self._tail = u_prev_n if u_prev_tail_n is None else u_prev_tail_n
         self._lim = [limited_prev, self._lim[0]]
         self.excitation_n += self.exc_alpha * (abs(u_prev_n) - self.excitation_n)
         y = phi_rad - 2.0 * self._phi[0] + self._phi[1]

@@ -139,12 +139,15 @@ class TiltAxis:
         return tilt_gains(self.cfg.period_s, self.cfg.lever_m, self.estimator.inertia, (self.cfg.pole,) * 3)
 
     def update(self, ref_rad: float, angle_rad: float, rate_rad_s: float, u_applied_prev_n: float,
-               limited_prev: int, estimate: bool = True) -> tuple[float, str | None]:
+               limited_prev: int, estimate: bool = True, u_applied_tail_n: float | None = None) -> tuple[float, str | None]:
         """u [N] for this sample, and a fallback reason if the supervisor tripped this iteration.
-        ``estimate`` False: the inertia estimate holds (the vehicle touches the ground)."""
+        ``estimate`` False: the inertia estimate holds (the vehicle touches the ground).
+        ``u_applied_tail_n``: with a motor lag, the last interval's tail mean of the applied u
+        (``u_applied_prev_n`` its head mean; see :meth:`InertiaEstimator.update`)."""
         est = self.estimator
         self._x = (angle_rad, rate_rad_s)
-        self.est_updated = est.update(angle_rad, u_applied_prev_n, limited_prev, hold=not estimate)
+        self.est_updated = est.update(angle_rad, u_applied_prev_n, limited_prev, hold=not estimate,
+                                      u_prev_tail_n=u_applied_tail_n)
         if self.mode == MRAC:
             u_law = self.mrac.update(ref_rad, angle_rad, rate_rad_s)
             if self._blend_pending:
