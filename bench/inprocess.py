@@ -9,6 +9,8 @@ Prints, for the default scenario (100 Hz, MIAC, square waves, load change, onboa
     command check, physics);
   * the same in the optional compiled build (setup.py: mypyc), built from this tree into a
     temporary directory (about a minute), and a check that its log is byte-identical;
+  * ``quadsitl check`` over the shipped scenarios with ``--jobs 1`` and ``--jobs 2`` (the whole
+    command's wall time, alternating);
   * with --profile, the pure engine's top functions by own time (cProfile);
 and the ratios. Each figure is the median of --repeats runs, each run in a fresh process.
 """
@@ -109,6 +111,7 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--no-compiled", action="store_true", help="skip the compiled build")
     ap.add_argument("--profile", action="store_true", help="print the pure engine's top functions")
+    ap.add_argument("--check-rounds", type=int, default=3, help="rounds of check --jobs 1 / --jobs 2 (0: skip)")
     args = ap.parse_args()
     scenario = ROOT / "sitl_plant" / "scenarios" / f"{args.scenario}.toml"
     with tempfile.TemporaryDirectory() as tmp_name:
@@ -139,9 +142,32 @@ def main() -> int:
                   f"log byte-identical: {same_c}")
             print(f"  goal >= {GOAL_RTF:.0f}x on one core: {'met' if mc['rtf'] >= GOAL_RTF else 'NOT met'} "
                   f"(compiled), {'met' if mp['rtf'] >= GOAL_RTF else 'not met'} (pure)")
+        if args.check_rounds:
+            check_scaling(args.check_rounds, tmp)
         if args.profile:
             profile(scenario, tmp / "prof.tlog")
     return 0
+
+
+def check_wall_s(jobs: int, out: Path) -> float:
+    t0 = time.monotonic()
+    res = subprocess.run([sys.executable, "-m", "gcs_tools.cli", "check", "--jobs", str(jobs), "--out", str(out)],
+                         cwd=ROOT, capture_output=True, text=True, timeout=1800)
+    wall = time.monotonic() - t0
+    if res.returncode != 0:
+        raise SystemExit(f"check --jobs {jobs} failed:\n{res.stdout[-2000:]}{res.stderr[-2000:]}")
+    return wall
+
+
+def check_scaling(rounds: int, tmp: Path) -> None:
+    one, two = [], []
+    for k in range(rounds):
+        print(f"check round {k + 1}/{rounds} ...", flush=True)
+        one.append(check_wall_s(1, tmp / "check1"))
+        two.append(check_wall_s(2, tmp / "check2"))
+    m1, m2 = statistics.median(one), statistics.median(two)
+    print(f"\nquadsitl check over the shipped scenarios (whole command, median of {rounds}): --jobs 1 {m1:.2f} s, "
+          f"--jobs 2 {m2:.2f} s; speed-up {m1 / m2:.2f}x (goal >= 1.8x: {'met' if m1 / m2 >= 1.8 else 'NOT met'})")
 
 
 def profile(scenario: Path, log: Path) -> None:

@@ -190,3 +190,15 @@ def test_crash_timeout_missing_and_short_logs_are_failed_cases_with_reasons(tmp_
     assert rep.error.startswith("no log written at")
     assert report.summary([rep]).startswith("FAIL: 1 scenario(s) (1 failed), 2 expectation(s): 0 passed, 0 failed, "
                                             "2 not evaluated; 1 flight(s) failed")
+
+
+def test_check_of_the_shipped_scenarios_is_the_paper_as_a_ci_gate(tmp_path):
+    """No path: every shipped scenario with [[expect]] tables, in parallel; all pass, JUnit says so."""
+    junit = tmp_path / "report.xml"
+    res = subprocess.run([sys.executable, "-m", "gcs_tools.cli", "check", "--jobs", "2", "--junit", str(junit),
+                          "--out", str(tmp_path / "logs")], capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-2000:]
+    root = ET.parse(junit).getroot()
+    suites = {s.get("name") for s in root.iter("testsuite")}
+    assert {"fig4", "fig5_1x", "fig5_2x", "fig5_4x", "fig7", "fig7_fixed", "fig9", "default", "flight"} <= suites
+    assert root.get("failures") == "0" and root.get("errors") == "0" and int(root.get("tests")) >= 50
