@@ -1,0 +1,161 @@
+"""Cost of the onboard estimator per 100 Hz iteration, beside the inner loop's, in the same run.
+
+    python bench/estimation.py [--duration 30] [--repeats 7]
+
+In-process, on a recorded flight of the plant (the Fig. 7 square waves, flown on the true state)
+with the sensors of the estimator tests (HIL_SENSOR every sample, HIL_GPS at 10 Hz with 150 ms
+delay, PX4 Gazebo noise densities: ``tests/estimation_sim.py``):
+
+  * the whole estimator per HIL_SENSOR (``Estimator.on_sensor`` plus the HIL_GPS at 10 Hz, and
+    ``output()``), and its parts: the HIL_SENSOR validator, ``AttitudeEstimator.update``, the
+    position estimator (``predict`` + ``fuse_baro`` + ``fuse_gps``);
+  * the baselines: ``FlightController.step`` (the paper's inner loop) and ``Autopilot.step``
+    (the whole per-iteration firmware step), on the same samples;
+
+perf_counter_ns around each call: per call the median (robust to the other processes of a shared
+machine), the mean and p99; repeats interleaved, medians of the repeats reported (the means'
+min-max beside), and the ratio of the estimator's median to each baseline's taken within each
+repeat. The garbage collector is set as in the firmware's loop (``simlink.process.quiet_gc``:
+start-up objects, here the recorded inputs, frozen; collections rare).
+"""
+from __future__ import annotations
+
+import argparse
+import gc
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))         # the estimator tests' flight and sensor models
+
+from estimation_sim import HOME, MAG_DECL_DEG, Noise, fly_attitude, sensor_stream  # noqa: E402
+
+from fc_firmware.autopilot import Autopilot  # noqa: E402
+from fc_firmware.estimation.attitude import AttitudeEstimator  # noqa: E402
+from fc_firmware.estimation.estimator import Estimator  # noqa: E402
+from fc_firmware.estimation.inputs import GpsInput, SensorInput, SensorValidator  # noqa: E402
+from fc_firmware.estimation.position import PositionEstimator  # noqa: E402
+from fc_firmware.flight_controller import FlightController, Sample  # noqa: E402
+from fc_firmware.param_table import make_param_table  # noqa: E402
+from simlink.process import quiet_gc  # noqa: E402
+
+FIG7 = {"ATT_MODE": 1, "REF_MODE": 2, "REF_AMP_DEG": 5.0, "REF_PERIOD_S": 2.0, "REF_AXES": 3}
+
+
+def _mean_us(times: list[int]) -> float:
+    return statistics.fmean(times) / 1e3
+
+
+def _pct_us(times: list[int], q: float) -> float:
+    return sorted(times)[int(q * len(times))] / 1e3
+
+
+def estimator_costs(events: list, params) -> dict[str, list[int]]:
+    """ns per HIL_SENSOR of the estimator and of its parts (the parts each on fresh instances)."""
+    est = Estimator(params, HOME)
+    whole: list[int] = []
+    pending: list[GpsInput] = []
+    clock = time.perf_counter_ns
+    for e in events:
+        if isinstance(e, GpsInput):
+            pending.append(e)
+            continue
+        t0 = clock()
+        est.on_sensor(e)
+        for g in pending:
+            est.on_gps(g)
+        est.output()
+        whole.append(clock() - t0)
+        pending.clear()
+    sensors = [e for e in events if isinstance(e, SensorInput)]
+    check = SensorValidator()
+    validator = []
+    for s in sensors:
+        t0 = clock()
+        check.check(s)
+        validator.append(clock() - t0)
+    att = AttitudeEstimator(params)
+    attitude, qs = [], []
+    for s in sensors:
+        t0 = clock()
+        a = att.update(s.time_us, s.gyro_rad_s, s.accel_m_s2, s.mag_gauss, True)
+        attitude.append(clock() - t0)
+        qs.append(a.q if a.valid else (1.0, 0.0, 0.0, 0.0))
+    pos = PositionEstimator(params, HOME)
+    position: list[int] = []
+    k = -1
+    for e in events:
+        t0 = clock()
+        if isinstance(e, GpsInput):
+            pos.fuse_gps(e.time_us, e.fix_type, e.satellites_visible, e.eph_cm, e.lat_e7, e.lon_e7, e.vn_cm_s * 0.01,
+                         e.ve_cm_s * 0.01)
+            position[-1] += clock() - t0
+            continue
+        k += 1
+        pos.predict(e.time_us, e.accel_m_s2, qs[k])
+        pos.fuse_baro(e.time_us, e.pressure_alt_m)
+        position.append(clock() - t0)
+    return {"estimator": whole, "validator": validator, "attitude": attitude, "position": position}
+
+
+def baseline_costs(samples: list[Sample]) -> dict[str, list[int]]:
+    p = make_param_table()
+    p.update({"VEH_ARM_START": 1, **FIG7})
+    out: dict[str, list[int]] = {}
+    clock = time.perf_counter_ns
+    for name, unit in (("FlightController.step", FlightController(p)), ("Autopilot.step", Autopilot(p))):
+        times = []
+        for s in samples:
+            t0 = clock()
+            unit.step(s)
+            times.append(clock() - t0)
+        out[name] = times
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds of the recorded flight")
+    ap.add_argument("--repeats", type=int, default=7, help="interleaved repeats; medians reported")
+    a = ap.parse_args()
+    print(f"machine: {os.cpu_count()} cores, python {sys.version.split()[0]}", flush=True)
+    truth = fly_attitude(a.duration, FIG7)
+    events = sensor_stream(truth, Noise())
+    samples = [Sample(int(truth.time_us[k]), tuple(truth.q[k]), tuple(truth.rate[k]), float(truth.pos[k, 2]),
+                      (float(truth.pos[k, 0]), float(truth.pos[k, 1])), tuple(truth.vel[k]))
+               for k in range(len(truth.time_us))]
+    params = make_param_table()
+    params.update({"ATT_MAG_DECL": MAG_DECL_DEG, "EKF2_GPS_DELAY": Noise().gps_delay_ms})
+    gc.collect()
+    quiet_gc()           # as both processes' loops: start-up objects (here the recorded inputs) frozen
+    runs: dict[str, list[float]] = {}
+    p50: dict[str, list[float]] = {}
+    p99: dict[str, list[float]] = {}
+    ratios: dict[str, list[float]] = {"FlightController.step": [], "Autopilot.step": []}
+    for k in range(a.repeats):
+        print(f"[{k + 1}/{a.repeats}] {len(samples)} iterations: estimator, its parts, FlightController.step, "
+              "Autopilot.step ...", flush=True)
+        costs = {**estimator_costs(events, params), **baseline_costs(samples)}
+        for name, times in costs.items():
+            runs.setdefault(name, []).append(_mean_us(times))
+            p50.setdefault(name, []).append(_pct_us(times, 0.5))
+            p99.setdefault(name, []).append(_pct_us(times, 0.99))
+        for base in ratios:
+            ratios[base].append(_pct_us(costs["estimator"], 0.5) / _pct_us(costs[base], 0.5))
+    print()
+    labels = {"estimator": "estimator per HIL_SENSOR (all)", "validator": "  HIL_SENSOR validator",
+              "attitude": "  AttitudeEstimator.update", "position": "  position (predict, baro, GPS)",
+              "FlightController.step": "FlightController.step", "Autopilot.step": "Autopilot.step"}
+    for name, label in labels.items():
+        v = runs[name]
+        print(f"{label:34s} {statistics.median(p50[name]):7.1f} us median, {statistics.median(v):.1f} us mean "
+              f"({min(v):.1f}-{max(v):.1f}), p99 {statistics.median(p99[name]):.1f} us")
+    for base, r in ratios.items():
+        print(f"ratio estimator / {base:22s} {statistics.median(r):5.2f}  ({min(r):.2f}-{max(r):.2f}; of the medians)")
+
+
+if __name__ == "__main__":
+    main()
