@@ -29,6 +29,7 @@ from fc_firmware.navigator import Navigator, NavOutput, Task
 from fc_firmware.params import ParamTable
 from fc_firmware.records import NavRecord
 from fc_firmware.setpoints import TiltSetpoint
+from fc_firmware.state_input import StateInput
 from simlink.geo import GeoPoint, to_global, to_local
 from simlink.rotation import quat_to_euler
 
@@ -58,6 +59,7 @@ class Autopilot:
         self.land = LandDetector(params)
         self.battery = BatterySim(params)
         self.battery_state: BatteryState = self.battery.state
+        self.state_input = StateInput(params)    # the state flown on: the plant's truth or the onboard estimate
         self.home: Home | None = None
         self.origin: GeoPoint | None = None      # the local NED origin (set by the shell from the first sample)
         self.plant_ok = False
@@ -75,7 +77,9 @@ class Autopilot:
 
     # -- requests (ground station, schedule) ---------------------------------------------------
     def situation(self) -> Situation:
-        return Situation(self.fc.armed, self.land.landed, self.plant_ok, self.battery_state.warning)
+        h = self.state_input.health      # None: the truth (always valid)
+        return Situation(self.fc.armed, self.land.landed, self.plant_ok, self.battery_state.warning,
+                         h is None or h.attitude, h is None or h.xy, h is None or h.z)
 
     def arm(self) -> Verdict:
         verdict = self.commander.may_arm(self.situation())
@@ -207,6 +211,9 @@ class Autopilot:
              tilt: tuple[float, float] | None = None) -> TiltSetpoint:
         if self.land.landed:               # leaving the ground: start the integrators from zero
             self.position.reset()
+        h = self.state_input.health
+        if h is not None and not h.xy:     # no horizontal estimate: horizontal position and speed uncontrolled
+            sp = sp._replace(position_m=(NAN, NAN, sp.position_m[2]), velocity_m_s=(NAN, NAN, sp.velocity_m_s[2]))
         out = self.position.update(self.state, sp, dt, limits, tilt)
         self._pos_out = out
         self._traj = sp

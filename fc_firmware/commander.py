@@ -37,6 +37,11 @@ stated) the input returns; ``system_status`` is CRITICAL while one is in effect:
   1 HOLD, 2 RTL, 3 LAND) while in the air. Ends when heartbeats return.
 * Battery at BAT_CRIT_THR / BAT_EMERGEN_THR: COM_LOW_BAT_ACT (0 warn, 1 RTL at critical, 2 LAND
   at critical, 3 RTL at critical then LAND at emergency).
+* The onboard estimate (EST_SOURCE 1) lost what the mode needs, in the air
+  (:func:`fc_firmware.estimation.health.estimate_failsafe`, COM_POSCTL_NAVL): without a position,
+  the position modes fall back to ALTCTL (0) or LAND (1, horizontal position uncontrolled); without
+  a height, to STABILIZED; without an attitude, STABILIZED. Position modes are refused while the
+  position estimate is invalid.
 """
 from __future__ import annotations
 
@@ -44,8 +49,9 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fc_firmware.estimation.health import EstimateAction, ModeNeeds, estimate_failsafe
 from fc_firmware.params import Param, ParamGroup, ParamTable
-from fc_firmware.setpoints import SetpointStream
+from fc_firmware.setpoints import SetpointStream, TiltSetpoint
 
 PARAMS = [
     ParamGroup("GCS", [
@@ -78,7 +84,7 @@ POSITION_MODES = (MODE_POSCTL, MODE_TAKEOFF, MODE_HOLD, MODE_RTL, MODE_LAND)
 FORCE_DISARM = 21196            # MAV_CMD_COMPONENT_ARM_DISARM param2: disarm even in the air (PX4)
 
 #: failsafe codes in the log (NavRecord.failsafe)
-FAILSAFES = {None: 0, "offboard": 1, "sticks": 2, "gcs": 3, "battery": 4}
+FAILSAFES = {None: 0, "offboard": 1, "sticks": 2, "gcs": 3, "battery": 4, "estimate": 5}
 
 INFO, WARNING, CRITICAL = mavlink2.MAV_SEVERITY_INFO, mavlink2.MAV_SEVERITY_WARNING, mavlink2.MAV_SEVERITY_CRITICAL
 BAT_LOW, BAT_CRITICAL, BAT_EMERGENCY = 1, 2, 3                  # fc_firmware.battery warning levels
@@ -116,6 +122,9 @@ class Situation(NamedTuple):
     landed: bool
     plant_ok: bool
     battery_warning: int = 0
+    attitude_valid: bool = True      # the state estimate (always true on the plant's truth, EST_SOURCE 0)
+    xy_valid: bool = True
+    z_valid: bool = True
 
 
 class Commander:
@@ -171,6 +180,10 @@ class Commander:
             return Verdict(False, "takeoff: disarmed")
         if mode in (MODE_LAND, MODE_RTL) and sit.landed and sit.armed:
             return Verdict(False, f"{MODE_NAMES_PX4[mode]}: already landed")
+        if mode in POSITION_MODES and not sit.xy_valid:
+            return Verdict(False, f"{MODE_NAMES_PX4[mode]}: no position estimate")
+        if mode == MODE_ALTCTL and not sit.z_valid:
+            return Verdict(False, "ALTCTL: no height estimate")
         self.failsafe = None                     # the operator has taken over
         self._offboard_hold_since_us = None
         self._set_mode(mode)
@@ -197,6 +210,7 @@ class Commander:
         self._check_offboard(now_us, sit)
         self._check_sticks(now_us, sit)
         self._check_battery(sit)
+        self._check_estimate(sit)
 
     def takeoff_done(self) -> None:
         """The navigator reached the take-off altitude: hold there (PX4: AUTO.LOITER)."""
@@ -260,6 +274,23 @@ class Commander:
                          f"{MODE_NAMES_PX4[mode]}")
         else:
             self._notify(WARNING, f"GCS heartbeat lost for {p['GCS_HB_LOSS_T']:g} s")
+
+    def _check_estimate(self, sit: Situation) -> None:
+        if sit.attitude_valid and sit.xy_valid and sit.z_valid:
+            return
+        mode = self.nav_mode
+        offboard_attitude = mode == MODE_OFFBOARD and isinstance(self.offboard.setpoint, TiltSetpoint)
+        needs = ModeNeeds(position=mode in POSITION_MODES or (mode == MODE_OFFBOARD and not offboard_attitude),
+                          altitude=mode != MODE_STABILIZED and not offboard_attitude)
+        fs = estimate_failsafe(sit.armed and not sit.landed, needs, sit.attitude_valid, sit.xy_valid, sit.z_valid,
+                               int(self.params["COM_POSCTL_NAVL"]))
+        if fs.action is EstimateAction.NONE:
+            return
+        target = {EstimateAction.ALTITUDE: MODE_ALTCTL, EstimateAction.LAND: MODE_LAND}.get(fs.action, MODE_STABILIZED)
+        if target != mode:
+            self._set_mode(target)
+            self.failsafe = "estimate"
+            self._notify(CRITICAL, f"{fs.reason}: failsafe {MODE_NAMES_PX4[target]}")
 
     def _check_battery(self, sit: Situation) -> None:
         level = sit.battery_warning

@@ -27,7 +27,7 @@ from fc_firmware.flightlog import FlightLog
 from fc_firmware.loop_stats import LoopStats, report_due
 from fc_firmware.mavlink.gcs_links import GcsLinks
 from fc_firmware.mavlink.protocol import GroundStationProtocol
-from fc_firmware.sample_gate import MAX_SAMPLE_JUMP_US, Origin, TimeBase, Verdict, to_sample
+from fc_firmware.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, Verdict
 from simlink.framing import LinkClosed, MavStream
 from simlink.hil import ARMED_BIT, LOCKSTEP_FLAG
 from simlink.process import logger, quiet_gc
@@ -44,8 +44,9 @@ class PlantLink(Protocol):
 
 PLANT_HEARTBEAT_US = 1_000_000     # HEARTBEAT to the plant every simulated second (and at connect)
 
-#: plant messages the loop does not read: only CRC-checked on the link, skipped by the in-process engine
-IGNORED_PLANT_MESSAGES = frozenset({mavlink2.MAVLINK_MSG_ID_HIL_SENSOR})
+#: the plant's sensor messages, by name and id: those the state input does not read (EST_SOURCE) are
+#: only CRC-checked on the link and skipped by the in-process engine
+SENSOR_MESSAGES = {"HIL_SENSOR": mavlink2.MAVLINK_MSG_ID_HIL_SENSOR, "HIL_GPS": mavlink2.MAVLINK_MSG_ID_HIL_GPS}
 
 
 class FirmwareProcess:
@@ -65,7 +66,8 @@ class FirmwareProcess:
         self._last_idle_heartbeat = 0.0
         self.flog = FlightLog(args.log, self.system_id) if args.log else None
         self.stats = LoopStats()
-        self.origin: Origin | None = None          # the local NED origin: the first usable sample
+        self.state_input = ap.state_input           # which message runs the loop, the state it runs on
+        self._refused_seen = 0
         self.last_controls: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
         self._next_print_us = 0
         self._next_plant_heartbeat_us = 0
@@ -92,13 +94,33 @@ class FirmwareProcess:
                    else f"not after {last} us")
             self.event(last, f"sample t={time_us} us {why}: ignored (#{count})", mavlink2.MAV_SEVERITY_WARNING)
 
+    @property
+    def ignored_plant_ids(self) -> frozenset[int]:
+        """Message ids of the plant's messages this loop does not read."""
+        reads = self.state_input.reads
+        return frozenset(i for name, i in SENSOR_MESSAGES.items() if name not in reads)
+
     def handle(self, link: PlantLink, m) -> None:
-        """One message from the plant (decoded): a sample runs an iteration, a text is an event."""
+        """One message from the plant (decoded): the state input's tick runs an iteration (HIL_STATE_QUATERNION,
+        or HIL_SENSOR with EST_SOURCE 1), the other messages it reads are handed to it, a text is an event."""
         kind = m.get_type()
-        if kind == "HIL_STATE_QUATERNION":
+        si = self.state_input
+        if kind == si.tick:
             self.iterate(link, m)
         elif kind == "STATUSTEXT":      # the simulator's scenario events
             self.event(max(self.last_time_us, 0), m.text, m.severity)
+        elif kind in si.reads:
+            si.take(m)
+            self._report_refused()
+
+    def _report_refused(self) -> None:
+        """Bad sensor input the state input refused since the last call: reported (rate-limited)."""
+        si = self.state_input
+        if si.rejected > self._refused_seen:
+            self._refused_seen = si.rejected
+            if report_due(si.rejected):
+                self.event(max(self.last_time_us, 0), f"sensor input refused, not fused: {si.last_rejected} "
+                           f"(#{si.rejected})", mavlink2.MAV_SEVERITY_WARNING)
 
     def iterate(self, link: PlantLink, m) -> None:
         """One loop iteration on HIL_STATE_QUATERNION ``m``; always answers a sample it adopts."""
@@ -122,18 +144,23 @@ class FirmwareProcess:
         if step.odd_spacing:
             self.event(t_us, f"sample spacing {t_us - last_us} us differs from VEH_PERIOD_US {period} us",
                        mavlink2.MAV_SEVERITY_WARNING)
-        sample = to_sample(m, Origin.of(m) if self.origin is None else self.origin)
+        si = self.state_input
+        sample = si.sample(m)
+        self._report_refused()
         out: StepOutput | None = None
+        for lost, text in si.health_notices():
+            self.event(t_us, text, mavlink2.MAV_SEVERITY_WARNING if lost else mavlink2.MAV_SEVERITY_INFO)
         if sample is None:   # hold the last command; count it
             self.stats.bad_samples += 1
             if report_due(self.stats.bad_samples):
-                self.event(t_us, f"invalid sample (NaN or unnormalised quaternion): holding last command "
+                why = ("sensor sample refused or no attitude estimate yet" if si.onboard
+                       else "NaN or unnormalised quaternion")
+                self.event(t_us, f"invalid sample ({why}): holding last command "
                            f"(#{self.stats.bad_samples})", mavlink2.MAV_SEVERITY_WARNING)
             controls = self.last_controls
         else:
-            if self.origin is None:
-                self.origin = Origin.of(m)
-                self.ap.origin = self.origin.geo
+            if self.ap.origin is None:
+                self.ap.origin = si.geo_origin()
             self.ap.plant_ok = True
             for action in self.schedule.due(t_us):
                 for text in schedule_mod.apply(action, self.ap, t_us):
@@ -151,7 +178,7 @@ class FirmwareProcess:
             for notice in self.ap.commander.take_notices():
                 self.event(t_us, notice.text, notice.severity)
             if self.flog:        # logged before the plant gets the answer: whatever it applied, the log holds
-                self.flog.record(t_us, out.control, out.roll + out.pitch, out.nav)
+                self.flog.record(t_us, out.control, out.roll + out.pitch, out.nav, si.record())
         self.last_controls = controls
         mode = ARMED_BIT if self.fc.armed else 0
         flags = LOCKSTEP_FLAG if self.args.lockstep else 0
@@ -190,7 +217,7 @@ class FirmwareProcess:
                 sock = socket.create_connection((host or "127.0.0.1", int(port)), timeout=1.0)
                 log(f"connected to plant {host}:{port}")
                 # the loop controls on HIL_STATE_QUATERNION; HIL_SENSOR frames are only CRC-checked
-                link = MavStream(sock, self.system_id, 1, ignore=IGNORED_PLANT_MESSAGES)
+                link = MavStream(sock, self.system_id, 1, ignore=self.ignored_plant_ids)
                 link.send(self.gcs.heartbeat())   # as PX4 does at connect: some simulators wait for it
                 return link
             except OSError as exc:
@@ -216,7 +243,9 @@ class FirmwareProcess:
             self.event(self.last_time_us, "plant link lost: disarmed, waiting for a plant",
                        mavlink2.MAV_SEVERITY_CRITICAL)
             self.clock.reset()
-            self.origin = None
+            self.state_input.reset()
+            self._refused_seen = 0
+            self.ap.origin = None
             self._last_answer = None
             self._next_plant_heartbeat_us = 0
 

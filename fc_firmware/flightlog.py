@@ -4,9 +4,11 @@ A .tlog is a sequence of records ``[8-byte big-endian time in us][MAVLink packet
 as MAVProxy and QGroundControl write them; pymavlink's ``mavlogdump.py`` reads it.
 The time stamp is simulation time, so lockstep logs are byte-identical run to run.
 
-Each iteration writes two ``DEBUG_FLOAT_ARRAY`` messages (name ``"FC"``): array_id 1 with
-:class:`~fc_firmware.records.ControlRecord` and array_id 2 with both axes'
-:class:`~fc_firmware.records.AxisTelemetry` (columns ``roll_*``, ``pitch_*``), plus ``STATUSTEXT`` for events. Every iteration's bytes go
+Each iteration writes ``DEBUG_FLOAT_ARRAY`` messages (name ``"FC"``): array_id 1 with
+:class:`~fc_firmware.records.ControlRecord`, array_id 2 with both axes'
+:class:`~fc_firmware.records.AxisTelemetry` (columns ``roll_*``, ``pitch_*``), array_id 3 with
+:class:`~fc_firmware.records.NavRecord` and, with the onboard estimator (EST_SOURCE 1), array_id 4
+with :class:`~fc_firmware.records.EstimationRecord`; plus ``STATUSTEXT`` for events. Every iteration's bytes go
 to the file in one ``write`` without user-space buffering, so the log is complete
 up to the last finished iteration whatever stops the process (even SIGKILL).
 """
@@ -19,12 +21,13 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from simlink.framing import pack, statustext
 from simlink.wire import LAYOUTS
-from fc_firmware.records import ADAPT_FIELDS, CONTROL_FIELDS, NAV_FIELDS
+from fc_firmware.records import ADAPT_FIELDS, CONTROL_FIELDS, ESTIMATION_FIELDS, NAV_FIELDS
 
 LOG_NAME = "FC"
-CONTROL_ARRAY, ADAPT_ARRAY, NAV_ARRAY = 1, 2, 3
+CONTROL_ARRAY, ADAPT_ARRAY, NAV_ARRAY, ESTIMATION_ARRAY = 1, 2, 3, 4
 
-ARRAYS = {CONTROL_ARRAY: CONTROL_FIELDS, ADAPT_ARRAY: ADAPT_FIELDS, NAV_ARRAY: NAV_FIELDS}
+ARRAYS = {CONTROL_ARRAY: CONTROL_FIELDS, ADAPT_ARRAY: ADAPT_FIELDS, NAV_ARRAY: NAV_FIELDS,
+          ESTIMATION_ARRAY: ESTIMATION_FIELDS}
 MAX_FIELDS = 58  # DEBUG_FLOAT_ARRAY.data length
 ZEROS = (0.0,) * MAX_FIELDS
 NAME_RAW = LOG_NAME.encode()
@@ -50,10 +53,12 @@ class FlightLog:
         self._pending.append(struct.pack(">Q", time_us) + pack(msg, self._mav))
 
     def record(self, time_us: int, control: tuple[float, ...], adapt: tuple[float, ...],
-               nav: tuple[float, ...] | None = None) -> None:
+               nav: tuple[float, ...] | None = None, estimation: tuple[float, ...] | None = None) -> None:
         """Write one iteration: the values of :data:`CONTROL_FIELDS`, :data:`ADAPT_FIELDS` and
-        (when given) :data:`NAV_FIELDS`."""
+        (when given) :data:`NAV_FIELDS` and :data:`ESTIMATION_FIELDS`."""
         arrays = ((CONTROL_ARRAY, control), (ADAPT_ARRAY, adapt)) + (((NAV_ARRAY, nav),) if nav is not None else ())
+        if estimation is not None:
+            arrays += ((ESTIMATION_ARRAY, estimation),)
         stamp, mav, layout = struct.pack(">Q", time_us), self._mav, self._layout
         for array_id, values in arrays:      # packed straight from the values (same bytes as pymavlink)
             frame = layout.pack_values((time_us, array_id, NAME_RAW, *values, *ZEROS[len(values):]), mav)

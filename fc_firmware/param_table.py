@@ -6,7 +6,8 @@ of groups); this is the one place that lists the modules, in the order of MAVLin
 """
 from __future__ import annotations
 
-from fc_firmware import battery, commander, flight_controller, land_detector, manual_tasks, navigator, setpoints
+from fc_firmware import (battery, commander, flight_controller, land_detector, manual_tasks, navigator, setpoints,
+                         state_input)
 from fc_firmware.control import attitude, height, miac, mixer, mrac, position, reference, supervisor, yaw
 from fc_firmware.estimation import attitude as attitude_estimation, health as estimation_health
 from fc_firmware.estimation import position as position_estimation
@@ -16,7 +17,7 @@ ALL_GROUPS: tuple[ParamGroup, ...] = (
     flight_controller.PARAMS, attitude.PARAMS, miac.PARAMS, mrac.PARAMS, supervisor.PARAMS, height.PARAMS,
     yaw.PARAMS, mixer.PARAMS, reference.PARAMS, setpoints.PARAMS, *commander.PARAMS, position.PARAMS,
     *navigator.PARAMS, manual_tasks.PARAMS, land_detector.PARAMS, *battery.PARAMS,
-    attitude_estimation.PARAMS, position_estimation.PARAMS, estimation_health.PARAMS,
+    attitude_estimation.PARAMS, position_estimation.PARAMS, estimation_health.PARAMS, state_input.PARAMS,
 )
 
 

@@ -98,7 +98,54 @@ class NavRecord(NamedTuple):
     home_down_m: float
 
 
+class EstimationRecord(NamedTuple):
+    """The onboard estimate beside the plant's truth (log array 4; written only with EST_SOURCE 1).
+
+    Estimates from :mod:`fc_firmware.estimation`, truth from the plant's HIL_STATE_QUATERNION
+    (NaN if the plant sends none), both in the firmware's local NED frame."""
+
+    roll_est_rad: float
+    pitch_est_rad: float
+    yaw_est_rad: float
+    roll_true_rad: float
+    pitch_true_rad: float
+    yaw_true_rad: float
+    p_est_rad_s: float               # body rates: gyro minus the estimated bias
+    q_est_rad_s: float
+    r_est_rad_s: float
+    p_true_rad_s: float
+    q_true_rad_s: float
+    r_true_rad_s: float
+    gyro_bias_x_rad_s: float         # estimated gyro bias
+    gyro_bias_y_rad_s: float
+    gyro_bias_z_rad_s: float
+    north_est_m: float
+    east_est_m: float
+    down_est_m: float
+    north_true_m: float
+    east_true_m: float
+    down_true_m: float
+    vn_est_m_s: float
+    ve_est_m_s: float
+    vd_est_m_s: float
+    vn_true_m_s: float
+    ve_true_m_s: float
+    vd_true_m_s: float
+    accel_bias_n_m_s2: float         # estimated accelerometer error, NED
+    accel_bias_e_m_s2: float
+    accel_bias_d_m_s2: float
+    att_valid: float                 # 1.0 usable
+    xy_valid: float
+    z_valid: float
+    gps_pos_test_ratio: float        # innovation / gate (> 1: rejected)
+    gps_vel_test_ratio: float
+    baro_test_ratio: float
+    est_flags: float                 # ESTIMATOR_STATUS flags
+    sensor_rejects: float            # HIL_SENSOR / HIL_GPS samples refused so far
+
+
 CONTROL_FIELDS: tuple[str, ...] = ControlRecord._fields
 NAV_FIELDS: tuple[str, ...] = NavRecord._fields
+ESTIMATION_FIELDS: tuple[str, ...] = EstimationRecord._fields
 AXES = ("roll", "pitch")
 ADAPT_FIELDS: tuple[str, ...] = tuple(f"{axis}_{name}" for axis in AXES for name in AxisTelemetry._fields)

@@ -22,7 +22,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fc_firmware import main as fc_main
 from fc_firmware.config import ConfigError
-from fc_firmware.firmware_process import IGNORED_PLANT_MESSAGES, FirmwareProcess
+from fc_firmware.firmware_process import FirmwareProcess
 from fc_firmware.params import ParamError
 from simlink.process import logger, quiet_gc
 from simlink.wire import through_wire
@@ -96,6 +96,7 @@ class InProcessFlight:
         self.sim = Simulator(sc)
         self.fw = FirmwareProcess(args, ap, schedule)
         self.box = Mailbox()
+        self.ignored = self.fw.ignored_plant_ids     # what the firmware's link would only CRC-check
         self.plant_warnings = 0
 
     @property
@@ -111,10 +112,10 @@ class InProcessFlight:
 
     def firmware(self, out: SampleOut):
         """The sample's messages handed to the firmware as decoded values; its answer."""
-        fw, box = self.fw, self.box
+        fw, box, ignored = self.fw, self.box, self.ignored
         fw.read_ns = time.perf_counter_ns()
         for msg in (*out.messages, *out.texts):
-            if type(msg).id not in IGNORED_PLANT_MESSAGES:
+            if type(msg).id not in ignored:
                 fw.handle(box, through_wire(msg))
         answer = next((m for m in reversed(box.sent) if type(m) is ANSWER and m.time_usec == out.time_us), None)
         box.sent.clear()

@@ -23,7 +23,7 @@ from typing import IO, Any, Iterator
 import numpy as np
 
 from fc_firmware.config import ConfigError, load_firmware_table
-from fc_firmware.flightlog import ADAPT_ARRAY, ARRAYS, CONTROL_ARRAY, NAV_ARRAY
+from fc_firmware.flightlog import ADAPT_ARRAY, ARRAYS, CONTROL_ARRAY, ESTIMATION_ARRAY, NAV_ARRAY
 from fc_firmware.param_table import make_param_table
 from sitl_plant.scenario import ScenarioError
 
@@ -32,8 +32,10 @@ from gcs_tools.logread import FlightData, read_log
 
 FORMATS = {"csv": ".csv", "parquet": ".parquet", "ulog": ".ulg"}
 EXTRA_HINT = "pip install 'quadsitl[export]'"
-#: ULog topic of each log array (fc_firmware.records: ControlRecord, AxisTelemetry per axis, NavRecord)
-TOPICS = {CONTROL_ARRAY: "fc_control", ADAPT_ARRAY: "fc_adaptive", NAV_ARRAY: "fc_nav"}
+#: ULog topic of each log array (fc_firmware.records: ControlRecord, AxisTelemetry per axis, NavRecord,
+#: EstimationRecord)
+TOPICS = {CONTROL_ARRAY: "fc_control", ADAPT_ARRAY: "fc_adaptive", NAV_ARRAY: "fc_nav",
+          ESTIMATION_ARRAY: "fc_estimation"}
 assert set(TOPICS) == set(ARRAYS)
 TIME_COLUMNS = ("time_us", "t_s")
 EVENT_COLUMNS = ("time_us", "t_s", "severity", "text")

@@ -226,7 +226,8 @@ def test_log_is_readable_by_mavlogdump(flown):
                               "DEBUG_FLOAT_ARRAY", str(log)], capture_output=True, text=True, timeout=120)
     lines = [ln for ln in res.stdout.splitlines() if "DEBUG_FLOAT_ARRAY" in ln]
     assert res.returncode == 0, res.stderr
-    assert len(lines) == len(ARRAYS) * 500            # every array every iteration, 500 iterations
+    truth_mode_arrays = len(ARRAYS) - 1               # all but the estimation array (EST_SOURCE 0)
+    assert len(lines) == truth_mode_arrays * 500      # every array every iteration, 500 iterations
 
 
 def test_sigterm_to_run_stops_every_child(tmp_path):

@@ -35,6 +35,7 @@ ground_z_m = 0.0
 [firmware.params]
 ATT_MODE = 1
 MIAC_LAMBDA = 0.995
+EST_SOURCE = 1                 # the onboard estimator: the log has its array too
 
 [[firmware.schedule]]
 t_s = 0.1

@@ -218,6 +218,13 @@ class AttitudeEstimator:
         self._mag_ref = None
         self._first_accel_us = -1
 
+    def align(self, time_us: int, q: Quat) -> None:
+        """Start from attitude ``q`` just before ``time_us`` (a scenario that starts in flight, whose
+        vehicle is taken as aligned before it began: EST_ALIGN 1); the bias starts at zero."""
+        self.q = q
+        self._last_us = time_us - 1
+        self._first_accel_us = time_us
+
     def update(self, time_us: int, gyro_rad_s: Vec3, accel_m_s2: Vec3 | None, mag_gauss: Vec3 | None,
                tilt_aided: bool = False) -> AttitudeEstimate:
         """Step to ``time_us`` with one IMU sample.

@@ -254,7 +254,7 @@ def battery_status(v: NavView) -> Any:
 
 
 def sys_status(plant_ok: bool, fallback: bool, errors: dict[str, int], battery: Battery | None,
-               position_ok: bool, home_ok: bool, armable: bool) -> Any:
+               position_ok: bool, home_ok: bool, armable: bool, sensors: tuple[int, int] | None = None) -> Any:
     """SYS_STATUS: sensor bits, battery and the error counters (``errors``: comm, count1..4).
 
     ``plant_ok``: plant samples arrive (gyro, accel, AHRS healthy); ``fallback``: the supervisor
@@ -263,10 +263,15 @@ def sys_status(plant_ok: bool, fallback: bool, errors: dict[str, int], battery: 
     ``armable``: the pre-arm checks pass, and the caller passes True while armed (MAVLink:
     PREARM_CHECK is always healthy when armed). ``home_ok`` sets no bit: MAVLink has no home bit
     and MAVSDK's home flag comes from HOME_POSITION itself; it is taken so the caller states all
-    five readiness inputs in one place.
+    five readiness inputs in one place. ``sensors``: with the onboard estimator (EST_SOURCE 1), the
+    (bits covered, bits healthy) of its sensors and AHRS (:meth:`SensorHealth.bits`); the bits
+    covered but not healthy are cleared.
     """
     del home_ok
     health = PRESENT if plant_ok else PRESENT & ~SENSORS_FROM_PLANT
+    if sensors is not None:
+        covered, healthy = sensors
+        health &= ~(covered & ~healthy)
     if fallback:
         health &= ~M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
     if not (position_ok and plant_ok):

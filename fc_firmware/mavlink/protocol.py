@@ -276,9 +276,13 @@ class GroundStationProtocol:
         ap = self.ap
         view = self.view()
         armable = self.fc.armed or ap.commander.may_arm(ap.situation()).accepted
+        est = ap.state_input.estimator
+        sensors = est.health(self.time_us).bits() if est is not None else None
+        xy_ok = ap.situation().xy_valid
         return nav_messages.sys_status(self.plant_ok, self.fc.fallback, self.counters.sys_status_errors(),
                                        nav_messages.battery_of(view.nav) if view else None,
-                                       self.plant_ok and ap.origin is not None, ap.home is not None, armable)
+                                       self.plant_ok and ap.origin is not None and xy_ok, ap.home is not None, armable,
+                                       sensors)
 
     def message_by_id(self, msg_id: int) -> Any:
         """The message ``msg_id`` now (streams and MAV_CMD_REQUEST_MESSAGE), or None if not available."""
@@ -288,6 +292,9 @@ class GroundStationProtocol:
             return messages.autopilot_version(self.system_id)
         if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
             return self._sys_status()
+        if msg_id == M.MAVLINK_MSG_ID_ESTIMATOR_STATUS:     # only with the onboard estimator (EST_SOURCE 1)
+            est = self.ap.state_input.estimator
+            return M.MAVLink_estimator_status_message(*est.status(self.time_us)) if est is not None else None
         last, view = self.fc.last, self.view()
         if last is None or view is None or msg_id not in DEFAULT_INTERVALS_US:
             return None
