@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from fc_firmware.control import mixer
+from fc_firmware.control.discrete import pdt1_gain_at, period_ratio, pole_at
 from fc_firmware.control.motors import MotorModel
 from fc_firmware.records import AxisTelemetry, ControlRecord, NavRecord
 from fc_firmware.control.height import HeightController
@@ -115,12 +116,14 @@ class FlightController:
 
     def _make_height(self) -> HeightController:
         p = self.params.values
-        return HeightController(p["HGT_GAIN"], p["HGT_ZERO"], p["HGT_POLE"], p["HGT_PF_POLE"],
+        r = period_ratio(p)
+        return HeightController(pdt1_gain_at(p["HGT_GAIN"], p["HGT_ZERO"], p["HGT_POLE"], r), pole_at(p["HGT_ZERO"], r),
+                                pole_at(p["HGT_POLE"], r), pole_at(p["HGT_PF_POLE"], r),
                                 p["VEH_MASS"] * GRAVITY_M_S2, p["HGT_U1_MIN"], p["HGT_U1_MAX"])
 
     def _make_yaw(self) -> YawRateController:
         p = self.params.values
-        return YawRateController(p["YAW_KP"], p["YAW_PF_POLE"], p["YAW_U4_MAX"])
+        return YawRateController(p["YAW_KP"], pole_at(p["YAW_PF_POLE"], period_ratio(p)), p["YAW_U4_MAX"])
 
     @property
     def active_mode(self) -> int:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from fc_firmware import (battery, commander, flight_controller, land_detector, manual_tasks, navigator, setpoints,
                          state_input)
-from fc_firmware.control import attitude, height, miac, mixer, motors, mrac, position, reference, supervisor, yaw
+from fc_firmware.control import attitude, discrete, height, miac, mixer, motors, mrac, position, reference, supervisor, yaw
 from fc_firmware.estimation import attitude as attitude_estimation, health as estimation_health
 from fc_firmware.estimation import position as position_estimation
 from fc_firmware.params import ParamGroup, ParamTable
@@ -18,7 +18,7 @@ ALL_GROUPS: tuple[ParamGroup, ...] = (
     yaw.PARAMS, mixer.PARAMS, reference.PARAMS, setpoints.PARAMS, *commander.PARAMS, position.PARAMS,
     *navigator.PARAMS, manual_tasks.PARAMS, land_detector.PARAMS, *battery.PARAMS,
     attitude_estimation.PARAMS, position_estimation.PARAMS, estimation_health.PARAMS, state_input.PARAMS,
-    mixer.CA_PARAMS, motors.PARAMS,
+    mixer.CA_PARAMS, motors.PARAMS, discrete.PARAMS,
 )
 
 

@@ -4,13 +4,13 @@ State x (13): (vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, x, y, z), NED inertial fr
 with z down (errata 3, 4), body rates in the body frame.
 
 The rotor geometry comes from an airframe (:mod:`simlink.airframe`) as per-rotor coefficients of
-eq. (7): u2 = b sum(-y_i/L omega_i^2), u3 = b sum(x_i/L omega_i^2), u4 = d sum(spin_i omega_i^2),
-g(u) = sum(gyro_i omega_i). Terms with a zero coefficient are left out, so the paper's '+' gives
-exactly eq. (7)'s sums (u2 = b (w2 - w4), ...), bit for bit.
+eq. (7): u1 = b sum(omega_i^2), u2 = b sum(-y_i/L omega_i^2), u3 = b sum(x_i/L omega_i^2),
+u4 = d sum(spin_i omega_i^2), g(u) = sum(gyro_i omega_i). Terms with a zero coefficient are left
+out, so the paper's '+' gives exactly eq. (7)'s sums (u2 = b (w2 - w4), ...), bit for bit.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 from simlink.airframe import Airframe
@@ -35,17 +35,12 @@ class PlantParams:
     gravity_m_s2: float = 9.81
     omega_max_rad_s: float = 600.0
     motor_tau_s: float = 0.0        # first-order rotor-speed lag (0: the rotors follow the command at once)
-    # per rotor (PX4 motor order), the paper's '+' by default (simlink.airframe.PAPER_PLUS):
-    roll_arm: tuple[float, ...] = (0.0, 1.0, 0.0, -1.0)       # -y_i / L
-    pitch_arm: tuple[float, ...] = (1.0, 0.0, -1.0, 0.0)      # x_i / L
-    spin: tuple[float, ...] = (1.0, -1.0, 1.0, -1.0)          # drag torque sign (+1: CCW seen from above)
+    # eq. (7)'s rows as (rotor index, coefficient) over the nonzero coefficients, PX4 motor order;
+    # the paper's '+' by default (simlink.airframe.PAPER_PLUS)
+    roll_terms: tuple[tuple[int, float], ...] = ((1, 1.0), (3, -1.0))     # -y_i / L
+    pitch_terms: tuple[tuple[int, float], ...] = ((0, 1.0), (2, -1.0))    # x_i / L
+    yaw_terms: tuple[tuple[int, float], ...] = ((0, 1.0), (1, -1.0), (2, 1.0), (3, -1.0))   # spin_i (+1: CCW)
     gyro: tuple[float, ...] = (1.0, -1.0, 1.0, -1.0)          # g(u) coefficients (Airframe.gyro_signs)
-    _rows: tuple = field(init=False, repr=False, compare=False)
-
-    def __post_init__(self) -> None:
-        rows = tuple(tuple((i, float(c)) for i, c in enumerate(coefs) if c != 0.0)
-                     for coefs in ((1.0, 1.0, 1.0, 1.0), self.roll_arm, self.pitch_arm, self.spin))
-        object.__setattr__(self, "_rows", rows)
 
     @classmethod
     def from_airframe(cls, af: Airframe) -> "PlantParams":
@@ -54,8 +49,8 @@ class PlantParams:
         return cls(mass_kg=af.mass_kg, arm_length_m=L, jx_kg_m2=af.jx_kg_m2, jy_kg_m2=af.jy_kg_m2,
                    jz_kg_m2=af.jz_kg_m2, jr_kg_m2=af.jr_kg_m2, drag_d_nms2=af.drag_d_nms2,
                    thrust_b_ns2=af.thrust_b_ns2, omega_max_rad_s=af.omega_max_rad_s, motor_tau_s=af.motor_tau_s,
-                   roll_arm=tuple(-r.y_m / L for r in af.rotors), pitch_arm=tuple(r.x_m / L for r in af.rotors),
-                   spin=tuple(float(r.spin) for r in af.rotors), gyro=af.gyro_signs)
+                   roll_terms=_terms([-r.y_m / L for r in af.rotors]), pitch_terms=_terms([r.x_m / L for r in af.rotors]),
+                   yaw_terms=_terms([float(r.spin) for r in af.rotors]), gyro=af.gyro_signs)
 
     def with_inertia(self, jx: float | None = None, jy: float | None = None, jz: float | None = None) -> "PlantParams":
         return replace(self, jx_kg_m2=self.jx_kg_m2 if jx is None else jx,
@@ -63,8 +58,12 @@ class PlantParams:
                        jz_kg_m2=self.jz_kg_m2 if jz is None else jz)
 
 
-def _row(terms: tuple, w: Sequence[float]) -> float:
-    """sum(c_i w_i) over a row's nonzero coefficients, in rotor order."""
+def _terms(coefs: Sequence[float]) -> tuple[tuple[int, float], ...]:
+    return tuple((i, c) for i, c in enumerate(coefs) if c != 0.0)
+
+
+def _row(terms: tuple[tuple[int, float], ...], w: Sequence[float]) -> float:
+    """sum(c_i w_i) over a row's terms, in rotor order."""
     if not terms:
         return 0.0
     i, c = terms[0]
@@ -74,12 +73,15 @@ def _row(terms: tuple, w: Sequence[float]) -> float:
     return acc
 
 
+def _inputs(w: Sequence[float], g_u: float, p: PlantParams) -> tuple[float, float, float, float, float]:
+    b = p.thrust_b_ns2
+    return (b * (w[0] + w[1] + w[2] + w[3]), b * _row(p.roll_terms, w), b * _row(p.pitch_terms, w),
+            p.drag_d_nms2 * _row(p.yaw_terms, w), g_u)
+
+
 def inputs_of(omega_sq: Sequence[float], omega_eff: Sequence[float], p: PlantParams) -> tuple[float, float, float, float, float]:
     """(u1, u2, u3, u4, g(u)) of the rotors' omega^2 [rad^2/s^2] and (for g(u)) speeds [rad/s], eq. (7)."""
-    b, d = p.thrust_b_ns2, p.drag_d_nms2
-    thrust, roll, pitch, yaw = p._rows
-    g_u = sum(s * w for s, w in zip(p.gyro, omega_eff))
-    return b * _row(thrust, omega_sq), b * _row(roll, omega_sq), b * _row(pitch, omega_sq), d * _row(yaw, omega_sq), g_u
+    return _inputs(omega_sq, sum(s * w for s, w in zip(p.gyro, omega_eff)), p)
 
 
 def virtual_inputs(omega: Sequence[float], p: PlantParams,
@@ -90,7 +92,7 @@ def virtual_inputs(omega: Sequence[float], p: PlantParams,
     its effective speed, used in g(u), is omega * sqrt(scale).
     """
     wsq = [w * w * k for w, k in zip(omega, thrust_scale)]
-    return inputs_of(wsq, [v ** 0.5 for v in wsq], p)
+    return _inputs(wsq, sum(s * (v ** 0.5) for s, v in zip(p.gyro, wsq)), p)
 
 
 def derivative(x: Sequence[float], u: Sequence[float], p: PlantParams,

@@ -208,7 +208,7 @@ class Allocation:
 
 
 #: the paper's '+' (the parameters' defaults)
-PLUS = Allocation(*zip(*_PLUS), 0.25)      # type: ignore[call-arg]
+PLUS = Allocation(tuple(r[0] for r in _PLUS), tuple(r[1] for r in _PLUS), tuple(int(r[2]) for r in _PLUS), 0.25)
 
 
 def forward(omega_sq: tuple[float, float, float, float], b: float, d: float) -> tuple[float, float, float, float]:

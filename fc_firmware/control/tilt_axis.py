@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from fc_firmware.control.discrete import period_ratio, pole_at
 from fc_firmware.control.attitude import IntegralStateController, TiltGains, is_finite_gains, tilt_gains
 from fc_firmware.control.miac import InertiaEstimator
 from fc_firmware.control.mrac import MracController
@@ -44,9 +45,11 @@ class AxisConfig:
     @classmethod
     def from_params(cls, p, j_design_param: str) -> "AxisConfig":
         T = p["VEH_PERIOD_US"] * 1e-6
-        return cls(period_s=T, lever_m=p["VEH_ARM_L"], j_design=p[j_design_param], pole=p["ATT_POLE"],
+        r = period_ratio(p)          # VEH_DESIGN_T_US: the discrete values at this loop period
+        return cls(period_s=T, lever_m=p["VEH_ARM_L"], j_design=p[j_design_param], pole=pole_at(p["ATT_POLE"], r),
                    u_max_n=p["ATT_U_MAX"], blend_s=p["ATT_BLEND_S"],
-                   miac=dict(b0=p["MIAC_B0"], p0=p["MIAC_P0"], lam=p["MIAC_LAMBDA"], trace_max=p["MIAC_P_MAX"],
+                   miac=dict(b0=p["MIAC_B0"] if r == 1.0 else p["MIAC_B0"] * r * r, p0=p["MIAC_P0"],
+                             lam=pole_at(p["MIAC_LAMBDA"], r), trace_max=p["MIAC_P_MAX"],
                              u_min_n=p["MIAC_U_MIN"], excitation_s=p["MIAC_EXC_S"], j_min=p["MIAC_J_MIN"],
                              j_max=p["MIAC_J_MAX"]),
                    mrac=dict(omega_rad_s=p["MRAC_OMEGA"], q=p["MRAC_Q"], gamma=p["MRAC_GAMMA"],
