@@ -1,7 +1,10 @@
 """Scenario files (TOML): plant parameters, initial state, sensors, timed events, firmware parameters.
 
 Every key is checked: an unknown key, a wrong type or an out-of-range value
-raises :class:`ScenarioError` naming the file, the key and what is allowed.
+raises :class:`ScenarioError` naming the file, the key and what is allowed. The keys of
+``[sensors]``, its sub-tables ``[sensors.imu]``, ``[sensors.baro]``, ``[sensors.mag]``,
+``[sensors.gps]`` and the sensor fault events are declared by the sensor models
+(:mod:`sitl_plant.sensors`); the schema itself is :mod:`sitl_plant.schema`.
 This module checks the plant's sections; the ``[firmware]`` table belongs to the firmware, which
 checks it against its own parameter table when it reads the same file
 (:func:`fc_firmware.config.load_firmware_table`; ``quadsitl run`` and ``up`` check both sides
@@ -32,17 +35,14 @@ Example::
 from __future__ import annotations
 
 import importlib.resources
-import math
 import tomllib
 from dataclasses import dataclass, field, fields as dc_fields
 from pathlib import Path
 from typing import Any
 
+from sitl_plant import sensors as sensors_mod
 from sitl_plant.model import PlantParams
-
-
-class ScenarioError(ValueError):
-    """A scenario file that cannot be used; the message names file, key and allowed values."""
+from sitl_plant.schema import Key, ScenarioError, check_table
 
 
 def shipped_dir() -> Path:
@@ -68,52 +68,6 @@ def resolve(name: str | Path) -> Path:
     raise ScenarioError(f"{name}: no such file, nor a shipped scenario ({', '.join(shipped())})")
 
 
-@dataclass(frozen=True)
-class Key:
-    """One allowed key: type, inclusive range (numbers) or choices (strings), vector length."""
-
-    name: str
-    kind: type
-    lo: float = -math.inf
-    hi: float = math.inf
-    length: int = 0          # > 0: a list of that many numbers
-    choices: tuple[str, ...] = ()
-    desc: str = ""
-
-
-def _check_number(where: str, v: Any, k: Key) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ScenarioError(f"{where}: expected a number, got {type(v).__name__} {v!r}")
-    if k.kind is int and not isinstance(v, int):
-        raise ScenarioError(f"{where}: expected an integer, got {v!r}")
-    if not math.isfinite(v) or not k.lo <= v <= k.hi:
-        raise ScenarioError(f"{where} = {v!r}: outside allowed range [{k.lo:g}, {k.hi:g}]")
-    return v
-
-
-def check_table(path: str, section: str, data: Any, keys: list[Key]) -> dict[str, Any]:
-    """Validate one TOML table against ``keys``; return it (values unchanged)."""
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{path}: [{section}] must be a table, got {type(data).__name__}")
-    allowed = {k.name: k for k in keys}
-    for name, v in data.items():
-        where = f"{path}: [{section}] {name}"
-        k = allowed.get(name)
-        if k is None:
-            raise ScenarioError(f"{path}: [{section}] unknown key {name!r}; allowed: {', '.join(sorted(allowed))}")
-        if k.length:
-            if not isinstance(v, list) or len(v) != k.length:
-                raise ScenarioError(f"{where}: expected a list of {k.length} numbers, got {v!r}")
-            for i, vi in enumerate(v):
-                _check_number(f"{where}[{i}]", vi, k)
-        elif k.kind is str:
-            if not isinstance(v, str) or (k.choices and v not in k.choices):
-                raise ScenarioError(f"{where} = {v!r}: expected one of {', '.join(k.choices) or 'a string'}")
-        else:
-            _check_number(where, v, k)
-    return data
-
-
 _PLANT_RANGES = {  # name: (lo, hi)
     "mass_kg": (1e-3, 100.0), "arm_length_m": (1e-3, 10.0),
     "jx_kg_m2": (1e-5, 10.0), "jy_kg_m2": (1e-5, 10.0), "jz_kg_m2": (1e-5, 10.0), "jr_kg_m2": (0.0, 1.0),
@@ -130,15 +84,17 @@ SCENARIO_KEYS = [Key("name", str), Key("duration_s", float, 1e-3, 1e7), Key("see
 INITIAL_KEYS = [Key("roll_deg", float, -180, 180), Key("pitch_deg", float, -90, 90), Key("yaw_deg", float, -180, 180),
                 Key("position_m", float, -1e6, 1e6, length=3), Key("velocity_m_s", float, -1e3, 1e3, length=3),
                 Key("rate_rad_s", float, -100, 100, length=3)]
-SENSOR_KEYS = [Key("gyro_noise_rad_s", float, 0, 10), Key("gyro_bias_rad_s", float, -10, 10, length=3),
-               Key("accel_noise_m_s2", float, 0, 100), Key("accel_bias_m_s2", float, -100, 100, length=3),
-               Key("attitude_noise_rad", float, 0, 1), Key("position_noise_m", float, 0, 100)]
-EVENT_TYPES = ("inertia", "torque", "motor_fault")
-EVENT_KEYS = {
-    "inertia": [Key("jx_kg_m2", float, 1e-5, 10.0), Key("jy_kg_m2", float, 1e-5, 10.0), Key("jz_kg_m2", float, 1e-5, 10.0)],
+SENSOR_KEYS = sensors_mod.KEYS              # flat [sensors] keys; sub-tables [sensors.imu] ...: SENSOR_TABLES
+SENSOR_TABLES = sensors_mod.TABLES
+PLANT_EVENT_KEYS = {
+    "inertia": [Key("jx_kg_m2", float, 1e-5, 10.0, optional=True), Key("jy_kg_m2", float, 1e-5, 10.0, optional=True),
+                Key("jz_kg_m2", float, 1e-5, 10.0, optional=True)],
     "torque": [Key("torque_nm", float, -100, 100, length=3)],
     "motor_fault": [Key("motor", int, 1, 4), Key("thrust_scale", float, 0.0, 1.0)],
 }
+SENSOR_EVENT_KEYS = sensors_mod.EVENT_KEYS   # sensor faults: applied by sitl_plant.sensors
+EVENT_KEYS = {**PLANT_EVENT_KEYS, **SENSOR_EVENT_KEYS}
+EVENT_TYPES = tuple(EVENT_KEYS)
 SECTIONS = ("scenario", "plant", "initial", "sensors", "events", "firmware")
 
 
@@ -147,6 +103,23 @@ class Event:
     time_us: int
     kind: str
     values: dict[str, Any]
+
+
+class EventQueue:
+    """Timed events in file order within a time; each is taken once, at the first sample at or after its time."""
+
+    def __init__(self, events) -> None:
+        self._events: list[Event] = sorted(events, key=lambda e: e.time_us)
+        self._next = 0
+
+    def due(self, time_us: int) -> list[Event]:
+        """The events due at or before ``time_us`` not taken yet, in order."""
+        events, first = self._events, self._next
+        n = first
+        while n < len(events) and events[n].time_us <= time_us:
+            n += 1
+        self._next = n
+        return events[first:n]
 
 
 @dataclass(frozen=True)
@@ -167,6 +140,22 @@ class Scenario:
     @property
     def duration_us(self) -> int:
         return round(self.duration_s * 1e6)
+
+
+def check_sensors(path: str, data: Any) -> dict[str, Any]:
+    """Validate ``[sensors]``: its flat keys and its sub-tables ``[sensors.imu]``, ``[sensors.baro]``, ..."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{path}: [sensors] must be a table, got {type(data).__name__}")
+    flat = {k: v for k, v in data.items() if k not in SENSOR_TABLES}
+    for name, v in flat.items():
+        if isinstance(v, dict):
+            raise ScenarioError(f"{path}: unknown section [sensors.{name}]; allowed: "
+                                f"{', '.join(f'sensors.{t}' for t in SENSOR_TABLES)}")
+    check_table(path, "sensors", flat, SENSOR_KEYS)
+    for name, keys in SENSOR_TABLES.items():
+        if name in data:
+            check_table(path, f"sensors.{name}", data[name], keys)
+    return data
 
 
 def load(path: str | Path) -> Scenario:
@@ -194,7 +183,7 @@ def parse(data: dict[str, Any], path: str = "<scenario>") -> Scenario:
     ground = pl.pop("ground_z_m", None)
     plant = PlantParams(**{k: float(v) for k, v in pl.items()})
     initial = check_table(path, "initial", data.get("initial", {}), INITIAL_KEYS)
-    sensors = check_table(path, "sensors", data.get("sensors", {}), SENSOR_KEYS)
+    sensors = check_sensors(path, data.get("sensors", {}))
     raw_events = data.get("events", [])
     if not isinstance(raw_events, list):
         raise ScenarioError(f"{path}: events must be an array of tables ([[events]])")
@@ -210,7 +199,7 @@ def parse(data: dict[str, Any], path: str = "<scenario>") -> Scenario:
             raise ScenarioError(f"{path}: [{section}] missing key 't_s' (event time in s)")
         keys = [Key("t_s", float, 0.0, 1e7), Key("type", str, choices=EVENT_TYPES)] + EVENT_KEYS[kind]
         check_table(path, section, ev, keys)
-        missing = [k.name for k in EVENT_KEYS[kind] if kind != "inertia" and k.name not in ev]
+        missing = [k.name for k in EVENT_KEYS[kind] if not k.optional and k.name not in ev]
         if missing:
             raise ScenarioError(f"{path}: [{section}] ({kind}) missing key(s) {', '.join(missing)}")
         values = {k: v for k, v in ev.items() if k not in ("t_s", "type")}

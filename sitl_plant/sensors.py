@@ -1,80 +1,91 @@
-"""Sensor models: body-frame gyro, accelerometer (specific force), magnetometer, and the measured
-attitude and position sent in HIL_STATE_QUATERNION. Optional seeded Gaussian noise and bias.
-The barometer (pressure, pressure altitude, temperature) follows from the measured position's altitude
-above sea level (``hil_link.sample_messages``, ISA model in ``atmosphere``).
+"""The vehicle's sensors: what one sample measures, for HIL_SENSOR, HIL_GPS and HIL_STATE_QUATERNION.
+
+* HIL_STATE_QUATERNION: the ground truth with the optional legacy truth-mode noise
+  (:mod:`sitl_plant.truth`; the flat ``[sensors]`` keys).
+* HIL_SENSOR: the realistic models, on by default with PX4's SITL figures: gyroscope and
+  accelerometer (:mod:`sitl_plant.imu`), magnetometer (:mod:`sitl_plant.mag`), barometer
+  (:mod:`sitl_plant.baro`), each with its own seeded noise stream (:mod:`sitl_plant.noise`).
+* HIL_GPS: the GPS receiver (:mod:`sitl_plant.gps`), on the samples where a fix is due.
+
+``[sensors] model = "ideal"`` makes the defaults of the realistic models error-free (the truth,
+no delay); keys in ``[sensors.imu]``, ``[sensors.baro]``, ``[sensors.mag]`` and
+``[sensors.gps]`` override the defaults of either model. Fault events (``gyro_bias_step``,
+``accel_clipping``, ``baro_fault``, ``gps_fault``, ``mag_disturbance``) change a model from the
+sample they are due at. Pure (no I/O, no clocks).
 """
 from __future__ import annotations
 
-import math
-from typing import NamedTuple, Sequence
+from typing import Any, Callable, NamedTuple, Sequence
 
-import numpy as np
-
+from simlink.geo import PX4_SITL_HOME
 from simlink.rotation import rotation_matrix
 
+from sitl_plant import baro, gps, imu, mag, truth
+from sitl_plant.baro import BaroReading
+from sitl_plant.gps import GpsFix
 from sitl_plant.model import PX, PZ, Q0, Q3, VX, VZ, WX, WZ
+from sitl_plant.schema import Key
+from sitl_plant.truth import TruthState
 
-#: Earth field in NED [gauss] (roughly central Europe)
-MAG_NED_GAUSS = (0.21, 0.015, 0.43)
+#: the altitude of the NED origin [m AMSL] (PX4's SITL home)
+HOME_ALT_M = PX4_SITL_HOME.alt_m
 
-
-class Measurement(NamedTuple):       # one per sample: a light immutable tuple
-    gyro_rad_s: tuple[float, ...]          # body (x, y, z)
-    accel_m_s2: tuple[float, ...]          # specific force, body
-    mag_gauss: tuple[float, ...]           # body
-    q: tuple[float, ...]                   # attitude quaternion (q0 scalar), body -> NED
-    position_ned_m: tuple[float, ...]
-    velocity_ned_m_s: tuple[float, ...]
-    accel_ned_m_s2: tuple[float, ...]
-
-
-def _body(R, v):
-    """R^T v: inertial vector into the body frame."""
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
-    x, y, z = v
-    return (r00 * x + r10 * y + r20 * z, r01 * x + r11 * y + r21 * z, r02 * x + r12 * y + r22 * z)
+MODELS = ("realistic", "ideal")
+#: the flat [sensors] keys: the legacy truth-mode noise, and the choice of model
+KEYS = truth.KEYS + [Key("model", str, choices=MODELS,
+                         desc="realistic (PX4's SITL noise figures, the default) or ideal (error-free) defaults")]
+#: the sub-tables [sensors.NAME] and their keys
+TABLES: dict[str, list[Key]] = {"imu": imu.KEYS, "baro": baro.KEYS, "mag": mag.KEYS, "gps": gps.KEYS}
+#: the sensor fault events and their keys, by event type
+EVENT_KEYS: dict[str, list[Key]] = {**imu.EVENT_KEYS, **baro.EVENT_KEYS, **gps.EVENT_KEYS, **mag.EVENT_KEYS}
 
 
-def _quat_mul(a, b):
-    a0, a1, a2, a3 = a
-    b0, b1, b2, b3 = b
-    return (a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3, a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
-            a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1, a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0)
+class SensorSample(NamedTuple):
+    """Everything one sample measures."""
+
+    truth: TruthState                         # HIL_STATE_QUATERNION
+    gyro_rad_s: tuple[float, float, float]    # HIL_SENSOR, body frame
+    accel_m_s2: tuple[float, float, float]    # specific force, body frame
+    mag_gauss: tuple[float, float, float]     # body frame
+    baro: BaroReading
+    gps: GpsFix | None                        # HIL_GPS, when a fix is sent at this sample
 
 
 class Sensors:
-    """Measures the true state; noise from a seeded generator, so runs are reproducible."""
+    """All sensor models of one vehicle, configured by a validated ``[sensors]`` table."""
 
-    def __init__(self, config: dict, seed: int) -> None:
-        self.gyro_noise = float(config.get("gyro_noise_rad_s", 0.0))
-        self.gyro_bias = tuple(float(c) for c in config.get("gyro_bias_rad_s", (0.0, 0.0, 0.0)))
-        self.accel_noise = float(config.get("accel_noise_m_s2", 0.0))
-        self.accel_bias = tuple(float(c) for c in config.get("accel_bias_m_s2", (0.0, 0.0, 0.0)))
-        self.att_noise = float(config.get("attitude_noise_rad", 0.0))
-        self.pos_noise = float(config.get("position_noise_m", 0.0))
-        self.noisy = any((self.gyro_noise, self.accel_noise, self.att_noise, self.pos_noise))
-        self._rng = np.random.default_rng(seed)
+    def __init__(self, config: dict[str, Any], seed: int, period_us: int) -> None:
+        ideal = config.get("model", "realistic") == "ideal"
+        period_s = period_us * 1e-6
+        self.truth = truth.TruthNoise(config, seed)
+        self.imu = imu.Imu(imu.config(config.get("imu", {}), ideal), seed, period_s)
+        self.mag = mag.Mag(mag.config(config.get("mag", {}), ideal), seed, period_s)
+        self.baro = baro.Baro(baro.config(config.get("baro", {}), ideal), seed, period_s)
+        self.gps = gps.Gps(gps.config(config.get("gps", {}), ideal), seed, period_us)
+        self._appliers: dict[str, Callable[[str, dict[str, Any]], str]] = {}
+        for model, kinds in ((self.imu, imu.EVENT_KEYS), (self.baro, baro.EVENT_KEYS), (self.gps, gps.EVENT_KEYS),
+                             (self.mag, mag.EVENT_KEYS)):
+            self._appliers.update(dict.fromkeys(kinds, model.apply))
 
-    def _noise(self, std: float, n: int) -> Sequence[float]:
-        if std == 0.0:
-            return (0.0,) * n
-        return self._rng.normal(0.0, std, n).tolist()
+    def apply(self, kind: str, values: dict[str, Any]) -> str:
+        """A sensor fault event (a kind of :data:`EVENT_KEYS`); the text reported for it."""
+        return self._appliers[kind](kind, values)
 
-    def measure(self, x: Sequence[float], xdot: Sequence[float], gravity_m_s2: float) -> Measurement:
-        q = tuple(x[Q0:Q3 + 1])
-        R = rotation_matrix(*q)
-        acc_ned = tuple(xdot[VX:VZ + 1])
-        specific = _body(R, (acc_ned[0], acc_ned[1], acc_ned[2] - gravity_m_s2))
-        gn = self._noise(self.gyro_noise, 3)
-        an = self._noise(self.accel_noise, 3)
-        gyro = tuple(w + b + n for w, b, n in zip(x[WX:WZ + 1], self.gyro_bias, gn))
-        accel = tuple(f + b + n for f, b, n in zip(specific, self.accel_bias, an))
-        if self.att_noise:
-            rx, ry, rz = self._noise(self.att_noise, 3)  # small body rotation, first order
-            dq = (1.0, 0.5 * rx, 0.5 * ry, 0.5 * rz)
-            qm = _quat_mul(q, dq)
-            n = math.sqrt(sum(c * c for c in qm))
-            q = tuple(c / n for c in qm)
-        pos = tuple(p + n for p, n in zip(x[PX:PZ + 1], self._noise(self.pos_noise, 3)))
-        return Measurement(gyro_rad_s=gyro, accel_m_s2=accel, mag_gauss=_body(R, MAG_NED_GAUSS),
-                           q=q, position_ned_m=pos, velocity_ned_m_s=tuple(x[VX:VZ + 1]), accel_ned_m_s2=acc_ned)
+    def measure(self, time_us: int, x: Sequence[float], xdot: Sequence[float], accel_ned_m_s2: Sequence[float],
+                gravity_m_s2: float) -> SensorSample:
+        """The sample at ``time_us`` of state ``x`` with derivative ``xdot`` (HIL_STATE_QUATERNION's
+        accelerations) and actual acceleration ``accel_ned_m_s2`` (the accelerometer's: with the
+        ground's reaction, :attr:`sitl_plant.vehicle.Vehicle.accel_ned_m_s2`)."""
+        q0, q1, q2, q3 = x[Q0:Q3 + 1]
+        R = rotation_matrix(q0, q1, q2, q3)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+        an, ae, ad = accel_ned_m_s2
+        ad -= gravity_m_s2                                 # specific force (NED), into the body frame: R^T f
+        accel = self.imu.accel.measure(r00 * an + r10 * ae + r20 * ad, r01 * an + r11 * ae + r21 * ad,
+                                       r02 * an + r12 * ae + r22 * ad)
+        wx, wy, wz = x[WX:WZ + 1]
+        gyro = self.imu.gyro.measure(wx, wy, wz)
+        position = tuple(x[PX:PZ + 1])
+        return SensorSample(self.truth.measure(x, xdot), gyro, accel, self.mag.measure(R),
+                            self.baro.measure(HOME_ALT_M - x[PZ]),
+                            self.gps.sample(time_us, position, tuple(x[VX:VZ + 1])))

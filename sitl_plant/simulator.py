@@ -4,8 +4,8 @@
 :meth:`Simulator.sample`'s messages over the HIL link and feeds the decoded answer to
 :meth:`Simulator.command`; the in-process engine (``gcs_tools.engine``) hands the same messages to
 the firmware through :func:`simlink.wire.through_wire` (the values the wire would deliver) and back.
-Scenario events are applied at the sample time and told to the firmware as STATUSTEXT after
-the sample, so its log shows them.
+Scenario events (the plant's and the sensor faults) are applied at the sample time, before the
+sample is measured, and told to the firmware as STATUSTEXT after the sample, so its log shows them.
 """
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from simlink.framing import statustext
 
 from sitl_plant.hil_link import CommandCheck, sample_messages
-from sitl_plant.scenario import Scenario
+from sitl_plant.scenario import PLANT_EVENT_KEYS, Event, EventQueue, Scenario
 from sitl_plant.sensors import Sensors
 from sitl_plant.vehicle import AppliedEvent, Vehicle
 
@@ -25,7 +25,7 @@ class SampleOut(NamedTuple):
     """One sample: the HIL messages (sent in this order), then the event texts."""
 
     time_us: int
-    messages: tuple            # HIL_SENSOR, HIL_STATE_QUATERNION (hil_link's contract)
+    messages: tuple            # HIL_SENSOR, [HIL_GPS when a fix is due,] HIL_STATE_QUATERNION (hil_link's contract)
     texts: tuple               # STATUSTEXT chunks of the events applied at this sample
     events: tuple[AppliedEvent, ...]
 
@@ -35,7 +35,8 @@ class Simulator:
 
     def __init__(self, sc: Scenario) -> None:
         self.vehicle = Vehicle(sc)
-        self.sensors = Sensors(sc.sensors, sc.seed)
+        self.sensors = Sensors(sc.sensors, sc.seed, sc.sample_period_us)
+        self._events = EventQueue(sc.events)
         self.check = CommandCheck()
         self.events_applied = 0
 
@@ -46,13 +47,19 @@ class Simulator:
     def sample(self) -> SampleOut:
         """Apply the events due now, measure, and encode the sample's messages."""
         v = self.vehicle
-        events = tuple(v.apply_events())
+        t_us = v.time_us
+        events = tuple(AppliedEvent(t_us, self._apply(ev)) for ev in self._events.due(t_us))
         texts: list = []
         for ev in events:
             self.events_applied += 1
             texts += statustext(mavlink2.MAV_SEVERITY_NOTICE, f"plant event: {ev.text}", self.events_applied)
-        m = self.sensors.measure(v.x, v.xdot, v.params.gravity_m_s2)
-        return SampleOut(v.time_us, sample_messages(v.time_us, m), tuple(texts), events)
+        m = self.sensors.measure(t_us, v.x, v.xdot, v.accel_ned_m_s2, v.params.gravity_m_s2)
+        return SampleOut(t_us, sample_messages(t_us, m), tuple(texts), events)
+
+    def _apply(self, ev: Event) -> str:
+        if ev.kind in PLANT_EVENT_KEYS:
+            return self.vehicle.apply(ev)
+        return self.sensors.apply(ev.kind, ev.values)
 
     def command(self, msg) -> str | None:
         """Take a HIL_ACTUATOR_CONTROLS; a warning text when it was rejected or clamped."""

@@ -9,7 +9,7 @@ from simlink.rotation import euler_to_quat
 
 from sitl_plant.integrator import integrate
 from sitl_plant.model import PZ, VX, VZ, WX, WZ, PlantParams, STATE_SIZE, derivative, virtual_inputs
-from sitl_plant.scenario import Event, Scenario
+from sitl_plant.scenario import PLANT_EVENT_KEYS, Event, EventQueue, Scenario
 
 
 @dataclass
@@ -37,29 +37,41 @@ class Vehicle:
         assert len(self.x) == STATE_SIZE
         self.torque_nm: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.thrust_scale: list[float] = [1.0, 1.0, 1.0, 1.0]
-        self._events = list(scenario.events)
+        self._events = EventQueue(ev for ev in scenario.events if ev.kind in PLANT_EVENT_KEYS)
         self.omega_rad_s: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
         self.xdot: list[float] = derivative(self.x, (0.0,) * 5, self.params, self.torque_nm)
 
     def apply_events(self) -> list[AppliedEvent]:
-        """Apply every event due at or before the current time; return what happened."""
-        done = []
-        while self._events and self._events[0].time_us <= self.time_us:
-            ev: Event = self._events.pop(0)
-            v = ev.values
-            if ev.kind == "inertia":
-                self.params = self.params.with_inertia(v.get("jx_kg_m2"), v.get("jy_kg_m2"), v.get("jz_kg_m2"))
-                text = (f"inertia Jx={self.params.jx_kg_m2:g} Jy={self.params.jy_kg_m2:g} "
-                        f"Jz={self.params.jz_kg_m2:g}")
-            elif ev.kind == "torque":
-                tx, ty, tz = (float(c) for c in v["torque_nm"])
-                self.torque_nm = (tx, ty, tz)
-                text = "torque " + " ".join(f"{c:g}" for c in self.torque_nm) + " Nm"
-            else:
-                self.thrust_scale[v["motor"] - 1] = float(v["thrust_scale"])
-                text = f"motor {v['motor']} thrust x{v['thrust_scale']:g}"
-            done.append(AppliedEvent(self.time_us, text))
-        return done
+        """Apply every plant event due at or before the current time; return what happened.
+
+        (The simulator takes the events itself, plant and sensor kinds alike, and calls :meth:`apply`.)"""
+        return [AppliedEvent(self.time_us, self.apply(ev)) for ev in self._events.due(self.time_us)]
+
+    def apply(self, ev: Event) -> str:
+        """Apply one plant event (a kind of ``scenario.PLANT_EVENT_KEYS``); the text reported for it."""
+        v = ev.values
+        if ev.kind == "inertia":
+            self.params = self.params.with_inertia(v.get("jx_kg_m2"), v.get("jy_kg_m2"), v.get("jz_kg_m2"))
+            return f"inertia Jx={self.params.jx_kg_m2:g} Jy={self.params.jy_kg_m2:g} Jz={self.params.jz_kg_m2:g}"
+        if ev.kind == "torque":
+            tx, ty, tz = (float(c) for c in v["torque_nm"])
+            self.torque_nm = (tx, ty, tz)
+            return "torque " + " ".join(f"{c:g}" for c in self.torque_nm) + " Nm"
+        self.thrust_scale[v["motor"] - 1] = float(v["thrust_scale"])
+        return f"motor {v['motor']} thrust x{v['thrust_scale']:g}"
+
+    @property
+    def resting(self) -> bool:
+        """On the ground with the net force pressing it down: the ground holds it still."""
+        return self.ground_z_m is not None and self.x[PZ] >= self.ground_z_m and self.xdot[VZ] >= 0.0
+
+    @property
+    def accel_ned_m_s2(self) -> tuple[float, float, float]:
+        """The vehicle's actual acceleration [m/s^2 NED]: the model's, or zero while it rests on the ground
+        (the ground's reaction, which ``xdot`` does not include: the accelerometer then reads -g)."""
+        if self.resting:
+            return (0.0, 0.0, 0.0)
+        return (self.xdot[VX], self.xdot[VX + 1], self.xdot[VZ])
 
     def _ground_contact(self) -> None:
         """Flat rigid ground with full friction: resting on it, the vehicle does not move or turn.

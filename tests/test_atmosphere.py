@@ -57,8 +57,9 @@ def test_hil_sensor_barometer_is_consistent_with_the_sample_altitude(ned_z_m):
     x = [0.0] * 13
     x[Q0] = 1.0
     x[PZ] = ned_z_m
-    m = Sensors({}, seed=1).measure(x, [0.0] * 13, 9.81)
-    sensor, state = (on_the_wire(msg) for msg in sample_messages(10_000, m))
+    m = Sensors({"model": "ideal"}, seed=1, period_us=10_000).measure(0, x, [0.0] * 13, (0.0, 0.0, 0.0), 9.81)
+    by_type = {msg.get_type(): on_the_wire(msg) for msg in sample_messages(0, m)}
+    sensor, state = by_type["HIL_SENSOR"], by_type["HIL_STATE_QUATERNION"]
     assert sensor.pressure_alt == pytest.approx(isa.altitude_amsl_m_from_pressure_hpa(sensor.abs_pressure), abs=0.1)
     assert sensor.pressure_alt == pytest.approx(state.alt / 1000.0, abs=0.01)
     assert sensor.temperature == pytest.approx(isa.temperature_c(sensor.pressure_alt), abs=0.01)
