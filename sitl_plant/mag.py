@@ -67,6 +67,7 @@ class Mag:
         self.disturbance_body = cfg.disturbance_gauss
 
     def measure(self, R) -> tuple[float, float, float]:
+        """The reading at attitude R (body to NED, rows of a 3x3 matrix)."""
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
         x, y, z = self.field_ned
         dx, dy, dz = self.disturbance_body

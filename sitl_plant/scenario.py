@@ -115,6 +115,8 @@ class EventQueue:
     def due(self, time_us: int) -> list[Event]:
         """The events due at or before ``time_us`` not taken yet, in order."""
         events, first = self._events, self._next
+        if first == len(events) or events[first].time_us > time_us:
+            return []                       # the usual sample: nothing due
         n = first
         while n < len(events) and events[n].time_us <= time_us:
             n += 1
