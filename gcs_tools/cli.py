@@ -10,7 +10,9 @@ def main(argv: list[str] | None = None) -> int:
     from sitl_plant import main as plant_main
 
     from gcs_tools import bridge as bridge_mod
+    from gcs_tools import check as check_mod
     from gcs_tools import client
+    from gcs_tools import logexport
     from gcs_tools import plot as plot_mod
     from gcs_tools import run as run_mod
     from gcs_tools import up as up_mod
@@ -26,6 +28,10 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("run", help="fly a scenario: plant + firmware as separate processes", description=run_mod.__doc__)
     run_mod.add_arguments(p)
     p.set_defaults(func=run_mod.main)
+    p = sub.add_parser("check", help="fly scenarios in parallel and judge their [[expect]] tables (CI reports)",
+                       description=check_mod.__doc__)
+    check_mod.add_arguments(p)
+    p.set_defaults(func=check_mod.main)
     p = sub.add_parser("up", help="long-running headless SITL vehicles for ground stations", description=up_mod.__doc__)
     up_mod.add_arguments(p)
     p.set_defaults(func=up_mod.main)
@@ -37,6 +43,9 @@ def main(argv: list[str] | None = None) -> int:
                        description=plot_mod.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     plot_mod.add_arguments(p)
     p.set_defaults(func=plot_mod.main)
+    p = sub.add_parser("log", help="export firmware logs as CSV, Parquet or ULog (log export LOG --format F)",
+                       description=logexport.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    logexport.add_arguments(p)
     client.add_subcommands(sub)
     args = ap.parse_args(argv)
     if args.command == "watch" and args.zenoh:
