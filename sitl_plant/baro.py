@@ -31,13 +31,13 @@ class BaroConfig(NamedTuple):
 REALISTIC = BaroConfig()
 IDEAL = BaroConfig(noise_pa=0.0, drift_pa_s=0.0)
 
-KEYS = [
+KEYS: list[Key] = [
     Key("noise_pa", float, 0.0, 1000.0, unit="Pa", desc="white pressure noise, standard deviation per sample"),
     Key("drift_pa_s", float, -100.0, 100.0, unit="Pa/s", desc="linear pressure drift (pressure error = rate * t)"),
 ]
 
 FAULTS = ("none", "freeze", "nan")
-EVENT_KEYS = {"baro_fault": [Key("fault", str, choices=FAULTS, desc="none (working), freeze or nan")]}
+EVENT_KEYS: dict[str, list[Key]] = {"baro_fault": [Key("fault", str, choices=FAULTS, desc="none (working), freeze or nan")]}
 
 
 class BaroReading(NamedTuple):

@@ -49,7 +49,7 @@ REALISTIC = GpsConfig()
 IDEAL = REALISTIC._replace(delay_s=0.0, horizontal_noise_m=0.0, vertical_noise_m=0.0,
                            horizontal_velocity_noise_m_s=0.0, vertical_velocity_noise_m_s=0.0)
 
-KEYS = [
+KEYS: list[Key] = [
     Key("rate_hz", float, 1.0, 50.0, unit="Hz", desc="fixes per second (at most one per sample)"),
     Key("delay_s", float, 0.0, 1.0, unit="s", desc="age of the reported state when sent (whole sample periods)"),
     Key("horizontal_noise_m", float, 0.0, 100.0, unit="m", desc="north and east position noise, std per fix"),
@@ -63,7 +63,7 @@ KEYS = [
 ]
 
 FAULTS = ("none", "lost", "no_fix")
-EVENT_KEYS = {"gps_fault": [Key("fault", str, choices=FAULTS, desc="none (working), lost or no_fix")]}
+EVENT_KEYS: dict[str, list[Key]] = {"gps_fault": [Key("fault", str, choices=FAULTS, desc="none (working), lost or no_fix")]}
 
 
 class GpsFix(NamedTuple):

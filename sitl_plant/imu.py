@@ -43,7 +43,7 @@ IDEAL = REALISTIC._replace(gyro_noise_density_rad_s_rthz=0.0, gyro_random_walk_r
                            gyro_turn_on_bias_sigma_rad_s=0.0, accel_noise_density_m_s2_rthz=0.0,
                            accel_random_walk_m_s3_rthz=0.0, accel_turn_on_bias_sigma_m_s2=0.0)
 
-KEYS = [
+KEYS: list[Key] = [
     Key("gyro_noise_density_rad_s_rthz", float, 0.0, 1.0, unit="rad/s/sqrt(Hz)",
         desc="gyro white noise density (std per sample = density * sqrt(sample rate))"),
     Key("gyro_random_walk_rad_s2_rthz", float, 0.0, 1.0, unit="rad/s^2/sqrt(Hz)", desc="gyro bias random walk"),
@@ -63,7 +63,7 @@ KEYS = [
     Key("accel_range_m_s2", float, 1.0, 10_000.0, unit="m/s^2", desc="accelerometer full scale: readings clip at +-range"),
 ]
 
-EVENT_KEYS = {
+EVENT_KEYS: dict[str, list[Key]] = {
     "gyro_bias_step": [Key("bias_rad_s", float, -10.0, 10.0, length=3, unit="rad/s",
                            desc="added to the gyro bias from now on")],
     "accel_clipping": [Key("range_m_s2", float, 1.0, 10_000.0, unit="m/s^2",

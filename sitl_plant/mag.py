@@ -33,7 +33,7 @@ class MagConfig(NamedTuple):
 REALISTIC = MagConfig()
 IDEAL = REALISTIC._replace(noise_density_gauss_rthz=0.0, random_walk_gauss_s_rthz=0.0)
 
-KEYS = [
+KEYS: list[Key] = [
     Key("noise_density_gauss_rthz", float, 0.0, 1.0, unit="gauss/sqrt(Hz)", desc="white noise density"),
     Key("random_walk_gauss_s_rthz", float, 0.0, 1.0, unit="gauss/s/sqrt(Hz)", desc="bias random walk"),
     Key("bias_correlation_time_s", float, 0.0, 1e7, unit="s", desc="bias correlation time; 0: pure random walk"),
@@ -43,7 +43,7 @@ KEYS = [
 ]
 
 FRAMES = ("body", "ned")
-EVENT_KEYS = {
+EVENT_KEYS: dict[str, list[Key]] = {
     "mag_disturbance": [Key("field_gauss", float, -10.0, 10.0, length=3, unit="gauss",
                             desc="the extra field from now on (replaces that frame's previous one)"),
                         Key("frame", str, choices=FRAMES, optional=True, desc="body (default) or ned")],

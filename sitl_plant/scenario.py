@@ -86,15 +86,15 @@ SCENARIO_KEYS = [Key("name", str), Key("duration_s", float, 1e-3, 1e7), Key("see
 INITIAL_KEYS = [Key("roll_deg", float, -180, 180), Key("pitch_deg", float, -90, 90), Key("yaw_deg", float, -180, 180),
                 Key("position_m", float, -1e6, 1e6, length=3), Key("velocity_m_s", float, -1e3, 1e3, length=3),
                 Key("rate_rad_s", float, -100, 100, length=3)]
-SENSOR_KEYS = sensors_mod.KEYS              # flat [sensors] keys; sub-tables [sensors.imu] ...: SENSOR_TABLES
-SENSOR_TABLES = sensors_mod.TABLES
+SENSOR_KEYS: list[Key] = sensors_mod.KEYS              # flat [sensors] keys; sub-tables [sensors.imu] ...: SENSOR_TABLES
+SENSOR_TABLES: dict[str, list[Key]] = sensors_mod.TABLES
 PLANT_EVENT_KEYS = {
     "inertia": [Key("jx_kg_m2", float, 1e-5, 10.0, optional=True), Key("jy_kg_m2", float, 1e-5, 10.0, optional=True),
                 Key("jz_kg_m2", float, 1e-5, 10.0, optional=True)],
     "torque": [Key("torque_nm", float, -100, 100, length=3)],
     "motor_fault": [Key("motor", int, 1, 4), Key("thrust_scale", float, 0.0, 1.0)],
 }
-SENSOR_EVENT_KEYS = sensors_mod.EVENT_KEYS   # sensor faults: applied by sitl_plant.sensors
+SENSOR_EVENT_KEYS: dict[str, list[Key]] = sensors_mod.EVENT_KEYS   # sensor faults: applied by sitl_plant.sensors
 EVENT_KEYS = {**PLANT_EVENT_KEYS, **SENSOR_EVENT_KEYS}
 EVENT_TYPES = tuple(EVENT_KEYS)
 SECTIONS = ("scenario", "plant", "initial", "sensors", "events", "firmware", "expect")

@@ -32,7 +32,7 @@ HOME_ALT_M = PX4_SITL_HOME.alt_m
 
 MODELS = ("realistic", "ideal")
 #: the flat [sensors] keys: the legacy truth-mode noise, and the choice of model
-KEYS = truth.KEYS + [Key("model", str, choices=MODELS,
+KEYS: list[Key] = truth.KEYS + [Key("model", str, choices=MODELS,
                          desc="realistic (PX4's SITL noise figures, the default) or ideal (error-free) defaults")]
 #: the sub-tables [sensors.NAME] and their keys
 TABLES: dict[str, list[Key]] = {"imu": imu.KEYS, "baro": baro.KEYS, "mag": mag.KEYS, "gps": gps.KEYS}

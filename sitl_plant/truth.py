@@ -20,7 +20,7 @@ import numpy as np
 from sitl_plant.model import PX, PY, PZ, Q0, Q1, Q2, Q3, VX, VY, VZ, WX, WY, WZ
 from sitl_plant.schema import Key
 
-KEYS = [Key("gyro_noise_rad_s", float, 0, 10, unit="rad/s", desc="HIL_STATE_QUATERNION body rates: white noise std"),
+KEYS: list[Key] = [Key("gyro_noise_rad_s", float, 0, 10, unit="rad/s", desc="HIL_STATE_QUATERNION body rates: white noise std"),
         Key("gyro_bias_rad_s", float, -10, 10, length=3, unit="rad/s", desc="HIL_STATE_QUATERNION body rates: bias"),
         Key("accel_noise_m_s2", float, 0, 100, unit="m/s^2", desc="HIL_STATE_QUATERNION xacc..zacc: white noise std"),
         Key("accel_bias_m_s2", float, -100, 100, length=3, unit="m/s^2", desc="HIL_STATE_QUATERNION xacc..zacc: bias"),
