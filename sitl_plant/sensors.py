@@ -29,6 +29,8 @@ from sitl_plant.truth import TruthState
 
 #: the altitude of the NED origin [m AMSL] (PX4's SITL home)
 HOME_ALT_M = PX4_SITL_HOME.alt_m
+#: the earth's field in NED [gauss] the magnetometer measures by default (:data:`sitl_plant.mag.MAG_NED_GAUSS`)
+MAG_NED_GAUSS = mag.MAG_NED_GAUSS
 
 MODELS = ("realistic", "ideal")
 #: the flat [sensors] keys: the legacy truth-mode noise, and the choice of model
