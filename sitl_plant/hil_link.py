@@ -1,11 +1,10 @@
 """The plant side of the PX4-style HIL link: message contract (encode samples, decode commands).
 
 Plant -> firmware, once per sample, in this order:
-  HIL_SENSOR            time_usec = simulation time [us]; the realistic sensor models (sitl_plant.sensors):
-                        xacc..zacc specific force [m/s^2], xgyro..zgyro [rad/s], xmag..zmag [gauss], all
-                        body frame; abs_pressure [hPa] (ISA pressure at the true altitude HOME_ALT_M - NED z,
-                        with the barometer's noise and drift), pressure_alt [m AMSL] (the ISA altitude of that
-                        pressure), temperature [degC] (ISA, true altitude); fields_updated = 0x1FFF
+  HIL_STATE_QUATERNION  time_usec = simulation time [us]; the ground truth, with the optional legacy truth-mode noise
+                        (sitl_plant.truth): attitude quaternion, body rates [rad/s], lat/lon [degE7] and
+                        alt [mm AMSL] about HOME, NED velocity [cm/s], NED acceleration [mG]. A firmware
+                        flying on the truth (EST_SOURCE 0) runs its iteration on this message.
   HIL_GPS               only on the samples where a fix is due (rate [sensors.gps] rate_hz, from t = 0);
                         same time_usec (when sent); the state measured delay_s earlier, with noise:
                         fix_type (GPS_FIX_TYPE), lat/lon [degE7] and alt [mm AMSL] about HOME (the projection of
@@ -13,10 +12,14 @@ Plant -> firmware, once per sample, in this order:
                         [cm/s], vn/ve/vd [cm/s NED], cog [cdeg, 0..35999] = atan2(ve, vn), satellites_visible,
                         id 0, yaw 0 (none). Without a fix (fix_type < 2): lat/lon/alt and vn/ve/vd 0,
                         eph/epv/vel/cog 65535 (unknown)
-  HIL_STATE_QUATERNION  same time_usec; the ground truth, with the optional legacy truth-mode noise
-                        (sitl_plant.truth): attitude quaternion, body rates [rad/s], lat/lon [degE7] and
-                        alt [mm AMSL] about HOME, NED velocity [cm/s], NED acceleration [mG]. The firmware
-                        runs its iteration on this message, so the sensors of a sample arrive before it.
+  HIL_SENSOR            same time_usec; the realistic sensor models (sitl_plant.sensors):
+                        xacc..zacc specific force [m/s^2], xgyro..zgyro [rad/s], xmag..zmag [gauss], all
+                        body frame; abs_pressure [hPa] (ISA pressure at the true altitude HOME_ALT_M - NED z,
+                        with the barometer's noise and drift), pressure_alt [m AMSL] (the ISA altitude of that
+                        pressure), temperature [degC] (ISA, true altitude); fields_updated = 0x1FFF.
+                        Last: a firmware flying on its own estimate (EST_SOURCE 1) runs its iteration
+                        on it, as PX4's does, with the sample's truth and GPS already received
+                        (RotorPy's order too: state, then sensor)
 Firmware -> plant, once per sample:
   HIL_ACTUATOR_CONTROLS time_usec echoing the sample; controls[0..3] = omega_i / omega_max in [0, 1];
                         mode bit MAV_MODE_FLAG_SAFETY_ARMED; flags bit 0 = lockstep
@@ -67,7 +70,7 @@ def gps_message(fix: GpsFix):
 
 
 def sample_messages(time_us: int, s: SensorSample) -> tuple:
-    """HIL_SENSOR, HIL_GPS (when a fix is sent at this sample) and HIL_STATE_QUATERNION for one sample."""
+    """HIL_STATE_QUATERNION, HIL_GPS (when a fix is sent at this sample) and HIL_SENSOR for one sample."""
     b = s.baro
     sensor = mavlink2.MAVLink_hil_sensor_message(
         time_us, *s.accel_m_s2, *s.gyro_rad_s, *s.mag_gauss, b.abs_pressure_hpa, 0.0, b.pressure_alt_m,
@@ -82,8 +85,8 @@ def sample_messages(time_us: int, s: SensorSample) -> tuple:
         max(-2**31, min(2**31 - 1, alt_mm)), _clip_i16(vn * 100), _clip_i16(ve * 100), _clip_i16(vd * 100),
         0, 0, _clip_i16(an / 9.80665 * 1000), _clip_i16(ae / 9.80665 * 1000), _clip_i16(ad / 9.80665 * 1000))
     if s.gps is None:
-        return sensor, state
-    return sensor, gps_message(s.gps), state
+        return state, sensor
+    return state, gps_message(s.gps), sensor
 
 
 @dataclass

@@ -141,8 +141,11 @@ def test_bad_input_exits_2_before_flying(tmp_path):
 
 
 def test_default_is_the_shipped_scenarios_with_expectations():
+    from sitl_plant import scenario as scenario_mod
     names = [p.stem for p in check_mod.collect([])]
-    assert names == ["fig4", "fig5_1x", "fig5_2x", "fig5_4x", "fig7", "fig7_fixed", "fig9"]
+    assert names == [n for n in scenario_mod.shipped() if scenario_mod.load(scenario_mod.resolve(n)).expect]
+    assert {"fig4", "fig5_1x", "fig5_2x", "fig5_4x", "fig7", "fig7_fixed", "fig9", "default", "flight"} <= set(names)
+    assert "hover" not in names                      # a vehicle for ground stations: no expectations
 
 
 def write_log(path: Path, samples: int) -> None:

@@ -294,12 +294,16 @@ def test_run_does_not_judge_a_flight_shortened_below_a_window(tmp_path):
     assert "max_abs" not in res.stdout
 
 
-def test_shipped_figure_scenarios_carry_expectations_the_firmware_ignores():
-    figures = ("fig4", "fig5_1x", "fig5_2x", "fig5_4x", "fig7", "fig7_fixed", "fig9")
+#: shipped scenarios without expectations: vehicles for ground stations (they last 10^6 s)
+NO_EXPECTATIONS = ("hover",)
+
+
+def test_shipped_scenarios_carry_expectations_the_firmware_ignores():
+    assert {"fig4", "fig5_1x", "fig5_2x", "fig5_4x", "fig7", "fig7_fixed", "fig9"} <= set(scenario_mod.shipped())
     for name in scenario_mod.shipped():
         path = scenario_mod.resolve(name)
         sc = run_mod.validate(path)
-        assert bool(ex.for_scenario(sc)) == (name in figures), name
+        assert bool(ex.for_scenario(sc)) == (name not in NO_EXPECTATIONS), name
         load_firmware_table(make_param_table(), str(path))     # the firmware reads the same file
 
 

@@ -214,11 +214,12 @@ def test_ulog_round_trip(flight, tmp_path, capsys):
     kinds = "".join(k for k, _, _ in msgs)
     assert kinds[0] == "B" and msgs[0][1] == 40 and msgs[0][2][0] == ulog.COMPAT_DEFAULT_PARAMETERS
     first_a = kinds.index("A")
-    assert set(kinds[1:first_a]) == {"F", "I", "P", "Q"} and kinds[first_a:first_a + 3] == "AAA"
-    assert set(kinds[first_a + 3:]) == {"D", "L"}
-    stamps = [struct.unpack_from("<Q", p, 2 if k == "D" else 1)[0] for k, _, p in msgs[first_a + 3:]]
+    n = len(TOPICS)                                   # this flight's log has every array
+    assert set(kinds[1:first_a]) == {"F", "I", "P", "Q"} and kinds[first_a:first_a + n] == "A" * n
+    assert set(kinds[first_a + n:]) == {"D", "L"}
+    stamps = [struct.unpack_from("<Q", p, 2 if k == "D" else 1)[0] for k, _, p in msgs[first_a + n:]]
     assert stamps == sorted(stamps)
-    assert kinds.count("D") == 3 * len(d.time_us) and kinds.count("L") == len(d.statustexts)
+    assert kinds.count("D") == n * len(d.time_us) and kinds.count("L") == len(d.statustexts)
 
 
 def test_ulog_without_scenario_has_no_parameters_and_is_reproducible(flight, tmp_path):

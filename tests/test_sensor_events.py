@@ -138,11 +138,13 @@ def test_gps_in_the_simulator_reports_the_true_position_delay_earlier():
     assert sum("HIL_GPS" in m for m, _, _ in run) == 7
 
 
-def test_a_sample_sends_its_sensors_before_the_state_the_firmware_runs_on():
+def test_a_sample_sends_the_truth_first_and_the_imu_last():
+    """EST_SOURCE 0 runs on HIL_STATE_QUATERNION, EST_SOURCE 1 on HIL_SENSOR (PX4): each finds the
+    rest of its sample already received."""
     run = fly(scenario(), 11)
     orders = [list(m) for m, _, _ in run]
-    assert orders[0] == orders[10] == ["HIL_SENSOR", "HIL_GPS", "HIL_STATE_QUATERNION"]
-    assert orders[5] == ["HIL_SENSOR", "HIL_STATE_QUATERNION"]
+    assert orders[0] == orders[10] == ["HIL_STATE_QUATERNION", "HIL_GPS", "HIL_SENSOR"]
+    assert orders[5] == ["HIL_STATE_QUATERNION", "HIL_SENSOR"]
 
 
 # --- the legacy truth-mode noise and the independence of the streams --------------------------------
