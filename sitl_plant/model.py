@@ -79,11 +79,6 @@ def _inputs(w: Sequence[float], g_u: float, p: PlantParams) -> tuple[float, floa
             p.drag_d_nms2 * _row(p.yaw_terms, w), g_u)
 
 
-def inputs_of(omega_sq: Sequence[float], omega_eff: Sequence[float], p: PlantParams) -> tuple[float, float, float, float, float]:
-    """(u1, u2, u3, u4, g(u)) of the rotors' omega^2 [rad^2/s^2] and (for g(u)) speeds [rad/s], eq. (7)."""
-    return _inputs(omega_sq, sum(s * w for s, w in zip(p.gyro, omega_eff)), p)
-
-
 def virtual_inputs(omega: Sequence[float], p: PlantParams,
                    thrust_scale: Sequence[float] = (1.0, 1.0, 1.0, 1.0)) -> tuple[float, float, float, float, float]:
     """(u1, u2, u3, u4, g(u)) of rotor speeds [rad/s], eq. (7) and g(u) (paper: w1 - w2 + w3 - w4).

@@ -7,8 +7,8 @@ from typing import Sequence
 
 from simlink.rotation import euler_to_quat
 
-from sitl_plant.integrator import integrate, normalise_quaternion, rk4_step
-from sitl_plant.model import PZ, VX, VZ, WX, WZ, PlantParams, STATE_SIZE, derivative, inputs_of, virtual_inputs
+from sitl_plant.integrator import integrate, normalise_quaternion, rk4_step_varying
+from sitl_plant.model import PZ, VX, VZ, WX, WZ, PlantParams, STATE_SIZE, derivative, virtual_inputs
 from sitl_plant.motors import Motors
 from sitl_plant.scenario import PLANT_EVENT_KEYS, Event, EventQueue, Scenario
 
@@ -104,17 +104,17 @@ class Vehicle:
         self.xdot = derivative(self.x, u, self.params, self.torque_nm)
 
     def _step_motors(self, cmd: Sequence[float]) -> tuple[float, float, float, float, float]:
-        """One period through the motor model: each RK4 sub-step with its mean rotor thrusts; returns
-        the virtual inputs of the rotor speeds at the end (for the measured acceleration)."""
+        """One period through the motor model: each RK4 sub-step with the rotor speeds at its stage
+        times; returns the virtual inputs at the end (for the measured acceleration)."""
         assert self.motors is not None
         p, k, h = self.params, self.thrust_scale, self.period_us * 1e-6 / self.substeps
-        roots = [c ** 0.5 for c in k]
         x = self.x
+        u1 = virtual_inputs(self.motors.omega, p, k)
         for _ in range(self.substeps):
-            mean_sq, mean = self.motors.substep(cmd)
-            u = inputs_of([w * s for w, s in zip(mean_sq, k)], [w * r for w, r in zip(mean, roots)], p)
-            x = rk4_step(x, h, u, p, self.torque_nm)
+            _, mid, end = self.motors.substep(cmd)
+            u0, u_mid, u1 = u1, virtual_inputs(mid, p, k), virtual_inputs(end, p, k)
+            x = rk4_step_varying(x, h, u0, u_mid, u1, p, self.torque_nm)
             normalise_quaternion(x)
         self.x = x
         self.omega_rad_s = tuple(self.motors.omega)
-        return virtual_inputs(self.omega_rad_s, p, k)
+        return u1
