@@ -15,6 +15,8 @@ def main(argv: list[str] | None = None) -> int:
     from gcs_tools import logexport
     from gcs_tools import plot as plot_mod
     from gcs_tools import run as run_mod
+    from gcs_tools import sweep as sweep_mod
+    from gcs_tools import sweep_plot
     from gcs_tools import up as up_mod
 
     ap = argparse.ArgumentParser(prog="quadsitl", description="Software-in-the-loop quadrotor with adaptive attitude control.")
@@ -39,6 +41,14 @@ def main(argv: list[str] | None = None) -> int:
                        description=bridge_mod.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     bridge_mod.add_arguments(p)
     p.set_defaults(func=bridge_mod.main)
+    p = sub.add_parser("sweep", help="fly a campaign (parameter sweep, Monte-Carlo) on a Dask cluster",
+                       description=sweep_mod.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sweep_mod.add_arguments(p)
+    p.set_defaults(func=sweep_mod.main)
+    p = sub.add_parser("sweep-plot", help="draw a campaign's results (metric vs axis, heat maps, success rates) to PNG",
+                       description=sweep_plot.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sweep_plot.add_arguments(p)
+    p.set_defaults(func=sweep_plot.main)
     p = sub.add_parser("plot", help="draw the paper's figures (4, 5, 7, 9) from firmware logs to PNG",
                        description=plot_mod.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     plot_mod.add_arguments(p)

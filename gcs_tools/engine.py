@@ -14,16 +14,21 @@ time, and the plant's resend of a lost sample (nothing is lost here).
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 from typing import NamedTuple, Sequence
 
+import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fc_firmware import main as fc_main
 from fc_firmware.config import ConfigError
 from fc_firmware.firmware_process import IGNORED_PLANT_MESSAGES, FirmwareProcess
 from fc_firmware.params import ParamError
+from fc_firmware.flightlog import ARRAYS, CONTROL_ARRAY
+from gcs_tools.logread import FlightData, StatusText
+from simlink.framing import statustext
 from simlink.process import logger, quiet_gc
 from simlink.wire import through_wire
 from sitl_plant import scenario as scenario_mod
@@ -32,6 +37,8 @@ from sitl_plant.simulator import SampleOut, Simulator
 say = logger("engine")
 ANSWER = mavlink2.MAVLink_hil_actuator_controls_message    # what answers a sample (HEARTBEATs are not)
 PLANT_WARNINGS_SHOWN = 10      # plant warnings printed in full; the rest counted
+TIMEOUT_CHECK_SAMPLES = 100    # the wall clock is read every this many samples (when a timeout is set)
+NO_PROGRESS_S = 1e9            # fly_to_memory: a status line only at the start
 
 
 class FlightFailed(RuntimeError):
@@ -73,6 +80,50 @@ def firmware_args(path: Path, log: str, params: Sequence[str], progress_s: float
     if stats:
         argv += ["--stats", stats]
     return ap.parse_args(argv)
+
+
+class MemoryLog:
+    """Stands in for the onboard log (:class:`fc_firmware.flightlog.FlightLog`) when a flight's
+    records are wanted in memory, not in a file (``quadsitl sweep``): :meth:`data` is the
+    :class:`~gcs_tools.logread.FlightData` that :func:`~gcs_tools.logread.read_log` would read
+    from the .tlog of the same flight, value for value (the log holds float32, so do these
+    columns; STATUSTEXTs as their MAVLink chunks and joined), without packing or parsing a frame."""
+
+    def __init__(self) -> None:
+        self.time_us: list[int] = []
+        self.rows: dict[int, list[tuple[float, ...]]] = {i: [] for i in ARRAYS}
+        self.events: list[tuple[int, str]] = []
+        self.statustexts: list[StatusText] = []
+
+    def record(self, time_us: int, control: tuple[float, ...], adapt: tuple[float, ...],
+               nav: tuple[float, ...] | None = None) -> None:
+        self.time_us.append(time_us)
+        for array_id, values in zip(ARRAYS, (control, adapt, nav)):
+            if values is not None:
+                self.rows[array_id].append(values)
+
+    def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
+        chunks = [m.text.decode(errors="replace") if isinstance(m.text, bytes) else m.text
+                  for m in statustext(severity, text, 1)]
+        self.events.extend((time_us, c) for c in chunks)
+        self.statustexts.append(StatusText(time_us, severity, "".join(chunks)))
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+    def data(self) -> FlightData:
+        n = len(self.time_us)
+        columns = {}
+        for array_id, fields in ARRAYS.items():
+            rows = self.rows[array_id]
+            if len(rows) != n and array_id != CONTROL_ARRAY:
+                continue                       # an array the firmware does not write (as read_log skips it)
+            arr = np.array(rows, dtype=np.float32).astype(np.float64).reshape(-1, len(fields))
+            columns.update({name: arr[:, i] for i, name in enumerate(fields)})
+        return FlightData(np.array(self.time_us, dtype=np.int64), columns, list(self.events), list(self.statustexts))
 
 
 class InProcessFlight:
@@ -134,14 +185,21 @@ class InProcessFlight:
         """The physics: one sample period."""
         self.sim.step()
 
-    def run(self) -> FlightSummary:
-        """Fly to the end; close the log (also when a step raises)."""
+    def run(self, timeout_s: float | None = None) -> FlightSummary:
+        """Fly to the end; close the log (also when a step raises). A flight still going after
+        ``timeout_s`` wall-clock seconds raises :class:`FlightFailed`."""
         quiet_gc()
         start = time.monotonic()
+        deadline = math.inf if timeout_s is None else start + timeout_s
+        n = 0
         try:
             while not self.done:
                 self.command(self.firmware(self.sample()))
                 self.step()
+                n += 1
+                if n % TIMEOUT_CHECK_SAMPLES == 0 and time.monotonic() > deadline:
+                    raise FlightFailed(f"timed out: still flying after {timeout_s:g} s wall clock "
+                                       f"(at t = {self.sim.time_us / 1e6:g} s of {self.duration_us / 1e6:g} s)")
         finally:
             self.fw.close()
         sc = self.scenario
@@ -156,3 +214,15 @@ def fly_inprocess(path: Path, log: str, params: Sequence[str] = (), duration_s: 
     Raises :class:`FlightFailed` with the reason for a scenario or parameter the firmware or the
     plant refuses, or a sample the firmware does not answer."""
     return InProcessFlight(path, log, params, duration_s, progress_s, instance, stats).run()
+
+
+def fly_to_memory(path: Path, params: Sequence[str] = (), duration_s: float | None = None,
+                  timeout_s: float | None = None) -> tuple[FlightSummary, FlightData]:
+    """Fly scenario file ``path`` in this process with the log kept in memory (:class:`MemoryLog`):
+    its summary and the :class:`~gcs_tools.logread.FlightData` its .tlog would hold. No file is
+    written; one status line at the start, no progress lines after it. Raises :class:`FlightFailed` as :func:`fly_inprocess`,
+    and for a flight longer than ``timeout_s`` wall-clock seconds."""
+    flight = InProcessFlight(path, "", params, duration_s, progress_s=NO_PROGRESS_S)
+    memory = MemoryLog()
+    flight.fw.flog = memory                 # type: ignore[assignment]   # the same three calls as FlightLog
+    return flight.run(timeout_s), memory.data()
