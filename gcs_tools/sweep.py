@@ -342,7 +342,7 @@ def sweep(c: cm.Campaign, client: Any, store: ResultStore, progress_out: TextIO 
     printer = ProgressPrinter(progress, progress_out) if progress_out is not None else None
     start, ran = time.monotonic(), 0
     pending: dict[str, tuple[cm.Run, Any]] = {}
-    queue = as_completed()
+    queue = as_completed(with_results=True, raise_errors=False)
     tag = c.fingerprint[:12]
     limit, limit_at = IN_FLIGHT_MIN, -math.inf
 
@@ -367,19 +367,21 @@ def sweep(c: cm.Campaign, client: Any, store: ResultStore, progress_out: TextIO 
         printer.show()
     try:
         fill()
-        for fut in queue:
+        for fut, result in queue:                 # results gathered by as_completed, not one call each
             run, _ = pending.pop(fut.key)
-            try:
-                r = fut.result()
-            except KilledWorker as exc:          # it took down every worker it was given to
-                r = error_row(c, run, f"KilledWorker: the worker process died running it, each time it was "
-                                      f"given to one ({exc})")
-            except (FutureCancelledError, OSError) as exc:
-                raise ClusterLost(f"the cluster was lost ({type(exc).__name__}: {exc})") from None
-            except Exception as exc:              # the task failed on the worker before flying (e.g. no quadsitl there)
-                if client.status != "running":
-                    raise ClusterLost(f"the cluster was lost ({type(exc).__name__}: {exc})") from None
-                r = error_row(c, run, f"{type(exc).__name__} on the worker: {exc}")
+            if fut.status == "finished":
+                r = result
+            elif fut.status == "error":
+                exc = result[1]
+                if isinstance(exc, KilledWorker):    # it took down every worker it was given to
+                    r = error_row(c, run, f"KilledWorker: the worker process died running it, each time it was "
+                                          f"given to one ({exc})")
+                elif isinstance(exc, (FutureCancelledError, OSError)) or client.status != "running":
+                    raise ClusterLost(f"the cluster was lost ({type(exc).__name__}: {exc})")
+                else:                                # the task failed on the worker before flying (no quadsitl there?)
+                    r = error_row(c, run, f"{type(exc).__name__} on the worker: {exc}")
+            else:
+                raise ClusterLost(f"the cluster was lost (run {run.run_id}: {fut.status})")
             fut.release()
             row = flat_row(c, r)
             if store.append(row):
@@ -406,6 +408,7 @@ def sweep(c: cm.Campaign, client: Any, store: ResultStore, progress_out: TextIO 
 def local_cluster(workers: int) -> Any:
     """A cluster on this machine: ``workers`` worker processes, one thread each, on loopback, no dashboard."""
     from distributed import LocalCluster
+    logging.getLogger("distributed").setLevel(logging.ERROR)    # its INFO lines (workers come and go) are not ours
     return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                         scheduler_port=0, dashboard_address=None, silence_logs=logging.ERROR)
 

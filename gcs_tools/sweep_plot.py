@@ -61,9 +61,12 @@ def load(directory: Path) -> Results:
             raw = list(reader)
         for name, kind in kinds.items():
             values = [r[name] for r in raw]
-            conv = {"int": int, "float": float, "bool": lambda s: s == "True"}.get(kind, str)
-            cols[name] = _array([conv(v) for v in values], kind)
+            cols[name] = _array([_parse(v, kind) for v in values], kind)
     return Results(meta, cols)
+
+
+def _parse(text: str, kind: str) -> Any:
+    return int(text) if kind == "int" else float(text) if kind == "float" else text == "True" if kind == "bool" else text
 
 
 def _array(values: list[Any], kind: str) -> np.ndarray:
@@ -79,7 +82,7 @@ def _array(values: list[Any], kind: str) -> np.ndarray:
 class Levels(NamedTuple):
     """An axis's levels: the index of each row's level, the levels' labels and positions."""
 
-    index: np.ndarray
+    level: np.ndarray                # per row: the index of its level
     labels: list[str]
     centers: np.ndarray
     name: str
@@ -158,7 +161,7 @@ def plot(directory: Path, out: Path | None = None) -> list[Path]:
     title = f"{meta['name']}: {res.rows} runs"
 
     def in_group(g: int) -> np.ndarray:
-        return groups.index == g if groups else np.ones(res.rows, dtype=bool)
+        return groups.level == g if groups else np.ones(res.rows, dtype=bool)
 
     def save(fig: Any, name: str) -> None:
         path = out / f"{_safe(name)}.png"
@@ -178,7 +181,7 @@ def plot(directory: Path, out: Path | None = None) -> list[Path]:
             fig, ax = plt.subplots(figsize=(7, 4.2))
             for g in group_ids:
                 sel = in_group(g)
-                med, lo, hi = spread(lv.index[sel], len(lv.labels), y[sel])
+                med, lo, hi = spread(lv.level[sel], len(lv.labels), y[sel])
                 name = groups.labels[g] if groups else m["name"]
                 line, = ax.plot(lv.centers, med, "o-", label=name)
                 ax.fill_between(lv.centers, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
@@ -199,28 +202,28 @@ def plot(directory: Path, out: Path | None = None) -> list[Path]:
         pairs = []
     for a, b, per_group in pairs:
         la, lb = levels(a, cols[a]), levels(b, cols[b], mode_names if b == mode_axis else None)
-        panels = list(group_ids) if per_group and groups else [None]
+        panels: list[int | None] = list(group_ids) if per_group and groups else [None]
         for m in [*meta["metrics"], None]:
             y = passed if m is None else np.where(ok, cols[m["name"]], math.nan)
             maps = []
-            for g in panels:
-                sel = in_group(g) if g is not None else np.ones(res.rows, dtype=bool)
-                maps.append(grid(la.index[sel], len(la.labels), lb.index[sel], len(lb.labels), y[sel],
+            for panel in panels:
+                sel = in_group(panel) if panel is not None else np.ones(res.rows, dtype=bool)
+                maps.append(grid(la.level[sel], len(la.labels), lb.level[sel], len(lb.labels), y[sel],
                                  "mean" if m is None else "median"))
             finite = np.concatenate([mp[np.isfinite(mp)] for mp in maps]) if maps else np.array([])
             vmin, vmax = (0.0, 1.0) if m is None else (
                 (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0))
             fig, axs = plt.subplots(1, len(panels), figsize=(4.2 * len(panels) + 1.2, 3.9), squeeze=False)
             im = None
-            for ax, g, mp in zip(axs[0], panels, maps):
+            for ax, panel, mp in zip(axs[0], panels, maps):
                 im = ax.imshow(mp, origin="lower", aspect="auto", vmin=vmin, vmax=vmax,
                                cmap="RdYlGn" if m is None else "viridis")
                 ax.set_xticks(range(len(la.labels)), la.labels, rotation=45, fontsize=8)
                 ax.set_yticks(range(len(lb.labels)), lb.labels, fontsize=8)
                 ax.set_xlabel(a)
                 ax.set_ylabel(b)
-                if g is not None and groups:
-                    ax.set_title(f"{mode_axis} = {groups.labels[g]}")
+                if panel is not None and groups:
+                    ax.set_title(f"{mode_axis} = {groups.labels[panel]}")
                 if mp.size <= 150:
                     for (i, j), v in np.ndenumerate(mp):
                         if np.isfinite(v):
@@ -228,6 +231,7 @@ def plot(directory: Path, out: Path | None = None) -> list[Path]:
                                     fontsize=7, color="black")
             what = "share of runs passed" if m is None else f"median {label(m)}"
             fig.suptitle(f"{title}: {what}", fontsize=10)
+            assert im is not None
             fig.colorbar(im, ax=list(axs[0]), shrink=0.85)
             save(fig, f"success_{a}_x_{b}" if m is None else f"heat_{m['name']}_{a}_x_{b}")
     for axis in numeric if len(numeric) == 1 else []:       # the pass rate along a single axis
@@ -235,7 +239,7 @@ def plot(directory: Path, out: Path | None = None) -> list[Path]:
         fig, ax = plt.subplots(figsize=(7, 4.2))
         for g in group_ids:
             sel = in_group(g)
-            rate = grid(lv.index[sel], len(lv.labels), np.zeros(int(sel.sum()), dtype=np.int64), 1, passed[sel], "mean")[0]
+            rate = grid(lv.level[sel], len(lv.labels), np.zeros(int(sel.sum()), dtype=np.int64), 1, passed[sel], "mean")[0]
             ax.plot(lv.centers, 100 * rate, "o-", label=groups.labels[g] if groups else "all")
         ax.set_xlabel(axis)
         ax.set_ylabel("runs passed [%]")
