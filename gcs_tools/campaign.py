@@ -456,6 +456,22 @@ def _metric_name(e: ex.Expectation) -> str:
     return "_".join(p for p in (e.metric, signal, e.text.replace(" ", "_") if e.text else "") if p)
 
 
+def shipped() -> list[str]:
+    """The shipped campaigns' names (``sitl_plant/scenarios/campaigns/*.toml``, package data)."""
+    return sorted(f.stem for f in (scenario_mod.shipped_dir() / "campaigns").glob("*.toml"))
+
+
+def resolve(name: str | Path) -> Path:
+    """A campaign file: ``name`` itself if it is a file, else the shipped campaign of that name."""
+    p = Path(name)
+    if p.is_file():
+        return p
+    stem = p.name.removesuffix(".toml")
+    if p.name == str(name) and stem in shipped():
+        return scenario_mod.shipped_dir() / "campaigns" / f"{stem}.toml"
+    raise CampaignError(f"{name}: no such file, nor a shipped campaign ({', '.join(shipped())})")
+
+
 def load(path: str | Path) -> Campaign:
     """Read and check a campaign file (see the module docstring); raise :class:`CampaignError`."""
     path = str(path)

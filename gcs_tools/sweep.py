@@ -53,6 +53,9 @@ PARQUET_EVERY_S = 10.0        # the Parquet file is rewritten at most this often
 IN_FLIGHT_PER_THREAD = 2      # runs handed to the cluster per worker thread (the rest wait here)
 IN_FLIGHT_MIN = 4
 CONNECT_TIMEOUT_S = 10.0      # --address: give up reaching the scheduler after this long
+WAIT_S = 1.0                  # the campaign loop looks at the cluster's state at least this often
+LOST_AFTER_S = 30.0           # a client without its scheduler this long: the cluster is lost
+GATHER_TRIES = 3
 COLLECT_EVERY = 20            # a worker collects garbage cycles every this many runs
 
 
@@ -331,8 +334,7 @@ def sweep(c: cm.Campaign, client: Any, store: ResultStore, progress_out: TextIO 
     ``on_row`` (if given) is called with each new row after it is stored. Raises
     :class:`ClusterLost` if the scheduler goes away, ``KeyboardInterrupt`` as usual; either way the
     rows that arrived are in ``store``."""
-    from distributed import as_completed
-    from distributed.client import FutureCancelledError
+    from distributed import wait
     from distributed.scheduler import KilledWorker
 
     done = store.done
@@ -342,9 +344,9 @@ def sweep(c: cm.Campaign, client: Any, store: ResultStore, progress_out: TextIO 
     printer = ProgressPrinter(progress, progress_out) if progress_out is not None else None
     start, ran = time.monotonic(), 0
     pending: dict[str, tuple[cm.Run, Any]] = {}
-    queue = as_completed(with_results=True, raise_errors=False)
     tag = c.fingerprint[:12]
     limit, limit_at = IN_FLIGHT_MIN, -math.inf
+    lost_since: float | None = None
 
     def in_flight_limit() -> int:
         nonlocal limit, limit_at
@@ -361,34 +363,54 @@ def sweep(c: cm.Campaign, client: Any, store: ResultStore, progress_out: TextIO 
             fut = client.submit(run_task, make_task(c, run), key=f"quadsitl-{tag}-run-{run.run_id}",
                                 retries=c.retries, pure=False)
             pending[fut.key] = (run, fut)
-            queue.add(fut)
+
+    def record(r: dict[str, Any]) -> None:
+        nonlocal ran
+        row = flat_row(c, r)
+        if store.append(row):
+            ran += 1
+            progress.update(not row["passed"])
+            if on_row is not None:
+                on_row(row)
 
     if printer:
         printer.show()
     try:
         fill()
-        for fut, result in queue:                 # results gathered by as_completed, not one call each
-            run, _ = pending.pop(fut.key)
-            if fut.status == "finished":
-                r = result
-            elif fut.status == "error":
-                exc = result[1]
-                if isinstance(exc, KilledWorker):    # it took down every worker it was given to
-                    r = error_row(c, run, f"KilledWorker: the worker process died running it, each time it was "
-                                          f"given to one ({exc})")
-                elif isinstance(exc, (FutureCancelledError, OSError)) or client.status != "running":
-                    raise ClusterLost(f"the cluster was lost ({type(exc).__name__}: {exc})")
-                else:                                # the task failed on the worker before flying (no quadsitl there?)
-                    r = error_row(c, run, f"{type(exc).__name__} on the worker: {exc}")
-            else:
-                raise ClusterLost(f"the cluster was lost (run {run.run_id}: {fut.status})")
-            fut.release()
-            row = flat_row(c, r)
-            if store.append(row):
-                ran += 1
-                progress.update(not row["passed"])
-                if on_row is not None:
-                    on_row(row)
+        while pending:
+            # the futures' states, as the scheduler reports them; the results of the finished ones
+            # fetched in one round trip
+            try:
+                finished, _ = wait([f for _, f in pending.values()], timeout=WAIT_S, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                finished = set()
+            except Exception as exc:                # futures cancelled: the scheduler that held them is gone
+                raise ClusterLost(f"the cluster was lost ({type(exc).__name__}: {str(exc).splitlines()[0]})") from None
+            if not finished:
+                if client.status != "running":
+                    lost_since = lost_since or time.monotonic()
+                    if time.monotonic() - lost_since > LOST_AFTER_S:
+                        raise ClusterLost(f"the cluster was lost (client {client.status} for {LOST_AFTER_S:g} s)")
+                else:
+                    lost_since = None
+                continue
+            ok = [f for f in finished if f.status == "finished"]
+            results = _gather(client, ok)
+            for fut in finished:
+                run, _ = pending.pop(fut.key)
+                if fut.status == "finished":
+                    r = results[fut.key]
+                elif fut.status == "error":
+                    exc = fut.exception()
+                    if isinstance(exc, KilledWorker):    # it took down every worker it was given to
+                        r = error_row(c, run, f"KilledWorker: the worker process died running it, each time it "
+                                              f"was given to one ({exc})")
+                    else:                                # the task failed on the worker before flying (no quadsitl there?)
+                        r = error_row(c, run, f"{type(exc).__name__} on the worker: {exc}")
+                else:
+                    raise ClusterLost(f"the cluster was lost (run {run.run_id}: {fut.status})")
+                fut.release()
+                record(r)
             if printer:
                 printer.show()
             fill()
@@ -404,6 +426,20 @@ def sweep(c: cm.Campaign, client: Any, store: ResultStore, progress_out: TextIO 
 
 
 # ---------------------------------------------------------------- clusters
+
+def _gather(client: Any, futures: list[Any]) -> dict[str, Any]:
+    """The results of finished ``futures``, by key, in one round trip (tried again on a comm fault)."""
+    if not futures:
+        return {}
+    for attempt in range(GATHER_TRIES):
+        try:
+            return dict(zip((f.key for f in futures), client.gather(futures)))
+        except Exception as exc:                     # a fault in the comm, or the scheduler is gone
+            if client.status != "running" or attempt == GATHER_TRIES - 1:
+                raise ClusterLost(f"the cluster was lost ({type(exc).__name__}: {exc})") from None
+            time.sleep(0.5)
+    raise AssertionError("unreachable")
+
 
 def local_cluster(workers: int) -> Any:
     """A cluster on this machine: ``workers`` worker processes, one thread each, on loopback, no dashboard."""
@@ -476,7 +512,8 @@ def _recorded_row(out: Path, c: cm.Campaign, run_id: int) -> dict[str, Any] | No
 # ---------------------------------------------------------------- the command
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
-    ap.add_argument("campaign", help="campaign file (TOML; docs/campaigns.md)")
+    ap.add_argument("campaign", help="campaign file (TOML; docs/campaigns.md) or a shipped campaign's name "
+                                     "(inertia_ratio)")
     ap.add_argument("--address", help="an existing Dask scheduler (tcp://host:8786); default: a local cluster")
     ap.add_argument("--connect-timeout", type=float, default=CONNECT_TIMEOUT_S, metavar="S",
                     help=f"--address: give up reaching the scheduler after S seconds (default {CONNECT_TIMEOUT_S:g})")
@@ -489,7 +526,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     try:
-        c = cm.load(args.campaign)
+        c = cm.load(cm.resolve(args.campaign))
     except cm.CampaignError as exc:
         say(str(exc))
         return 2

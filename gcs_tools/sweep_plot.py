@@ -213,7 +213,8 @@ def plot(directory: Path, out: Path | None = None) -> list[Path]:
             finite = np.concatenate([mp[np.isfinite(mp)] for mp in maps]) if maps else np.array([])
             vmin, vmax = (0.0, 1.0) if m is None else (
                 (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0))
-            fig, axs = plt.subplots(1, len(panels), figsize=(4.2 * len(panels) + 1.2, 3.9), squeeze=False)
+            fig, axs = plt.subplots(1, len(panels), figsize=(3.9 * len(panels) + 1.0, 4.0), squeeze=False,
+                                    layout="constrained")
             im = None
             for ax, panel, mp in zip(axs[0], panels, maps):
                 im = ax.imshow(mp, origin="lower", aspect="auto", vmin=vmin, vmax=vmax,
@@ -221,18 +222,21 @@ def plot(directory: Path, out: Path | None = None) -> list[Path]:
                 ax.set_xticks(range(len(la.labels)), la.labels, rotation=45, fontsize=8)
                 ax.set_yticks(range(len(lb.labels)), lb.labels, fontsize=8)
                 ax.set_xlabel(a)
-                ax.set_ylabel(b)
+                if ax is axs[0][0]:
+                    ax.set_ylabel(b)
                 if panel is not None and groups:
                     ax.set_title(f"{mode_axis} = {groups.labels[panel]}")
                 if mp.size <= 150:
+                    size = 7 if mp.shape[1] <= 6 else 5
                     for (i, j), v in np.ndenumerate(mp):
                         if np.isfinite(v):
-                            ax.text(j, i, f"{v:.0%}" if m is None else f"{v:.3g}", ha="center", va="center",
-                                    fontsize=7, color="black")
+                            ax.text(j, i, f"{v:.0%}" if m is None else f"{v:.2g}", ha="center", va="center",
+                                    fontsize=size, color="white" if m is not None and v < (vmin + vmax) / 2
+                                    else "black")
             what = "share of runs passed" if m is None else f"median {label(m)}"
             fig.suptitle(f"{title}: {what}", fontsize=10)
             assert im is not None
-            fig.colorbar(im, ax=list(axs[0]), shrink=0.85)
+            fig.colorbar(im, ax=list(axs[0]), shrink=0.9)
             save(fig, f"success_{a}_x_{b}" if m is None else f"heat_{m['name']}_{a}_x_{b}")
     for axis in numeric if len(numeric) == 1 else []:       # the pass rate along a single axis
         lv = levels(axis, cols[axis])
