@@ -445,8 +445,10 @@ def local_cluster(workers: int) -> Any:
     """A cluster on this machine: ``workers`` worker processes, one thread each, on loopback, no dashboard."""
     from distributed import LocalCluster
     logging.getLogger("distributed").setLevel(logging.ERROR)    # its INFO lines (workers come and go) are not ours
+    # the scheduler's HTTP server (health, metrics) would take port 8787 even without a dashboard: a free one
     return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                        scheduler_port=0, dashboard_address=None, silence_logs=logging.ERROR)
+                        scheduler_port=0, dashboard_address=None, silence_logs=logging.ERROR,
+                        scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
 
 
 def connect(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> Any:
