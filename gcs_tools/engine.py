@@ -95,10 +95,10 @@ class MemoryLog:
         self.events: list[tuple[int, str]] = []
         self.statustexts: list[StatusText] = []
 
-    def record(self, time_us: int, control: tuple[float, ...], adapt: tuple[float, ...],
-               nav: tuple[float, ...] | None = None) -> None:
+    def record(self, time_us: int, *arrays: tuple[float, ...] | None) -> None:
+        """One iteration: the arrays in the order of ``FlightLog.record`` (control, adapt, nav, ...)."""
         self.time_us.append(time_us)
-        for array_id, values in zip(ARRAYS, (control, adapt, nav)):
+        for array_id, values in zip(ARRAYS, arrays):
             if values is not None:
                 self.rows[array_id].append(values)
 

@@ -401,12 +401,12 @@ def sweep(c: cm.Campaign, client: Any, store: ResultStore, progress_out: TextIO 
                 if fut.status == "finished":
                     r = results[fut.key]
                 elif fut.status == "error":
-                    exc = fut.exception()
-                    if isinstance(exc, KilledWorker):    # it took down every worker it was given to
+                    err = fut.exception()
+                    if isinstance(err, KilledWorker):    # it took down every worker it was given to
                         r = error_row(c, run, f"KilledWorker: the worker process died running it, each time it "
-                                              f"was given to one ({exc})")
+                                              f"was given to one ({err})")
                     else:                                # the task failed on the worker before flying (no quadsitl there?)
-                        r = error_row(c, run, f"{type(exc).__name__} on the worker: {exc}")
+                        r = error_row(c, run, f"{type(err).__name__} on the worker: {err}")
                 else:
                     raise ClusterLost(f"the cluster was lost (run {run.run_id}: {fut.status})")
                 fut.release()
