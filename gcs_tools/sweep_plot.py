@@ -21,6 +21,7 @@ import csv
 import itertools
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -265,7 +266,7 @@ def main(a: argparse.Namespace) -> int:
     try:
         files = plot(Path(a.dir), Path(a.out) if a.out else None)
     except FileNotFoundError as exc:
-        print(f"quadsitl sweep-plot: {exc}")
+        print(f"quadsitl sweep-plot: {exc}", file=sys.stderr)
         return 2
     for f in files:
         print(f)

@@ -216,7 +216,8 @@ def test_a_missing_or_unknown_base_scenario_and_unknown_sections(tmp_path):
 
 def test_the_shipped_campaigns_load():
     files = sorted(CAMPAIGNS.glob("*.toml"))
-    assert files
+    assert files and cm.shipped() == [f.stem for f in files]           # by name, as package data
+    assert cm.resolve("inertia_ratio") == CAMPAIGNS / "inertia_ratio.toml"
     for f in files:
         c = cm.load(f)
         assert c.total > 0 and c.metrics
