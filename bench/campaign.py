@@ -164,8 +164,9 @@ def main() -> int:
                 one.append(campaign_rate(c, clusters[1][1], tmp, "one")[0])
                 r2, out = campaign_rate(c, clusters[2][1], tmp, "two")
                 two.append(r2)
-                print(f"  round {k + 1}: single {single[-1]:.3f}/s, 1 worker {one[-1]:.3f}/s, "
-                      f"2 workers {two[-1]:.3f}/s", flush=True)
+                print(f"  round {k + 1}: single {single[-1]:.3f}/s, 1 worker {one[-1]:.3f}/s "
+                      f"({one[-1] / single[-1]:.2f}x single), 2 workers {two[-1]:.3f}/s ({two[-1] / one[-1]:.2f}x 1 worker)",
+                      flush=True)
             # fixed cost of a run: one-sample flights on 1 worker (the campaign's own machinery)
             tiny = write_campaign(tmp, "tiny", args.scenario, 0.01, 200)
             tiny_rate, _ = campaign_rate(tiny, clusters[1][1], tmp, "tiny")

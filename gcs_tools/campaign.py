@@ -72,7 +72,8 @@ class CampaignError(ValueError):
 CAMPAIGN_KEYS = ("name", "description", "scenario", "repeats", "samples", "seed", "timeout_s", "retries")
 AXIS_KEYS = ("name", "key", "keys", "scale", "values", "range")
 RANGE_KEYS = ("start", "stop", "num", "step", "log")
-RANDOM_KEYS = ("name", "key", "keys", "scale", "distribution", "seed", "low", "high", "mean", "std", "values")
+DISTRIBUTION_KEYS = ("low", "high", "mean", "std", "values")
+RANDOM_KEYS = ("name", "key", "keys", "scale", "distribution", "seed") + DISTRIBUTION_KEYS
 DISTRIBUTIONS = {                # name: the keys it takes
     "uniform": ("low", "high"),
     "loguniform": ("low", "high"),
@@ -385,8 +386,8 @@ def _random_axis(where: _Where, raw: dict[str, Any], name: str, keys: tuple[str,
     dist = raw.get("distribution")
     if dist not in DISTRIBUTIONS:
         raise where.error(f"distribution = {dist!r}: expected one of {', '.join(DISTRIBUTIONS)}")
-    for k in RANDOM_KEYS[5:]:
-        if k in raw and k != "seed" and k not in DISTRIBUTIONS[dist]:
+    for k in DISTRIBUTION_KEYS:
+        if k in raw and k not in DISTRIBUTIONS[dist]:
             raise where.error(f"{k!r} does not belong to distribution {dist!r} (it takes {', '.join(DISTRIBUTIONS[dist])})")
     if "seed" in raw:
         seed = _seed(where, raw["seed"])
