@@ -305,10 +305,12 @@ def test_a_killed_scheduler_ends_the_campaign_and_resume_finishes_it(tmp_path):
     port = _closed_port()
     address = f"tcp://127.0.0.1:{port}"
     scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
-                                  "--port", str(port), "--no-dashboard"], cwd=ROOT,
+                                  "--port", str(port), "--no-dashboard", "--dashboard-address", "127.0.0.1:0"],
+                                 cwd=ROOT,
                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     workers = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers", "2",
-                                "--nthreads", "1", "--no-dashboard", "--death-timeout", "5"], cwd=ROOT,
+                                "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard",
+                                "--dashboard-address", "127.0.0.1:0", "--death-timeout", "5"], cwd=ROOT,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     proc = None
     try:
