@@ -76,10 +76,12 @@ class FirmwareProcess:
         self._last_wall_ns = 0
         self.read_ns = 0                  # when the current sample was read (turnaround statistics)
 
-    def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
+    def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO, logged: bool = True) -> None:
+        """Report ``text`` (stderr, GCS); ``logged``: also into the onboard log (not for wall-clock notices
+        in lockstep, which would make the log depend on the machine's speed)."""
         log(f"t={max(time_us, 0) / 1e6:.3f} s: {text}")
         self.gcs.status_text(text, severity)
-        if self.flog:
+        if self.flog and logged:
             self.flog.event(max(time_us, 0), text, severity)
 
     @property
@@ -307,9 +309,10 @@ class FirmwareProcess:
     def _plant_silent(self, silent_s: float, reports: int) -> None:
         """No sample for ``silent_s``: lockstep reports a stall, real time fails safe; GCS stays served."""
         if reports == 1 or reports % 10 == 0:
+            # in lockstep simulation time is frozen: the flight does not see the stall, nor does its log
             self.event(self.last_time_us, f"no plant sample for {silent_s:.1f} s "
                        f"({'lockstep stalled: time frozen' if self.args.lockstep else 'failsafe'})",
-                       mavlink2.MAV_SEVERITY_WARNING)
+                       mavlink2.MAV_SEVERITY_WARNING, logged=not self.args.lockstep)
         self.gcs.plant_ok = False
         if not self.args.lockstep and self.fc.armed:
             self.fc.disarm()

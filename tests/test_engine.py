@@ -85,3 +85,22 @@ def test_run_inprocess_flies_and_refuses_what_it_cannot_do(tmp_path):
     res = subprocess.run(cmd + ["--gcs"], capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert res.returncode == 2
     assert "--inprocess cannot take --gcs" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_a_lockstep_stall_is_reported_but_kept_out_of_the_log(tmp_path):
+    """A stall depends on the machine's speed, not on the flight: in lockstep it is reported (stderr,
+    GCS) and the onboard log stays the flight's alone (same bytes on a loaded machine)."""
+    from fc_firmware import main as fc_main
+    from fc_firmware.firmware_process import FirmwareProcess
+    from gcs_tools.engine import firmware_args
+    from gcs_tools.logread import read_log
+
+    log = tmp_path / "stall.tlog"
+    args = firmware_args(SCENARIOS / "fig4.toml", str(log), (), 1000)
+    ap, schedule = fc_main.build_controller(args)
+    fw = FirmwareProcess(args, ap, schedule)
+    fw.event(0, "a flight event")
+    fw._plant_silent(0.2, 1)                  # what the loop calls after 0.1 s without a sample
+    fw.close()
+    texts = [e.text for e in read_log(str(log)).statustexts]
+    assert texts == ["a flight event"]
