@@ -4,6 +4,9 @@
 
 * 0 (truth, the paper's figures): the loop runs on each HIL_STATE_QUATERNION, its state is that
   message's (:func:`fc_firmware.sample_gate.to_sample`); HIL_SENSOR and HIL_GPS are not read.
+  With ``EST_RATES_SRC`` 1 the body rates come from HIL_SENSOR's gyro instead (some plants send
+  HIL_STATE_QUATERNION rates in another frame: RotorPy's are FLU), and the loop runs on HIL_SENSOR
+  with the attitude and position of the HIL_STATE_QUATERNION received just before it.
 * 1 (onboard): the loop runs on each HIL_SENSOR, as PX4's does; the state is
   :class:`~fc_firmware.estimation.estimator.Estimator`'s estimate from HIL_SENSOR and HIL_GPS.
   HIL_STATE_QUATERNION, when the plant sends it, is only the ground truth: logged beside the
@@ -33,6 +36,9 @@ PARAMS = ParamGroup("EST", [
     Param("EST_SOURCE", 0, 0, 1, "", "the state the controllers fly on (read at start): 0 the plant's "
           "HIL_STATE_QUATERNION (ground truth; the paper's figures), 1 the onboard estimator on HIL_SENSOR "
           "and HIL_GPS", integer=True),
+    Param("EST_RATES_SRC", 0, 0, 1, "", "with EST_SOURCE 0, where the body rates come from (read at start): "
+          "0 HIL_STATE_QUATERNION, 1 the HIL_SENSOR gyro (for plants whose HIL_STATE_QUATERNION rates are "
+          "not in the body FRD frame); the loop then runs on HIL_SENSOR", integer=True),
     Param("EST_ALIGN", 0, 0, 1, "", "the onboard estimator's initial attitude: 0 from the accelerometer and "
           "magnetometer (a vehicle at rest), 1 the plant's first HIL_STATE_QUATERNION (a scenario that "
           "starts in flight, as the paper's figures do)", integer=True),
@@ -42,6 +48,7 @@ TRUTH, SENSOR, GPS = "HIL_STATE_QUATERNION", "HIL_SENSOR", "HIL_GPS"
 #: what counts as bad input (reported and counted); a field not updated or a repeated time is not
 BAD = frozenset({Reject.NOT_FINITE, Reject.OUT_OF_RANGE, Reject.BACKWARDS, Reject.JUMP})
 NAN = math.nan
+GYRO_RATE_MAX_RAD_S = 100.0     # EST_RATES_SRC 1: a gyro reading beyond this is refused
 
 
 class Health(NamedTuple):
@@ -81,7 +88,8 @@ class StateInput:
         params = self.params
         self.onboard = bool(params.integer("EST_SOURCE"))
         self.align = bool(params.integer("EST_ALIGN"))
-        self.tick = SENSOR if self.onboard else TRUTH
+        self.gyro_rates = not self.onboard and bool(params.integer("EST_RATES_SRC"))
+        self.tick = SENSOR if self.onboard or self.gyro_rates else TRUTH
         self.origin: Origin | None = None          # truth mode, and onboard when the plant sends truth
         self.truth: Any = None                      # the last HIL_STATE_QUATERNION (onboard mode)
         self.estimator: Estimator | None = None
@@ -94,7 +102,9 @@ class StateInput:
     @property
     def reads(self) -> frozenset[str]:
         """The plant messages this mode reads (the others need not even be decoded)."""
-        return frozenset({TRUTH, SENSOR, GPS}) if self.onboard else frozenset({TRUTH})
+        if self.onboard:
+            return frozenset({TRUTH, SENSOR, GPS})
+        return frozenset({TRUTH, SENSOR}) if self.gyro_rates else frozenset({TRUTH})
 
     def reset(self) -> None:
         """A new plant session: start over (EST_SOURCE read again)."""
@@ -126,6 +136,8 @@ class StateInput:
     def sample(self, m: Any) -> Sample | None:
         """The state to run the loop on for the ticking message ``m``; None: not usable (the loop
         holds its last command)."""
+        if self.gyro_rates:
+            return self._truth_with_gyro(m)
         if not self.onboard:
             if self.origin is None:
                 if to_sample(m, Origin.of(m)) is None:
@@ -152,6 +164,19 @@ class StateInput:
             return None
         return Sample(s.time_us, att.q, att.rate_rad_s, pos.down_m, (pos.north_m, pos.east_m),
                       (pos.vn_m_s, pos.ve_m_s, pos.vd_m_s))
+
+    def _truth_with_gyro(self, m: Any) -> Sample | None:
+        """EST_RATES_SRC 1: the last truth's attitude and position, the body rates of HIL_SENSOR ``m``."""
+        if self.truth is None or self.origin is None:
+            return None
+        truth = to_sample(self.truth, self.origin)
+        s = SensorInput.of(m)
+        gyro = s.gyro_rad_s
+        if truth is None or not all(math.isfinite(w) and abs(w) <= GYRO_RATE_MAX_RAD_S for w in gyro):
+            if truth is not None:
+                self._refused(f"HIL_SENSOR t={s.time_us} us: gyro not finite or out of range")
+            return None
+        return truth._replace(time_us=s.time_us, rate_rad_s=gyro)
 
     def _refused(self, text: str) -> None:
         self.rejected += 1
