@@ -2,7 +2,8 @@
 
     python3 -m pip install --no-deps 'rotorpy==3.0.0'        # its PX4 vehicle needs numpy, scipy, pymavlink
     python3 -m gcs_tools.rotorpy_peer --port 4560 --duration 10 &
-    quadsitl fc --plant 127.0.0.1:4560 --scenario sitl_plant/scenarios/rotorpy_x_fig7.toml --once --log rp.tlog
+    quadsitl fc --plant 127.0.0.1:4560 --scenario sitl_plant/scenarios/rotorpy_x_fig7.toml \
+        --param EST_RATES_SRC=1 --once --no-gcs --log rp.tlog
 
 RotorPy listens as PX4's simulators do (TCP, ``tcpin``), waits for a HEARTBEAT, then per step of
 ``--step-s``: sends HIL_STATE_QUATERNION and HIL_SENSOR, waits at most 10 ms of wall time for a
@@ -10,9 +11,10 @@ HIL_ACTUATOR_CONTROLS (controls[i] = omega_i / omega_max, PX4 motor order) and i
 or with the motors stopped if none came. The vehicle is its ``px4_sihsim_quadx_params`` preset:
 :data:`simlink.airframe.ROTORPY_X` is the same airframe for the firmware.
 
-``--frd-rates``: RotorPy 3.0.0 sends HIL_STATE_QUATERNION's body rates in its FLU body frame while
-its quaternion and HIL_SENSOR gyro are FRD (as MAVLink specifies); with this flag the rates are
-sent in FRD (pitch and yaw rate negated), for a firmware that reads them from that message.
+RotorPy 3.0.0 sends HIL_STATE_QUATERNION's body rates in its FLU body frame while its quaternion
+and HIL_SENSOR gyro are FRD (as MAVLink specifies): the firmware takes the rates from the gyro
+(``EST_RATES_SRC`` = 1). ``--frd-rates`` instead sends them in FRD (pitch and yaw rate negated),
+for a firmware that reads them from HIL_STATE_QUATERNION.
 
 At the end a JSON summary goes to ``--stats``: steps, steps flown without an answer (motors
 stopped), answers that echoed an older sample, the wall time per step.

@@ -79,7 +79,8 @@ class RotorPyLikePlant:
         t = 0.0
         for _ in range(self.steps):
             out = self.sim.sample()
-            sensor, state = out.messages
+            by_type = {m.get_type(): m for m in out.messages}
+            state, sensor = by_type["HIL_STATE_QUATERNION"], by_type["HIL_SENSOR"]   # RotorPy sends no HIL_GPS
             stamp = int(t * 1e6)
             state.time_usec = sensor.time_usec = stamp
             link.send(state, sensor)

@@ -74,18 +74,19 @@ def _free_port() -> int:
 
 def test_firmware_flies_rotorpy_px4_multirotor(tmp_path):
     """RotorPy 3.0.0's PX4Multirotor (1 kg quad-X, PX4 motor order, 50 ms motor lag) hosting the
-    firmware with the matching airframe: MIAC self-tunes from 10 % and the ±5 deg square waves on
-    roll and pitch are tracked."""
+    firmware with the matching airframe, unmodified (its gyro gives the rates): MIAC self-tunes from
+    10 % and the ±5 deg square waves on roll and pitch are tracked."""
     pytest.importorskip("rotorpy", reason="rotorpy not installed: python3 -m pip install --no-deps 'rotorpy==3.0.0'")
     from rotorpy.vehicles.px4_sihsim_quadx_params import quad_params     # RotorPy's inertia, for the check
 
     port, duration = _free_port(), 4.0
     stats = tmp_path / "rotorpy.json"
     peer = subprocess.Popen([sys.executable, "-m", "gcs_tools.rotorpy_peer", "--port", str(port), "--duration",
-                             str(duration), "--frd-rates", "--stats", str(stats)], cwd=ROOT,
+                             str(duration), "--stats", str(stats)], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     log = tmp_path / "rotorpy.tlog"
-    fw = start_firmware(port, SCENARIOS / "rotorpy_x_fig7.toml", log)
+    # RotorPy's HIL_STATE_QUATERNION rates are FLU: the body rates from its HIL_SENSOR gyro (FRD)
+    fw = start_firmware(port, SCENARIOS / "rotorpy_x_fig7.toml", log, "--param", "EST_RATES_SRC=1")
     try:
         _, peer_err = peer.communicate(timeout=300)
         _, err = fw.communicate(timeout=60)
