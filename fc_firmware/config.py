@@ -82,11 +82,17 @@ def apply_firmware_table(table: ParamTable, firmware: Any, path: str) -> list[Sc
         table.update(params, source=f"{path}: [firmware.params]")
     except ParamError as exc:
         raise ConfigError(str(exc)) from None
+    check_allocation(table, f"{path}: [firmware.params]")
+    return schedule
+
+
+def check_allocation(table: ParamTable, where: str) -> None:
+    """ConfigError if the rotor table (CA_ROTOR*, VEH_ARM_L) cannot be mixed (the firmware would keep
+    its last mixer in flight; at the start there is none to keep)."""
     try:
         mixer.Allocation.from_params(table.values)
     except mixer.AllocationError as exc:
-        raise ConfigError(f"{path}: [firmware.params] CA_ROTOR*, VEH_ARM_L: {exc}") from None
-    return schedule
+        raise ConfigError(f"{where} CA_ROTOR*, VEH_ARM_L: {exc}") from None
 
 
 def _check_params(table: ParamTable, params: Any, where: str) -> None:

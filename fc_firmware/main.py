@@ -11,7 +11,7 @@ import argparse
 import sys
 
 
-from fc_firmware.config import ConfigError, load_firmware_table
+from fc_firmware.config import ConfigError, check_allocation, load_firmware_table
 from fc_firmware.firmware_process import FirmwareProcess, log
 from fc_firmware.autopilot import Autopilot
 from fc_firmware.param_table import make_param_table
@@ -59,6 +59,8 @@ def build_controller(args: argparse.Namespace) -> tuple[Autopilot, list]:
             table.set(name.strip().upper(), float(value))
         except ValueError as exc:
             raise ConfigError(f"--param {item!r}: {exc}") from None
+    if args.param:
+        check_allocation(table, "--param:")
     return Autopilot(table), schedule
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import IO, Iterable, Sequence, TextIO
 
 from simlink.process import Terminate, logger, stop_on_sigterm, stopping
-from fc_firmware.config import ConfigError, load_firmware_table
+from fc_firmware.config import ConfigError, check_allocation, load_firmware_table
 from fc_firmware.param_table import make_param_table
 from fc_firmware.params import ParamError, ParamTable
 from sitl_plant import scenario as scenario_mod
@@ -58,6 +58,7 @@ def validate(path: Path, params: Iterable[str] = ()) -> scenario_mod.Scenario:
     table = make_param_table()
     load_firmware_table(table, str(path))
     check_params(table, params)
+    check_allocation(table, "--param:")
     expectations.for_scenario(sc)
     return sc
 

@@ -188,3 +188,19 @@ def test_airframes_are_checked():
         airframe.Airframe("bad", "", (airframe.Rotor(0.1, 0.1, 2),) * 4, 1, 1, 1, 1, 0, 1, 1, 1)
     with pytest.raises(airframe.AirframeError, match="mass_kg"):
         airframe.Airframe("bad", "", airframe.quad_x(0.1), 0.0, 1, 1, 1, 0, 1, 1, 1)
+
+
+def test_a_rotor_table_that_cannot_be_mixed_stops_the_start(tmp_path):
+    """Before anything flies: from the scenario file, and from --param of ``quadsitl run`` and ``fc``."""
+    import argparse
+    from fc_firmware import main as fc_main
+    from gcs_tools.run import validate
+    f = tmp_path / "ok.toml"
+    f.write_text('[plant]\nairframe = "x250"\n')
+    with pytest.raises(ConfigError, match="--param: CA_ROTOR.*as many CCW rotors as CW"):
+        validate(f, ["CA_ROTOR0_DIR=-1"])
+    ap = argparse.ArgumentParser()
+    fc_main.add_arguments(ap)
+    with pytest.raises(ConfigError, match="--param: CA_ROTOR"):
+        fc_main.build_controller(ap.parse_args(["--scenario", str(f), "--param", "CA_ROTOR1_PX=0.0884"]))
+    fc_main.build_controller(ap.parse_args(["--scenario", str(f), "--param", "ATT_POLE=0.8"]))    # others pass

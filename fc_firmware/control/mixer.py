@@ -144,7 +144,7 @@ class Allocation:
         a_exact = exact_inverse(b_exact)
         if len({row[0] for row in a_exact}) != 1:
             raise AllocationError("the rotors must share the collective thrust equally (centre of mass at "
-                                  "the centroid of the rotor positions)")
+                                  "the centroid of the rotor positions, as many CCW rotors as CW)")
         self.geometry: Geometry = (tuple(px), tuple(py), tuple(spin), lever_m)
         self.B = tuple(tuple(float(v) for v in row) for row in b_exact)
         self.A = tuple(tuple(float(v) for v in row) for row in a_exact)
