@@ -11,6 +11,11 @@ Everything else the firmware sends meanwhile is consumed and does not end the wa
   any other command          not for the awaited sample: ignored with a warning
 Only a real timeout resends: no answer within ``resend_s`` of wall time since the sample was sent
 or last resent.
+
+PX4's start-up (``free_start``): PX4 sends no actuator output until its clock, which advances only
+from HIL_SENSOR, has run for a while, so until the first command arrives no sample waits for an
+answer (the shell paces them at real time, as Gazebo's plugin does) and whatever command comes is
+taken; from the first command on, every sample waits for its answer as above.
 """
 from __future__ import annotations
 
@@ -23,8 +28,10 @@ RESENT_REMEMBERED = 16    # samples whose late second answers are expected (and 
 class LockstepWait:
     """The wait for the answer to one sample at a time (reused from sample to sample)."""
 
-    def __init__(self, resend_s: float) -> None:
+    def __init__(self, resend_s: float, free_start: bool = False) -> None:
         self.resend_s = resend_s
+        self.free_start = free_start
+        self.commanded = False          # a command has come: from now on each sample waits for its answer
         self.awaited_us = -1            # time_usec of the sample waited for [us]
         self.first_sent_s = 0.0         # wall time the awaited sample was first sent [s]
         self.deadline_s = 0.0           # resend when no answer has come by this wall time [s]
@@ -39,6 +46,11 @@ class LockstepWait:
         self.awaited_us = time_us
         self.first_sent_s = now_s
         self.deadline_s = now_s + self.resend_s
+
+    @property
+    def waits(self) -> bool:
+        """Does the sample just sent wait for its answer? (Not during PX4's start-up.)"""
+        return self.commanded or not self.free_start
 
     def remaining_s(self, now_s: float) -> float:
         """How long to keep reading before the sample is due to be resent [s] (0 when due)."""
@@ -73,10 +85,15 @@ class LockstepWait:
                     self.other_messages += 1
                 continue
             t = m.time_usec
+            if not self.waits:          # PX4's start-up: its first command, whatever time it echoes
+                answer = m
+                continue
             if t == self.awaited_us and answer is None:
                 answer = m
             elif t == self.awaited_us or t in self._resent_us:
                 self.duplicate_answers += 1
             else:
                 warnings.append(f"command for t={t} us while waiting for {self.awaited_us} us: ignored")
+        if answer is not None:
+            self.commanded = True
         return answer, warnings

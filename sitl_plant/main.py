@@ -9,6 +9,8 @@ import time
 from collections import deque
 
 
+from pymavlink.dialects.v20 import common as mavlink2
+
 from simlink.framing import LinkClosed, MavStream
 from simlink.process import Terminate, logger, percentiles_us, quiet_gc, stop_on_sigterm, stopping
 
@@ -29,10 +31,14 @@ class PlantProcess:
     def __init__(self, sc: scenario_mod.Scenario, args: argparse.Namespace) -> None:
         self.sc = sc
         self.args = args
-        self.sim = Simulator(sc)
+        # PX4's start-up: the first sample one period after 0, none waits for an answer until a command comes
+        self.sim_start_us = sc.sample_period_us if args.px4_start else 0
+        self.sim = Simulator(sc, self.sim_start_us)
         self.vehicle = self.sim.vehicle
         self.check = self.sim.check
-        self.wait = LockstepWait(args.resend_s)
+        self.wait = LockstepWait(args.resend_s, free_start=args.px4_start)
+        self._heartbeats_seen = 0
+        self._last_heartbeat_sent = -1.0
         self.duration_us = round(args.duration * 1e6) if args.duration is not None else sc.duration_us
         self.stalls = 0
         self.missed_commands = 0
@@ -86,6 +92,9 @@ class PlantProcess:
             wait.sent(t_us, time.monotonic())
             if read_ns:
                 self.turnaround_ns += time.perf_counter_ns() - read_ns
+            if not wait.waits:        # PX4's start-up: real time, no waiting, until its first command
+                self._free_step(link, start, t_us)
+                continue
             next_report = self.args.stall_report_s
             while True:
                 now = time.monotonic()
@@ -106,6 +115,7 @@ class PlantProcess:
                 msgs = link.receive(wait.remaining_s(now), spin_s=self.args.spin_us * 1e-6)
                 read_ns = time.perf_counter_ns()
                 answer, warnings = wait.take(msgs)
+                self._answer_heartbeats(link)
                 for text in warnings:
                     self._warn(text)
                 if answer is not None:
@@ -115,6 +125,38 @@ class PlantProcess:
                     break
             self._step()
             self._progress()
+
+    def _free_step(self, link: MavStream, start_s: float, t_us: int) -> None:
+        """One sample of PX4's start-up: read until its real-time instant ends, take a first command
+        if one came, step on."""
+        end_s = start_s + (t_us + self.sc.sample_period_us - self.sim_start_us) / 1e6
+        while True:
+            remaining = end_s - time.monotonic()
+            msgs = link.receive(max(remaining, 0.0))
+            answer, warnings = self.wait.take(msgs)
+            self._answer_heartbeats(link)
+            for text in warnings:
+                self._warn(text)
+            if answer is not None:
+                warning = self.sim.command(answer)
+                if warning:
+                    self._warn(warning)
+                log(f"t={t_us / 1e6:.3f} s: first command: lockstep from now on")
+                break
+            if remaining <= 0:
+                break
+        self._step()
+        self._progress()
+
+    def _answer_heartbeats(self, link: MavStream) -> None:
+        """A HEARTBEAT from the firmware is answered with the plant's own, at most once a second."""
+        if self.wait.heartbeats > self._heartbeats_seen:
+            self._heartbeats_seen = self.wait.heartbeats
+            now = time.monotonic()
+            if now - self._last_heartbeat_sent >= 1.0:
+                self._last_heartbeat_sent = now
+                link.send(mavlink2.MAVLink_heartbeat_message(mavlink2.MAV_TYPE_GENERIC, mavlink2.MAV_AUTOPILOT_INVALID,
+                                                             0, 0, mavlink2.MAV_STATE_ACTIVE, 3))
 
     def run_realtime(self, link: MavStream) -> None:
         period_ns = self.sc.sample_period_us * 1000
@@ -230,6 +272,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--stats", help="write run statistics (JSON) here at the end")
     ap.add_argument("--spin-us", type=float, default=0.0,
                     help="lockstep: poll for the answer this long before blocking (0: block at once); for a core per process")
+    ap.add_argument("--px4-start", action="store_true",
+                    help="lockstep start-up as PX4 SITL needs it: first sample at one period, samples at real time "
+                         "without waiting until the first HIL_ACTUATOR_CONTROLS arrives, then lockstep")
 
 
 def main(argv: list[str] | None = None) -> int:

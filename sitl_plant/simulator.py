@@ -33,8 +33,9 @@ class SampleOut(NamedTuple):
 class Simulator:
     """Vehicle, sensors and command validation for one scenario (pure: no sockets, no clocks)."""
 
-    def __init__(self, sc: Scenario) -> None:
+    def __init__(self, sc: Scenario, start_us: int = 0) -> None:
         self.vehicle = Vehicle(sc)
+        self.vehicle.time_us = start_us          # the first sample's time (PX4 wants it above 0)
         self.sensors = Sensors(sc.sensors, sc.seed, sc.sample_period_us)
         self._events = EventQueue(sc.events)
         self.check = CommandCheck()

@@ -146,3 +146,58 @@ def test_command_for_a_sample_not_resent_is_warned_about():
     w.sent(10_000, now_s=0.01)
     answer_, warnings = w.take([cmd(0), cmd(30_000)])
     assert answer_ is None and len(warnings) == 2 and all("ignored" in t for t in warnings)
+
+
+# -- PX4 on our plant: its start-up ------------------------------------------------------------------
+
+def test_px4_start_up_runs_without_commands_then_locksteps(tmp_path):
+    """A stand-in behaving as PX4 SITL at start-up: HEARTBEAT and SET_MESSAGE_INTERVAL first, no
+    command for the first 25 samples (PX4's clock runs from HIL_SENSOR only), then one answer per
+    HIL_SENSOR. The plant (--px4-start) steps on at real time meanwhile: no deadlock, no sample twice,
+    the first sample above 0; heartbeats answered; lockstep from the first command on."""
+    stats = tmp_path / "plant.json"
+    plant = subprocess.Popen([sys.executable, "-u", "-m", "sitl_plant.main", str(SCENARIOS / "fig4.toml"),
+                              "--port", "0", "--duration", "1.0", "--stats", str(stats), "--px4-start"],
+                             cwd=ROOT, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    sensor_times, heartbeats, answered_from = [], 0, None
+    try:
+        host, port = plant.stdout.readline().split()[1].split(":")
+        link = MavStream(socket.create_connection((host, int(port)), timeout=10), 1, 1)
+        link.send(heartbeat())
+        link.send(set_message_interval())
+        deadline = time.monotonic() + 60
+        try:
+            while time.monotonic() < deadline:
+                for m in link.receive(1.0):
+                    kind = m.get_type()
+                    heartbeats += kind == "HEARTBEAT"
+                    if kind != "HIL_SENSOR":
+                        continue
+                    sensor_times.append(m.time_usec)
+                    if len(sensor_times) > 25:           # PX4 has booted: it answers each sample now
+                        answered_from = answered_from or m.time_usec
+                        link.send(answer(m.time_usec))
+        except (LinkClosed, BrokenPipeError, ConnectionResetError):    # the plant ends the run
+            pass
+        link.close()
+        _, err = plant.communicate(timeout=30)
+    finally:
+        ensure_stopped(plant)
+    assert plant.returncode == 0, err
+    s = json.loads(stats.read_text())
+    assert sensor_times[0] == PERIOD_US > 0
+    assert sensor_times == [PERIOD_US * (k + 1) for k in range(len(sensor_times))]     # none twice, none skipped
+    assert len(sensor_times) == 99 and s["resends"] == 0 and s["missed_commands"] == 0
+    assert heartbeats >= 1                                   # the plant answered the stand-in's heartbeat
+    assert "first command: lockstep from now on" in err and answered_from == 26 * PERIOD_US
+
+
+def test_wait_takes_any_first_command_during_px4_start_up():
+    wait = LockstepWait(0.05, free_start=True)
+    wait.sent(20_000, 0.0)
+    assert not wait.waits
+    got, warnings = wait.take([answer(13_370)])             # PX4's own time stamp: taken all the same
+    assert got is not None and not warnings and wait.commanded and wait.waits
+    wait.sent(30_000, 0.0)
+    got, warnings = wait.take([answer(13_370)])             # lockstep now: only the awaited sample's answer
+    assert got is None and warnings
