@@ -43,7 +43,7 @@ class ExpectationError(ScenarioError):
 #: every log column, in log order
 COLUMNS: tuple[str, ...] = tuple(name for fields in ARRAYS.values() for name in fields)
 #: units are in the column names (``roll_rad``, ``vn_m_s``): the suffixes, longest match first
-SUFFIX_UNITS = ("rad_s", "m_s", "rad", "nm", "mah", "m", "n", "v", "a")
+SUFFIX_UNITS = ("rad_s", "m_s2", "m_s", "rad", "nm", "mah", "m", "n", "v", "a")
 #: the per-axis estimator/MRAC fields whose names carry no unit suffix but have one
 AXIS_FIELD_UNITS = {"j_hat": "kg_m2", "xg_angle": "rad", "xg_rate": "rad_s",
                     "mrac_e_angle": "rad", "mrac_e_rate": "rad_s"}
@@ -54,6 +54,7 @@ CONVERSIONS: dict[str, dict[str, float]] = {
     "rad_s": {"rad_s": 1.0, "deg_s": 180.0 / math.pi},
     "m": {"m": 1.0, "cm": 100.0, "mm": 1000.0},
     "m_s": {"m_s": 1.0, "cm_s": 100.0, "km_h": 3.6},
+    "m_s2": {"m_s2": 1.0, "g": 1.0 / 9.80665},
     "n": {"n": 1.0}, "nm": {"nm": 1.0}, "v": {"v": 1.0}, "a": {"a": 1.0}, "mah": {"mah": 1.0},
     "kg_m2": {"kg_m2": 1.0},
     "1": {"1": 1.0, "pct": 100.0},
@@ -393,6 +394,10 @@ def evaluate_one(e: Expectation, data: FlightData, period_us: int) -> Result:
         if data.time_us[-1] < e.t1_us - period_us:
             raise _Unmeasurable(f"the log ends at {data.time_us[-1] / 1e6:g} s, before the window's end "
                                 f"{e.t1_us / 1e6:g} s")
+        missing = [c for c in (e.column, e.minus, e.reference_column) if c and c not in data.columns]
+        if missing:
+            raise _Unmeasurable(f"the log has no column {', '.join(missing)} (the estimation columns are "
+                                f"logged only with EST_SOURCE 1)")
         value, detail = _MEASURE[e.metric](e, data, period_us)
     except _Unmeasurable as exc:
         return Result(e.description, math.nan, e.measured_unit, e.bound, False, str(exc))

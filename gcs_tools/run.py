@@ -312,8 +312,13 @@ def _nth(path: str, k: int, n: int) -> str:
 
 
 def judged(sc: scenario_mod.Scenario, duration_s: float | None) -> tuple[expectations.Expectation, ...]:
-    """The expectations ``run`` judges the flight by: the scenario's, unless ``--duration`` ends the
-    flight before one of their windows (then none, with a note: they were written for the whole flight)."""
+    """The expectations ``run`` judges the flight by: the scenario's, unless ``--duration`` shortens the
+    flight (then none, with a note: they were written for the whole flight)."""
+    if duration_s is not None and duration_s < sc.duration_s:
+        if sc.expect:
+            say(f"note: the scenario's expectations are not evaluated: --duration {duration_s:g} s shortens the "
+                f"flight of {sc.duration_s:g} s they are written for")
+        return ()
     try:
         return expectations.for_scenario(sc, duration_s)
     except expectations.ExpectationError as exc:      # validate() passed them for the scenario's duration
@@ -397,14 +402,16 @@ def main(args: argparse.Namespace) -> int:
 #: what the in-process engine cannot do (the two-process path can): option -> why
 INPROCESS_UNAVAILABLE = {"gcs": "--gcs (the GCS links need the firmware process: fly without --inprocess)",
                          "realtime": "--realtime (the in-process engine is lockstep only)",
-                         "plant_stats": "--plant-stats (there is no plant process)"}
+                         "plant_stats": "--plant-stats (there is no plant process)",
+                         "plant_port": "--plant-port (there is no plant link)",
+                         "spin_us": "--spin-us (no peer to poll for)"}
 
 
 def run_inprocess(args: argparse.Namespace, path: Path, sc: scenario_mod.Scenario) -> int:
     """``quadsitl run --inprocess``: one process, the same onboard log (gcs_tools.engine)."""
     from gcs_tools import engine
 
-    refused = [why for flag, why in INPROCESS_UNAVAILABLE.items() if getattr(args, flag)]
+    refused = [why for flag, why in INPROCESS_UNAVAILABLE.items() if getattr(args, flag) not in (None, False, 0)]
     if args.instances != 1:
         refused.append("--instances (one vehicle per in-process run)")
     if refused:

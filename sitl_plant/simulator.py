@@ -25,7 +25,7 @@ class SampleOut(NamedTuple):
     """One sample: the HIL messages (sent in this order), then the event texts."""
 
     time_us: int
-    messages: tuple            # HIL_SENSOR, [HIL_GPS when a fix is due,] HIL_STATE_QUATERNION (hil_link's contract)
+    messages: tuple            # HIL_STATE_QUATERNION, [HIL_GPS when a fix is due,] HIL_SENSOR (hil_link's contract)
     texts: tuple               # STATUSTEXT chunks of the events applied at this sample
     events: tuple[AppliedEvent, ...]
 

@@ -289,8 +289,8 @@ def test_run_does_not_judge_a_flight_shortened_below_a_window(tmp_path):
     f.write_text(BASE + '[[expect]]\nmetric = "max_abs"\ncolumn = "roll_rad"\nunit = "deg"\nt_s = [3.0, 5.0]\nmax = 0\n')
     res = run_sitl(f, tmp_path / "w.tlog", "--duration", "1")
     assert res.returncode == 0, res.stderr
-    assert ("note: the scenario's expectations are not evaluated: --duration 1 s shortens the flight "
-            f"({f}: [expect #1] t_s = [3.0, 5.0]: window outside the flight; the flight lasts 1 s") in res.stderr
+    assert ("note: the scenario's expectations are not evaluated: --duration 1 s shortens the flight of "
+            "5 s they are written for") in res.stderr
     assert "max_abs" not in res.stdout
 
 
@@ -318,3 +318,15 @@ def test_the_examples_in_the_docs_are_valid(tmp_path):
             f = tmp_path / f"{doc}-{k}.toml"
             f.write_text('[scenario]\nduration_s = 12.0\n' + text)
             assert ex.for_scenario(run_mod.validate(f)), (doc, text)
+
+
+def test_an_estimation_column_of_a_truth_mode_flight_is_a_failed_expectation_with_the_reason(tmp_path):
+    """The estimation array is logged only with EST_SOURCE 1: its columns are missing, not a crash."""
+    from conftest import run_sitl
+    f = tmp_path / "e.toml"
+    f.write_text(BASE + '[[expect]]\nmetric = "max_abs"\ncolumn = "roll_est_rad - roll_true_rad"\nunit = "deg"\n'
+                 'max = 1\n[[expect]]\nmetric = "max"\ncolumn = "accel_bias_n_m_s2"\nunit = "m_s2"\nmax = 1\n')
+    res = run_sitl(f, tmp_path / "e.tlog", "--duration", "5", "--inprocess")
+    assert res.returncode == 1 and "Traceback" not in res.stderr, res.stderr
+    assert "the log has no column roll_est_rad, roll_true_rad (the estimation columns are logged only with " \
+           "EST_SOURCE 1)" in res.stdout
