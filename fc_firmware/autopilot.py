@@ -16,15 +16,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 from fc_firmware.battery import BatterySim, BatteryState
-from fc_firmware.commander import (FAILSAFES, MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_OFFBOARD, MODE_POSCTL,
-                                   MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF, Commander, Situation, Verdict)
+from fc_firmware.commander import (FAILSAFES, INFO, MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_OFFBOARD,
+                                   MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF, Commander, Situation,
+                                   Verdict)
 from fc_firmware.control.position import AttitudeSetpoint, Limits, PositionController, Setpoint, State
 from fc_firmware.flight_controller import FlightController, Sample, StepOutput
+from fc_firmware.geofence import GeofenceMonitor
 from fc_firmware.land_detector import LandDetector, LandInput
 from fc_firmware.manual_tasks import altitude_task, position_task
+from fc_firmware.mission import items as mission_items
+from fc_firmware.mission.executor import Context as MissionContext, MissionExecutor, item_position
+from fc_firmware.mission.plan import ScenarioPlan
+from fc_firmware.mission.storage import MissionStore
 from fc_firmware.navigator import Navigator, NavOutput, Task
 from fc_firmware.params import ParamTable
 from fc_firmware.records import NavRecord
@@ -57,6 +63,9 @@ class Autopilot:
         self.position = PositionController(params)
         self.land = LandDetector(params)
         self.battery = BatterySim(params)
+        self.missions = MissionStore()                     # mission, fence and rally plans (the GCS uploads them)
+        self.mission = MissionExecutor(params, self.navigator, self.missions)
+        self.fence = GeofenceMonitor(params, self.missions)
         self.battery_state: BatteryState = self.battery.state
         self.home: Home | None = None
         self.origin: GeoPoint | None = None      # the local NED origin (set by the shell from the first sample)
@@ -72,10 +81,12 @@ class Autopilot:
         self._shaft_j = 0.0                      # rotor shaft energy since the last battery update [J]
         self._drain_steps = 0
         self._nav: NavOutput | None = None
+        self._plan: ScenarioPlan | None = None   # a scenario's mission, stored at the first sample
 
     # -- requests (ground station, schedule) ---------------------------------------------------
     def situation(self) -> Situation:
-        return Situation(self.fc.armed, self.land.landed, self.plant_ok, self.battery_state.warning)
+        return Situation(self.fc.armed, self.land.landed, self.plant_ok, self.battery_state.warning,
+                         self.mission.valid)
 
     def arm(self) -> Verdict:
         verdict = self.commander.may_arm(self.situation())
@@ -111,6 +122,26 @@ class Autopilot:
             self.navigator.loiter(self.state, target_m, yaw_rad)
         return verdict
 
+    def load_plan(self, plan: ScenarioPlan) -> None:
+        """A scenario's mission, fence and rally points: stored at the first sample, when the origin
+        is known (items in local metres are placed about it)."""
+        self._plan = plan
+
+    def start_mission(self, now_us: int, first: int | None = None) -> Verdict:
+        """MAV_CMD_MISSION_START: fly AUTO.MISSION from item ``first`` (None: the current one),
+        arming first on the ground (PX4)."""
+        m = self.mission
+        if not m.valid:
+            return Verdict(False, "mission start: no mission stored")
+        m.sync(self.fc.armed)                     # a mission stored since the last iteration
+        if first is not None and not m.set_current(first):
+            return Verdict(False, f"mission start: no item {first} (the mission has {len(m.items)})")
+        if not self.fc.armed:
+            verdict = self.arm()
+            if not verdict.accepted:
+                return verdict
+        return self.set_mode(MODE_MISSION, now_us)
+
     def fly_scripted(self, now_us: int, sp: Setpoint) -> Verdict:
         """From now on feed ``sp`` as the offboard setpoint every iteration and fly OFFBOARD."""
         self._scripted = sp
@@ -124,6 +155,10 @@ class Autopilot:
         if not self._started:
             self._started = True
             self._set_home(s)             # home: the first position (PX4), set again at arming
+            if self._plan is not None and self.origin is not None:
+                for mission_type, items in self._plan.place(self.origin).items():
+                    if items:
+                        self.missions.replace(mission_type, items)
             if p["VEH_ARM_START"]:        # the scenario starts armed in the air (the paper's figures)
                 self.fc.arm()
                 self.land.reset(landed=False)
@@ -133,6 +168,7 @@ class Autopilot:
         if self._scripted is not None and c.nav_mode == MODE_OFFBOARD:
             c.offboard.accept(self._scripted, s.time_us, "schedule")
         c.update(s.time_us, self.situation())
+        self._plans_and_fence()
         if c.take_disarm():
             self.fc.disarm()
         if c.nav_mode != self._mode_seen:
@@ -155,6 +191,7 @@ class Autopilot:
         self._mode_seen = mode
         s, nav = self.state, self.navigator
         self._hold = s.position_m
+        self.mission.activate(mode == MODE_MISSION)
         if mode == MODE_TAKEOFF:
             nav.takeoff(s, self._home_down())
         elif mode == MODE_HOLD:
@@ -162,8 +199,9 @@ class Autopilot:
         elif mode == MODE_LAND:
             nav.land(s)
         elif mode == MODE_RTL:
-            home = self.home or Home(0.0, 0.0, 0.0, 0.0)
-            nav.rtl(s, (home.north_m, home.east_m, home.down_m))
+            nav.rtl(s, self._rtl_destination())
+        elif mode == MODE_MISSION:
+            pass                          # the executor starts the current item at the next update
         else:
             nav.stop()
 
@@ -187,7 +225,10 @@ class Autopilot:
             task = altitude_task if mode == MODE_ALTCTL else position_task
             traj, self._hold, tilt = task(self.params, self.state, sticks, self._hold)
             return self._fly(traj, None, dt, tilt), False
-        nav = self.navigator.update(self.state, self.land.landed, self._home_down())
+        if mode == MODE_MISSION:
+            nav = self._fly_mission(s.time_us)
+        else:
+            nav = self.navigator.update(self.state, self.land.landed, self._home_down())
         self._nav = nav
         if nav.task is Task.TAKEOFF and nav.done:
             c.takeoff_done()
@@ -196,6 +237,63 @@ class Autopilot:
         if landed and (nav.task in (Task.LAND, Task.RTL_LAND, Task.IDLE) or mode == MODE_HOLD):
             return TiltSetpoint(), True
         return self._fly(nav.setpoint, nav.limits, dt), False
+
+    def _fly_mission(self, now_us: int) -> NavOutput:
+        """AUTO.MISSION: the executor's navigator output; its texts reported, its hand-over applied."""
+        m = self.mission
+        nav = m.update(MissionContext(self.state, self.land.landed, self.fc.armed, now_us, self._home_down(),
+                                      self._locate))
+        for text in m.take_texts():
+            self.commander.notify(INFO, text)
+        handover = m.take_mode_request()
+        if handover is not None:
+            self.commander.navigator_mode(MODE_RTL if handover == "rtl" else MODE_LAND)
+        return nav
+
+    def _locate(self, item: mission_items.MissionItem) -> tuple[float, float, float]:
+        origin = self.origin
+        assert origin is not None, "a mission flies only after the first sample (the origin)"
+        return item_position(item, lambda lat, lon, alt: to_local(origin, GeoPoint(lat, lon, alt)),
+                             origin.alt_m - self._home_down(), self.state.position_m)
+
+    def _to_ne(self) -> Callable[[float, float], tuple[float, float]] | None:
+        origin = self.origin
+        if origin is None:
+            return None
+        return lambda lat, lon: to_local(origin, GeoPoint(lat, lon, origin.alt_m))[:2]
+
+    def _plans_and_fence(self) -> None:
+        """Newly stored plans taken; the geofence checked on this sample (a breach's action starts
+        in this iteration)."""
+        self.mission.sync(self.fc.armed)
+        for text in self.mission.take_texts():
+            self.commander.notify(INFO, text)
+        fence = self.fence
+        if fence.stale():
+            fence.load(self._to_ne())
+        if not fence.active:
+            return
+        home = self.home or Home(0.0, 0.0, 0.0, 0.0)
+        breach = fence.update(self.state.position_m, (home.north_m, home.east_m, home.down_m),
+                              self.fc.armed and not self.land.landed)
+        if breach is not None:
+            self.commander.failsafe_action("geofence", breach.mode, breach.text, self.situation(),
+                                           terminate=breach.action == 4)
+
+    def _rtl_destination(self) -> tuple[float, float, float]:
+        """Home, or the nearest rally point when one is nearer (PX4's RTL_TYPE 0): north, east and
+        home's down (the landing is on the ground there)."""
+        home = self.home or Home(0.0, 0.0, 0.0, 0.0)
+        best = (home.north_m, home.east_m, home.down_m)
+        rally, to_ne = self.missions.items(mission_items.RALLY), self._to_ne()
+        if not rally or to_ne is None:
+            return best
+        here = self.state.position_m
+        for point in rally:
+            north, east = to_ne(point.lat_deg, point.lon_deg)
+            if math.hypot(north - here[0], east - here[1]) < math.hypot(best[0] - here[0], best[1] - here[1]):
+                best = (north, east, home.down_m)
+        return best
 
     def _lifts(self, sp: TiltSetpoint) -> bool:
         """Does this attitude-level setpoint ask to leave the ground (a climb, or thrust above hover)?"""

@@ -17,8 +17,9 @@ OFFBOARD       SET_POSITION_TARGET_* or SET_ATTITUDE_TARGET stream; entered only
                stream
 AUTO.TAKEOFF   climb to MIS_TAKEOFF_ALT, then AUTO.LOITER
 AUTO.LOITER    hold position and heading ("hold"; also the goto target)
-AUTO.RTL       climb to RTL_RETURN_ALT, fly home, land
+AUTO.RTL       climb to RTL_RETURN_ALT, fly home (or to the nearest rally point), land
 AUTO.LAND      land where it is, disarm after COM_DISARM_LAND
+AUTO.MISSION   fly the stored mission (fc_firmware.mission.executor); only with one stored
 =============  ==========================================================================
 
 Arming: only with plant samples and on the ground; on the ground the motors idle until a
@@ -37,6 +38,7 @@ stated) the input returns; ``system_status`` is CRITICAL while one is in effect:
   1 HOLD, 2 RTL, 3 LAND) while in the air. Ends when heartbeats return.
 * Battery at BAT_CRIT_THR / BAT_EMERGEN_THR: COM_LOW_BAT_ACT (0 warn, 1 RTL at critical, 2 LAND
   at critical, 3 RTL at critical then LAND at emergency).
+* Geofence breach (decided by fc_firmware.geofence): GF_ACTION (warn, HOLD, RTL, LAND, terminate).
 """
 from __future__ import annotations
 
@@ -65,20 +67,21 @@ PARAMS = [
 ]
 
 MODE_ALTCTL, MODE_POSCTL, MODE_AUTO, MODE_OFFBOARD, MODE_STABILIZED = 2, 3, 4, 6, 7     # PX4 main modes
-SUB_TAKEOFF, SUB_LOITER, SUB_RTL, SUB_LAND = 2, 3, 5, 6                                   # PX4 AUTO sub modes
+SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 2, 3, 4, 5, 6                   # PX4 AUTO sub modes
 MODE_TAKEOFF = MODE_AUTO | SUB_TAKEOFF << 8
 MODE_HOLD = MODE_AUTO | SUB_LOITER << 8
 MODE_RTL = MODE_AUTO | SUB_RTL << 8
 MODE_LAND = MODE_AUTO | SUB_LAND << 8
+MODE_MISSION = MODE_AUTO | SUB_MISSION << 8
 MODE_NAMES_PX4 = {MODE_STABILIZED: "STABILIZED", MODE_ALTCTL: "ALTCTL", MODE_POSCTL: "POSCTL",
                   MODE_OFFBOARD: "OFFBOARD", MODE_TAKEOFF: "AUTO.TAKEOFF", MODE_HOLD: "HOLD",
-                  MODE_RTL: "AUTO.RTL", MODE_LAND: "AUTO.LAND"}
+                  MODE_RTL: "AUTO.RTL", MODE_LAND: "AUTO.LAND", MODE_MISSION: "AUTO.MISSION"}
 STICK_MODES = (MODE_STABILIZED, MODE_ALTCTL, MODE_POSCTL)
-POSITION_MODES = (MODE_POSCTL, MODE_TAKEOFF, MODE_HOLD, MODE_RTL, MODE_LAND)
+POSITION_MODES = (MODE_POSCTL, MODE_TAKEOFF, MODE_HOLD, MODE_RTL, MODE_LAND, MODE_MISSION)
 FORCE_DISARM = 21196            # MAV_CMD_COMPONENT_ARM_DISARM param2: disarm even in the air (PX4)
 
 #: failsafe codes in the log (NavRecord.failsafe)
-FAILSAFES = {None: 0, "offboard": 1, "sticks": 2, "gcs": 3, "battery": 4}
+FAILSAFES = {None: 0, "offboard": 1, "sticks": 2, "gcs": 3, "battery": 4, "geofence": 5}
 
 INFO, WARNING, CRITICAL = mavlink2.MAV_SEVERITY_INFO, mavlink2.MAV_SEVERITY_WARNING, mavlink2.MAV_SEVERITY_CRITICAL
 BAT_LOW, BAT_CRITICAL, BAT_EMERGENCY = 1, 2, 3                  # fc_firmware.battery warning levels
@@ -116,6 +119,7 @@ class Situation(NamedTuple):
     landed: bool
     plant_ok: bool
     battery_warning: int = 0
+    mission_ok: bool = False           # a mission is stored (AUTO.MISSION may be entered)
 
 
 class Commander:
@@ -171,6 +175,8 @@ class Commander:
             return Verdict(False, "takeoff: disarmed")
         if mode in (MODE_LAND, MODE_RTL) and sit.landed and sit.armed:
             return Verdict(False, f"{MODE_NAMES_PX4[mode]}: already landed")
+        if mode == MODE_MISSION and not sit.mission_ok:
+            return Verdict(False, "AUTO.MISSION: no mission stored")
         self.failsafe = None                     # the operator has taken over
         self._offboard_hold_since_us = None
         self._set_mode(mode)
@@ -202,6 +208,28 @@ class Commander:
         """The navigator reached the take-off altitude: hold there (PX4: AUTO.LOITER)."""
         if self.nav_mode == MODE_TAKEOFF:
             self._set_mode(MODE_HOLD)
+
+    def navigator_mode(self, mode: int) -> None:
+        """The navigator hands over to ``mode`` (a mission's RTL item or end action): no failsafe."""
+        self._set_mode(mode)
+
+    def failsafe_action(self, kind: str, mode: int | None, text: str, sit: Situation, terminate: bool = False) -> None:
+        """A failsafe decided by another unit (``kind`` "geofence"): a CRITICAL ``text`` and, in the
+        air, ``mode`` to fly or (``terminate``) the rotors stopped; None and not terminate: a warning."""
+        if terminate and sit.armed:
+            self._disarm = True
+            self.failsafe = kind
+            self._notify(CRITICAL, f"{text}: flight termination")
+        elif mode is not None and sit.armed and not sit.landed:
+            self._set_mode(mode)
+            self.failsafe = kind
+            self._notify(CRITICAL, f"{text}: failsafe {MODE_NAMES_PX4[mode]}")
+        else:
+            self._notify(CRITICAL if mode is not None else WARNING, text)
+
+    def notify(self, severity: int, text: str) -> None:
+        """Report ``text`` from another unit (the mission executor) with the commander's notices."""
+        self._notify(severity, text)
 
     def _auto_disarm(self, now_us: int, sit: Situation) -> None:
         if not (sit.armed and sit.landed):

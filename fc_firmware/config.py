@@ -11,7 +11,7 @@ from fc_firmware.params import ParamError, ParamTable
 FIRMWARE_KEYS = ("params", "schedule")
 SCHEDULE_KEYS = ("t_s", "params", "command", "target_m", "velocity_m_s", "altitude_m", "yaw_deg")
 COMMANDS = ("apply_inertia", "arm", "disarm", "takeoff", "land", "rtl", "hold", "goto", "offboard_velocity",
-            "offboard_position")
+            "offboard_position", "mission")
 #: the extra keys each command takes (vectors of 3 numbers, NED), all others refused
 COMMAND_KEYS = {"takeoff": ("altitude_m",), "goto": ("target_m", "yaw_deg"),
                 "offboard_velocity": ("velocity_m_s", "yaw_deg"), "offboard_position": ("target_m", "yaw_deg")}

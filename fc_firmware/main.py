@@ -16,6 +16,7 @@ from fc_firmware.firmware_process import FirmwareProcess, log
 from fc_firmware.autopilot import Autopilot
 from fc_firmware.param_table import make_param_table
 from fc_firmware.mavlink import signing
+from fc_firmware.mission import plan as mission_plan
 from fc_firmware.params import ParamError
 from simlink.process import Terminate, stop_on_sigterm, stopping
 
@@ -59,7 +60,11 @@ def build_controller(args: argparse.Namespace) -> tuple[Autopilot, list]:
             table.set(name.strip().upper(), float(value))
         except ValueError as exc:
             raise ConfigError(f"--param {item!r}: {exc}") from None
-    return Autopilot(table), schedule
+    ap = Autopilot(table)
+    plan = mission_plan.load_file(args.scenario, table) if args.scenario else None
+    if plan is not None:
+        ap.load_plan(plan)
+    return ap, schedule
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -89,9 +89,10 @@ class Navigator:
         """Loiter at the current target (after a take-off: the take-off point, not where it is now)."""
         self.loiter(s, self.target_m if all(map(math.isfinite, self.target_m)) else None, self.yaw_rad)
 
-    def land(self, s: State) -> None:
+    def land(self, s: State, at_m: tuple[float, float] | None = None) -> None:
+        """Descend over ``at_m`` (north, east; default: where the vehicle is) until landed."""
         self.task = Task.LAND
-        self.target_m = (s.position_m[0], s.position_m[1], NAN)
+        self.target_m = (s.position_m[0], s.position_m[1], NAN) if at_m is None else (at_m[0], at_m[1], NAN)
         self.yaw_rad = s.yaw_rad
 
     def rtl(self, s: State, home_m: tuple[float, float, float]) -> None:

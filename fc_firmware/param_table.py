@@ -6,14 +6,15 @@ of groups); this is the one place that lists the modules, in the order of MAVLin
 """
 from __future__ import annotations
 
-from fc_firmware import battery, commander, flight_controller, land_detector, manual_tasks, navigator, setpoints
+from fc_firmware import battery, commander, flight_controller, geofence, land_detector, manual_tasks, navigator, setpoints
 from fc_firmware.control import attitude, height, miac, mixer, mrac, position, reference, supervisor, yaw
+from fc_firmware.mission import executor
 from fc_firmware.params import ParamGroup, ParamTable
 
 ALL_GROUPS: tuple[ParamGroup, ...] = (
     flight_controller.PARAMS, attitude.PARAMS, miac.PARAMS, mrac.PARAMS, supervisor.PARAMS, height.PARAMS,
     yaw.PARAMS, mixer.PARAMS, reference.PARAMS, setpoints.PARAMS, *commander.PARAMS, position.PARAMS,
-    *navigator.PARAMS, manual_tasks.PARAMS, land_detector.PARAMS, *battery.PARAMS,
+    *navigator.PARAMS, manual_tasks.PARAMS, land_detector.PARAMS, *battery.PARAMS, executor.PARAMS, geofence.PARAMS,
 )
 
 

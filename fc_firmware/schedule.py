@@ -2,8 +2,9 @@
 
 Commands: ``arm``, ``disarm`` (forced), ``apply_inertia``, ``takeoff`` (``altitude_m``), ``land``,
 ``rtl``, ``hold``, ``goto`` (``target_m`` NED, ``yaw_deg``), ``offboard_velocity``
-(``velocity_m_s`` NED, ``yaw_deg``) and ``offboard_position`` (``target_m``): the last two feed an
-onboard offboard setpoint from then on, as a companion computer would, and switch to OFFBOARD.
+(``velocity_m_s`` NED, ``yaw_deg``) and ``offboard_position`` (``target_m``): these two feed an
+onboard offboard setpoint from then on, as a companion computer would, and switch to OFFBOARD;
+``mission`` flies the scenario's ``[mission]`` (AUTO.MISSION, arming first, as MAV_CMD_MISSION_START).
 
 Run onboard, from the firmware's own clock, so lockstep runs reproduce them exactly
 (``[[firmware.schedule]]`` in a scenario file; :mod:`fc_firmware.config` parses it).
@@ -59,6 +60,8 @@ def apply(action: ScheduledAction, ap: Autopilot, now_us: int) -> list[str]:
         verdict = ap.fly_scripted(now_us, Setpoint(velocity_m_s=tuple(a["velocity_m_s"]), yaw_rad=yaw))
     elif cmd == "offboard_position":
         verdict = ap.fly_scripted(now_us, Setpoint(position_m=tuple(a["target_m"]), yaw_rad=yaw))
+    elif cmd == "mission":
+        verdict = ap.start_mission(now_us)
     if verdict is not None and not verdict.accepted:
         texts.append(f"schedule: {cmd} refused: {verdict.reason}")
     return texts

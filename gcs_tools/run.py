@@ -15,6 +15,7 @@ from typing import IO, Iterable, Sequence, TextIO
 
 from simlink.process import Terminate, logger, stop_on_sigterm, stopping
 from fc_firmware.config import ConfigError, load_firmware_table
+from fc_firmware.mission import plan as mission_plan
 from fc_firmware.param_table import make_param_table
 from fc_firmware.params import ParamError, ParamTable
 from sitl_plant import scenario as scenario_mod
@@ -58,6 +59,7 @@ def validate(path: Path, params: Iterable[str] = ()) -> scenario_mod.Scenario:
     table = make_param_table()
     load_firmware_table(table, str(path))
     check_params(table, params)
+    mission_plan.load_file(str(path), table)      # [mission] (or its .plan file): every item as an upload checks it
     expectations.for_scenario(sc)
     return sc
 

@@ -2,10 +2,10 @@
 
 Every key is checked: an unknown key, a wrong type or an out-of-range value
 raises :class:`ScenarioError` naming the file, the key and what is allowed.
-This module checks the plant's sections; the ``[firmware]`` table belongs to the firmware, which
-checks it against its own parameter table when it reads the same file
-(:func:`fc_firmware.config.load_firmware_table`; ``quadsitl run`` and ``up`` check both sides
-before any process starts). The plant never imports the firmware. The ``[[expect]]`` tables
+This module checks the plant's sections; the ``[firmware]`` and ``[mission]`` tables belong to the
+firmware, which checks them against its own parameter table when it reads the same file
+(:func:`fc_firmware.config.load_firmware_table`, :func:`fc_firmware.mission.plan.load`;
+``quadsitl run`` and ``up`` check both sides before any process starts). The plant never imports the firmware. The ``[[expect]]`` tables
 (what the flight must achieve) are kept raw in :attr:`Scenario.expect` for
 ``gcs_tools.expectations``, which checks and evaluates them; the plant ignores them.
 
@@ -141,7 +141,7 @@ EVENT_KEYS = {
     "torque": [Key("torque_nm", float, -100, 100, length=3)],
     "motor_fault": [Key("motor", int, 1, 4), Key("thrust_scale", float, 0.0, 1.0)],
 }
-SECTIONS = ("scenario", "plant", "initial", "sensors", "events", "firmware", "expect")
+SECTIONS = ("scenario", "plant", "initial", "sensors", "events", "firmware", "expect", "mission")
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,9 @@ from typing import TYPE_CHECKING, Any, Callable, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fc_firmware.commander import FORCE_DISARM, MODE_LAND, MODE_NAMES_PX4, MODE_RTL, Verdict, mode_key
+from fc_firmware.commander import FORCE_DISARM, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_NAMES_PX4, MODE_RTL, Verdict, mode_key
 from fc_firmware.mavlink import messages
+from fc_firmware.mission import items as mission_items
 
 if TYPE_CHECKING:
     from fc_firmware.mavlink.protocol import GroundStationProtocol
@@ -108,6 +109,38 @@ def reposition(g: GroundStationProtocol, speed: float, flags: float, _p3: float,
     return _mode_outcome(g, g.ap.goto(g.time_us, target, yaw), "goto")
 
 
+def mission_start(g: GroundStationProtocol, first: float, _last: float) -> Outcome:
+    """MAV_CMD_MISSION_START: p1 the first item (NaN or -1: the current one), p2 not used; arms on
+    the ground and flies AUTO.MISSION (PX4)."""
+    ap = g.ap
+    count = len(ap.missions.items(mission_items.MISSION))
+    if count == 0:
+        return g.refuse(M.MAV_RESULT_DENIED, "mission start: no mission stored")
+    current = math.isnan(first) or first == -1.0
+    if not current and (first != int(first) or not 0 <= first < count):
+        return g.refuse(M.MAV_RESULT_DENIED, f"mission start: item {first:g} outside 0..{count - 1}")
+    verdict = ap.start_mission(g.time_us, None if current else int(first))
+    return _mode_outcome(g, verdict, "mission start")
+
+
+def set_mission_current(g: GroundStationProtocol, seq: float, reset: float) -> Outcome:
+    """MAV_CMD_DO_SET_MISSION_CURRENT: p1 the item (-1: keep), p2 1 resets the jump counters."""
+    ap = g.ap
+    ap.mission.sync(ap.fc.armed)
+    target = ap.mission.current if seq == -1.0 else seq
+    if target != int(target) or not ap.mission.set_current(int(target), reset_jumps=reset == 1.0):
+        return g.refuse(M.MAV_RESULT_DENIED, f"set mission current: no item {seq:g} "
+                        f"(the mission has {len(ap.mission.items)})")
+    return _accepted()
+
+
+def pause_continue(g: GroundStationProtocol, go_on: float) -> Outcome:
+    """MAV_CMD_DO_PAUSE_CONTINUE: p1 0 pauses the mission (HOLD), 1 continues it (AUTO.MISSION)."""
+    if go_on not in (0.0, 1.0):
+        return g.refuse(M.MAV_RESULT_DENIED, f"pause/continue: param1 {go_on:g} not 0 or 1")
+    return _mode_outcome(g, g.ap.set_mode(MODE_MISSION if go_on else MODE_HOLD, g.time_us), "pause/continue")
+
+
 def set_message_interval(g: GroundStationProtocol, msg_id: float, interval_us: float) -> Outcome:
     period = g.fc.params.integer("VEH_PERIOD_US")
     change = g.streams.set_interval(int(msg_id), interval_us, period)
@@ -170,6 +203,9 @@ COMMANDS = {
     M.MAV_CMD_NAV_RETURN_TO_LAUNCH: Command(return_to_launch, 0),
     M.MAV_CMD_DO_REPOSITION: Command(reposition, 7, frozenset(range(7))),
     M.MAV_CMD_DO_SET_MODE: Command(set_mode, 3),
+    M.MAV_CMD_MISSION_START: Command(mission_start, 2, frozenset({0, 1})),
+    M.MAV_CMD_DO_SET_MISSION_CURRENT: Command(set_mission_current, 2, frozenset({1})),
+    M.MAV_CMD_DO_PAUSE_CONTINUE: Command(pause_continue, 1),
     M.MAV_CMD_SET_MESSAGE_INTERVAL: Command(set_message_interval, 2),
     M.MAV_CMD_GET_MESSAGE_INTERVAL: Command(get_message_interval, 1),
     M.MAV_CMD_REQUEST_MESSAGE: Command(request_message, 1),

@@ -22,8 +22,9 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fc_firmware.autopilot import Autopilot
 from fc_firmware.estimate_monitor import ConvergenceMonitor
 from fc_firmware import position_setpoints
-from fc_firmware.mavlink import messages, nav_messages, time_services
+from fc_firmware.mavlink import messages, mission_service, nav_messages, time_services
 from fc_firmware.mavlink.commands import COMMANDS, Outcome
+from fc_firmware.mavlink.mission_service import MissionService
 from fc_firmware.mavlink.nav_messages import NavView
 from fc_firmware.mavlink.param_service import ParamAnswer, ParamService
 from fc_firmware.mavlink.reporter import StatusReporter
@@ -79,12 +80,16 @@ class Reply(NamedTuple):
 
 
 def addressed_to(m: Any, system_id: int, component_id: int) -> bool:
-    """MAVLink routing: is ``m`` for this component? (0 is the broadcast system / component)."""
-    if m.get_type() == "MANUAL_CONTROL":           # its one target field is the system
+    """MAVLink routing: is ``m`` for this component? (0 is the broadcast system / component; the
+    mission messages also take MAV_COMP_ID_MISSIONPLANNER, as PX4's mission manager does)."""
+    kind = m.get_type()
+    if kind == "MANUAL_CONTROL":                   # its one target field is the system
         return m.target in (0, system_id)
     names = m.get_fieldnames()
     if "target_system" in names and m.target_system not in (0, system_id):
         return False
+    if kind in mission_service.MESSAGES and m.target_component == M.MAV_COMP_ID_MISSIONPLANNER:
+        return True
     return "target_component" not in names or m.target_component in (0, component_id)
 
 
@@ -100,6 +105,7 @@ class GroundStationProtocol:
         self.streams = StreamSchedule()
         self.reporter = StatusReporter()
         self.estimates = ConvergenceMonitor()
+        self.missions = MissionService(autopilot)
         self.time_us = 0
         self.ignored = 0                # messages for another system or component
         self._text_id = 0
@@ -140,7 +146,12 @@ class GroundStationProtocol:
         if not addressed_to(m, self.system_id, self.component_id):
             self.ignored += 1
             return []
-        handler = getattr(self, "_on_" + m.get_type().lower(), None)
+        kind = m.get_type()
+        if kind in mission_service.MESSAGES:
+            answer = self.missions.handle(m, now_us)
+            out = self._reject("rejected_commands", answer.refused) if answer.refused else []
+            return [Reply(r) for r in answer.replies] + out
+        handler = getattr(self, "_on_" + kind.lower(), None)
         return handler(m) if handler else []
 
     def _on_heartbeat(self, m: Any) -> list[Reply]:
@@ -168,9 +179,6 @@ class GroundStationProtocol:
     def _on_ping(self, m: Any) -> list[Reply]:
         reply = time_services.ping_reply(m, self.time_us, self.system_id, self.component_id)
         return [Reply(reply)] if reply is not None else []
-
-    def _on_mission_request_list(self, m: Any) -> list[Reply]:
-        return [Reply(M.MAVLink_mission_count_message(m.get_srcSystem(), m.get_srcComponent(), 0, m.mission_type))]
 
     def _on_set_attitude_target(self, m: Any) -> list[Reply]:
         stream = self.commander.offboard
@@ -237,7 +245,12 @@ class GroundStationProtocol:
         self.time_us = now_us
         for notice in self.commander.take_notices():
             self.reporter.say(notice.severity, notice.text)
+        mission, refused = self.missions.telemetry(now_us)
+        for text in refused:
+            self.counters.rejected_commands += 1
+            self.reporter.say(M.MAV_SEVERITY_WARNING, text)
         out = [m for t in self.reporter.take() for m in statustext(t.severity, t.text, self._next_text_id())]
+        out.extend(mission)
         self.estimates.add(now_us, self.fc.roll.estimator.inertia, self.fc.pitch.estimator.inertia)
         for msg_id in self.streams.due(now_us):
             out.extend(self._stream(msg_id))
@@ -288,6 +301,8 @@ class GroundStationProtocol:
             return messages.autopilot_version(self.system_id)
         if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
             return self._sys_status()
+        if msg_id == M.MAVLINK_MSG_ID_MISSION_CURRENT:
+            return self.missions.current_message()
         last, view = self.fc.last, self.view()
         if last is None or view is None or msg_id not in DEFAULT_INTERVALS_US:
             return None

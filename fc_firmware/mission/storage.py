@@ -1,0 +1,50 @@
+"""The stored plans: one per mission type (mission, fence, rally), each replaced whole (pure).
+
+A plan is an immutable tuple of items; an upload builds the new one aside (in
+:mod:`.transfer`) and swaps it in with :meth:`MissionStore.replace` only once every item has
+arrived and passed validation, so an upload that stops half-way, times out or is refused leaves
+the stored plan exactly as it was (PX4 writes into its inactive dataman slot and switches slots
+for the same reason). Readers (the executor, the geofence, downloads) hold a plan, never a list
+that could change under them, and see a new one through :attr:`MissionStore.revision`.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple, Sequence
+
+from fc_firmware.mission import items as it
+from fc_firmware.mission.items import MissionItem
+
+TYPES = (it.MISSION, it.FENCE, it.RALLY)
+
+
+class Plan(NamedTuple):
+    items: tuple[MissionItem, ...] = ()
+    current: int = 0               # the item flagged current in the upload (0 if none)
+
+
+EMPTY = Plan()
+
+
+class MissionStore:
+    def __init__(self) -> None:
+        self._plans: dict[int, Plan] = {t: EMPTY for t in TYPES}
+        #: per mission type, incremented on every replacement (a reader compares it to its own)
+        self.revision: dict[int, int] = {t: 0 for t in TYPES}
+
+    def plan(self, mission_type: int) -> Plan:
+        return self._plans[mission_type]
+
+    def items(self, mission_type: int) -> tuple[MissionItem, ...]:
+        return self._plans[mission_type].items
+
+    def replace(self, mission_type: int, items: Sequence[MissionItem], current: int = 0) -> Plan:
+        """Store ``items`` as the new plan of ``mission_type`` in one step (the old one is dropped)."""
+        plan = Plan(tuple(items), current if 0 <= current < len(items) else 0)
+        self._plans[mission_type] = plan
+        self.revision[mission_type] += 1
+        return plan
+
+    def clear(self, mission_type: int) -> None:
+        """Drop a type's plan (MAV_MISSION_TYPE_ALL: every type)."""
+        for t in (TYPES if mission_type == it.M.MAV_MISSION_TYPE_ALL else (mission_type,)):
+            self.replace(t, ())
