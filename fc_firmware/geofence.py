@@ -102,7 +102,7 @@ class GeofenceMonitor:
         self.zones: tuple[Zone, ...] = ()
         self.outside = False              # outside since the last breach (the next one counts once back in)
         self.breaches = 0
-        self._revision = store.revision[it.FENCE]
+        self._revision = -1                  # the store's fence not taken yet
 
     def stale(self) -> bool:
         """A new fence plan is stored and not yet taken."""

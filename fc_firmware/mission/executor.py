@@ -96,7 +96,7 @@ class MissionExecutor:
         self.reached: deque[int] = deque(maxlen=REACHED_KEPT)
         self.reached_count = 0           # items reached in total (the telemetry sends the new ones)
         self.current_changes = 0         # incremented whenever `current` changes (MISSION_CURRENT is sent)
-        self._revision = store.revision[it.MISSION]
+        self._revision = -1                  # the store's plan not taken yet
         self._phase = Phase.START
         self._target: Vec3 = (NAN, NAN, NAN)
         self._yaw = NAN
