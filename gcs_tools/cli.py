@@ -13,6 +13,7 @@ def main(argv: list[str] | None = None) -> int:
     from gcs_tools import check as check_mod
     from gcs_tools import client
     from gcs_tools import logexport
+    from gcs_tools import mission_cli
     from gcs_tools import plot as plot_mod
     from gcs_tools import run as run_mod
     from gcs_tools import up as up_mod
@@ -47,6 +48,7 @@ def main(argv: list[str] | None = None) -> int:
                        description=logexport.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     logexport.add_arguments(p)
     client.add_subcommands(sub)
+    mission_cli.add_subcommands(sub)
     args = ap.parse_args(argv)
     if args.command == "watch" and args.zenoh:
         return bridge_mod.watch_zenoh(args)

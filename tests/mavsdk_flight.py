@@ -4,6 +4,9 @@
 ``python3 tests/mavsdk_flight.py`` (test_stock_clients.py): connect, parameters, offboard attitude.
 ``python3 tests/mavsdk_flight.py flight`` (test_flight_clients.py): the MAVSDK examples' flows in
 one flight, real time: health, arm, take-off, offboard velocity and position legs, goto, land.
+``python3 tests/mavsdk_flight.py mission`` (test_mission_clients.py): the mission plugin, real time:
+upload, download, clear, start from the ground, pause (HOLD) and resume, progress, RTL after the
+mission, landed and disarmed.
 """
 import asyncio
 import json
@@ -19,6 +22,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 
 import mavsdk  # noqa: E402
 from mavsdk import System  # noqa: E402
+from mavsdk.mission import MissionItem, MissionPlan  # noqa: E402
 from mavsdk.offboard import Attitude, PositionNedYaw, VelocityNedYaw  # noqa: E402
 from mavsdk.telemetry import FlightMode, LandedState  # noqa: E402
 
@@ -155,18 +159,89 @@ async def flight(api_port: int, grpc_port: int, out: dict) -> None:
     out["flight_s"] = round(time.monotonic() - t0, 1)
 
 
+MISSION_ALT_M = 6.0
+#: the mission flow's vehicle: low take-off and return altitudes, a quick disarm after landing
+MISSION_PARAMS = ("--realtime", "--param", "RTL_RETURN_ALT=8", "--param", "COM_DISARM_LAND=0.5")
+#: its waypoints, metres north and east of home (the fourth one is visited after a resume)
+MISSION_LEGS = ((15.0, 0.0), (15.0, 15.0), (0.0, 15.0))
+
+
+def mission_items(home) -> list:
+    items = []
+    for n, e in MISSION_LEGS:
+        lat = home.latitude_deg + n / M_PER_DEG_LAT
+        lon = home.longitude_deg + e / (M_PER_DEG_LAT * math.cos(math.radians(home.latitude_deg)))
+        items.append(MissionItem(lat, lon, MISSION_ALT_M, 4.0, True, math.nan, math.nan, MissionItem.CameraAction.NONE,
+                                 math.nan, math.nan, 1.0, math.nan, math.nan, MissionItem.VehicleAction.NONE))
+    return items
+
+
+async def mission(api_port: int, grpc_port: int, out: dict) -> None:
+    """What MAVSDK's mission example does, and pause / resume, download and clear on the way."""
+    drone = System(mavsdk_server_address="127.0.0.1", port=grpc_port)
+    await asyncio.wait_for(drone.connect(), 20)
+    await until(drone.core.connection_state(), lambda s: s.is_connected, 20, "connected")
+    await until(drone.telemetry.health(), lambda h: h.is_global_position_ok and h.is_home_position_ok
+                and h.is_armable, 20, "health ok")
+    home = await first(drone.telemetry.home())
+    items = mission_items(home)
+    await drone.mission.clear_mission()
+    await drone.mission.set_return_to_launch_after_mission(True)
+    await drone.mission.upload_mission(MissionPlan(items))
+    got = (await drone.mission.download_mission()).mission_items
+    out["downloaded"] = [[i.latitude_deg, i.longitude_deg, i.relative_altitude_m, i.speed_m_s] for i in got]
+    out["uploaded"] = [[i.latitude_deg, i.longitude_deg, i.relative_altitude_m, i.speed_m_s] for i in items]
+    out["rtl_after_mission"] = await drone.mission.get_return_to_launch_after_mission()
+    await drone.action.arm()
+    t0 = time.monotonic()
+    await drone.mission.start_mission()
+    out["mode_started"] = str(await until(drone.telemetry.flight_mode(), lambda m: m == FlightMode.MISSION, 5,
+                                          "MISSION"))
+    progress = await until(drone.mission.mission_progress(), lambda p: p.current >= 1, 40, "item 0 done")
+    out["progress_total"] = progress.total
+    await drone.mission.pause_mission()
+    out["mode_paused"] = str(await until(drone.telemetry.flight_mode(), lambda m: m == FlightMode.HOLD, 5, "HOLD"))
+    n0, e0, _ = await ned(drone)
+    await asyncio.sleep(2.0)
+    n1, e1, _ = await ned(drone)
+    out["moved_while_paused_m"] = math.hypot(n1 - n0, e1 - e0)
+    await drone.mission.start_mission()                      # resume at the current item
+    seen = []
+    async def watch():
+        async for p in drone.mission.mission_progress():
+            seen.append(p.current)
+            if p.current == p.total:
+                return
+    await asyncio.wait_for(watch(), 60)
+    out["progress_seen"] = sorted(set(seen))
+    out["finished"] = await drone.mission.is_mission_finished()
+    out["mode_after_mission"] = str(await until(drone.telemetry.flight_mode(), lambda m: m == FlightMode.RETURN_TO_LAUNCH,
+                                                10, "RTL"))
+    await until(drone.telemetry.landed_state(), lambda s: s == LandedState.ON_GROUND, 60, "landed")
+    await until(drone.telemetry.armed(), lambda a: not a, 10, "auto-disarm")
+    p = await first(drone.telemetry.position())
+    out["landed_from_home_m"] = math.hypot((p.latitude_deg - home.latitude_deg) * M_PER_DEG_LAT,
+                                           (p.longitude_deg - home.longitude_deg) * M_PER_DEG_LAT
+                                           * math.cos(math.radians(home.latitude_deg)))
+    out["flight_s"] = round(time.monotonic() - t0, 1)
+    await drone.mission.clear_mission()
+    out["after_clear"] = len((await drone.mission.download_mission()).mission_items)
+
+
 def main() -> None:
     import tempfile
     out: dict = {}
     flow = sys.argv[1] if len(sys.argv) > 1 else "attitude"
     with tempfile.TemporaryDirectory() as tmp:
-        v = start_vehicle(SCENARIO, tmp, *(FLIGHT_PARAMS if flow == "flight" else ()))
+        params = {"flight": FLIGHT_PARAMS, "mission": MISSION_PARAMS}.get(flow, ())
+        v = start_vehicle(SCENARIO, tmp, *params)
         grpc = free_port(__import__("socket").SOCK_STREAM)
         server = os.path.join(os.path.dirname(mavsdk.__file__), "bin", "mavsdk_server")
         srv = subprocess.Popen([server, "-p", str(grpc), f"udpin://127.0.0.1:{v.api_port}"],
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
-            asyncio.run(asyncio.wait_for((flight if flow == "flight" else fly)(v.api_port, grpc, out), 90))
+            run = {"flight": flight, "mission": mission}.get(flow, fly)
+            asyncio.run(asyncio.wait_for(run(v.api_port, grpc, out), 150))
         except Exception as exc:     # reported, the test asserts on what was reached
             out["error"] = repr(exc)
         finally:

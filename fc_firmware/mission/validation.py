@@ -231,9 +231,10 @@ def _check_position(c: _Check, item: MissionItem, limits: Limits) -> None:
         height = _height(item, limits.home)
         if c.bad is None and height is not None:
             low = MIN_HEIGHT_M if item.command in FLOWN else -limits.max_height_m
+            what = (f"altitude {item.z:g} m above home" if item.relative else
+                    f"altitude {item.z:g} m AMSL ({height:.1f} m above home)")
             c.need(low <= height <= limits.max_height_m, M.MAV_MISSION_INVALID_PARAM7,
-                   f"altitude {item.z:g} m {'above home' if item.relative else 'AMSL'} is {height:.1f} m above "
-                   f"home, outside [{low:g}, {limits.max_height_m:g}] m")
+                   f"{what} outside [{low:g}, {limits.max_height_m:g}] m")
 
 
 def _height(item: MissionItem, home: GeoPoint | None) -> float | None:
