@@ -185,7 +185,7 @@ def test_do_jump_repeats_its_count_and_the_counts_are_per_jump(repeats):
 def test_return_to_launch_item_hands_over_to_rtl_and_ends_the_mission():
     f = Flight([takeoff(), waypoint(10.0, 0.0, 5.0), it.make(it.RETURN_TO_LAUNCH, M_FRAME)]).run(
         60.0, until=lambda f: f.ex.finished)
-    assert f.order == [0, 1, 2] and f.requests == ["rtl"] and "mission finished: RTL" in f.texts
+    assert f.order == [0, 1] and f.requests == ["rtl"] and "mission finished: RTL" in f.texts
 
 
 @pytest.mark.parametrize("action,handover", [(0, None), (1, "rtl"), (2, "land")])

@@ -38,7 +38,7 @@ def square_items() -> list[dict]:
 
 def reached(d) -> list[tuple[int, float]]:
     """(item, time [s]) of every "reached" event in the log, in order."""
-    return [(int(m.group(1)), t / 1e6) for t, text in d.events if (m := REACHED.match(text))]
+    return [(int(m.group(1)), s.time_us / 1e6) for s in d.statustexts if (m := REACHED.match(s.text))]
 
 
 def at(d, t_s: float) -> int:
@@ -77,7 +77,7 @@ def test_mission_square_stays_within_the_tilt_and_speed_limits_lands_on_its_last
     assert d["z_m"][-1] == pytest.approx(0.0, abs=0.05) and d["armed"][-1] == 0.0
     in_mission = np.nonzero(d["nav_state"] == MODE_MISSION)[0]
     assert in_mission.size and d["armed"][in_mission[0]] == 1.0
-    assert "mission finished, landed" in [t for _, t in d.events]
+    assert "mission finished, landed" in [s.text for s in d.statustexts]
 
 
 def test_the_adaptive_inner_loop_keeps_estimating_the_new_inertia_during_the_mission(square):
@@ -102,7 +102,8 @@ def test_a_plan_file_mission_jumps_back_once_and_returns_to_the_nearer_rally_poi
     import json
     plan = json.loads((ROOT / "tests" / "data" / "loop_rally.plan").read_text())
     d = fly(tmp_path, ROOT / "tests" / "data" / "plan_mission.toml", "plan")
-    assert [k for k, _ in reached(d)] == [0, 2, 3, 2, 3, 5]           # DO_JUMP (item 4) back to 2, once
+    assert [k for k, _ in reached(d)] == [0, 2, 3, 2, 3]              # DO_JUMP (item 4) back to 2, once
+    assert "mission: item 5 (NAV_RETURN_TO_LAUNCH): returning to launch" in [s.text for s in d.statustexts]
     lat, lon, _ = plan["rallyPoints"]["points"][0]
     rally = to_local(PX4_SITL_HOME, GeoPoint(lat, lon, PX4_SITL_HOME.alt_m))
     last_wp = next(e for e in reversed(plan["mission"]["items"]) if e["command"] == 16)["params"]

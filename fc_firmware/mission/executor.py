@@ -15,7 +15,8 @@ NAV_LOITER_TIME        fly there, then hold param1 seconds
 NAV_LOITER_UNLIM       fly there and hold until the operator moves on (MISSION_SET_CURRENT, a mode)
 NAV_LAND               fly over the point (lat, lon 0: where it is) at the altitude flown, land on it
                        (MPC_LAND_SPEED near the ground); done when the land detector says landed
-NAV_RETURN_TO_LAUNCH   the mission ends and the vehicle switches to AUTO.RTL (PX4)
+NAV_RETURN_TO_LAUNCH   the mission ends and the vehicle switches to AUTO.RTL (PX4: not reported
+                       reached, which MAVSDK's "mission finished" relies on)
 DO_CHANGE_SPEED        the mission's horizontal (type 0, 1), climb (2) or descent (3) speed from now
                        on (-1: unchanged, -2: the default; at most MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_*)
 DO_JUMP                go to item param1, param2 times (counted per DO_JUMP; the counts start over
@@ -275,8 +276,8 @@ class MissionExecutor:
                 self._set_current(target)
                 return True
             return self._complete(ctx, report=False)
-        if cmd == it.RETURN_TO_LAUNCH:
-            self._report(item)
+        if cmd == it.RETURN_TO_LAUNCH:        # not reported reached (PX4; MAVSDK counts on it): handed over
+            self._texts.append(f"mission: item {self.current} (NAV_RETURN_TO_LAUNCH): returning to launch")
             self._finish(ctx, "rtl")
             return False
         north, east, down = ctx.locate(item)
@@ -336,7 +337,7 @@ class MissionExecutor:
     def _report(self, item: MissionItem) -> None:
         self.reached.append(self.current)
         self.reached_count += 1
-        if item.command in it.NAV_POSITION or item.command == it.RETURN_TO_LAUNCH:
+        if item.command in it.NAV_POSITION:
             self._texts.append(f"mission: item {self.current} ({it.COMMAND_NAMES[item.command]}) reached")
 
     def _complete(self, ctx: Context, report: bool = True) -> bool:
