@@ -27,6 +27,7 @@ from fc_firmware.flightlog import FlightLog
 from fc_firmware.loop_stats import LoopStats, report_due
 from fc_firmware.mavlink.gcs_links import GcsLinks
 from fc_firmware.mavlink.protocol import GroundStationProtocol
+from fc_firmware.mission.storage import log_messages as mission_log_messages
 from fc_firmware.sample_gate import MAX_SAMPLE_JUMP_US, Origin, TimeBase, Verdict, to_sample
 from simlink.framing import LinkClosed, MavStream
 from simlink.hil import ARMED_BIT, LOCKSTEP_FLAG
@@ -72,6 +73,7 @@ class FirmwareProcess:
         self._plant_link: MavStream | None = None
         self._last_answer: object | None = None
         self._last_wall_ns = 0
+        self._plans_logged = dict(ap.missions.revision)   # the plan revisions already in the log
         self.read_ns = 0                  # when the current sample was read (turnaround statistics)
 
     def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
@@ -150,6 +152,8 @@ class FirmwareProcess:
                 self.event(t_us, text)
             for notice in self.ap.commander.take_notices():
                 self.event(t_us, notice.text, notice.severity)
+            if self.flog and self.ap.missions.revision != self._plans_logged:
+                self._log_plans(t_us)
             if self.flog:        # logged before the plant gets the answer: whatever it applied, the log holds
                 self.flog.record(t_us, out.control, out.roll + out.pitch, out.nav)
         self.last_controls = controls
@@ -170,6 +174,19 @@ class FirmwareProcess:
             self._progress(t_us, out)
         self.stats.iterations += 1
         self.send_telemetry(t_us)
+
+    def _log_plans(self, t_us: int) -> None:
+        """The newly stored plans into the log (with the origin they are placed about), for plots."""
+        assert self.flog is not None
+        store, origin = self.ap.missions, self.ap.origin
+        if origin is not None:
+            self.flog.message(t_us, mavlink2.MAVLink_gps_global_origin_message(
+                round(origin.lat_deg * 1e7), round(origin.lon_deg * 1e7), round(origin.alt_m * 1000), t_us))
+        for mission_type, revision in store.revision.items():
+            if self._plans_logged.get(mission_type) != revision:
+                for msg in mission_log_messages(store.plan(mission_type), mission_type):
+                    self.flog.message(t_us, msg)
+        self._plans_logged = dict(store.revision)
 
     def _progress(self, t_us: int, out: StepOutput) -> None:
         """A status line every --progress-s of simulation time (lockstep runs far faster than real time)."""

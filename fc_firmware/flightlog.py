@@ -6,7 +6,9 @@ The time stamp is simulation time, so lockstep logs are byte-identical run to ru
 
 Each iteration writes two ``DEBUG_FLOAT_ARRAY`` messages (name ``"FC"``): array_id 1 with
 :class:`~fc_firmware.records.ControlRecord` and array_id 2 with both axes'
-:class:`~fc_firmware.records.AxisTelemetry` (columns ``roll_*``, ``pitch_*``), plus ``STATUSTEXT`` for events. Every iteration's bytes go
+:class:`~fc_firmware.records.AxisTelemetry` (columns ``roll_*``, ``pitch_*``), plus ``STATUSTEXT`` for events
+and, whenever a mission, fence or rally plan is stored, ``GPS_GLOBAL_ORIGIN`` (the local origin) and the
+plan as ``MISSION_COUNT`` + ``MISSION_ITEM_INT`` (:mod:`fc_firmware.mission.storage`). Every iteration's bytes go
 to the file in one ``write`` without user-space buffering, so the log is complete
 up to the last finished iteration whatever stops the process (even SIGKILL).
 """
@@ -67,6 +69,10 @@ class FlightLog:
         self._text_id = self._text_id % 65535 + 1
         for msg in statustext(severity, text, self._text_id):
             self._add(time_us, msg)
+
+    def message(self, time_us: int, msg) -> None:
+        """Queue any other message (the stored mission plans); written with the next record."""
+        self._add(time_us, msg)
 
     def flush(self) -> None:
         if self._pending:

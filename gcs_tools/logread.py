@@ -16,6 +16,14 @@ STATUSTEXT_LEN = 50          # STATUSTEXT.text: a full chunk of a longer text ha
 PROGRESS_RECORDS = 10_000    # read_log's progress callback: every this many records
 
 
+class LoggedPlan(NamedTuple):
+    """A mission, fence or rally plan as stored onboard at ``time_us`` (MISSION_ITEM_INT messages)."""
+
+    time_us: int
+    mission_type: int                # MAV_MISSION_TYPE: 0 mission, 1 fence, 2 rally
+    items: list
+
+
 class StatusText(NamedTuple):
     """One STATUSTEXT event, its MAVLink 2 chunks joined (see :func:`read_log`)."""
 
@@ -30,6 +38,8 @@ class FlightData:
     columns: dict[str, np.ndarray]
     events: list[tuple[int, str]] = field(default_factory=list)
     statustexts: list[StatusText] = field(default_factory=list)
+    plans: list[LoggedPlan] = field(default_factory=list)     # every plan stored, in order
+    origin: tuple[float, float, float] | None = None          # lat, lon [deg], alt [m]: the plans' local origin
 
     @property
     def t(self) -> np.ndarray:
@@ -58,12 +68,23 @@ def read_log(path: str, progress: Callable[[int], None] | None = None) -> Flight
     events = []
     texts: list[StatusText] = []
     open_text: tuple[int, int] | None = None      # (id, chunk_seq) of a full chunk that a next one may continue
+    plans: list[LoggedPlan] = []
+    origin: tuple[float, float, float] | None = None
     try:
         while True:
-            m = conn.recv_match(type=["DEBUG_FLOAT_ARRAY", "STATUSTEXT"])
+            m = conn.recv_match(type=["DEBUG_FLOAT_ARRAY", "STATUSTEXT", "MISSION_COUNT", "MISSION_ITEM_INT",
+                                      "GPS_GLOBAL_ORIGIN"])
             if m is None:
                 break
-            if m.get_type() == "STATUSTEXT":
+            kind = m.get_type()
+            if kind == "MISSION_COUNT":
+                plans.append(LoggedPlan(int(round(m._timestamp * 1e6)), m.mission_type, []))
+            elif kind == "MISSION_ITEM_INT":
+                if plans and plans[-1].mission_type == m.mission_type:
+                    plans[-1].items.append(m)
+            elif kind == "GPS_GLOBAL_ORIGIN":
+                origin = (m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3)
+            elif kind == "STATUSTEXT":
                 time_us = int(round(m._timestamp * 1e6))
                 events.append((time_us, m.text))
                 if open_text is not None and open_text == (m.id, m.chunk_seq - 1):
@@ -88,4 +109,4 @@ def read_log(path: str, progress: Callable[[int], None] | None = None) -> Flight
             continue
         arr = np.array(rows[array_id][:n], dtype=float).reshape(-1, len(fields))
         columns.update({name: arr[:, i] for i, name in enumerate(fields)})
-    return FlightData(np.array(times[CONTROL_ARRAY][:n], dtype=np.int64), columns, events, texts)
+    return FlightData(np.array(times[CONTROL_ARRAY][:n], dtype=np.int64), columns, events, texts, plans, origin)

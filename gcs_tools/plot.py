@@ -13,7 +13,9 @@ import sys
 
 import numpy as np
 
+from fc_firmware.mission import items
 from gcs_tools.logread import read_log
+from simlink.geo import GeoPoint, to_local
 
 
 def _plt():
@@ -107,7 +109,7 @@ def figure9(plt, logs, compare):
 
 
 PHASE_NAMES = {7: "STABILIZED", 2: "ALTCTL", 3: "POSCTL", 6: "OFFBOARD", 4 | 2 << 8: "TAKEOFF",
-               4 | 3 << 8: "HOLD", 4 | 5 << 8: "RTL", 4 | 6 << 8: "LAND"}
+               4 | 3 << 8: "HOLD", 4 | 5 << 8: "RTL", 4 | 6 << 8: "LAND", 4 | 4 << 8: "MISSION"}
 
 
 def _phases(d) -> list[tuple[float, float, str, bool]]:
@@ -142,6 +144,7 @@ def track(plt, logs, compare):
             low.text((t0 + t1) / 2, 0.5, name if armed else f"{name}\n(disarmed)", ha="center", va="center",
                      fontsize=7, rotation=90, transform=low.get_xaxis_transform())
     home_n, home_e = d["home_north_m"][-1], d["home_east_m"][-1]
+    _planned(top, d)
     top.plot([home_e], [home_n], "k^", label="home")
     top.set_xlabel("east [m]")
     top.set_ylabel("north [m]")
@@ -159,6 +162,47 @@ def track(plt, logs, compare):
     low.set_xlabel("t [s]")
     low.legend(fontsize=7, loc="upper right")
     return fig
+
+
+def _planned(ax, d) -> None:
+    """The last stored mission (its position items, dashed, numbered), fence zones and rally points."""
+    if d.origin is None or not d.plans:
+        return
+    origin = GeoPoint(*d.origin)
+
+    def ne(m) -> tuple[float, float]:
+        north, east, _ = to_local(origin, GeoPoint(m.x * 1e-7, m.y * 1e-7, origin.alt_m))
+        return north, east
+    last = {p.mission_type: p for p in d.plans}
+    mission = [(seq, m) for seq, m in enumerate(last[0].items) if m.command in items.NAV_POSITION
+               and not (m.x == 0 and m.y == 0)] if 0 in last else []
+    if mission:
+        pts = [ne(m) for _, m in mission]
+        ax.plot([e for _, e in pts], [n for n, _ in pts], "k--", lw=0.8, marker="o", ms=4, mfc="none",
+                label="planned (mission items)")
+        for (seq, _), (n, e) in zip(mission, pts):
+            ax.annotate(str(seq), (e, n), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    fence = last[1].items if 1 in last else []
+    k = 0
+    while k < len(fence):
+        m = fence[k]
+        style = "r-" if m.command in (items.CIRCLE_INCLUSION, items.POLYGON_INCLUSION) else "r:"
+        if m.command in (items.CIRCLE_INCLUSION, items.CIRCLE_EXCLUSION):
+            n, e = ne(m)
+            a = np.linspace(0.0, 2.0 * np.pi, 121)
+            ax.plot(e + m.param1 * np.sin(a), n + m.param1 * np.cos(a), style, lw=0.8)
+            k += 1
+            continue
+        run = fence[k:k + max(int(m.param1), 1)]
+        pts = [ne(v) for v in run] + [ne(run[0])]
+        ax.plot([e for _, e in pts], [n for n, _ in pts], style, lw=0.8)
+        k += len(run)
+    if fence:
+        ax.plot([], [], "r-", lw=0.8, label="geofence (dotted: exclusion)")
+    rally = last[2].items if 2 in last else []
+    if rally:
+        pts = [ne(m) for m in rally]
+        ax.plot([e for _, e in pts], [n for n, _ in pts], "gs", ms=5, mfc="none", label="rally points")
 
 
 FIGURES = {"4": figure4, "5": figure5, "7": figure7, "9": figure9, "track": track}

@@ -159,3 +159,23 @@ def test_a_fence_breach_starts_its_action_in_the_iteration_of_the_crossing(tmp_p
         assert abs(dist[-1] - dist[k]) < 0.5
     else:
         assert d["armed"][-1] == 0.0 and dist[-1] < 1.0        # returned home and landed
+
+
+def test_the_log_keeps_the_stored_plan_and_the_track_figure_draws_it_over_the_flown_track(square, square_log):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from gcs_tools import plot
+
+    assert square.origin == pytest.approx((PX4_SITL_HOME.lat_deg, PX4_SITL_HOME.lon_deg, PX4_SITL_HOME.alt_m))
+    plan = [p for p in square.plans if p.mission_type == 0]
+    assert len(plan) == 1 and plan[0].time_us == 0                    # stored at the first sample
+    items = square_items()
+    assert [m.command for m in plan[0].items] == [{"takeoff": 22, "change_speed": 178, "waypoint": 16,
+                                                   "land": 21}[e["command"]] for e in items]
+    fig = plot.track(plt, [square_log], None)
+    line = next(ln for ln in fig.axes[0].lines if ln.get_label() == "planned (mission items)")
+    planned = [tuple(e["target_m"][:2]) for e in items if "target_m" in e]
+    drawn = list(zip(line.get_ydata(), line.get_xdata()))             # (the take-off item has no position)
+    assert drawn == pytest.approx(planned, abs=0.02)                  # degE7 on the wire: about 1 cm
+    plt.close(fig)

@@ -9,7 +9,7 @@ that could change under them, and see a new one through :attr:`MissionStore.revi
 """
 from __future__ import annotations
 
-from typing import NamedTuple, Sequence
+from typing import Any, NamedTuple, Sequence
 
 from fc_firmware.mission import items as it
 from fc_firmware.mission.items import MissionItem
@@ -48,3 +48,9 @@ class MissionStore:
         """Drop a type's plan (MAV_MISSION_TYPE_ALL: every type)."""
         for t in (TYPES if mission_type == it.M.MAV_MISSION_TYPE_ALL else (mission_type,)):
             self.replace(t, ())
+
+
+def log_messages(plan: Plan, mission_type: int) -> list[Any]:
+    """A plan as the flight log keeps it: MISSION_COUNT, then each MISSION_ITEM_INT (targets 0)."""
+    return ([it.M.MAVLink_mission_count_message(0, 0, len(plan.items), mission_type)]
+            + [it.to_message(item, seq, mission_type, seq == plan.current, 0, 0) for seq, item in enumerate(plan.items)])
