@@ -177,5 +177,5 @@ def test_the_log_keeps_the_stored_plan_and_the_track_figure_draws_it_over_the_fl
     line = next(ln for ln in fig.axes[0].lines if ln.get_label() == "planned (mission items)")
     planned = [tuple(e["target_m"][:2]) for e in items if "target_m" in e]
     drawn = list(zip(line.get_ydata(), line.get_xdata()))             # (the take-off item has no position)
-    assert drawn == pytest.approx(planned, abs=0.02)                  # degE7 on the wire: about 1 cm
+    assert np.allclose(np.array(drawn, dtype=float), np.array(planned), atol=0.02)   # degE7 on the wire: ~1 cm
     plt.close(fig)
