@@ -83,7 +83,7 @@ def test_each_gf_action_through_the_commander(action, mode):
     notices = c.take_notices()
     assert any(n.severity == CRITICAL for n in notices) == (action != 1)
     if mode is not None:
-        assert c.nav_mode == mode and c.failsafe == "geofence" and FAILSAFES[c.failsafe] == 5
+        assert c.nav_mode == mode and c.failsafe == "geofence" and FAILSAFES[c.failsafe] == 6
     assert c.take_disarm() == (action == 4)
 
 

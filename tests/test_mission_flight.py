@@ -149,7 +149,7 @@ def test_a_fence_breach_starts_its_action_in_the_iteration_of_the_crossing(tmp_p
     assert outside.size, "the waypoint beyond the fence was flown towards"
     k = outside[0]
     assert d["nav_state"][k - 1] == MODE_MISSION and d["nav_state"][k] == mode     # within one loop period
-    assert d["failsafe"][k] == 5                                                    # geofence
+    assert d["failsafe"][k] == 6                                                    # geofence
     texts = [s.text for s in d.statustexts if s.time_us == round(d.t[k] * 1e6)]
     assert "geofence breached: outside the inclusion circle of 15 m: failsafe " + (
         "HOLD" if mode == MODE_HOLD else "AUTO.RTL") in texts
