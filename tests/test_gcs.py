@@ -103,7 +103,8 @@ def test_every_command_gets_an_ack(conn):
     assert _ack(conn, 42424) == M.MAV_RESULT_UNSUPPORTED
     assert _ack(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, math.nan) == M.MAV_RESULT_DENIED
     assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, 5) == M.MAV_RESULT_UNSUPPORTED        # ACRO
-    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, 4, 4) == M.MAV_RESULT_UNSUPPORTED     # AUTO.MISSION
+    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, 4, 7) == M.MAV_RESULT_UNSUPPORTED     # AUTO.FOLLOW_TARGET
+    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, 4, 4) == M.MAV_RESULT_TEMPORARILY_REJECTED  # AUTO.MISSION: none stored
     conn.mav.command_long_send(conn.target_system, 1, M.MAV_CMD_REQUEST_MESSAGE, 0,
                                M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
     av = wait_for(conn, "AUTOPILOT_VERSION")

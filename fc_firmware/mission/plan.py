@@ -117,8 +117,8 @@ def check(plan: ScenarioPlan, table: ParamTable) -> None:
             rejected = rejected or validation.check_item(item, seq, len(items), mtype, limits, items[:seq])
         rejected = rejected or (validation.check_plan(items, mtype) if items else None)
         if rejected:
-            raise PlanError(f"{plan.source}: {rejected.text} ({name} would be refused: "
-                            f"MAV_MISSION_RESULT {rejected.result})")
+            result = M.enums["MAV_MISSION_RESULT"][rejected.result].name
+            raise PlanError(f"{plan.source}: {rejected.text} (an upload of this {name} would get {result})")
 
 
 def load(path: str, data: dict[str, Any], table: ParamTable) -> ScenarioPlan | None:
