@@ -84,6 +84,7 @@ class Autopilot:
         self._drain_steps = 0
         self._nav: NavOutput | None = None
         self._plan: ScenarioPlan | None = None   # a scenario's mission, stored at the first sample
+        self._plans_seen = -1                    # MissionStore.changes when the plans were last taken
 
     # -- requests (ground station, schedule) ---------------------------------------------------
     def situation(self) -> Situation:
@@ -267,14 +268,19 @@ class Autopilot:
 
     def _plans_and_fence(self) -> None:
         """Newly stored plans taken; the geofence checked on this sample (a breach's action starts
-        in this iteration)."""
-        self.mission.sync(self.fc.armed)
-        for text in self.mission.take_texts():
-            self.commander.notify(INFO, text)
-        fence = self.fence
-        if fence.stale():
-            fence.load(self._to_ne())
-        if not fence.active:
+        in this iteration). Cheap when nothing is stored and no GF_MAX_* is set."""
+        m, fence = self.mission, self.fence
+        if self.missions.changes != self._plans_seen or (m.finished and not self.fc.armed) or m.has_texts:
+            self._plans_seen = self.missions.changes
+            m.sync(self.fc.armed)
+            for text in m.take_texts():
+                self.commander.notify(INFO, text)
+            if fence.stale():
+                fence.load(self._to_ne())
+                if fence.stale():              # no origin yet: look again next time
+                    self._plans_seen = -1
+        p = self.params.values
+        if not (fence.zones or p["GF_MAX_HOR_DIST"] > 0.0 or p["GF_MAX_VER_DIST"] > 0.0):
             return
         home = self.home or Home(0.0, 0.0, 0.0, 0.0)
         breach = fence.update(self.state.position_m, (home.north_m, home.east_m, home.down_m),

@@ -166,6 +166,10 @@ class MissionExecutor:
             self._announce = True
         self.active = on
 
+    @property
+    def has_texts(self) -> bool:
+        return bool(self._texts)
+
     def take_texts(self) -> list[str]:
         texts, self._texts = self._texts, []
         return texts

@@ -30,6 +30,7 @@ class MissionStore:
         self._plans: dict[int, Plan] = {t: EMPTY for t in TYPES}
         #: per mission type, incremented on every replacement (a reader compares it to its own)
         self.revision: dict[int, int] = {t: 0 for t in TYPES}
+        self.changes = 0               # replacements of any type (one int for the loop to compare)
 
     def plan(self, mission_type: int) -> Plan:
         return self._plans[mission_type]
@@ -42,6 +43,7 @@ class MissionStore:
         plan = Plan(tuple(items), current if 0 <= current < len(items) else 0)
         self._plans[mission_type] = plan
         self.revision[mission_type] += 1
+        self.changes += 1
         return plan
 
     def clear(self, mission_type: int) -> None:
