@@ -54,6 +54,7 @@ class MissionService:
     def set_current(self, seq: int, reset_jumps: bool = False) -> Answer:
         """MISSION_SET_CURRENT: MISSION_CURRENT is broadcast on success (with the next telemetry),
         a STATUSTEXT on failure (the spec)."""
+        self.ap.mission.sync(self.ap.fc.armed)            # a mission stored since the last iteration
         if self.ap.mission.set_current(seq, reset_jumps):
             return Answer([])
         self.ap.commander.notify(WARNING, f"mission: no item {seq} to make current "
