@@ -2,11 +2,18 @@
 
 State x (13): (vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, x, y, z), NED inertial frame
 with z down (errata 3, 4), body rates in the body frame.
+
+The rotor geometry comes from an airframe (:mod:`simlink.airframe`) as per-rotor coefficients of
+eq. (7): u1 = b sum(omega_i^2), u2 = b sum(-y_i/L omega_i^2), u3 = b sum(x_i/L omega_i^2),
+u4 = d sum(spin_i omega_i^2), g(u) = sum(gyro_i omega_i). Terms with a zero coefficient are left
+out, so the paper's '+' gives exactly eq. (7)'s sums (u2 = b (w2 - w4), ...), bit for bit.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from typing import Sequence
+
+from simlink.airframe import Airframe
 
 #: indices into the 13-state vector
 VX, VY, VZ, Q0, Q1, Q2, Q3, WX, WY, WZ, PX, PY, PZ = range(13)
@@ -27,6 +34,23 @@ class PlantParams:
     thrust_b_ns2: float = 1.55e-5
     gravity_m_s2: float = 9.81
     omega_max_rad_s: float = 600.0
+    motor_tau_s: float = 0.0        # first-order rotor-speed lag (0: the rotors follow the command at once)
+    # eq. (7)'s rows as (rotor index, coefficient) over the nonzero coefficients, PX4 motor order;
+    # the paper's '+' by default (simlink.airframe.PAPER_PLUS)
+    roll_terms: tuple[tuple[int, float], ...] = ((1, 1.0), (3, -1.0))     # -y_i / L
+    pitch_terms: tuple[tuple[int, float], ...] = ((0, 1.0), (2, -1.0))    # x_i / L
+    yaw_terms: tuple[tuple[int, float], ...] = ((0, 1.0), (1, -1.0), (2, 1.0), (3, -1.0))   # spin_i (+1: CCW)
+    gyro: tuple[float, ...] = (1.0, -1.0, 1.0, -1.0)          # g(u) coefficients (Airframe.gyro_signs)
+
+    @classmethod
+    def from_airframe(cls, af: Airframe) -> "PlantParams":
+        """The plant of airframe ``af`` (L = its lever; the rotor positions relative to it)."""
+        L = af.lever_m
+        return cls(mass_kg=af.mass_kg, arm_length_m=L, jx_kg_m2=af.jx_kg_m2, jy_kg_m2=af.jy_kg_m2,
+                   jz_kg_m2=af.jz_kg_m2, jr_kg_m2=af.jr_kg_m2, drag_d_nms2=af.drag_d_nms2,
+                   thrust_b_ns2=af.thrust_b_ns2, omega_max_rad_s=af.omega_max_rad_s, motor_tau_s=af.motor_tau_s,
+                   roll_terms=_terms([-r.y_m / L for r in af.rotors]), pitch_terms=_terms([r.x_m / L for r in af.rotors]),
+                   yaw_terms=_terms([float(r.spin) for r in af.rotors]), gyro=af.gyro_signs)
 
     def with_inertia(self, jx: float | None = None, jy: float | None = None, jz: float | None = None) -> "PlantParams":
         return replace(self, jx_kg_m2=self.jx_kg_m2 if jx is None else jx,
@@ -34,17 +58,36 @@ class PlantParams:
                        jz_kg_m2=self.jz_kg_m2 if jz is None else jz)
 
 
+def _terms(coefs: Sequence[float]) -> tuple[tuple[int, float], ...]:
+    return tuple((i, c) for i, c in enumerate(coefs) if c != 0.0)
+
+
+def _row(terms: tuple[tuple[int, float], ...], w: Sequence[float]) -> float:
+    """sum(c_i w_i) over a row's terms, in rotor order."""
+    if not terms:
+        return 0.0
+    i, c = terms[0]
+    acc = c * w[i]
+    for i, c in terms[1:]:
+        acc = acc + c * w[i]
+    return acc
+
+
+def _inputs(w: Sequence[float], g_u: float, p: PlantParams) -> tuple[float, float, float, float, float]:
+    b = p.thrust_b_ns2
+    return (b * (w[0] + w[1] + w[2] + w[3]), b * _row(p.roll_terms, w), b * _row(p.pitch_terms, w),
+            p.drag_d_nms2 * _row(p.yaw_terms, w), g_u)
+
+
 def virtual_inputs(omega: Sequence[float], p: PlantParams,
                    thrust_scale: Sequence[float] = (1.0, 1.0, 1.0, 1.0)) -> tuple[float, float, float, float, float]:
-    """(u1, u2, u3, u4, g(u)) of rotor speeds [rad/s], eq. (7) and g(u) = w1 - w2 + w3 - w4.
+    """(u1, u2, u3, u4, g(u)) of rotor speeds [rad/s], eq. (7) and g(u) (paper: w1 - w2 + w3 - w4).
 
     ``thrust_scale`` multiplies each rotor's omega^2 (a weak motor, e.g. 0.7);
     its effective speed, used in g(u), is omega * sqrt(scale).
     """
-    b, d = p.thrust_b_ns2, p.drag_d_nms2
-    w1, w2, w3, w4 = (w * w * k for w, k in zip(omega, thrust_scale))
-    g_u = sum(s * (wsq ** 0.5) for s, wsq in zip((1.0, -1.0, 1.0, -1.0), (w1, w2, w3, w4)))
-    return b * (w1 + w2 + w3 + w4), b * (w2 - w4), b * (w1 - w3), d * (w1 - w2 + w3 - w4), g_u
+    wsq = [w * w * k for w, k in zip(omega, thrust_scale)]
+    return _inputs(wsq, sum(s * (v ** 0.5) for s, v in zip(p.gyro, wsq)), p)
 
 
 def derivative(x: Sequence[float], u: Sequence[float], p: PlantParams,

@@ -7,8 +7,9 @@ from typing import Sequence
 
 from simlink.rotation import euler_to_quat
 
-from sitl_plant.integrator import integrate
+from sitl_plant.integrator import integrate, normalise_quaternion, rk4_step_varying
 from sitl_plant.model import PZ, VX, VZ, WX, WZ, PlantParams, STATE_SIZE, derivative, virtual_inputs
+from sitl_plant.motors import Motors
 from sitl_plant.scenario import PLANT_EVENT_KEYS, Event, EventQueue, Scenario
 
 
@@ -38,7 +39,9 @@ class Vehicle:
         self.torque_nm: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.thrust_scale: list[float] = [1.0, 1.0, 1.0, 1.0]
         self._events = EventQueue(ev for ev in scenario.events if ev.kind in PLANT_EVENT_KEYS)
-        self.omega_rad_s: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+        self.omega_rad_s: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)   # the rotors' speeds after the last step
+        tau = self.params.motor_tau_s
+        self.motors = Motors(tau, self.period_us * 1e-6 / self.substeps) if tau > 0.0 else None
         self.xdot: list[float] = derivative(self.x, (0.0,) * 5, self.params, self.torque_nm)
 
     def apply_events(self) -> list[AppliedEvent]:
@@ -87,11 +90,31 @@ class Vehicle:
             x[i] = 0.0
 
     def step(self, omega_rad_s: Sequence[float]) -> None:
-        """Advance one sample period with rotor speeds held (zero-order hold)."""
-        self.omega_rad_s = tuple(omega_rad_s)
-        u = virtual_inputs(omega_rad_s, self.params, self.thrust_scale)
-        self.x = integrate(self.x, self.period_us * 1e-6, self.substeps, u, self.params, self.torque_nm)
+        """Advance one sample period with the rotor speed command held (zero-order hold); without a
+        motor model the rotors run at the commanded speeds, with one they follow it with lag."""
+        if self.motors is None:
+            self.omega_rad_s = tuple(omega_rad_s)
+            u = virtual_inputs(omega_rad_s, self.params, self.thrust_scale)
+            self.x = integrate(self.x, self.period_us * 1e-6, self.substeps, u, self.params, self.torque_nm)
+        else:
+            u = self._step_motors(omega_rad_s)
         if self.ground_z_m is not None and self.x[PZ] >= self.ground_z_m:
             self._ground_contact()
         self.time_us += self.period_us
         self.xdot = derivative(self.x, u, self.params, self.torque_nm)
+
+    def _step_motors(self, cmd: Sequence[float]) -> tuple[float, float, float, float, float]:
+        """One period through the motor model: each RK4 sub-step with the rotor speeds at its stage
+        times; returns the virtual inputs at the end (for the measured acceleration)."""
+        assert self.motors is not None
+        p, k, h = self.params, self.thrust_scale, self.period_us * 1e-6 / self.substeps
+        x = self.x
+        u1 = virtual_inputs(self.motors.omega, p, k)
+        for _ in range(self.substeps):
+            _, mid, end = self.motors.substep(cmd)
+            u0, u_mid, u1 = u1, virtual_inputs(mid, p, k), virtual_inputs(end, p, k)
+            x = rk4_step_varying(x, h, u0, u_mid, u1, p, self.torque_nm)
+            normalise_quaternion(x)
+        self.x = x
+        self.omega_rad_s = tuple(self.motors.omega)
+        return u1
