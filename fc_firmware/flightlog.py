@@ -8,7 +8,9 @@ Each iteration writes ``DEBUG_FLOAT_ARRAY`` messages (name ``"FC"``): array_id 1
 :class:`~fc_firmware.records.ControlRecord`, array_id 2 with both axes'
 :class:`~fc_firmware.records.AxisTelemetry` (columns ``roll_*``, ``pitch_*``), array_id 3 with
 :class:`~fc_firmware.records.NavRecord` and, with the onboard estimator (EST_SOURCE 1), array_id 4
-with :class:`~fc_firmware.records.EstimationRecord`; plus ``STATUSTEXT`` for events. Every iteration's bytes go
+with :class:`~fc_firmware.records.EstimationRecord`; plus ``STATUSTEXT`` for events and, whenever a
+mission, fence or rally plan is stored, ``GPS_GLOBAL_ORIGIN`` (the local origin) and the plan as
+``MISSION_COUNT`` + ``MISSION_ITEM_INT`` (:mod:`fc_firmware.mission.storage`). Every iteration's bytes go
 to the file in one ``write`` without user-space buffering, so the log is complete
 up to the last finished iteration whatever stops the process (even SIGKILL).
 """
@@ -72,6 +74,10 @@ class FlightLog:
         self._text_id = self._text_id % 65535 + 1
         for msg in statustext(severity, text, self._text_id):
             self._add(time_us, msg)
+
+    def message(self, time_us: int, msg) -> None:
+        """Queue any other message (the stored mission plans); written with the next record."""
+        self._add(time_us, msg)
 
     def flush(self) -> None:
         if self._pending:

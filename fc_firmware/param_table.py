@@ -6,11 +6,12 @@ of groups); this is the one place that lists the modules, in the order of MAVLin
 """
 from __future__ import annotations
 
-from fc_firmware import (battery, commander, flight_controller, land_detector, manual_tasks, navigator, setpoints,
-                         state_input)
+from fc_firmware import (battery, commander, flight_controller, geofence, land_detector, manual_tasks, navigator,
+                         setpoints, state_input)
 from fc_firmware.control import attitude, discrete, height, miac, mixer, motors, mrac, position, reference, supervisor, yaw
 from fc_firmware.estimation import attitude as attitude_estimation, health as estimation_health
 from fc_firmware.estimation import position as position_estimation
+from fc_firmware.mission import executor
 from fc_firmware.params import ParamGroup, ParamTable
 
 ALL_GROUPS: tuple[ParamGroup, ...] = (
@@ -19,6 +20,7 @@ ALL_GROUPS: tuple[ParamGroup, ...] = (
     *navigator.PARAMS, manual_tasks.PARAMS, land_detector.PARAMS, *battery.PARAMS,
     attitude_estimation.PARAMS, position_estimation.PARAMS, estimation_health.PARAMS, state_input.PARAMS,
     mixer.CA_PARAMS, motors.PARAMS, discrete.PARAMS,
+    executor.PARAMS, geofence.PARAMS,
 )
 
 

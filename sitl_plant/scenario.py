@@ -5,10 +5,10 @@ raises :class:`ScenarioError` naming the file, the key and what is allowed. The 
 ``[sensors]``, its sub-tables ``[sensors.imu]``, ``[sensors.baro]``, ``[sensors.mag]``,
 ``[sensors.gps]`` and the sensor fault events are declared by the sensor models
 (:mod:`sitl_plant.sensors`); the schema itself is :mod:`sitl_plant.schema`.
-This module checks the plant's sections; the ``[firmware]`` table belongs to the firmware, which
-checks it against its own parameter table when it reads the same file
-(:func:`fc_firmware.config.load_firmware_table`; ``quadsitl run`` and ``up`` check both sides
-before any process starts). The plant never imports the firmware. The ``[[expect]]`` tables
+This module checks the plant's sections; the ``[firmware]`` and ``[mission]`` tables belong to the
+firmware, which checks them against its own parameter table when it reads the same file
+(:func:`fc_firmware.config.load_firmware_table`, :func:`fc_firmware.mission.plan.load`;
+``quadsitl run`` and ``up`` check both sides before any process starts). The plant never imports the firmware. The ``[[expect]]`` tables
 (what the flight must achieve) are kept raw in :attr:`Scenario.expect` for
 ``gcs_tools.expectations``, which checks and evaluates them; the plant ignores them.
 
@@ -102,7 +102,7 @@ PLANT_EVENT_KEYS = {
 SENSOR_EVENT_KEYS: dict[str, list[Key]] = sensors_mod.EVENT_KEYS   # sensor faults: applied by sitl_plant.sensors
 EVENT_KEYS = {**PLANT_EVENT_KEYS, **SENSOR_EVENT_KEYS}
 EVENT_TYPES = tuple(EVENT_KEYS)
-SECTIONS = ("scenario", "plant", "initial", "sensors", "events", "firmware", "expect")
+SECTIONS = ("scenario", "plant", "initial", "sensors", "events", "firmware", "expect", "mission")
 
 
 @dataclass(frozen=True)
