@@ -213,9 +213,9 @@ def start_forks() -> None:
 
 
 def _inprocess_child(item: Item, err_path: str, report_path: str) -> None:
-    """One in-process flight, in its forked child, judged there too (reading a log takes as long as
-    flying it: in the parent the judging would run one at a time). stdout discarded, stderr to
-    ``err_path``, the report pickled to ``report_path``."""
+    """One in-process flight, in its forked child, judged there too on the log's contents kept in
+    memory (the .tlog is written all the same; parsing it back would take as long as the flight).
+    stdout discarded, stderr to ``err_path``, the report pickled to ``report_path``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # the parent stops its children itself
     err = os.open(err_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
     os.dup2(err, 2)
@@ -223,12 +223,12 @@ def _inprocess_child(item: Item, err_path: str, report_path: str) -> None:
     from gcs_tools import engine
 
     try:
-        engine.fly_inprocess(item.path, str(item.log), progress_s=1e9)
+        _, data = engine.fly_and_keep(item.path, str(item.log))
     except engine.FlightFailed as exc:
         sys.stderr.write(f"error: {exc}\n")
         sys.stderr.flush()
         os._exit(1)
-    rep = report.assess(item.scenario, item.expectations, item.log)
+    rep = report.judge_data(item.scenario, item.expectations, data, str(item.log))
     tmp = report_path + ".part"
     with open(tmp, "wb") as f:
         pickle.dump(rep, f)

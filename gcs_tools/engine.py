@@ -27,7 +27,7 @@ from fc_firmware.config import ConfigError
 from fc_firmware.firmware_process import FirmwareProcess
 from fc_firmware.params import ParamError
 from fc_firmware.flightlog import ARRAYS, CONTROL_ARRAY
-from gcs_tools.logread import FlightData, StatusText
+from gcs_tools.logread import FlightData, LoggedPlan, StatusText
 from simlink.framing import statustext
 from simlink.process import logger, quiet_gc
 from simlink.wire import through_wire
@@ -94,6 +94,8 @@ class MemoryLog:
         self.rows: dict[int, list[tuple[float, ...]]] = {i: [] for i in ARRAYS}
         self.events: list[tuple[int, str]] = []
         self.statustexts: list[StatusText] = []
+        self.plans: list[LoggedPlan] = []
+        self.origin: tuple[float, float, float] | None = None
 
     def record(self, time_us: int, *arrays: tuple[float, ...] | None) -> None:
         """One iteration: the arrays in the order of ``FlightLog.record`` (control, adapt, nav, ...)."""
@@ -107,6 +109,17 @@ class MemoryLog:
                   for m in statustext(severity, text, 1)]
         self.events.extend((time_us, c) for c in chunks)
         self.statustexts.append(StatusText(time_us, severity, "".join(chunks)))
+
+    def message(self, time_us: int, msg) -> None:
+        """Another message of the log (the stored plans and their origin), kept as read_log keeps it."""
+        m = through_wire(msg)
+        kind = m.get_type()
+        if kind == "MISSION_COUNT":
+            self.plans.append(LoggedPlan(time_us, m.mission_type, []))
+        elif kind == "MISSION_ITEM_INT" and self.plans and self.plans[-1].mission_type == m.mission_type:
+            self.plans[-1].items.append(m)
+        elif kind == "GPS_GLOBAL_ORIGIN":
+            self.origin = (m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3)
 
     def flush(self) -> None:
         pass
@@ -123,7 +136,8 @@ class MemoryLog:
                 continue                       # an array the firmware does not write (as read_log skips it)
             arr = np.array(rows, dtype=np.float32).astype(np.float64).reshape(-1, len(fields))
             columns.update({name: arr[:, i] for i, name in enumerate(fields)})
-        return FlightData(np.array(self.time_us, dtype=np.int64), columns, list(self.events), list(self.statustexts))
+        return FlightData(np.array(self.time_us, dtype=np.int64), columns, list(self.events), list(self.statustexts),
+                          list(self.plans), self.origin)
 
 
 class InProcessFlight:
@@ -215,6 +229,42 @@ def fly_inprocess(path: Path, log: str, params: Sequence[str] = (), duration_s: 
     Raises :class:`FlightFailed` with the reason for a scenario or parameter the firmware or the
     plant refuses, or a sample the firmware does not answer."""
     return InProcessFlight(path, log, params, duration_s, progress_s, instance, stats).run()
+
+
+class TeeLog:
+    """The onboard log written to its file and kept in memory at once (``quadsitl check`` judges the
+    flight on the memory, value for value what reading the file would give, and the user keeps
+    the file)."""
+
+    def __init__(self, file_log, memory: MemoryLog) -> None:
+        self.file, self.memory = file_log, memory
+
+    def record(self, time_us: int, *arrays: tuple[float, ...] | None) -> None:
+        self.file.record(time_us, *arrays)
+        self.memory.record(time_us, *arrays)
+
+    def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
+        self.file.event(time_us, text, severity)
+        self.memory.event(time_us, text, severity)
+
+    def message(self, time_us: int, msg) -> None:
+        self.file.message(time_us, msg)
+        self.memory.message(time_us, msg)
+
+    def flush(self) -> None:
+        self.file.flush()
+
+    def close(self) -> None:
+        self.file.close()
+
+
+def fly_and_keep(path: Path, log: str, timeout_s: float | None = None) -> tuple[FlightSummary, FlightData]:
+    """Fly ``path`` in this process writing its .tlog to ``log`` (as :func:`fly_inprocess`) and return
+    the log's contents too (:class:`MemoryLog`: no reading back)."""
+    flight = InProcessFlight(path, log, progress_s=NO_PROGRESS_S)
+    memory = MemoryLog()
+    flight.fw.flog = TeeLog(flight.fw.flog, memory)        # type: ignore[assignment]   # FlightLog's calls
+    return flight.run(timeout_s), memory.data()
 
 
 def fly_to_memory(path: Path, params: Sequence[str] = (), duration_s: float | None = None,

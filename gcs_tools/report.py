@@ -15,7 +15,7 @@ from typing import Any, NamedTuple, Sequence, TextIO
 from sitl_plant.scenario import Scenario
 
 from gcs_tools import expectations as ex
-from gcs_tools.logread import read_log
+from gcs_tools.logread import FlightData, read_log
 
 
 class ScenarioReport(NamedTuple):
@@ -56,13 +56,20 @@ def assess(sc: Scenario, expectations: Sequence[ex.Expectation], log: str | Path
     """Read ``log`` and evaluate ``expectations`` on it. A missing, unreadable or short log (one that
     stops before the flight's ``duration_s``, default the scenario's) is a failed flight."""
     log = str(log)
-    duration_us = round((sc.duration_s if duration_s is None else duration_s) * 1e6)
     if not Path(log).is_file():
         return not_evaluated(sc, expectations, log, f"no log written at {log}", time_s)
     try:
         data = read_log(log)
     except Exception as exc:        # a corrupt file: pymavlink raises several kinds
         return not_evaluated(sc, expectations, log, f"unreadable log {log}: {exc}", time_s)
+    return judge_data(sc, expectations, data, log, time_s, duration_s)
+
+
+def judge_data(sc: Scenario, expectations: Sequence[ex.Expectation], data: FlightData, log: str,
+               time_s: float = 0.0, duration_s: float | None = None) -> ScenarioReport:
+    """Evaluate ``expectations`` on the log contents ``data`` (of the file ``log``); a log with no
+    records or one that stops before the flight's ``duration_s`` is a failed flight."""
+    duration_us = round((sc.duration_s if duration_s is None else duration_s) * 1e6)
     if data.time_us.size == 0:
         return not_evaluated(sc, expectations, log, f"the log {log} has no records", time_s)
     if data.time_us[-1] < duration_us - sc.sample_period_us:

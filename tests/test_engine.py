@@ -104,3 +104,24 @@ def test_a_lockstep_stall_is_reported_but_kept_out_of_the_log(tmp_path):
     fw.close()
     texts = [e.text for e in read_log(str(log)).statustexts]
     assert texts == ["a flight event"]
+
+
+def test_the_log_kept_in_memory_is_what_read_log_reads_from_the_file_written_beside_it(tmp_path):
+    """quadsitl check judges on the memory (fly_and_keep): columns, texts, stored plans and their origin."""
+    import numpy as np
+
+    from gcs_tools.engine import fly_and_keep
+    from gcs_tools.logread import read_log
+
+    log = tmp_path / "m.tlog"
+    summary, data = fly_and_keep(SCENARIOS / "mission_square.toml", str(log))
+    disk = read_log(str(log))
+    assert summary.samples == data.time_us.size == disk.time_us.size > 0
+    assert data.columns.keys() == disk.columns.keys()
+    for name in disk.columns:
+        assert np.array_equal(data[name], disk[name], equal_nan=True), name
+    assert data.statustexts == disk.statustexts and data.events == disk.events
+    assert disk.plans and disk.origin is not None and data.origin == disk.origin
+    def plans(d):       # repr: NaN fields (a yaw left to the vehicle) compare equal
+        return [(p.time_us, p.mission_type, [repr(m.to_dict()) for m in p.items]) for p in d.plans]
+    assert plans(data) == plans(disk)
