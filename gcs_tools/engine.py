@@ -162,6 +162,7 @@ class InProcessFlight:
         self.fw = FirmwareProcess(args, ap, schedule)
         self.box = Mailbox()
         self.ignored = self.fw.ignored_plant_ids     # what the firmware's link would only CRC-check
+        self.sensors_read = bool(self.fw.state_input.reads - {"HIL_STATE_QUATERNION"})
         self.plant_warnings = 0
 
     @property
@@ -169,8 +170,9 @@ class InProcessFlight:
         return self.sim.time_us >= self.duration_us
 
     def sample(self) -> SampleOut:
-        """The plant's sample (events applied, sensors read, messages encoded)."""
-        out = self.sim.sample()
+        """The plant's sample (events applied, sensors read, messages encoded); without the sensor
+        messages when the firmware reads none (EST_SOURCE 0: the wire would only CRC-check them)."""
+        out = self.sim.sample(self.sensors_read)
         for ev in out.events:
             say(f"t={ev.time_us / 1e6:.3f} s: event: {ev.text}")
         return out

@@ -75,18 +75,22 @@ def sample_messages(time_us: int, s: SensorSample) -> tuple:
     sensor = mavlink2.MAVLink_hil_sensor_message(
         time_us, *s.accel_m_s2, *s.gyro_rad_s, *s.mag_gauss, b.abs_pressure_hpa, 0.0, b.pressure_alt_m,
         b.temperature_c, FIELDS_UPDATED_ALL, 0)
-    m = s.truth
+    state = state_message(time_us, s.truth)
+    if s.gps is None:
+        return state, sensor
+    return state, gps_message(s.gps), sensor
+
+
+def state_message(time_us: int, m) -> object:
+    """HIL_STATE_QUATERNION of the truth ``m`` (:class:`sitl_plant.truth` measurement)."""
     lat, lon, alt_amsl_m = to_global(HOME, *m.position_ned_m)
     alt_mm = round(alt_amsl_m * 1000.0)
     vn, ve, vd = m.velocity_ned_m_s
     an, ae, ad = m.accel_ned_m_s2
-    state = mavlink2.MAVLink_hil_state_quaternion_message(
+    return mavlink2.MAVLink_hil_state_quaternion_message(
         time_us, list(m.q), *m.rates_rad_s, int(round(lat * 1e7)), int(round(lon * 1e7)),
         max(-2**31, min(2**31 - 1, alt_mm)), _clip_i16(vn * 100), _clip_i16(ve * 100), _clip_i16(vd * 100),
         0, 0, _clip_i16(an / 9.80665 * 1000), _clip_i16(ae / 9.80665 * 1000), _clip_i16(ad / 9.80665 * 1000))
-    if s.gps is None:
-        return state, sensor
-    return state, gps_message(s.gps), sensor
 
 
 @dataclass

@@ -15,7 +15,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from simlink.framing import statustext
 
-from sitl_plant.hil_link import CommandCheck, sample_messages
+from sitl_plant.hil_link import CommandCheck, sample_messages, state_message
 from sitl_plant.scenario import PLANT_EVENT_KEYS, Event, EventQueue, Scenario
 from sitl_plant.sensors import Sensors
 from sitl_plant.vehicle import AppliedEvent, Vehicle
@@ -45,8 +45,10 @@ class Simulator:
     def time_us(self) -> int:
         return self.vehicle.time_us
 
-    def sample(self) -> SampleOut:
-        """Apply the events due now, measure, and encode the sample's messages."""
+    def sample(self, sensors: bool = True) -> SampleOut:
+        """Apply the events due now, measure, and encode the sample's messages. ``sensors`` False: the
+        HIL_STATE_QUATERNION alone (for a firmware that reads no sensor message: the in-process engine
+        skips what the wire would only CRC-check; the truth and its noise stream are the same)."""
         v = self.vehicle
         t_us = v.time_us
         events = tuple(AppliedEvent(t_us, self._apply(ev)) for ev in self._events.due(t_us))
@@ -54,6 +56,8 @@ class Simulator:
         for ev in events:
             self.events_applied += 1
             texts += statustext(mavlink2.MAV_SEVERITY_NOTICE, f"plant event: {ev.text}", self.events_applied)
+        if not sensors:
+            return SampleOut(t_us, (state_message(t_us, self.sensors.truth.measure(v.x, v.xdot)),), tuple(texts), events)
         m = self.sensors.measure(t_us, v.x, v.xdot, v.accel_ned_m_s2, v.params.gravity_m_s2)
         return SampleOut(t_us, sample_messages(t_us, m), tuple(texts), events)
 
