@@ -21,7 +21,8 @@ AUTO.RTL       climb to RTL_RETURN_ALT, fly home, land
 AUTO.LAND      land where it is, disarm after COM_DISARM_LAND
 =============  ==========================================================================
 
-Arming: only with plant samples and on the ground; on the ground the motors idle until a
+Arming: only with plant samples, on the ground and (EST_SOURCE 1) with an attitude and a height
+estimate; on the ground the motors idle until a
 take-off (a take-off command, a climb from the sticks or an offboard setpoint). Auto-disarm:
 COM_DISARM_PRFLT after arming without taking off, COM_DISARM_LAND after landing. A disarm
 request in the air is denied unless forced (param2 = 21196, as PX4).
@@ -163,6 +164,10 @@ class Commander:
             return Verdict(False, "arm: not on the ground")
         if sit.battery_warning >= BAT_CRITICAL:
             return Verdict(False, "arm: battery critical")
+        if not sit.attitude_valid:       # the onboard estimate (EST_SOURCE 1) not ready yet (PX4's preflight check)
+            return Verdict(False, "arm: no attitude estimate")
+        if not sit.z_valid:
+            return Verdict(False, "arm: no height estimate")
         return Verdict(True)
 
     def may_disarm(self, sit: Situation, force: bool) -> Verdict:

@@ -10,7 +10,7 @@ from fc_firmware import (battery, commander, flight_controller, land_detector, m
                          state_input)
 from fc_firmware.control import attitude, height, miac, mixer, mrac, position, reference, supervisor, yaw
 from fc_firmware.estimation import attitude as attitude_estimation, health as estimation_health
-from fc_firmware.estimation import position as position_estimation
+from fc_firmware.estimation import inputs as estimation_inputs, position as position_estimation
 from fc_firmware.params import ParamGroup, ParamTable
 
 ALL_GROUPS: tuple[ParamGroup, ...] = (
@@ -18,6 +18,7 @@ ALL_GROUPS: tuple[ParamGroup, ...] = (
     yaw.PARAMS, mixer.PARAMS, reference.PARAMS, setpoints.PARAMS, *commander.PARAMS, position.PARAMS,
     *navigator.PARAMS, manual_tasks.PARAMS, land_detector.PARAMS, *battery.PARAMS,
     attitude_estimation.PARAMS, position_estimation.PARAMS, estimation_health.PARAMS, state_input.PARAMS,
+    estimation_inputs.PARAMS,
 )
 
 

@@ -40,7 +40,7 @@ PARAMS = ParamGroup("EST", [
 
 TRUTH, SENSOR, GPS = "HIL_STATE_QUATERNION", "HIL_SENSOR", "HIL_GPS"
 #: what counts as bad input (reported and counted); a field not updated or a repeated time is not
-BAD = frozenset({Reject.NOT_FINITE, Reject.OUT_OF_RANGE, Reject.BACKWARDS, Reject.JUMP})
+BAD = frozenset({Reject.NOT_FINITE, Reject.OUT_OF_RANGE, Reject.BACKWARDS, Reject.JUMP, Reject.STALE})
 NAN = math.nan
 
 
@@ -55,6 +55,7 @@ class Health(NamedTuple):
     mag: bool
     baro: bool
     gps: bool
+    mag_field: bool                  # the magnetometer's field as at initialisation (not disturbed)
 
 
 #: the text of each health item when it goes, and when it comes back
@@ -67,6 +68,7 @@ HEALTH_TEXTS = {
     "mag": ("magnetometer lost (no usable sample)", "magnetometer back"),
     "baro": ("barometer lost (no usable sample)", "barometer back"),
     "gps": ("GPS lost (no usable fix)", "GPS back"),
+    "mag_field": ("magnetometer field disturbed: heading not corrected", "magnetometer field consistent again"),
 }
 
 
@@ -167,7 +169,10 @@ class StateInput:
         est = self._estimator()
         att, pos = est.output()
         t = est.timeouts(now_us)
-        return Health(att.valid, pos.xy_valid, pos.z_valid, not t.gyro, not t.accel, not t.mag, not t.baro, not t.gps)
+        disturbed = att.mag_test_ratio > 1.0 if att.mag_test_ratio == att.mag_test_ratio else (
+            self._health is not None and not self._health.mag_field)       # not measured this sample: as before
+        return Health(att.valid, pos.xy_valid, pos.z_valid, not t.gyro, not t.accel, not t.mag, not t.baro, not t.gps,
+                      not disturbed)
 
     @property
     def health(self) -> Health | None:

@@ -40,6 +40,8 @@ class Vehicle:
         self._events = EventQueue(ev for ev in scenario.events if ev.kind in PLANT_EVENT_KEYS)
         self.omega_rad_s: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
         self.xdot: list[float] = derivative(self.x, (0.0,) * 5, self.params, self.torque_nm)
+        #: the mean acceleration [m/s^2 NED] over the last step if it ended on the ground (see accel_ned_m_s2)
+        self._contact_accel: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def apply_events(self) -> list[AppliedEvent]:
         """Apply every plant event due at or before the current time; return what happened.
@@ -67,13 +69,15 @@ class Vehicle:
 
     @property
     def accel_ned_m_s2(self) -> tuple[float, float, float]:
-        """The vehicle's actual acceleration [m/s^2 NED]: the model's, or zero while it rests on the ground
-        (the ground's reaction, which ``xdot`` does not include: the accelerometer then reads -g)."""
+        """The vehicle's actual acceleration [m/s^2 NED]: the model's; on the ground, resting, the mean
+        over the last period, the ground's reaction included (which ``xdot`` does not include): zero
+        while it stays there (the accelerometer then reads -g), the velocity the ground took over the
+        period at a touchdown (the shock an accelerometer feels)."""
         if self.resting:
-            return (0.0, 0.0, 0.0)
+            return self._contact_accel
         return (self.xdot[VX], self.xdot[VX + 1], self.xdot[VZ])
 
-    def _ground_contact(self) -> None:
+    def _ground_contact(self, v_start: tuple[float, float, float]) -> None:
         """Flat rigid ground with full friction: resting on it, the vehicle does not move or turn.
 
         Taking off (net upward force) is left to the dynamics: only downward motion is removed.
@@ -85,13 +89,18 @@ class Vehicle:
             x[VZ] = 0.0
         for i in (VX, VX + 1, WX, WX + 1, WZ):
             x[i] = 0.0
+        rate = 1e6 / self.period_us          # the velocity change over the step, per second
+        self._contact_accel = ((x[VX] - v_start[0]) * rate, (x[VX + 1] - v_start[1]) * rate,
+                               (x[VZ] - v_start[2]) * rate)
 
     def step(self, omega_rad_s: Sequence[float]) -> None:
         """Advance one sample period with rotor speeds held (zero-order hold)."""
         self.omega_rad_s = tuple(omega_rad_s)
         u = virtual_inputs(omega_rad_s, self.params, self.thrust_scale)
+        x = self.x
+        v_start = (x[VX], x[VX + 1], x[VZ])
         self.x = integrate(self.x, self.period_us * 1e-6, self.substeps, u, self.params, self.torque_nm)
         if self.ground_z_m is not None and self.x[PZ] >= self.ground_z_m:
-            self._ground_contact()
+            self._ground_contact(v_start)
         self.time_us += self.period_us
         self.xdot = derivative(self.x, u, self.params, self.torque_nm)

@@ -56,6 +56,10 @@ def test_arming_needs_plant_and_ground_and_disarm_in_the_air_needs_force():
     assert c.may_arm(Situation(False, False, True)) == (False, "arm: not on the ground")
     assert c.may_arm(Situation(False, True, True, battery_warning=2)).reason == "arm: battery critical"
     assert c.may_arm(DISARMED).accepted
+    # the onboard estimate (EST_SOURCE 1) must have an attitude and a height (PX4's preflight checks)
+    assert c.may_arm(DISARMED._replace(attitude_valid=False)) == (False, "arm: no attitude estimate")
+    assert c.may_arm(DISARMED._replace(z_valid=False)) == (False, "arm: no height estimate")
+    assert c.may_arm(DISARMED._replace(xy_valid=False)).accepted          # position: only the position modes need it
     assert not c.may_disarm(FLYING, force=False).accepted
     assert c.may_disarm(FLYING, force=True).accepted and c.may_disarm(ON_GROUND, force=False).accepted
     assert c.request_mode(MODE_TAKEOFF, 0, DISARMED) == (False, "takeoff: disarmed")

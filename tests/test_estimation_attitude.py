@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fc_firmware.estimation.attitude import MAG_NORM_TOL, AttitudeEstimator, attitude_from_vectors
+from fc_firmware.estimation.attitude import MAG_NORM_TOL, TILT_SPREAD_S, AttitudeEstimator, attitude_from_vectors
 from fc_firmware.estimation.inputs import SensorInput
 from fc_firmware.param_table import make_param_table
 from sitl_plant.sensors import MAG_NED_GAUSS
@@ -98,14 +98,23 @@ def test_initial_attitude_from_accelerometer_and_magnetometer_matches_scipy():
         assert (truth.inv() * scipy_quat(q)).magnitude() < 1e-9
 
 
-def test_tilt_correction_is_the_small_rotation_about_the_ned_axes():
+def test_tilt_correction_is_the_small_rotation_about_the_ned_axes_spread_over_tilt_spread_s():
+    """Not at once (a jump would reach the controllers as an angular acceleration): evenly over the
+    next TILT_SPREAD_S of samples, so that half-way half of it is applied, then all of it."""
     est = AttitudeEstimator(make_param_table())
     q0 = Rotation.from_euler("ZYX", [0.7, 0.1, -0.2])
     x, y, z, w = q0.as_quat()
-    est.q = (w, x, y, z)
-    phi = (2e-3, -1e-3)
-    est.correct_tilt(*phi)
-    expected = Rotation.from_rotvec([phi[0], phi[1], 0.0]) * q0
+    est.align(1, (w, x, y, z))                                       # the last sample at t = 0
+    phi = np.array([2e-3, -1e-3, 0.0])
+    est.correct_tilt(phi[0], phi[1])
+    assert (q0.inv() * scipy_quat(est.q)).magnitude() < 1e-12        # nothing applied yet
+    steps = round(TILT_SPREAD_S / 0.01)
+    for k in range(1, steps + 3):                                     # no rotation measured, no references
+        est.update(k * 10_000, (0.0, 0.0, 0.0), None, None)
+        if k == steps // 2:
+            half = Rotation.from_rotvec(phi * k / steps) * q0
+            assert (half.inv() * scipy_quat(est.q)).magnitude() < 1e-8
+    expected = Rotation.from_rotvec(phi) * q0
     assert (expected.inv() * scipy_quat(est.q)).magnitude() < 1e-8
 
 

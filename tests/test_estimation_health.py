@@ -96,6 +96,10 @@ def test_status_after_the_sensors_stop(flown):
     assert est.status(t).flags & M.ESTIMATOR_ACCEL_ERROR
 
 
+LIVE_FIELDS = ("gyro_x_rad_s", "gyro_y_rad_s", "gyro_z_rad_s", "accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2",
+               "mag_x_gauss", "mag_y_gauss", "mag_z_gauss", "abs_pressure_hpa", "pressure_alt_m")
+
+
 def test_a_rejected_accelerometer_sample_flags_an_accelerometer_error_for_half_a_second(flown):
     est, events = flown
     est = copy.deepcopy(est)
@@ -106,6 +110,26 @@ def test_a_rejected_accelerometer_sample_flags_an_accelerometer_error_for_half_a
     flags = {}
     for k in range(1, 60):
         t = t0 + 10_000 * k
-        est.on_sensor(last._replace(time_us=t))
+        d = 1e-4 * (k % 2)            # a live sensor's readings differ sample to sample (EST_STALE_N)
+        est.on_sensor(last._replace(time_us=t, **{f: getattr(last, f) + d for f in LIVE_FIELDS}))
         flags[t - t0] = bool(est.status(t).flags & M.ESTIMATOR_ACCEL_ERROR)
     assert all(flags[dt] for dt in flags if dt <= 500_000) and not any(flags[dt] for dt in flags if dt > 500_000)
+
+
+def test_without_an_accelerometer_the_position_and_height_are_not_valid_within_its_timeout(flown):
+    """Accelerometer samples rejected (clipped, NaN): nothing propagates the position, so it is not
+    valid once the accelerometer has timed out, however recently GPS and the barometer aided it."""
+    est, events = flown
+    est = copy.deepcopy(est)
+    last = [e for e in events if not isinstance(e, GpsInput)][-1]
+    t0 = est.sensor_check.last_us
+    valid = {}
+    for k in range(1, 40):
+        t = t0 + 10_000 * k
+        d = 1e-4 * (k % 2)
+        est.on_sensor(last._replace(time_us=t, accel_z_m_s2=math.nan, **{f: getattr(last, f) + d for f in LIVE_FIELDS
+                                                                       if not f.startswith("accel")}))
+        out = est.output().position
+        valid[t - t0] = (out.xy_valid, out.z_valid)
+    assert all(valid[dt] == (True, True) for dt in valid if dt <= IMU_TIMEOUT_US)
+    assert all(valid[dt] == (False, False) for dt in valid if dt > IMU_TIMEOUT_US)

@@ -14,6 +14,15 @@ from estimation_sim import HOME
 
 GOOD = SensorInput(1_000_000, 0.01, -0.02, 0.0, 0.1, -0.1, -9.8, 0.21, 0.015, 0.43, 955.0, 488.0, 11.8, 0x1FFF)
 GOOD_GPS = GpsInput(1_000_000, 3, 473977420, 85455940, 488000, 50, 80, 10, 10, 0, 0, 0, 10)
+#: the fields a sensor's noise changes from sample to sample
+NOISY = ("gyro_x_rad_s", "gyro_y_rad_s", "gyro_z_rad_s", "accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2",
+         "mag_x_gauss", "mag_y_gauss", "mag_z_gauss", "abs_pressure_hpa", "pressure_alt_m")
+
+
+def live(k: int, **fields) -> SensorInput:
+    """GOOD at sample k, 10 ms apart, with its readings changed a little each sample, as noise does."""
+    d = 1e-4 * (k % 3)
+    return GOOD._replace(time_us=GOOD.time_us + 10_000 * k, **{**{f: getattr(GOOD, f) + d for f in NOISY}, **fields})
 
 
 def test_records_come_from_the_mavlink_messages():
@@ -106,7 +115,7 @@ def test_a_rejected_sample_never_reaches_the_estimators():
     est = Estimator(make_param_table(), HOME)
     t = GOOD.time_us
     for k in range(50):
-        est.on_sensor(GOOD._replace(time_us=t + 10_000 * k))
+        est.on_sensor(live(k))
     before = est.output()
     bad = [GOOD._replace(time_us=t + 10_000 * 50, gyro_x_rad_s=math.nan, accel_z_m_s2=math.inf,
                          mag_x_gauss=math.nan, pressure_alt_m=math.nan),
@@ -118,3 +127,31 @@ def test_a_rejected_sample_never_reaches_the_estimators():
     assert est.sensor_check.total_rejected("gyro") == 1 and est.sensor_check.total_rejected("time") == 1
     assert est.on_gps(GOOD_GPS._replace(time_us=t + 10_000 * 49, lat_e7=2_000_000_000)) is Reject.OUT_OF_RANGE
     assert est.output() == before and est.position.gps_used == 0
+
+
+@pytest.mark.parametrize("sensor, fields", [
+    ("baro", {"abs_pressure_hpa": 950.0, "pressure_alt_m": 540.0}),     # frozen (PX4: stale data)
+    ("accel", {"accel_z_m_s2": -8.0}),                                  # clipped at a full scale of 8 m/s^2
+    ("gyro", {"gyro_y_rad_s": 0.3}),
+    ("mag", {"mag_x_gauss": 0.4}),
+])
+def test_a_reading_repeated_est_stale_n_times_is_stale_until_it_changes(sensor, fields):
+    """One axis repeating exactly while the sensor's noise moves the others: frozen or clipped."""
+    v = SensorValidator(stale_samples=10)
+    verdicts = [getattr(v.check(live(k, **fields)), sensor) for k in range(20)]
+    # the first sample sets the value; the 10th repeat after it is stale
+    assert verdicts[:10] == [Reject.NONE] * 10 and verdicts[10:] == [Reject.STALE] * 10
+    assert v.rejected[sensor] == {Reject.STALE: 10}
+    changed = {f: x + 0.5 for f, x in fields.items()}
+    assert getattr(v.check(live(20, **changed)), sensor) is Reject.NONE                  # it moved: usable again
+    others = [name for name in ("gyro", "accel", "mag", "baro") if name != sensor]
+    assert all(v.total_rejected(name) == 0 for name in others)
+
+
+def test_exact_zeros_and_est_stale_n_0_are_never_stale():
+    """An error-free sensor at rest reads exact zeros (the gyro); EST_STALE_N 0 turns the check off."""
+    v = SensorValidator(stale_samples=10)
+    assert all(v.check(live(k, gyro_x_rad_s=0.0, gyro_y_rad_s=0.0, gyro_z_rad_s=0.0)).gyro is Reject.NONE
+               for k in range(30))
+    off = SensorValidator(stale_samples=0)
+    assert all(off.check(GOOD._replace(time_us=GOOD.time_us + 10_000 * k)) == (Reject.NONE,) * 5 for k in range(30))

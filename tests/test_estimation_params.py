@@ -21,4 +21,5 @@ def test_estimation_parameters_use_px4_names():
     assert {"ATT_W_ACC", "ATT_W_MAG", "ATT_W_GYRO_BIAS", "ATT_BIAS_MAX", "ATT_MAG_DECL", "ATT_ACC_COMP",
             "EKF2_GPS_DELAY", "EKF2_BARO_DELAY", "EKF2_GPS_P_GATE", "EKF2_GPS_V_GATE", "EKF2_BARO_GATE",
             "EKF2_GPS_P_NOISE", "EKF2_GPS_V_NOISE", "EKF2_BARO_NOISE", "EKF2_ACC_NOISE", "EKF2_ACC_B_NOISE",
-            "EKF2_GYR_NOISE", "EKF2_REQ_NSATS", "EKF2_REQ_EPH", "EKF2_NOAID_TOUT", "COM_POSCTL_NAVL"} == names
+            "EKF2_GYR_NOISE", "EKF2_REQ_NSATS", "EKF2_REQ_EPH", "EKF2_NOAID_TOUT", "EKF2_ABIAS_INIT",
+            "COM_POSCTL_NAVL"} == names

@@ -9,7 +9,8 @@ import pytest
 from fc_firmware.estimation.estimator import Estimator
 from fc_firmware.estimation.health import GPS_TIMEOUT_US
 from fc_firmware.estimation.inputs import GpsInput, SensorInput
-from fc_firmware.estimation.position import GRAVITY_M_S2, _Axis, steady_state_gains
+from fc_firmware.estimation.position import (GRAVITY_M_S2, STARTUP_REL_TOL, _Axis, startup_gains,
+                                             steady_state_gains)
 from fc_firmware.param_table import make_param_table
 
 from estimation_sim import (HOME, Noise, estimator_params, euler_error_deg, fly_attitude, fly_autopilot, rms,
@@ -249,3 +250,53 @@ def test_tilt_hand_over_turns_the_acceleration_error_into_the_tilt_that_removes_
     e = GRAVITY_M_S2 * np.cross([0.0, 0.0, 1.0], tilt)
     assert np.allclose(e[:2], [0.2, -0.1])
     assert pos.n.b == 0.0 and pos.e.b == 0.0 and pos.take_tilt() is None
+
+
+@pytest.mark.parametrize("n, sv", [(1, None), (10, 0.3)])
+def test_startup_gains_are_the_kalman_recursion_from_the_initial_covariance_until_the_steady_state(n, sv):
+    """Against numpy's Kalman recursion from diag(sigma0^2): the same gains, measurement for
+    measurement, ending within STARTUP_REL_TOL of the DARE's steady state."""
+    dt, sa, sb, sp = 0.01, 0.35, 0.1, 0.5
+    sigma0 = (sp, 0.5, 0.2)
+    gains = startup_gains(dt, n, sa, sb, sp, sv, sigma0)
+    F = np.array([[1.0, dt, -0.5 * dt * dt], [0.0, 1.0, -dt], [0.0, 0.0, 1.0]])
+    Gv = np.array([0.5 * dt * dt, dt, 0.0])
+    Q = np.outer(Gv, Gv) * sa ** 2 + np.diag([0.0, 0.0, (sb * dt) ** 2])
+    H, R = (np.array([[1.0, 0, 0]]), np.diag([sp ** 2])) if sv is None else \
+        (np.array([[1.0, 0, 0], [0, 1.0, 0]]), np.diag([sp ** 2, sv ** 2]))
+    P = np.diag(np.square(sigma0))
+    for g in gains:
+        K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+        assert np.allclose(K[:, 0], g.k_pp, rtol=1e-9, atol=1e-15)
+        if sv is not None:
+            assert np.allclose(K[:, 1], g.k_pv, rtol=1e-9, atol=1e-15)
+        P = (np.eye(3) - K @ H) @ P
+        for _ in range(n):
+            P = F @ P @ F.T + Q
+    steady = steady_state_gains(dt, n, sa, sb, sp, sv)
+    K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+    assert np.allclose(K[:, 0], steady.k_pp, rtol=STARTUP_REL_TOL)        # where the schedule ends
+    assert len(gains) > 10 and gains[0].k_p[2] > 10 * steady.k_p[2]      # the bias learnt far faster at first
+
+
+def test_an_accelerometer_bias_at_rest_is_learnt_within_seconds_from_the_start():
+    """Vertical bias 0.5 m/s^2 at rest with the barometer: EKF2_ABIAS_INIT's start-up gains learn it
+    within 4 s and the vertical speed estimate stays below the land detector's LNDMC_Z_VEL_MAX (so a
+    vehicle armed at once is still seen on the ground); the steady state alone does neither."""
+    from fc_firmware.estimation.position import PositionEstimator
+    for abias, expect_fast in ((0.2, True), (1e-6, False)):
+        p = make_param_table()
+        p.update({"EKF2_ABIAS_INIT": abias})
+        pos = PositionEstimator(p, HOME)
+        worst = 0.0
+        for k in range(400):
+            t = 1_000_000 + 10_000 * k
+            pos.predict(t, (0.0, 0.0, -GRAVITY_M_S2 + 0.5), (1.0, 0.0, 0.0, 0.0))    # 0.5 m/s^2 less than g: "falls"
+            pos.fuse_baro(t, HOME.alt_m)
+            worst = max(worst, abs(pos.output().vd_m_s))
+        b = pos.output().accel_bias_d_m_s2
+        if expect_fast:
+            assert b == pytest.approx(0.5, abs=0.05)            # b: the NED acceleration error, +0.5 down
+            assert worst < p["LNDMC_Z_VEL_MAX"]                  # the land detector still sees it standing
+        else:
+            assert abs(b) < 0.2 and worst > p["LNDMC_Z_VEL_MAX"]

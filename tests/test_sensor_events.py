@@ -298,3 +298,20 @@ def test_the_scenario_examples_of_the_docs_parse():
     for b in blocks:
         sc = parse(tomllib.loads(b), "docs/running.md")
         Simulator(sc).sample()
+
+
+def test_a_touchdown_is_felt_by_the_accelerometer_as_the_velocity_the_ground_took():
+    """Falling onto the ground at v: the sample after the step that stopped it reads the mean
+    acceleration of that step, (0 - v_start) / dt up (a shock); before, free fall; after, -g at rest."""
+    sc = scenario(IDEAL, initial={"position_m": [0.0, 0.0, -0.05], "velocity_m_s": [0.3, 0.0, 1.0]},
+                  plant={"ground_z_m": 0.0})
+    run = fly(sc, 12)
+    hit = next(k for k, (_, _, x) in enumerate(run) if x[12] >= 0.0)      # the first sample on the ground
+    v_start = run[hit - 1][2][0:3]                                         # NED velocity when that step began
+    s = run[hit][0]["HIL_SENSOR"]
+    g = sc.plant.gravity_m_s2
+    # level: body = NED; specific force = a - g e3 with a = -v_start / dt (the ground's impulse)
+    assert s.xacc == pytest.approx(-v_start[0] / PERIOD_S, rel=1e-5)
+    assert s.zacc == pytest.approx(-v_start[2] / PERIOD_S - g, rel=1e-5)
+    assert all(m["HIL_SENSOR"].zacc == pytest.approx(0.0, abs=1e-5) for m, _, _ in run[:hit])     # free fall
+    assert all(m["HIL_SENSOR"].zacc == pytest.approx(-g, abs=1e-5) for m, _, _ in run[hit + 1:])   # at rest

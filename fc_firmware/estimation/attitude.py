@@ -15,7 +15,10 @@ the measurements:
   with :meth:`AttitudeEstimator.correct_tilt` from the GPS velocity (PX4's acceleration
   compensation from GPS velocity, done through the position estimator: see
   :mod:`fc_firmware.estimation.position`); the accelerometer's gravity direction is then not
-  used;
+  used. Each such correction is spread evenly over the next TILT_SPREAD_S (one GPS interval at
+  10 Hz) instead of turning the estimate at once: a jump of the attitude at every GPS fusion
+  would reach the controllers as an angular acceleration, which the adaptive laws would fit
+  (EKF2 smooths its output for the controllers likewise, with its output predictor);
 * heading: ``ATT_W_MAG`` times the heading error of the magnetometer (its field rotated to NED,
   azimuth less ``ATT_MAG_DECL``) about the earth's z axis only, so a magnetic disturbance cannot
   tilt the estimate. The gain grows with the spin rate above 50 deg/s (up to 10x) as PX4's does.
@@ -67,6 +70,7 @@ DT_MAX_S = 0.05                          # a longer gap between samples integrat
 INIT_MAG_WAIT_US = 500_000               # without a usable magnetometer this long, initialise with yaw 0
 MAG_NORM_TOL = 0.15                      # relative field-strength deviation that marks a disturbed field
 MAG_INCL_TOL_RAD = math.radians(10.0)    # inclination deviation likewise
+TILT_SPREAD_S = 0.1                      # a tilt correction from GPS velocity is applied over this long
 
 
 class AttitudeConfig(NamedTuple):
@@ -205,6 +209,8 @@ class AttitudeEstimator:
         self._mag_ref: tuple[float, float] | None = None     # field strength [gauss] and inclination [rad]
         self._first_accel_us = -1
         self.last: AttitudeEstimate | None = None
+        self._tilt_todo = (0.0, 0.0)          # tilt correction (north, east) [rad] not yet applied
+        self._tilt_rate = (0.0, 0.0)          # ... and the rate it is applied at [rad/s]
 
     def retune(self, params: ParamTable) -> None:
         """New parameter values; the attitude and bias are kept."""
@@ -217,6 +223,7 @@ class AttitudeEstimator:
         self._last_us = -1
         self._mag_ref = None
         self._first_accel_us = -1
+        self._tilt_todo = self._tilt_rate = (0.0, 0.0)
 
     def align(self, time_us: int, q: Quat) -> None:
         """Start from attitude ``q`` just before ``time_us`` (a scenario that starts in flight, whose
@@ -224,6 +231,7 @@ class AttitudeEstimator:
         self.q = q
         self._last_us = time_us - 1
         self._first_accel_us = time_us
+        self._tilt_todo = self._tilt_rate = (0.0, 0.0)
 
     def update(self, time_us: int, gyro_rad_s: Vec3, accel_m_s2: Vec3 | None, mag_gauss: Vec3 | None,
                tilt_aided: bool = False) -> AttitudeEstimate:
@@ -332,29 +340,27 @@ class AttitudeEstimator:
             return self._output(time_us, gyro_rad_s, False, False, False, NAN, NAN, NAN)
         self.q = (n0 / n, n1 / n, n2 / n, n3 / n)
         self._gyro_prev = (gx, gy, gz)
+        if self._tilt_todo != (0.0, 0.0):
+            self._apply_tilt(dt)
         return self._output(time_us, gyro_rad_s, not math.isnan(tilt_err), not math.isnan(heading_err), learning,
                             tilt_err, heading_err, mag_ratio)
 
     def correct_tilt(self, north_rad: float, east_rad: float) -> None:
-        """Turn the estimate by the small rotation (``north_rad``, ``east_rad``, 0) about the NED axes
-        (a tilt correction found from GPS velocity), and let the gyro-bias integrator learn from it
-        as from its own corrections (``b -= ATT_W_GYRO_BIAS R^T phi``, gated and limited alike)."""
+        """A tilt correction found from GPS velocity: the small rotation (``north_rad``, ``east_rad``,
+        0) about the NED axes, applied evenly over the next TILT_SPREAD_S of samples (with what is
+        left of the previous one); the gyro-bias integrator learns from it at once, as from the
+        filter's own corrections (``b -= ATT_W_GYRO_BIAS R^T phi``, gated and limited alike)."""
         q = self.q
-        if q is None:
+        if q is None or not (math.isfinite(north_rad) and math.isfinite(east_rad)):
             return
-        q0, q1, q2, q3 = q
-        hx, hy = 0.5 * north_rad, 0.5 * east_rad           # q = (1, phi/2) (x) q, renormalised
-        n0 = q0 - hx * q1 - hy * q2
-        n1 = q1 + hx * q0 + hy * q3
-        n2 = q2 + hy * q0 - hx * q3
-        n3 = q3 + hx * q2 - hy * q1
-        n = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2 + n3 * n3)
-        if not (math.isfinite(n) and n > 0.0):
-            return
+        n, e = self._tilt_todo[0] + north_rad, self._tilt_todo[1] + east_rad
+        self._tilt_todo = (n, e)
+        self._tilt_rate = (n / TILT_SPREAD_S, e / TILT_SPREAD_S)
         c = self.config
         last = self.last
         if c.w_gyro_bias > 0.0 and last is not None and last.bias_learning:
             # phi in body axes: R^T phi (rows 0 and 1 of R, i.e. its first two columns transposed)
+            q0, q1, q2, q3 = q
             r00 = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
             r01 = 2.0 * (q1 * q2 - q0 * q3)
             r02 = 2.0 * (q1 * q3 + q0 * q2)
@@ -365,13 +371,27 @@ class AttitudeEstimator:
             b[0] = min(max(b[0] - k * (r00 * north_rad + r10 * east_rad), -lim), lim)
             b[1] = min(max(b[1] - k * (r01 * north_rad + r11 * east_rad), -lim), lim)
             b[2] = min(max(b[2] - k * (r02 * north_rad + r12 * east_rad), -lim), lim)
-        self.q = q = (n0 / n, n1 / n, n2 / n, n3 / n)
-        if last is not None:
-            b = self.bias
-            self.last = last._replace(q0=q[0], q1=q[1], q2=q[2], q3=q[3], rate_x_rad_s=last.rate_x_rad_s
-                                      + last.bias_x_rad_s - b[0], rate_y_rad_s=last.rate_y_rad_s + last.bias_y_rad_s
-                                      - b[1], rate_z_rad_s=last.rate_z_rad_s + last.bias_z_rad_s - b[2],
+            self.last = last._replace(rate_x_rad_s=last.rate_x_rad_s + last.bias_x_rad_s - b[0],
+                                      rate_y_rad_s=last.rate_y_rad_s + last.bias_y_rad_s - b[1],
+                                      rate_z_rad_s=last.rate_z_rad_s + last.bias_z_rad_s - b[2],
                                       bias_x_rad_s=b[0], bias_y_rad_s=b[1], bias_z_rad_s=b[2])
+
+    def _apply_tilt(self, dt: float) -> None:
+        """This sample's share of the pending tilt correction: q = (1, phi/2) (x) q, renormalised."""
+        (tn, te), (rn, re) = self._tilt_todo, self._tilt_rate
+        dn, de = rn * dt, re * dt
+        if abs(dn) >= abs(tn) and abs(de) >= abs(te):      # the last share
+            dn, de = tn, te
+        self._tilt_todo = (tn - dn, te - de) if (dn, de) != (tn, te) else (0.0, 0.0)
+        assert self.q is not None
+        q0, q1, q2, q3 = self.q
+        hx, hy = 0.5 * dn, 0.5 * de
+        n0 = q0 - hx * q1 - hy * q2
+        n1 = q1 + hx * q0 + hy * q3
+        n2 = q2 + hy * q0 - hx * q3
+        n3 = q3 + hx * q2 - hy * q1
+        n = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2 + n3 * n3)
+        self.q = (n0 / n, n1 / n, n2 / n, n3 / n)
 
     def output(self, time_us: int) -> AttitudeEstimate:
         """The last estimate, or an invalid one at ``time_us`` before the first sample."""

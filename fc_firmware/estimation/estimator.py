@@ -15,13 +15,14 @@ arrival order; :meth:`Estimator.output` gives the estimates, :meth:`status` ESTI
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 from fc_firmware.estimation.attitude import AttitudeEstimate, AttitudeEstimator
-from fc_firmware.estimation.health import (EstimatorStatus, LastAccepted, SensorHealth, SensorTimeouts,
-                                           estimator_status, sensor_health)
+from fc_firmware.estimation.health import (IMU_TIMEOUT_US, EstimatorStatus, LastAccepted, SensorHealth,
+                                           SensorTimeouts, estimator_status, sensor_health)
 from fc_firmware.estimation.inputs import GpsInput, GpsValidator, Reject, SensorInput, SensorValidator, SensorVerdict
-from fc_firmware.estimation.position import PositionEstimate, PositionEstimator
+from fc_firmware.estimation.position import PositionEstimate, PositionEstimator, timed_out
 from fc_firmware.params import ParamTable
 from simlink.geo import GeoPoint
 
@@ -37,7 +38,7 @@ class Estimator:
     """The firmware's state estimate from its sensors. ``origin``: see :class:`PositionEstimator`."""
 
     def __init__(self, params: ParamTable, origin: GeoPoint | None = None) -> None:
-        self.sensor_check = SensorValidator()
+        self.sensor_check = SensorValidator(stale_samples=params.integer("EST_STALE_N"))
         self.gps_check = GpsValidator()
         self.attitude = AttitudeEstimator(params)
         self.position = PositionEstimator(params, origin)
@@ -45,6 +46,7 @@ class Estimator:
         self._accel_rejected_us = -1
 
     def retune(self, params: ParamTable) -> None:
+        self.sensor_check.stale_samples = params.integer("EST_STALE_N")
         self.attitude.retune(params)
         self.position.retune(params)
 
@@ -90,7 +92,15 @@ class Estimator:
             self.attitude.correct_tilt(*tilt)
 
     def output(self) -> EstimatorOutput:
-        return EstimatorOutput(self.attitude.output(self.sensor_check.last_us), self.position.output())
+        """The estimates after the last sample. Without a usable accelerometer for IMU_TIMEOUT_US
+        nothing propagates the position, velocity and height: they are not valid, however recently
+        they were aided (the position estimator's own clock stops with its inputs)."""
+        now = self.sensor_check.last_us
+        pos = self.position.output()
+        if (pos.xy_valid or pos.z_valid) and timed_out(now, self._accel_us, IMU_TIMEOUT_US):
+            pos = pos._replace(xy_valid=False, z_valid=False, pos_horiz_accuracy_m=math.nan,
+                               pos_vert_accuracy_m=math.nan)
+        return EstimatorOutput(self.attitude.output(now), pos)
 
     @property
     def last_accepted(self) -> LastAccepted:

@@ -10,11 +10,20 @@ to an estimator.
 
 Rejected are: a value that is NaN or infinite (NOT_FINITE); outside the ranges below, which no
 sensor of the kind can report (OUT_OF_RANGE); a field the message marks as not updated
-(NOT_UPDATED, HIL_SENSOR's ``fields_updated`` bits); a message time at or before the last accepted
+(NOT_UPDATED, HIL_SENSOR's ``fields_updated`` bits); a reading that repeats itself exactly
+(STALE: a frozen or clipped sensor; below); a message time at or before the last accepted
 one (REPEATED, BACKWARDS), or, for HIL_SENSOR, too far ahead of it (JUMP). After a JUMP, a second
 message that follows the rejected time within the jump limit is accepted: the time base has really
 moved (one bad frame is refused, a real jump costs one sample). A HIL_GPS time is a JUMP when too
 far from the loop's (the last accepted HIL_SENSOR time), so a GPS back after an outage is not.
+
+Stale (PX4's DataValidator ``ERROR_FLAG_STALE_DATA``): a real sensor's noise makes two readings
+differ in their last bits, so an axis of the gyro, accelerometer or magnetometer, or the
+barometer's pressure and pressure altitude, equal to the previous sample's for ``EST_STALE_N``
+samples in a row is frozen, or clipped at its full scale (an accelerometer axis at its range reads
+exactly +-range): not used until it changes. An exact 0 is not taken for stale (an axis of an
+error-free sensor at rest); an error-free sensor (``[sensors] model = "ideal"``) repeats other
+values at rest too: fly it with ``EST_STALE_N`` 0 (off).
 
 Whether a GPS fix is good enough to fuse (fix type, satellites, accuracy) is not this module's
 decision but the position estimator's (``EKF2_REQ_*``): a valid message may say "no fix".
@@ -25,6 +34,14 @@ import math
 from enum import Enum
 from math import isfinite
 from typing import Any, NamedTuple
+
+from fc_firmware.params import Param, ParamGroup
+
+PARAMS = ParamGroup("EST", [
+    Param("EST_STALE_N", 10, 0, 1000, "", "samples in a row a sensor axis may repeat its reading exactly before "
+          "it is taken as frozen or clipped (not fused until it changes); 0: off, for sensors without noise",
+          integer=True),
+])
 
 # --- ranges no sensor of the kind reports: beyond them a value is corrupt, not a measurement
 GYRO_ABS_MAX_RAD_S = 40.0           # MEMS gyros range to 2000 deg/s = 34.9 rad/s
@@ -71,6 +88,7 @@ class Reject(Enum):
     REPEATED = "time repeated"
     BACKWARDS = "time went backwards"
     JUMP = "time jumped"
+    STALE = "stale (repeats its reading: frozen or clipped)"
 
 
 class SensorInput(NamedTuple):
@@ -229,21 +247,55 @@ def _count(counts: dict[Reject, int], reason: Reject) -> None:
         counts[reason] = counts.get(reason, 0) + 1
 
 
+class _Repeats:
+    """Counts, per value, the samples in a row it equalled the previous sample's (an exact 0 never counts)."""
+
+    __slots__ = ("_last", "_count")
+
+    def __init__(self, n: int) -> None:
+        self._last: tuple[float, ...] = (math.nan,) * n
+        self._count = [0] * n
+
+    def longest(self, values: tuple[float, ...]) -> int:
+        """Feed one sample's values; the longest run of repeats among them."""
+        last, count = self._last, self._count
+        for i, x in enumerate(values):
+            count[i] = count[i] + 1 if x == last[i] and x != 0.0 else 0
+        self._last = values
+        return max(count)
+
+    def forget(self) -> None:
+        self._last = (math.nan,) * len(self._count)
+        self._count = [0] * len(self._count)
+
+
 class SensorValidator:
-    """Judges HIL_SENSOR records in arrival order; counts rejections per sensor and reason."""
+    """Judges HIL_SENSOR records in arrival order; counts rejections per sensor and reason.
+    ``stale_samples``: EST_STALE_N (0: no stale check)."""
 
     SENSORS = ("time", "gyro", "accel", "mag", "baro")
 
-    def __init__(self, max_jump_us: int = MAX_SENSOR_JUMP_US) -> None:
+    def __init__(self, max_jump_us: int = MAX_SENSOR_JUMP_US, stale_samples: int = 10) -> None:
         self._clock = _Clock(max_jump_us)
         #: rejections, by sensor name then reason
         self.rejected: dict[str, dict[Reject, int]] = {name: {} for name in self.SENSORS}
         self.accepted = 0
+        self.stale_samples = stale_samples
+        self._repeats = {"gyro": _Repeats(3), "accel": _Repeats(3), "mag": _Repeats(3), "baro": _Repeats(2)}
 
     @property
     def last_us(self) -> int:
         """The last accepted HIL_SENSOR time (-1 before the first)."""
         return self._clock.last_us
+
+    def _stale(self, sensor: str, verdict: Reject, values: tuple[float, ...]) -> Reject:
+        """``verdict`` of a sensor's values, STALE if they repeat (see the module docstring)."""
+        rep = self._repeats[sensor]
+        if verdict is not Reject.NONE:
+            rep.forget()
+            return verdict
+        n = self.stale_samples
+        return Reject.STALE if rep.longest(values) >= n > 0 else verdict
 
     def check(self, s: SensorInput) -> SensorVerdict:
         t = self._clock.check(s.time_us) if isinstance(s.time_us, int) else Reject.NOT_FINITE
@@ -251,6 +303,10 @@ class SensorValidator:
             _count(self.rejected["time"], t)
             return SensorVerdict(t, t, t, t, t)     # a sample at a wrong time is no sample at all
         gyro, accel, mag, baro = check_sensor_values(s)
+        gyro = self._stale("gyro", gyro, s.gyro_rad_s)
+        accel = self._stale("accel", accel, s.accel_m_s2)
+        mag = self._stale("mag", mag, s.mag_gauss)
+        baro = self._stale("baro", baro, (s.abs_pressure_hpa, s.pressure_alt_m))
         self.accepted += 1
         if gyro is accel is mag is baro is Reject.NONE:
             return _ALL_OK

@@ -13,7 +13,12 @@ north and east with GPS position and velocity. Gains and innovation variances ar
 steady state for the parameters (``EKF2_*_NOISE``; horizontally the process noise of ``b`` adds
 g ``EKF2_GYR_NOISE``, the tilt's), computed once per measurement interval by the discrete
 algebraic Riccati equation (scipy) and cached (the usual intervals at construction); the per-sample work is a few dozen float
-operations per axis.
+operations per axis. Until the gains reach that steady state, an axis uses the gains of the plain
+(time-varying) Kalman filter started from the initial uncertainty of its state (position: the
+measurement's noise, velocity VEL_INIT_SIGMA_M_S, b: ``EKF2_ABIAS_INIT``), precomputed once (they
+do not depend on the data) and used one per measurement from the start and after each reset: so an
+accelerometer's bias is learnt within seconds, as EKF2 does from its initial covariances, instead of
+at the steady state's slow rate.
 
 Delay. A GPS message sent at t measures the state at t - ``EKF2_GPS_DELAY``. Each axis keeps,
 beside its current state, the state at the delayed fusion horizon (t - delay), propagated with
@@ -70,12 +75,18 @@ PARAMS = ParamGroup("EKF2", [
     Param("EKF2_REQ_EPH", 3.0, 0.5, 100.0, "m", "largest GPS horizontal accuracy (eph) used"),
     Param("EKF2_NOAID_TOUT", 5_000_000, 500_000, 10_000_000, "us",
           "an axis not aided for this long is invalid (held still; the next measurement resets it)", integer=True),
+    Param("EKF2_ABIAS_INIT", 0.2, 0.0, 1.0, "m/s^2", "initial uncertainty (1 sigma) of the accelerometer bias: "
+          "the start-up gains learn a bias of this size within seconds"),
 ])
 
 GRAVITY_M_S2 = 9.80665
 GPS_FIX_3D = 3
 GPS_RATES_HZ = (20.0, 10.0, 5.0)    # GPS rates whose gains are computed at construction
+DT_MAX_S = 0.05                      # a longer gap between accelerometer samples integrates at most this long
 MAX_INTERVAL_SAMPLES = 50            # a longer measurement interval (a loss) keeps the last regular one's gains
+VEL_INIT_SIGMA_M_S = 0.5             # initial velocity uncertainty of the start-up gains
+STARTUP_REL_TOL = 0.01               # the start-up gains end within this of the steady state's
+STARTUP_MAX_FUSIONS = 5000           # ... or after this many measurements
 
 
 class PositionConfig(NamedTuple):
@@ -94,6 +105,7 @@ class PositionConfig(NamedTuple):
     req_eph_m: float
     noaid_tout_us: int
     period_s: float                  # the loop period the gains are computed for
+    abias_init_m_s2: float
 
     @classmethod
     def from_params(cls, p: ParamTable) -> "PositionConfig":
@@ -102,7 +114,7 @@ class PositionConfig(NamedTuple):
                    v["EKF2_ACC_B_NOISE"], math.hypot(v["EKF2_ACC_B_NOISE"], GRAVITY_M_S2 * v["EKF2_GYR_NOISE"]),
                    v["EKF2_GPS_P_NOISE"], v["EKF2_GPS_V_NOISE"], v["EKF2_BARO_NOISE"],
                    v["EKF2_GPS_P_GATE"], v["EKF2_GPS_V_GATE"], v["EKF2_BARO_GATE"], int(v["EKF2_REQ_NSATS"]),
-                   v["EKF2_REQ_EPH"], int(v["EKF2_NOAID_TOUT"]), v["VEH_PERIOD_US"] * 1e-6)
+                   v["EKF2_REQ_EPH"], int(v["EKF2_NOAID_TOUT"]), v["VEH_PERIOD_US"] * 1e-6, v["EKF2_ABIAS_INIT"])
 
 
 class Gains(NamedTuple):
@@ -123,13 +135,9 @@ class Gains(NamedTuple):
     sigma_v_m_s: float
 
 
-def steady_state_gains(period_s: float, n: int, acc_noise: float, acc_b_noise: float, p_noise: float,
-                       v_noise: float | None) -> Gains:
-    """The Kalman filter's steady state for one axis fused every ``n`` periods of ``period_s`` with
-    position noise ``p_noise`` and, unless None, velocity noise ``v_noise`` (1 sigma each).
-
-    Process noise per period: velocity (acc_noise dt)^2 (the accelerometer as EKF2's
-    EKF2_ACC_NOISE), b (acc_b_noise dt)^2, accumulated over the n periods between measurements."""
+def _axis_model(period_s: float, n: int, acc_noise: float, acc_b_noise: float, p_noise: float,
+                v_noise: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(Fn, Qn, H, R) of one axis measured every ``n`` periods: see :func:`steady_state_gains`."""
     dt = period_s
     F = np.array([[1.0, dt, -0.5 * dt * dt], [0.0, 1.0, -dt], [0.0, 0.0, 1.0]])
     G = np.array([0.5 * dt * dt, dt, 0.0])
@@ -143,7 +151,11 @@ def steady_state_gains(period_s: float, n: int, acc_noise: float, acc_b_noise: f
         H, R = np.array([[1.0, 0.0, 0.0]]), np.array([[p_noise ** 2]])
     else:
         H, R = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]), np.diag([p_noise ** 2, v_noise ** 2])
-    P = scipy.linalg.solve_discrete_are(Fn.T, H.T, Qn, R)        # the prior covariance at a measurement
+    return Fn, Qn, H, R
+
+
+def _gains_of(P: np.ndarray, H: np.ndarray, R: np.ndarray, p_noise: float, v_noise: float | None) -> Gains:
+    """The gains of prior covariance ``P`` at a measurement."""
     S = H @ P @ H.T + R
     K = P @ H.T @ np.linalg.inv(S)
     s_p = float(P[0, 0] + p_noise ** 2)
@@ -154,6 +166,76 @@ def steady_state_gains(period_s: float, n: int, acc_noise: float, acc_b_noise: f
         s_v = float(P[1, 1] + v_noise ** 2)
         k_pp, k_pv, k_v = _row(K[:, 0]), _row(K[:, 1]), _row(P[:, 1] / s_v)
     return Gains(k_pp, k_pv, k_p, k_v, s_p, s_v, math.sqrt(P[0, 0]), math.sqrt(P[1, 1]))
+
+
+def steady_state_gains(period_s: float, n: int, acc_noise: float, acc_b_noise: float, p_noise: float,
+                       v_noise: float | None) -> Gains:
+    """The Kalman filter's steady state for one axis fused every ``n`` periods of ``period_s`` with
+    position noise ``p_noise`` and, unless None, velocity noise ``v_noise`` (1 sigma each).
+
+    Process noise per period: velocity (acc_noise dt)^2 (the accelerometer as EKF2's
+    EKF2_ACC_NOISE), b (acc_b_noise dt)^2, accumulated over the n periods between measurements."""
+    Fn, Qn, H, R = _axis_model(period_s, n, acc_noise, acc_b_noise, p_noise, v_noise)
+    P = scipy.linalg.solve_discrete_are(Fn.T, H.T, Qn, R)        # the prior covariance at a measurement
+    return _gains_of(P, H, R, p_noise, v_noise)
+
+
+def startup_gains(period_s: float, n: int, acc_noise: float, acc_b_noise: float, p_noise: float,
+                  v_noise: float | None, sigma0: tuple[float, float, float],
+                  steady: Gains | None = None) -> tuple[Gains, ...]:
+    """The gains of the first measurements of the Kalman filter of :func:`steady_state_gains`
+    started from the prior covariance diag(``sigma0``^2) (position, velocity, b) at its first
+    measurement, until its gains are within STARTUP_REL_TOL of the steady state's (at most
+    STARTUP_MAX_FUSIONS). Each measurement is taken as fused (position and velocity together).
+    The recursion is written out on the six entries of the symmetric covariance (plain floats: a
+    few thousand steps cost milliseconds). ``steady``: the steady state, if already known."""
+    Fn, Qn, _, _ = _axis_model(period_s, n, acc_noise, acc_b_noise, p_noise, v_noise)
+    a, c, e = float(Fn[0, 1]), float(Fn[0, 2]), float(Fn[1, 2])     # Fn = [[1, a, c], [0, 1, e], [0, 0, 1]]
+    q00, q01, q02, q11, q12, q22 = (float(Qn[i, j]) for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)))
+    if steady is None:
+        steady = steady_state_gains(period_s, n, acc_noise, acc_b_noise, p_noise, v_noise)
+    ref = steady.k_pp + steady.k_pv
+    tol = [STARTUP_REL_TOL * abs(y) for y in ref]
+    rp = p_noise * p_noise
+    rv = v_noise * v_noise if v_noise is not None else 0.0
+    p00, p01, p02, p11, p12, p22 = sigma0[0] ** 2, 0.0, 0.0, sigma0[1] ** 2, 0.0, sigma0[2] ** 2
+    out: list[Gains] = []
+    zero = (0.0, 0.0, 0.0)
+    for _ in range(STARTUP_MAX_FUSIONS):
+        s_p = p00 + rp
+        k_p = (p00 / s_p, p01 / s_p, p02 / s_p)
+        if v_noise is None:
+            k_pp, k_pv, k_v, s_v = k_p, zero, zero, math.nan
+            # the posterior P - K H P, H = (1, 0, 0)
+            m00, m01, m02 = p00 - k_p[0] * p00, p01 - k_p[0] * p01, p02 - k_p[0] * p02
+            m11, m12, m22 = p11 - k_p[1] * p01, p12 - k_p[1] * p02, p22 - k_p[2] * p02
+        else:
+            s_v = p11 + rv
+            k_v = (p01 / s_v, p11 / s_v, p12 / s_v)
+            det = s_p * s_v - p01 * p01                       # S = [[s_p, p01], [p01, s_v]]
+            i00, i01, i11 = s_v / det, -p01 / det, s_p / det
+            k_pp = (p00 * i00 + p01 * i01, p01 * i00 + p11 * i01, p02 * i00 + p12 * i01)
+            k_pv = (p00 * i01 + p01 * i11, p01 * i01 + p11 * i11, p02 * i01 + p12 * i11)
+            m00 = p00 - k_pp[0] * p00 - k_pv[0] * p01
+            m01 = p01 - k_pp[0] * p01 - k_pv[0] * p11
+            m02 = p02 - k_pp[0] * p02 - k_pv[0] * p12
+            m11 = p11 - k_pp[1] * p01 - k_pv[1] * p11
+            m12 = p12 - k_pp[1] * p02 - k_pv[1] * p12
+            m22 = p22 - k_pp[2] * p02 - k_pv[2] * p12
+        g = Gains(k_pp, k_pv, k_p, k_v, s_p, s_v, math.sqrt(p00), math.sqrt(p11))
+        if all(abs(x - y) <= t for x, y, t in zip(k_pp + k_pv, ref, tol)):
+            break
+        out.append(g)
+        # the prior of the next measurement: Fn M Fn^T + Qn
+        r00, r01, r02 = m00 + a * m01 + c * m02, m01 + a * m11 + c * m12, m02 + a * m12 + c * m22   # row 0 of Fn M
+        r11, r12 = m11 + e * m12, m12 + e * m22                                                     # row 1
+        p00 = r00 + a * r01 + c * r02 + q00
+        p01 = r01 + e * r02 + q01
+        p02 = r02 + q02
+        p11 = r11 + e * r12 + q11
+        p12 = r12 + q12
+        p22 = m22 + q22
+    return tuple(out)
 
 
 def _row(x: np.ndarray) -> tuple[float, float, float]:
@@ -296,8 +378,10 @@ class PositionEstimator:
         self._origin_latlon = None if origin is None else (origin.lat_deg, origin.lon_deg)
         self._datum_alt_m = None if origin is None else origin.alt_m
         self._gains: dict[tuple[str, int], Gains] = {}
+        self._startup: dict[tuple[str, int], tuple[Gains, ...]] = {}
         self._precompute_gains()
         self._gps_n = self._baro_n = 0                     # the last regular measurement intervals [periods]
+        self._gps_fusions = self._baro_fusions = 0        # measurements fused since the start or the last reset
         self._last_gps_us = self._last_baro_us = -1       # message times, for the intervals
         self.last_xy_aid_us = self.last_z_aid_us = -1     # last fusion (or reset)
         self._last_xy_pos_us = -1                          # last GPS position fusion (or reset)
@@ -320,15 +404,16 @@ class PositionEstimator:
         self.n.delay_us = self.e.delay_us = c.gps_delay_us
         self.d.delay_us = c.baro_delay_us
         self._gains.clear()
+        self._startup.clear()
         self._precompute_gains()
 
     def _precompute_gains(self) -> None:
         """The gains of the usual intervals now, so that no iteration pays for a Riccati solution:
         the barometer every sample, GPS at 20, 10 and 5 Hz (others when first seen)."""
         period_us = self.config.period_s * 1e6
-        self._gain("baro", 1)
+        self._gain_now("baro", 1, 0)
         for rate_hz in GPS_RATES_HZ:
-            self._gain("gps", max(1, round(1e6 / rate_hz / period_us)))
+            self._gain_now("gps", max(1, round(1e6 / rate_hz / period_us)), 0)
 
     # --- origin ---------------------------------------------------------------------------------
     @property
@@ -353,7 +438,7 @@ class PositionEstimator:
         self._time_us = time_us
         if last < 0 or time_us <= last:
             return
-        dt = (time_us - last) * 1e-6
+        dt = min((time_us - last) * 1e-6, DT_MAX_S)       # after a gap (accelerometer lost): one period's worth
         an, ae, ad = rotate_to_ned(accel_m_s2, q)
         ad += GRAVITY_M_S2
         if self.xy_aided(time_us):
@@ -407,6 +492,23 @@ class PositionEstimator:
             self._gains[key] = g
         return g
 
+    def _gain_now(self, kind: str, n: int, fusions: int) -> Gains:
+        """The gains of the next measurement of ``kind`` every ``n`` periods after ``fusions`` since
+        the start or the last reset: the start-up gains, then the steady state."""
+        key = (kind, n)
+        schedule = self._startup.get(key)
+        if schedule is None:
+            c = self.config
+            if kind == "gps":
+                schedule = startup_gains(c.period_s, n, c.acc_noise_m_s2, c.xy_b_noise_m_s3, c.gps_p_noise_m,
+                                         c.gps_v_noise_m_s, (c.gps_p_noise_m, VEL_INIT_SIGMA_M_S, c.abias_init_m_s2),
+                                         self._gain(kind, n))
+            else:
+                schedule = startup_gains(c.period_s, n, c.acc_noise_m_s2, c.acc_b_noise_m_s3, c.baro_noise_m, None,
+                                         (c.baro_noise_m, VEL_INIT_SIGMA_M_S, c.abias_init_m_s2), self._gain(kind, n))
+            self._startup[key] = schedule
+        return schedule[fusions] if fusions < len(schedule) else self._gain(kind, n)
+
     def _interval(self, last_us: int, now_us: int, regular: int) -> int:
         """Measurement interval in loop periods; a gap (loss) keeps the last regular interval."""
         if last_us < 0:
@@ -446,11 +548,12 @@ class PositionEstimator:
             return
         if not self.z_aided(now):
             d.reset(z, 0.0)
+            self._baro_fusions = 0
             self.z_resets += 1
             self.last_z_aid_us = now
             self.baro_innov, self.baro_ratio, self.baro_rejected = 0.0, 0.0, False
             return
-        g = self._gain("baro", self._baro_n or 1)
+        g = self._gain_now("baro", self._baro_n or 1, self._baro_fusions)
         nu = z - d.pd
         ratio = nu * nu / (self.config.baro_gate ** 2 * g.s_p)
         self.baro_innov, self.baro_ratio = nu, ratio
@@ -461,6 +564,7 @@ class PositionEstimator:
         d.correct(k[0] * nu, k[1] * nu, k[2] * nu)
         self.last_z_aid_us = now
         self.baro_used += 1
+        self._baro_fusions += 1
 
     # --- GPS ------------------------------------------------------------------------------------
     def gps_quality_ok(self, fix_type: int, satellites: int, eph_cm: int) -> bool:
@@ -497,6 +601,7 @@ class PositionEstimator:
         if not self.xy_aided(now):
             n.reset(pn, vn)
             e.reset(pe, ve)
+            self._gps_fusions = 0
             self.xy_resets += 1
             self.last_xy_aid_us = self._last_xy_pos_us = now
             self.gps_pos_innov, self.gps_vel_innov = (0.0, 0.0), (0.0, 0.0)
@@ -504,7 +609,7 @@ class PositionEstimator:
             self.gps_pos_rejected = self.gps_vel_rejected = False
             self.gps_used += 1
             return
-        g = self._gain("gps", self._gps_n or 1)
+        g = self._gain_now("gps", self._gps_n or 1, self._gps_fusions)
         nun, nue = pn - n.pd, pe - e.pd
         nuvn, nuve = vn - n.vd, ve - e.vd
         self.gps_pos_innov, self.gps_vel_innov = (nun, nue), (nuvn, nuve)
@@ -542,14 +647,15 @@ class PositionEstimator:
             self.gps_rejected += 1
         self.last_xy_aid_us = now
         self.gps_used += 1
+        self._gps_fusions += 1
 
     # --- output ---------------------------------------------------------------------------------
     def output(self) -> PositionEstimate:
         now = self._time_us
         n, e, d = self.n, self.e, self.d
         xy, z = self.xy_aided(now), self.z_aided(now)
-        gx = self._gains.get(("gps", self._gps_n)) if xy else None
-        gz = self._gains.get(("baro", self._baro_n)) if z else None
+        gx = self._gain_now("gps", self._gps_n, self._gps_fusions) if xy and self._gps_n else None
+        gz = self._gain_now("baro", self._baro_n, self._baro_fusions) if z and self._baro_n else None
         return PositionEstimate(
             now, n.p, e.p, d.p, n.v, e.v, d.v, -d.p, -d.v, n.b, e.b, d.b, xy, z,
             self.gps_pos_innov[0], self.gps_pos_innov[1], self.gps_vel_innov[0], self.gps_vel_innov[1],
