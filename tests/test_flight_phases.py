@@ -131,9 +131,11 @@ def fly(tmp_path_factory, name: str, scenario_text: str):
 
 @pytest.fixture(scope="module")
 def hover(tmp_path_factory):
-    """The hover scenario (its sensor noise) with a take-off, then 60 s of AUTO.LOITER."""
+    """The hover scenario (its truth-mode sensor noise) on the truth (EST_SOURCE 0: the position loop
+    alone; on the onboard estimate see test_estimation_flight.py) with a take-off, then 60 s of
+    AUTO.LOITER."""
     return fly(tmp_path_factory, "hover60", (SCENARIOS / "hover.toml").read_text().replace(
-        "duration_s = 1e6", "duration_s = 75.0") + "\n" + ARM_AND_TAKE_OFF)
+        "duration_s = 1e6", "duration_s = 75.0").replace("EST_SOURCE = 1", "EST_SOURCE = 0") + "\n" + ARM_AND_TAKE_OFF)
 
 
 def test_loiter_60_s_drifts_less_than_0_1_m_with_sensor_noise(hover):
