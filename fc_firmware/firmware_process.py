@@ -251,6 +251,7 @@ class FirmwareProcess:
 
     def send_telemetry(self, now_us: int) -> None:
         self.gcs.counters.bad_samples = self.stats.bad_samples
+        self.gcs.counters.rejected_sensor_input = self.state_input.rejected
         self.links.send_telemetry(now_us)
 
     def serve(self, link: MavStream) -> None:
@@ -330,6 +331,7 @@ class FirmwareProcess:
         c = self.clock
         summary = {**self.stats.summary({"out_of_order": c.out_of_order, "missed_samples": c.missed,
                                          "repeated_samples": c.repeated, "implausible_time": c.implausible,
+                                         "sensor_input_refused": self.state_input.rejected,
                                          "gcs_faults": self.links.faults}),
                    **self.links.summary()}
         log("done: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()))

@@ -58,6 +58,7 @@ class Counters:
 
     bad_frames: int = 0             # GCS links
     plant_bad_frames: int = 0
+    rejected_sensor_input: int = 0  # HIL_SENSOR fields / HIL_GPS messages the state input refused (EST_SOURCE 1)
     rejected_setpoints: int = 0
     rejected_params: int = 0
     rejected_commands: int = 0
@@ -67,8 +68,9 @@ class Counters:
     def sys_status_errors(self) -> dict[str, int]:
         """SYS_STATUS errors_comm and errors_count1..4."""
         refused = self.rejected_params + self.rejected_commands + self.unsigned_rejected
-        return {"comm": self.bad_frames + self.rejected_setpoints + refused, "count1": self.bad_frames,
-                "count2": self.plant_bad_frames, "count3": self.rejected_setpoints, "count4": refused}
+        plant = self.plant_bad_frames + self.rejected_sensor_input
+        return {"comm": self.bad_frames + self.rejected_setpoints + refused + self.rejected_sensor_input,
+                "count1": self.bad_frames, "count2": plant, "count3": self.rejected_setpoints, "count4": refused}
 
 
 class Reply(NamedTuple):
