@@ -1,6 +1,7 @@
-"""Cost of the onboard estimator per 100 Hz iteration, beside the inner loop's, in the same run.
+"""Cost of the onboard estimator per 100 Hz iteration, beside the inner loop's, and the two-process
+lockstep real-time factor with the estimator flying (EST_SOURCE 1) beside the truth (0), in the same run.
 
-    python bench/estimation.py [--duration 30] [--repeats 7]
+    python bench/estimation.py [--duration 30] [--repeats 7] [--rtf-duration 60] [--rtf-repeats 3]
 
 In-process, on a recorded flight of the plant (the Fig. 7 square waves, flown on the true state)
 with the sensors of the estimator tests (HIL_SENSOR every sample, HIL_GPS at 10 Hz with 150 ms
@@ -17,14 +18,24 @@ machine), the mean and p99; repeats interleaved, medians of the repeats reported
 min-max beside), and the ratio of the estimator's median to each baseline's taken within each
 repeat. The garbage collector is set as in the firmware's loop (``simlink.process.quiet_gc``:
 start-up objects, here the recorded inputs, frozen; collections rare).
+
+Then the lockstep RTF of the two processes (``quadsitl run SCENARIO --duration D``, MAVLink over
+loopback TCP, the default ``--spin-us``) with ``--param EST_SOURCE=1`` beside ``EST_SOURCE=0``,
+interleaved, for the attitude-only ``default`` scenario (with ``EST_ALIGN=1``: it starts in
+flight) and the position-control ``est_goto`` (take-off, goto legs, landing): the median of the
+repeats (min-max), the firmware's compute per iteration from its statistics file, and the ratio
+EST_SOURCE 1 / 0 within each repeat. Goal: >= 40 x with the estimator on.
 """
 from __future__ import annotations
 
 import argparse
 import gc
+import json
 import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -116,10 +127,57 @@ def baseline_costs(samples: list[Sample]) -> dict[str, list[int]]:
     return out
 
 
+#: (scenario, extra parameters of both runs): attitude only (starts in flight), position control
+RTF_SCENARIOS = (("default", ("EST_ALIGN=1",)), ("est_goto", ()))
+
+
+def lockstep_rtf(scenario: str, duration: float, params: tuple[str, ...]) -> dict:
+    """One two-process lockstep flight (``quadsitl run``): the plant's RTF and the firmware's statistics."""
+    with tempfile.TemporaryDirectory() as tmp:
+        fc_stats, plant_stats = Path(tmp) / "fc.json", Path(tmp) / "plant.json"
+        cmd = [sys.executable, "-m", "gcs_tools.cli", "run", scenario, "--duration", str(duration), "--no-expect",
+               "--log", str(Path(tmp) / "b.tlog"), "--fc-stats", str(fc_stats), "--plant-stats", str(plant_stats),
+               "--progress-s", "1000"]
+        for p in params:
+            cmd += ["--param", p]
+        res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+        if res.returncode != 0:
+            raise SystemExit(res.stderr[-3000:])
+        return {"rtf": json.loads(plant_stats.read_text())["rtf"], "fc": json.loads(fc_stats.read_text())}
+
+
+def rtf_section(duration: float, repeats: int) -> None:
+    """The lockstep RTF with EST_SOURCE 1 beside 0, interleaved (see the module docstring)."""
+    runs: dict[tuple[str, int], list[dict]] = {}
+    for k in range(repeats):
+        for scenario, extra in RTF_SCENARIOS:
+            for source in (0, 1):
+                print(f"[{k + 1}/{repeats}] quadsitl run {scenario} --duration {duration:g} --param EST_SOURCE={source}"
+                      f"{''.join(' --param ' + p for p in extra)} (two processes, lockstep) ...", flush=True)
+                runs.setdefault((scenario, source), []).append(
+                    lockstep_rtf(scenario, duration, (f"EST_SOURCE={source}", *extra)))
+    print()
+    for scenario, _ in RTF_SCENARIOS:
+        cols = []
+        for source in (0, 1):
+            r = runs[(scenario, source)]
+            rtfs = [x["rtf"] for x in r]
+            compute = statistics.median(x["fc"]["compute_us_mean"] for x in r)
+            cols.append(statistics.median(rtfs))
+            print(f"lockstep RTF {scenario:9s} EST_SOURCE {source}  {statistics.median(rtfs):6.1f} x  median of "
+                  f"{repeats} ({min(rtfs):.1f}-{max(rtfs):.1f}); firmware compute {compute:.1f} us mean "
+                  f"(Autopilot.step; the estimator runs before it)")
+        ratio = [a["rtf"] / b["rtf"] for a, b in zip(runs[(scenario, 1)], runs[(scenario, 0)])]
+        print(f"  ratio EST_SOURCE 1 / 0        {statistics.median(ratio):6.2f}    ({min(ratio):.2f}-{max(ratio):.2f}; "
+              f"within each repeat); goal >= 40 x with the estimator on: {'met' if cols[1] >= 40 else 'not met'}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds of the recorded flight")
     ap.add_argument("--repeats", type=int, default=7, help="interleaved repeats; medians reported")
+    ap.add_argument("--rtf-duration", type=float, default=60.0, help="simulated seconds per lockstep flight")
+    ap.add_argument("--rtf-repeats", type=int, default=3, help="interleaved repeats of the lockstep flights (0: none)")
     a = ap.parse_args()
     print(f"machine: {os.cpu_count()} cores, python {sys.version.split()[0]}", flush=True)
     truth = fly_attitude(a.duration, FIG7)
@@ -155,6 +213,9 @@ def main() -> None:
               f"({min(v):.1f}-{max(v):.1f}), p99 {statistics.median(p99[name]):.1f} us")
     for base, r in ratios.items():
         print(f"ratio estimator / {base:22s} {statistics.median(r):5.2f}  ({min(r):.2f}-{max(r):.2f}; of the medians)")
+    if a.rtf_repeats > 0:
+        print()
+        rtf_section(a.rtf_duration, a.rtf_repeats)
 
 
 if __name__ == "__main__":

@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
                        description=bridge_mod.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     bridge_mod.add_arguments(p)
     p.set_defaults(func=bridge_mod.main)
-    p = sub.add_parser("plot", help="draw the paper's figures (4, 5, 7, 9) from firmware logs to PNG",
+    p = sub.add_parser("plot", help="draw the paper's figures (4, 5, 7, 9), a track or the estimate from firmware logs to PNG",
                        description=plot_mod.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     plot_mod.add_arguments(p)
     p.set_defaults(func=plot_mod.main)

@@ -5,6 +5,7 @@
     quadsitl plot logs/fig7.tlog --compare logs/fig7_fixed.tlog --figure 7 -o fig7.png
     quadsitl plot logs/fig9.tlog --compare logs/fig7_fixed.tlog --figure 9 -o fig9.png
     quadsitl plot logs/flight.tlog --figure track -o track.png     # a flight's track and phases
+    quadsitl plot logs/est_goto.tlog --figure estimation -o est.png # onboard estimate against the truth
 """
 from __future__ import annotations
 
@@ -161,13 +162,74 @@ def track(plt, logs, compare):
     return fig
 
 
-FIGURES = {"4": figure4, "5": figure5, "7": figure7, "9": figure9, "track": track}
+def _est_vs_true(ax, d, names, est: str, true: str, scale: float, unit: str, what: str) -> None:
+    """One panel: each named estimate (solid) against the plant's truth (dashed, same colour)."""
+    for i, name in enumerate(names):
+        ax.plot(d.t, d[est.format(name)] * scale, color=f"C{i}", lw=0.9, label=f"{name}")
+        ax.plot(d.t, d[true.format(name)] * scale, color=f"C{i}", lw=0.9, ls="--")
+    ax.plot([], [], "k-", lw=0.9, label="estimate")
+    ax.plot([], [], "k--", lw=0.9, label="truth")
+    ax.set_ylabel(f"{what} [{unit}]")
+    ax.legend(fontsize=7, ncol=5, loc="upper right")
+
+
+def _errors(ax, d, names, est: str, true: str, scale: float, unit: str, what: str, angle: bool = False) -> None:
+    """One panel: estimate - truth of each named quantity, with its RMS in the legend."""
+    for i, name in enumerate(names):
+        e = d[est.format(name)] - d[true.format(name)]
+        if angle:
+            e = (e + np.pi) % (2.0 * np.pi) - np.pi
+        e = e * scale
+        finite = e[np.isfinite(e)]
+        r = float(np.sqrt(np.mean(finite ** 2))) if finite.size else float("nan")
+        ax.plot(d.t, e, color=f"C{i}", lw=0.8, label=f"{name} (RMS {r:.3g} {unit})")
+    ax.set_ylabel(f"{what} error [{unit}]")
+    ax.legend(fontsize=7, ncol=3, loc="upper right")
+
+
+def estimation(plt, logs, compare):
+    """The onboard estimate (EST_SOURCE 1) against the plant's truth: attitude, rates, gyro bias,
+    position, velocity and their errors, validity and the innovation test ratios."""
+    d = read_log(logs[0])
+    if "roll_est_rad" not in d.columns:
+        raise KeyError("the log has no estimation columns (flown on the truth: EST_SOURCE 0)")
+    fig, axes = plt.subplots(4, 2, figsize=(13, 11), sharex=True)
+    angles, rates, axes3 = ("roll", "pitch", "yaw"), ("p", "q", "r"), ("north", "east", "down")
+    vel = ("vn", "ve", "vd")
+    r2d = 180.0 / np.pi
+    _est_vs_true(axes[0, 0], d, angles, "{}_est_rad", "{}_true_rad", r2d, "deg", "attitude")
+    axes[0, 0].set_title("onboard estimate (solid) against the plant's truth (dashed)")
+    _errors(axes[0, 1], d, angles, "{}_est_rad", "{}_true_rad", r2d, "deg", "attitude", angle=True)
+    axes[0, 1].set_title("estimate - truth")
+    _est_vs_true(axes[1, 0], d, rates, "{}_est_rad_s", "{}_true_rad_s", r2d, "deg/s", "body rate")
+    for i, axis in enumerate("xyz"):
+        axes[1, 1].plot(d.t, d[f"gyro_bias_{axis}_rad_s"], color=f"C{i}", lw=0.9, label=f"{axis}")
+    axes[1, 1].set_ylabel("gyro bias estimate [rad/s]")
+    axes[1, 1].legend(fontsize=7, ncol=3, loc="upper right")
+    _est_vs_true(axes[2, 0], d, axes3, "{}_est_m", "{}_true_m", 1.0, "m", "position NED")
+    _errors(axes[2, 1], d, axes3, "{}_est_m", "{}_true_m", 1.0, "m", "position")
+    _est_vs_true(axes[3, 0], d, vel, "{}_est_m_s", "{}_true_m_s", 1.0, "m/s", "velocity NED")
+    ax = axes[3, 1]
+    for i, (name, label) in enumerate((("att_valid", "attitude valid"), ("xy_valid", "position valid"),
+                                       ("z_valid", "height valid"))):
+        ax.plot(d.t, d[name] * (1.0 - 0.05 * i), lw=1.2, label=label)
+    for i, name in enumerate(("gps_pos_test_ratio", "gps_vel_test_ratio", "baro_test_ratio")):
+        ax.plot(d.t, d[name], lw=0.6, color=f"C{i + 3}", label=name.replace("_", " "))
+    ax.set_ylabel("validity, test ratio (> 1 rejected)")
+    ax.legend(fontsize=7, ncol=2, loc="upper right")
+    for a in axes[3]:
+        a.set_xlabel("time [s]")
+    return fig
+
+
+FIGURES = {"4": figure4, "5": figure5, "7": figure7, "9": figure9, "track": track, "estimation": estimation}
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("logs", nargs="+", help="firmware log(s); Fig. 5 takes one per inertia")
     ap.add_argument("--figure", choices=list(FIGURES), required=True,
-                    help="a paper figure (4, 5, 7, 9) or a flight's track and phases (track)")
+                    help="a paper figure (4, 5, 7, 9), a flight's track and phases (track), or the onboard "
+                         "estimate against the truth (estimation: a log flown with EST_SOURCE 1)")
     ap.add_argument("--compare", help="a second log to overlay (the fixed controller in Figs. 7 and 9)")
     ap.add_argument("-o", "--output", help="PNG file (default: fig<N>.png)")
 

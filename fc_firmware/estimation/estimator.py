@@ -44,13 +44,16 @@ class Estimator:
         self.position = PositionEstimator(params, origin)
         self._gyro_us = self._accel_us = self._mag_us = self._baro_us = self._gps_us = -1
         self._accel_rejected_us = -1
+        self._out: EstimatorOutput | None = None     # output() until the next message (read several times a loop)
 
     def retune(self, params: ParamTable) -> None:
+        self._out = None
         self.sensor_check.stale_samples = params.integer("EST_STALE_N")
         self.attitude.retune(params)
         self.position.retune(params)
 
     def on_sensor(self, s: SensorInput) -> SensorVerdict:
+        self._out = None
         v = self.sensor_check.check(s)
         if v.time is not NONE:
             return v
@@ -77,6 +80,7 @@ class Estimator:
         return v
 
     def on_gps(self, g: GpsInput) -> Reject:
+        self._out = None
         r = self.gps_check.check(g, self.sensor_check.last_us)
         if r is NONE and self.position.fuse_gps(g.time_us, g.fix_type, g.satellites_visible, g.eph_cm, g.lat_e7,
                                                 g.lon_e7, g.vn_cm_s * 0.01, g.ve_cm_s * 0.01):
@@ -94,13 +98,17 @@ class Estimator:
     def output(self) -> EstimatorOutput:
         """The estimates after the last sample. Without a usable accelerometer for IMU_TIMEOUT_US
         nothing propagates the position, velocity and height: they are not valid, however recently
-        they were aided (the position estimator's own clock stops with its inputs)."""
+        they were aided (the position estimator's own clock stops with its inputs). Computed once
+        per message (the loop, its log record and the health checks read it several times)."""
+        if self._out is not None:
+            return self._out
         now = self.sensor_check.last_us
         pos = self.position.output()
         if (pos.xy_valid or pos.z_valid) and timed_out(now, self._accel_us, IMU_TIMEOUT_US):
             pos = pos._replace(xy_valid=False, z_valid=False, pos_horiz_accuracy_m=math.nan,
                                pos_vert_accuracy_m=math.nan)
-        return EstimatorOutput(self.attitude.output(now), pos)
+        self._out = EstimatorOutput(self.attitude.output(now), pos)
+        return self._out
 
     @property
     def last_accepted(self) -> LastAccepted:

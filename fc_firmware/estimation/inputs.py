@@ -258,9 +258,7 @@ class _Repeats:
 
     def longest(self, values: tuple[float, ...]) -> int:
         """Feed one sample's values; the longest run of repeats among them."""
-        last, count = self._last, self._count
-        for i, x in enumerate(values):
-            count[i] = count[i] + 1 if x == last[i] and x != 0.0 else 0
+        self._count = count = [k + 1 if x == y and x != 0.0 else 0 for x, y, k in zip(values, self._last, self._count)]
         self._last = values
         return max(count)
 
