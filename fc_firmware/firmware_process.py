@@ -1,6 +1,7 @@
 """The flight-controller process shell: the loop that wires the pure units to the links.
 
-One iteration per plant sample (HIL_STATE_QUATERNION): the time base decides whether the sample is
+One iteration per plant sample (HIL_STATE_QUATERNION, or HIL_SENSOR with EST_SOURCE 1: the state
+input's tick, :mod:`fc_firmware.state_input`): the time base decides whether the sample is
 run (:mod:`fc_firmware.sample_gate`), the schedule and the ground-station messages are applied,
 :class:`~fc_firmware.flight_controller.FlightController` computes the rotor commands, the log is
 written, the plant answered, telemetry sent. Everything here is wiring, timing statistics and
@@ -123,7 +124,8 @@ class FirmwareProcess:
                            f"(#{si.rejected})", mavlink2.MAV_SEVERITY_WARNING)
 
     def iterate(self, link: PlantLink, m) -> None:
-        """One loop iteration on HIL_STATE_QUATERNION ``m``; always answers a sample it adopts."""
+        """One loop iteration on the tick ``m`` (HIL_STATE_QUATERNION, or HIL_SENSOR with EST_SOURCE 1);
+        always answers a sample it adopts."""
         t_us = m.time_usec
         period = self.fc.params.integer("VEH_PERIOD_US")
         last_us = self.clock.last_us
@@ -216,7 +218,7 @@ class FirmwareProcess:
             try:
                 sock = socket.create_connection((host or "127.0.0.1", int(port)), timeout=1.0)
                 log(f"connected to plant {host}:{port}")
-                # the loop controls on HIL_STATE_QUATERNION; HIL_SENSOR frames are only CRC-checked
+                # the plant messages the state input does not read are only CRC-checked
                 link = MavStream(sock, self.system_id, 1, ignore=self.ignored_plant_ids)
                 link.send(self.gcs.heartbeat())   # as PX4 does at connect: some simulators wait for it
                 return link
@@ -280,7 +282,7 @@ class FirmwareProcess:
                     continue
                 self.read_ns = time.perf_counter_ns()
                 for m in link.flush_pending():       # quiet: a pending partial frame was garbage
-                    if m.get_type() == "HIL_STATE_QUATERNION":
+                    if m.get_type() == self.state_input.tick:
                         self.iterate(link, m)
                 silent = time.monotonic() - last_sample
                 if silent >= timeout * (reported + 1):

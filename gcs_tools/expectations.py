@@ -28,7 +28,7 @@ from typing import Any, Callable, NamedTuple, Sequence
 import numpy as np
 
 from fc_firmware.flightlog import ARRAYS
-from fc_firmware.records import ADAPT_FIELDS
+from fc_firmware.records import ADAPT_FIELDS, ESTIMATION_FIELDS
 from sitl_plant.scenario import Scenario, ScenarioError
 
 from gcs_tools.logread import FlightData
@@ -59,6 +59,7 @@ CONVERSIONS: dict[str, dict[str, float]] = {
     "1": {"1": 1.0, "pct": 100.0},
 }
 LIMIT_COLUMNS = ("lim_u1", "lim_u2", "lim_u3", "lim_u4")
+ESTIMATION_COLUMNS = frozenset(ESTIMATION_FIELDS)
 
 
 def column_unit(name: str) -> str:
@@ -409,13 +410,21 @@ def _mask(e: Expectation, data: FlightData) -> np.ndarray:
     return (data.time_us >= e.t0_us) & (data.time_us < e.t1_us)
 
 
+def _column(data: FlightData, name: str) -> np.ndarray:
+    if name not in data.columns:
+        why = (" (the onboard estimate's columns: a flight with EST_SOURCE 1)" if name in ESTIMATION_COLUMNS
+               else " (a log written before that array existed)")
+        raise _Unmeasurable(f"the log has no column {name}{why}")
+    return data[name]
+
+
 def _values(e: Expectation, data: FlightData, column: str = "") -> np.ndarray:
     """The signal (or ``column``) over the whole flight, in the expectation's unit."""
     if column:
-        return data[column] * e.scale
-    x = data[e.column]
+        return _column(data, column) * e.scale
+    x = _column(data, e.column)
     if e.minus:
-        x = x - data[e.minus]
+        x = x - _column(data, e.minus)
         if column_unit(e.column) == "rad":          # an angle error: wrapped to [-pi, pi)
             x = (x + math.pi) % (2 * math.pi) - math.pi
     return x * e.scale

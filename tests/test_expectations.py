@@ -215,6 +215,16 @@ def test_nan_and_a_short_log_are_not_passes():
     assert not ex.evaluate_one(e, flight(0), T_US).passed
 
 
+def test_a_column_the_log_does_not_have_is_not_a_pass_and_says_why():
+    """A table on the onboard estimate's columns judged on a log flown on the truth (no array 4)."""
+    data = flight(200)
+    for name in ex.ESTIMATION_COLUMNS:
+        del data.columns[name]
+    r = judge(data, metric="rms", column="roll_est_rad - roll_true_rad", unit="deg", max=0.3)
+    assert not r.passed and math.isnan(r.measured) and "no column roll_est_rad" in r.reason
+    assert "EST_SOURCE 1" in r.reason
+
+
 def test_every_log_column_has_a_unit_from_its_name():
     assert all(ex.column_unit(c) in ex.CONVERSIONS for c in ex.COLUMNS)
     assert [ex.column_unit(c) for c in ("roll_rad", "roll_rate_rad_s", "vn_m_s", "z_m", "u4_nm", "u1_n",
