@@ -21,7 +21,7 @@ import math
 from typing import Any, NamedTuple
 
 from fc_firmware.estimation.estimator import Estimator
-from fc_firmware.estimation.inputs import GpsInput, Reject, SensorInput
+from fc_firmware.estimation.inputs import ALL_OK, GpsInput, Reject, SensorInput
 from fc_firmware.flight_controller import Sample
 from fc_firmware.params import Param, ParamGroup, ParamTable
 from fc_firmware.records import EstimationRecord
@@ -144,9 +144,10 @@ class StateInput:
             if truth is not None:
                 est.attitude.align(s.time_us, truth.q)
         verdict = est.on_sensor(s)
-        bad = [f"{name} {r.value}" for name, r in zip(verdict._fields, verdict) if r in BAD]
-        if bad:
-            self._refused(f"HIL_SENSOR t={s.time_us} us: {', '.join(bad)}")
+        if verdict is not ALL_OK:                   # the usual sample: nothing to report
+            bad = [f"{name} {r.value}" for name, r in zip(verdict._fields, verdict) if r in BAD]
+            if bad:
+                self._refused(f"HIL_SENSOR t={s.time_us} us: {', '.join(bad)}")
         out = est.output()
         att, pos = out.attitude, out.position
         self._health = self._judge(s.time_us)

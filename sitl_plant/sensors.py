@@ -74,10 +74,12 @@ class Sensors:
         return self._appliers[kind](kind, values)
 
     def measure(self, time_us: int, x: Sequence[float], xdot: Sequence[float], accel_ned_m_s2: Sequence[float],
-                gravity_m_s2: float) -> SensorSample:
+                gravity_m_s2: float, rate_rad_s: Sequence[float] | None = None) -> SensorSample:
         """The sample at ``time_us`` of state ``x`` with derivative ``xdot`` (HIL_STATE_QUATERNION's
         accelerations) and actual acceleration ``accel_ned_m_s2`` (the accelerometer's: with the
-        ground's reaction, :attr:`sitl_plant.vehicle.Vehicle.accel_ned_m_s2`)."""
+        ground's reaction, :attr:`sitl_plant.vehicle.Vehicle.accel_ned_m_s2`); ``rate_rad_s`` the
+        body rate the gyro measures (:attr:`sitl_plant.vehicle.Vehicle.gyro_rate_rad_s`; default
+        the state's)."""
         q0, q1, q2, q3 = x[Q0:Q3 + 1]
         R = rotation_matrix(q0, q1, q2, q3)
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
@@ -85,7 +87,7 @@ class Sensors:
         ad -= gravity_m_s2                                 # specific force (NED), into the body frame: R^T f
         accel = self.imu.accel.measure(r00 * an + r10 * ae + r20 * ad, r01 * an + r11 * ae + r21 * ad,
                                        r02 * an + r12 * ae + r22 * ad)
-        wx, wy, wz = x[WX:WZ + 1]
+        wx, wy, wz = x[WX:WZ + 1] if rate_rad_s is None else rate_rad_s
         gyro = self.imu.gyro.measure(wx, wy, wz)
         position = tuple(x[PX:PZ + 1])
         return SensorSample(self.truth.measure(x, xdot), gyro, accel, self.mag.measure(R),

@@ -53,7 +53,7 @@ class Simulator:
         for ev in events:
             self.events_applied += 1
             texts += statustext(mavlink2.MAV_SEVERITY_NOTICE, f"plant event: {ev.text}", self.events_applied)
-        m = self.sensors.measure(t_us, v.x, v.xdot, v.accel_ned_m_s2, v.params.gravity_m_s2)
+        m = self.sensors.measure(t_us, v.x, v.xdot, v.accel_ned_m_s2, v.params.gravity_m_s2, v.gyro_rate_rad_s)
         return SampleOut(t_us, sample_messages(t_us, m), tuple(texts), events)
 
     def _apply(self, ev: Event) -> str:

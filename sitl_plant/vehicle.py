@@ -8,7 +8,7 @@ from typing import Sequence
 from simlink.rotation import euler_to_quat
 
 from sitl_plant.integrator import integrate
-from sitl_plant.model import PZ, VX, VZ, WX, WZ, PlantParams, STATE_SIZE, derivative, virtual_inputs
+from sitl_plant.model import PZ, Q0, Q3, VX, VZ, WX, WZ, PlantParams, STATE_SIZE, derivative, virtual_inputs
 from sitl_plant.scenario import PLANT_EVENT_KEYS, Event, EventQueue, Scenario
 
 
@@ -42,6 +42,8 @@ class Vehicle:
         self.xdot: list[float] = derivative(self.x, (0.0,) * 5, self.params, self.torque_nm)
         #: the mean acceleration [m/s^2 NED] over the last step if it ended on the ground (see accel_ned_m_s2)
         self._contact_accel: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        #: the mean body rate [rad/s] over the last step if it ended on the ground, else None (see gyro_rate_rad_s)
+        self._contact_rate: tuple[float, float, float] | None = None
 
     def apply_events(self) -> list[AppliedEvent]:
         """Apply every plant event due at or before the current time; return what happened.
@@ -77,7 +79,18 @@ class Vehicle:
             return self._contact_accel
         return (self.xdot[VX], self.xdot[VX + 1], self.xdot[VZ])
 
-    def _ground_contact(self, v_start: tuple[float, float, float]) -> None:
+    @property
+    def gyro_rate_rad_s(self) -> tuple[float, float, float]:
+        """The body rate a gyro measures [rad/s]: the state's; after a step that ended on the ground,
+        the mean rate of that step, from the attitude's change over it (ground contact zeroes the
+        state's rates, while the torques of the step still turned the attitude: a gyro measures that
+        turn, so an estimator integrating it follows the attitude)."""
+        if self._contact_rate is not None:
+            return self._contact_rate
+        x = self.x
+        return (x[WX], x[WX + 1], x[WZ])
+
+    def _ground_contact(self, v_start: tuple[float, float, float], q_start: tuple[float, float, float, float]) -> None:
         """Flat rigid ground with full friction: resting on it, the vehicle does not move or turn.
 
         Taking off (net upward force) is left to the dynamics: only downward motion is removed.
@@ -92,6 +105,19 @@ class Vehicle:
         rate = 1e6 / self.period_us          # the velocity change over the step, per second
         self._contact_accel = ((x[VX] - v_start[0]) * rate, (x[VX + 1] - v_start[1]) * rate,
                                (x[VZ] - v_start[2]) * rate)
+        # the step's rotation in body axes, q_start^-1 (x) q_end, as a rotation vector per second
+        a0, a1, a2, a3 = q_start
+        b0, b1, b2, b3 = x[Q0], x[Q0 + 1], x[Q0 + 2], x[Q3]
+        w = a0 * b0 + a1 * b1 + a2 * b2 + a3 * b3
+        vx = a0 * b1 - a1 * b0 - a2 * b3 + a3 * b2
+        vy = a0 * b2 + a1 * b3 - a2 * b0 - a3 * b1
+        vz = a0 * b3 - a1 * b2 + a2 * b1 - a3 * b0
+        n = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if n > 0.0:
+            k = 2.0 * math.atan2(n, abs(w)) / n * (1.0 if w >= 0.0 else -1.0) * rate
+            self._contact_rate = (vx * k, vy * k, vz * k)
+        else:
+            self._contact_rate = (0.0, 0.0, 0.0)
 
     def step(self, omega_rad_s: Sequence[float]) -> None:
         """Advance one sample period with rotor speeds held (zero-order hold)."""
@@ -99,8 +125,10 @@ class Vehicle:
         u = virtual_inputs(omega_rad_s, self.params, self.thrust_scale)
         x = self.x
         v_start = (x[VX], x[VX + 1], x[VZ])
+        q_start = (x[Q0], x[Q0 + 1], x[Q0 + 2], x[Q3])
+        self._contact_rate = None
         self.x = integrate(self.x, self.period_us * 1e-6, self.substeps, u, self.params, self.torque_nm)
         if self.ground_z_m is not None and self.x[PZ] >= self.ground_z_m:
-            self._ground_contact(v_start)
+            self._ground_contact(v_start, q_start)
         self.time_us += self.period_us
         self.xdot = derivative(self.x, u, self.params, self.torque_nm)

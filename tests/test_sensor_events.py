@@ -315,3 +315,23 @@ def test_a_touchdown_is_felt_by_the_accelerometer_as_the_velocity_the_ground_too
     assert s.zacc == pytest.approx(-v_start[2] / PERIOD_S - g, rel=1e-5)
     assert all(m["HIL_SENSOR"].zacc == pytest.approx(0.0, abs=1e-5) for m, _, _ in run[:hit])     # free fall
     assert all(m["HIL_SENSOR"].zacc == pytest.approx(-g, abs=1e-5) for m, _, _ in run[hit + 1:])   # at rest
+
+
+def test_on_the_ground_the_gyro_measures_the_turn_the_step_gave_the_attitude():
+    """Ground contact zeroes the state's rates, but a torque still turns the attitude within each
+    step (the plant's ground model): the gyro reads each step's mean rate, so integrating it
+    (scipy's rotations, one rotation vector per sample) gives the true attitude, as in the air."""
+    from scipy.spatial.transform import Rotation
+    sc = scenario(IDEAL, [{"t_s": 0.05, "type": "torque", "torque_nm": [0.02, -0.01, 0.005]}],
+                  plant={"ground_z_m": 0.0})
+    run = fly(sc, 60)
+    def rot(x):
+        return Rotation.from_quat([x[4], x[5], x[6], x[3]])
+    assert all(x[7:10] == [0.0, 0.0, 0.0] for _, _, x in run)            # the state's rates: zeroed
+    turned = rot(run[0][2]).inv() * rot(run[-1][2])
+    assert turned.magnitude() > 0.005                                   # the attitude did turn (0.3 deg)
+    integrated = Rotation.identity()
+    for m, _, _ in run[1:]:
+        s = m["HIL_SENSOR"]
+        integrated = integrated * Rotation.from_rotvec(np.array([s.xgyro, s.ygyro, s.zgyro]) * PERIOD_S)
+    assert (integrated.inv() * turned).magnitude() < 1e-5

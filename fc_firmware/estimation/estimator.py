@@ -45,6 +45,7 @@ class Estimator:
         self._gyro_us = self._accel_us = self._mag_us = self._baro_us = self._gps_us = -1
         self._accel_rejected_us = -1
         self._out: EstimatorOutput | None = None     # output() until the next message (read several times a loop)
+        self._timeouts: tuple[int, SensorTimeouts] | None = None     # likewise timeouts(now)
 
     def retune(self, params: ParamTable) -> None:
         self._out = None
@@ -53,7 +54,7 @@ class Estimator:
         self.position.retune(params)
 
     def on_sensor(self, s: SensorInput) -> SensorVerdict:
-        self._out = None
+        self._out = self._timeouts = None
         v = self.sensor_check.check(s)
         if v.time is not NONE:
             return v
@@ -80,7 +81,7 @@ class Estimator:
         return v
 
     def on_gps(self, g: GpsInput) -> Reject:
-        self._out = None
+        self._out = self._timeouts = None
         r = self.gps_check.check(g, self.sensor_check.last_us)
         if r is NONE and self.position.fuse_gps(g.time_us, g.fix_type, g.satellites_visible, g.eph_cm, g.lat_e7,
                                                 g.lon_e7, g.vn_cm_s * 0.01, g.ve_cm_s * 0.01):
@@ -116,7 +117,12 @@ class Estimator:
                             self._accel_rejected_us)
 
     def timeouts(self, now_us: int) -> SensorTimeouts:
-        return SensorTimeouts.at(now_us, self.last_accepted)
+        cached = self._timeouts
+        if cached is not None and cached[0] == now_us:
+            return cached[1]
+        t = SensorTimeouts.at(now_us, self.last_accepted)
+        self._timeouts = (now_us, t)
+        return t
 
     def status(self, now_us: int) -> EstimatorStatus:
         out = self.output()

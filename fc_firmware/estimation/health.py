@@ -11,7 +11,8 @@ horizontal position (POSCTL, the auto modes, offboard position) without one fall
 "Altitude/Manual"); with 1 to LAND if the height is known, else to a blind descent (PX4's
 "Land/Terminate", without termination). A mode that needs the height (ALTCTL) without it falls back
 to stabilised (0) or the descent (1). Without an attitude estimate nothing can be held: the
-descent, whatever the parameter.
+descent, whatever the parameter. (The commander flies DESCEND as STABILIZED: a descent without a
+height is not implemented.)
 """
 from __future__ import annotations
 
@@ -26,7 +27,8 @@ from fc_firmware.params import Param, ParamGroup
 
 PARAMS = ParamGroup("COM", [
     Param("COM_POSCTL_NAVL", 0, 0, 1, "", "estimate loss in a mode that needs it: 0 altitude hold (stabilised "
-          "without height), 1 land (a blind descent without height)", integer=True),
+          "without height), 1 land (without height: stabilised too, the blind descent is not implemented)",
+          integer=True),
 ])
 
 IMU_TIMEOUT_US = 200_000             # gyro, accelerometer

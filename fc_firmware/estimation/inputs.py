@@ -168,7 +168,8 @@ class SensorVerdict(NamedTuple):
         return self.gyro is Reject.NONE and self.accel is Reject.NONE
 
 
-_ALL_OK = SensorVerdict(Reject.NONE, Reject.NONE, Reject.NONE, Reject.NONE, Reject.NONE)
+#: the verdict of a sample whose every sensor is usable (the same object every time: test with ``is``)
+ALL_OK = SensorVerdict(Reject.NONE, Reject.NONE, Reject.NONE, Reject.NONE, Reject.NONE)
 
 
 def _vector(x: float, y: float, z: float, limit: float, updated: bool) -> Reject:
@@ -248,23 +249,35 @@ def _count(counts: dict[Reject, int], reason: Reject) -> None:
 
 
 class _Repeats:
-    """Counts, per value, the samples in a row it equalled the previous sample's (an exact 0 never counts)."""
+    """Counts, per value, the samples in a row it equalled the previous sample's (an exact 0 never
+    counts). For two or three values; the usual sample (nothing repeats, nothing was repeating)
+    costs three comparisons."""
 
-    __slots__ = ("_last", "_count")
+    __slots__ = ("_last", "_count", "_three", "_repeating")
 
     def __init__(self, n: int) -> None:
+        assert n in (2, 3)
+        self._three = n == 3
         self._last: tuple[float, ...] = (math.nan,) * n
         self._count = [0] * n
+        self._repeating = False
 
     def longest(self, values: tuple[float, ...]) -> int:
         """Feed one sample's values; the longest run of repeats among them."""
-        self._count = count = [k + 1 if x == y and x != 0.0 else 0 for x, y, k in zip(values, self._last, self._count)]
+        last = self._last
         self._last = values
-        return max(count)
+        if not self._repeating and values[0] != last[0] and values[1] != last[1] and (
+                not self._three or values[2] != last[2]):
+            return 0
+        self._count = count = [k + 1 if x == y and x != 0.0 else 0 for x, y, k in zip(values, last, self._count)]
+        longest = max(count)
+        self._repeating = longest > 0
+        return longest
 
     def forget(self) -> None:
         self._last = (math.nan,) * len(self._count)
         self._count = [0] * len(self._count)
+        self._repeating = False
 
 
 class SensorValidator:
@@ -307,7 +320,7 @@ class SensorValidator:
         baro = self._stale("baro", baro, (s.abs_pressure_hpa, s.pressure_alt_m))
         self.accepted += 1
         if gyro is accel is mag is baro is Reject.NONE:
-            return _ALL_OK
+            return ALL_OK
         r = self.rejected
         _count(r["gyro"], gyro)
         _count(r["accel"], accel)

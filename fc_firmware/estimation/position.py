@@ -436,7 +436,11 @@ class PositionEstimator:
         """One accelerometer sample (specific force, body) with the attitude estimate ``q``."""
         last = self._time_us
         self._time_us = time_us
-        if last < 0 or time_us <= last:
+        if last < 0:            # the first sample: the state (and its delayed horizon) starts here, so the
+            for axis in (self.n, self.e, self.d):     # sample's barometer and a GPS fix can set it at once
+                axis.t_us = axis.td_us = time_us
+            return
+        if time_us <= last:
             return
         dt = min((time_us - last) * 1e-6, DT_MAX_S)       # after a gap (accelerometer lost): one period's worth
         an, ae, ad = rotate_to_ned(accel_m_s2, q)
