@@ -1,7 +1,7 @@
 """Cost of the onboard estimator per 100 Hz iteration, beside the inner loop's, and the two-process
 lockstep real-time factor with the estimator flying (EST_SOURCE 1) beside the truth (0), in the same run.
 
-    python bench/estimation.py [--duration 30] [--repeats 7] [--rtf-duration 60] [--rtf-repeats 3]
+    python bench/estimation.py [--duration 30] [--repeats 7] [--rtf-duration 60] [--rtf-repeats 3] [--compiled]
 
 In-process, on a recorded flight of the plant (the Fig. 7 square waves, flown on the true state)
 with the sensors of the estimator tests (HIL_SENSOR every sample, HIL_GPS at 10 Hz with 150 ms
@@ -24,7 +24,9 @@ loopback TCP, the default ``--spin-us``) with ``--param EST_SOURCE=1`` beside ``
 interleaved, for the attitude-only ``default`` scenario (with ``EST_ALIGN=1``: it starts in
 flight) and the position-control ``est_goto`` (take-off, goto legs, landing): the median of the
 repeats (min-max), the firmware's compute per iteration from its statistics file, and the ratio
-EST_SOURCE 1 / 0 within each repeat. Goal: >= 40 x with the estimator on.
+EST_SOURCE 1 / 0 within each repeat. Goal: >= 40 x with the estimator on. With ``--compiled``
+the same flights also from the optional compiled build (setup.py's mypyc modules, built from this
+tree into a temporary directory first, as bench/inprocess.py does).
 """
 from __future__ import annotations
 
@@ -131,8 +133,10 @@ def baseline_costs(samples: list[Sample]) -> dict[str, list[int]]:
 RTF_SCENARIOS = (("default", ("EST_ALIGN=1",)), ("est_goto", ()))
 
 
-def lockstep_rtf(scenario: str, duration: float, params: tuple[str, ...]) -> dict:
-    """One two-process lockstep flight (``quadsitl run``): the plant's RTF and the firmware's statistics."""
+def lockstep_rtf(scenario: str, duration: float, params: tuple[str, ...], tree: Path = ROOT) -> dict:
+    """One two-process lockstep flight (``quadsitl run``) from the sources in ``tree``: the plant's RTF
+    and the firmware's statistics."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
     with tempfile.TemporaryDirectory() as tmp:
         fc_stats, plant_stats = Path(tmp) / "fc.json", Path(tmp) / "plant.json"
         cmd = [sys.executable, "-m", "gcs_tools.cli", "run", scenario, "--duration", str(duration), "--no-expect",
@@ -140,36 +144,41 @@ def lockstep_rtf(scenario: str, duration: float, params: tuple[str, ...]) -> dic
                "--progress-s", "1000"]
         for p in params:
             cmd += ["--param", p]
-        res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+        res = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
         if res.returncode != 0:
             raise SystemExit(res.stderr[-3000:])
         return {"rtf": json.loads(plant_stats.read_text())["rtf"], "fc": json.loads(fc_stats.read_text())}
 
 
-def rtf_section(duration: float, repeats: int) -> None:
-    """The lockstep RTF with EST_SOURCE 1 beside 0, interleaved (see the module docstring)."""
-    runs: dict[tuple[str, int], list[dict]] = {}
+def rtf_section(duration: float, repeats: int, trees: dict[str, Path]) -> None:
+    """The lockstep RTF with EST_SOURCE 1 beside 0, interleaved (see the module docstring), for
+    each build in ``trees``."""
+    runs: dict[tuple[str, str, int], list[dict]] = {}
     for k in range(repeats):
-        for scenario, extra in RTF_SCENARIOS:
-            for source in (0, 1):
-                print(f"[{k + 1}/{repeats}] quadsitl run {scenario} --duration {duration:g} --param EST_SOURCE={source}"
-                      f"{''.join(' --param ' + p for p in extra)} (two processes, lockstep) ...", flush=True)
-                runs.setdefault((scenario, source), []).append(
-                    lockstep_rtf(scenario, duration, (f"EST_SOURCE={source}", *extra)))
+        for build, tree in trees.items():
+            for scenario, extra in RTF_SCENARIOS:
+                for source in (0, 1):
+                    print(f"[{k + 1}/{repeats}] {build}: quadsitl run {scenario} --duration {duration:g} --param "
+                          f"EST_SOURCE={source}{''.join(' --param ' + p for p in extra)} (two processes, lockstep) ...",
+                          flush=True)
+                    runs.setdefault((build, scenario, source), []).append(
+                        lockstep_rtf(scenario, duration, (f"EST_SOURCE={source}", *extra), tree))
     print()
-    for scenario, _ in RTF_SCENARIOS:
-        cols = []
-        for source in (0, 1):
-            r = runs[(scenario, source)]
-            rtfs = [x["rtf"] for x in r]
-            compute = statistics.median(x["fc"]["compute_us_mean"] for x in r)
-            cols.append(statistics.median(rtfs))
-            print(f"lockstep RTF {scenario:9s} EST_SOURCE {source}  {statistics.median(rtfs):6.1f} x  median of "
-                  f"{repeats} ({min(rtfs):.1f}-{max(rtfs):.1f}); firmware compute {compute:.1f} us mean "
-                  f"(Autopilot.step; the estimator runs before it)")
-        ratio = [a["rtf"] / b["rtf"] for a, b in zip(runs[(scenario, 1)], runs[(scenario, 0)])]
-        print(f"  ratio EST_SOURCE 1 / 0        {statistics.median(ratio):6.2f}    ({min(ratio):.2f}-{max(ratio):.2f}; "
-              f"within each repeat); goal >= 40 x with the estimator on: {'met' if cols[1] >= 40 else 'not met'}")
+    for build in trees:
+        for scenario, _ in RTF_SCENARIOS:
+            cols = []
+            for source in (0, 1):
+                r = runs[(build, scenario, source)]
+                rtfs = [x["rtf"] for x in r]
+                compute = statistics.median(x["fc"]["compute_us_mean"] for x in r)
+                cols.append(statistics.median(rtfs))
+                print(f"lockstep RTF {build:8s} {scenario:9s} EST_SOURCE {source}  {statistics.median(rtfs):6.1f} x  "
+                      f"median of {repeats} ({min(rtfs):.1f}-{max(rtfs):.1f}); firmware compute {compute:.1f} us mean "
+                      f"(Autopilot.step; the estimator runs before it)")
+            ratio = [a["rtf"] / b["rtf"] for a, b in zip(runs[(build, scenario, 1)], runs[(build, scenario, 0)])]
+            print(f"  ratio EST_SOURCE 1 / 0                 {statistics.median(ratio):6.2f}    ({min(ratio):.2f}-"
+                  f"{max(ratio):.2f}; within each repeat); goal >= 40 x with the estimator on: "
+                  f"{'met' if cols[1] >= 40 else 'not met'}")
 
 
 def main() -> None:
@@ -178,6 +187,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=7, help="interleaved repeats; medians reported")
     ap.add_argument("--rtf-duration", type=float, default=60.0, help="simulated seconds per lockstep flight")
     ap.add_argument("--rtf-repeats", type=int, default=3, help="interleaved repeats of the lockstep flights (0: none)")
+    ap.add_argument("--compiled", action="store_true",
+                    help="also fly the lockstep flights from the optional compiled build (built first, ~1 min)")
     a = ap.parse_args()
     print(f"machine: {os.cpu_count()} cores, python {sys.version.split()[0]}", flush=True)
     truth = fly_attitude(a.duration, FIG7)
@@ -215,7 +226,14 @@ def main() -> None:
         print(f"ratio estimator / {base:22s} {statistics.median(r):5.2f}  ({min(r):.2f}-{max(r):.2f}; of the medians)")
     if a.rtf_repeats > 0:
         print()
-        rtf_section(a.rtf_duration, a.rtf_repeats)
+        with tempfile.TemporaryDirectory() as tmp:
+            trees = {"python": ROOT}
+            if a.compiled:
+                from inprocess import build_compiled     # bench/inprocess.py, beside this script
+                print("building the compiled tree ...", flush=True)
+                print(f"built in {build_compiled(Path(tmp) / 'compiled'):.0f} s", flush=True)
+                trees["compiled"] = Path(tmp) / "compiled"
+            rtf_section(a.rtf_duration, a.rtf_repeats, trees)
 
 
 if __name__ == "__main__":
