@@ -1,6 +1,7 @@
 """The flight-controller process shell: the loop that wires the pure units to the links.
 
-One iteration per plant sample (HIL_STATE_QUATERNION): the time base decides whether the sample is
+One iteration per plant sample (HIL_STATE_QUATERNION, or HIL_SENSOR with EST_SOURCE 1: the state
+input's tick, :mod:`fc_firmware.state_input`): the time base decides whether the sample is
 run (:mod:`fc_firmware.sample_gate`), the schedule and the ground-station messages are applied,
 :class:`~fc_firmware.flight_controller.FlightController` computes the rotor commands, the log is
 written, the plant answered, telemetry sent. Everything here is wiring, timing statistics and
@@ -127,7 +128,8 @@ class FirmwareProcess:
                            f"(#{si.rejected})", mavlink2.MAV_SEVERITY_WARNING)
 
     def iterate(self, link: PlantLink, m) -> None:
-        """One loop iteration on HIL_STATE_QUATERNION ``m``; always answers a sample it adopts."""
+        """One loop iteration on the tick ``m`` (HIL_STATE_QUATERNION, or HIL_SENSOR with EST_SOURCE 1);
+        always answers a sample it adopts."""
         t_us = m.time_usec
         period = self.fc.params.integer("VEH_PERIOD_US")
         last_us = self.clock.last_us
@@ -235,7 +237,7 @@ class FirmwareProcess:
             try:
                 sock = socket.create_connection((host or "127.0.0.1", int(port)), timeout=1.0)
                 log(f"connected to plant {host}:{port}")
-                # the loop controls on HIL_STATE_QUATERNION; HIL_SENSOR frames are only CRC-checked
+                # the plant messages the state input does not read are only CRC-checked
                 link = MavStream(sock, self.system_id, 1, ignore=self.ignored_plant_ids)
                 link.send(self.gcs.heartbeat())   # as PX4 does at connect: some simulators wait for it
                 return link
@@ -270,6 +272,7 @@ class FirmwareProcess:
 
     def send_telemetry(self, now_us: int) -> None:
         self.gcs.counters.bad_samples = self.stats.bad_samples
+        self.gcs.counters.rejected_sensor_input = self.state_input.rejected
         self.links.send_telemetry(now_us)
 
     def serve(self, link: MavStream) -> None:
@@ -298,7 +301,7 @@ class FirmwareProcess:
                     continue
                 self.read_ns = time.perf_counter_ns()
                 for m in link.flush_pending():       # quiet: a pending partial frame was garbage
-                    if m.get_type() == "HIL_STATE_QUATERNION":
+                    if m.get_type() == self.state_input.tick:
                         self.iterate(link, m)
                 silent = time.monotonic() - last_sample
                 if silent >= timeout * (reported + 1):
@@ -350,6 +353,7 @@ class FirmwareProcess:
         c = self.clock
         summary = {**self.stats.summary({"out_of_order": c.out_of_order, "missed_samples": c.missed,
                                          "repeated_samples": c.repeated, "implausible_time": c.implausible,
+                                         "sensor_input_refused": self.state_input.rejected,
                                          "gcs_faults": self.links.faults}),
                    **self.links.summary()}
         log("done: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()))

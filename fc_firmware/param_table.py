@@ -10,7 +10,7 @@ from fc_firmware import (battery, commander, flight_controller, geofence, land_d
                          setpoints, state_input)
 from fc_firmware.control import attitude, discrete, height, miac, mixer, motors, mrac, position, reference, supervisor, yaw
 from fc_firmware.estimation import attitude as attitude_estimation, health as estimation_health
-from fc_firmware.estimation import position as position_estimation
+from fc_firmware.estimation import inputs as estimation_inputs, position as position_estimation
 from fc_firmware.mission import executor
 from fc_firmware.params import ParamGroup, ParamTable
 
@@ -21,6 +21,7 @@ ALL_GROUPS: tuple[ParamGroup, ...] = (
     attitude_estimation.PARAMS, position_estimation.PARAMS, estimation_health.PARAMS, state_input.PARAMS,
     mixer.CA_PARAMS, motors.PARAMS, discrete.PARAMS,
     executor.PARAMS, geofence.PARAMS,
+    estimation_inputs.PARAMS,
 )
 
 

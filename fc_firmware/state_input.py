@@ -24,7 +24,7 @@ import math
 from typing import Any, NamedTuple
 
 from fc_firmware.estimation.estimator import Estimator
-from fc_firmware.estimation.inputs import GpsInput, Reject, SensorInput
+from fc_firmware.estimation.inputs import ALL_OK, GpsInput, Reject, SensorInput
 from fc_firmware.flight_controller import Sample
 from fc_firmware.params import Param, ParamGroup, ParamTable
 from fc_firmware.records import EstimationRecord
@@ -46,7 +46,7 @@ PARAMS = ParamGroup("EST", [
 
 TRUTH, SENSOR, GPS = "HIL_STATE_QUATERNION", "HIL_SENSOR", "HIL_GPS"
 #: what counts as bad input (reported and counted); a field not updated or a repeated time is not
-BAD = frozenset({Reject.NOT_FINITE, Reject.OUT_OF_RANGE, Reject.BACKWARDS, Reject.JUMP})
+BAD = frozenset({Reject.NOT_FINITE, Reject.OUT_OF_RANGE, Reject.BACKWARDS, Reject.JUMP, Reject.STALE})
 NAN = math.nan
 GYRO_RATE_MAX_RAD_S = 100.0     # EST_RATES_SRC 1: a gyro reading beyond this is refused
 
@@ -62,6 +62,7 @@ class Health(NamedTuple):
     mag: bool
     baro: bool
     gps: bool
+    mag_field: bool                  # the magnetometer's field as at initialisation (not disturbed)
 
 
 #: the text of each health item when it goes, and when it comes back
@@ -74,6 +75,7 @@ HEALTH_TEXTS = {
     "mag": ("magnetometer lost (no usable sample)", "magnetometer back"),
     "baro": ("barometer lost (no usable sample)", "barometer back"),
     "gps": ("GPS lost (no usable fix)", "GPS back"),
+    "mag_field": ("magnetometer field disturbed: heading not corrected", "magnetometer field consistent again"),
 }
 
 
@@ -154,9 +156,10 @@ class StateInput:
             if truth is not None:
                 est.attitude.align(s.time_us, truth.q)
         verdict = est.on_sensor(s)
-        bad = [f"{name} {r.value}" for name, r in zip(verdict._fields, verdict) if r in BAD]
-        if bad:
-            self._refused(f"HIL_SENSOR t={s.time_us} us: {', '.join(bad)}")
+        if verdict is not ALL_OK:                   # the usual sample: nothing to report
+            bad = [f"{name} {r.value}" for name, r in zip(verdict._fields, verdict) if r in BAD]
+            if bad:
+                self._refused(f"HIL_SENSOR t={s.time_us} us: {', '.join(bad)}")
         out = est.output()
         att, pos = out.attitude, out.position
         self._health = self._judge(s.time_us)
@@ -192,7 +195,10 @@ class StateInput:
         est = self._estimator()
         att, pos = est.output()
         t = est.timeouts(now_us)
-        return Health(att.valid, pos.xy_valid, pos.z_valid, not t.gyro, not t.accel, not t.mag, not t.baro, not t.gps)
+        disturbed = att.mag_test_ratio > 1.0 if att.mag_test_ratio == att.mag_test_ratio else (
+            self._health is not None and not self._health.mag_field)       # not measured this sample: as before
+        return Health(att.valid, pos.xy_valid, pos.z_valid, not t.gyro, not t.accel, not t.mag, not t.baro, not t.gps,
+                      not disturbed)
 
     @property
     def health(self) -> Health | None:

@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
                        description=sweep_plot.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sweep_plot.add_arguments(p)
     p.set_defaults(func=sweep_plot.main)
-    p = sub.add_parser("plot", help="draw the paper's figures (4, 5, 7, 9) from firmware logs to PNG",
+    p = sub.add_parser("plot", help="draw the paper's figures (4, 5, 7, 9), a track or the estimate from firmware logs to PNG",
                        description=plot_mod.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     plot_mod.add_arguments(p)
     p.set_defaults(func=plot_mod.main)

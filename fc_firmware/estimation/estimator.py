@@ -15,13 +15,14 @@ arrival order; :meth:`Estimator.output` gives the estimates, :meth:`status` ESTI
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 from fc_firmware.estimation.attitude import AttitudeEstimate, AttitudeEstimator
-from fc_firmware.estimation.health import (EstimatorStatus, LastAccepted, SensorHealth, SensorTimeouts,
-                                           estimator_status, sensor_health)
+from fc_firmware.estimation.health import (IMU_TIMEOUT_US, EstimatorStatus, LastAccepted, SensorHealth,
+                                           SensorTimeouts, estimator_status, sensor_health)
 from fc_firmware.estimation.inputs import GpsInput, GpsValidator, Reject, SensorInput, SensorValidator, SensorVerdict
-from fc_firmware.estimation.position import PositionEstimate, PositionEstimator
+from fc_firmware.estimation.position import PositionEstimate, PositionEstimator, timed_out
 from fc_firmware.params import ParamTable
 from simlink.geo import GeoPoint
 
@@ -37,18 +38,23 @@ class Estimator:
     """The firmware's state estimate from its sensors. ``origin``: see :class:`PositionEstimator`."""
 
     def __init__(self, params: ParamTable, origin: GeoPoint | None = None) -> None:
-        self.sensor_check = SensorValidator()
+        self.sensor_check = SensorValidator(stale_samples=params.integer("EST_STALE_N"))
         self.gps_check = GpsValidator()
         self.attitude = AttitudeEstimator(params)
         self.position = PositionEstimator(params, origin)
         self._gyro_us = self._accel_us = self._mag_us = self._baro_us = self._gps_us = -1
         self._accel_rejected_us = -1
+        self._out: EstimatorOutput | None = None     # output() until the next message (read several times a loop)
+        self._timeouts: tuple[int, SensorTimeouts] | None = None     # likewise timeouts(now)
 
     def retune(self, params: ParamTable) -> None:
+        self._out = None
+        self.sensor_check.stale_samples = params.integer("EST_STALE_N")
         self.attitude.retune(params)
         self.position.retune(params)
 
     def on_sensor(self, s: SensorInput) -> SensorVerdict:
+        self._out = self._timeouts = None
         v = self.sensor_check.check(s)
         if v.time is not NONE:
             return v
@@ -75,6 +81,7 @@ class Estimator:
         return v
 
     def on_gps(self, g: GpsInput) -> Reject:
+        self._out = self._timeouts = None
         r = self.gps_check.check(g, self.sensor_check.last_us)
         if r is NONE and self.position.fuse_gps(g.time_us, g.fix_type, g.satellites_visible, g.eph_cm, g.lat_e7,
                                                 g.lon_e7, g.vn_cm_s * 0.01, g.ve_cm_s * 0.01):
@@ -90,7 +97,19 @@ class Estimator:
             self.attitude.correct_tilt(*tilt)
 
     def output(self) -> EstimatorOutput:
-        return EstimatorOutput(self.attitude.output(self.sensor_check.last_us), self.position.output())
+        """The estimates after the last sample. Without a usable accelerometer for IMU_TIMEOUT_US
+        nothing propagates the position, velocity and height: they are not valid, however recently
+        they were aided (the position estimator's own clock stops with its inputs). Computed once
+        per message (the loop, its log record and the health checks read it several times)."""
+        if self._out is not None:
+            return self._out
+        now = self.sensor_check.last_us
+        pos = self.position.output()
+        if (pos.xy_valid or pos.z_valid) and timed_out(now, self._accel_us, IMU_TIMEOUT_US):
+            pos = pos._replace(xy_valid=False, z_valid=False, pos_horiz_accuracy_m=math.nan,
+                               pos_vert_accuracy_m=math.nan)
+        self._out = EstimatorOutput(self.attitude.output(now), pos)
+        return self._out
 
     @property
     def last_accepted(self) -> LastAccepted:
@@ -98,7 +117,12 @@ class Estimator:
                             self._accel_rejected_us)
 
     def timeouts(self, now_us: int) -> SensorTimeouts:
-        return SensorTimeouts.at(now_us, self.last_accepted)
+        cached = self._timeouts
+        if cached is not None and cached[0] == now_us:
+            return cached[1]
+        t = SensorTimeouts.at(now_us, self.last_accepted)
+        self._timeouts = (now_us, t)
+        return t
 
     def status(self, now_us: int) -> EstimatorStatus:
         out = self.output()
