@@ -114,17 +114,24 @@ class PlantProcess:
                                            f"{self.args.stall_timeout_s} s")
                 msgs = link.receive(wait.remaining_s(now), spin_s=self.args.spin_us * 1e-6)
                 read_ns = time.perf_counter_ns()
-                answer, warnings = wait.take(msgs)
-                self._answer_heartbeats(link)
-                for text in warnings:
-                    self._warn(text)
-                if answer is not None:
-                    warning = self.sim.command(answer)
-                    if warning:
-                        self._warn(warning)
+                if self._take_answer(link, msgs):
                     break
             self._step()
             self._progress()
+
+    def _take_answer(self, link: MavStream, msgs) -> bool:
+        """Consume the messages read (heartbeats answered, warnings logged); True if one was the
+        answer, which the plant then applies."""
+        answer, warnings = self.wait.take(msgs)
+        self._answer_heartbeats(link)
+        for text in warnings:
+            self._warn(text)
+        if answer is None:
+            return False
+        warning = self.sim.command(answer)
+        if warning:
+            self._warn(warning)
+        return True
 
     def _free_step(self, link: MavStream, start_s: float, t_us: int) -> None:
         """One sample of PX4's start-up: read until its real-time instant ends, take a first command
@@ -132,15 +139,7 @@ class PlantProcess:
         end_s = start_s + (t_us + self.sc.sample_period_us - self.sim_start_us) / 1e6
         while True:
             remaining = end_s - time.monotonic()
-            msgs = link.receive(max(remaining, 0.0))
-            answer, warnings = self.wait.take(msgs)
-            self._answer_heartbeats(link)
-            for text in warnings:
-                self._warn(text)
-            if answer is not None:
-                warning = self.sim.command(answer)
-                if warning:
-                    self._warn(warning)
+            if self._take_answer(link, link.receive(max(remaining, 0.0))):
                 log(f"t={t_us / 1e6:.3f} s: first command: lockstep from now on")
                 break
             if remaining <= 0:
