@@ -46,6 +46,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from simlink.rotation import rotation_matrix
 from fc_firmware.params import Param, ParamGroup, ParamTable
 
 PARAMS = ParamGroup("ATT", [
@@ -267,16 +268,8 @@ class AttitudeEstimator:
             dt = DT_MAX_S
         self._last_us = time_us
         q0, q1, q2, q3 = q_last = self.q
-        # rows of R (body -> NED) that the corrections need
-        r00 = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
-        r01 = 2.0 * (q1 * q2 - q0 * q3)
-        r02 = 2.0 * (q1 * q3 + q0 * q2)
-        r10 = 2.0 * (q1 * q2 + q0 * q3)
-        r11 = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
-        r12 = 2.0 * (q2 * q3 - q0 * q1)
-        r20 = 2.0 * (q1 * q3 - q0 * q2)            # predicted down in body axes: (r20, r21, r22)
-        r21 = 2.0 * (q2 * q3 + q0 * q1)
-        r22 = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+        # R (body -> NED), eq. (9); its last row is the predicted down in body axes: (r20, r21, r22)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotation_matrix(q0, q1, q2, q3)
         cx = cy = cz = 0.0
         spin = math.sqrt(gx * gx + gy * gy + gz * gz)
 
@@ -360,13 +353,7 @@ class AttitudeEstimator:
         last = self.last
         if c.w_gyro_bias > 0.0 and last is not None and last.bias_learning:
             # phi in body axes: R^T phi (rows 0 and 1 of R, i.e. its first two columns transposed)
-            q0, q1, q2, q3 = q
-            r00 = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
-            r01 = 2.0 * (q1 * q2 - q0 * q3)
-            r02 = 2.0 * (q1 * q3 + q0 * q2)
-            r10 = 2.0 * (q1 * q2 + q0 * q3)
-            r11 = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
-            r12 = 2.0 * (q2 * q3 - q0 * q1)
+            (r00, r01, r02), (r10, r11, r12), _ = rotation_matrix(*q)
             k, lim, b = c.w_gyro_bias, c.bias_max_rad_s, self.bias
             b[0] = min(max(b[0] - k * (r00 * north_rad + r10 * east_rad), -lim), lim)
             b[1] = min(max(b[1] - k * (r01 * north_rad + r11 * east_rad), -lim), lim)
