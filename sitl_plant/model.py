@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 from typing import Sequence
 
 from simlink.airframe import Airframe
+from simlink.rotor_rows import row_sum as _row, terms as _terms
 
 #: indices into the 13-state vector
 VX, VY, VZ, Q0, Q1, Q2, Q3, WX, WY, WZ, PX, PY, PZ = range(13)
@@ -56,21 +57,6 @@ class PlantParams:
         return replace(self, jx_kg_m2=self.jx_kg_m2 if jx is None else jx,
                        jy_kg_m2=self.jy_kg_m2 if jy is None else jy,
                        jz_kg_m2=self.jz_kg_m2 if jz is None else jz)
-
-
-def _terms(coefs: Sequence[float]) -> tuple[tuple[int, float], ...]:
-    return tuple((i, c) for i, c in enumerate(coefs) if c != 0.0)
-
-
-def _row(terms: tuple[tuple[int, float], ...], w: Sequence[float]) -> float:
-    """sum(c_i w_i) over a row's terms, in rotor order."""
-    if not terms:
-        return 0.0
-    i, c = terms[0]
-    acc = c * w[i]
-    for i, c in terms[1:]:
-        acc = acc + c * w[i]
-    return acc
 
 
 def _inputs(w: Sequence[float], g_u: float, p: PlantParams) -> tuple[float, float, float, float, float]:

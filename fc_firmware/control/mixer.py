@@ -36,6 +36,7 @@ from fractions import Fraction
 from typing import Mapping, NamedTuple, Sequence
 
 from fc_firmware.params import Param, ParamGroup
+from simlink.rotor_rows import row_sum as _row, terms as _terms
 
 ROTORS = 4
 
@@ -107,21 +108,6 @@ def exact_inverse(m: list[list[Fraction]]) -> list[list[Fraction]]:
                 f = a[r][col]
                 a[r] = [v - f * w for v, w in zip(a[r], a[col])]
     return [row[n:] for row in a]
-
-
-def _terms(coefs: Sequence[float]) -> tuple[tuple[int, float], ...]:
-    return tuple((i, c) for i, c in enumerate(coefs) if c != 0.0)
-
-
-def _row(terms: tuple[tuple[int, float], ...], w: Sequence[float]) -> float:
-    """sum(c_i w_i) over the nonzero coefficients, in rotor order (no 0 * x terms)."""
-    if not terms:
-        return 0.0
-    i, c = terms[0]
-    acc = c * w[i]
-    for i, c in terms[1:]:
-        acc = acc + c * w[i]
-    return acc
 
 
 def _sign(x: float) -> int:
