@@ -1,6 +1,7 @@
 """Real-time factor of the in-process engine, pure and compiled, beside the two-process lockstep.
 
     python bench/inprocess.py [--scenario default] [--repeats 5] [--no-compiled] [--profile]
+    python bench/inprocess.py --check-only [--check-rounds 5] [--against TREE]
 
 Prints, for the default scenario (100 Hz, MIAC, square waves, load change, onboard log written):
   * the two-process lockstep RTF (``quadsitl run``), the baseline, measured in this run;
@@ -10,7 +11,8 @@ Prints, for the default scenario (100 Hz, MIAC, square waves, load change, onboa
   * the same in the optional compiled build (setup.py: mypyc), built from this tree into a
     temporary directory (about a minute), and a check that its log is byte-identical;
   * ``quadsitl check`` over the shipped scenarios with ``--jobs 1`` and ``--jobs 2`` (the whole
-    command's wall time, alternating);
+    command's wall time, alternating; with --against, another checkout of the project, e.g.
+    ``git worktree add /tmp/base HEAD~1``, alternating with this one round by round);
   * with --profile, the pure engine's top functions by own time (cProfile);
 and the ratios. Each figure is the median of --repeats runs, each run in a fresh process.
 """
@@ -28,6 +30,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from gcs_tools.cli import ONE_BLAS_THREAD
+
+os.environ.update({k: v for k, v in ONE_BLAS_THREAD.items() if k not in os.environ})   # as quadsitl's commands
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("simlink", "fc_firmware", "sitl_plant", "gcs_tools")
 GOAL_RTF = 150.0
@@ -112,7 +117,15 @@ def main() -> int:
     ap.add_argument("--no-compiled", action="store_true", help="skip the compiled build")
     ap.add_argument("--profile", action="store_true", help="print the pure engine's top functions")
     ap.add_argument("--check-rounds", type=int, default=3, help="rounds of check --jobs 1 / --jobs 2 (0: skip)")
+    ap.add_argument("--check-only", action="store_true", help="only the check --jobs 1 / --jobs 2 rounds")
+    ap.add_argument("--against", metavar="TREE", type=Path,
+                    help="with --check-only: also another checkout of the project, alternating round by round")
     args = ap.parse_args()
+    if args.check_only:
+        trees = {"this tree": ROOT, **({f"{args.against}": args.against.resolve()} if args.against else {})}
+        with tempfile.TemporaryDirectory() as tmp_name:
+            check_scaling(max(1, args.check_rounds), Path(tmp_name), trees)
+        return 0
     scenario = ROOT / "sitl_plant" / "scenarios" / f"{args.scenario}.toml"
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
@@ -149,25 +162,31 @@ def main() -> int:
     return 0
 
 
-def check_wall_s(jobs: int, out: Path) -> float:
+def check_wall_s(jobs: int, out: Path, tree: Path = ROOT) -> float:
+    """The whole ``quadsitl check --jobs N`` command's wall time [s], run from ``tree``'s sources."""
     t0 = time.monotonic()
     res = subprocess.run([sys.executable, "-m", "gcs_tools.cli", "check", "--jobs", str(jobs), "--out", str(out)],
-                         cwd=ROOT, capture_output=True, text=True, timeout=1800)
+                         cwd=tree, env={**os.environ, "PYTHONPATH": str(tree)}, capture_output=True, text=True,
+                         timeout=1800)
     wall = time.monotonic() - t0
     if res.returncode != 0:
-        raise SystemExit(f"check --jobs {jobs} failed:\n{res.stdout[-2000:]}{res.stderr[-2000:]}")
+        raise SystemExit(f"check --jobs {jobs} failed in {tree}:\n{res.stdout[-2000:]}{res.stderr[-2000:]}")
     return wall
 
 
-def check_scaling(rounds: int, tmp: Path) -> None:
-    one, two = [], []
+def check_scaling(rounds: int, tmp: Path, trees: dict[str, Path] | None = None) -> None:
+    trees = trees or {"this tree": ROOT}
+    walls: dict[tuple[str, int], list[float]] = {(name, j): [] for name in trees for j in (1, 2)}
     for k in range(rounds):
         print(f"check round {k + 1}/{rounds} ...", flush=True)
-        one.append(check_wall_s(1, tmp / "check1"))
-        two.append(check_wall_s(2, tmp / "check2"))
-    m1, m2 = statistics.median(one), statistics.median(two)
-    print(f"\nquadsitl check over the shipped scenarios (whole command, median of {rounds}): --jobs 1 {m1:.2f} s, "
-          f"--jobs 2 {m2:.2f} s; speed-up {m1 / m2:.2f}x (goal >= 1.8x: {'met' if m1 / m2 >= 1.8 else 'NOT met'})")
+        for name, tree in trees.items():
+            for j in (1, 2):
+                walls[name, j].append(check_wall_s(j, tmp / f"check{j}", tree))
+    print(f"\nquadsitl check over the shipped scenarios (whole command, median of {rounds}):")
+    for name in trees:
+        m1, m2 = statistics.median(walls[name, 1]), statistics.median(walls[name, 2])
+        print(f"  {name}: --jobs 1 {m1:.2f} s, --jobs 2 {m2:.2f} s; speed-up {m1 / m2:.2f}x "
+              f"(goal >= 1.8x: {'met' if m1 / m2 >= 1.8 else 'NOT met'})")
 
 
 def profile(scenario: Path, log: Path) -> None:

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing
-import multiprocessing.context
 import multiprocessing.process
 import os
 import pickle
@@ -31,6 +29,7 @@ from fc_firmware.config import ConfigError
 from sitl_plant import scenario as scenario_mod
 
 from gcs_tools import expectations as ex
+from gcs_tools import forkserver
 from gcs_tools import report
 from gcs_tools.run import describe_exit, spin_us, validate
 
@@ -162,8 +161,7 @@ def fly_processes(path: Path, log: Path, timeout_s: float, spin: float = 0.0) ->
 
 
 class ForkedFlight:
-    """An in-process flight's child, forked from a server that has the engine imported already
-    (no interpreter start-up and imports per flight: about 0.6 s saved each). Looks like a
+    """An in-process flight's child, forked from :mod:`gcs_tools.forkserver`. Looks like a
     :class:`subprocess.Popen` to :func:`stop_groups`; it starts nothing of its own, so signalling
     it is signalling its group."""
 
@@ -192,26 +190,6 @@ class ForkedFlight:
             pass
 
 
-_forks: multiprocessing.context.ForkServerContext | None = None
-
-
-def forks() -> multiprocessing.context.ForkServerContext:
-    """The fork server the in-process flights start from (started once, the engine preloaded)."""
-    global _forks
-    if _forks is None:
-        _forks = multiprocessing.get_context("forkserver")
-        _forks.set_forkserver_preload(["gcs_tools.engine"])
-    return _forks
-
-
-def start_forks() -> None:
-    """Start the fork server now (it imports the engine while the caller goes on)."""
-    import multiprocessing.forkserver
-
-    forks()
-    multiprocessing.forkserver.ensure_running()
-
-
 def _inprocess_child(item: Item, err_path: str, report_path: str) -> None:
     """One in-process flight, in its forked child, judged there too on the log's contents kept in
     memory (the .tlog is written all the same; parsing it back would take as long as the flight).
@@ -237,12 +215,12 @@ def _inprocess_child(item: Item, err_path: str, report_path: str) -> None:
 
 def judge_inprocess(item: Item, timeout_s: float) -> report.ScenarioReport:
     """The in-process engine (``gcs_tools.engine``, the same log byte for byte), flown and judged in a
-    child process (forked from :func:`forks`), so that flights run in parallel and a hanging one
+    child process (forked from :mod:`gcs_tools.forkserver`), so that flights run in parallel and a hanging one
     can be stopped."""
     err_path = Path(str(item.log) + ".stderr")
     report_path = Path(str(item.log) + ".report")
     report_path.unlink(missing_ok=True)
-    proc = forks().Process(target=_inprocess_child, args=(item, str(err_path), str(report_path)), daemon=True)
+    proc = forkserver.context().Process(target=_inprocess_child, args=(item, str(err_path), str(report_path)), daemon=True)
     proc.start()
     p = ForkedFlight(proc)
     try:
@@ -390,7 +368,7 @@ def main(args: argparse.Namespace) -> int:
         return 2
     out_dir = Path(args.out)
     if not args.processes:
-        start_forks()          # its imports overlap the validation below
+        forkserver.start()     # started already by gcs_tools.cli; its imports overlap the validation below
     try:
         items = prepare(collect(args.paths), out_dir)
         if not items:

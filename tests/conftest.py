@@ -1,11 +1,17 @@
 """Shared fixtures: run scenarios through the real processes (lockstep, free loopback ports)."""
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from gcs_tools.cli import ONE_BLAS_THREAD
+
+for _name, _value in ONE_BLAS_THREAD.items():      # as every quadsitl command runs (before numpy loads here)
+    os.environ.setdefault(_name, _value)
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "sitl_plant" / "scenarios"      # the shipped scenarios (package data)

@@ -91,6 +91,17 @@ async def until(aiter, pred, timeout_s: float, what: str):
         raise TimeoutError(f"{what} within {timeout_s:g} s") from None
 
 
+def collect_status_texts(drone, out: dict) -> None:
+    """Keep every STATUSTEXT the vehicle sends in ``out["statustext"]`` (what it said when a step
+    was refused), from a background task that ends with the flow's event loop."""
+    texts = out.setdefault("statustext", [])
+
+    async def collect():
+        async for st in drone.telemetry.status_text():
+            texts.append(f"{st.type}: {st.text}")
+    asyncio.ensure_future(collect())
+
+
 async def ned(drone) -> tuple[float, float, float]:
     p = (await first(drone.telemetry.position_velocity_ned())).position
     return p.north_m, p.east_m, p.down_m
@@ -101,6 +112,7 @@ async def flight(api_port: int, grpc_port: int, out: dict) -> None:
     drone = System(mavsdk_server_address="127.0.0.1", port=grpc_port)
     await asyncio.wait_for(drone.connect(), 20)
     await until(drone.core.connection_state(), lambda s: s.is_connected, 20, "connected")
+    collect_status_texts(drone, out)
     t0 = time.monotonic()
     await until(drone.telemetry.health(), lambda h: h.is_global_position_ok and h.is_home_position_ok
                 and h.is_local_position_ok and h.is_armable, 20, "health ok")
@@ -248,6 +260,8 @@ def main() -> None:
             srv.terminate()
             srv.wait()
             v.stop()
+        if "error" in out:           # the vehicle's own account (its notices, failsafes, refusals)
+            out["vehicle_stderr"] = v.proc.stderr.read()[-4000:] if v.proc.stderr else ""
     print("RESULT " + json.dumps(out), flush=True)
 
 

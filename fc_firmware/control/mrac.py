@@ -22,7 +22,6 @@ cannot make the gains drift.
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import solve_continuous_lyapunov
 
 from fc_firmware.params import Param, ParamGroup
 
@@ -46,6 +45,8 @@ def reference_model(omega_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
 
 def lyapunov_p(a_g: np.ndarray, q: float) -> np.ndarray:
     """P solving P A_g + A_g^T P = -Q with Q = q I, eq. (24)."""
+    from scipy.linalg import solve_continuous_lyapunov   # here: importing scipy costs every command 0.2 s
+
     return solve_continuous_lyapunov(a_g.T, -q * np.eye(2))
 
 

@@ -53,7 +53,6 @@ from collections import deque
 from typing import NamedTuple
 
 import numpy as np
-import scipy.linalg
 
 from fc_firmware.params import Param, ParamGroup, ParamTable
 from simlink.geo import GeoPoint, to_local
@@ -175,6 +174,8 @@ def steady_state_gains(period_s: float, n: int, acc_noise: float, acc_b_noise: f
 
     Process noise per period: velocity (acc_noise dt)^2 (the accelerometer as EKF2's
     EKF2_ACC_NOISE), b (acc_b_noise dt)^2, accumulated over the n periods between measurements."""
+    import scipy.linalg         # here, not at the top: importing it costs every command 0.2 s at start-up
+
     Fn, Qn, H, R = _axis_model(period_s, n, acc_noise, acc_b_noise, p_noise, v_noise)
     P = scipy.linalg.solve_discrete_are(Fn.T, H.T, Qn, R)        # the prior covariance at a measurement
     return _gains_of(P, H, R, p_noise, v_noise)
