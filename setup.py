@@ -30,7 +30,9 @@ def ext_modules() -> list:
         return []
     from mypyc.build import mypycify      # the compile extra (mypy); only needed for this build
 
-    return mypycify(compiled_modules(), opt_level="3")
+    # multi_file: a C file per module instead of one of 24 MB; the same speed (bench/inprocess.py),
+    # built in 60 % of the time
+    return mypycify(compiled_modules(), opt_level="3", multi_file=True)
 
 
 setup(ext_modules=ext_modules())

@@ -24,7 +24,7 @@ from functools import partial
 from pathlib import Path
 from typing import Callable, NamedTuple, Sequence, Union
 
-from simlink.process import Terminate, logger, stop_on_sigterm, stopping
+from simlink.process import Terminate, logger, restore_handlers, stop_on_sigterm, stopping
 from fc_firmware.config import ConfigError
 from sitl_plant import scenario as scenario_mod
 
@@ -380,8 +380,7 @@ def main(args: argparse.Namespace) -> int:
     judge = ENGINES["processes" if args.processes else DEFAULT_ENGINE](args.jobs)
     say(f"{len(items)} scenario(s), {sum(len(i.expectations) for i in items)} expectation(s), "
         f"{args.jobs} at a time, logs in {out_dir}")
-    old = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
-    stop_on_sigterm()
+    old = stop_on_sigterm()
     t0 = time.monotonic()
     try:
         reports = check(items, judge, args.jobs, args.timeout)
@@ -390,8 +389,7 @@ def main(args: argparse.Namespace) -> int:
         return 130
     finally:
         stopping()
-        signal.signal(signal.SIGTERM, old[0])
-        signal.signal(signal.SIGINT, old[1])
+        restore_handlers(old)
     wall_s = time.monotonic() - t0
     report.print_report(reports, sys.stdout, wall_s)
     if args.junit:

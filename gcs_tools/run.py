@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import IO, Iterable, Sequence, TextIO
 
-from simlink.process import Terminate, logger, stop_on_sigterm, stopping
+from simlink.process import Terminate, logger, restore_handlers, stop_on_sigterm, stopping
 from fc_firmware.config import ConfigError, check_allocation, load_firmware_table
 from fc_firmware.mission import plan as mission_plan
 from fc_firmware.param_table import make_param_table
@@ -378,8 +378,7 @@ def main(args: argparse.Namespace) -> int:
         rc = run_inprocess(args, path, sc)
         return rc or judge(sc, expect, [args.log or str(Path("logs") / f"{sc.name}.tlog")], args.duration)
     run = Run(args)
-    old = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
-    stop_on_sigterm()          # the first SIGTERM / Ctrl-C stops the run; later ones cannot cut its cleanup short
+    old = stop_on_sigterm()    # the first SIGTERM / Ctrl-C stops the run; later ones cannot cut its cleanup short
     report = False
     try:
         pairs = [run.start(path, sc, k) for k in range(args.instances)]
@@ -397,8 +396,7 @@ def main(args: argparse.Namespace) -> int:
     finally:
         stopping()
         run.stop_all(report=report)
-        signal.signal(signal.SIGTERM, old[0])
-        signal.signal(signal.SIGINT, old[1])
+        restore_handlers(old)
 
 
 #: what the in-process engine cannot do (the two-process path can): option -> why

@@ -38,7 +38,7 @@ from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 from typing import Any, Callable, Iterator, NamedTuple, Sequence, TextIO
 
-from simlink.process import Terminate, logger, stop_on_sigterm, stopping
+from simlink.process import Terminate, logger, restore_handlers, stop_on_sigterm, stopping
 
 from gcs_tools import campaign as cm
 from gcs_tools.engine import FlightFailed, fly_inprocess, fly_to_memory
@@ -544,7 +544,7 @@ def main(args: argparse.Namespace) -> int:
         return 2
     say(f"{c.name}: {c.total} runs ({c.points} points x {c.repeats} repeats), results in {out}")
     cluster = client = store = None
-    stop_on_sigterm()
+    old = stop_on_sigterm()
     try:
         if args.address:
             client = connect(args.address, args.connect_timeout)
@@ -575,3 +575,4 @@ def main(args: argparse.Namespace) -> int:
             client.close()
         if cluster is not None:
             cluster.close()
+        restore_handlers(old)

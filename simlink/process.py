@@ -5,7 +5,7 @@ from __future__ import annotations
 import gc
 import signal
 import sys
-from typing import Callable, Iterable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 
@@ -17,32 +17,57 @@ class Terminate(Exception):
 _stopping = False
 
 
+def _ignore_further_signals() -> None:
+    """From now on SIGTERM and SIGINT are ignored by the kernel (SIG_IGN), not by a Python handler:
+    the interpreter removes its handlers when it shuts down, and a signal in that window (the
+    launcher's own SIGTERM reaching a child that has just written its summary) would kill the
+    process with -15 after a clean stop."""
+    global _stopping
+    _stopping = True
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _on_signal(signum, frame):
     """The first SIGTERM raises :class:`Terminate` (SIGINT: ``KeyboardInterrupt``); any later one is
     ignored, so a process group signalled at once (``kill -- -PGID``: the launcher then signals its
     children once more) or a second Ctrl-C cannot cut the cleanup and its summary short."""
-    global _stopping
     if _stopping:
         return
-    _stopping = True
+    _ignore_further_signals()
     if signum == signal.SIGINT:
         raise KeyboardInterrupt
     raise Terminate(signal.Signals(signum).name)
 
 
-def stop_on_sigterm() -> None:
-    """SIGTERM and SIGINT stop the process once, cleanly (see :func:`_on_signal`)."""
+#: a process's SIGTERM and SIGINT handlers, as :func:`signal.getsignal` gives them
+Handlers = tuple[Any, Any]
+
+
+def stop_on_sigterm() -> Handlers:
+    """SIGTERM and SIGINT stop the process once, cleanly (see :func:`_on_signal`); returns the
+    handlers they had, for :func:`restore_handlers`."""
     global _stopping
+    old = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
     _stopping = False
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
+    return old
+
+
+def restore_handlers(old: Handlers) -> None:
+    """SIGTERM and SIGINT as before :func:`stop_on_sigterm`: for a command's ``main`` called in a
+    process that goes on (a test), whose later children must not inherit SIG_IGN."""
+    signal.signal(signal.SIGTERM, old[0])
+    signal.signal(signal.SIGINT, old[1])
 
 
 def stopping() -> None:
     """The process has begun its cleanup (e.g. after a normal end): a SIGTERM or SIGINT from now on
-    is ignored instead of interrupting it. Call it first thing in the ``finally`` that closes."""
-    global _stopping
-    _stopping = True
+    is ignored instead of interrupting it. Call it first thing in the ``finally`` that closes (a
+    caller that goes on afterwards, such as a test calling a command's ``main``, restores the
+    handlers it had)."""
+    _ignore_further_signals()
 
 
 def percentiles_us(name: str, values_ns: Iterable[int]) -> dict[str, float]:

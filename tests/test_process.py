@@ -43,8 +43,8 @@ CHILD = r"""
 import sys, time
 from simlink.process import Terminate, stop_on_sigterm, stopping
 stop_on_sigterm()
-print("READY", flush=True)
 try:
+    print("READY", flush=True)            # in the try: a signal right after it is the loop's to handle
     if "--normal-end" in sys.argv:
         time.sleep(0.2)
     else:
@@ -105,3 +105,44 @@ def test_sigterm_after_stopping_began_is_ignored():
     assert proc.returncode == 0, err
     assert "Traceback" not in err and "stopped by" not in err, err
     assert err.count("done: summary") == 1
+
+
+def _ignored_by_the_kernel(pid: int) -> set[int]:
+    """The signals whose disposition is SIG_IGN in process ``pid`` (its /proc status mask)."""
+    with open(f"/proc/{pid}/status") as f:
+        mask = int(next(line for line in f if line.startswith("SigIgn:")).split()[1], 16)
+    return {n for n in range(1, 65) if mask >> (n - 1) & 1}
+
+
+@pytest.mark.parametrize("how", ["signal", "normal-end"])
+def test_once_stopping_the_kernel_ignores_sigterm_and_sigint(how):
+    """Not only the Python handler: the interpreter removes its handlers while it shuts down, and a
+    launcher's SIGTERM arriving then (after the child's summary) used to kill it with -15."""
+    proc = _child(*(["--normal-end"] if how == "normal-end" else []))
+    try:
+        assert proc.stdout.readline().strip() == "READY"
+        assert not {signal.SIGTERM, signal.SIGINT} & _ignored_by_the_kernel(proc.pid)
+        if how == "signal":
+            proc.send_signal(signal.SIGTERM)
+        assert proc.stdout.readline().strip() == "CLEANUP"
+        assert {signal.SIGTERM, signal.SIGINT} <= _ignored_by_the_kernel(proc.pid)
+        _, err = proc.communicate("go\n", timeout=60)
+    finally:
+        ensure_stopped(proc)
+    assert proc.returncode == 0, err
+
+
+def test_restore_handlers_undoes_stop_on_sigterm_and_stopping_for_a_caller_that_goes_on():
+    """A command's main called in a process that goes on (a test) leaves no SIG_IGN behind for the
+    children it starts later (SIG_IGN is inherited across exec)."""
+    from simlink.process import restore_handlers, stop_on_sigterm, stopping
+    before = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    old = stop_on_sigterm()
+    try:
+        assert old == before
+        stopping()
+        assert signal.getsignal(signal.SIGTERM) == signal.SIG_IGN == signal.getsignal(signal.SIGINT)
+    finally:
+        restore_handlers(old)
+    assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
+    assert not {signal.SIGTERM, signal.SIGINT} & _ignored_by_the_kernel(os.getpid())
