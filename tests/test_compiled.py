@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, ensure_stopped
 from sitl_plant import scenario as scenario_mod
 from test_engine import SHORTENED_S
 
@@ -53,8 +53,13 @@ def test_compiled_logs_are_byte_identical(name, compiled_tree, flown, tmp_path):
     probe = subprocess.run([sys.executable, "-c", "import fc_firmware.autopilot as m; print(m.__file__)"],
                            cwd=compiled_tree, env=env, capture_output=True, text=True, timeout=60)
     assert probe.stdout.strip().endswith(".so"), probe.stdout + probe.stderr     # the compiled module runs
-    res = subprocess.run([sys.executable, "-m", "gcs_tools.cli", "run", name, "--inprocess", "--log", str(log),
-                          "--progress-s", "1000", *extra], cwd=compiled_tree, env=env, capture_output=True,
-                         text=True, timeout=300)
-    assert res.returncode == 0, res.stderr[-3000:]
-    assert log.read_bytes() == flown(name, *extra).read_bytes()
+    compiled = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", name, "--inprocess", "--log", str(log),
+                                 "--progress-s", "1000", *extra], cwd=compiled_tree, env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        reference = flown(name, *extra)       # the two-process lockstep, on the other core meanwhile
+        _, err = compiled.communicate(timeout=300)
+    finally:
+        ensure_stopped(compiled)
+    assert compiled.returncode == 0, err[-3000:]
+    assert log.read_bytes() == reference.read_bytes()
