@@ -31,8 +31,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from gcs_tools.cli import ONE_BLAS_THREAD  # noqa: E402
-os.environ.update({k: v for k, v in ONE_BLAS_THREAD.items() if k not in os.environ})   # as quadsitl's commands
+from gcs_tools.cli import one_blas_thread  # noqa: E402
+one_blas_thread()          # as quadsitl's commands run
 
 from gcs_tools import campaign as cm  # noqa: E402
 from gcs_tools import sweep  # noqa: E402

@@ -44,8 +44,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))         # the estimator tests' flight and sensor models
 
-from gcs_tools.cli import ONE_BLAS_THREAD  # noqa: E402
-os.environ.update({k: v for k, v in ONE_BLAS_THREAD.items() if k not in os.environ})   # as quadsitl's commands
+from gcs_tools.cli import one_blas_thread  # noqa: E402
+one_blas_thread()          # as quadsitl's commands run
 
 from estimation_sim import HOME, MAG_DECL_DEG, Noise, fly_attitude, sensor_stream  # noqa: E402
 

@@ -30,9 +30,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from gcs_tools.cli import ONE_BLAS_THREAD
+from gcs_tools.cli import one_blas_thread
 
-os.environ.update({k: v for k, v in ONE_BLAS_THREAD.items() if k not in os.environ})   # as quadsitl's commands
+one_blas_thread()          # as quadsitl's commands run
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("simlink", "fc_firmware", "sitl_plant", "gcs_tools")
 GOAL_RTF = 150.0

@@ -23,6 +23,13 @@ from typing import Callable, NamedTuple
 ONE_BLAS_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
+def one_blas_thread() -> None:
+    """:data:`ONE_BLAS_THREAD` in the environment, unless set already: call it before numpy is
+    imported (it then holds here, and in every child process through the environment)."""
+    for name, value in ONE_BLAS_THREAD.items():
+        os.environ.setdefault(name, value)
+
+
 class Command(NamedTuple):
     """One sub-command: the module that implements it and how it is registered."""
 
@@ -101,8 +108,7 @@ def build_parser(command: str | None = None, argv: list[str] | None = None) -> a
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    for name, value in ONE_BLAS_THREAD.items():
-        os.environ.setdefault(name, value)
+    one_blas_thread()
     command = argv[0] if argv and not argv[0].startswith("-") else None
     args = build_parser(command, argv[1:]).parse_args(argv)
     func: Callable[[argparse.Namespace], int] = args.func

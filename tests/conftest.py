@@ -1,17 +1,15 @@
 """Shared fixtures: run scenarios through the real processes (lockstep, free loopback ports)."""
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from gcs_tools.cli import ONE_BLAS_THREAD
+from gcs_tools.cli import one_blas_thread
 
-for _name, _value in ONE_BLAS_THREAD.items():      # as every quadsitl command runs (before numpy loads here)
-    os.environ.setdefault(_name, _value)
+one_blas_thread()          # as every quadsitl command runs (before numpy loads here)
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "sitl_plant" / "scenarios"      # the shipped scenarios (package data)

@@ -27,7 +27,7 @@ def test_the_full_parser_has_every_command_and_the_tables_name_what_the_modules_
 
 
 @pytest.mark.parametrize("name", sorted(cli.COMMANDS))
-def test_each_command_alone_parses_and_reaches_its_entry_point(name, capsys):
+def test_each_command_alone_is_registered_and_parses_its_help(name, capsys):
     ap = cli.build_parser(name)
     assert _choices(ap) == {name}
     with pytest.raises(SystemExit) as stop:
