@@ -22,6 +22,8 @@ from fc_firmware.battery import BatterySim, BatteryState
 from fc_firmware.commander import (FAILSAFES, INFO, MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_OFFBOARD,
                                    MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF, Commander, Situation,
                                    Verdict)
+from fc_firmware.transitions import Request, Source
+from fc_firmware import transitions
 from fc_firmware.control.position import AttitudeSetpoint, Limits, PositionController, Setpoint, State
 from fc_firmware.flight_controller import FlightController, Sample, StepOutput
 from fc_firmware.geofence import GeofenceMonitor
@@ -75,7 +77,7 @@ class Autopilot:
         self.state = State((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
         self.last: StepOutput | None = None
         self._started = False
-        self._mode_seen: int | None = None
+        self._epoch_seen = -1                    # the commander's transitions started here (Commander.epoch)
         self._hold: tuple[float, float, float] = (NAN, NAN, NAN)    # stick modes: position held at centre
         self._pos_out: AttitudeSetpoint | None = None
         self._traj: Setpoint | None = None
@@ -90,7 +92,16 @@ class Autopilot:
     def situation(self) -> Situation:
         h = self.state_input.health      # None: the truth (always valid)
         return Situation(self.fc.armed, self.land.landed, self.plant_ok, self.battery_state.warning,
-                         h is None or h.attitude, h is None or h.xy, h is None or h.z, self.mission.valid)
+                         h is None or h.attitude, h is None or h.xy, h is None or h.z, self.mission.valid,
+                         self.inside_fence(self.state.position_m))
+
+    def inside_fence(self, position_m: tuple[float, float, float]) -> bool:
+        """Is ``position_m`` (NED) inside the geofence (every zone and distance limit)?"""
+        fence = self.fence
+        if not fence.active:
+            return True
+        home = self.home or Home(0.0, 0.0, 0.0, 0.0)
+        return fence.violation(position_m, (home.north_m, home.east_m, home.down_m)) is None
 
     def arm(self) -> Verdict:
         verdict = self.commander.may_arm(self.situation())
@@ -112,17 +123,20 @@ class Autopilot:
     def takeoff(self, now_us: int, altitude_m: float | None = None) -> Verdict:
         verdict = self.set_mode(MODE_TAKEOFF, now_us)
         if verdict.accepted:
-            self._mode_seen = MODE_TAKEOFF
+            self._epoch_seen = self.commander.epoch
+            self._hold = self.state.position_m
+            self.mission.activate(False)
             self.navigator.takeoff(self.state, self._home_down(), altitude_m)
         return verdict
 
     def goto(self, now_us: int, target_m: tuple[float, float, float], yaw_rad: float = NAN) -> Verdict:
         """Fly to ``target_m`` (NED) and hold there (MAV_CMD_DO_REPOSITION); only in the air."""
-        if not self.fc.armed or self.land.landed:
-            return Verdict(False, "goto: not flying")
-        verdict = self.set_mode(MODE_HOLD, now_us)
+        verdict = self.commander.request_mode(MODE_HOLD, now_us, self.situation(), goto=True,
+                                              target_inside_fence=self.inside_fence(target_m))
         if verdict.accepted:
-            self._mode_seen = MODE_HOLD
+            self._epoch_seen = self.commander.epoch
+            self._hold = self.state.position_m
+            self.mission.activate(False)
             self.navigator.loiter(self.state, target_m, yaw_rad)
         return verdict
 
@@ -141,6 +155,12 @@ class Autopilot:
         if first is not None and not m.set_current(first):
             return Verdict(False, f"mission start: no item {first} (the mission has {len(m.items)})")
         if not self.fc.armed:
+            # the mode first, as PX4: a mission the gate refuses does not leave the vehicle armed
+            c = self.commander
+            mode = transitions.decide(Request(MODE_MISSION, Source.OPERATOR),
+                                      c.gate_state(self.situation(), now_us)._replace(armed=True))
+            if not mode.accepted:
+                return Verdict(False, mode.reason)
             verdict = self.arm()
             if not verdict.accepted:
                 return verdict
@@ -168,6 +188,8 @@ class Autopilot:
                 self.land.reset(landed=False)
         phi, theta, psi = quat_to_euler(*s.q)
         self.state = State((s.north_east_m[0], s.north_east_m[1], s.z_m), s.velocity_ned_m_s, psi)
+        if not self.fc.armed:
+            self._set_home()              # disarmed, home follows the settling estimate until arming (PX4)
         c = self.commander
         if self._scripted is not None and c.nav_mode == MODE_OFFBOARD:
             c.offboard.accept(self._scripted, s.time_us, "schedule")
@@ -175,7 +197,7 @@ class Autopilot:
         self._plans_and_fence()
         if c.take_disarm():
             self.fc.disarm()
-        if c.nav_mode != self._mode_seen:
+        if c.epoch != self._epoch_seen:
             self._enter(c.nav_mode)
         setpoint, idle = self._setpoint(s, dt)
         if self.land.ground_contact and self._nav is not None and self._nav.descending:
@@ -191,8 +213,11 @@ class Autopilot:
         return self.last
 
     def _enter(self, mode: int) -> None:
-        """Start what ``mode`` needs (the navigator's task, the stick modes' hold point)."""
-        self._mode_seen = mode
+        """Start what ``mode`` needs (the navigator's task, the stick modes' hold point): every
+        transition starts its mode afresh, so a failsafe's HOLD ends a goto and a scripted stream."""
+        self._epoch_seen = self.commander.epoch
+        if self.commander.last_source is Source.FAILSAFE:
+            self._scripted = None
         s, nav = self.state, self.navigator
         self._hold = s.position_m
         self.mission.activate(mode == MODE_MISSION)
@@ -235,8 +260,8 @@ class Autopilot:
             nav = self.navigator.update(self.state, self.land.landed, self._home_down())
         self._nav = nav
         if nav.task is Task.TAKEOFF and nav.done:
-            c.takeoff_done()
-            self._mode_seen = MODE_HOLD
+            c.takeoff_done(self.situation())
+            self._epoch_seen = c.epoch
             self.navigator.hold_target(self.state)
         if landed and (nav.task in (Task.LAND, Task.RTL_LAND, Task.IDLE) or mode == MODE_HOLD):
             return TiltSetpoint(), True
@@ -251,7 +276,7 @@ class Autopilot:
             self.commander.notify(INFO, text)
         handover = m.take_mode_request()
         if handover is not None:
-            self.commander.navigator_mode(MODE_RTL if handover == "rtl" else MODE_LAND)
+            self.commander.navigator_mode(MODE_RTL if handover == "rtl" else MODE_LAND, self.situation())
         return nav
 
     def _locate(self, item: mission_items.MissionItem) -> tuple[float, float, float]:

@@ -52,9 +52,14 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fc_firmware import transitions
 from fc_firmware.estimation.health import EstimateAction, ModeNeeds, estimate_failsafe
+from fc_firmware.modes import (MODE_ALTCTL, MODE_AUTO, MODE_HOLD, MODE_LAND, MODE_MISSION,  # noqa: F401 (re-exported)
+                               MODE_NAMES_PX4, MODE_OFFBOARD, MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF,
+                               POSITION_MODES, STICK_MODES, mode_key, mode_of_custom, px4_custom_mode)
 from fc_firmware.params import Param, ParamGroup, ParamTable
 from fc_firmware.setpoints import SetpointStream, TiltSetpoint
+from fc_firmware.transitions import Decision, Request, Source
 
 PARAMS = [
     ParamGroup("GCS", [
@@ -73,18 +78,6 @@ PARAMS = [
     ]),
 ]
 
-MODE_ALTCTL, MODE_POSCTL, MODE_AUTO, MODE_OFFBOARD, MODE_STABILIZED = 2, 3, 4, 6, 7     # PX4 main modes
-SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 2, 3, 4, 5, 6                   # PX4 AUTO sub modes
-MODE_TAKEOFF = MODE_AUTO | SUB_TAKEOFF << 8
-MODE_HOLD = MODE_AUTO | SUB_LOITER << 8
-MODE_RTL = MODE_AUTO | SUB_RTL << 8
-MODE_LAND = MODE_AUTO | SUB_LAND << 8
-MODE_MISSION = MODE_AUTO | SUB_MISSION << 8
-MODE_NAMES_PX4 = {MODE_STABILIZED: "STABILIZED", MODE_ALTCTL: "ALTCTL", MODE_POSCTL: "POSCTL",
-                  MODE_OFFBOARD: "OFFBOARD", MODE_TAKEOFF: "AUTO.TAKEOFF", MODE_HOLD: "HOLD",
-                  MODE_RTL: "AUTO.RTL", MODE_LAND: "AUTO.LAND", MODE_MISSION: "AUTO.MISSION"}
-STICK_MODES = (MODE_STABILIZED, MODE_ALTCTL, MODE_POSCTL)
-POSITION_MODES = (MODE_POSCTL, MODE_TAKEOFF, MODE_HOLD, MODE_RTL, MODE_LAND, MODE_MISSION)
 FORCE_DISARM = 21196            # MAV_CMD_COMPONENT_ARM_DISARM param2: disarm even in the air (PX4)
 
 #: failsafe codes in the log (NavRecord.failsafe)
@@ -92,21 +85,6 @@ FAILSAFES = {None: 0, "offboard": 1, "sticks": 2, "gcs": 3, "battery": 4, "estim
 
 INFO, WARNING, CRITICAL = mavlink2.MAV_SEVERITY_INFO, mavlink2.MAV_SEVERITY_WARNING, mavlink2.MAV_SEVERITY_CRITICAL
 BAT_LOW, BAT_CRITICAL, BAT_EMERGENCY = 1, 2, 3                  # fc_firmware.battery warning levels
-
-
-def px4_custom_mode(mode: int) -> int:
-    """HEARTBEAT custom_mode of a mode key: main mode in bits 16-23, sub mode in bits 24-31."""
-    return (mode & 0xFF) << 16 | (mode >> 8) << 24
-
-
-def mode_key(main_mode: int, sub_mode: int) -> int:
-    """The mode key of PX4's (main, sub) pair (the sub mode counts only for AUTO)."""
-    return main_mode | (sub_mode << 8 if main_mode == MODE_AUTO else 0)
-
-
-def mode_of_custom(custom_mode: int) -> int:
-    """The mode key of a HEARTBEAT / SET_MODE ``custom_mode`` (PX4 encoding)."""
-    return mode_key((custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)
 
 
 class Notice(NamedTuple):
@@ -130,14 +108,21 @@ class Situation(NamedTuple):
     xy_valid: bool = True
     z_valid: bool = True
     mission_ok: bool = False           # a mission is stored (AUTO.MISSION may be entered)
+    inside_fence: bool = True          # inside every inclusion zone, outside every exclusion zone, within the limits
 
 
 class Commander:
-    """Arming, mode and failsafe state machine; :meth:`update` runs once per iteration."""
+    """Arming, mode and failsafe state machine; :meth:`update` runs once per iteration.
+
+    Every mode change, whoever asks for it, goes through :meth:`transition` (the table of
+    :mod:`fc_firmware.transitions`); ``epoch`` counts the accepted ones, so the autopilot starts the
+    mode's task afresh even when the mode stays the same (a failsafe HOLD ends a goto in HOLD)."""
 
     def __init__(self, params: ParamTable) -> None:
         self.params = params
         self.nav_mode = MODE_STABILIZED
+        self.epoch = 0                           # accepted transitions so far
+        self.last_source = Source.OPERATOR       # who made the last one
         self.offboard = SetpointStream()         # SET_ATTITUDE_TARGET / SET_POSITION_TARGET_*: OFFBOARD
         self.sticks = SetpointStream()           # MANUAL_CONTROL: the stick modes
         self.failsafe: str | None = None         # the failsafe in effect, if any
@@ -151,6 +136,37 @@ class Commander:
         self._battery_level = 0
         self._notices: list[Notice] = []
         self._disarm = False
+        self._now_us = 0
+
+    # -- the gate ------------------------------------------------------------------------------
+    def gate_state(self, sit: Situation, now_us: int | None = None) -> transitions.State:
+        """The gate's view of ``sit`` (and of the offboard stream at ``now_us``)."""
+        fresh = self.offboard.fresh(self._now_us if now_us is None else now_us, self.params["SP_LOSS_T"])
+        return transitions.State(sit.armed, sit.landed, sit.attitude_valid, sit.xy_valid, sit.z_valid, fresh,
+                                 sit.mission_ok, sit.inside_fence)
+
+    def transition(self, request: Request, sit: Situation, now_us: int | None = None, failsafe: str = "",
+                   text: str = "") -> Decision:
+        """The one path of every mode and target change: decided by :func:`transitions.decide`,
+        applied here. A failsafe's change (``failsafe`` its kind, ``text`` reported CRITICAL with the
+        mode taken) preempts what was flying: the offboard setpoint is dropped (OFFBOARD needs a new
+        stream), the navigator's target is ended (``epoch``)."""
+        decision = transitions.decide(request, self.gate_state(sit, now_us))
+        if not decision.accepted:
+            return decision
+        self.epoch += 1
+        self.last_source = request.source
+        if request.source is Source.FAILSAFE:
+            self.offboard.clear()
+            self.failsafe = failsafe or self.failsafe
+            self._notify(CRITICAL, f"{text}: failsafe {MODE_NAMES_PX4[decision.mode]}")
+        elif request.source is Source.OPERATOR:
+            self.failsafe = None                 # the operator has taken over
+            self._offboard_hold_since_us = None
+        elif decision.reason:
+            self._notify(WARNING, decision.reason)
+        self._set_mode(decision.mode)
+        return decision
 
     # -- requests ------------------------------------------------------------------------------
     def gcs_heartbeat(self, now_us: int) -> None:
@@ -161,7 +177,7 @@ class Commander:
                 self.failsafe = None
         self.last_gcs_heartbeat_us = now_us
 
-    def may_arm(self, sit: Situation) -> Verdict:
+    def may_arm(self, sit: Situation, now_us: int | None = None) -> Verdict:
         if not sit.plant_ok:
             return Verdict(False, "arm: no plant samples")
         if not sit.landed:
@@ -172,6 +188,11 @@ class Commander:
             return Verdict(False, "arm: no attitude estimate")
         if not sit.z_valid:
             return Verdict(False, "arm: no height estimate")
+        if not sit.inside_fence:         # PX4's geofence arming check
+            return Verdict(False, "arm: outside the geofence")
+        mode = transitions.available(self.nav_mode, self.gate_state(sit, now_us))
+        if not mode.accepted or mode.mode != self.nav_mode:
+            return Verdict(False, f"arm: mode {mode.reason}")
         return Verdict(True)
 
     def may_disarm(self, sit: Situation, force: bool) -> Verdict:
@@ -179,26 +200,11 @@ class Commander:
             return Verdict(True)
         return Verdict(False, "disarm: in the air (force with param2 = 21196)")
 
-    def request_mode(self, mode: int, now_us: int, sit: Situation) -> Verdict:
-        """The operator asks for ``mode`` (a mode key)."""
-        if mode not in MODE_NAMES_PX4:
-            return Verdict(False, "unsupported mode")
-        if mode == MODE_OFFBOARD and not self.offboard.fresh(now_us, self.params["SP_LOSS_T"]):
-            return Verdict(False, "offboard: no setpoint stream")
-        if mode == MODE_TAKEOFF and not sit.armed:
-            return Verdict(False, "takeoff: disarmed")
-        if mode in (MODE_LAND, MODE_RTL) and sit.landed and sit.armed:
-            return Verdict(False, f"{MODE_NAMES_PX4[mode]}: already landed")
-        if mode in POSITION_MODES and not sit.xy_valid:
-            return Verdict(False, f"{MODE_NAMES_PX4[mode]}: no position estimate")
-        if mode == MODE_ALTCTL and not sit.z_valid:
-            return Verdict(False, "ALTCTL: no height estimate")
-        if mode == MODE_MISSION and not sit.mission_ok:
-            return Verdict(False, "AUTO.MISSION: no mission stored")
-        self.failsafe = None                     # the operator has taken over
-        self._offboard_hold_since_us = None
-        self._set_mode(mode)
-        return Verdict(True)
+    def request_mode(self, mode: int, now_us: int, sit: Situation, goto: bool = False,
+                     target_inside_fence: bool = True) -> Verdict:
+        """The operator asks for ``mode`` (a mode key; ``goto``: with a new target)."""
+        d = self.transition(Request(mode, Source.OPERATOR, goto, target_inside_fence), sit, now_us)
+        return Verdict(d.accepted, "" if d.accepted else d.reason)
 
     def take_disarm(self) -> bool:
         """True once when the commander decided to disarm (auto-disarm)."""
@@ -208,9 +214,10 @@ class Commander:
     # -- once per iteration --------------------------------------------------------------------
     def update(self, now_us: int, sit: Situation) -> None:
         """Arming edges, auto-disarm, failsafe checks at ``now_us``."""
+        self._now_us = now_us
         if sit.armed and not self._armed:
             self._armed_since_us, self.took_off = now_us, False
-        if self._armed and not sit.armed:        # disarmed: nothing is failing any more
+        if self._armed != sit.armed:             # armed or disarmed: nothing is failing any more
             self.failsafe = None
             self._offboard_hold_since_us = None
         self._armed = sit.armed
@@ -223,14 +230,17 @@ class Commander:
         self._check_battery(sit)
         self._check_estimate(sit)
 
-    def takeoff_done(self) -> None:
+    def takeoff_done(self, sit: Situation) -> None:
         """The navigator reached the take-off altitude: hold there (PX4: AUTO.LOITER)."""
         if self.nav_mode == MODE_TAKEOFF:
-            self._set_mode(MODE_HOLD)
+            self.transition(Request(MODE_HOLD, Source.NAVIGATOR), sit)
 
-    def navigator_mode(self, mode: int) -> None:
-        """The navigator hands over to ``mode`` (a mission's RTL item or end action): no failsafe."""
-        self._set_mode(mode)
+    def navigator_mode(self, mode: int, sit: Situation) -> Decision:
+        """The navigator hands over to ``mode`` (a mission's RTL or LAND item, its end action)."""
+        d = self.transition(Request(mode, Source.NAVIGATOR), sit)
+        if not d.accepted:
+            self._notify(WARNING, f"mission: {d.reason}")
+        return d
 
     def failsafe_action(self, kind: str, mode: int | None, text: str, sit: Situation, terminate: bool = False) -> None:
         """A failsafe decided by another unit (``kind`` "geofence"): a CRITICAL ``text`` and, in the
@@ -239,16 +249,21 @@ class Commander:
             self._disarm = True
             self.failsafe = kind
             self._notify(CRITICAL, f"{text}: flight termination")
-        elif mode is not None and sit.armed and not sit.landed:
-            self._set_mode(mode)
-            self.failsafe = kind
-            self._notify(CRITICAL, f"{text}: failsafe {MODE_NAMES_PX4[mode]}")
+        elif mode is not None:
+            self._failsafe(kind, mode, text, sit)
         else:
-            self._notify(CRITICAL if mode is not None else WARNING, text)
+            self._notify(WARNING, text)
 
     def notify(self, severity: int, text: str) -> None:
         """Report ``text`` from another unit (the mission executor) with the commander's notices."""
         self._notify(severity, text)
+
+    def _failsafe(self, kind: str, mode: int, text: str, sit: Situation) -> bool:
+        """Ask the gate for the failsafe's ``mode``; report ``text`` with what it did. True when taken."""
+        d = self.transition(Request(mode, Source.FAILSAFE), sit, failsafe=kind, text=text)
+        if not d.accepted:
+            self._notify(WARNING if not sit.armed else CRITICAL, text)
+        return d.accepted
 
     def _auto_disarm(self, now_us: int, sit: Situation) -> None:
         if not (sit.armed and sit.landed):
@@ -268,18 +283,14 @@ class Commander:
         if self.nav_mode == MODE_OFFBOARD and self.offboard.check_loss(now_us, p["SP_LOSS_T"]):
             action = int(p["COM_OBL_ACT"])
             mode = {0: MODE_HOLD, 1: MODE_HOLD, 2: MODE_LAND, 3: MODE_RTL}[action]
-            self._notify(CRITICAL, f"setpoint stream lost for {p['SP_LOSS_T']:g} s: failsafe "
-                         f"{MODE_NAMES_PX4[mode]}" + (" (level, hold height)" if mode == MODE_HOLD else ""))
-            self._set_mode(mode)
-            self.failsafe = "offboard"
-            self._offboard_hold_since_us = now_us if action == 0 else None
+            if self._failsafe("offboard", mode, f"setpoint stream lost for {p['SP_LOSS_T']:g} s", sit):
+                self._offboard_hold_since_us = now_us if action == 0 else None
         hold = self._offboard_hold_since_us
         if (hold is not None and self.failsafe == "offboard" and self.nav_mode == MODE_HOLD
                 and now_us - hold >= p["COM_OF_HOLD_T"] * 1e6):
             self._offboard_hold_since_us = None
             if sit.armed and not sit.landed:
-                self._notify(CRITICAL, "offboard still lost: failsafe LAND")
-                self._set_mode(MODE_LAND)
+                self._failsafe("offboard", MODE_LAND, "offboard still lost", sit)
 
     def _check_sticks(self, now_us: int, sit: Situation) -> None:
         timeout = self.params["SP_LOSS_T"]
@@ -298,15 +309,12 @@ class Commander:
         if last is None or self.gcs_lost or now_us - last <= p["GCS_HB_LOSS_T"] * 1e6:
             return
         self.gcs_lost = True
-        action = int(p["GCS_LOSS_ACT"])
-        mode = {1: MODE_HOLD, 2: MODE_RTL, 3: MODE_LAND}.get(action)
-        if mode is not None and sit.armed and not (sit.landed and mode != MODE_HOLD):
-            self._set_mode(mode)
-            self.failsafe = "gcs"
-            self._notify(CRITICAL, f"GCS heartbeat lost for {p['GCS_HB_LOSS_T']:g} s: failsafe "
-                         f"{MODE_NAMES_PX4[mode]}")
+        mode = {1: MODE_HOLD, 2: MODE_RTL, 3: MODE_LAND}.get(int(p["GCS_LOSS_ACT"]))
+        text = f"GCS heartbeat lost for {p['GCS_HB_LOSS_T']:g} s"
+        if mode is not None and sit.armed and not sit.landed:     # the action is for the air (NAV_DLL_ACT)
+            self._failsafe("gcs", mode, text, sit)
         else:
-            self._notify(WARNING, f"GCS heartbeat lost for {p['GCS_HB_LOSS_T']:g} s")
+            self._notify(WARNING, text)
 
     def _check_estimate(self, sit: Situation) -> None:
         if sit.attitude_valid and sit.xy_valid and sit.z_valid:
@@ -321,9 +329,7 @@ class Commander:
             return
         target = {EstimateAction.ALTITUDE: MODE_ALTCTL, EstimateAction.LAND: MODE_LAND}.get(fs.action, MODE_STABILIZED)
         if target != mode:
-            self._set_mode(target)
-            self.failsafe = "estimate"
-            self._notify(CRITICAL, f"{fs.reason}: failsafe {MODE_NAMES_PX4[target]}")
+            self._failsafe("estimate", target, fs.reason, sit)
 
     def _check_battery(self, sit: Situation) -> None:
         level = sit.battery_warning
@@ -342,9 +348,7 @@ class Commander:
         text = f"battery {names.get(level, level)}"
         if mode is not None and sit.armed and not sit.landed and self.nav_mode != mode \
                 and not (mode == MODE_RTL and self.nav_mode == MODE_LAND):
-            self._set_mode(mode)
-            self.failsafe = "battery"
-            self._notify(CRITICAL, f"{text}: failsafe {MODE_NAMES_PX4[mode]}")
+            self._failsafe("battery", mode, text, sit)
         else:
             self._notify(WARNING if level == BAT_LOW else CRITICAL, text)
 

@@ -124,6 +124,12 @@ class SetpointStream:
         self.setpoint, self.last_us, self.source, self.lost = sp, now_us, source, False
         self.accepted += 1
 
+    def clear(self) -> None:
+        """Forget the setpoint (a failsafe took over): only a new one makes the stream fresh again."""
+        self.setpoint = TiltSetpoint()
+        self.last_us = None
+        self.lost = False
+
     def fresh(self, now_us: int, timeout_s: float) -> bool:
         return self.last_us is not None and now_us - self.last_us <= timeout_s * 1e6
 

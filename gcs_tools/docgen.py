@@ -1,4 +1,5 @@
-"""Generate the parameter section of docs/mavlink.md from the firmware's one parameter table.
+"""Generate the generated sections of docs/mavlink.md: the parameters from the firmware's one
+parameter table, the mode transitions from the commander's gate (fc_firmware.transitions.RULES).
 
     python -m gcs_tools.docgen            # rewrite docs/mavlink.md between the markers
     python -m gcs_tools.docgen --check    # exit 1 if the file is out of date
@@ -13,6 +14,7 @@ from fc_firmware.param_table import make_param_table
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "mavlink.md"
 BEGIN, END = "<!-- BEGIN PARAMS (generated: python -m gcs_tools.docgen) -->", "<!-- END PARAMS -->"
+BEGIN_RULES, END_RULES = "<!-- BEGIN TRANSITIONS (generated: python -m gcs_tools.docgen) -->", "<!-- END TRANSITIONS -->"
 
 
 def params_markdown() -> str:
@@ -25,10 +27,32 @@ def params_markdown() -> str:
     return "\n".join(rows)
 
 
+def transition_table() -> str:
+    """The gate's rules, in order: the first row that matches decides."""
+    from fc_firmware.modes import MODE_NAMES_PX4
+    from fc_firmware.transitions import ALL_SOURCES, ANY, REFUSE, RULES
+
+    rows = ["| # | request | from | when | result | why |", "|---:|---|---|---|---|---|"]
+    for k, rule in enumerate(RULES, 1):
+        modes = "any mode" if rule.modes == ANY else ", ".join(
+            MODE_NAMES_PX4[m] for m in MODE_NAMES_PX4 if m in rule.modes)
+        sources = "anyone" if rule.sources == ALL_SOURCES else " or ".join(
+            src.value for src in sorted(rule.sources, key=lambda src: src.value))
+        result = "refused" if rule.result == REFUSE else f"{MODE_NAMES_PX4[rule.result]} instead"
+        rows.append(f"| {k} | {modes} | {sources} | {rule.condition} | {result} | {rule.why} |")
+    rows.append(f"| {len(RULES) + 1} | any mode | anyone | otherwise | accepted as asked | |")
+    return "\n".join(rows)
+
+
+def _section(text: str, begin: str, end: str, body: str) -> str:
+    head, _, rest = text.partition(begin)
+    _, _, tail = rest.partition(end)
+    return f"{head}{begin}\n{body}\n{end}{tail}"
+
+
 def render(text: str) -> str:
-    head, _, rest = text.partition(BEGIN)
-    _, _, tail = rest.partition(END)
-    return f"{head}{BEGIN}\n{params_markdown()}\n{END}{tail}"
+    text = _section(text, BEGIN, END, params_markdown())
+    return _section(text, BEGIN_RULES, END_RULES, transition_table()) if BEGIN_RULES in text else text
 
 
 def main(argv=None) -> int:

@@ -43,7 +43,7 @@ def test_px4_mode_encoding():
 
 def test_offboard_needs_a_fresh_stream_and_unknown_modes_are_refused():
     c = commander()
-    assert c.request_mode(MODE_OFFBOARD, 0, FLYING) == (False, "offboard: no setpoint stream")
+    assert c.request_mode(MODE_OFFBOARD, 0, FLYING) == (False, "OFFBOARD: no setpoint stream")
     assert c.request_mode(mode_key(4, 4), 0, FLYING) == (False, "AUTO.MISSION: no mission stored")
     assert c.request_mode(mode_key(4, 7), 0, FLYING) == (False, "unsupported mode")     # AUTO.FOLLOW_TARGET
     c.offboard.accept(TILT, 0, "test")
@@ -63,7 +63,7 @@ def test_arming_needs_plant_and_ground_and_disarm_in_the_air_needs_force():
     assert c.may_arm(DISARMED._replace(xy_valid=False)).accepted          # position: only the position modes need it
     assert not c.may_disarm(FLYING, force=False).accepted
     assert c.may_disarm(FLYING, force=True).accepted and c.may_disarm(ON_GROUND, force=False).accepted
-    assert c.request_mode(MODE_TAKEOFF, 0, DISARMED) == (False, "takeoff: disarmed")
+    assert c.request_mode(MODE_TAKEOFF, 0, DISARMED) == (False, "AUTO.TAKEOFF: disarmed")
     assert not c.request_mode(MODE_LAND, 0, ON_GROUND).accepted
 
 
@@ -167,7 +167,7 @@ def test_battery_failsafe_by_parameter(action, at_critical, at_emergency):
 def test_takeoff_done_holds():
     c = commander()
     assert c.request_mode(MODE_TAKEOFF, 0, ON_GROUND).accepted
-    c.takeoff_done()
+    c.takeoff_done(FLYING)
     assert c.nav_mode == MODE_HOLD
 
 
