@@ -1,0 +1,226 @@
+"""A stateful property test of the whole vehicle: random ground-station sessions, flown in lockstep.
+
+Hypothesis' rule-based state machine sends random sequences of the requests a ground station
+makes — arm, disarm (plain and forced), take-off, goto inside and outside the fence, land, RTL,
+hold, mode changes, offboard streams started and stopped, mission and fence uploads, mission
+start — at random times, to a vehicle flown in this process (plant and firmware, the in-process
+engine, deterministic). After every step the flight so far is judged by the flight-safety monitor
+(gcs_tools.safety, the same one `quadsitl check` runs on every flight), and every command
+addressed to the vehicle must have had exactly one COMMAND_ACK. A failing sequence is shrunk by
+hypothesis to a minimal one, to be kept as a regression test below.
+
+CI runs ``STATEFUL_EXAMPLES`` sequences (200); ``pytest -m slow`` runs 10 000.
+"""
+from __future__ import annotations
+
+import math
+import os
+
+import pytest
+from hypothesis import HealthCheck, settings
+from hypothesis import strategies as st
+from hypothesis.stateful import RuleBasedStateMachine, invariant, precondition, rule
+from pymavlink.dialects.v20 import common as M
+
+from fc_firmware.mission import items as it
+from fc_firmware.modes import MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_POSCTL, MODE_RTL, MODE_STABILIZED
+from gcs_tools import safety
+from gcs_tools.engine import InProcessFlight, MemoryLog
+from simlink.geo import to_global
+
+from conftest import ROOT
+
+SCENARIO = ROOT / "tests" / "data" / "stateful_ground.toml"   # on the ground at PX4's SITL home, the truth flown
+STATEFUL_EXAMPLES = int(os.environ.get("QUADSITL_STATEFUL_EXAMPLES", "200"))
+STEPS = 10                        # requests per sequence
+FENCE_RADIUS_M = 30.0
+GCS_SYSTEM, GCS_COMPONENT = 255, 190
+FORCE = 21196.0
+POSITION_ONLY = 0b0000_1111_1111_1000          # SET_POSITION_TARGET_LOCAL_NED type_mask: x, y, z used
+VELOCITY_ONLY = 0b0000_1111_1100_0111          # vx, vy, vz used
+
+
+class Vehicle:
+    """The in-process flight as a ground station sees it: messages in, replies out, time moving on."""
+
+    def __init__(self) -> None:
+        self.flight = InProcessFlight(SCENARIO, "", progress_s=1e9)
+        self.memory = MemoryLog()
+        self.flight.fw.flog = self.memory        # type: ignore[assignment]
+        self.mav = M.MAVLink(None, srcSystem=GCS_SYSTEM, srcComponent=GCS_COMPONENT)
+        self.rx = M.MAVLink(None)
+        self.stream = None                       # the offboard setpoint streamed every iteration, if any
+        self.commands = 0
+        self.acks = 0
+        self.bad_acks: list[str] = []
+        self.iterate(5)                          # the origin and home are known after the first samples
+
+    @property
+    def now_us(self) -> int:
+        return self.flight.sim.time_us
+
+    def send(self, msg) -> list:
+        m = self.rx.decode(bytearray(msg.pack(self.mav)))
+        replies = [self.rx.decode(bytearray(r.msg.pack(self.mav))) for r in self.flight.fw.gcs.handle(m, self.now_us)]
+        if m.get_type() in ("COMMAND_LONG", "COMMAND_INT"):
+            self.commands += 1
+            got = [r for r in replies if r.get_type() == "COMMAND_ACK"]
+            self.acks += len(got)
+            if len(got) != 1 or got[0].command != m.command:
+                self.bad_acks.append(f"command {m.command} at t={self.now_us / 1e6:.2f} s: {len(got)} COMMAND_ACKs")
+        return replies
+
+    def command(self, cmd: int, *params: float) -> list:
+        p = list(params) + [0.0] * (7 - len(params))
+        return self.send(M.MAVLink_command_long_message(1, 1, cmd, 0, *p))
+
+    def iterate(self, n: int) -> None:
+        f = self.flight
+        for _ in range(n):
+            if self.stream is not None:
+                self.send(self.stream(f.sim.time_us))
+            f.command(f.firmware(f.sample()))
+            f.step()
+
+    def geo(self, north_m: float, east_m: float) -> tuple[int, int]:
+        origin = self.flight.fw.ap.origin
+        assert origin is not None
+        p = to_global(origin, north_m, east_m, 0.0)
+        return round(p.lat_deg * 1e7), round(p.lon_deg * 1e7)
+
+    def upload(self, mission_type: int, items: list[it.MissionItem]) -> int:
+        """A complete upload as MAVSDK does it; the MISSION_ACK's result."""
+        replies = self.send(M.MAVLink_mission_count_message(1, 1, len(items), mission_type))
+        for _ in range(len(items) + 1):
+            ack = [r for r in replies if r.get_type() == "MISSION_ACK"]
+            if ack:
+                return ack[0].type
+            req = [r for r in replies if r.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST")]
+            assert req, f"upload stalled: {replies}"
+            i = items[req[0].seq]
+            replies = self.send(M.MAVLink_mission_item_int_message(
+                1, 1, req[0].seq, i.frame, i.command, 0, 1, i.param1, i.param2, i.param3, i.param4, i.x, i.y, i.z,
+                mission_type))
+        raise AssertionError("upload did not end")
+
+
+class GroundStationSession(RuleBasedStateMachine):
+    """One vehicle, one ground station, ``STEPS`` random requests at random times."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.v = Vehicle()
+
+    # -- time ----------------------------------------------------------------------------------
+    @rule(seconds=st.sampled_from((0.1, 0.3, 1.0, 2.0, 4.0)))
+    def wait(self, seconds):
+        self.v.iterate(round(seconds * 100))
+
+    # -- arming --------------------------------------------------------------------------------
+    @rule()
+    def arm(self):
+        self.v.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+
+    @rule(force=st.booleans())
+    def disarm(self, force):
+        self.v.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, FORCE if force else 0.0)
+
+    # -- navigation ----------------------------------------------------------------------------
+    @rule(height_m=st.floats(1.0, 12.0))
+    def takeoff(self, height_m):
+        home = self.v.flight.fw.ap.home_amsl_m()
+        self.v.command(M.MAV_CMD_NAV_TAKEOFF, math.nan, 0, 0, math.nan, math.nan, math.nan,
+                       (home if home is not None else 0.0) + height_m)
+
+    @rule(distance_m=st.floats(0.0, 60.0), bearing_deg=st.floats(0.0, 360.0), height_m=st.floats(1.0, 15.0))
+    def goto(self, distance_m, bearing_deg, height_m):
+        """Inside or outside the fence (it has a radius of FENCE_RADIUS_M when uploaded)."""
+        b = math.radians(bearing_deg)
+        lat, lon = self.v.geo(distance_m * math.cos(b), distance_m * math.sin(b))
+        home = self.v.flight.fw.ap.home_amsl_m() or 0.0
+        self.v.command(M.MAV_CMD_DO_REPOSITION, -1.0, 1.0, 0.0, math.nan, lat * 1e-7, lon * 1e-7, home + height_m)
+
+    @rule()
+    def land(self):
+        self.v.command(M.MAV_CMD_NAV_LAND)
+
+    @rule()
+    def rtl(self):
+        self.v.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+
+    @rule(mode=st.sampled_from((MODE_HOLD, MODE_LAND, MODE_RTL, MODE_MISSION, MODE_POSCTL, MODE_ALTCTL,
+                                MODE_STABILIZED, 6, 4 | 2 << 8, 5)))
+    def set_mode(self, mode):
+        self.v.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode & 0xFF, mode >> 8)
+
+    # -- offboard ------------------------------------------------------------------------------
+    @rule(kind=st.sampled_from(("position", "velocity")), north=st.floats(-20.0, 20.0),
+          east=st.floats(-20.0, 20.0), height=st.floats(1.0, 8.0))
+    def offboard_start(self, kind, north, east, height):
+        if kind == "position":
+            def stream(t_us):
+                return M.MAVLink_set_position_target_local_ned_message(
+                    t_us // 1000, 1, 1, M.MAV_FRAME_LOCAL_NED, POSITION_ONLY, north, east, -height,
+                    0, 0, 0, 0, 0, 0, 0, 0)
+        else:
+            def stream(t_us):
+                return M.MAVLink_set_position_target_local_ned_message(
+                    t_us // 1000, 1, 1, M.MAV_FRAME_LOCAL_NED, VELOCITY_ONLY, 0, 0, 0,
+                    north / 10.0, east / 10.0, -height / 8.0, 0, 0, 0, 0, 0)
+        self.v.stream = stream
+        self.v.iterate(3)                     # a fresh stream first, then the switch (as MAVSDK's offboard.start)
+        self.v.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6, 0)
+
+    @precondition(lambda self: self.v.stream is not None)
+    @rule()
+    def offboard_stop(self):
+        self.v.stream = None
+
+    # -- plans ---------------------------------------------------------------------------------
+    @rule(legs=st.lists(st.tuples(st.floats(-60.0, 60.0), st.floats(-60.0, 60.0), st.floats(2.0, 15.0)),
+                        min_size=1, max_size=3),
+          takeoff_first=st.booleans(), land_last=st.booleans())
+    def upload_mission(self, legs, takeoff_first, land_last):
+        frame = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+        items = [it.make(it.TAKEOFF, frame, 0.0, x=0, y=0, z=legs[0][2])] if takeoff_first else []
+        for north, east, height in legs:
+            lat, lon = self.v.geo(north, east)
+            items.append(it.make(it.WAYPOINT, frame, 0.0, x=lat, y=lon, z=height))
+        if land_last:
+            items.append(it.make(it.LAND, frame, 0.0, x=0, y=0, z=0.0))
+        self.v.upload(it.MISSION, items)
+
+    @rule(inclusion=st.booleans())
+    def upload_fence(self, inclusion):
+        """An inclusion circle about home, or an exclusion circle off to the north-east."""
+        lat, lon = self.v.geo(0.0, 0.0) if inclusion else self.v.geo(25.0, 25.0)
+        kind = it.CIRCLE_INCLUSION if inclusion else it.CIRCLE_EXCLUSION
+        radius = FENCE_RADIUS_M if inclusion else 10.0
+        self.v.upload(it.FENCE, [it.make(kind, M.MAV_FRAME_GLOBAL, radius, x=lat, y=lon, z=0.0)])
+
+    @rule()
+    def mission_start(self):
+        self.v.command(M.MAV_CMD_MISSION_START, math.nan, math.nan)
+
+    # -- after every step ----------------------------------------------------------------------
+    @invariant()
+    def safe(self):
+        assert not self.v.bad_acks, self.v.bad_acks
+        violations = safety.check(self.v.memory.data())
+        assert not violations, "\n".join(str(v) for v in violations)
+
+
+def run_sessions(examples: int) -> None:
+    GroundStationSession.TestCase.settings = settings(
+        max_examples=examples, stateful_step_count=STEPS, deadline=None, derandomize=True,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much], print_blob=True)
+    GroundStationSession.TestCase().runTest()
+
+
+def test_random_ground_station_sessions_stay_safe():
+    run_sessions(STATEFUL_EXAMPLES)
+
+
+@pytest.mark.slow
+def test_ten_thousand_random_ground_station_sessions_stay_safe():
+    run_sessions(10_000)
