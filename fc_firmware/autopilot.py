@@ -251,7 +251,7 @@ class Autopilot:
             self.commander.notify(INFO, text)
         handover = m.take_mode_request()
         if handover is not None:
-            self.commander.navigator_mode(MODE_RTL if handover == "rtl" else MODE_LAND)
+            self.commander.navigator_mode({"rtl": MODE_RTL, "hold": MODE_HOLD}.get(handover, MODE_LAND))
         return nav
 
     def _locate(self, item: mission_items.MissionItem) -> tuple[float, float, float]:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from typing import Callable, NamedTuple, Sequence
 
-from fc_firmware.commander import MODE_HOLD, MODE_LAND, MODE_RTL
+from fc_firmware.commander import MODE_HOLD, MODE_LAND, MODE_RTL, Verdict
 from fc_firmware.mission import items as it
 from fc_firmware.mission.items import MissionItem
 from fc_firmware.mission.storage import MissionStore
@@ -37,6 +37,7 @@ ACTION_NONE, ACTION_WARN, ACTION_TERMINATE = 0, 1, 4
 ACTION_MODES = {2: MODE_HOLD, 3: MODE_RTL, 5: MODE_LAND}
 
 NE = tuple[float, float]
+Vec3 = tuple[float, float, float]
 
 
 class Zone(NamedTuple):
@@ -89,6 +90,23 @@ def zones_of(items: Sequence[MissionItem], to_ne: Callable[[float, float], NE]) 
     return tuple(zones)
 
 
+def violation(zones: Sequence[Zone], position_m: Vec3, home_m: Vec3, max_hor_m: float = 0.0,
+              max_ver_m: float = 0.0) -> str | None:
+    """Why ``position_m`` (NED) is outside the fence made of ``zones`` and the distance limits from
+    ``home_m`` (GF_MAX_HOR_DIST, GF_MAX_VER_DIST; 0: none), or None when it is inside."""
+    north, east, down = position_m
+    if max_hor_m > 0.0:
+        dist = math.hypot(north - home_m[0], east - home_m[1])
+        if dist > max_hor_m:
+            return f"{dist:.1f} m from home, more than GF_MAX_HOR_DIST {max_hor_m:g} m"
+    if max_ver_m > 0.0 and home_m[2] - down > max_ver_m:
+        return f"{home_m[2] - down:.1f} m above home, more than GF_MAX_VER_DIST {max_ver_m:g} m"
+    for zone in zones:
+        if zone.covers(north, east) != zone.inclusion:
+            return ("outside the " if zone.inclusion else "inside the ") + zone.name()
+    return None
+
+
 class Breach(NamedTuple):
     action: int                  # GF_ACTION
     mode: int | None             # the mode to fly (HOLD, RTL, LAND), None for none / warning / terminate
@@ -121,23 +139,21 @@ class GeofenceMonitor:
         p = self.params.values
         return bool(self.zones) or p["GF_MAX_HOR_DIST"] > 0.0 or p["GF_MAX_VER_DIST"] > 0.0
 
-    def violation(self, position_m: tuple[float, float, float], home_m: tuple[float, float, float]) -> str | None:
+    def violation(self, position_m: Vec3, home_m: Vec3) -> str | None:
         """Why ``position_m`` (NED) is outside the fence, or None when it is inside."""
         p = self.params.values
-        north, east, down = position_m
-        hor, ver = p["GF_MAX_HOR_DIST"], p["GF_MAX_VER_DIST"]
-        if hor > 0.0:
-            dist = math.hypot(north - home_m[0], east - home_m[1])
-            if dist > hor:
-                return f"{dist:.1f} m from home, more than GF_MAX_HOR_DIST {hor:g} m"
-        if ver > 0.0 and home_m[2] - down > ver:
-            return f"{home_m[2] - down:.1f} m above home, more than GF_MAX_VER_DIST {ver:g} m"
-        for zone in self.zones:
-            if zone.covers(north, east) != zone.inclusion:
-                return ("outside the " if zone.inclusion else "inside the ") + zone.name()
-        return None
+        return violation(self.zones, position_m, home_m, p["GF_MAX_HOR_DIST"], p["GF_MAX_VER_DIST"])
 
-    def update(self, position_m: tuple[float, float, float], home_m: tuple[float, float, float],
+    def arming_check(self, position_m: Vec3, home_m: Vec3) -> Verdict:
+        """May the vehicle arm at ``position_m`` (NED)? Refused outside an inclusion zone, inside an
+        exclusion zone or beyond a distance limit, unless GF_ACTION is 0 (PX4's arming check:
+        "vehicle outside geofence"). ``home_m``: home as it will be at arming (usually here)."""
+        if int(self.params["GF_ACTION"]) == ACTION_NONE:
+            return Verdict(True)
+        why = self.violation(position_m, home_m)
+        return Verdict(True) if why is None else Verdict(False, f"arm: vehicle outside the geofence ({why})")
+
+    def update(self, position_m: Vec3, home_m: Vec3,
                flying: bool) -> Breach | None:
         """The breach to act on now (the first sample outside while flying), else None."""
         if not flying or not self.active:

@@ -4,7 +4,11 @@ Routes the mission messages to :class:`~fc_firmware.mission.transfer.MissionTran
 download, clear for the mission, fence and rally plans of the autopilot's store), answers
 ``MISSION_SET_CURRENT``, and builds what a ground station watches: ``MISSION_CURRENT`` (streamed,
 and broadcast whenever the current item changes), ``MISSION_ITEM_REACHED`` (broadcast for every
-completed item), and the upload retries due on simulation time.
+completed item), and the upload retries due on simulation time. It keeps the stored mission's
+feasibility current: whenever the mission, the fence, home or a GF_MAX_* limit changes, the
+mission is checked again (:func:`~fc_firmware.mission.validation.check_feasible`, as PX4's
+navigator checks it again on a new fence or home) and marked infeasible with a WARNING, or
+feasible again; the executor does not fly an infeasible mission (it holds, as PX4).
 """
 from __future__ import annotations
 
@@ -13,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fc_firmware.commander import INFO, MODE_MISSION, WARNING
+from fc_firmware.mission import items as it
 from fc_firmware.mission import validation
 from fc_firmware.mission.transfer import Answer, MissionTransfer
 
@@ -36,6 +41,7 @@ class MissionService:
         self.transfer = MissionTransfer(ap.missions, self._limits, lambda: ap.mission.current)
         self._reached_sent = ap.mission.reached_count
         self._current_sent = ap.mission.current_changes
+        self._checked: tuple[int, int, validation.Limits] | None = None   # (mission, fence revision, limits)
 
     def _limits(self) -> validation.Limits:
         p = self.ap.params.values
@@ -46,10 +52,29 @@ class MissionService:
         if m.get_type() == "MISSION_SET_CURRENT":
             return self.set_current(m.seq)
         answer = self.transfer.handle(m, now_us)
+        self.check_feasible()
         if answer.info:                     # news for every ground station and the flight log
             self.ap.commander.notify(INFO, answer.info)
             answer = answer._replace(info="")
         return answer
+
+    def check_feasible(self) -> None:
+        """The stored mission checked again if the mission, the fence or the limits changed."""
+        store, limits = self.ap.missions, self._limits()
+        key = (store.revision[it.MISSION], store.revision[it.FENCE], limits)
+        if key == self._checked:
+            return
+        self._checked = key
+        rejected = validation.check_feasible(store.items(it.MISSION), store.items(it.FENCE), limits)
+        problem = rejected.text if rejected else ""
+        before = store.plan(it.MISSION).problem
+        if problem == before:
+            return
+        store.mark(it.MISSION, problem)
+        if problem:
+            self.ap.commander.notify(WARNING, f"{problem}: mission marked infeasible")
+        else:
+            self.ap.commander.notify(INFO, "mission feasible again")
 
     def set_current(self, seq: int, reset_jumps: bool = False) -> Answer:
         """MISSION_SET_CURRENT: MISSION_CURRENT is broadcast on success (with the next telemetry),
@@ -72,6 +97,7 @@ class MissionService:
         """Messages for every peer (retries, MISSION_ITEM_REACHED, MISSION_CURRENT on a change) and
         refusals to report (a cancelled upload)."""
         out: list[Any] = []
+        self.check_feasible()
         answer = self.transfer.tick(now_us)
         out.extend(answer.replies)
         ex = self.ap.mission

@@ -59,6 +59,15 @@ END_HOLD, END_RTL, END_LAND = 0, 1, 2
 Vec3 = tuple[float, float, float]
 
 
+class Handover(str, Enum):
+    """The mode the executor hands the vehicle to (:meth:`MissionExecutor.take_mode_request`); a
+    ``str`` so it also compares equal to its value ("rtl", "land", "hold")."""
+
+    RTL = "rtl"                  # a NAV_RETURN_TO_LAUNCH item, MIS_END_ACT 1
+    LAND = "land"                # MIS_END_ACT 2
+    HOLD = "hold"                # the mission can no longer be flown (cleared, not feasible): hold here
+
+
 class Phase(Enum):
     START = "start the current item"
     CLIMB = "take off before a position item"
@@ -109,26 +118,55 @@ class MissionExecutor:
         self._climb_down = NAN
         self._announce = False
         self._texts: list[str] = []
-        self._mode_request: str | None = None
+        self._mode_request: Handover | None = None
+        self._problem = ""               # why the stored mission cannot be flown (the store's mark)
+        self._stop = False               # hold where the vehicle is at the next update
 
     # -- the mission -------------------------------------------------------------------------
     @property
     def valid(self) -> bool:
-        """A mission to fly is stored (also one stored since the last iteration)."""
-        return bool(self.store.items(it.MISSION))
+        """A mission to fly is stored (also one stored since the last iteration) and feasible."""
+        return not self.unflyable
+
+    @property
+    def unflyable(self) -> str:
+        """Why the stored mission cannot be flown ("" when it can): none stored, or not feasible."""
+        plan = self.store.plan(it.MISSION)
+        return "no mission stored" if not plan.items else plan.problem
 
     def sync(self, armed: bool) -> None:
-        """Once per iteration: take a newly stored mission; rewind a finished one once disarmed."""
-        revision = self.store.revision[it.MISSION]
+        """Once per iteration: take a newly stored mission (in flight: flown from its current item
+        at once, as PX4) or its feasibility; rewind a finished one once disarmed. In AUTO.MISSION,
+        a mission cleared or no longer feasible is handed over to HOLD (PX4: "no valid mission
+        available, loitering")."""
+        revision, plan = self.store.revision[it.MISSION], self.store.plan(it.MISSION)
+        problem = plan.problem if plan.items else ""
         if revision != self._revision:
             self._revision = revision
-            plan = self.store.plan(it.MISSION)
             self.items = plan.items
-            self._rewind(plan.current)
+            # no item flagged current: PX4 keeps the index (within the new mission)
+            self._rewind(plan.current if plan.current is not None else min(self.current, max(len(self.items) - 1, 0)))
             if self.items:
                 self._texts.append(f"mission: {len(self.items)} items loaded")
+            elif self.active:
+                self._hand_over_to_hold(armed, "mission cleared")
         elif self.finished and not armed:
             self._rewind(0)
+        if problem != self._problem:
+            self._problem = problem
+            if problem and self.active:
+                self._hand_over_to_hold(armed, "mission not feasible")
+            elif not problem and plan.items:
+                self._announce = self.active
+
+    def _hand_over_to_hold(self, armed: bool, why: str) -> None:
+        """The mission can no longer be flown while in AUTO.MISSION: hold where the vehicle is."""
+        self._phase = Phase.START
+        if not armed:
+            return
+        self._stop = True
+        self._mode_request = Handover.HOLD
+        self._texts.append(f"{why}: no valid mission, holding")
 
     def _rewind(self, current: int) -> None:
         self._set_current(current)
@@ -174,8 +212,8 @@ class MissionExecutor:
         texts, self._texts = self._texts, []
         return texts
 
-    def take_mode_request(self) -> str | None:
-        """"rtl" or "land" once, when the mission hands the vehicle to that mode."""
+    def take_mode_request(self) -> Handover | None:
+        """RTL, LAND or HOLD once, when the mission hands the vehicle to that mode."""
         request, self._mode_request = self._mode_request, None
         return request
 
@@ -193,7 +231,10 @@ class MissionExecutor:
     # -- every iteration in AUTO.MISSION -----------------------------------------------------
     def update(self, ctx: Context) -> NavOutput:
         s = ctx.state
-        if not ctx.armed or not self.items:
+        if self._stop:                    # the mission was taken away: brake and hold here
+            self._stop = False
+            self.nav.loiter(s)
+        if not ctx.armed or not self.items or self._problem:
             self._phase = Phase.START if self.items and not self.finished else self._phase
             if self.nav.task is not Task.LOITER:
                 self.nav.loiter(s)
@@ -282,7 +323,7 @@ class MissionExecutor:
             return self._complete(ctx, report=False)
         if cmd == it.RETURN_TO_LAUNCH:        # not reported reached (PX4; MAVSDK counts on it): handed over
             self._texts.append(f"mission: item {self.current} (NAV_RETURN_TO_LAUNCH): returning to launch")
-            self._finish(ctx, "rtl")
+            self._finish(ctx, Handover.RTL)
             return False
         north, east, down = ctx.locate(item)
         self._yaw = math.radians(item.param4) if cmd != it.LOITER_TIME and math.isfinite(item.param4) else NAN
@@ -359,17 +400,17 @@ class MissionExecutor:
         self._phase = Phase.START
         return True
 
-    def _finish(self, ctx: Context, handover: str | None) -> None:
+    def _finish(self, ctx: Context, handover: Handover | None) -> None:
         self.finished = True
         self._phase = Phase.DONE
         action = int(self.params["MIS_END_ACT"])
         if handover is None and not ctx.landed:
-            handover = {END_RTL: "rtl", END_LAND: "land"}.get(action)
+            handover = {END_RTL: Handover.RTL, END_LAND: Handover.LAND}.get(action)
             if handover is None:                # hold where the last item left it
                 self.nav.loiter(ctx.state, self._target if all(map(math.isfinite, self._target)) else None,
                                 self._yaw)
         self._mode_request = handover
-        self._texts.append("mission finished" + (f": {handover.upper()}" if handover else
+        self._texts.append("mission finished" + (f": {handover.value.upper()}" if handover else
                                                  ", landed" if ctx.landed else ", holding"))
 
 

@@ -19,7 +19,8 @@ TYPES = (it.MISSION, it.FENCE, it.RALLY)
 
 class Plan(NamedTuple):
     items: tuple[MissionItem, ...] = ()
-    current: int = 0               # the item flagged current in the upload (0 if none)
+    current: int | None = 0        # the item flagged current in the upload (None: none flagged)
+    problem: str = ""              # why the plan cannot be flown now ("": feasible; see validation.check_feasible)
 
 
 EMPTY = Plan()
@@ -38,13 +39,23 @@ class MissionStore:
     def items(self, mission_type: int) -> tuple[MissionItem, ...]:
         return self._plans[mission_type].items
 
-    def replace(self, mission_type: int, items: Sequence[MissionItem], current: int = 0) -> Plan:
-        """Store ``items`` as the new plan of ``mission_type`` in one step (the old one is dropped)."""
-        plan = Plan(tuple(items), current if 0 <= current < len(items) else 0)
+    def replace(self, mission_type: int, items: Sequence[MissionItem], current: int | None = 0) -> Plan:
+        """Store ``items`` as the new plan of ``mission_type`` in one step (the old one is dropped);
+        ``current`` None: no item flagged current (the executor keeps its index, as PX4)."""
+        plan = Plan(tuple(items), None if current is None else current if 0 <= current < len(items) else 0)
         self._plans[mission_type] = plan
         self.revision[mission_type] += 1
         self.changes += 1
         return plan
+
+    def mark(self, mission_type: int, problem: str) -> None:
+        """Record why the stored plan cannot be flown now ("": it can), e.g. a fence uploaded after
+        the mission puts one of its waypoints outside. The items and the revision stay; ``changes``
+        tells the readers to look."""
+        plan = self._plans[mission_type]
+        if plan.problem != problem:
+            self._plans[mission_type] = plan._replace(problem=problem)
+            self.changes += 1
 
     def clear(self, mission_type: int) -> None:
         """Drop a type's plan (MAV_MISSION_TYPE_ALL: every type)."""

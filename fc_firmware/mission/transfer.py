@@ -6,8 +6,10 @@ rally), as PX4 answers it:
 * **Upload** (GCS ``MISSION_COUNT``): the vehicle requests item 0, 1, ... with
   ``MISSION_REQUEST_INT`` and checks each ``MISSION_ITEM_INT`` (or legacy ``MISSION_ITEM``) as it
   arrives (:mod:`.validation`). The items are kept aside; only after the last one (and the
-  whole-plan check) does the new plan replace the stored one (:mod:`.storage`), and
-  ``MISSION_ACK(ACCEPTED)`` goes out. A refused item ends the upload at once with its
+  whole-plan checks; for a mission also its feasibility against the stored fence and the
+  GF_MAX_* limits, :func:`.validation.check_feasible`, refused with ``MAV_MISSION_ERROR``)
+  does the new plan replace the stored one (:mod:`.storage`), and ``MISSION_ACK(ACCEPTED)``
+  goes out. A refused item ends the upload at once with its
   ``MAV_MISSION_RESULT``; the stored plan is untouched. An item out of sequence (a duplicate, one
   from the future) is dropped and the expected one requested again (the spec: recoverable, not
   an error). A request not answered within :data:`ITEM_TIMEOUT_US` (250 ms) is sent again, at most
@@ -177,9 +179,11 @@ class MissionTransfer:
         if up.expected < up.count:
             return Answer([self._request(up)])
         rejected = validation.check_plan(up.items, up.mission_type)
+        if rejected is None and up.mission_type == it.MISSION:
+            rejected = validation.check_feasible(up.items, self.store.items(it.FENCE), self._limits())
         if rejected:
             return self._abort(up, rejected)
-        self.store.replace(up.mission_type, up.items, up.current or 0)
+        self.store.replace(up.mission_type, up.items, up.current)
         self.upload = None
         self.completed += 1
         self._last_upload = (who, up.mission_type, up.count)

@@ -23,6 +23,14 @@ MAV_MISSION_INVALID_PARAM7     altitude not finite, or a flown height outside
 MAV_MISSION_NO_SPACE           more items than the type holds (MAX_ITEMS)
 =============================  =================================================================
 
+Once every item is in, the mission as a whole must be feasible (:func:`check_feasible`, PX4's
+mission feasibility check of the geofence): every point it flies to inside the stored fence's
+inclusion zones and outside its exclusion zones, every flown height within GF_MAX_VER_DIST and
+every point within GF_MAX_HOR_DIST of home; else ``MAV_MISSION_ERROR`` and the stored mission
+is kept. A fence or limit that changes later is checked against the stored mission again (the
+mission service); an infeasible mission is marked (:meth:`.storage.MissionStore.mark`) and not
+flown.
+
 Parameters a command does not use are not checked (PX4 ignores them too; MAVSDK sends NaN in
 them). Latitude and longitude both 0 mean "where the vehicle is" for the take-off, land and
 loiter items and are not range-checked.
@@ -34,6 +42,7 @@ from typing import NamedTuple, Sequence
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fc_firmware import geofence
 from fc_firmware.mission import items as it
 from fc_firmware.mission.items import MissionItem
 from simlink.geo import GeoPoint, to_local
@@ -51,6 +60,7 @@ MAX_HEIGHT_M = 500.0          # ... and at most this high (GF_MAX_VER_DIST lower
 MAX_DISTANCE_M = 10_000.0     # farthest point from home (GF_MAX_HOR_DIST lower when set)
 HERE_COMMANDS = frozenset({it.TAKEOFF, it.LAND, it.LOITER_TIME, it.LOITER_UNLIM, it.WAYPOINT})
 POLYGONS = frozenset({it.POLYGON_INCLUSION, it.POLYGON_EXCLUSION})
+PLACED = frozenset({it.WAYPOINT, it.LOITER_UNLIM, it.LOITER_TIME, it.LAND})  # latitude, longitude flown
 FLOWN = frozenset({it.WAYPOINT, it.LOITER_UNLIM, it.LOITER_TIME, it.TAKEOFF})     # the altitude is flown
 
 
@@ -241,3 +251,32 @@ def _height(item: MissionItem, home: GeoPoint | None) -> float | None:
     if item.relative:
         return item.z
     return None if home is None else item.z - home.alt_m
+
+
+def check_feasible(mission: Sequence[MissionItem], fence: Sequence[MissionItem], limits: Limits) -> Rejection | None:
+    """None if the vehicle may fly ``mission`` with the (validated) ``fence`` plan and ``limits``,
+    else why not (the first item that leaves the fence). Without home nothing can be placed: None.
+
+    A take-off's latitude and longitude are not flown (it climbs where the vehicle is), nor those
+    of an item at lat, lon 0; their height is still checked."""
+    home = limits.home
+    if home is None:
+        return None
+
+    def to_ne(lat_deg: float, lon_deg: float) -> geofence.NE:
+        north, east, _ = to_local(home, GeoPoint(lat_deg, lon_deg, home.alt_m))
+        return north, east
+
+    zones = geofence.zones_of(fence, to_ne)
+    for seq, item in enumerate(mission):
+        if item.command not in PLACED and item.command not in FLOWN:
+            continue
+        height = _height(item, home) if item.command in FLOWN else 0.0
+        placed = item.command in PLACED and not item.here
+        north, east = to_ne(item.lat_deg, item.lon_deg) if placed else (0.0, 0.0)
+        why = geofence.violation(zones if placed else (), (north, east, -(height or 0.0)), (0.0, 0.0, 0.0),
+                                 limits.max_distance_m, limits.max_height_m)
+        if why is not None:
+            name = it.COMMAND_NAMES.get(item.command, f"command {item.command}")
+            return Rejection(M.MAV_MISSION_ERROR, f"mission item {seq} ({name}) not feasible: {why}")
+    return None
