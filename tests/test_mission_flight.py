@@ -179,3 +179,57 @@ def test_the_log_keeps_the_stored_plan_and_the_track_figure_draws_it_over_the_fl
     drawn = list(zip(line.get_ydata(), line.get_xdata()))             # (the take-off item has no position)
     assert np.allclose(np.array(drawn, dtype=float), np.array(planned), atol=0.02)   # degE7 on the wire: ~1 cm
     plt.close(fig)
+
+
+# -- the mission taken away in flight ---------------------------------------------------------------
+CLEAR_SCENARIO = """
+[scenario]
+name = "clear"
+duration_s = 30.0
+[plant]
+ground_z_m = 0.0
+[[firmware.schedule]]
+t_s = 0.5
+command = "mission"
+[[mission.items]]
+command = "takeoff"
+altitude_m = 4.0
+[[mission.items]]
+command = "waypoint"
+target_m = [200.0, 0.0, -4.0]
+"""
+
+
+def test_mission_clear_all_mid_leg_holds_where_the_vehicle_is_within_one_iteration(tmp_path):
+    """MISSION_CLEAR_ALL through the vehicle's MAVLink protocol while flying to a far waypoint:
+    AUTO.MISSION hands over to HOLD in the next iteration, says so, and the vehicle stops within
+    its braking distance instead of flying on to the deleted waypoint (PX4: loiter, reported)."""
+    from pymavlink.dialects.v20 import common as M
+    scenario = tmp_path / "clear.toml"
+    scenario.write_text(CLEAR_SCENARIO)
+    log = tmp_path / "clear.tlog"
+    flight = engine.InProcessFlight(scenario, str(log), progress_s=1000.0)
+    gcs, rx = M.MAVLink(None, srcSystem=255, srcComponent=190), M.MAVLink(None)
+    clear = rx.decode(bytearray(M.MAVLink_mission_clear_all_message(1, 1, M.MAV_MISSION_TYPE_ALL).pack(gcs)))
+    cleared_us = None
+    try:
+        while not flight.done:
+            flight.command(flight.firmware(flight.sample()))
+            flight.step()
+            if cleared_us is None and flight.fw.ap.state.position_m[0] > 30.0:
+                cleared_us = flight.sim.time_us
+                acks = [r.msg for r in flight.fw.gcs.handle(clear, cleared_us) if r.msg.get_type() == "MISSION_ACK"]
+                assert [a.type for a in acks] == [M.MAV_MISSION_ACCEPTED]
+    finally:
+        flight.fw.close()
+    assert cleared_us is not None, "the leg to the far waypoint was never flown"
+    d = read_log(log)
+    k = int(np.searchsorted(d.t, cleared_us / 1e6))         # the first iteration after the clear
+    assert d["nav_state"][k - 1] == MODE_MISSION and d["nav_state"][k] == MODE_HOLD
+    texts = [s.text for s in d.statustexts if s.time_us >= cleared_us]
+    assert any("no valid mission, holding" in t for t in texts), texts
+    v, a, j = math.hypot(d["vn_m_s"][k], d["ve_m_s"][k]), P["MPC_ACC_HOR"], P["MPC_JERK_MAX"]
+    assert v > 2.0                                          # it was under way when the mission went
+    north = d["north_m"]
+    assert north[k:].max() < north[k] + v * v / (2.0 * a) + v * a / (2.0 * j) + 1.0    # braked, not flown on
+    assert abs(north[-1] - north[k]) < 0.5                  # and held where the mission went
