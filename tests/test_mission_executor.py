@@ -7,7 +7,7 @@ import pytest
 
 from fc_firmware.control.position import State
 from fc_firmware.mission import items as it
-from fc_firmware.mission.executor import Context, MissionExecutor, item_position
+from fc_firmware.mission.executor import Context, Handover, MissionExecutor, item_position
 from fc_firmware.mission.storage import MissionStore
 from fc_firmware.navigator import Navigator, Task
 from fc_firmware.param_table import make_param_table
@@ -242,3 +242,46 @@ def test_an_empty_store_or_a_disarmed_vehicle_flies_nothing():
     s = State((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
     out = ex.update(Context(s, True, False, 0, 0.0, lambda item: (0.0, 0.0, 0.0)))
     assert out.task is Task.IDLE and not ex.valid and ex.state == "no_mission"
+
+
+def test_the_mission_cleared_in_flight_hands_over_to_hold_where_the_vehicle_is():
+    f = Flight([takeoff(), waypoint(200.0, 0.0, 5.0)]).run(60.0, until=lambda f: f.v.pos[0] > 30.0)
+    assert f.ex.current == 1 and f.requests == []
+    f.store.clear(it.MISSION)
+    f.ex.sync(True)
+    here = tuple(f.v.pos)
+    f.run(5.0)
+    assert f.requests == ["hold"] and f.requests[0] is Handover.HOLD
+    assert any("mission cleared: no valid mission, holding" in t for t in f.texts)
+    assert f.nav.task is Task.LOITER and f.nav.target_m == pytest.approx(here)     # not the deleted waypoint
+    assert f.v.pos == pytest.approx(list(here)) and f.ex.state == "no_mission" and not f.ex.valid
+
+
+def test_a_mission_marked_infeasible_in_flight_holds_and_is_not_valid_until_feasible_again():
+    f = Flight([takeoff(), waypoint(200.0, 0.0, 5.0)]).run(60.0, until=lambda f: f.v.pos[0] > 30.0)
+    f.store.mark(it.MISSION, "mission item 1 (NAV_WAYPOINT) not feasible: outside the inclusion circle of 20 m")
+    f.ex.sync(True)
+    here = tuple(f.v.pos)
+    f.run(5.0)
+    assert f.requests == ["hold"] and any("mission not feasible: no valid mission, holding" in t for t in f.texts)
+    assert f.v.pos == pytest.approx(list(here)) and not f.ex.valid and "outside the inclusion" in f.ex.unflyable
+    f.store.mark(it.MISSION, "")
+    f.ex.sync(True)
+    assert f.ex.valid and f.ex.unflyable == ""
+    f.run(120.0, until=lambda f: f.ex.finished)            # flown on again once in AUTO.MISSION
+    assert f.order == [0, 1]
+
+
+def test_a_new_mission_without_a_current_item_keeps_the_index_within_it_as_px4():
+    f = Flight([takeoff(), waypoint(30.0, 0.0, 5.0), waypoint(30.0, 30.0, 5.0)]).run(
+        60.0, until=lambda f: f.ex.current == 2)
+    f.store.replace(it.MISSION, [takeoff(), waypoint(0.0, 20.0, 6.0), waypoint(10.0, 20.0, 6.0),
+                                 land(10.0, 20.0)], current=None)
+    f.ex.sync(True)
+    assert f.ex.current == 2                               # kept
+    f.store.replace(it.MISSION, [waypoint(0.0, 10.0, 6.0)], current=None)
+    f.ex.sync(True)
+    assert f.ex.current == 0                               # within the new mission
+    before = len(f.order)
+    f.run(30.0, until=lambda f: f.ex.finished)
+    assert f.order[before:] == [0] and f.requests == []
