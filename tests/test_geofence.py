@@ -100,3 +100,24 @@ def test_exclusion_polygon():
     fence.zones = (zone,)
     assert fence.violation((5.0, 5.0, -5.0), (0.0, 0.0, 0.0)) == "inside the exclusion polygon of 4 vertices"
     assert fence.violation((15.0, 5.0, -5.0), (0.0, 0.0, 0.0)) is None
+
+
+@pytest.mark.parametrize("inclusion,here,allowed", [(True, (5.0, 0.0, 0.0), True), (True, (40.0, 0.0, 0.0), False),
+                                                    (False, (5.0, 0.0, 0.0), False),
+                                                    (False, (40.0, 0.0, 0.0), True)])
+def test_arming_is_refused_outside_an_inclusion_or_inside_an_exclusion_zone(inclusion, here, allowed):
+    fence, _ = monitor(GF_ACTION=2)
+    fence.zones = (Zone(inclusion, center=(0.0, 0.0), radius_m=20.0),)
+    verdict = fence.arming_check(here, here)                 # home: where it arms
+    assert verdict.accepted == allowed
+    if not allowed:
+        kind = "outside the inclusion" if inclusion else "inside the exclusion"
+        assert verdict.reason == f"arm: vehicle outside the geofence ({kind} circle of 20 m)"
+
+
+def test_arming_outside_the_fence_is_allowed_with_gf_action_0_and_without_a_fence():
+    fence, _ = monitor(GF_ACTION=0)
+    fence.zones = (Zone(True, center=(0.0, 0.0), radius_m=20.0),)
+    assert fence.arming_check((40.0, 0.0, 0.0), (40.0, 0.0, 0.0)).accepted
+    bare, _ = monitor(GF_ACTION=2)
+    assert bare.arming_check((4000.0, 0.0, 0.0), (4000.0, 0.0, 0.0)).accepted

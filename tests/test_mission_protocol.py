@@ -356,6 +356,56 @@ def test_mission_start_and_the_mode_need_a_mission():
     assert g.fc.armed and g.commander.nav_mode == (4 | 4 << 8) and g.ap.mission.current == 1
 
 
+def fence_circle(radius_m: float) -> it.MissionItem:
+    return waypoint(0.0, 0.0, 0.0, command=it.CIRCLE_INCLUSION)._replace(param1=radius_m, z=0.0)
+
+
+def start(gcs) -> int:
+    return [m.result for m in gcs.send(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0,
+                                                                      0, 0, 0)) if m.get_type() == "COMMAND_ACK"][0]
+
+
+def test_a_mission_leaving_the_fence_is_refused_at_upload_and_the_stored_one_stays():
+    g = vehicle()
+    gcs = Gcs(g)
+    inside = [waypoint(0.0, 0.0, 5.0, command=it.TAKEOFF), waypoint(10.0, 0.0, 5.0)]
+    assert gcs.upload([fence_circle(20.0)], it.FENCE)[0] == M.MAV_MISSION_ACCEPTED
+    assert gcs.upload(inside)[0] == M.MAV_MISSION_ACCEPTED
+    result, seen = gcs.upload(inside + [waypoint(220.0, 0.0, 5.0)])
+    assert result == M.MAV_MISSION_ERROR
+    assert texts(seen) == ["mission item 2 (NAV_WAYPOINT) not feasible: outside the inclusion circle of 20 m: "
+                           "upload refused, stored mission kept"]
+    assert gcs.stored() == as_tuples(inside)
+
+
+def test_a_fence_that_puts_the_stored_mission_outside_marks_it_infeasible_and_mission_start_is_refused():
+    g = vehicle()
+    gcs = Gcs(g)
+    mission = [waypoint(0.0, 0.0, 5.0, command=it.TAKEOFF), waypoint(50.0, 0.0, 5.0)]
+    assert gcs.upload(mission)[0] == M.MAV_MISSION_ACCEPTED
+    assert gcs.upload([fence_circle(20.0)], it.FENCE)[0] == M.MAV_MISSION_ACCEPTED      # PX4: the fence is taken
+    said = texts(g.telemetry(gcs.now_us))
+    assert "mission item 1 (NAV_WAYPOINT) not feasible: outside the inclusion circle of 20 m: mission marked " \
+           "infeasible" in said
+    assert start(gcs) == M.MAV_RESULT_TEMPORARILY_REJECTED and not g.fc.armed      # until the fence changes
+    assert g.ap.mission.unflyable.startswith("mission item 1 (NAV_WAYPOINT) not feasible")
+    assert gcs.stored() == as_tuples(mission)                                          # kept, only not flown
+    gcs.send(M.MAVLink_mission_clear_all_message(1, 1, it.FENCE))
+    assert "mission feasible again" in texts(g.telemetry(gcs.now_us))
+    assert not g.fc.armed
+    assert start(gcs) == M.MAV_RESULT_ACCEPTED and g.fc.armed
+
+
+def test_a_limit_lowered_after_the_upload_makes_the_stored_mission_infeasible():
+    g = vehicle()
+    gcs = Gcs(g)
+    assert gcs.upload([waypoint(0.0, 0.0, 25.0, command=it.TAKEOFF)])[0] == M.MAV_MISSION_ACCEPTED
+    g.ap.params.update({"GF_MAX_VER_DIST": 20.0})
+    said = texts(g.telemetry(gcs.now_us) + g.telemetry(gcs.now_us))      # checked, then said (the next call)
+    assert any("NAV_TAKEOFF) not feasible: 25.0 m above home, more than GF_MAX_VER_DIST 20 m" in t for t in said)
+    assert start(gcs) == M.MAV_RESULT_TEMPORARILY_REJECTED and not g.fc.armed
+
+
 # -- fuzz ----------------------------------------------------------------------------------------
 def fuzz_message(rng: random.Random):
     """A mission message that cannot complete an upload: wrong counts, sequence numbers out of
