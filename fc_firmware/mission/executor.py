@@ -31,6 +31,13 @@ vehicle is. After the last item the mission is finished: MIS_END_ACT 0 holds at 
 in AUTO.MISSION (PX4's behaviour), 1 returns to launch, 2 lands; a mission that ended on the
 ground stays there, and once the vehicle is disarmed it starts again at item 0 (PX4). Every
 completed item is reported (MISSION_ITEM_REACHED, and a STATUSTEXT for the position items).
+
+A mission stored in flight is flown at once from its current item (flagged in the upload, else
+the index kept within the new mission, as PX4). A mission cleared, or marked not feasible by the
+mission service (:meth:`MissionStore.mark`), while in AUTO.MISSION is no longer flown: the vehicle
+holds where it is and the executor hands it over to HOLD (:class:`Handover`; PX4: "no valid
+mission available, loitering"), and it is not :attr:`MissionExecutor.valid` (AUTO.MISSION refused)
+until a feasible one is stored.
 """
 from __future__ import annotations
 
