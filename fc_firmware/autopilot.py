@@ -96,12 +96,13 @@ class Autopilot:
                          self.inside_fence(self.state.position_m))
 
     def inside_fence(self, position_m: tuple[float, float, float]) -> bool:
-        """Is ``position_m`` (NED) inside the geofence (every zone and distance limit)?"""
+        """Is ``position_m`` (NED) inside the geofence as enforced (every zone and distance limit,
+        GF_ACTION not 0)? Arming there, or a goto to it, is allowed."""
         fence = self.fence
         if not fence.active:
             return True
         home = self.home or Home(0.0, 0.0, 0.0, 0.0)
-        return fence.violation(position_m, (home.north_m, home.east_m, home.down_m)) is None
+        return fence.arming_check(position_m, (home.north_m, home.east_m, home.down_m)).accepted
 
     def arm(self) -> Verdict:
         verdict = self.commander.may_arm(self.situation())
@@ -276,7 +277,8 @@ class Autopilot:
             self.commander.notify(INFO, text)
         handover = m.take_mode_request()
         if handover is not None:
-            self.commander.navigator_mode(MODE_RTL if handover == "rtl" else MODE_LAND, self.situation())
+            self.commander.navigator_mode({"rtl": MODE_RTL, "hold": MODE_HOLD}.get(handover, MODE_LAND),
+                                          self.situation())
         return nav
 
     def _locate(self, item: mission_items.MissionItem) -> tuple[float, float, float]:
