@@ -151,7 +151,7 @@ class Autopilot:
         arming first on the ground (PX4)."""
         m = self.mission
         if not m.valid:
-            return Verdict(False, "mission start: no mission stored")
+            return Verdict(False, f"mission start: {m.unflyable}")
         m.sync(self.fc.armed)                     # a mission stored since the last iteration
         if first is not None and not m.set_current(first):
             return Verdict(False, f"mission start: no item {first} (the mission has {len(m.items)})")

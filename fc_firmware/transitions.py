@@ -115,7 +115,7 @@ RULES: tuple[Rule, ...] = (
          "ALTCTL holds a height"),
     Rule(frozenset({MODE_ALTCTL}), FAILSAFE_ONLY, "no height estimate", lambda s, r: not s.z_valid, MODE_STABILIZED,
          "without a height the paper's height loop (STABILIZED, on the vertical rate) flies"),
-    Rule(frozenset({MODE_MISSION}), OPERATOR_OR_NAVIGATOR, "no mission stored",
+    Rule(frozenset({MODE_MISSION}), OPERATOR_OR_NAVIGATOR, "no feasible mission stored",
          lambda s, r: not s.mission_ok, REFUSE, "nothing to fly"),
 )
 

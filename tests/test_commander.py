@@ -44,7 +44,7 @@ def test_px4_mode_encoding():
 def test_offboard_needs_a_fresh_stream_and_unknown_modes_are_refused():
     c = commander()
     assert c.request_mode(MODE_OFFBOARD, 0, FLYING) == (False, "OFFBOARD: no setpoint stream")
-    assert c.request_mode(mode_key(4, 4), 0, FLYING) == (False, "AUTO.MISSION: no mission stored")
+    assert c.request_mode(mode_key(4, 4), 0, FLYING) == (False, "AUTO.MISSION: no feasible mission stored")
     assert c.request_mode(mode_key(4, 7), 0, FLYING) == (False, "unsupported mode")     # AUTO.FOLLOW_TARGET
     c.offboard.accept(TILT, 0, "test")
     assert not c.request_mode(MODE_OFFBOARD, round(1.5 * S), FLYING).accepted  # older than SP_LOSS_T = 1 s

@@ -229,3 +229,29 @@ def test_mission_mode_is_refused_on_the_ground_from_the_navigator():
     d = c.navigator_mode(MODE_RTL, Situation(armed=True, landed=True, plant_ok=True))
     assert not d.accepted and c.nav_mode != MODE_RTL
     assert MODE_MISSION != c.nav_mode
+
+
+LAND_THEN_WAYPOINT = LAND_THEN_RTL.replace('''command = "rtl"''', '''command = "waypoint"
+target_m = [10.0, 0.0, -3.0]''').replace('"land_then_rtl"', '"land_then_waypoint"')
+
+
+def test_a_mission_waypoint_after_its_landing_does_not_take_off_again(tmp_path):
+    """Only a take-off item flies on after the mission's own touchdown (a waypoint ends the mission)."""
+    d = fly(tmp_path, LAND_THEN_WAYPOINT, "land_then_waypoint")
+    up = np.nonzero(-np.asarray(d["z_m"]) > 0.3)[0]
+    assert up.size and np.all(np.diff(up) == 1), "airborne once only"
+    assert np.hypot(d["north_m"], d["east_m"]).max() < 1.0
+    assert d["armed"][-1] == 0.0
+    assert any("after the landing needs a take-off item first" in s.text for s in d.statustexts)
+
+
+LAND_THEN_TAKEOFF = LAND_THEN_RTL.replace('''command = "rtl"''', '''command = "takeoff"
+altitude_m = 3.0
+[[mission.items]]
+command = "land"''').replace('"land_then_rtl"', '"land_then_takeoff"')
+
+
+def test_a_take_off_item_after_the_landing_flies_on(tmp_path):
+    d = fly(tmp_path, LAND_THEN_TAKEOFF, "land_then_takeoff")
+    up = np.nonzero(-np.asarray(d["z_m"]) > 0.3)[0]
+    assert up.size and np.count_nonzero(np.diff(up) > 1) == 1, "two flights: the take-off item flew again"

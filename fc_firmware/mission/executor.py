@@ -125,6 +125,8 @@ class MissionExecutor:
         self._climb_down = NAN
         self._announce = False
         self._texts: list[str] = []
+        self._flying = False             # airborne since the mission was (re)started
+        self._touched_down = False       # landed since, by the mission: only a take-off item flies on
         self._mode_request: Handover | None = None
         self._problem = ""               # why the stored mission cannot be flown (the store's mark)
         self._stop = False               # hold where the vehicle is at the next update
@@ -205,6 +207,7 @@ class MissionExecutor:
     def activate(self, on: bool) -> None:
         """Entering (``on``) or leaving AUTO.MISSION; leaving pauses at the current item."""
         if on and not self.active:
+            self._flying = self._touched_down = False      # the operator started (or resumed) it
             if self.finished:
                 self._rewind(0)
             self._phase = Phase.START
@@ -251,6 +254,10 @@ class MissionExecutor:
             self._texts.append(f"mission {'resumed' if self.started else 'started'} at item {self.current} "
                                f"of {len(self.items)}")
             self.started = True
+        if not ctx.landed:
+            self._flying = True
+        elif self._flying:                # a touchdown in this mission (its LAND item, or the ground)
+            self._flying, self._touched_down = False, True
         for _ in range(MAX_STEPS):
             if not self._step(ctx):
                 break
@@ -343,7 +350,14 @@ class MissionExecutor:
             return False
         self._target = (north, east, down)
         climb_to = min(down, ctx.home_down_m - p["MIS_TAKEOFF_ALT"])     # at least MIS_TAKEOFF_ALT up
+        if ctx.landed and self._touched_down and cmd != it.TAKEOFF:
+            # landed by the mission itself: only a take-off item flies on (never airborne again unasked)
+            self._texts.append(f"mission: item {self.current} ({it.COMMAND_NAMES.get(cmd, cmd)}) after the landing needs a "
+                               f"take-off item first: the mission ends")
+            self._finish(ctx, None)
+            return False
         if ctx.landed:
+            self._touched_down = False
             self._climb_down = climb_to
             self._phase = Phase.TAKEOFF if cmd == it.TAKEOFF else Phase.CLIMB
             self.nav.takeoff(s, ctx.home_down_m, ctx.home_down_m - climb_to)
