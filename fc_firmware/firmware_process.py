@@ -61,7 +61,7 @@ class FirmwareProcess:
         self.clock = TimeBase()
         self.system_id = 1 + args.instance
         self.gcs = GroundStationProtocol(ap, system_id=self.system_id)
-        self.links = GcsLinks(self.gcs, log)
+        self.links = GcsLinks(self.gcs, log, self._log_message)
         if args.gcs:
             self.links.open(args.bind, [("gcs", args.gcs_port, args.gcs_remote), ("api", args.api_port, args.api_remote)],
                             self.system_id, args.signing_key)
@@ -205,6 +205,11 @@ class FirmwareProcess:
             self._progress(t_us, out)
         self.stats.iterations += 1
         self.send_telemetry(t_us)
+
+    def _log_message(self, t_us: int, msg) -> None:
+        """A command received or an ack sent, into the onboard log (docs/telemetry.md)."""
+        if self.flog is not None:
+            self.flog.message(max(t_us, 0), msg)
 
     def _log_plans(self, t_us: int) -> None:
         """The newly stored plans into the log (with the origin they are placed about), for plots."""

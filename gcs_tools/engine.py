@@ -27,7 +27,7 @@ from fc_firmware.config import ConfigError
 from fc_firmware.firmware_process import FirmwareProcess
 from fc_firmware.params import ParamError
 from fc_firmware.flightlog import ARRAYS, CONTROL_ARRAY
-from gcs_tools.logread import FlightData, LoggedPlan, StatusText
+from gcs_tools.logread import COMMAND_TYPES, FlightData, LoggedMessage, LoggedPlan, StatusText
 from simlink.framing import statustext
 from simlink.process import logger, quiet_gc
 from simlink.wire import through_wire
@@ -96,6 +96,7 @@ class MemoryLog:
         self.statustexts: list[StatusText] = []
         self.plans: list[LoggedPlan] = []
         self.origin: tuple[float, float, float] | None = None
+        self.commands: list[LoggedMessage] = []
 
     def record(self, time_us: int, *arrays: tuple[float, ...] | None) -> None:
         """One iteration: the arrays in the order of ``FlightLog.record`` (control, adapt, nav, ...)."""
@@ -111,7 +112,8 @@ class MemoryLog:
         self.statustexts.append(StatusText(time_us, severity, "".join(chunks)))
 
     def message(self, time_us: int, msg) -> None:
-        """Another message of the log (the stored plans and their origin), kept as read_log keeps it."""
+        """Another message of the log (the stored plans and their origin, commands and acks), kept as
+        read_log keeps it."""
         m = through_wire(msg)
         kind = m.get_type()
         if kind == "MISSION_COUNT":
@@ -120,6 +122,8 @@ class MemoryLog:
             self.plans[-1].items.append(m)
         elif kind == "GPS_GLOBAL_ORIGIN":
             self.origin = (m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3)
+        elif kind in COMMAND_TYPES:
+            self.commands.append(LoggedMessage(time_us, m))
 
     def flush(self) -> None:
         pass
@@ -137,7 +141,7 @@ class MemoryLog:
             arr = np.array(rows, dtype=np.float32).astype(np.float64).reshape(-1, len(fields))
             columns.update({name: arr[:, i] for i, name in enumerate(fields)})
         return FlightData(np.array(self.time_us, dtype=np.int64), columns, list(self.events), list(self.statustexts),
-                          list(self.plans), self.origin)
+                          list(self.plans), self.origin, list(self.commands))
 
 
 class InProcessFlight:

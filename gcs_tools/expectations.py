@@ -31,6 +31,7 @@ from fc_firmware.flightlog import ARRAYS
 from fc_firmware.records import ADAPT_FIELDS, ESTIMATION_FIELDS
 from sitl_plant.scenario import Scenario, ScenarioError
 
+from gcs_tools import safety
 from gcs_tools.logread import FlightData
 
 
@@ -99,10 +100,13 @@ class Expectation(NamedTuple):
     text: str = ""                   # event: a substring of the STATUSTEXT
     regex: str = ""                  # ... or a regular expression (re.search)
     flags: tuple[str, ...] = ()      # saturated_samples: the limit-flag columns
+    safety: safety.SafetyConfig | None = None   # safety: the flight's config (name: the invariant's key)
 
     @property
     def description(self) -> str:
         """``#3 max(roll_rad) [deg] in 1.2..5 s``: what is measured (the report's expectation column)."""
+        if self.metric == SAFETY:
+            return f"safety: {safety.INVARIANTS[self.name].title}"
         signal = self.column + (f" - {self.minus}" if self.minus else "")
         u = f" {self.unit}" if self.unit not in ("", "1") else ""
         if self.metric in VALUE_METRICS:
@@ -155,9 +159,10 @@ class Result(NamedTuple):
 VALUE_METRICS = ("max_abs", "rms", "mean", "final", "min", "max")
 STEP_METRICS = ("overshoot_pct", "settling_time_s")
 EVENT_METRICS = ("event", "no_event")
+SAFETY = "safety"                # the built-in invariants (gcs_tools.safety); a table only turns them off
 METRICS = VALUE_METRICS + STEP_METRICS + ("converged_within_s",) + EVENT_METRICS + (
-    "saturated_samples", "missed_samples")
-MEASURED_UNITS = {"overshoot_pct": "%", "settling_time_s": "s", "converged_within_s": "s",
+    "saturated_samples", "missed_samples", SAFETY)
+MEASURED_UNITS = {SAFETY: "violations", "overshoot_pct": "%", "settling_time_s": "s", "converged_within_s": "s",
                   "event": "events", "no_event": "events", "saturated_samples": "samples", "missed_samples": "samples"}
 COMMON_KEYS = ("metric", "name", "t_s", "min", "max")
 METRIC_KEYS: dict[str, tuple[str, ...]] = {
@@ -169,6 +174,7 @@ METRIC_KEYS: dict[str, tuple[str, ...]] = {
     "no_event": ("text", "regex"),
     "saturated_samples": ("column",),
     "missed_samples": (),
+    SAFETY: ("off", "reason"),
 }
 _DIFFERENCE = re.compile(r"^\s*(\w+)\s*-\s*(\w+)\s*$")
 
@@ -209,8 +215,45 @@ class _Table:
 
 
 def for_scenario(sc: Scenario, duration_s: float | None = None) -> tuple[Expectation, ...]:
-    """The scenario's checked expectations, for a flight of ``duration_s`` (default: the scenario's)."""
-    return parse(sc.expect, sc.path, sc.duration_s if duration_s is None else duration_s, sc.sample_period_us)
+    """The scenario's checked expectations, for a flight of ``duration_s`` (default: the scenario's),
+    then the built-in safety invariants (:func:`safety_expectations`)."""
+    duration_s = sc.duration_s if duration_s is None else duration_s
+    return parse(sc.expect, sc.path, duration_s, sc.sample_period_us) + safety_expectations(sc, duration_s)
+
+
+def safety_expectations(sc: Scenario, duration_s: float | None = None) -> tuple[Expectation, ...]:
+    """One expectation per invariant of :data:`gcs_tools.safety.INVARIANTS`, over the whole flight:
+    0 violations. An invariant the scenario turns off (``[[expect]] metric = "safety"``, ``off``,
+    ``reason``) is reported as not checked, with the reason."""
+    duration_us = round((sc.duration_s if duration_s is None else duration_s) * 1e6)
+    off = safety_off(sc.expect, sc.path)
+    cfg = safety.config_for(sc)
+    return tuple(Expectation(0, SAFETY, key, "", "", "", 1.0, 0, duration_us, None, 0.0, safety=cfg,
+                             text=off.get(key, "")) for key in safety.INVARIANTS)
+
+
+def safety_off(raw: Any, path: str) -> dict[str, str]:
+    """The invariants the scenario's ``metric = "safety"`` tables turn off, with their reasons."""
+    out: dict[str, str] = {}
+    for i, table in enumerate(raw if isinstance(raw, (list, tuple)) else (), 1):
+        if isinstance(table, dict) and table.get("metric") == SAFETY:
+            out.update(_safety_table(_Table(path, i, table)))
+    return out
+
+
+def _safety_table(tb: _Table) -> dict[str, str]:
+    for key in tb.raw:
+        if key not in ("metric",) + METRIC_KEYS[SAFETY]:
+            raise ExpectationError(f"{tb.where} unknown key {key!r} for metric safety; allowed: metric, off, reason")
+    off = tb.raw.get("off")
+    keys = ", ".join(safety.INVARIANTS)
+    if not isinstance(off, list) or not off or any(k not in safety.INVARIANTS for k in off):
+        raise (tb.error("off", f"expected a list of invariants to turn off, of: {keys}") if "off" in tb.raw else
+               ExpectationError(f"{tb.where}: missing key 'off' (the invariants to turn off, of: {keys})"))
+    reason = tb.string("reason").strip()
+    if not reason:
+        raise ExpectationError(f"{tb.where}: missing key 'reason' (why the flight may break these invariants)")
+    return {k: reason for k in off}
 
 
 def parse(raw: Any, path: str, duration_s: float, period_us: int) -> tuple[Expectation, ...]:
@@ -222,6 +265,9 @@ def parse(raw: Any, path: str, duration_s: float, period_us: int) -> tuple[Expec
     for i, table in enumerate(raw, 1):
         if not isinstance(table, dict):
             raise ExpectationError(f"{path}: [expect #{i}] must be a table ([[expect]])")
+        if table.get("metric") == SAFETY:
+            _safety_table(_Table(path, i, table))      # checked here; it only turns invariants off
+            continue
         out.append(_parse_one(_Table(path, i, table), i, duration_s, period_us))
     return tuple(out)
 
@@ -548,6 +594,19 @@ def _events(e: Expectation, data: FlightData, period_us: int) -> tuple[float, st
     return float(len(hits)), detail
 
 
+def _safety(e: Expectation, data: FlightData, period_us: int) -> tuple[float, str]:
+    """The invariant ``e.name`` on the whole flight: its violations, the first few in the reason."""
+    if e.text:
+        return 0.0, f"not checked: {e.text}"
+    assert e.safety is not None
+    found = safety.INVARIANTS[e.name].check(data, e.safety)
+    shown = "; ".join(str(v) for v in found[:SAFETY_SHOWN])
+    return float(len(found)), shown + (f"; and {len(found) - SAFETY_SHOWN} more" if len(found) > SAFETY_SHOWN else "")
+
+
+SAFETY_SHOWN = 3                     # violations named in a result's reason
+
+
 def _saturated(e: Expectation, data: FlightData, period_us: int) -> tuple[float, str]:
     m = _mask(e, data)
     sat = np.zeros(int(np.count_nonzero(m)), dtype=bool)
@@ -579,6 +638,7 @@ _MEASURE: dict[str, Callable[[Expectation, FlightData, int], tuple[float, str]]]
     **{m: _events for m in EVENT_METRICS},
     "saturated_samples": _saturated,
     "missed_samples": _missed,
+    SAFETY: _safety,
 }
 assert set(_MEASURE) == set(METRICS) == set(METRIC_KEYS)
 assert all(column_unit(c) in CONVERSIONS for c in COLUMNS)

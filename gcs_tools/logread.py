@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from typing import Callable, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
@@ -24,6 +24,16 @@ class LoggedPlan(NamedTuple):
     items: list
 
 
+class LoggedMessage(NamedTuple):
+    """A command the vehicle received (COMMAND_LONG, COMMAND_INT, SET_MODE) or a COMMAND_ACK it sent."""
+
+    time_us: int
+    msg: Any
+
+
+COMMAND_TYPES = ["COMMAND_LONG", "COMMAND_INT", "SET_MODE", "COMMAND_ACK"]
+
+
 class StatusText(NamedTuple):
     """One STATUSTEXT event, its MAVLink 2 chunks joined (see :func:`read_log`)."""
 
@@ -40,6 +50,7 @@ class FlightData:
     statustexts: list[StatusText] = field(default_factory=list)
     plans: list[LoggedPlan] = field(default_factory=list)     # every plan stored, in order
     origin: tuple[float, float, float] | None = None          # lat, lon [deg], alt [m]: the plans' local origin
+    commands: list[LoggedMessage] = field(default_factory=list)  # commands received, acks sent, in order
 
     @property
     def t(self) -> np.ndarray:
@@ -70,10 +81,11 @@ def read_log(path: str, progress: Callable[[int], None] | None = None) -> Flight
     open_text: tuple[int, int] | None = None      # (id, chunk_seq) of a full chunk that a next one may continue
     plans: list[LoggedPlan] = []
     origin: tuple[float, float, float] | None = None
+    commands: list[LoggedMessage] = []
     try:
         while True:
             m = conn.recv_match(type=["DEBUG_FLOAT_ARRAY", "STATUSTEXT", "MISSION_COUNT", "MISSION_ITEM_INT",
-                                      "GPS_GLOBAL_ORIGIN"])
+                                      "GPS_GLOBAL_ORIGIN", *COMMAND_TYPES])
             if m is None:
                 break
             kind = m.get_type()
@@ -84,6 +96,8 @@ def read_log(path: str, progress: Callable[[int], None] | None = None) -> Flight
                     plans[-1].items.append(m)
             elif kind == "GPS_GLOBAL_ORIGIN":
                 origin = (m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3)
+            elif kind in COMMAND_TYPES:
+                commands.append(LoggedMessage(int(round(m._timestamp * 1e6)), m))
             elif kind == "STATUSTEXT":
                 time_us = int(round(m._timestamp * 1e6))
                 events.append((time_us, m.text))
@@ -109,4 +123,4 @@ def read_log(path: str, progress: Callable[[int], None] | None = None) -> Flight
             continue
         arr = np.array(rows[array_id][:n], dtype=float).reshape(-1, len(fields))
         columns.update({name: arr[:, i] for i, name in enumerate(fields)})
-    return FlightData(np.array(times[CONTROL_ARRAY][:n], dtype=np.int64), columns, events, texts, plans, origin)
+    return FlightData(np.array(times[CONTROL_ARRAY][:n], dtype=np.int64), columns, events, texts, plans, origin, commands)

@@ -15,16 +15,19 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fc_firmware.loop_stats import report_due
 from fc_firmware.mavlink import signing
 from fc_firmware.mavlink.link import UdpLink
-from fc_firmware.mavlink.protocol import GroundStationProtocol
+from fc_firmware.mavlink.protocol import GroundStationProtocol, addressed_to
 
 BUDGET = 256                                   # datagrams drained per link and call
 SETPOINT_MESSAGES = ("SET_ATTITUDE_TARGET", "MANUAL_CONTROL")
+LOGGED_COMMANDS = ("COMMAND_LONG", "COMMAND_INT", "SET_MODE")   # into the onboard log, with the acks sent
 UNSIGNED_REPORT_EVERY = 100
 
 
 class GcsLinks:
-    def __init__(self, protocol: GroundStationProtocol, log: Callable[[str], None]) -> None:
+    def __init__(self, protocol: GroundStationProtocol, log: Callable[[str], None],
+                 record: Callable[[int, object], None] | None = None) -> None:
         self.protocol = protocol
+        self._record = record                      # (time_us, msg) into the onboard log
         self.links: list[UdpLink] = []
         self.faults = 0
         self.setpoint_read_ns: int | None = None    # when the first setpoint since the last take() was read
@@ -47,12 +50,17 @@ class GcsLinks:
             for m, addr in gl.poll(BUDGET):
                 if self.setpoint_read_ns is None and m.get_type() in SETPOINT_MESSAGES:
                     self.setpoint_read_ns = time.perf_counter_ns()
+                if self._record is not None and m.get_type() in LOGGED_COMMANDS \
+                        and addressed_to(m, g.system_id, g.component_id):
+                    self._record(now_us, m)
                 try:
                     replies = g.handle(m, now_us)
                 except Exception as exc:     # a protocol fault must never take the flight loop down
                     self._fault(f"{m.get_type()}: {exc!r}")
                     continue
                 for r in replies:
+                    if self._record is not None and r.msg.get_type() == "COMMAND_ACK":
+                        self._record(now_us, r.msg)
                     if r.to_sender:
                         gl.send(r.msg, addr)
                     else:
