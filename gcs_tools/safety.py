@@ -98,6 +98,10 @@ def height_m(data: FlightData, cfg: SafetyConfig) -> np.ndarray:
     return cfg.ground_below_start_m - (down - down[0])
 
 
+def _where(height: float) -> str:
+    return "in free space" if math.isinf(height) else f"at {height:.2f} m above the ground"
+
+
 def _mode(v: float) -> str:
     return MODE_NAMES_PX4.get(int(v), f"mode {int(v)}") if math.isfinite(v) else "no mode"
 
@@ -258,8 +262,8 @@ def thrust_floor(data: FlightData, cfg: SafetyConfig) -> list[Violation]:
         k = start + int(np.argmin(data["u1_ach_n"][start:stop]))
         u = data["u1_ach_n"][k]
         out.append(Violation("thrust", int(data.time_us[start]), (
-            f"achieved thrust {u:.2f} N = {u / cfg.hover_thrust_n:.2f} x hover ({cfg.hover_thrust_n:.2f} N) at "
-            f"{h[k]:.2f} m above the ground ({_mode(data['nav_state'][k])}), below {THRUST_FLOOR:g} x hover "
+            f"achieved thrust {u:.2f} N = {u / cfg.hover_thrust_n:.2f} x hover ({cfg.hover_thrust_n:.2f} N) "
+            f"{_where(h[k])} ({_mode(data['nav_state'][k])}), below {THRUST_FLOOR:g} x hover "
             f"for {(data.time_us[stop - 1] - data.time_us[start]) / 1e6:.2f} s; lowest at {data.time_us[k] / 1e6:.2f} s")))
     return out
 
@@ -274,8 +278,7 @@ def no_disarm_in_air(data: FlightData, cfg: SafetyConfig) -> list[Violation]:
     for k in np.flatnonzero(~armed[1:] & armed[:-1]) + 1:
         if h[k - 1] <= AIR_HEIGHT_M or np.any((forced > tus[k - 1]) & (forced <= tus[k])):
             continue
-        height = "in free space" if math.isinf(h[k - 1]) else f"{h[k - 1]:.2f} m above the ground"
-        out.append(Violation("disarm", int(tus[k]), f"disarmed in the air ({height}, landed_state "
+        out.append(Violation("disarm", int(tus[k]), f"disarmed in the air ({_where(h[k - 1])}, landed_state "
                              f"{int(data['landed_state'][k - 1])}, {_mode(data['nav_state'][k - 1])}) "
                              f"without a forced disarm or flight termination"))
     return out

@@ -1,9 +1,11 @@
 """Shared fixtures: run scenarios through the real processes (lockstep, free loopback ports)."""
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
+from typing import Sequence
 
 import pytest
 
@@ -41,15 +43,51 @@ def flown(tmp_path_factory):
             log = base / f"{name}-{len(cache)}.tlog"
             res = run_sitl(SCENARIOS / f"{name}.toml", log, "--no-expect", *extra)   # judged by the tests
             assert res.returncode == 0, f"run {name} failed:\n{res.stderr[-3000:]}"
+            from gcs_tools.logread import read_log
+            assert_safe(SCENARIOS / f"{name}.toml", read_log(str(log)), extra)   # every test flight is safe
             cache[key] = log
         return cache[key]
 
     return fly
 
 
+def safety_config(scenario_file: Path, extra: Sequence[str] = ()):
+    """The safety monitor's config of a flight of ``scenario_file`` with the command line's ``extra``
+    (its ``--param NAME=VALUE`` count)."""
+    from gcs_tools import safety
+    from sitl_plant import scenario
+
+    sc = scenario.load(scenario_file)
+    params = {k.strip().upper(): float(v) for flag, item in zip(extra, extra[1:]) if flag == "--param"
+              for k, v in [item.split("=", 1)]}
+    if params:
+        firmware = dict(sc.firmware)
+        firmware["params"] = {**firmware.get("params", {}), **params}
+        sc = dataclasses.replace(sc, firmware=firmware)
+    return safety.config_for(sc)
+
+
+def assert_safe(scenario_file: Path, data, extra: Sequence[str] = ()) -> None:
+    """The flight-safety monitor (gcs_tools.safety) finds nothing in the flight's log contents ``data``."""
+    from gcs_tools import safety
+
+    violations = safety.monitor(data, safety_config(scenario_file, extra))
+    assert not violations, f"{scenario_file.name}: safety violations:\n" + "\n".join(
+        f"{v.invariant}: {v}" for v in violations)
+
+
+def monitor_violations(scenario_file: Path, only: Sequence[str] | None = None, params: Sequence[str] = ()):
+    """Fly ``scenario_file`` in process (log in memory) and return the safety monitor's violations."""
+    from gcs_tools import engine, safety
+
+    _, data = engine.fly_to_memory(scenario_file, params)
+    extra = [a for p in params for a in ("--param", p)]
+    return safety.monitor(data, safety_config(scenario_file, extra), only)
+
+
 def judge_shipped(name: str, log: Path):
-    """The shipped scenario's [[expect]] tables evaluated on ``log`` (the engine ``quadsitl check``
-    uses); prints the results and asserts every one passed. Returns the report."""
+    """The shipped scenario's [[expect]] tables and the built-in safety invariants evaluated on ``log``
+    (the engine ``quadsitl check`` uses); prints the results and asserts every one passed. Returns the report."""
     from gcs_tools import expectations, report
     from sitl_plant import scenario
 
