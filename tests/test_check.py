@@ -14,6 +14,7 @@ from fc_firmware.flightlog import FlightLog
 from fc_firmware.records import ADAPT_FIELDS, CONTROL_FIELDS
 from gcs_tools import check as check_mod
 from gcs_tools import report
+from gcs_tools import safety
 from gcs_tools.logread import read_log
 
 STEP = '''[scenario]
@@ -71,12 +72,14 @@ def test_check_folder_one_passing_one_failing(tmp_path):
 
     root = ET.parse(junit).getroot()
     assert root.tag == "testsuites"
-    assert (root.get("tests"), root.get("failures"), root.get("errors")) == ("6", "1", "0")
+    n_safety = len(safety.INVARIANTS)                          # the built-in invariants, after the file's 2
+    assert (root.get("tests"), root.get("failures"), root.get("errors")) == (str(2 * (3 + n_safety)), "1", "0")
     suites = {s.get("name"): s for s in root.findall("testsuite")}
     assert list(suites) == ["ok", "over"]                      # input order (sorted files)
     for name, suite in suites.items():
         cases = suite.findall("testcase")
-        assert [c.get("name") for c in cases][0] == "flight" and len(cases) == int(suite.get("tests")) == 3
+        assert [c.get("name") for c in cases][0] == "flight" and len(cases) == int(suite.get("tests")) == 3 + n_safety
+        assert [c.get("name") for c in cases][3:] == [f"safety: {i.title}" for i in safety.INVARIANTS.values()]
         assert all(c.get("classname") == f"quadsitl.{name}" and float(c.get("time")) >= 0 for c in cases)
         assert float(suite.get("time")) > 0 and suite.get("errors") == "0"
     assert suites["ok"].get("failures") == "0" and not suites["ok"].findall(".//failure")
@@ -84,7 +87,7 @@ def test_check_folder_one_passing_one_failing(tmp_path):
     assert f"measured {measured['over']:.4g} %" in failure.get("message") and "bound <= 5 %" in failure.get("message")
 
     data = json.loads(js.read_text())
-    assert data["passed"] is False and data["summary"]["failed"] == 1 and data["summary"]["passed"] == 3
+    assert data["passed"] is False and data["summary"]["failed"] == 1 and data["summary"]["passed"] == 3 + 2 * n_safety
     by_name = {s["name"]: s for s in data["scenarios"]}
     assert by_name["ok"]["passed"] and not by_name["over"]["passed"]
     for name in ("ok", "over"):
@@ -94,7 +97,8 @@ def test_check_folder_one_passing_one_failing(tmp_path):
         assert by_name[name]["expectations"][1]["measured"] == 1.0   # armed, once
     # the table and the summary
     assert "over" in res.stdout and "FAIL: above the maximum 5" in res.stdout
-    assert "FAIL: 2 scenario(s) (1 failed), 4 expectation(s): 3 passed, 1 failed" in res.stdout
+    assert (f"FAIL: 2 scenario(s) (1 failed), {4 + 2 * n_safety} expectation(s): {3 + 2 * n_safety} passed, 1 failed"
+            in res.stdout)
 
     # the default engine (in-process): the same logs byte for byte, the same verdicts
     out2, js2 = tmp_path / "logs2", tmp_path / "report2.json"
@@ -121,7 +125,8 @@ def test_run_judges_its_flight_and_no_expect_turns_it_off(tmp_path):
     res = run_sitl(tmp_path / "sc" / "over.toml", tmp_path / "c.tlog", "--inprocess")
     assert res.returncode == 1 and "#1 overshoot_pct" in res.stdout and "FAIL" in res.stdout, res.stderr
     res = run_sitl(tmp_path / "sc" / "ok.toml", tmp_path / "d.tlog", "--inprocess")
-    assert res.returncode == 0 and "PASS: 1 scenario(s) (0 failed), 2 expectation(s): 2 passed" in res.stdout
+    n = 2 + len(safety.INVARIANTS)
+    assert res.returncode == 0 and f"PASS: 1 scenario(s) (0 failed), {n} expectation(s): {n} passed" in res.stdout
 
 
 def test_bad_input_exits_2_before_flying(tmp_path):
@@ -181,7 +186,8 @@ def test_crash_timeout_missing_and_short_logs_are_failed_cases_with_reasons(tmp_
         reasons[flyer.__name__] = rep.error
         tree = report.junit([rep])
         root = ET.fromstring(ET.tostring(tree.getroot()))
-        assert (root.get("failures"), root.get("errors")) == ("0", "3")   # the flight and its 2 expectations
+        # the flight, its 2 expectations and the built-in invariants
+        assert (root.get("failures"), root.get("errors")) == ("0", str(3 + len(safety.INVARIANTS)))
         flight = root.find("testsuite/testcase[@name='flight']/error")
         assert flight is not None and flight.get("message") == rep.error
     assert "killed by SIGKILL" in reasons["crashing"] and "error: boom" in reasons["crashing"]
@@ -191,8 +197,9 @@ def test_crash_timeout_missing_and_short_logs_are_failed_cases_with_reasons(tmp_
     write_log(item.log, 200)                                  # a stale full log must not count
     (rep,) = check_mod.check([item], check_mod.judged(silent), jobs=1, timeout_s=30.0, progress=lambda line: None)
     assert rep.error.startswith("no log written at")
-    assert report.summary([rep]).startswith("FAIL: 1 scenario(s) (1 failed), 2 expectation(s): 0 passed, 0 failed, "
-                                            "2 not evaluated; 1 flight(s) failed")
+    n = 2 + len(safety.INVARIANTS)
+    assert report.summary([rep]).startswith(f"FAIL: 1 scenario(s) (1 failed), {n} expectation(s): 0 passed, 0 failed, "
+                                            f"{n} not evaluated; 1 flight(s) failed")
 
 
 def test_check_of_the_shipped_scenarios_is_the_paper_as_a_ci_gate(tmp_path):

@@ -10,6 +10,7 @@ from scipy.optimize import brentq
 from fc_firmware.config import load_firmware_table
 from fc_firmware.param_table import make_param_table
 from gcs_tools import expectations as ex
+from gcs_tools import safety
 from gcs_tools import run as run_mod
 from gcs_tools.logread import FlightData, StatusText
 from sitl_plant import scenario as scenario_mod
@@ -313,7 +314,9 @@ def test_shipped_scenarios_carry_expectations_the_firmware_ignores():
     for name in scenario_mod.shipped():
         path = scenario_mod.resolve(name)
         sc = run_mod.validate(path)
-        assert bool(ex.for_scenario(sc)) == (name not in NO_EXPECTATIONS), name
+        own = [e for e in ex.for_scenario(sc) if e.metric != ex.SAFETY]
+        assert bool(own) == (name not in NO_EXPECTATIONS), name
+        assert [e.name for e in ex.for_scenario(sc) if e.metric == ex.SAFETY] == list(safety.INVARIANTS)   # built in
         load_firmware_table(make_param_table(), str(path))     # the firmware reads the same file
 
 
