@@ -19,18 +19,21 @@ import os
 import pytest
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
-from hypothesis.stateful import RuleBasedStateMachine, invariant, precondition, rule
+from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, precondition, rule
 from pymavlink.dialects.v20 import common as M
 
 from fc_firmware.mission import items as it
 from fc_firmware.modes import MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_POSCTL, MODE_RTL, MODE_STABILIZED
+from fc_firmware.mavlink.gcs_links import LOGGED_COMMANDS
 from gcs_tools import safety
 from gcs_tools.engine import InProcessFlight, MemoryLog
+from sitl_plant import scenario as scenario_mod
 from simlink.geo import to_global
 
 from conftest import ROOT
 
 SCENARIO = ROOT / "tests" / "data" / "stateful_ground.toml"   # on the ground at PX4's SITL home, the truth flown
+SAFETY = safety.config_for(scenario_mod.load(SCENARIO))
 STATEFUL_EXAMPLES = int(os.environ.get("QUADSITL_STATEFUL_EXAMPLES", "200"))
 STEPS = 10                        # requests per sequence
 FENCE_RADIUS_M = 30.0
@@ -61,7 +64,13 @@ class Vehicle:
 
     def send(self, msg) -> list:
         m = self.rx.decode(bytearray(msg.pack(self.mav)))
+        logged = m.get_type() in LOGGED_COMMANDS       # into the onboard log as the firmware's links log them
+        if logged:
+            self.memory.message(self.now_us, m)
         replies = [self.rx.decode(bytearray(r.msg.pack(self.mav))) for r in self.flight.fw.gcs.handle(m, self.now_us)]
+        for r in replies:
+            if logged and r.get_type() == "COMMAND_ACK":
+                self.memory.message(self.now_us, r)
         if m.get_type() in ("COMMAND_LONG", "COMMAND_INT"):
             self.commands += 1
             got = [r for r in replies if r.get_type() == "COMMAND_ACK"]
@@ -104,15 +113,35 @@ class Vehicle:
         raise AssertionError("upload did not end")
 
 
+TALLY = {"sequences": 0, "steps": 0, "commands": 0, "flown_s": 0.0, "airborne_s": 0.0}
+
+
 class GroundStationSession(RuleBasedStateMachine):
     """One vehicle, one ground station, ``STEPS`` random requests at random times."""
 
     def __init__(self) -> None:
         super().__init__()
         self.v = Vehicle()
+        TALLY["sequences"] += 1
 
-    # -- time ----------------------------------------------------------------------------------
-    @rule(seconds=st.sampled_from((0.1, 0.3, 1.0, 2.0, 4.0)))
+    def teardown(self):
+        d = self.v.memory.data()
+        TALLY["commands"] += self.v.commands
+        TALLY["flown_s"] += self.v.now_us / 1e6
+        TALLY["airborne_s"] += float(((d["landed_state"] != 1) & (d["armed"] > 0.5)).sum()) * 0.01
+
+    # -- the start, and time --------------------------------------------------------------------
+    @initialize(start=st.sampled_from(("air", "ground", "air with a fence")), height_m=st.floats(2.0, 10.0))
+    def start(self, start, height_m):
+        """Most sessions start in the air (arm, take off, settle), where most can go wrong."""
+        if start == "air with a fence":
+            self.upload_fence(inclusion=True)
+        if start != "ground":
+            self.arm()
+            self.takeoff(height_m)
+            self.v.iterate(round((2.0 + height_m) * 100))
+
+    @rule(seconds=st.sampled_from((1.0, 0.3, 3.0, 6.0)))
     def wait(self, seconds):
         self.v.iterate(round(seconds * 100))
 
@@ -205,16 +234,22 @@ class GroundStationSession(RuleBasedStateMachine):
     # -- after every step ----------------------------------------------------------------------
     @invariant()
     def safe(self):
+        TALLY["steps"] += 1
         assert not self.v.bad_acks, self.v.bad_acks
-        violations = safety.check(self.v.memory.data())
+        violations = safety.monitor(self.v.memory.data(), SAFETY)
         assert not violations, "\n".join(str(v) for v in violations)
 
 
 def run_sessions(examples: int) -> None:
+    for key in TALLY:
+        TALLY[key] = 0
     GroundStationSession.TestCase.settings = settings(
         max_examples=examples, stateful_step_count=STEPS, deadline=None, derandomize=True,
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much], print_blob=True)
     GroundStationSession.TestCase().runTest()
+    print(f"stateful: {TALLY['sequences']} sequences, {TALLY['steps']} steps, {TALLY['commands']} commands, "
+          f"{TALLY['flown_s']:.0f} s flown ({TALLY['airborne_s']:.0f} s in the air)")
+    assert TALLY["sequences"] >= examples
 
 
 def test_random_ground_station_sessions_stay_safe():
