@@ -1,4 +1,4 @@
-"""The attitude estimator against the plant's true attitude (issue #12's numbers), and its parts
+"""The attitude estimator against the plant's true attitude (the estimation accuracy requirements), and its parts
 against independent computations (scipy's rotations, the plant's RK4 integration)."""
 import math
 

@@ -1,4 +1,4 @@
-"""Issue #12's numbers in closed loop: the firmware flying on its onboard estimate (EST_SOURCE 1) in
+"""The estimation accuracy requirements in closed loop: the firmware flying on its onboard estimate (EST_SOURCE 1) in
 the plant, with the plant's own sensor models, judged against the plant's truth.
 
 Flights are lockstep in the in-process engine (the same log, byte for byte, as two processes: one

@@ -1,4 +1,4 @@
-"""The position estimator against the plant's truth (issue #12's numbers): hover height, horizontal
+"""The position estimator against the plant's truth (the estimation accuracy requirements): hover height, horizontal
 position and velocity with a delayed noisy GPS, the delay compensation, outlier rejection, sensor
 loss; and its parts against independent computations (a time-varying Kalman filter, a replay)."""
 import math
