@@ -29,3 +29,13 @@ def test_docs_stand_alone():
         text = d.read_text()
         outside = "shared" + "/"             # the project's design notes live outside the repository
         assert outside not in text, d.name
+
+
+def test_the_product_is_described_not_the_tracker():
+    """Docs, code, scenarios and tests say what the product does, never which tracker entry asked
+    for it (the CHANGELOG may)."""
+    tracker = re.compile(r"\b" + "is" + r"sue #?\d+", re.IGNORECASE)
+    files = [p for pattern in ("**/*.py", "**/*.md", "**/*.toml") for p in ROOT.glob(pattern)
+             if p.name != "CHANGELOG.md" and ".git" not in p.parts and "build" not in p.parts]
+    found = [(str(p.relative_to(ROOT)), m.group(0)) for p in files for m in tracker.finditer(p.read_text(errors="replace"))]
+    assert not found
