@@ -45,7 +45,7 @@ from typing import Any
 from simlink import airframe as airframe_mod
 from sitl_plant import sensors as sensors_mod
 from sitl_plant.model import PlantParams
-from sitl_plant.schema import Key, ScenarioError, check_table
+from sitl_plant.schema import Key, ScenarioError, check_table, vector
 
 
 def shipped_dir() -> Path:
@@ -76,6 +76,7 @@ _PLANT_RANGES = {  # name: (lo, hi)
     "jx_kg_m2": (1e-5, 10.0), "jy_kg_m2": (1e-5, 10.0), "jz_kg_m2": (1e-5, 10.0), "jr_kg_m2": (0.0, 1.0),
     "drag_d_nms2": (1e-12, 1.0), "thrust_b_ns2": (1e-10, 1.0), "gravity_m_s2": (0.0, 100.0),
     "omega_max_rad_s": (1.0, 1e5), "motor_tau_s": (0.0, 1.0),
+    "rotor_drag_kd_n_s2_m": (0.0, 1.0), "rotor_drag_kz_n_s2_m": (0.0, 1.0),
 }
 #: the airframe's values, overridden by any of the keys above (the plant flies these; the firmware's
 #: parameters keep the airframe's, as a design that does not know the plant exactly)
@@ -85,7 +86,12 @@ PLANT_KEYS = [Key("airframe", str, choices=tuple(airframe_mod.AIRFRAMES),
     Key("sample_period_us", int, 100, 1_000_000, desc="sample period T of plant and firmware loop"),
     Key("substeps", int, 1, 1000, desc="RK4 steps per sample period"),
     Key("ground_z_m", float, -1e6, 1e6, desc="NED height of a flat ground (default: none, free space)"),
+    Key("body_drag_quad_n_s2_m2", float, 0.0, 100.0, length=3, desc="body drag quadratic in airspeed, body x y z"),
+    Key("body_drag_lin_n_s_m", float, 0.0, 100.0, length=3, desc="body drag linear in airspeed, body x y z"),
+    Key("sample_delay_samples", int, 0, 1000, desc="transport delay plant -> firmware: samples measured N earlier"),
+    Key("answer_delay_samples", int, 0, 1000, desc="transport delay firmware -> plant: answers applied N samples late"),
 ]
+LINK_DELAY_KEYS = ("sample_delay_samples", "answer_delay_samples")
 SCENARIO_KEYS = [Key("name", str), Key("duration_s", float, 1e-3, 1e7), Key("seed", int, 0, 2**63 - 1),
                  Key("description", str)]
 INITIAL_KEYS = [Key("roll_deg", float, -180, 180), Key("pitch_deg", float, -90, 90), Key("yaw_deg", float, -180, 180),
@@ -141,6 +147,8 @@ class Scenario:
     sample_period_us: int = 10_000
     substeps: int = 2
     ground_z_m: float | None = None
+    sample_delay_samples: int = 0     # plant -> firmware transport delay [samples]
+    answer_delay_samples: int = 0     # firmware -> plant transport delay [samples]
     initial: dict[str, Any] = field(default_factory=dict)
     sensors: dict[str, Any] = field(default_factory=dict)
     events: tuple[Event, ...] = ()
@@ -191,8 +199,9 @@ def parse(data: dict[str, Any], path: str = "<scenario>") -> Scenario:
     period_us = pl.pop("sample_period_us", 10_000)
     substeps = pl.pop("substeps", 2)
     ground = pl.pop("ground_z_m", None)
+    delays = {k: int(pl.pop(k)) for k in LINK_DELAY_KEYS if k in pl}
     frame = airframe_mod.get(pl.pop("airframe", airframe_mod.DEFAULT))
-    overrides: dict[str, Any] = {k: float(v) for k, v in pl.items()}
+    overrides: dict[str, Any] = {k: vector(v) if isinstance(v, list) else float(v) for k, v in pl.items()}
     plant = replace(PlantParams.from_airframe(frame), **overrides)
     initial = check_table(path, "initial", data.get("initial", {}), INITIAL_KEYS)
     sensors = check_sensors(path, data.get("sensors", {}))
@@ -222,5 +231,5 @@ def parse(data: dict[str, Any], path: str = "<scenario>") -> Scenario:
         raise ScenarioError(f"{path}: [firmware] must be a table")
     return Scenario(path=path, name=sc.get("name", Path(path).stem), duration_s=float(sc.get("duration_s", 10.0)),
                     seed=int(sc.get("seed", 0)), plant=plant, sample_period_us=int(period_us),
-                    substeps=int(substeps), ground_z_m=None if ground is None else float(ground), initial=initial, sensors=sensors, events=tuple(events),
+                    substeps=int(substeps), ground_z_m=None if ground is None else float(ground), **delays, initial=initial, sensors=sensors, events=tuple(events),
                     firmware=firmware, expect=data.get("expect", ()))

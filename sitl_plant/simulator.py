@@ -6,10 +6,18 @@
 the firmware through :func:`simlink.wire.through_wire` (the values the wire would deliver) and back.
 Scenario events (the plant's and the sensor faults) are applied at the sample time, before the
 sample is measured, and told to the firmware as STATUSTEXT after the sample, so its log shows them.
+
+Transport delays (``[plant] sample_delay_samples``, ``answer_delay_samples``, N >= 0, default 0),
+counted in samples so lockstep stays deterministic: a sample carries what was measured N samples
+earlier, stamped with its own time (the firmware's clock and the lockstep echo are unchanged; the
+first samples repeat the first measurement); the answer to sample k is applied to the step after
+sample k + N (the motors stopped before the first answer arrives), as a peer simulator that
+consumes every answer late does.
 """
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections import deque
+from typing import Generic, NamedTuple, TypeVar
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -20,6 +28,9 @@ from sitl_plant.scenario import PLANT_EVENT_KEYS, Event, EventQueue, Scenario
 from sitl_plant.sensors import Sensors
 from sitl_plant.vehicle import AppliedEvent, Vehicle
 
+T = TypeVar("T")
+STOPPED: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+
 
 class SampleOut(NamedTuple):
     """One sample: the HIL messages (sent in this order), then the event texts."""
@@ -28,6 +39,22 @@ class SampleOut(NamedTuple):
     messages: tuple            # HIL_STATE_QUATERNION, [HIL_GPS when a fix is due,] HIL_SENSOR (hil_link's contract)
     texts: tuple               # STATUSTEXT chunks of the events applied at this sample
     events: tuple[AppliedEvent, ...]
+
+
+class DelayLine(Generic[T]):
+    """A transport delay of ``n`` >= 0 pushes: :meth:`push` returns the value pushed ``n`` pushes
+    earlier (``initial`` for the first ``n``, or, None, the first value pushed)."""
+
+    def __init__(self, n: int, initial: T | None = None) -> None:
+        self.n = n
+        self._line: deque[T] = deque([initial] * n if initial is not None else (), maxlen=n + 1)
+
+    def push(self, value: T) -> T:
+        line = self._line
+        if not line:
+            line.extend([value] * self.n)
+        line.append(value)
+        return line[0]
 
 
 class Simulator:
@@ -40,6 +67,9 @@ class Simulator:
         self._events = EventQueue(sc.events)
         self.check = CommandCheck()
         self.events_applied = 0
+        self._measured: DelayLine | None = DelayLine(sc.sample_delay_samples) if sc.sample_delay_samples else None
+        self._answers: DelayLine[tuple[float, ...]] | None = (
+            DelayLine(sc.answer_delay_samples, STOPPED) if sc.answer_delay_samples else None)
 
     @property
     def time_us(self) -> int:
@@ -57,9 +87,18 @@ class Simulator:
             self.events_applied += 1
             texts += statustext(mavlink2.MAV_SEVERITY_NOTICE, f"plant event: {ev.text}", self.events_applied)
         if not sensors:
-            return SampleOut(t_us, (state_message(t_us, self.sensors.truth.measure(v.x, v.xdot)),), tuple(texts), events)
-        m = self.sensors.measure(t_us, v.x, v.xdot, v.accel_ned_m_s2, v.params.gravity_m_s2, v.gyro_rate_rad_s)
+            truth = self._delayed(self.sensors.truth.measure(v.x, v.xdot))
+            return SampleOut(t_us, (state_message(t_us, truth),), tuple(texts), events)
+        m = self._delayed(self.sensors.measure(t_us, v.x, v.xdot, v.accel_ned_m_s2, v.params.gravity_m_s2,
+                                               v.gyro_rate_rad_s))
+        if m.gps is not None and m.gps.time_us != t_us:         # a delayed fix goes out now
+            m = m._replace(gps=m.gps._replace(time_us=t_us))
         return SampleOut(t_us, sample_messages(t_us, m), tuple(texts), events)
+
+    def _delayed(self, measured: T) -> T:
+        """The measurement this sample carries: ``measured``, or, with a sample delay, the one of
+        ``sample_delay_samples`` samples earlier."""
+        return measured if self._measured is None else self._measured.push(measured)
 
     def _apply(self, ev: Event) -> str:
         if ev.kind in PLANT_EVENT_KEYS:
@@ -71,7 +110,10 @@ class Simulator:
         return self.check.accept(msg)
 
     def step(self) -> None:
-        """Advance one sample period on the last valid command (motors stopped when disarmed)."""
+        """Advance one sample period on the last valid command (motors stopped when disarmed); with
+        an answer delay, on the one ``answer_delay_samples`` steps earlier."""
+        controls = self.check.controls if self.check.armed else STOPPED
+        if self._answers is not None:
+            controls = self._answers.push(controls)
         w_max = self.vehicle.params.omega_max_rad_s
-        omega = [c * w_max for c in self.check.controls] if self.check.armed else [0.0] * 4
-        self.vehicle.step(omega)
+        self.vehicle.step([c * w_max for c in controls])
