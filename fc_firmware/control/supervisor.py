@@ -5,7 +5,11 @@ Trips, per axis, when
   * the raw inertia estimate lies outside [MIAC_J_MIN, MIAC_J_MAX] (MIAC), or projection holds an
     adaptive gain at its bound (MRAC), for longer than SUP_TRIP_S,
   * the tracking error |ref - angle| (MIAC) or model-following error |angle - angle_g| (MRAC)
-    exceeds SUP_ERR_DEG for longer than SUP_TRIP_S.
+    exceeds SUP_ERR_DEG for longer than SUP_TRIP_S, net: each sample over the limit counts up,
+    each sample within it counts down (to 0), so a growing oscillation, whose error crosses
+    back under the limit every half period, trips once it spends more time over the limit than
+    under it (amplitude ~1.4 SUP_ERR_DEG), long before the tilt reaches its limit; a counter
+    restarted at every crossing would let it grow on.
 A trip latches until the mode is set again (ATT_MODE).
 """
 from __future__ import annotations
@@ -43,7 +47,7 @@ class Supervisor:
             return None
         if not finite:
             return "non-finite gains or output"
-        self._err_count = self._err_count + 1 if abs(error_rad) > self.err_max_rad else 0
+        self._err_count = self._err_count + 1 if abs(error_rad) > self.err_max_rad else max(self._err_count - 1, 0)
         self._est_count = 0 if estimate_in_bounds else self._est_count + 1
         if self._err_count > self.trip_samples:
             return f"tracking error {math.degrees(abs(error_rad)):.1f} deg > {math.degrees(self.err_max_rad):.1f} deg"

@@ -51,7 +51,7 @@ class AxisConfig:
                    miac=dict(b0=p["MIAC_B0"] if r == 1.0 else p["MIAC_B0"] * r * r, p0=p["MIAC_P0"],
                              lam=pole_at(p["MIAC_LAMBDA"], r), trace_max=p["MIAC_P_MAX"],
                              u_min_n=p["MIAC_U_MIN"], excitation_s=p["MIAC_EXC_S"], j_min=p["MIAC_J_MIN"],
-                             j_max=p["MIAC_J_MAX"]),
+                             j_max=p["MIAC_J_MAX"], pe_min_n2=p["MIAC_PE_N2"]),
                    mrac=dict(omega_rad_s=p["MRAC_OMEGA"], q=p["MRAC_Q"], gamma=p["MRAC_GAMMA"],
                              sigma=p["MRAC_SIGMA"], project=bool(p["MRAC_PROJ"]), j_max=p["MIAC_J_MAX"],
                              u_max_n=p["ATT_U_MAX"], bias=bool(p["MRAC_BIAS"])),
@@ -98,6 +98,7 @@ class TiltAxis:
         if self.mode == FIXED and self._fixed_gains(cfg) != self.isc.gains:
             self._hand_over(self._fixed_gains(cfg))
         est.u_min_n, est.j_min, est.j_max = cfg.miac["u_min_n"], cfg.miac["j_min"], cfg.miac["j_max"]
+        est.pe_min_n2 = cfg.miac["pe_min_n2"]
         tau = cfg.miac["excitation_s"]
         est.exc_alpha = 1.0 if tau <= 0.0 else 1.0 - math.exp(-cfg.period_s / tau)
         est.rls.lam, est.rls.trace_max = cfg.miac["lam"], cfg.miac["trace_max"]
