@@ -8,7 +8,7 @@ from typing import Sequence
 from simlink.rotation import euler_to_quat
 
 from sitl_plant.integrator import integrate, normalise_quaternion, rk4_step_varying
-from sitl_plant.model import PZ, Q0, Q3, VX, VZ, WX, WZ, PlantParams, STATE_SIZE, derivative, virtual_inputs
+from sitl_plant.model import PZ, Q0, Q3, VX, VZ, WX, WZ, Inputs, PlantParams, STATE_SIZE, derivative, virtual_inputs
 from sitl_plant.motors import Motors
 from sitl_plant.scenario import PLANT_EVENT_KEYS, Event, EventQueue, Scenario
 
@@ -140,7 +140,7 @@ class Vehicle:
         self.time_us += self.period_us
         self.xdot = derivative(self.x, u, self.params, self.torque_nm)
 
-    def _step_motors(self, cmd: Sequence[float]) -> tuple[float, float, float, float, float]:
+    def _step_motors(self, cmd: Sequence[float]) -> Inputs:
         """One period through the motor model: each RK4 sub-step with the rotor speeds at its stage
         times; returns the virtual inputs at the end (for the measured acceleration)."""
         assert self.motors is not None

@@ -63,3 +63,23 @@ def test_frozen_estimator_does_not_move():
     drive(est, 0.02, np.random.default_rng(4).normal(0, 0.5, 200))
     assert est.inertia == pytest.approx(1e-3) and est.rls.updates == 0
     assert math.isfinite(est.excitation_n)
+
+
+def test_persistent_excitation_gate_skips_a_regressor_that_excites_b1_plus_b2_only():
+    """u(k-1) = u(k-2) (a held input, above MIAC_U_MIN): no information on b1 - b2, so once the
+    step's excitation has left the window (MIAC_EXC_S) no update (forgetting would wind the
+    covariance up along b1 - b2); the gate off, the trace winds up to its bound."""
+    est = drive(estimator(pe_min_n2=1e-8), 0.01, [0.5] * 600)
+    updates, trace = est.rls.updates, est.rls.trace
+    drive_on(est, 0.01, [0.5] * 400)
+    assert est.rls.updates == updates and est.rls.trace == trace and est.skipped >= 400
+    wound = drive(estimator(), 0.01, [0.5] * 1000)
+    assert wound.rls.trace == pytest.approx(1000.0)
+    rng = np.random.default_rng(2)
+    assert drive(estimator(pe_min_n2=1e-8), 0.01, rng.normal(0, 0.5, 300)).rls.updates > 250
+
+
+def drive_on(est, J, u_seq):
+    """More held input after :func:`drive` (the state restarts at rest: phi stays 0, y = 0)."""
+    for u in u_seq:
+        est.update(est._phi[0], u, 0)

@@ -59,3 +59,17 @@ def test_mode_request_clears_a_latched_fallback():
     p.set("ATT_MODE", 1)
     fc.step(hover_sample(0))
     assert fc.active_mode == 1 and not fc.fallback
+
+
+def test_supervisor_trips_on_a_growing_oscillation_before_the_tilt_limit():
+    """A tracking error oscillating with a growing amplitude crosses back under the limit every half
+    period: the trip time is counted net, so it falls back while the error is still below 35 deg."""
+    s = Supervisor(True, math.radians(10), 20)          # SUP_ERR_DEG 10, SUP_TRIP_S 0.2 at 100 Hz
+    for k in range(2000):
+        amp_deg = 5.0 * 1.002 ** k                       # 5 deg, growing ~22 %/s
+        err = math.radians(amp_deg * math.sin(2 * math.pi * 2.0 * k * 0.01))   # 2 Hz
+        if s.check(err, True, True) is not None:
+            break
+    else:
+        pytest.fail("no fallback")
+    assert amp_deg < 35.0

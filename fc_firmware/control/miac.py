@@ -14,10 +14,11 @@ controller is then re-synthesised by Ackermann's formula for J_hat every iterati
 Safeguards beyond the paper: updates are skipped while the regressor carries no
 information (the mean |u| over the last MIAC_EXC_S below MIAC_U_MIN: hover without
 excitation, where the input is driven by sensor noise alone and an update would fit the
-noise) or its energy over that window (the mean of psi^T psi, MIAC_PE_N2) is below the
-persistent-excitation threshold (with forgetting, updates on a regressor without excitation wind
-the covariance up in the unexcited direction, and with an unmodelled transport delay they drift
-the estimate), while the input was limited (the model does not hold then), and while the
+noise) or the regressor's energy across its own direction over that window (the mean of
+(u(k-1) - u(k-2))^2, MIAC_PE_N2) is below the persistent-excitation threshold: a regressor
+psi = (u(k-1), u(k-2)) with u(k-1) ~ u(k-2) excites only b1 + b2, and forgetting then winds the
+covariance up along b1 - b2, whose gain lets noise and an unmodelled transport delay drift the
+estimate), while the input was limited (the model does not hold then), and while the
 estimator is frozen; (b1 + b2) is projected so J_hat stays in [J_MIN, J_MAX];
 the RLS covariance trace is bounded.
 """
@@ -35,9 +36,9 @@ PARAMS = ParamGroup("MIAC", [
     Param("MIAC_P_MAX", 1000.0, 1e-6, 1e8, "", "upper bound of the covariance trace (anti wind-up)"),
     Param("MIAC_U_MIN", 0.01, 0.0, 10.0, "N", "excitation gate: update only while the mean |u| exceeds this"),
     Param("MIAC_EXC_S", 0.2, 0.0, 10.0, "s", "time constant of the mean |u| the excitation gate uses"),
-    Param("MIAC_PE_N2", 1e-4, 0.0, 100.0, "N^2",
-          "persistent-excitation gate: update only while the mean regressor energy u(k-1)^2 + u(k-2)^2 "
-          "over MIAC_EXC_S exceeds this (0: off)"),
+    Param("MIAC_PE_N2", 1e-8, 0.0, 100.0, "N^2",
+          "persistent-excitation gate: update only while the mean of (u(k-1) - u(k-2))^2 over MIAC_EXC_S "
+          "exceeds this (0: off)"),
     Param("MIAC_J_MIN", 1e-3, 1e-5, 10.0, "kg m^2", "lower bound of the inertia estimate"),
     Param("MIAC_J_MAX", 1.0, 1e-5, 10.0, "kg m^2", "upper bound of the inertia estimate"),
     Param("MIAC_FREEZE", 0, 0, 1, "", "1: estimator frozen (self-tuning then fixed)", integer=True),
@@ -55,7 +56,7 @@ class InertiaEstimator:
         self.exc_alpha = 1.0 if excitation_s <= 0.0 else 1.0 - math.exp(-period_s / excitation_s)
         self.excitation_n = 0.0      # exponential mean of |u| [N]
         self.pe_min_n2 = pe_min_n2
-        self.energy_n2 = 0.0         # exponential mean of psi^T psi [N^2]
+        self.energy_n2 = 0.0         # exponential mean of (u(k-1) - u(k-2))^2 [N^2]
         self.j_min, self.j_max = j_min, j_max
         self.frozen = False
         self._phi = [0.0, 0.0]       # phi(k-1), phi(k-2)
@@ -102,7 +103,7 @@ class InertiaEstimator:
         self._phi = [phi_rad, self._phi[0]]
         self._samples += 1
         u1, u2 = self._u
-        self.energy_n2 += self.exc_alpha * (u1 * u1 + u2 * u2 - self.energy_n2)
+        self.energy_n2 += self.exc_alpha * ((u1 - u2) * (u1 - u2) - self.energy_n2)
         if not enough_history or self.frozen or hold:
             return False
         if (self.excitation_n < self.u_min_n or self.energy_n2 < self.pe_min_n2 or self._lim[0]
