@@ -88,7 +88,7 @@ POSITION_MODES = (MODE_POSCTL, MODE_TAKEOFF, MODE_HOLD, MODE_RTL, MODE_LAND, MOD
 FORCE_DISARM = 21196            # MAV_CMD_COMPONENT_ARM_DISARM param2: disarm even in the air (PX4)
 
 #: failsafe codes in the log (NavRecord.failsafe)
-FAILSAFES = {None: 0, "offboard": 1, "sticks": 2, "gcs": 3, "battery": 4, "estimate": 5, "geofence": 6}
+FAILSAFES = {None: 0, "offboard": 1, "sticks": 2, "gcs": 3, "battery": 4, "estimate": 5, "geofence": 6, "plant": 7}
 
 INFO, WARNING, CRITICAL = mavlink2.MAV_SEVERITY_INFO, mavlink2.MAV_SEVERITY_WARNING, mavlink2.MAV_SEVERITY_CRITICAL
 BAT_LOW, BAT_CRITICAL, BAT_EMERGENCY = 1, 2, 3                  # fc_firmware.battery warning levels

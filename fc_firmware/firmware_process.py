@@ -2,10 +2,13 @@
 
 One iteration per plant sample (HIL_STATE_QUATERNION, or HIL_SENSOR with EST_SOURCE 1: the state
 input's tick, :mod:`fc_firmware.state_input`): the time base decides whether the sample is
-run (:mod:`fc_firmware.sample_gate`), the schedule and the ground-station messages are applied,
+run (:mod:`fc_firmware.sample_gate`), the schedule is applied,
 :class:`~fc_firmware.flight_controller.FlightController` computes the rotor commands, the log is
-written, the plant answered, telemetry sent. Everything here is wiring, timing statistics and
-I/O; every decision lives in a pure unit.
+written, the plant answered; then telemetry is sent and the ground-station links are read within
+their wall-time budget (:mod:`fc_firmware.mavlink.rx_budget`). The plant's socket is always
+drained before the loop judges it silent (:mod:`fc_firmware.plant_watch`); of the samples queued
+after a stall only the newest is answered. Everything here is wiring, timing statistics and I/O;
+every decision lives in a pure unit.
 """
 from __future__ import annotations
 
@@ -29,6 +32,8 @@ from fc_firmware.loop_stats import LoopStats, report_due
 from fc_firmware.mavlink.gcs_links import GcsLinks
 from fc_firmware.mavlink.protocol import GroundStationProtocol
 from fc_firmware.mission.storage import log_messages as mission_log_messages
+from fc_firmware.commander import MODE_HOLD, MODE_LAND
+from fc_firmware.plant_watch import Gap, LossAction, PlantWatch, loss_action, newest_ticks
 from fc_firmware.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, Verdict
 from simlink.framing import LinkClosed, MavStream
 from simlink.hil import ARMED_BIT, LOCKSTEP_FLAG
@@ -68,6 +73,7 @@ class FirmwareProcess:
         self._last_idle_heartbeat = 0.0
         self.flog = FlightLog(args.log, self.system_id) if args.log else None
         self.stats = LoopStats()
+        self.watch = PlantWatch(args.sample_timeout_s)
         self.state_input = ap.state_input           # which message runs the loop, the state it runs on
         self._refused_seen = 0
         self.last_controls: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
@@ -127,6 +133,18 @@ class FirmwareProcess:
                 self.event(max(self.last_time_us, 0), f"sensor input refused, not fused: {si.last_rejected} "
                            f"(#{si.rejected})", mavlink2.MAV_SEVERITY_WARNING)
 
+    def handle_batch(self, link: PlantLink, msgs: list) -> None:
+        """The messages of one read from the plant, in order; of several ticks (samples queued during
+        a stall) only the newest runs an iteration, the older ones are counted as stale."""
+        tick = self.state_input.tick
+        keep = newest_ticks([m.get_type() for m in msgs], tick) if len(msgs) > 1 else [True] * len(msgs)
+        newest = next((m.time_usec for m, k in zip(msgs, keep) if k and m.get_type() == tick), None)
+        for m, k in zip(msgs, keep):
+            if k:
+                self.handle(link, m)
+            elif m.time_usec != newest:     # not a resent copy of the newest: a sample never run (also missed)
+                self.stats.stale_samples += 1
+
     def iterate(self, link: PlantLink, m) -> None:
         """One loop iteration on the tick ``m`` (HIL_STATE_QUATERNION, or HIL_SENSOR with EST_SOURCE 1);
         always answers a sample it adopts."""
@@ -147,6 +165,9 @@ class FirmwareProcess:
             if self._last_wall_ns and t_us - last_us == period:
                 self.stats.period_error_ns.append(abs(now - self._last_wall_ns - period * 1000))
             self._last_wall_ns = now
+        if step.resynced:
+            self.event(t_us, f"sample time jumped {(t_us - last_us) / 1e6:.2f} s after a gap: time base re-synced",
+                       mavlink2.MAV_SEVERITY_WARNING)
         if step.odd_spacing:
             self.event(t_us, f"sample spacing {t_us - last_us} us differs from VEH_PERIOD_US {period} us",
                        mavlink2.MAV_SEVERITY_WARNING)
@@ -171,7 +192,6 @@ class FirmwareProcess:
             for action in self.schedule.due(t_us):
                 for text in schedule_mod.apply(action, self.ap, t_us):
                     self.event(t_us, text)
-            self.links.serve(t_us)
             t0 = time.perf_counter_ns()
             out = self.ap.step(sample)
             dt = time.perf_counter_ns() - t0
@@ -194,6 +214,9 @@ class FirmwareProcess:
         link.send(self._last_answer)
         sent_ns = time.perf_counter_ns()
         self.stats.turnaround_ns += sent_ns - self.read_ns
+        if sent_ns - self.read_ns > period * 1000:
+            self.stats.late_answers += 1
+        self.links.budget.open(time.monotonic_ns())      # the GCS links' share of this iteration starts now
         setpoint_read_ns = self.links.take_setpoint_read_ns() if out is not None else None
         if setpoint_read_ns is not None:     # this iteration applied it
             self.stats.setpoint_latency_ns.append(sent_ns - setpoint_read_ns)
@@ -205,6 +228,12 @@ class FirmwareProcess:
             self._progress(t_us, out)
         self.stats.iterations += 1
         self.send_telemetry(t_us)
+        self.serve_gcs(t_us)
+
+    def serve_gcs(self, now_us: int) -> None:
+        """The GCS links, within what is left of this iteration's budget (after the plant's answer)."""
+        p = self.fc.params
+        self.links.serve(max(now_us, 0), p.integer("GCS_RX_BUDGET_US") * 1000, p.integer("VEH_PERIOD_US") * 1000)
 
     def _log_plans(self, t_us: int) -> None:
         """The newly stored plans into the log (with the origin they are placed about), for plots."""
@@ -264,6 +293,7 @@ class FirmwareProcess:
             self.event(self.last_time_us, "plant link lost: disarmed, waiting for a plant",
                        mavlink2.MAV_SEVERITY_CRITICAL)
             self.clock.reset()
+            self.watch.reset()
             self.state_input.reset()
             self._refused_seen = 0
             self.ap.origin = None
@@ -277,39 +307,53 @@ class FirmwareProcess:
 
     def serve(self, link: MavStream) -> None:
         self._plant_link = link
-        sel = selectors.DefaultSelector()
-        sel.register(link.sock, selectors.EVENT_READ, None)
+        plant_only = selectors.DefaultSelector()        # the GCS budget used up: wait for the plant alone
+        everything = selectors.DefaultSelector()
+        plant_only.register(link.sock, selectors.EVENT_READ, None)
+        everything.register(link.sock, selectors.EVENT_READ, None)
         for gl in self.links.links:
-            sel.register(gl.sock, selectors.EVENT_READ, gl)
+            everything.register(gl.sock, selectors.EVENT_READ, gl)
         timeout = self.args.sample_timeout_s
-        last_sample = time.monotonic()
-        reported = 0
+        self.watch.reset()
+        self.watch.check(time.monotonic(), math.inf)     # the silence is timed from the connection
+        budget = self.links.budget
         try:
             while True:
-                plant_ready = False
-                for key, _ in self._wait(sel, timeout):
-                    if key.data is None:
-                        plant_ready = True
-                    else:
-                        self.links.serve(max(self.last_time_us, 0))
-                if plant_ready:
-                    self.read_ns = time.perf_counter_ns()
-                    for m in link.receive(0.0):
-                        self.handle(link, m)
-                    self.gcs.counters.plant_bad_frames = link.bad_frames
-                    last_sample, reported = time.monotonic(), 0
-                    continue
+                wait_s = timeout
+                if budget.used_up:
+                    wait_s = min(timeout, budget.reopens_in_ns(time.monotonic_ns(), self._period_ns()) / 1e9)
+                gcs_ready = any(key.data is not None for key, _ in
+                                self._wait(plant_only if budget.used_up else everything, wait_s))
+                # the plant's socket first, whatever woke the loop (an interrupted wait returns nothing,
+                # e.g. after SIGSTOP/SIGCONT): a sample waiting in the buffer is not silence
                 self.read_ns = time.perf_counter_ns()
+                msgs = link.receive(0.0)
+                if msgs:
+                    self._heard()
+                    self.handle_batch(link, msgs)
+                    self.gcs.counters.plant_bad_frames = link.bad_frames
+                    continue
+                if gcs_ready or budget.used_up:
+                    self.serve_gcs(self.last_time_us)
                 for m in link.flush_pending():       # quiet: a pending partial frame was garbage
                     if m.get_type() == self.state_input.tick:
+                        self._heard()
                         self.iterate(link, m)
-                silent = time.monotonic() - last_sample
-                if silent >= timeout * (reported + 1):
-                    reported += 1
-                    self._plant_silent(silent, reported)
+                self._check_silence()
         finally:
-            sel.close()
+            plant_only.close()
+            everything.close()
             self._plant_link = None
+
+    def _period_ns(self) -> int:
+        return self.fc.params.integer("VEH_PERIOD_US") * 1000
+
+    def _heard(self) -> None:
+        """Samples came: a reported gap has ended."""
+        gap = self.watch.heard(time.monotonic())
+        if gap is not None:
+            self.event(self.last_time_us, f"plant samples back after {gap:.2f} s", mavlink2.MAV_SEVERITY_INFO,
+                       logged=not self.args.lockstep)
 
     def _wait(self, sel: selectors.BaseSelector, timeout_s: float) -> list:
         """Ready links: in lockstep polled for --spin-us first (no wake-up latency), then waited for."""
@@ -326,18 +370,22 @@ class FirmwareProcess:
             if ready or time.perf_counter() >= end:
                 return ready
 
-    def _plant_silent(self, silent_s: float, reports: int) -> None:
-        """No sample for ``silent_s``: lockstep reports a stall, real time fails safe; GCS stays served."""
-        if reports == 1 or reports % 10 == 0:
+    def _check_silence(self) -> None:
+        """No sample in the drained link: lockstep reports a stall (time frozen), real time rides a short
+        gap out and takes the loss action after COM_PLANT_LOSS_T (:mod:`fc_firmware.plant_watch`)."""
+        lockstep = self.args.lockstep
+        step = self.watch.check(time.monotonic(), math.inf if lockstep else self.fc.params["COM_PLANT_LOSS_T"])
+        if step.gap is Gap.NONE:
+            return
+        if step.report:
             # in lockstep simulation time is frozen: the flight does not see the stall, nor does its log
-            self.event(self.last_time_us, f"no plant sample for {silent_s:.1f} s "
-                       f"({'lockstep stalled: time frozen' if self.args.lockstep else 'failsafe'})",
-                       mavlink2.MAV_SEVERITY_WARNING, logged=not self.args.lockstep)
+            what = ("lockstep stalled: time frozen" if lockstep else
+                    "lost" if step.gap is Gap.LOST else "riding it out, last command held")
+            self.event(self.last_time_us, f"no plant sample for {step.silent_s:.1f} s ({what})",
+                       mavlink2.MAV_SEVERITY_WARNING, logged=not lockstep)
         self.gcs.plant_ok = False
-        if not self.args.lockstep and self.fc.armed:
-            self.fc.disarm()
-            self.fc.take_events()
-            self.event(self.last_time_us, "failsafe: samples stopped, disarmed", mavlink2.MAV_SEVERITY_CRITICAL)
+        if step.lost_now:
+            self._plant_lost()
         now = time.monotonic()
         if now - self._last_idle_heartbeat >= 1.0:   # heartbeat on the wall clock while idle
             self._last_idle_heartbeat = now
@@ -345,6 +393,21 @@ class FirmwareProcess:
             if self._plant_link is not None:
                 self._plant_link.send(self.gcs.heartbeat())
         self.send_telemetry(max(self.last_time_us, 0))
+
+    def _plant_lost(self) -> None:
+        """Real time, COM_PLANT_LOSS_T without a sample: the loss action (never a disarm in the air)."""
+        ap, t_us = self.ap, self.last_time_us
+        action = loss_action(self.fc.armed, ap.land.landed, self.fc.params.integer("COM_PLANT_ACT"))
+        text = f"plant samples lost for {self.fc.params['COM_PLANT_LOSS_T']:g} s"
+        if action is LossAction.DISARM:
+            self.fc.disarm()
+            self.fc.take_events()
+            self.event(t_us, f"{text} on the ground: disarmed", mavlink2.MAV_SEVERITY_CRITICAL)
+        elif action is not LossAction.NONE:
+            mode = {LossAction.HOLD: MODE_HOLD, LossAction.LAND: MODE_LAND}.get(action)
+            ap.commander.failsafe_action("plant", mode, text, ap.situation())
+            for notice in ap.commander.take_notices():
+                self.event(t_us, notice.text, notice.severity)
 
     def close(self) -> None:
         self.links.close()

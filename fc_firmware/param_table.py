@@ -7,10 +7,11 @@ of groups); this is the one place that lists the modules, in the order of MAVLin
 from __future__ import annotations
 
 from fc_firmware import (battery, commander, flight_controller, geofence, land_detector, manual_tasks, navigator,
-                         setpoints, state_input)
+                         plant_watch, setpoints, state_input)
 from fc_firmware.control import attitude, discrete, height, miac, mixer, motors, mrac, position, reference, supervisor, yaw
 from fc_firmware.estimation import attitude as attitude_estimation, health as estimation_health
 from fc_firmware.estimation import inputs as estimation_inputs, position as position_estimation
+from fc_firmware.mavlink import rx_budget
 from fc_firmware.mission import executor
 from fc_firmware.params import ParamGroup, ParamTable
 
@@ -22,6 +23,7 @@ ALL_GROUPS: tuple[ParamGroup, ...] = (
     mixer.CA_PARAMS, motors.PARAMS, discrete.PARAMS,
     executor.PARAMS, geofence.PARAMS,
     estimation_inputs.PARAMS,
+    plant_watch.PARAMS, rx_budget.PARAMS,
 )
 
 

@@ -8,7 +8,10 @@ The firmware's clock is the plant's ``time_usec`` (integer us). A sample time is
 * REPEATED when equal to the last one: the plant resent it (an answer was lost), so the last
   answer is sent again without running another iteration;
 * OUT_OF_ORDER when before the last one, IMPLAUSIBLE when too far ahead (one bad frame must not
-  move the time base): ignored and counted.
+  move the time base): ignored and counted. A second time stamp that follows the refused one
+  closely (within MAX_SAMPLE_JUMP_US after it) is a real jump, e.g. the plant silent for more than
+  MAX_SAMPLE_JUMP_US in real time: the clock re-syncs to it (NEW, ``resynced``): a real jump costs
+  one sample, a single bad frame none.
 
 A NEW sample whose attitude quaternion or rates are not usable (NaN, not unit within 10 %) is
 BAD: the time base moves on, the loop holds its last command.
@@ -37,6 +40,7 @@ class TimeStep(NamedTuple):
     verdict: Verdict
     missed: int = 0              # whole periods skipped before this sample
     odd_spacing: bool = False    # first spacing that is not a multiple of the period
+    resynced: bool = False       # adopted after a refused jump it follows closely (a real jump)
 
 
 class TimeBase:
@@ -47,19 +51,25 @@ class TimeBase:
         self.last_us = -1
         self.repeated = self.out_of_order = self.implausible = self.missed = 0
         self._spacing_reported = False
+        self._jumped_to_us = -1          # the last time refused as IMPLAUSIBLE
 
     def reset(self) -> None:
         """A new plant session: the next sample starts the clock again."""
         self.last_us = -1
+        self._jumped_to_us = -1
 
     def check(self, time_us: int, period_us: int) -> TimeStep:
         last = self.last_us
         if time_us == last:
             self.repeated += 1
             return TimeStep(Verdict.REPEATED)
+        resync = False
         if last >= 0 and time_us - last > self.max_jump_us:
-            self.implausible += 1
-            return TimeStep(Verdict.IMPLAUSIBLE)
+            jumped, self._jumped_to_us = self._jumped_to_us, time_us
+            if not (jumped >= 0 and 0 < time_us - jumped <= self.max_jump_us):
+                self.implausible += 1
+                return TimeStep(Verdict.IMPLAUSIBLE)
+            resync = True
         if time_us < last:
             self.out_of_order += 1
             return TimeStep(Verdict.OUT_OF_ORDER)
@@ -71,7 +81,8 @@ class TimeBase:
                 self._spacing_reported = odd = True
         self.missed += missed
         self.last_us = time_us
-        return TimeStep(Verdict.NEW, missed, odd)
+        self._jumped_to_us = -1
+        return TimeStep(Verdict.NEW, missed, odd, resync)
 
 
 class Origin(NamedTuple):

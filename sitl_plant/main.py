@@ -15,6 +15,7 @@ from simlink.framing import LinkClosed, MavStream
 from simlink.process import Terminate, logger, percentiles_us, quiet_gc, stop_on_sigterm, stopping
 
 from sitl_plant import scenario as scenario_mod
+from sitl_plant.actuator_watch import ActuatorWatch
 from sitl_plant.lockstep import LockstepWait
 from sitl_plant.simulator import Simulator
 
@@ -37,6 +38,7 @@ class PlantProcess:
         self.vehicle = self.sim.vehicle
         self.check = self.sim.check
         self.wait = LockstepWait(args.resend_s, free_start=args.px4_start)
+        self.answers = ActuatorWatch(round(args.actuator_timeout_s * 1e9))
         self._heartbeats_seen = 0
         self._last_heartbeat_sent = -1.0
         self.duration_us = round(args.duration * 1e6) if args.duration is not None else sc.duration_us
@@ -67,6 +69,9 @@ class PlantProcess:
         for m in msgs:
             if m.get_type() != "HIL_ACTUATOR_CONTROLS":
                 continue
+            if self.answers.stopped:
+                log(f"t={t_us / 1e6:.3f} s: actuator commands back: motors follow them again")
+            self.answers.answered(time.monotonic_ns())   # a command (for this sample or an older one) came
             warning = self.sim.command(m)
             if warning:
                 self._warn(warning)
@@ -160,11 +165,11 @@ class PlantProcess:
     def run_realtime(self, link: MavStream) -> None:
         period_ns = self.sc.sample_period_us * 1000
         start = time.monotonic_ns()
-        last_cmd = start
-        timeout_ns = round(self.args.actuator_timeout_s * 1e9)
+        watch = self.answers
         while self.vehicle.time_us < self.duration_us:
             deadline = start + (self.vehicle.time_us // self.sc.sample_period_us + 1) * period_ns
             t_us = self._send_sample(link)
+            watch.sent(time.monotonic_ns())
             self.send_late_ns.append(time.monotonic_ns() - (deadline - period_ns))   # vs the sample's instant
             answered = False
             while True:     # socket timeouts wait in whole milliseconds (poll): coarse wait on the socket,
@@ -180,12 +185,14 @@ class PlantProcess:
                     msgs = link.receive(0.0)
                 if self._take(msgs, t_us):
                     answered = True
-                    last_cmd = time.monotonic_ns()
+            if not answered:   # late (e.g. after a stall of the plant itself): what waits in the socket counts
+                answered = self._take(link.receive(0.0), t_us)
             if not answered:
                 self.missed_commands += 1
                 self._warn(f"no command for sample t={t_us} us within its period ({self.missed_commands} missed)")
-            if time.monotonic_ns() - last_cmd > timeout_ns and self.check.armed:
-                log(f"t={t_us / 1e6:.3f} s: no actuator command for {self.args.actuator_timeout_s} s: motors stopped")
+            if watch.stop_due(time.monotonic_ns()) and self.check.armed:
+                log(f"t={t_us / 1e6:.3f} s: no actuator command for {self.args.actuator_timeout_s} s (the last one "
+                    f"held until now): motors stopped")
                 self.check.armed = False
             self._step()
             self._progress()
@@ -243,6 +250,7 @@ class PlantProcess:
             "bad_frames": link.bad_frames, "rejected_nonfinite": self.check.rejected_nonfinite,
             "clamped": self.check.clamped, "stalls": self.stalls, "resends": self.wait.resends,
             "duplicate_answers": self.wait.duplicate_answers, "missed_commands": self.missed_commands,
+            "motor_stops": self.answers.stops, "longest_answer_gap_s": self.answers.longest_gap_ns / 1e9,
         }
         log("done: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in stats.items()))
         if self.args.stats:
@@ -265,8 +273,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="lockstep: send the sample again after this long without an answer")
     ap.add_argument("--stall-report-s", type=float, default=1.0, help="lockstep: report a stall after this long")
     ap.add_argument("--stall-timeout-s", type=float, default=30.0, help="lockstep: give up after this long")
-    ap.add_argument("--actuator-timeout-s", type=float, default=0.1,
-                    help="real time: stop the motors after this long without a command")
+    ap.add_argument("--actuator-timeout-s", type=float, default=0.5,
+                    help="real time: hold the last command while the firmware's answers are late, stop the motors "
+                         "after this long without one (an ESC's signal-loss timeout)")
     ap.add_argument("--accept-timeout-s", type=float, default=60.0, help="wait this long for the firmware")
     ap.add_argument("--stats", help="write run statistics (JSON) here at the end")
     ap.add_argument("--spin-us", type=float, default=0.0,

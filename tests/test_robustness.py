@@ -87,10 +87,11 @@ def test_plant_death_in_real_time_is_detected_within_a_tenth_and_reconnect_is_di
             assert answer(link, k * 10_000).mode & M.MAV_MODE_FLAG_SAFETY_ARMED
             time.sleep(0.01)
         t_seen, line = err.expect("no plant sample")
-        assert "failsafe" in line
+        assert "riding it out" in line               # a stall first: no action
         # the firmware times the silence from its receipt of the last sample, which follows t_last
         assert 0.099 <= t_seen - t_last <= 0.25, f"detected after {t_seen - t_last:.3f} s"
-        err.expect("failsafe: samples stopped, disarmed")
+        t_lost, line = err.expect("plant samples lost for 1 s")     # COM_PLANT_LOSS_T: a loss; on the ground
+        assert "disarmed" in line and t_lost - t_last >= 0.99
         link.close()                                 # ... and goes away; a new plant connects
         err.expect("plant link closed")
         conn2, _ = plant_server.accept()
@@ -165,7 +166,8 @@ def test_silent_firmware_in_real_time_stops_the_motors(tmp_path):
                     link.send(M.MAVLink_hil_actuator_controls_message(m.time_usec, [0.5] * 16, 128, 0))
         t_quiet = time.monotonic()
         t_seen, _ = err.expect("motors stopped")
-        assert t_seen - t_quiet <= 0.5               # actuator timeout 0.1 s (real time: a bound)
+        # the last command held for the actuator timeout (0.5 s), then stopped (real time: a bound)
+        assert 0.45 <= t_seen - t_quiet <= 1.0, t_seen - t_quiet
     finally:
         link.close()
         plant.kill()

@@ -17,9 +17,9 @@ T = 10_000
 def test_new_samples_count_missed_periods_and_report_odd_spacing_once():
     c = TimeBase()
     assert c.check(0, T).verdict is Verdict.NEW
-    assert c.check(T, T) == (Verdict.NEW, 0, False)
-    assert c.check(4 * T, T) == (Verdict.NEW, 2, False)           # two samples missed
-    assert c.check(5 * T + 1, T) == (Verdict.NEW, 0, True)        # spacing not a whole period: said once
+    assert c.check(T, T) == (Verdict.NEW, 0, False, False)
+    assert c.check(4 * T, T) == (Verdict.NEW, 2, False, False)           # two samples missed
+    assert c.check(5 * T + 1, T) == (Verdict.NEW, 0, True, False)        # spacing not a whole period: said once
     assert c.check(6 * T + 2, T).odd_spacing is False
     assert c.missed == 2 and c.last_us == 6 * T + 2
 

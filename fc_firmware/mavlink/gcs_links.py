@@ -1,6 +1,8 @@
 """The firmware's ground-station side: its UDP links and the protocol they feed (link shell).
 
-Drains every link within a budget per call, hands each message to
+Reads the links within a wall-time budget per loop iteration
+(:class:`~fc_firmware.mavlink.rx_budget.RxBudget`, GCS_RX_BUDGET_US; one datagram from each link
+in turn, so a flood on one link does not starve the other), hands each message to
 :class:`~fc_firmware.mavlink.protocol.GroundStationProtocol` and sends the replies (to the
 sender, or to every peer of every link); sends the telemetry the protocol says is due. A fault in
 the protocol is counted and logged (rate-limited), never raised: the flight loop goes on.
@@ -8,7 +10,7 @@ the protocol is counted and logged (rate-limited), never raised: the flight loop
 from __future__ import annotations
 
 import time
-from typing import Callable
+from typing import Callable, Iterator
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -16,8 +18,7 @@ from fc_firmware.loop_stats import report_due
 from fc_firmware.mavlink import signing
 from fc_firmware.mavlink.link import UdpLink
 from fc_firmware.mavlink.protocol import GroundStationProtocol
-
-BUDGET = 256                                   # datagrams drained per link and call
+from fc_firmware.mavlink.rx_budget import RxBudget
 SETPOINT_MESSAGES = ("SET_ATTITUDE_TARGET", "MANUAL_CONTROL")
 UNSIGNED_REPORT_EVERY = 100
 
@@ -28,7 +29,10 @@ class GcsLinks:
         self.links: list[UdpLink] = []
         self.faults = 0
         self.setpoint_read_ns: int | None = None    # when the first setpoint since the last take() was read
+        self.budget = RxBudget()
         self._log = log
+        self._dropped_reported = 0
+        self._held: dict[UdpLink, list] = {}      # a datagram read when the budget ran out: handled first next time
 
     def open(self, bind: str, endpoints: list[tuple[str, int, str]], system_id: int, key_file: str | None) -> None:
         """One link per ``(name, port, "host:port" remote)``; signed when ``key_file`` is given."""
@@ -40,30 +44,76 @@ class GcsLinks:
             self._log(f"{name} link on udp {link.address[0]}:{link.address[1]} -> {remote}"
                       + (" (signing required for state-changing messages)" if key else ""))
 
-    def serve(self, now_us: int) -> None:
-        """Drain every link within its budget and answer (also while the plant is silent)."""
-        g = self.protocol
-        for gl in self.links:
-            for m, addr in gl.poll(BUDGET):
-                if self.setpoint_read_ns is None and m.get_type() in SETPOINT_MESSAGES:
-                    self.setpoint_read_ns = time.perf_counter_ns()
-                try:
-                    replies = g.handle(m, now_us)
-                except Exception as exc:     # a protocol fault must never take the flight loop down
-                    self._fault(f"{m.get_type()}: {exc!r}")
+    def serve(self, now_us: int, budget_ns: int, period_ns: int) -> None:
+        """Read and answer the links for what is left of this iteration's ``budget_ns`` (also while
+        the plant is silent: the budget then reopens every ``period_ns``); the time is the loop's
+        monotonic clock, read between datagrams."""
+        if not self.links:
+            return
+        start = time.monotonic_ns()
+        left = self.budget.remaining_ns(start, budget_ns, period_ns)
+        now, input_left = start, False
+        for gl, got in self._datagrams():
+            now = time.monotonic_ns()
+            if now - start >= left:
+                input_left = True         # the next datagram waits for the next iteration
+                break
+            self._handle(gl, got, now_us)
+        if self.budget.charge(time.monotonic_ns() - start, input_left) and report_due(self.budget.exhausted):
+            self._log(f"GCS input beyond GCS_RX_BUDGET_US ({budget_ns // 1000} us) this iteration: the rest waits "
+                      f"(#{self.budget.exhausted})")
+        self._count()
+
+    def _datagrams(self) -> Iterator[tuple[UdpLink, list]]:
+        """One datagram from each link in turn while any has one (the caller stops when out of budget;
+        the datagram read then is handled first at the next call)."""
+        pending = list(self.links)
+        while pending:
+            for gl in list(pending):
+                got = self._held.pop(gl, None) if self._held else None
+                if got is None:
+                    got = gl.read_one()
+                if got is None:
+                    pending.remove(gl)
                     continue
-                for r in replies:
-                    if r.to_sender:
-                        gl.send(r.msg, addr)
-                    else:
-                        self.send(r.msg)
+                self._held[gl] = got      # until handled: read, but not yet within the budget
+                yield gl, got
+                self._held.pop(gl, None)
+
+    def _handle(self, gl: UdpLink, got: list, now_us: int) -> None:
+        g = self.protocol
+        for m, addr in got:
+            if self.setpoint_read_ns is None and m.get_type() in SETPOINT_MESSAGES:
+                self.setpoint_read_ns = time.perf_counter_ns()
+            try:
+                replies = g.handle(m, now_us)
+            except Exception as exc:     # a protocol fault must never take the flight loop down
+                self._fault(f"{m.get_type()}: {exc!r}")
+                continue
+            for r in replies:
+                if r.to_sender:
+                    gl.send(r.msg, addr)
+                else:
+                    self.send(r.msg)
+
+    def _count(self) -> None:
+        g = self.protocol
         g.counters.bad_frames = sum(gl.bad_frames for gl in self.links)
+        dropped = self.kernel_dropped
+        g.counters.gcs_dropped = dropped
+        if dropped > 2 * self._dropped_reported:         # rate-limited: each time the count doubles
+            self._dropped_reported = dropped
+            self._log(f"GCS input dropped by the kernel, its buffer full: {dropped} datagrams so far")
         unsigned = sum(gl.unsigned_rejected for gl in self.links)
         if unsigned > g.counters.unsigned_rejected:
             g.counters.unsigned_rejected = unsigned
             if unsigned <= 10 or unsigned % UNSIGNED_REPORT_EVERY == 0:
                 g.status_text(f"unsigned, wrongly signed or replayed command rejected (#{unsigned})",
                               mavlink2.MAV_SEVERITY_WARNING)
+
+    @property
+    def kernel_dropped(self) -> int:
+        return sum(gl.kernel_dropped for gl in self.links)
 
     def take_setpoint_read_ns(self) -> int | None:
         """When the setpoint applied by this iteration was read (then forgotten), or None."""
@@ -93,7 +143,7 @@ class GcsLinks:
 
     def summary(self) -> dict[str, int]:
         return {"gcs_datagrams": sum(gl.datagrams for gl in self.links),
-                "gcs_backlogged_polls": sum(gl.backlogged for gl in self.links)}
+                "gcs_budget_exhausted": self.budget.exhausted, "gcs_kernel_dropped": self.kernel_dropped}
 
     def close(self) -> None:
         for gl in self.links:

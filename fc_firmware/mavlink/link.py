@@ -3,17 +3,23 @@
 Each link binds its own port on loopback and sends to a default remote (PX4's SITL layout:
 GCS link 18570+i -> 14550+i, offboard link 14580+i -> 14540+i) and to every address that has
 sent to it (up to MAX_PEERS). Datagrams are parsed one at a time; a malformed one is counted
-and dropped without disturbing the next.
+and dropped without disturbing the next. On Linux the kernel reports (SO_RXQ_OVFL) how many
+datagrams it dropped because the socket's buffer was full (a flood the loop did not read in time):
+counted in ``kernel_dropped``.
 """
 from __future__ import annotations
 
 import socket
+import struct
+import sys
 from typing import Any
 
 from fc_firmware.mavlink import signing
 from simlink.framing import Framer, new_mav, pack
 
 MAX_PEERS = 8
+SO_RXQ_OVFL = 40                  # Linux: the drop counter as ancillary data of each datagram read
+RX_BUFFER_BYTES = 1 << 20
 
 
 class UdpLink:
@@ -21,7 +27,13 @@ class UdpLink:
                  system_id: int, component_id: int = 1, signing_key: bytes | None = None, link_id: int = 0) -> None:
         self.name = name
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RX_BUFFER_BYTES)
+        self._ovfl = sys.platform == "linux"
+        if self._ovfl:
+            try:
+                self.sock.setsockopt(socket.SOL_SOCKET, SO_RXQ_OVFL, 1)
+            except OSError:
+                self._ovfl = False
         self.sock.bind(bind)
         self.sock.setblocking(False)
         self.address = self.sock.getsockname()
@@ -32,7 +44,7 @@ class UdpLink:
             signing.enable(self._rx.mav, signing_key, link_id, sign_outgoing=False)
             signing.enable(self.tx, signing_key, link_id, sign_outgoing=True)
         self.datagrams = 0
-        self.backlogged = 0          # polls that used up their budget (the rest waited for the next poll)
+        self.kernel_dropped = 0      # datagrams the kernel dropped, its buffer full (Linux)
 
     @property
     def bad_frames(self) -> int:
@@ -45,23 +57,27 @@ class UdpLink:
     def fileno(self) -> int:
         return self.sock.fileno()
 
-    def poll(self, budget: int) -> list[tuple[Any, tuple[str, int]]]:
-        """Up to ``budget`` datagrams' messages, with their sender; never blocks."""
-        out: list[tuple[Any, tuple[str, int]]] = []
-        for _ in range(budget):
+    def read_one(self) -> list[tuple[Any, tuple[str, int]]] | None:
+        """The messages of the next datagram, with their sender (maybe none: a malformed one), or
+        None when no datagram is waiting; never blocks."""
+        while True:
             try:
-                data, addr = self.sock.recvfrom(4096)
+                if self._ovfl:
+                    data, anc, _, addr = self.sock.recvmsg(4096, socket.CMSG_SPACE(4))
+                    for level, kind, value in anc:
+                        if level == socket.SOL_SOCKET and kind == SO_RXQ_OVFL and len(value) >= 4:
+                            self.kernel_dropped = struct.unpack("=I", value[:4])[0]
+                else:
+                    data, addr = self.sock.recvfrom(4096)
             except (BlockingIOError, InterruptedError):
-                break
+                return None
             except OSError:            # e.g. ICMP port unreachable reported on a later call
                 continue
-            self.datagrams += 1
-            if addr not in self.peers and len(self.peers) < MAX_PEERS:
-                self.peers.append(addr)
-            out.extend((m, addr) for m in self._parse(data))
-        else:
-            self.backlogged += 1
-        return out
+            break
+        self.datagrams += 1
+        if addr not in self.peers and len(self.peers) < MAX_PEERS:
+            self.peers.append(addr)
+        return [(m, addr) for m in self._parse(data)]
 
     def _parse(self, data: bytes) -> list:
         """Every frame in one datagram; a datagram never continues into the next."""

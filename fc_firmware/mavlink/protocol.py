@@ -65,12 +65,13 @@ class Counters:
     rejected_commands: int = 0
     bad_samples: int = 0
     unsigned_rejected: int = 0      # signing enabled: unsigned, wrongly signed or replayed state changes
+    gcs_dropped: int = 0            # GCS datagrams the kernel dropped, the link's buffer full (a flood)
 
     def sys_status_errors(self) -> dict[str, int]:
         """SYS_STATUS errors_comm and errors_count1..4."""
         refused = self.rejected_params + self.rejected_commands + self.unsigned_rejected
         plant = self.plant_bad_frames + self.rejected_sensor_input
-        return {"comm": self.bad_frames + self.rejected_setpoints + refused + self.rejected_sensor_input,
+        return {"comm": self.bad_frames + self.rejected_setpoints + refused + self.rejected_sensor_input + self.gcs_dropped,
                 "count1": self.bad_frames, "count2": plant, "count3": self.rejected_setpoints, "count4": refused}
 
 

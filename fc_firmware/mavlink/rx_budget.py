@@ -1,0 +1,58 @@
+"""How much wall time the ground-station links may take per loop iteration (pure).
+
+The control step always comes first: a sample is answered before any GCS input is read. What the
+GCS links then read is bounded by GCS_RX_BUDGET_US of wall time per iteration (measured by the
+shell with the loop's monotonic clock and charged here), not by a count: a flood of cheap or
+costly messages takes the same share of the period. Input beyond the budget stays in the socket
+for the next iteration (the kernel drops what overflows its buffer; the shell counts both). When
+no sample comes for a whole period (the plant silent), the budget opens again at the period, so
+the links stay served.
+"""
+from __future__ import annotations
+
+from fc_firmware.params import Param, ParamGroup
+
+PARAMS = ParamGroup("GCS", [
+    Param("GCS_RX_BUDGET_US", 2000, 100, 100000, "us", "wall time the GCS links may take per loop iteration "
+          "(read, handle, reply); the rest of a flood waits in the socket or is dropped by the kernel", integer=True),
+])
+
+
+class RxBudget:
+    """The GCS links' share of one iteration's wall time; counts the iterations it ran out in."""
+
+    def __init__(self) -> None:
+        self.window_start_ns: int | None = None
+        self.spent_ns = 0
+        self.exhausted = 0               # windows whose budget ran out with input still waiting
+        self._exhausted_now = False
+
+    def open(self, now_ns: int) -> None:
+        """A new iteration (its sample answered) at ``now_ns``: a fresh budget."""
+        self.window_start_ns, self.spent_ns, self._exhausted_now = now_ns, 0, False
+
+    def remaining_ns(self, now_ns: int, budget_ns: int, period_ns: int) -> int:
+        """What is left at ``now_ns`` [ns] (<= 0: nothing); a window older than a period reopens."""
+        if self.window_start_ns is None or now_ns - self.window_start_ns >= period_ns:
+            self.open(now_ns)
+        return budget_ns - self.spent_ns
+
+    def charge(self, spent_ns: int, input_left: bool) -> bool:
+        """``spent_ns`` of the budget used; ``input_left``: the links stopped with input still waiting.
+        True when this is the first time the current window ran out (to count and report)."""
+        self.spent_ns += spent_ns
+        first = input_left and not self._exhausted_now
+        if first:
+            self._exhausted_now = True
+            self.exhausted += 1
+        return first
+
+    def reopens_in_ns(self, now_ns: int, period_ns: int) -> int:
+        """How long until the current window reopens by itself (no sample for a period) [ns]."""
+        start = now_ns if self.window_start_ns is None else self.window_start_ns
+        return max(start + period_ns - now_ns, 0)
+
+    @property
+    def used_up(self) -> bool:
+        """The current window's budget ran out (wait only for the plant until the next iteration)."""
+        return self._exhausted_now

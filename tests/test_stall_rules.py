@@ -1,0 +1,147 @@
+"""The real-time rules on synthetic time: a plant gap (stall or loss), the plant's answer gap, the GCS budget."""
+from types import SimpleNamespace
+
+from fc_firmware.loop_stats import Ring
+from fc_firmware.mavlink.rx_budget import RxBudget
+from fc_firmware.plant_watch import Gap, LossAction, PlantWatch, loss_action, newest_ticks
+from sitl_plant.actuator_watch import ActuatorWatch
+
+MS = 1e-3
+
+
+def test_a_short_gap_is_a_stall_ridden_out_and_a_long_one_a_loss_once():
+    w = PlantWatch(report_s=0.1)
+    w.heard(0.0)
+    assert w.check(0.05, 1.0).gap is Gap.NONE
+    first = w.check(0.15, 1.0)
+    assert first.gap is Gap.STALL and first.report and not first.lost_now
+    assert not w.check(0.16, 1.0).report                      # reported once per interval, rate-limited
+    lost = w.check(1.0, 1.0)
+    assert lost.gap is Gap.LOST and lost.lost_now and lost.report
+    assert not w.check(1.5, 1.0).lost_now and w.check(1.5, 1.0).gap is Gap.LOST    # the action is due once
+    assert w.heard(1.6) == 1.6 and w.losses == 1 and w.stalls == 1                 # the gap that ended
+    assert w.check(1.65, 1.0).gap is Gap.NONE
+
+
+def test_a_gap_under_the_report_time_is_not_reported_when_it_ends():
+    w = PlantWatch(report_s=0.1)
+    w.heard(0.0)
+    w.check(0.05, 1.0)
+    assert w.heard(0.06) is None and w.stalls == 0
+
+
+def test_the_first_report_then_every_tenth_interval():
+    w = PlantWatch(report_s=0.1)
+    w.heard(0.0)
+    reports = [t for t in range(1, 300) if w.check(t * 10 * MS + 1e-6, 100.0).report]
+    assert reports == [10, 100, 200]
+
+
+def test_the_loss_action_never_disarms_in_the_air():
+    for act in (0, 1, 2):
+        assert loss_action(armed=True, landed=False, act=act) is not LossAction.DISARM
+    assert loss_action(True, False, 2) is LossAction.LAND and loss_action(True, False, 1) is LossAction.HOLD
+    assert loss_action(True, False, 0) is LossAction.WARN
+    assert loss_action(True, True, 2) is LossAction.DISARM and loss_action(False, False, 2) is LossAction.NONE
+
+
+def test_of_the_samples_queued_after_a_stall_only_the_newest_tick_runs():
+    kinds = ["HIL_STATE_QUATERNION", "HIL_GPS", "HIL_SENSOR", "HIL_STATE_QUATERNION", "HIL_SENSOR", "STATUSTEXT"]
+    assert newest_ticks(kinds, "HIL_SENSOR") == [True, True, False, True, True, True]
+    assert newest_ticks(kinds, "HIL_STATE_QUATERNION") == [False, True, True, True, True, True]
+    assert newest_ticks(["HIL_GPS"], "HIL_SENSOR") == [True]
+
+
+def test_the_plant_holds_the_command_while_an_answer_is_late_and_stops_once_after_the_timeout():
+    ns = 1_000_000
+    w = ActuatorWatch(timeout_ns=500 * ns)
+    w.sent(0)
+    w.sent(10 * ns)                           # a second sample unanswered: the gap runs from the first
+    assert not w.stop_due(499 * ns)
+    assert w.stop_due(500 * ns) and not w.stop_due(600 * ns) and w.stops == 1
+    w.answered(610 * ns)
+    assert w.longest_gap_ns == 610 * ns and not w.stopped and w.gap_ns(700 * ns) == 0
+
+
+def test_a_stall_of_the_plant_itself_is_not_the_firmwares_gap():
+    ns = 1_000_000
+    w = ActuatorWatch(timeout_ns=100 * ns)
+    w.sent(0)
+    w.answered(1 * ns)
+    w.sent(151 * ns)                          # the plant was stopped 150 ms: nothing was waiting for an answer
+    assert not w.stop_due(152 * ns)
+
+
+def test_the_gcs_budget_is_time_not_a_count_and_reopens_each_iteration_or_period():
+    ms = 1_000_000
+    b = RxBudget()
+    b.open(0)
+    assert b.remaining_ns(0, 2 * ms, 10 * ms) == 2 * ms
+    assert not b.charge(1 * ms, input_left=False) and not b.used_up
+    assert b.remaining_ns(3 * ms, 2 * ms, 10 * ms) == 1 * ms          # two calls in one iteration share it
+    assert b.charge(1 * ms, input_left=True) and b.used_up and b.exhausted == 1
+    assert not b.charge(0, input_left=True) and b.exhausted == 1       # counted once per iteration
+    assert b.reopens_in_ns(4 * ms, 10 * ms) == 6 * ms
+    assert b.remaining_ns(10 * ms, 2 * ms, 10 * ms) == 2 * ms and not b.used_up   # no sample for a period
+    b.open(12 * ms)
+    assert b.remaining_ns(12 * ms, 2 * ms, 10 * ms) == 2 * ms
+
+
+def test_a_ring_keeps_the_last_values_in_memory_allocated_once():
+    r = Ring(4)
+    size = r._buf.buffer_info()
+    for v in range(10):
+        r.append(v)
+    assert sorted(r) == [6, 7, 8, 9] and len(r) == 4 and r.total() == 30
+    assert r._buf.buffer_info() == size and not Ring(3)
+
+
+def test_gcs_serving_stops_at_the_budget_and_keeps_the_datagram_read(monkeypatch):
+    """A flood: the links are served until the budget is spent (monotonic time given by a fake clock),
+    the datagram read when it ran out is handled first next time, both links take turns."""
+    from fc_firmware.mavlink import gcs_links
+    handled = []
+    proto = SimpleNamespace(handle=lambda m, now: handled.append(m) or [], counters=SimpleNamespace(
+        bad_frames=0, unsigned_rejected=0, gcs_dropped=0, rejected_commands=0), status_text=lambda *a: None)
+    links = gcs_links.GcsLinks(proto, lambda text: None)
+
+    class Flood:
+        def __init__(self, name):
+            self.name, self.n, self.bad_frames, self.unsigned_rejected, self.kernel_dropped = name, 0, 0, 0, 0
+
+        def read_one(self):
+            self.n += 1
+            return [(SimpleNamespace(get_type=lambda: "PARAM_SET", k=(self.name, self.n)), ("h", 1))]
+
+    links.links = [Flood("gcs"), Flood("api")]
+    clock = iter(range(0, 10**9, 100_000))             # every clock read 0.1 ms later
+    monkeypatch.setattr(gcs_links.time, "monotonic_ns", lambda: next(clock))
+    links.budget.open(0)
+    links.serve(0, budget_ns=1_000_000, period_ns=10_000_000)
+    first = [m.k for m in handled]
+    assert 5 <= len(first) <= 10 and {k[0] for k in first} == {"gcs", "api"}     # by time, both links
+    assert links.budget.exhausted == 1 and links.budget.used_up
+    read = {(f.name, n) for f in links.links for n in range(1, f.n + 1)}
+    held = read - set(first)
+    assert len(held) == 1                               # read when the budget ran out, not handled yet
+    handled.clear()
+    links.budget.open(20_000_000)
+    links.serve(0, budget_ns=1_000_000, period_ns=10_000_000)
+    nxt = [m.k for m in handled]
+    (h,) = held
+    assert next(k for k in nxt if k[0] == h[0]) == h    # ... handled first (of its link) at the next iteration
+    assert len(set(first + nxt)) == len(first) + len(nxt)          # nothing handled twice
+
+
+def test_the_time_base_refuses_one_jump_and_resyncs_on_a_second_that_follows_it():
+    from fc_firmware.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, Verdict
+    T = 10_000
+    c = TimeBase()
+    c.check(0, T)
+    far = 2 * MAX_SAMPLE_JUMP_US
+    assert c.check(far, T).verdict is Verdict.IMPLAUSIBLE           # one bad frame: refused
+    assert c.check(T, T).verdict is Verdict.NEW and c.last_us == T   # the real samples go on
+    assert c.check(far + T, T).verdict is Verdict.IMPLAUSIBLE      # after a real gap of 2 s: the first refused ...
+    step = c.check(far + 2 * T, T)                                  # ... the next one re-syncs
+    assert step.verdict is Verdict.NEW and step.resynced and c.last_us == far + 2 * T
+    assert c.check(far + 3 * T, T) == (Verdict.NEW, 0, False, False)
