@@ -1,4 +1,5 @@
-"""A flood of GCS traffic in real time: no missed samples, setpoint latency within one loop period."""
+"""A flood of GCS traffic in real time: no missed samples, setpoint latency within one loop period; a
+hostile flood (20 000 PARAM_SET of unknown names and random COMMAND_LONG a second) does not starve the loop."""
 import json
 import math
 import socket
@@ -13,29 +14,54 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as M
 
 from conftest import ROOT, SCENARIOS
-from fc_firmware.mavlink.gcs_links import BUDGET as GCS_BUDGET
 from gcs_fixtures import free_port, wait_for
 
 RATE = int(__import__("os").environ.get("FLOOD_RATE", "10000"))   # messages per second
 FLOOD_S = 9.0
 
 
-def flood(port, stop, count):
-    """RATE msgs/s of mixed valid traffic (requests, heartbeats, telemetry-like) for FLOOD_S at most.
+def mixed_frames():
+    """Mixed valid traffic: requests, heartbeats, telemetry-like."""
+    mav = M.MAVLink(None, 200, 190)
+    return [M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(mav),
+            M.MAVLink_param_request_read_message(1, 1, b"ATT_POLE", -1).pack(mav),
+            M.MAVLink_mission_request_list_message(1, 1, 0).pack(mav),
+            M.MAVLink_named_value_float_message(0, b"NOISE", 1.0).pack(mav)]
+
+
+def hostile_frames():
+    """PARAM_SET of unknown names and COMMAND_LONG with random ids and parameters (none that arm,
+    disarm or change the mode: the flight must stay what it is), seeded."""
+    mav = M.MAVLink(None, 200, 190)
+    rng = __import__("random").Random(3)
+    keep_out = {M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_TAKEOFF,
+                M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_DO_FLIGHTTERMINATION, M.MAV_CMD_MISSION_START,
+                M.MAV_CMD_DO_REPOSITION, M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, M.MAV_CMD_NAV_LOITER_UNLIM,
+                M.MAV_CMD_DO_PAUSE_CONTINUE}
+    frames = []
+    for k in range(512):
+        if k % 2:
+            frames.append(M.MAVLink_param_set_message(1, 1, f"NOPE_{k:05d}".encode(), rng.uniform(-1e3, 1e3),
+                                                      M.MAV_PARAM_TYPE_REAL32).pack(mav))
+        else:
+            cmd = rng.choice([c for c in range(0, 600) if c not in keep_out])
+            frames.append(M.MAVLink_command_long_message(1, 1, cmd, 0, *(rng.uniform(-1e4, 1e4) for _ in range(7)))
+                          .pack(mav))
+    return frames
+
+
+def flood(port, stop, count, rate=RATE, duration_s=FLOOD_S, hostile=False):
+    """``rate`` msgs/s for ``duration_s`` at most.
 
     Runs in its own process, so the measuring test is not delayed by sharing the GIL with it."""
-    mav = M.MAVLink(None, 200, 190)
-    frames = [M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(mav),
-              M.MAVLink_param_request_read_message(1, 1, b"ATT_POLE", -1).pack(mav),
-              M.MAVLink_mission_request_list_message(1, 1, 0).pack(mav),
-              M.MAVLink_named_value_float_message(0, b"NOISE", 1.0).pack(mav)]
+    frames = hostile_frames() if hostile else mixed_frames()
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     t0 = time.monotonic()
     n = 0
-    while not stop.is_set() and time.monotonic() - t0 < FLOOD_S:
+    while not stop.is_set() and time.monotonic() - t0 < duration_s:
         s.sendto(frames[n % len(frames)], ("127.0.0.1", port))
         n += 1
-        ahead = n / RATE - (time.monotonic() - t0)
+        ahead = n / rate - (time.monotonic() - t0)
         if ahead > 0.001:
             time.sleep(ahead)
     s.close()
@@ -84,11 +110,9 @@ def test_flood_in_real_time_misses_no_sample_and_keeps_setpoint_latency(tmp_path
     latencies.sort()
     print(f"flood {count.value} msgs; setpoint latency ms: p50 {1e3 * latencies[len(latencies) // 2]:.2f} "
           f"p90 {1e3 * latencies[int(0.9 * len(latencies))]:.2f} max {1e3 * latencies[-1]:.2f}; fc stats {fc}")
-    # every datagram of the flood was read in the poll it arrived for, none waited for a later one --
-    # unless the loop itself was stalled (by the host) longer than the per-poll budget lasts at this rate
-    assert fc["gcs_datagrams"] >= count.value, fc
-    budget_s = GCS_BUDGET / RATE
-    assert fc["gcs_backlogged_polls"] == 0 or fc["period_error_us_max"] * 1e-6 > budget_s, fc
+    # every datagram of the flood was read (within the links' time budget, GCS_RX_BUDGET_US) or, the socket's
+    # buffer full, dropped and counted by the kernel
+    assert fc["gcs_datagrams"] + fc["gcs_kernel_dropped"] >= count.value, fc
     # applied at the next iteration, so within one loop period -- the period this loop actually ran
     # at, T plus its worst tick jitter in this run (the firmware's own statistic; the jitter itself is
     # bounded by bench/realtime.py): timed by the firmware from reading each setpoint to sending the
@@ -100,3 +124,59 @@ def test_flood_in_real_time_misses_no_sample_and_keeps_setpoint_latency(tmp_path
     assert fc["setpoints_timed"] >= 60, fc
     assert fc["setpoint_latency_us_max"] * 1e-6 <= period_s + jitter_s, (fc["setpoint_latency_us_max"], jitter_s)
     assert latencies[len(latencies) // 2] < period_s, latencies
+
+
+def machine_jitter_s(n=200, period_s=0.01):
+    """This machine's scheduling jitter now: p99 of how late a 10 ms sleep wakes up."""
+    late = []
+    for _ in range(n):
+        t0 = time.monotonic()
+        time.sleep(period_s)
+        late.append(time.monotonic() - t0 - period_s)
+    late.sort()
+    return late[int(0.99 * n)]
+
+
+@pytest.mark.realtime
+def test_a_hostile_flood_does_not_starve_the_loop(tmp_path):
+    """20 000 PARAM_SET (unknown names) + random COMMAND_LONG a second for 4 s, in flight: the control
+    step comes first, the GCS links get their time budget and no more. The loop keeps its period
+    (p99 of the sample spacing error within a bound from this machine's jitter, measured just before),
+    the plant never stops the motors, the vehicle stays upright; the input beyond the budget is counted."""
+    rate, flood_s = 20_000, 4.0
+    jitter_s = machine_jitter_s()
+    plant_stats, fc_stats, log = tmp_path / "p.json", tmp_path / "f.json", tmp_path / "f.tlog"
+    gcs, api, fw_gcs, fw_api = (free_port() for _ in range(4))
+    run = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", str(SCENARIOS / "default.toml"), "--realtime",
+                            "--duration", "10", "--gcs", "--gcs-remote-port", str(gcs), "--api-remote-port", str(api),
+                            "--gcs-port", str(fw_gcs), "--api-port", str(fw_api), "--log", str(log),
+                            "--plant-stats", str(plant_stats), "--fc-stats", str(fc_stats), "--progress-s", "1e9",
+                            "--param", "REF_MODE=0"],
+                           cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs}", source_system=255, dialect="common")
+    try:
+        wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1, timeout=30)
+        time.sleep(2.0)
+        stop, count = mp.Event(), mp.Value("l", 0)
+        th = mp.Process(target=flood, args=(fw_gcs, stop, count, rate, flood_s, True))
+        th.start()
+        th.join()
+        assert count.value >= 0.9 * rate * flood_s       # the flood really ran at ~20 k/s
+    finally:
+        conn.close()
+        _, err = run.communicate(timeout=60)
+    fc, plant = json.loads(fc_stats.read_text()), json.loads(plant_stats.read_text())
+    from gcs_tools.logread import read_log
+    d = read_log(log)
+    tilt = max(abs(x) for x in [*d["roll_rad"], *d["pitch_rad"]])
+    bound_us = 2000 + 3 * jitter_s * 1e6
+    print(f"hostile flood {count.value} msgs in {flood_s} s; machine jitter p99 {jitter_s * 1e3:.2f} ms; "
+          f"fc period error p50/p99/max {fc['period_error_us_p50']:.0f}/{fc['period_error_us_p99']:.0f}/"
+          f"{fc['period_error_us_max']:.0f} us (bound p99 {bound_us:.0f}), datagrams read {fc['gcs_datagrams']}, "
+          f"budget exhausted {fc['gcs_budget_exhausted']}, kernel dropped {fc['gcs_kernel_dropped']}, "
+          f"late answers {fc['late_answers']}, plant missed {plant['missed_commands']}, "
+          f"motor stops {plant['motor_stops']}, max tilt {math.degrees(tilt):.2f} deg")
+    assert plant["motor_stops"] == 0, (plant, err[-2000:])
+    assert fc["gcs_budget_exhausted"] > 0 or fc["gcs_datagrams"] >= count.value, fc   # the budget was what bounded it
+    assert fc["period_error_us_p99"] <= bound_us, fc
+    assert math.degrees(tilt) < 5.0

@@ -90,8 +90,10 @@ def test_plant_death_in_real_time_is_detected_within_a_tenth_and_reconnect_is_di
         assert "riding it out" in line               # a stall first: no action
         # the firmware times the silence from its receipt of the last sample, which follows t_last
         assert 0.099 <= t_seen - t_last <= 0.25, f"detected after {t_seen - t_last:.3f} s"
-        t_lost, line = err.expect("plant samples lost for 1 s")     # COM_PLANT_LOSS_T: a loss; on the ground
-        assert "disarmed" in line and t_lost - t_last >= 0.99
+        # COM_PLANT_LOSS_T: a loss; armed at the start, the land detector has not confirmed the ground
+        # within 0.5 s, so the vehicle counts as in the air: the failsafe lands, never a disarm
+        t_lost, line = err.expect("plant samples lost for 1 s")
+        assert "failsafe AUTO.LAND" in line and t_lost - t_last >= 0.99, line
         link.close()                                 # ... and goes away; a new plant connects
         err.expect("plant link closed")
         conn2, _ = plant_server.accept()
