@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import selectors
 import socket
 import time
@@ -49,6 +50,7 @@ class PlantLink(Protocol):
     def send(self, *msgs) -> None: ...
 
 
+LOG_SIZE_CHECK_EVERY = 1000      # iterations between two looks at the log's size (--log-max-mb)
 PLANT_HEARTBEAT_US = 1_000_000     # HEARTBEAT to the plant every simulated second (and at connect)
 
 #: the plant's sensor messages, by name and id: those the state input does not read (EST_SOURCE) are
@@ -72,6 +74,7 @@ class FirmwareProcess:
                             self.system_id, args.signing_key)
         self._last_idle_heartbeat = 0.0
         self.flog = FlightLog(args.log, self.system_id) if args.log else None
+        self._log_full = False               # --log-max-mb reached: control records stop, events go on
         self.stats = LoopStats()
         self.watch = PlantWatch(args.sample_timeout_s)
         self.state_input = ap.state_input           # which message runs the loop, the state it runs on
@@ -205,8 +208,10 @@ class FirmwareProcess:
                 self.event(t_us, notice.text, notice.severity)
             if self.flog and self.ap.missions.revision != self._plans_logged:
                 self._log_plans(t_us)
-            if self.flog:        # logged before the plant gets the answer: whatever it applied, the log holds
+            if self.flog and not self._log_full:   # logged before the plant gets the answer: whatever it applied, the log holds
                 self.flog.record(t_us, out.control, out.roll + out.pitch, out.nav, si.record())
+                if self.stats.iterations % LOG_SIZE_CHECK_EVERY == 0:
+                    self._check_log_size(t_us)
         self.last_controls = controls
         mode = ARMED_BIT if self.fc.armed else 0
         flags = LOCKSTEP_FLAG if self.args.lockstep else 0
@@ -234,6 +239,14 @@ class FirmwareProcess:
         """The GCS links, within what is left of this iteration's budget (after the plant's answer)."""
         p = self.fc.params
         self.links.serve(max(now_us, 0), p.integer("GCS_RX_BUDGET_US") * 1000, p.integer("VEH_PERIOD_US") * 1000)
+
+    def _check_log_size(self, t_us: int) -> None:
+        """--log-max-mb: once the log is that large, its per-iteration records stop (events still logged)."""
+        limit_mb = getattr(self.args, "log_max_mb", 0.0) or 0.0
+        if limit_mb > 0 and self.args.log and os.path.getsize(self.args.log) >= limit_mb * 1e6:
+            self._log_full = True
+            self.event(t_us, f"log reached --log-max-mb {limit_mb:g} MB: per-iteration records stop",
+                       mavlink2.MAV_SEVERITY_WARNING)
 
     def _log_plans(self, t_us: int) -> None:
         """The newly stored plans into the log (with the origin they are placed about), for plots."""

@@ -31,6 +31,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--instance", type=int, default=0, help="instance i: plant port 4560+i, system id 1+i")
     ap.add_argument("--plant", help="plant address HOST:PORT (default 127.0.0.1:4560+instance)")
     ap.add_argument("--log", help="write the onboard flight log (.tlog) here")
+    ap.add_argument("--log-max-mb", type=float, default=0.0,
+                    help="stop the log's per-iteration records once it is this large (0: no limit; about 234 MB/h)")
     ap.add_argument("--realtime", dest="lockstep", action="store_false", help="the plant runs in real time")
     ap.add_argument("--once", action="store_true", help="exit when the plant closes the link (end of a run)")
     ap.add_argument("--sample-timeout-s", type=float, default=0.1, help="report/failsafe after this long without samples")

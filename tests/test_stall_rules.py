@@ -145,3 +145,21 @@ def test_the_time_base_refuses_one_jump_and_resyncs_on_a_second_that_follows_it(
     step = c.check(far + 2 * T, T)                                  # ... the next one re-syncs
     assert step.verdict is Verdict.NEW and step.resynced and c.last_us == far + 2 * T
     assert c.check(far + 3 * T, T) == (Verdict.NEW, 0, False, False)
+
+
+def test_log_max_mb_bounds_the_log(tmp_path):
+    """--log-max-mb: the per-iteration records stop once the log is that large (checked every 10 s of
+    flight), the event saying so is in the log."""
+    import os
+    from pathlib import Path
+    from gcs_tools.engine import InProcessFlight
+    from gcs_tools.logread import read_log
+    log = tmp_path / "cap.tlog"
+    f = InProcessFlight(Path(__file__).parents[1] / "sitl_plant/scenarios/est_hover.toml", str(log), duration_s=40,
+                        progress_s=1e9)
+    f.fw.args.log_max_mb = 1.0
+    f.run()
+    size_mb = os.path.getsize(log) / 1e6
+    assert 1.0 <= size_mb < 1.0 + 0.7, size_mb           # the limit + at most one check interval (10 s, ~0.65 MB)
+    d = read_log(log)
+    assert d.t[-1] < 25.0 and any("--log-max-mb" in text for _, text in d.events)
