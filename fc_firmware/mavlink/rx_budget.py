@@ -13,7 +13,7 @@ from __future__ import annotations
 from fc_firmware.params import Param, ParamGroup
 
 PARAMS = ParamGroup("GCS", [
-    Param("GCS_RX_BUDGET_US", 2000, 100, 100000, "us", "wall time the GCS links may take per loop iteration "
+    Param("GCS_RX_BUDGET_US", 5000, 100, 100000, "us", "wall time the GCS links may take per loop iteration "
           "(read, handle, reply); the rest of a flood waits in the socket or is dropped by the kernel", integer=True),
 ])
 
