@@ -6,14 +6,13 @@ never imports the plant.
 """
 from __future__ import annotations
 
-import math
-import tomllib
 from dataclasses import dataclass, field
 from typing import Any
 
 from fc_firmware.control import mixer
 from fc_firmware.params import ParamError, ParamTable
 from simlink import airframe as airframe_mod
+from simlink import tables, textfile
 
 FIRMWARE_KEYS = ("params", "schedule")
 SCHEDULE_KEYS = ("t_s", "params", "command", "target_m", "velocity_m_s", "altitude_m", "yaw_deg")
@@ -35,7 +34,7 @@ class ScheduledAction:
     args: dict[str, Any] = field(default_factory=dict)     # the command's keys (COMMAND_KEYS)
 
 
-class ConfigError(ValueError):
+class ConfigError(tables.TableError):
     """A firmware configuration that cannot be used; the message names file and key."""
 
 
@@ -70,11 +69,7 @@ def airframe_params(af: airframe_mod.Airframe) -> dict[str, float]:
 
 def apply_firmware_table(table: ParamTable, firmware: Any, path: str) -> list[ScheduledAction]:
     """Apply ``[firmware.params]`` to ``table`` (all checked before any is set); return the schedule."""
-    if not isinstance(firmware, dict):
-        raise ConfigError(f"{path}: [firmware] must be a table")
-    for key in firmware:
-        if key not in FIRMWARE_KEYS:
-            raise ConfigError(f"{path}: [firmware] unknown key {key!r}; allowed: {', '.join(FIRMWARE_KEYS)}")
+    tables.table(f"{path}: [firmware]", firmware, FIRMWARE_KEYS, ConfigError)
     params = firmware.get("params", {})
     _check_params(table, params, f"{path}: [firmware.params]")
     schedule = _parse_schedule(table, firmware.get("schedule", []), path)
@@ -113,14 +108,8 @@ def _parse_schedule(table: ParamTable, entries: Any, path: str) -> list[Schedule
     out = []
     for i, e in enumerate(entries):
         where = f"{path}: [firmware.schedule #{i + 1}]"
-        if not isinstance(e, dict):
-            raise ConfigError(f"{where} must be a table")
-        for key in e:
-            if key not in SCHEDULE_KEYS:
-                raise ConfigError(f"{where} unknown key {key!r}; allowed: {', '.join(SCHEDULE_KEYS)}")
-        t = e.get("t_s")
-        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t < 0:
-            raise ConfigError(f"{where} t_s = {t!r}: expected a time >= 0 s")
+        tables.table(where, e, SCHEDULE_KEYS, ConfigError, required=("t_s",))
+        t = tables.number(where, "t_s", e["t_s"], 0.0, unit="s", error=ConfigError)
         command = e.get("command")
         if command is not None and command not in COMMANDS:
             raise ConfigError(f"{where} command = {command!r}: expected one of {', '.join(COMMANDS)}")
@@ -141,24 +130,15 @@ def _parse_schedule(table: ParamTable, entries: Any, path: str) -> list[Schedule
 
 
 def _check_arg(where: str, key: str, value: Any) -> None:
-    def number(v: Any) -> bool:
-        return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) and abs(v) <= VECTOR_LIMIT
-    if key in ("target_m", "velocity_m_s"):
-        if not (isinstance(value, list) and len(value) == 3 and all(number(v) for v in value)):
-            raise ConfigError(f"{where} {key} = {value!r}: expected [north, east, down], finite, |v| <= {VECTOR_LIMIT:g}")
-    elif not number(value):
-        raise ConfigError(f"{where} {key} = {value!r}: expected a finite number")
+    if key in ("target_m", "velocity_m_s"):        # [north, east, down]
+        tables.vector(where, key, value, 3, -VECTOR_LIMIT, VECTOR_LIMIT, error=ConfigError)
+    else:
+        tables.number(where, key, value, error=ConfigError)
 
 
 def load_firmware_table(table: ParamTable, path: str) -> list[ScheduledAction]:
     """Read a scenario/config TOML file, apply its ``[firmware]`` table and return its schedule."""
-    try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    data = textfile.read_toml(path, "configuration file", ConfigError)
     firmware = data.get("firmware", {})
     plant = data.get("plant", {})
     if isinstance(plant, dict) and isinstance(firmware, dict) and isinstance(firmware.get("params", {}), dict):

@@ -52,20 +52,20 @@ import json
 import math
 import sys
 import tempfile
-import tomllib
 from pathlib import Path
 from typing import Any, Iterator, NamedTuple, Sequence
 
 import numpy as np
 
 from fc_firmware.config import ConfigError
+from simlink import tables, textfile
 from sitl_plant import scenario as scenario_mod
 
 from gcs_tools import expectations as ex
 from gcs_tools.logread import FlightData
 
 
-class CampaignError(ValueError):
+class CampaignError(tables.TableError):
     """A campaign file that cannot be run; the message names the file, the table, the key."""
 
 
@@ -285,17 +285,15 @@ class _Where:
     def __init__(self, path: str, section: str) -> None:
         self.path, self.section = path, section
 
+    def __str__(self) -> str:
+        return f"{self.path}: [{self.section}]"
+
     def error(self, msg: str) -> CampaignError:
-        return CampaignError(f"{self.path}: [{self.section}] {msg}")
+        return CampaignError(f"{self} {msg}")
 
 
 def _table(where: _Where, raw: Any, allowed: Sequence[str]) -> dict[str, Any]:
-    if not isinstance(raw, dict):
-        raise where.error(f"must be a table, got {type(raw).__name__}")
-    for k in raw:
-        if k not in allowed:
-            raise where.error(f"unknown key {k!r}; allowed: {', '.join(allowed)}")
-    return raw
+    return tables.table(str(where), raw, allowed, CampaignError)
 
 
 def _number(where: _Where, raw: dict[str, Any], key: str, integer: bool = False, positive: bool = False,
@@ -476,13 +474,8 @@ def resolve(name: str | Path) -> Path:
 def load(path: str | Path) -> Campaign:
     """Read and check a campaign file (see the module docstring); raise :class:`CampaignError`."""
     path = str(path)
-    try:
-        raw_bytes = Path(path).read_bytes()
-        data = tomllib.loads(raw_bytes.decode())
-    except FileNotFoundError:
-        raise CampaignError(f"{path}: no such campaign file") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise CampaignError(f"{path}: not valid TOML: {exc}") from None
+    raw_bytes = textfile.read_bytes(path, "campaign file", CampaignError, textfile.MAX_TOML_BYTES)
+    data = textfile.toml_of(raw_bytes, path, "campaign file", CampaignError)
     for section in data:
         if section not in SECTIONS:
             raise CampaignError(f"{path}: unknown section [{section}]; allowed: {', '.join(SECTIONS)}")
@@ -496,12 +489,11 @@ def load(path: str | Path) -> Campaign:
     near = Path(path).parent / scen
     try:
         scenario_path = near if near.is_file() else scenario_mod.resolve(scen)
-        scenario_bytes = scenario_path.read_bytes()
-        base_raw = tomllib.loads(scenario_bytes.decode())
+        where = str(scenario_path)
+        scenario_bytes = textfile.read_bytes(where, "scenario file", scenario_mod.ScenarioError, textfile.MAX_TOML_BYTES)
+        base_raw = textfile.toml_of(scenario_bytes, where, "scenario file", scenario_mod.ScenarioError)
     except scenario_mod.ScenarioError as exc:
         raise cw.error(f"scenario: {exc}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise cw.error(f"scenario {scenario_path}: not valid TOML: {exc}") from None
     base_over = data.get("base", {})
     if not isinstance(base_over, dict):
         raise CampaignError(f"{path}: [base] must be a table (scenario sections)")

@@ -28,7 +28,7 @@ from fc_firmware.param_table import make_param_table
 from sitl_plant.scenario import ScenarioError
 
 from gcs_tools import ulog
-from gcs_tools.logread import FlightData, read_log
+from gcs_tools.logread import FlightData, LogError, read_firmware_log, warn_damage
 
 FORMATS = {"csv": ".csv", "parquet": ".parquet", "ulog": ".ulg"}
 EXTRA_HINT = "pip install 'quadsitl[export]'"
@@ -53,25 +53,16 @@ def column_dtype(values: np.ndarray) -> np.dtype:
 
 
 def load(path: Path, progress: bool = True) -> FlightData:
-    """The log through :func:`read_log`, or :class:`ExportError` saying why it cannot be exported."""
-    if not path.exists():
-        raise ExportError(f"{path}: no such file")
-    if not path.is_file():
-        raise ExportError(f"{path}: not a file")
-    size = path.stat().st_size
-    if size == 0:
-        raise ExportError(f"{path}: empty file (no records)")
-
+    """The log through :func:`read_firmware_log` (its damage, if any, warned on stderr), or
+    :class:`ExportError` saying why it cannot be exported."""
     def report(records: int) -> None:
         print(f"quadsitl log export: {path}: {records} records read", file=sys.stderr, flush=True)
 
     try:
-        data = read_log(str(path), progress=report if progress else None)
-    except Exception as exc:           # pymavlink's parsers raise many kinds on a file that is not a .tlog
-        raise ExportError(f"{path}: cannot read it as a MAVLink .tlog ({type(exc).__name__}: {exc})") from None
-    if len(data.time_us) == 0:
-        raise ExportError(f"{path}: no firmware records (DEBUG_FLOAT_ARRAY named FC) in {size} bytes; "
-                          "is it a quadsitl onboard .tlog?")
+        data = read_firmware_log(str(path), progress=report if progress else None)
+    except LogError as exc:
+        raise ExportError(str(exc)) from None
+    warn_damage("log export", str(path), data)
     return data
 
 

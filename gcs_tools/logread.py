@@ -1,7 +1,18 @@
-"""Read the firmware's onboard .tlog back into arrays (for tests, plots and analysis)."""
+"""Read the firmware's onboard .tlog back into arrays (for tests, plots and analysis).
+
+A damaged log (bytes flipped, lost or inserted) is read whole: every record whose MAVLink CRC
+holds is kept, in place (the arrays of an iteration are joined by their time stamp, so one lost
+record costs its own columns of that iteration, NaN, not a shift of every later row), and the
+damage is counted (:class:`LogDamage`: the records lost, from the bytes skipped and the MAVLink
+sequence numbers, every frame of the log taking the next one). :func:`read_firmware_log` is the
+commands' reader: it refuses a file that is not a quadsitl log with :class:`LogError`, and the
+commands print :func:`damage_warning` on stderr.
+"""
 from __future__ import annotations
 
+import math
 import os
+import sys
 from dataclasses import dataclass, field
 from typing import Callable, NamedTuple
 
@@ -14,6 +25,64 @@ from fc_firmware.flightlog import ARRAYS, CONTROL_ARRAY, LOG_NAME  # noqa: E402
 
 STATUSTEXT_LEN = 50          # STATUSTEXT.text: a full chunk of a longer text has exactly this many bytes
 PROGRESS_RECORDS = 10_000    # read_log's progress callback: every this many records
+TIME_STAMP_LEN = 8           # a .tlog record: the time stamp, then one MAVLink frame
+MAX_RECORD_LEN = TIME_STAMP_LEN + 10 + 255 + 2 + 13    # MAVLink 2: header, payload, CRC, signature
+MIN_RECORD_LEN = TIME_STAMP_LEN + 6 + 1 + 2             # MAVLink 1, a one-byte payload
+SEQ_MODULO = 256
+
+
+class LogError(ValueError):
+    """A file that is not a quadsitl onboard log (or cannot be read); the message names it."""
+
+
+class LogDamage(NamedTuple):
+    """What a damaged log lost (all 0 for an intact one)."""
+
+    records_lost: int = 0            # records (frames) whose bytes were skipped: CRC failed, cut or garbled
+    bytes_skipped: int = 0
+    places: int = 0                  # damaged stretches of the file
+    rows_incomplete: int = 0         # iterations with some arrays lost (their columns NaN there)
+
+
+def lost_records(seq_gap: int, gap_bytes: int) -> int:
+    """How many records ``gap_bytes`` skipped bytes held, the sequence numbers jumping by
+    ``seq_gap + 1`` across them: the fewest that fill the bytes and match the sequence numbers
+    (modulo 256); at least one, and no more records than the bytes could hold."""
+    if gap_bytes <= 0:
+        return 0
+    n = seq_gap % SEQ_MODULO
+    fewest = max(1, math.ceil(gap_bytes / MAX_RECORD_LEN))
+    if n < fewest:
+        n += SEQ_MODULO * math.ceil((fewest - n) / SEQ_MODULO)
+    return min(n, max(1, gap_bytes // MIN_RECORD_LEN))
+
+
+class _DamageCounter:
+    """Accumulates :class:`LogDamage` from the good frames in file order (their offset, length, seq)."""
+
+    def __init__(self) -> None:
+        self.end = 0                      # where the last good record ended
+        self.seq: int | None = None
+        self.lost = self.skipped = self.places = 0
+
+    def frame(self, offset: int, length: int, seq: int) -> None:
+        gap = offset - self.end
+        if gap > 0:
+            self._skip(gap, seq - (self.seq + 1) if self.seq is not None else seq)
+        self.end, self.seq = offset + length, seq
+
+    def _skip(self, gap: int, seq_gap: int) -> None:
+        self.lost += lost_records(seq_gap, gap)
+        self.skipped += gap
+        self.places += 1
+
+    def result(self, size: int, rows_incomplete: int) -> LogDamage:
+        tail = size - self.end            # after the last good record: a cut record or garbage
+        if tail > 0:
+            self.lost += max(1, math.ceil(tail / MAX_RECORD_LEN))
+            self.skipped += tail
+            self.places += 1
+        return LogDamage(self.lost, self.skipped, self.places, rows_incomplete)
 
 
 class LoggedPlan(NamedTuple):
@@ -40,6 +109,8 @@ class FlightData:
     statustexts: list[StatusText] = field(default_factory=list)
     plans: list[LoggedPlan] = field(default_factory=list)     # every plan stored, in order
     origin: tuple[float, float, float] | None = None          # lat, lon [deg], alt [m]: the plans' local origin
+    damage: LogDamage = LogDamage()                           # what a damaged log lost (see the module docstring)
+    frames: int = 0                                           # valid MAVLink frames read (of any type)
 
     @property
     def t(self) -> np.ndarray:
@@ -70,12 +141,16 @@ def read_log(path: str, progress: Callable[[int], None] | None = None) -> Flight
     open_text: tuple[int, int] | None = None      # (id, chunk_seq) of a full chunk that a next one may continue
     plans: list[LoggedPlan] = []
     origin: tuple[float, float, float] | None = None
+    damage = _DamageCounter()
+    frames = 0
+    kinds = list(conn.name_to_id)                 # every type in the log: the sequence numbers count the lost ones
     try:
         while True:
-            m = conn.recv_match(type=["DEBUG_FLOAT_ARRAY", "STATUSTEXT", "MISSION_COUNT", "MISSION_ITEM_INT",
-                                      "GPS_GLOBAL_ORIGIN"])
+            m = conn.recv_match(type=kinds) if kinds else None
             if m is None:
                 break
+            frames += 1
+            damage.frame(conn.offset, TIME_STAMP_LEN + len(m.get_msgbuf()), m.get_seq())
             kind = m.get_type()
             if kind == "MISSION_COUNT":
                 plans.append(LoggedPlan(int(round(m._timestamp * 1e6)), m.mission_type, []))
@@ -94,19 +169,85 @@ def read_log(path: str, progress: Callable[[int], None] | None = None) -> Flight
                     texts.append(StatusText(time_us, m.severity, m.text))
                 full = m.id != 0 and len(m.text.encode(errors="replace")) >= STATUSTEXT_LEN
                 open_text = (m.id, m.chunk_seq) if full else None
-            elif m.name == LOG_NAME and m.array_id in ARRAYS:
+            elif kind == "DEBUG_FLOAT_ARRAY" and m.name == LOG_NAME and m.array_id in ARRAYS:
                 times[m.array_id].append(m.time_usec)
                 rows[m.array_id].append(m.data[:len(ARRAYS[m.array_id])])
                 if progress is not None and m.array_id == CONTROL_ARRAY and len(rows[CONTROL_ARRAY]) % PROGRESS_RECORDS == 0:
                     progress(len(rows[CONTROL_ARRAY]))
+        size = conn.data_len
     finally:
         conn.close()
-    present = {i: r for i, r in rows.items() if r}         # logs from before an array existed lack it
-    n = min((len(r) for r in present.values()), default=0)   # a kill between two arrays leaves one row short
-    columns = {}
-    for array_id, fields in ARRAYS.items():
-        if array_id not in present:
-            continue
-        arr = np.array(rows[array_id][:n], dtype=float).reshape(-1, len(fields))
+    time_us, columns, incomplete = _rows(times, rows)
+    return FlightData(time_us, columns, events, texts, plans, origin, damage.result(size, incomplete), frames)
+
+
+def _rows(times: dict[int, list], rows: dict[int, list]) -> tuple[np.ndarray, dict[str, np.ndarray], int]:
+    """The iterations' time stamps, every column, and how many iterations lack some array.
+
+    The arrays of one iteration share its time stamp: a record lost in the middle leaves NaN in
+    its own columns there. The last iteration is kept only if complete (a kill between two arrays
+    leaves it short); logs from before an array existed lack it."""
+    present = [i for i in ARRAYS if rows[i]]
+    stamps = {i: np.array(times[i], dtype=np.int64) for i in present}
+    if not all(np.all(np.diff(t) > 0) for t in stamps.values()):     # not one record per time: by position
+        n = min(len(rows[i]) for i in present)
+        stamps = {i: t[:n] for i, t in stamps.items()}
+        rows = {i: r[:n] for i, r in rows.items()}
+    last = min((t[-1] for t in stamps.values()), default=0)
+    union = np.unique(np.concatenate([t[t <= last] for t in stamps.values()])) if present else np.zeros(0, np.int64)
+    columns: dict[str, np.ndarray] = {}
+    missing = np.zeros(len(union), dtype=bool)
+    for array_id in present:
+        fields = ARRAYS[array_id]
+        keep = stamps[array_id] <= last
+        values = np.array(rows[array_id], dtype=float).reshape(-1, len(fields))[keep]
+        at = np.searchsorted(union, stamps[array_id][keep])
+        arr = np.full((len(union), len(fields)), np.nan)
+        arr[at] = values
+        has = np.zeros(len(union), dtype=bool)
+        has[at] = True
+        missing |= ~has
         columns.update({name: arr[:, i] for i, name in enumerate(fields)})
-    return FlightData(np.array(times[CONTROL_ARRAY][:n], dtype=np.int64), columns, events, texts, plans, origin)
+    return union, columns, int(missing.sum())
+
+
+def read_firmware_log(path: str, progress: Callable[[int], None] | None = None) -> FlightData:
+    """:func:`read_log` for the commands (plot, log export): :class:`LogError` with the reason if
+    ``path`` is missing, empty, not MAVLink, or MAVLink without the firmware's records."""
+    p = str(path)
+    if not os.path.exists(p):
+        raise LogError(f"{p}: no such file")
+    if not os.path.isfile(p):
+        raise LogError(f"{p}: not a file")
+    size = os.path.getsize(p)
+    if size == 0:
+        raise LogError(f"{p}: empty file (no records)")
+    try:
+        data = read_log(p, progress)
+    except Exception as exc:           # pymavlink's parsers raise many kinds on a file that is not a .tlog
+        raise LogError(f"{p}: cannot read it as a MAVLink .tlog ({type(exc).__name__}: {exc})") from None
+    if len(data.time_us) == 0:
+        what = ("not a quadsitl log, not MAVLink (no valid MAVLink frame):" if data.frames == 0 else
+                f"MAVLink ({data.frames} frames) but not a quadsitl onboard log:")
+        raise LogError(f"{p}: {what} no firmware records (DEBUG_FLOAT_ARRAY named {LOG_NAME}) in {size} bytes")
+    return data
+
+
+def damage_warning(path: str, data: FlightData) -> str | None:
+    """One line on what a damaged log lost, or None if it is intact."""
+    d = data.damage
+    if not (d.records_lost or d.rows_incomplete):
+        return None
+    where = f"{d.places} place{'s' if d.places != 1 else ''}"
+    rows = (f"; {d.rows_incomplete} of {len(data.time_us)} iterations lack some columns (NaN there)"
+            if d.rows_incomplete else "")
+    return (f"warning: {path}: damaged log: {d.records_lost} corrupt record{'s' if d.records_lost != 1 else ''} "
+            f"skipped ({d.bytes_skipped} bytes in {where}); the {len(data.time_us)} good iterations "
+            f"around them are kept{rows}")
+
+
+def warn_damage(command: str, path: str, data: FlightData) -> None:
+    """:func:`damage_warning` on stderr, after ``quadsitl <command>:``."""
+    text = damage_warning(path, data)
+    if text is not None:
+        print(f"quadsitl {command}: {text}", file=sys.stderr, flush=True)

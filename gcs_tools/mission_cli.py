@@ -24,13 +24,15 @@ from fc_firmware.mission import items as it
 from fc_firmware.mission import plan as plan_mod
 from fc_firmware.mission.items import MissionItem
 from pymavlink.dialects.v20 import common as M
+from simlink import textfile
+from simlink.tables import TableError
 
 TIMEOUT_S = 1.5                  # the mission protocol's default timeout before a message is resent
 RETRIES = 5
 TYPES = (it.MISSION, it.FENCE, it.RALLY)
 
 
-class FileError(ValueError):
+class FileError(TableError):
     """A mission file that cannot be read (the message names the file and the line or item)."""
 
 
@@ -42,23 +44,20 @@ def result_text(result: int) -> str:
 # -- files ---------------------------------------------------------------------------------------
 def read_file(path: str) -> dict[int, list[MissionItem]]:
     """The plans in ``path``: a ``.plan`` (every type) or a ``QGC WPL 110`` file (the mission)."""
+    text = textfile.read_text(path, "mission file", FileError, textfile.MAX_PLAN_BYTES)
+    if text.startswith("QGC WPL"):
+        return {it.MISSION: parse_wpl(text, path)}
     try:
-        head = Path(path).read_text(encoding="utf-8", errors="replace")[:64]
-    except OSError as exc:
-        raise FileError(f"{path}: {exc.strerror or exc}") from None
-    if head.startswith("QGC WPL"):
-        return {it.MISSION: read_wpl(path)}
-    try:
-        plan = plan_mod.read_plan_file(path)
+        plan = plan_mod.parse_plan(textfile.parse_json(text, path, FileError, "a QGroundControl plan (JSON)"), path)
     except plan_mod.PlanError as exc:
         raise FileError(str(exc)) from None
     return {t: [s.item for s in specs] for t, specs in plan.by_type().items()}
 
 
-def read_wpl(path: str) -> list[MissionItem]:
-    """A ``QGC WPL 110`` file: ``seq current frame command p1 p2 p3 p4 x y z autocontinue`` per line
-    (x, y in degrees in the global frames), the items in file order."""
-    lines = Path(path).read_text(encoding="utf-8").splitlines()
+def parse_wpl(text: str, path: str) -> list[MissionItem]:
+    """A ``QGC WPL 110`` file ``path`` (its ``text``): ``seq current frame command p1 p2 p3 p4 x y z
+    autocontinue`` per line (x, y in degrees in the global frames), the items in file order."""
+    lines = text.splitlines()
     if not lines or not lines[0].startswith("QGC WPL 110"):
         raise FileError(f"{path}: not a QGC WPL 110 waypoint file")
     out: list[MissionItem] = []

@@ -15,7 +15,7 @@ import sys
 import numpy as np
 
 from fc_firmware.mission import items
-from gcs_tools.logread import read_log
+from gcs_tools.logread import FlightData, LogError, read_firmware_log, warn_damage
 from simlink.geo import GeoPoint, to_local
 
 
@@ -29,12 +29,19 @@ def _plt():
     return plt
 
 
+def _read(path: str) -> FlightData:
+    """A firmware log (:class:`LogError` if it is not one), its damage, if any, warned on stderr."""
+    data = read_firmware_log(path)
+    warn_damage("plot", str(path), data)
+    return data
+
+
 def deg(x):
     return np.degrees(x)
 
 
 def figure4(plt, logs, compare):
-    d = read_log(logs[0])
+    d = _read(logs[0])
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     a1.plot(d.t, deg(d["roll_rad"]), label=r"$\phi$")
     a1.plot(d.t, deg(d["pitch_rad"]), "--", label=r"$\theta$")
@@ -53,7 +60,7 @@ def figure4(plt, logs, compare):
 def figure5(plt, logs, compare):
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for path in logs:
-        d = read_log(path)
+        d = _read(path)
         name = str(path).rsplit("/", 1)[-1].replace(".tlog", "")
         ax.plot(d.t, deg(d["roll_rad"]), label=name)
     ax.plot(d.t, deg(d["roll_ref_rad"]), "k:", label=r"$\phi_s$")
@@ -67,7 +74,7 @@ def figure5(plt, logs, compare):
 def _tilt_panels(axes, d, law: str, compare, reference_model: bool = False) -> None:
     """Roll and pitch panels: reference, the law's response, optionally its reference model and a
     comparison log (the fixed controller), one implementation for both axes."""
-    other = read_log(compare) if compare else None
+    other = _read(compare) if compare else None
     for ax, axis, sym in ((axes[0], "roll", r"\phi"), (axes[1], "pitch", r"\theta")):
         ax.plot(d.t, deg(d[f"{axis}_ref_rad"]), "k:", label=f"${sym}_s$")
         if reference_model:
@@ -80,7 +87,7 @@ def _tilt_panels(axes, d, law: str, compare, reference_model: bool = False) -> N
 
 
 def figure7(plt, logs, compare):
-    d = read_log(logs[0])
+    d = _read(logs[0])
     fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
     _tilt_panels(axes, d, "MIAC", compare)
     axes[0].set_title("Fig. 7: MIAC self-tuning, load change at 5 s")
@@ -97,7 +104,7 @@ def figure7(plt, logs, compare):
 
 
 def figure9(plt, logs, compare):
-    d = read_log(logs[0])
+    d = _read(logs[0])
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     _tilt_panels(axes, d, "MRAC", compare, reference_model=True)
     axes[0].set_title("Fig. 9: MRAC self-tuning, load change at 10 s")
@@ -128,7 +135,7 @@ def _phases(d) -> list[tuple[float, float, str, bool]]:
 
 def track(plt, logs, compare):
     """The flown track (north over east, coloured by flight phase), height and phases over time."""
-    d = read_log(logs[0])
+    d = _read(logs[0])
     if "north_m" not in d.columns:
         raise KeyError("the log has no navigation columns (written before flight phases existed)")
     fig = plt.figure(figsize=(11, 6))
@@ -235,7 +242,7 @@ def _errors(ax, d, names, est: str, true: str, scale: float, unit: str, what: st
 def estimation(plt, logs, compare):
     """The onboard estimate (EST_SOURCE 1) against the plant's truth: attitude, rates, gyro bias,
     position, velocity and their errors, validity and the innovation test ratios."""
-    d = read_log(logs[0])
+    d = _read(logs[0])
     if "roll_est_rad" not in d.columns:
         raise KeyError("the log has no estimation columns (flown on the truth: EST_SOURCE 0)")
     fig, axes = plt.subplots(4, 2, figsize=(13, 11), sharex=True)
@@ -283,9 +290,14 @@ def main(a: argparse.Namespace) -> int:
     plt = _plt()
     try:
         fig = FIGURES[a.figure](plt, a.logs, a.compare)
-    except (OSError, KeyError, ValueError) as exc:
+    except LogError as exc:
         print(f"quadsitl plot: cannot read the log: {exc}", file=sys.stderr)
-        return 1
+        return 2
+    except KeyError as exc:           # a log without the figure's columns
+        why = str(exc.args[0]) if exc.args else ""
+        print(f"quadsitl plot: the log cannot draw figure {a.figure}: "
+              f"{why if ' ' in why else f'it has no column {why!r}'}", file=sys.stderr)
+        return 2
     for ax in fig.axes:
         ax.grid(True, lw=0.3)
     fig.tight_layout()

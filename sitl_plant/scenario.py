@@ -37,12 +37,12 @@ Example::
 from __future__ import annotations
 
 import importlib.resources
-import tomllib
 from dataclasses import dataclass, field, fields as dc_fields, replace
 from pathlib import Path
 from typing import Any
 
 from simlink import airframe as airframe_mod
+from simlink import tables, textfile
 from sitl_plant import sensors as sensors_mod
 from sitl_plant.model import PlantParams
 from sitl_plant.schema import Key, ScenarioError, check_table
@@ -171,14 +171,7 @@ def check_sensors(path: str, data: Any) -> dict[str, Any]:
 def load(path: str | Path) -> Scenario:
     """Read and validate a scenario file (plant side; the firmware table is checked by the firmware)."""
     path = str(path)
-    try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such scenario file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
-    return parse(data, path)
+    return parse(textfile.read_toml(path, "scenario file", ScenarioError), path)
 
 
 def parse(data: dict[str, Any], path: str = "<scenario>") -> Scenario:
@@ -207,13 +200,10 @@ def parse(data: dict[str, Any], path: str = "<scenario>") -> Scenario:
         kind = ev.get("type")
         if kind not in EVENT_TYPES:
             raise ScenarioError(f"{path}: [{section}] type = {kind!r}: expected one of {', '.join(EVENT_TYPES)}")
-        if "t_s" not in ev:
-            raise ScenarioError(f"{path}: [{section}] missing key 't_s' (event time in s)")
-        keys = [Key("t_s", float, 0.0, 1e7), Key("type", str, choices=EVENT_TYPES)] + EVENT_KEYS[kind]
+        keys = [Key("t_s", float, 0.0, 1e7, unit="s"), Key("type", str, choices=EVENT_TYPES)] + EVENT_KEYS[kind]
         check_table(path, section, ev, keys)
-        missing = [k.name for k in EVENT_KEYS[kind] if not k.optional and k.name not in ev]
-        if missing:
-            raise ScenarioError(f"{path}: [{section}] ({kind}) missing key(s) {', '.join(missing)}")
+        tables.table(f"{path}: [{section}]", ev, [k.name for k in keys], ScenarioError,
+                     required=[k.name for k in keys if not k.optional])
         values = {k: v for k, v in ev.items() if k not in ("t_s", "type")}
         events.append(Event(round(ev["t_s"] * 1e6), kind, values))
     events.sort(key=lambda e: e.time_us)

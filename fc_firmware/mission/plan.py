@@ -32,10 +32,9 @@ Scenario tables (all optional; ``plan`` excludes the others)::
 """
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
-from typing import Any, NamedTuple, Sequence
+from typing import Any, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -44,6 +43,7 @@ from fc_firmware.mission import items as it
 from fc_firmware.mission import validation
 from fc_firmware.mission.items import MissionItem
 from fc_firmware.params import ParamTable
+from simlink import tables, textfile
 from simlink.geo import PX4_SITL_HOME, GeoPoint, to_global
 
 M = mavlink2
@@ -127,11 +127,7 @@ def load(path: str, data: dict[str, Any], table: ParamTable) -> ScenarioPlan | N
     if table_ is None:
         return None
     where = f"{path}: [mission]"
-    if not isinstance(table_, dict):
-        raise PlanError(f"{where} must be a table")
-    for key in table_:
-        if key not in MISSION_KEYS:
-            raise PlanError(f"{where} unknown key {key!r}; allowed: {', '.join(MISSION_KEYS)}")
+    tables.table(where, table_, MISSION_KEYS, PlanError)
     if "plan" in table_:
         others = [k for k in ("items", "fence", "rally") if k in table_]
         if others:
@@ -148,32 +144,17 @@ def load(path: str, data: dict[str, Any], table: ParamTable) -> ScenarioPlan | N
 
 
 def load_file(path: str, table: ParamTable) -> ScenarioPlan | None:
-    """:func:`load` of a scenario file read from disk (the TOML already checked by the config reader)."""
-    import tomllib
-    with open(path, "rb") as f:
-        return load(path, tomllib.load(f), table)
+    """:func:`load` of a scenario file read from disk (read as safely as the config reader reads it)."""
+    return load(path, textfile.read_toml(path, "scenario file", PlanError), table)
 
 
 # -- scenario tables -------------------------------------------------------------------------
 def _number(where: str, key: str, v: Any, lo: float = -LIMIT_M, hi: float = LIMIT_M) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
-        raise PlanError(f"{where} {key} = {v!r}: expected a finite number in [{lo:g}, {hi:g}]")
-    return float(v)
+    return float(tables.number(where, key, v, lo, hi, error=PlanError))
 
 
 def _vector(where: str, key: str, v: Any, n: int) -> tuple[float, ...]:
-    if not isinstance(v, list) or len(v) != n:
-        raise PlanError(f"{where} {key} = {v!r}: expected a list of {n} numbers")
-    return tuple(_number(where, f"{key}[{i}]", x) for i, x in enumerate(v))
-
-
-def _table(where: str, e: Any, allowed: Sequence[str]) -> dict[str, Any]:
-    if not isinstance(e, dict):
-        raise PlanError(f"{where} must be a table")
-    for key in e:
-        if key not in allowed:
-            raise PlanError(f"{where} unknown key {key!r}; allowed: {', '.join(allowed)}")
-    return e
+    return tables.vector(where, key, v, n, -LIMIT_M, LIMIT_M, error=PlanError)
 
 
 def _array(where: str, key: str, v: Any) -> list:
@@ -215,7 +196,7 @@ def _items(where0: str, entries: Any) -> tuple[Spec, ...]:
         if name not in ITEM_COMMANDS:
             raise PlanError(f"{where} command = {name!r}: expected one of {', '.join(ITEM_COMMANDS)}")
         allowed, required = ITEM_KEYS[name]
-        _table(where, e, ("command", "autocontinue") + allowed)
+        tables.table(where, e, ("command", "autocontinue") + allowed, PlanError)
         for key in required:
             if key not in e:
                 raise PlanError(f"{where} command {name!r} needs {key}")
@@ -263,14 +244,14 @@ def _fence(where0: str, entries: Any) -> tuple[Spec, ...]:
             raise PlanError(f"{where} type = {kind!r}: expected one of {', '.join(FENCE_TYPES)}")
         cmd = FENCE_TYPES[kind]
         if kind.startswith("circle"):
-            _table(where, e, ("type", "center_m", "center_deg", "radius_m"))
+            tables.table(where, e, ("type", "center_m", "center_deg", "radius_m"), PlanError)
             radius = _number(where, "radius_m", e.get("radius_m"), 0.0)
             if ("center_m" in e) == ("center_deg" in e):
                 raise PlanError(f"{where} needs center_m = [north, east] or center_deg = [lat, lon]")
             key = "center_m" if "center_m" in e else "center_deg"
             out.append(_ne_point(where, key, e[key], it.make(cmd, REL_INT, radius)))
             continue
-        _table(where, e, ("type", "vertices_m", "vertices_deg"))
+        tables.table(where, e, ("type", "vertices_m", "vertices_deg"), PlanError)
         if ("vertices_m" in e) == ("vertices_deg" in e):
             raise PlanError(f"{where} needs vertices_m = [[north, east], ...] or vertices_deg = [[lat, lon], ...]")
         key = "vertices_m" if "vertices_m" in e else "vertices_deg"
@@ -302,7 +283,7 @@ def _rally(where0: str, entries: Any) -> tuple[Spec, ...]:
     out = []
     for k, e in enumerate(_array(where0, "rally", entries)):
         where = f"{where0.rstrip(']')}.rally #{k + 1}]"
-        _table(where, e, POSITION_KEYS)
+        tables.table(where, e, POSITION_KEYS, PlanError)
         spec, height = _position(where, e, need_altitude=True)
         out.append(spec._replace(item=spec.item._replace(command=it.RALLY_POINT, z=it.f32(height))))
     return tuple(out)
@@ -313,13 +294,12 @@ def read_plan_file(path: str) -> ScenarioPlan:
     """A QGroundControl plan (JSON: ``mission.items`` of SimpleItem, ``geoFence`` circles and
     polygons, ``rallyPoints``) as items; DO_JUMP's target is the item's ``doJumpId`` there (QGC's
     convention), the item's index here. Complex items (surveys, corridor scans) are refused."""
-    try:
-        with open(path, encoding="utf-8") as f:
-            data = json.load(f)
-    except FileNotFoundError:
-        raise PlanError(f"{path}: no such plan file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise PlanError(f"{path}: not a QGroundControl plan (JSON): {exc}") from None
+    text = textfile.read_text(path, "plan file", PlanError, textfile.MAX_PLAN_BYTES)
+    return parse_plan(textfile.parse_json(text, path, PlanError, "a QGroundControl plan (JSON)"), path)
+
+
+def parse_plan(data: Any, path: str) -> ScenarioPlan:
+    """The plan of a parsed QGroundControl plan file ``path`` (see :func:`read_plan_file`)."""
     if not isinstance(data, dict) or data.get("fileType") != "Plan":
         raise PlanError(f'{path}: not a QGroundControl plan (fileType "Plan" expected)')
     mission = data.get("mission", {})
