@@ -177,8 +177,8 @@ def read_log(path: str, progress: Callable[[int], None] | None = None) -> Flight
         size = conn.data_len
     finally:
         conn.close()
-    time_us, columns, incomplete = _rows(times, rows)
-    return FlightData(time_us, columns, events, texts, plans, origin, damage.result(size, incomplete), frames)
+    stamps_us, columns, incomplete = _rows(times, rows)
+    return FlightData(stamps_us, columns, events, texts, plans, origin, damage.result(size, incomplete), frames)
 
 
 def _rows(times: dict[int, list], rows: dict[int, list]) -> tuple[np.ndarray, dict[str, np.ndarray], int]:
@@ -189,13 +189,16 @@ def _rows(times: dict[int, list], rows: dict[int, list]) -> tuple[np.ndarray, di
     leaves it short); logs from before an array existed lack it."""
     present = [i for i in ARRAYS if rows[i]]
     stamps = {i: np.array(times[i], dtype=np.int64) for i in present}
-    if not all(np.all(np.diff(t) > 0) for t in stamps.values()):     # not one record per time: by position
+    if not all(np.all(np.diff(t) > 0) for t in stamps.values()):     # time going back (logs joined): by position
         n = min(len(rows[i]) for i in present)
-        stamps = {i: t[:n] for i, t in stamps.items()}
-        rows = {i: r[:n] for i, r in rows.items()}
+        columns: dict[str, np.ndarray] = {}
+        for array_id in present:
+            arr = np.array(rows[array_id][:n], dtype=float).reshape(-1, len(ARRAYS[array_id]))
+            columns.update({name: arr[:, i] for i, name in enumerate(ARRAYS[array_id])})
+        return stamps[CONTROL_ARRAY][:n] if CONTROL_ARRAY in stamps else np.zeros(0, np.int64), columns, 0
     last = min((t[-1] for t in stamps.values()), default=0)
     union = np.unique(np.concatenate([t[t <= last] for t in stamps.values()])) if present else np.zeros(0, np.int64)
-    columns: dict[str, np.ndarray] = {}
+    columns = {}
     missing = np.zeros(len(union), dtype=bool)
     for array_id in present:
         fields = ARRAYS[array_id]

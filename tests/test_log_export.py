@@ -313,15 +313,17 @@ def test_bad_input(flight, tmp_path, capsys):
     assert f"{empty}: empty file" in fail(capsys, empty, "--format", "ulog")
     text = tmp_path / "notes.tlog"
     text.write_text("these are not MAVLink frames\n" * 200)
-    assert f"{text}: no firmware records" in fail(capsys, text, "--format", "parquet")
+    assert f"{text}: not a quadsitl log, not MAVLink (no valid MAVLink frame): no firmware records" in fail(
+        capsys, text, "--format", "parquet")
     noise = tmp_path / "noise.tlog"
     noise.write_bytes(np.random.default_rng(1).integers(0, 256, 20_000, dtype=np.uint8).tobytes())
-    assert f"{noise}:" in fail(capsys, noise, "--format", "csv")
+    assert f"{noise}: not a quadsitl log, not MAVLink" in fail(capsys, noise, "--format", "csv")
     only_events = tmp_path / "events.tlog"
     flog = FlightLog(str(only_events))
     flog.event(0, "hello")
     flog.close()
-    assert "no firmware records" in fail(capsys, only_events, "--format", "csv")
+    assert f"{only_events}: MAVLink (1 frames) but not a quadsitl onboard log: no firmware records" in fail(
+        capsys, only_events, "--format", "csv")
     blocker = tmp_path / "a_file"
     blocker.write_text("")
     assert f"cannot write {blocker / 'x.csv'}" in fail(capsys, log, "--format", "csv", "-o", blocker / "x.csv")

@@ -26,10 +26,11 @@ def test_plot_writes_a_png(flown, tmp_path, figure, names, compare):
 def test_plot_of_a_missing_log_fails_clearly(tmp_path):
     res = subprocess.run([sys.executable, "-m", "gcs_tools.cli", "plot", str(tmp_path / "nope.tlog"), "--figure", "4",
                           "-o", str(tmp_path / "x.png")], capture_output=True, text=True, cwd=ROOT, timeout=60)
-    assert res.returncode == 1 and "cannot read the log" in res.stderr
+    assert res.returncode == 2 and f"cannot read the log: {tmp_path / 'nope.tlog'}: no such file" in res.stderr
+    assert "Traceback" not in res.stderr
 
 
 def test_the_estimation_figure_of_a_log_flown_on_the_truth_fails_clearly(flown, tmp_path):
     res = subprocess.run([sys.executable, "-m", "gcs_tools.cli", "plot", str(flown("fig4")), "--figure", "estimation",
                           "-o", str(tmp_path / "x.png")], capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert res.returncode == 1 and "no estimation columns" in res.stderr and "EST_SOURCE 0" in res.stderr
+    assert res.returncode == 2 and "no estimation columns" in res.stderr and "EST_SOURCE 0" in res.stderr
