@@ -489,9 +489,10 @@ def load(path: str | Path) -> Campaign:
     near = Path(path).parent / scen
     try:
         scenario_path = near if near.is_file() else scenario_mod.resolve(scen)
-        where = str(scenario_path)
-        scenario_bytes = textfile.read_bytes(where, "scenario file", scenario_mod.ScenarioError, textfile.MAX_TOML_BYTES)
-        base_raw = textfile.toml_of(scenario_bytes, where, "scenario file", scenario_mod.ScenarioError)
+        scenario_file = str(scenario_path)
+        scenario_bytes = textfile.read_bytes(scenario_file, "scenario file", scenario_mod.ScenarioError,
+                                             textfile.MAX_TOML_BYTES)
+        base_raw = textfile.toml_of(scenario_bytes, scenario_file, "scenario file", scenario_mod.ScenarioError)
     except scenario_mod.ScenarioError as exc:
         raise cw.error(f"scenario: {exc}") from None
     base_over = data.get("base", {})
