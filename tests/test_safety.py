@@ -264,7 +264,6 @@ command = "rtl"
 '''
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="fixed in the commander")
 def test_a_mission_that_lands_then_returns_does_not_take_off_again(tmp_path):
     """[takeoff 3 m, land, rtl]: after the landing the RTL item must not lift the vehicle off again."""
     path = tmp_path / "mission_takeoff_land_rtl.toml"
