@@ -56,6 +56,8 @@ COMMANDS: dict[str, Command] = {
                           "draw a campaign's results (metric vs axis, heat maps, success rates) to PNG", raw=True),
     "plot": Command("gcs_tools.plot",
                     "draw the paper's figures (4, 5, 7, 9), a track or the estimate from firmware logs to PNG", raw=True),
+    "margins": Command("gcs_tools.margins", "stability margins of the tilt, height and position loops per airframe "
+                       "and loop rate (docs/control.md)", raw=True),
     "log": Command("gcs_tools.logexport", "export firmware logs as CSV, Parquet or ULog (log export LOG --format F)",
                    func="", raw=True),
 }
