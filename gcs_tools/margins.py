@@ -28,6 +28,11 @@ from scipy import linalg, optimize, signal
 
 #: the shipped scenarios whose airframe and loop rate the table covers (one per airframe and rate)
 SHIPPED = ("fig5_1x", "x250_step", "x250_step_250hz", "rotorpy_x_fig7")
+#: docs/control.md's generated tables (``quadsitl margins --docs`` rewrites them; tests/test_margins.py checks them)
+DOC = Path(__file__).resolve().parents[1] / "docs" / "control.md"
+BEGIN, END = "<!-- BEGIN MARGINS (generated: quadsitl margins --docs) -->", "<!-- END MARGINS -->"
+BEGIN_PROPOSAL, END_PROPOSAL = ("<!-- BEGIN POLE PROPOSAL (generated: quadsitl margins --docs) -->",
+                                "<!-- END POLE PROPOSAL -->")
 #: the extra transport delay the designs should tolerate [samples]
 DELAY_REQUIRED = 2
 #: the loops and where each is broken
@@ -427,9 +432,21 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--att-pole", type=float, default=None, help="the tilt loops' ATT_POLE instead of the file's")
     ap.add_argument("--propose", action="store_true",
                     help=f"also the fastest ATT_POLE whose tilt loop survives {DELAY_REQUIRED} samples of delay")
+    ap.add_argument("--docs", action="store_true", help=f"rewrite the generated tables of {DOC.name} (shipped cases)")
+
+
+def render_docs(text: str, cases: Sequence[Case]) -> str:
+    """``text`` (docs/control.md) with its generated tables recomputed for ``cases``."""
+    from gcs_tools.docgen import _section      # the generated sections' one splicer
+
+    text = _section(text, BEGIN, END, table_markdown(cases))
+    return _section(text, BEGIN_PROPOSAL, END_PROPOSAL, proposal_markdown(cases))
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.docs:
+        DOC.write_text(render_docs(DOC.read_text(), [load_case(s) for s in SHIPPED]))
+        return 0
     cases = [load_case(s) for s in args.scenarios]
     if args.att_pole is not None:
         cases = [c._replace(params={**c.params, "ATT_POLE": args.att_pole}) for c in cases]
