@@ -2,7 +2,7 @@
 
     quadsitl margins                          # the shipped airframes and loop rates (docs/control.md)
     quadsitl margins x250_step --att-pole 0.92
-    quadsitl margins --propose                # the slowest-changing ATT_POLE with 2 samples of delay margin
+    quadsitl margins --propose                # also the fastest ATT_POLE with 2 samples of delay margin
 
 Each loop is the firmware's discrete design as the firmware builds it (its parameter table from the
 scenario file: airframe, loop period, VEH_DESIGN_T_US mapping; the gains from the firmware's own
