@@ -1,7 +1,10 @@
 """Offboard trajectory setpoints from SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT (pure).
 
 As PX4 reads them: a field whose ``type_mask`` bit is set is ignored (NaN in the setpoint: not
-controlled); position, velocity and acceleration each come whole or not at all per axis.
+controlled); position, velocity and acceleration each come whole or not at all per axis, and
+their horizontal components in pairs: x and y (lat and lon) both used or both ignored. PX4's
+``PositionControl::_inputValid`` finds a half pair invalid (the offboard setpoint then fails);
+here it is refused at intake, so nothing of it reaches the controller.
 
 Frames. LOCAL_NED: local NED from the origin. LOCAL_OFFSET_NED: position relative to the
 vehicle's position now. BODY_NED: velocity and acceleration in the heading frame (forward,
@@ -10,9 +13,11 @@ relative to the vehicle in the heading frame. GLOBAL_INT (lat, lon degE7, alt AM
 GLOBAL_RELATIVE_ALT_INT (alt above home), GLOBAL_TERRAIN_ALT_INT is refused (no terrain).
 
 Refused whole, with the reason (nothing of it reaches the controller): a used field not
-finite, nothing to control, the force bit with an acceleration used (with every acceleration
-ignored the bit means nothing), an unknown frame, a target beyond MAX_DISTANCE_M, a speed beyond MPC_XY_VEL_MAX / MPC_Z_VEL_MAX_UP / _DN, an acceleration beyond
-MAX_ACCELERATION_M_S2, a yaw rate beyond SP_YAWR_MAX.
+finite, a half horizontal pair, a latitude / longitude out of range, nothing to control, the
+force bit with an acceleration used (with every acceleration ignored the bit means nothing), an
+unknown frame, a target beyond MAX_DISTANCE_M, a speed beyond MPC_XY_VEL_MAX /
+MPC_Z_VEL_MAX_UP / _DN, an acceleration beyond MAX_ACCELERATION_M_S2, a yaw rate beyond
+SP_YAWR_MAX.
 """
 from __future__ import annotations
 
@@ -47,7 +52,16 @@ GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.
 Vec = tuple[float, float, float]
 
 
+def _check_pair(mask: int, bits: tuple[int, int, int], what: str) -> None:
+    """x and y of ``what`` both used or both ignored (PX4: horizontal setpoints come in pairs)."""
+    if bool(mask & bits[0]) != bool(mask & bits[1]):
+        used, ignored = ("x", "y") if mask & bits[1] else ("y", "x")
+        raise SetpointRejected(f"position target: {what} {used} used but {ignored} ignored (type_mask "
+                               f"{mask}): horizontal {what} needs both or neither")
+
+
 def _masked(mask: int, bits: tuple[int, int, int], values: Vec, what: str) -> Vec:
+    _check_pair(mask, bits, what)
     out = tuple(NAN if mask & b else float(v) for b, v in zip(bits, values))
     used = [v for b, v in zip(bits, out) if not mask & b]
     if not all(math.isfinite(v) for v in used):
@@ -124,9 +138,12 @@ def from_global_int(m: Any, p: ParamTable, state: State,
         raise SetpointRejected(f"position target: frame {frame} not supported (GLOBAL_INT 5, "
                                "GLOBAL_RELATIVE_ALT_INT 6)")
     mask = m.type_mask
+    _check_pair(mask, POS_IGNORE, "position")
     lat = NAN if mask & POS_IGNORE[0] else m.lat_int * 1e-7
     lon = NAN if mask & POS_IGNORE[1] else m.lon_int * 1e-7
     alt = NAN if mask & POS_IGNORE[2] else float(m.alt)
+    if math.isfinite(lat) and not (abs(lat) <= 90.0 and abs(lon) <= 180.0):
+        raise SetpointRejected(f"position target: lat {lat:.7f} / lon {lon:.7f} deg outside [-90, 90] / [-180, 180]")
     if not math.isfinite(alt) and not mask & POS_IGNORE[2]:
         raise SetpointRejected("position target: altitude not finite")
     if frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT) and math.isfinite(alt):

@@ -41,6 +41,21 @@ def item_message(item: it.MissionItem, seq: int, mission_type: int = it.MISSION,
                                               item.z, mission_type)
 
 
+def texts(msgs):
+    """The STATUSTEXTs among ``msgs``, chunks (same id) joined."""
+    out: list[str] = []
+    last_id = None
+    for m in msgs:
+        if m.get_type() != "STATUSTEXT":
+            continue
+        if m.id and m.id == last_id:
+            out[-1] += m.text
+        else:
+            out.append(m.text)
+        last_id = m.id
+    return out
+
+
 def same(a: float, b: float) -> bool:
     return a == b or (math.isnan(a) and math.isnan(b))
 

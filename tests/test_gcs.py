@@ -282,7 +282,7 @@ def test_cli_arm_takeoff_setpoint_watch_and_land(tmp_path):
         conn = gcs_connection(v)
         time.sleep(1.0)
         assert wait_for(conn, "LOCAL_POSITION_NED").z > -0.05                   # idling on the ground
-        assert _ack(conn, M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_ACCEPTED
+        assert _ack(conn, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7) == M.MAV_RESULT_ACCEPTED   # NaN: MIS_TAKEOFF_ALT
         up = wait_for(conn, "LOCAL_POSITION_NED", lambda m: m.z < -2.3, timeout=10)
         assert up.z > -2.5 - 0.3
         res = cli(v, "setpoint", "--roll", "10", "--for", "3")

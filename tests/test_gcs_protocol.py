@@ -11,6 +11,7 @@ from fc_firmware.param_table import make_param_table
 from fc_firmware.mavlink.param_service import decode_param, encode_param
 from fc_firmware.mavlink.protocol import GroundStationProtocol, addressed_to
 from fc_firmware.mavlink.reporter import StatusReporter, reason_of
+from mission_gcs import texts
 
 GCS = M.MAVLink(None, srcSystem=255, srcComponent=190)
 
@@ -39,21 +40,6 @@ def command(g, cmd, *params, target_component=1, now_us=0):
 
 def acks(replies):
     return [r.msg.result for r in replies if r.msg.get_type() == "COMMAND_ACK"]
-
-
-def texts(msgs):
-    """The STATUSTEXTs among ``msgs``, chunks (same id) joined."""
-    out: list[str] = []
-    last_id = None
-    for m in msgs:
-        if m.get_type() != "STATUSTEXT":
-            continue
-        if m.id and m.id == last_id:
-            out[-1] += m.text
-        else:
-            out.append(m.text)
-        last_id = m.id
-    return out
 
 
 def test_addressing_follows_mavlink_rules():
@@ -157,4 +143,4 @@ def test_non_finite_command_parameters_are_denied_with_a_reason():
     g = protocol()
     replies = command(g, M.MAV_CMD_COMPONENT_ARM_DISARM, math.nan)
     assert acks(replies) == [M.MAV_RESULT_DENIED] and not g.fc.armed
-    assert texts(r.msg for r in replies) == [f"command {M.MAV_CMD_COMPONENT_ARM_DISARM}: parameter not finite"]
+    assert texts(r.msg for r in replies) == [f"command {M.MAV_CMD_COMPONENT_ARM_DISARM}: param1 not finite"]

@@ -6,7 +6,11 @@
 As PX4's ``PositionControl``: four verbs (set the state, set the setpoint, :meth:`update`, read
 the attitude setpoint), and a setpoint component left NaN is not controlled, so one controller
 serves position, velocity and acceleration setpoints and any mix (e.g. hold x, y and command
-a climb rate). Only a horizontal pair or the vertical channel as a whole may be NaN.
+a climb rate). The horizontal components come in pairs, as in PX4's
+``PositionControl::_inputValid``: x and y of the position, of the velocity and of the
+acceleration are each both set or both NaN (the trajectory smoothing below runs only on a whole
+pair); the offboard intake (:mod:`fc_firmware.position_setpoints`) refuses a half pair, and the
+navigator's and the stick tasks' setpoints are whole pairs.
 
 Acceleration to attitude (NED, z down; thrust along the body's -z axis, ZYX Euler angles):
 with a = (a_x, a_y, a_z) and yaw psi, the heading-frame components are

@@ -1,8 +1,11 @@
 """COMMAND_LONG / COMMAND_INT handlers: one function per command, in one table (pure).
 
-Each handler takes the protocol (its state and services) and the command's parameters and
-returns the MAV_RESULT and any messages to send besides the COMMAND_ACK. Parameters a command
-uses must be finite (checked before the handler runs).
+Each handler takes the protocol (its state and services) and the parameters it uses (its
+:class:`Command` entry names them) and returns the MAV_RESULT and any messages to send besides
+the COMMAND_ACK; it never sends the ACK itself. :func:`dispatch` is the one way in: it reads
+COMMAND_INT's x, y, z by frame, refuses parameters that are not finite (NaN only where it means
+"unset"), runs the handler, and turns a fault in it into FAILED, so every command gets exactly
+one answer.
 """
 from __future__ import annotations
 
@@ -14,6 +17,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fc_firmware.commander import FORCE_DISARM, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_NAMES_PX4, MODE_RTL, Verdict, mode_key
 from fc_firmware.mavlink import messages
 from fc_firmware.mission import items as mission_items
+from fc_firmware.params import ParamError
 
 if TYPE_CHECKING:
     from fc_firmware.mavlink.protocol import GroundStationProtocol
@@ -68,19 +72,19 @@ def _mode_outcome(g: GroundStationProtocol, verdict: Verdict, what: str) -> Outc
     return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, verdict.reason)
 
 
-def takeoff(g: GroundStationProtocol, *params: float) -> Outcome:
-    """param7: altitude AMSL (PX4); NaN or 0: MIS_TAKEOFF_ALT above home; a value below home's
-    altitude is taken as relative to home (what MAVProxy's ``takeoff 5`` sends)."""
-    alt = params[6]
-    if math.isinf(alt):
-        return g.refuse(M.MAV_RESULT_DENIED, "takeoff: altitude not finite")
+def takeoff(g: GroundStationProtocol, alt_amsl_m: float) -> Outcome:
+    """param7: altitude AMSL, as PX4 reads it (never metres above home); NaN: MIS_TAKEOFF_ALT
+    above home. Params 1-6 are not used."""
     relative = None
-    if math.isfinite(alt) and alt != 0.0:
+    if math.isfinite(alt_amsl_m):
         home_amsl = g.ap.home_amsl_m()
-        relative = alt - home_amsl if home_amsl is not None and alt > home_amsl else alt
+        if home_amsl is None:
+            return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, "takeoff: no home altitude yet")
+        relative = alt_amsl_m - home_amsl
         if not 0.5 <= relative <= MAX_TAKEOFF_M:
-            return g.refuse(M.MAV_RESULT_DENIED, f"takeoff: altitude {relative:.1f} m above home outside "
-                            f"[0.5, {MAX_TAKEOFF_M:g}] m")
+            return g.refuse(M.MAV_RESULT_DENIED, f"takeoff: {alt_amsl_m:.1f} m AMSL is {relative:.1f} m above home "
+                            f"({home_amsl:.1f} m AMSL), outside [0.5, {MAX_TAKEOFF_M:g}] m (param7 is AMSL; "
+                            "NaN: MIS_TAKEOFF_ALT)")
     if not g.fc.armed:
         return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, "takeoff: disarmed")
     return _mode_outcome(g, g.ap.takeoff(g.time_us, relative), "takeoff")
@@ -94,22 +98,23 @@ def return_to_launch(g: GroundStationProtocol) -> Outcome:
     return _mode_outcome(g, g.ap.set_mode(MODE_RTL, g.time_us), "RTL")
 
 
-def reposition(g: GroundStationProtocol, speed: float, flags: float, _p3: float, yaw_deg: float,
-               lat_deg: float, lon_deg: float, alt_amsl_m: float) -> Outcome:
+def reposition(g: GroundStationProtocol, yaw_deg: float, lat_deg: float, lon_deg: float,
+               alt_amsl_m: float) -> Outcome:
     """MAV_CMD_DO_REPOSITION (MAVSDK's goto_location): fly to lat, lon, alt (AMSL) and hold there;
-    NaN fields keep the current value (PX4)."""
+    NaN fields keep the current value (PX4). Param1 (speed) and param2 (flags) are not used."""
+    if (math.isfinite(lat_deg) and not abs(lat_deg) <= 90.0) or (math.isfinite(lon_deg) and not abs(lon_deg) <= 180.0):
+        return g.refuse(M.MAV_RESULT_DENIED, f"goto: lat {lat_deg:.7f} / lon {lon_deg:.7f} deg outside "
+                        "[-90, 90] / [-180, 180]")
     target = g.ap.global_to_local(lat_deg, lon_deg, alt_amsl_m)
     if target is None:
         return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, "goto: no position yet")
-    if any(math.isinf(v) for v in (lat_deg, lon_deg, alt_amsl_m, yaw_deg)):
-        return g.refuse(M.MAV_RESULT_DENIED, "goto: parameter not finite")
     if math.hypot(target[0] - g.ap.state.position_m[0], target[1] - g.ap.state.position_m[1]) > MAX_GOTO_M:
         return g.refuse(M.MAV_RESULT_DENIED, f"goto: target more than {MAX_GOTO_M:g} m away")
     yaw = math.radians(yaw_deg) if math.isfinite(yaw_deg) else math.nan
     return _mode_outcome(g, g.ap.goto(g.time_us, target, yaw), "goto")
 
 
-def mission_start(g: GroundStationProtocol, first: float, _last: float) -> Outcome:
+def mission_start(g: GroundStationProtocol, first: float) -> Outcome:
     """MAV_CMD_MISSION_START: p1 the first item (NaN or -1: the current one), p2 not used; arms on
     the ground and flies AUTO.MISSION (PX4)."""
     ap = g.ap
@@ -141,27 +146,43 @@ def pause_continue(g: GroundStationProtocol, go_on: float) -> Outcome:
     return _mode_outcome(g, g.ap.set_mode(MODE_MISSION if go_on else MODE_HOLD, g.time_us), "pause/continue")
 
 
+def _message_id(g: GroundStationProtocol, what: str, msg_id: float) -> int | Outcome:
+    """``msg_id`` as a MAVLink message id (an integer in 0..65535), or the refusal."""
+    if msg_id != int(msg_id) or not 0 <= msg_id <= 0xFFFF:
+        return g.refuse(M.MAV_RESULT_DENIED, f"{what}: message id {msg_id:g} not an integer in 0..65535")
+    return int(msg_id)
+
+
 def set_message_interval(g: GroundStationProtocol, msg_id: float, interval_us: float) -> Outcome:
+    mid = _message_id(g, "message interval", msg_id)
+    if isinstance(mid, Outcome):
+        return mid
+    if interval_us > INT32_MAX:
+        return g.refuse(M.MAV_RESULT_DENIED, f"message {mid}: interval {interval_us:g} us beyond {INT32_MAX} us")
     period = g.fc.params.integer("VEH_PERIOD_US")
-    change = g.streams.set_interval(int(msg_id), interval_us, period)
+    change = g.streams.set_interval(mid, interval_us, period)
     if not change.accepted:
-        return g.refuse(M.MAV_RESULT_DENIED, f"message {int(msg_id)} is not streamed")
+        return g.refuse(M.MAV_RESULT_DENIED, f"message {mid} is not streamed")
     if change.clamped:
-        g.reporter.say(M.MAV_SEVERITY_INFO, f"message {int(msg_id)}: interval {interval_us:g} us faster than "
+        g.reporter.say(M.MAV_SEVERITY_INFO, f"message {mid}: interval {interval_us:g} us faster than "
                        f"the loop, set to {period} us")
-    return _accepted(messages.message_interval(int(msg_id), change.interval_us))
+    return _accepted(messages.message_interval(mid, change.interval_us))
 
 
 def get_message_interval(g: GroundStationProtocol, msg_id: float) -> Outcome:
-    return _accepted(messages.message_interval(int(msg_id), g.streams.interval(int(msg_id))))
+    mid = _message_id(g, "message interval", msg_id)
+    return mid if isinstance(mid, Outcome) else _accepted(messages.message_interval(mid, g.streams.interval(mid)))
 
 
 def request_message(g: GroundStationProtocol, msg_id: float) -> Outcome:
-    msg = g.message_by_id(int(msg_id))
+    mid = _message_id(g, "request message", msg_id)
+    if isinstance(mid, Outcome):
+        return mid
+    msg = g.message_by_id(mid)
     return Outcome(M.MAV_RESULT_UNSUPPORTED, []) if msg is None else _accepted(msg)
 
 
-def capabilities(g: GroundStationProtocol, flag: float) -> Outcome:
+def capabilities(g: GroundStationProtocol) -> Outcome:
     return _accepted(messages.autopilot_version(g.system_id))
 
 
@@ -171,7 +192,11 @@ def home(g: GroundStationProtocol) -> Outcome:
 
 
 def apply_inertia(g: GroundStationProtocol) -> Outcome:
-    jx, jy = g.fc.apply_inertia_estimates()
+    """Copy Ĵx, Ĵy into ATT_J_X, ATT_J_Y; an estimate outside their range changes neither (DENIED)."""
+    try:
+        jx, jy = g.fc.apply_inertia_estimates()
+    except ParamError as exc:
+        return g.refuse(M.MAV_RESULT_DENIED, f"apply inertia: {exc}")
     g.reporter.say(M.MAV_SEVERITY_INFO, f"applied Jx={jx:.5f} Jy={jy:.5f}")
     table = g.fc.params
     return Outcome(M.MAV_RESULT_ACCEPTED, [], tuple(g.params.value_message(table.index(n))
@@ -180,37 +205,110 @@ def apply_inertia(g: GroundStationProtocol) -> Outcome:
 
 def excite(g: GroundStationProtocol, start: float) -> Outcome:
     p = g.fc.params
-    if start == 1.0:
-        p.update({"REF_MODE": 2, "REF_START_S": round(g.time_us / 1e6, 3)})
-    elif start == 0.0:
-        p.set("REF_MODE", 0)
-    else:
-        return Outcome(M.MAV_RESULT_DENIED, [])
+    try:
+        if start == 1.0:
+            p.update({"REF_MODE": 2, "REF_START_S": round(g.time_us / 1e6, 3)})
+        elif start == 0.0:
+            p.set("REF_MODE", 0)
+        else:
+            return g.refuse(M.MAV_RESULT_DENIED, f"excitation: param1 {start:g} not 0 or 1")
+    except ParamError as exc:
+        return g.refuse(M.MAV_RESULT_DENIED, f"excitation: {exc}")
     g.reporter.say(M.MAV_SEVERITY_INFO, "excitation " + ("started" if start else "stopped"))
     return _accepted()
 
 
 class Command(NamedTuple):
     handler: Callable[..., Outcome]
-    n_params: int                    # how many of param1..7 it uses
-    nan_ok: frozenset[int] = frozenset()   # which of them (0-based) may be NaN ("unset", MAVLink's convention)
+    params: tuple[int, ...] = ()           # which of param1..7 (0-based) it takes, in order
+    nan_ok: frozenset[int] = frozenset()   # which of them may be NaN ("unset", MAVLink's convention)
+    position: bool = False                 # params 5-7 are a position (COMMAND_INT: global frames only)
 
 
+ALL = frozenset(range(7))
 COMMANDS = {
-    M.MAV_CMD_COMPONENT_ARM_DISARM: Command(arm, 2, frozenset({1})),
-    M.MAV_CMD_NAV_TAKEOFF: Command(takeoff, 7, frozenset(range(7))),
-    M.MAV_CMD_NAV_LAND: Command(land, 0),
-    M.MAV_CMD_NAV_RETURN_TO_LAUNCH: Command(return_to_launch, 0),
-    M.MAV_CMD_DO_REPOSITION: Command(reposition, 7, frozenset(range(7))),
-    M.MAV_CMD_DO_SET_MODE: Command(set_mode, 3),
-    M.MAV_CMD_MISSION_START: Command(mission_start, 2, frozenset({0, 1})),
-    M.MAV_CMD_DO_SET_MISSION_CURRENT: Command(set_mission_current, 2, frozenset({1})),
-    M.MAV_CMD_DO_PAUSE_CONTINUE: Command(pause_continue, 1),
-    M.MAV_CMD_SET_MESSAGE_INTERVAL: Command(set_message_interval, 2),
-    M.MAV_CMD_GET_MESSAGE_INTERVAL: Command(get_message_interval, 1),
-    M.MAV_CMD_REQUEST_MESSAGE: Command(request_message, 1),
-    M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: Command(capabilities, 1),
-    M.MAV_CMD_GET_HOME_POSITION: Command(home, 0),
-    CMD_APPLY_INERTIA: Command(apply_inertia, 0),
-    CMD_EXCITE: Command(excite, 1),
+    M.MAV_CMD_COMPONENT_ARM_DISARM: Command(arm, (0, 1), frozenset({1})),
+    M.MAV_CMD_NAV_TAKEOFF: Command(takeoff, (6,), ALL, position=True),
+    M.MAV_CMD_NAV_LAND: Command(land),
+    M.MAV_CMD_NAV_RETURN_TO_LAUNCH: Command(return_to_launch),
+    M.MAV_CMD_DO_REPOSITION: Command(reposition, (3, 4, 5, 6), ALL, position=True),
+    M.MAV_CMD_DO_SET_MODE: Command(set_mode, (0, 1, 2)),
+    M.MAV_CMD_MISSION_START: Command(mission_start, (0,), frozenset({0})),
+    M.MAV_CMD_DO_SET_MISSION_CURRENT: Command(set_mission_current, (0, 1), frozenset({1})),
+    M.MAV_CMD_DO_PAUSE_CONTINUE: Command(pause_continue, (0,)),
+    M.MAV_CMD_SET_MESSAGE_INTERVAL: Command(set_message_interval, (0, 1)),
+    M.MAV_CMD_GET_MESSAGE_INTERVAL: Command(get_message_interval, (0,)),
+    M.MAV_CMD_REQUEST_MESSAGE: Command(request_message, (0,)),
+    M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: Command(capabilities),
+    M.MAV_CMD_GET_HOME_POSITION: Command(home),
+    CMD_APPLY_INERTIA: Command(apply_inertia),
+    CMD_EXCITE: Command(excite, (0,)),
 }
+
+# -- COMMAND_INT: x, y, z by frame ---------------------------------------------------------------
+INT32_MAX = 2**31 - 1
+NAN_AS_INT = 0x7FF80000              # a float NaN's high word sent as an int32 (PX4 refuses it)
+GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_INT,
+                 M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+RELATIVE_ALT_FRAMES = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+LOCAL_FRAMES = (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_ENU, M.MAV_FRAME_LOCAL_OFFSET_NED, M.MAV_FRAME_BODY_NED,
+                M.MAV_FRAME_BODY_OFFSET_NED, M.MAV_FRAME_LOCAL_FRD, M.MAV_FRAME_LOCAL_FLU)
+#: the frames a COMMAND_INT may name; MAV_FRAME_MISSION: x, y are not positions (taken as sent)
+COMMAND_INT_FRAMES = (*GLOBAL_FRAMES, *LOCAL_FRAMES, M.MAV_FRAME_MISSION)
+FRAME_SCALE = {**{f: 1e-7 for f in GLOBAL_FRAMES}, **{f: 1e-4 for f in LOCAL_FRAMES}, M.MAV_FRAME_MISSION: 1.0}
+
+
+def _int_params(g: GroundStationProtocol, command: int, entry: Command, frame: int,
+                p: tuple[float, ...]) -> tuple[float, ...] | Outcome:
+    """COMMAND_INT's param1..4, x, y, z as COMMAND_LONG's param1..7, or the refusal. x, y: degE7 in
+    the global frames, metres x 1e4 in the local ones (MAVLink), INT32_MAX in both: unset (NaN, as
+    PX4); z: AMSL, above home in the *_RELATIVE_ALT frames (made AMSL here)."""
+    x, y, z = p[4], p[5], p[6]
+    if frame not in COMMAND_INT_FRAMES:
+        return g.refuse(M.MAV_RESULT_UNSUPPORTED, f"command {command}: COMMAND_INT frame {frame} not supported "
+                        "(global 0, 3, 5, 6; local 1, 4, 7, 8, 9, 20, 21; mission 2)")
+    if entry.position and frame not in GLOBAL_FRAMES:
+        return g.refuse(M.MAV_RESULT_UNSUPPORTED, f"command {command}: a position in frame {frame}; only the "
+                        "global frames 0, 3, 5, 6")
+    if x == NAN_AS_INT and y == NAN_AS_INT:
+        return g.refuse(M.MAV_RESULT_DENIED, f"command {command}: x, y 0x7ff80000 (a NaN sent as an integer; "
+                        "INT32_MAX means unset)")
+    scale = FRAME_SCALE[frame]
+    px, py = (math.nan, math.nan) if x == INT32_MAX and y == INT32_MAX else (x * scale, y * scale)
+    if entry.position and frame in RELATIVE_ALT_FRAMES and math.isfinite(z):
+        home_amsl = g.ap.home_amsl_m()
+        if home_amsl is None:
+            return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, f"command {command}: no home for a relative altitude")
+        z += home_amsl
+    return (*p[:4], px, py, z)
+
+
+def dispatch(g: GroundStationProtocol, command: int, p: tuple[float, ...], frame: int | None = None) -> Outcome:
+    """The one answer to a command: COMMAND_LONG's param1..7 (``frame`` None) or COMMAND_INT's
+    param1..4, x, y, z in ``frame``. Never raises: a fault in a handler is counted, reported
+    (rate-limited) and answered FAILED, so every command gets exactly one COMMAND_ACK."""
+    try:
+        return _answer(g, command, p, frame)
+    except Exception as exc:           # a handler's fault must not leave the command unanswered
+        g.counters.command_faults += 1
+        return g.refuse(M.MAV_RESULT_FAILED, f"command {command}: failed ({type(exc).__name__}: {exc})")
+
+
+def _answer(g: GroundStationProtocol, command: int, p: tuple[float, ...], frame: int | None) -> Outcome:
+    entry = COMMANDS.get(command)
+    if entry is None:
+        g.counters.rejected_commands += 1
+        return Outcome(M.MAV_RESULT_UNSUPPORTED, [])
+    if frame is not None:
+        converted = _int_params(g, command, entry, frame, p)
+        if isinstance(converted, Outcome):
+            return converted
+        p = converted
+    elif p[4] == p[5] == float(INT32_MAX + 1):   # INT32_MAX as a float32: meant for COMMAND_INT (PX4 refuses)
+        return g.refuse(M.MAV_RESULT_DENIED, f"command {command}: param5, param6 INT32_MAX in COMMAND_LONG "
+                        "(NaN means unset)")
+    used = [p[k] for k in entry.params]
+    bad = [k + 1 for k, v in zip(entry.params, used) if not (math.isfinite(v) or (math.isnan(v) and k in entry.nan_ok))]
+    if bad:
+        return g.refuse(M.MAV_RESULT_DENIED, f"command {command}: param{bad[0]} not finite")
+    return entry.handler(g, *used)

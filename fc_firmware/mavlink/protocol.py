@@ -13,7 +13,6 @@ commander (modes, failsafes; :mod:`fc_firmware.commander`), the parameter protoc
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Callable, NamedTuple
 
@@ -23,7 +22,7 @@ from fc_firmware.autopilot import Autopilot
 from fc_firmware.estimate_monitor import ConvergenceMonitor
 from fc_firmware import position_setpoints
 from fc_firmware.mavlink import messages, mission_service, nav_messages, time_services
-from fc_firmware.mavlink.commands import COMMANDS, Outcome
+from fc_firmware.mavlink import commands
 from fc_firmware.mavlink.mission_service import MissionService
 from fc_firmware.mavlink.nav_messages import NavView
 from fc_firmware.mavlink.param_service import ParamAnswer, ParamService
@@ -48,9 +47,9 @@ NAV_BUILDERS: dict[int, Callable[[NavView], Any]] = {
     M.MAVLINK_MSG_ID_SYSTEM_TIME: nav_messages.system_time,
     M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: nav_messages.servo_output_raw,
 }
-GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_INT,
-                 M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
-RELATIVE_ALT_FRAMES = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+#: messages that change the vehicle's state and are refused from system 0 or from this very
+#: component (a spoofed or looped-back sender; PX4 ignores commands from its own system and component)
+SENDER_CHECKED = ("PARAM_SET", "COMMAND_LONG", "COMMAND_INT", "SET_MODE")
 
 
 @dataclass
@@ -63,12 +62,14 @@ class Counters:
     rejected_setpoints: int = 0
     rejected_params: int = 0
     rejected_commands: int = 0
+    command_faults: int = 0         # commands whose handler failed (answered FAILED; also in rejected_commands)
+    rejected_senders: int = 0       # state changes from system 0 or from the vehicle's own system and component
     bad_samples: int = 0
     unsigned_rejected: int = 0      # signing enabled: unsigned, wrongly signed or replayed state changes
 
     def sys_status_errors(self) -> dict[str, int]:
         """SYS_STATUS errors_comm and errors_count1..4."""
-        refused = self.rejected_params + self.rejected_commands + self.unsigned_rejected
+        refused = self.rejected_params + self.rejected_commands + self.unsigned_rejected + self.rejected_senders
         plant = self.plant_bad_frames + self.rejected_sensor_input
         return {"comm": self.bad_frames + self.rejected_setpoints + refused + self.rejected_sensor_input,
                 "count1": self.bad_frames, "count2": plant, "count3": self.rejected_setpoints, "count4": refused}
@@ -133,9 +134,19 @@ class GroundStationProtocol:
             return []
         return [Reply(m) for m in statustext(M.MAV_SEVERITY_WARNING, limited, self._next_text_id())]
 
-    def refuse(self, result: int, text: str) -> Outcome:
+    def refuse(self, result: int, text: str) -> commands.Outcome:
         """A command refused with ``result``: counted and reported (rate-limited) with ``text``."""
-        return Outcome(result, [r.msg for r in self._reject("rejected_commands", text)])
+        return commands.Outcome(result, [r.msg for r in self._reject("rejected_commands", text)])
+
+    def _bad_sender(self, m: Any) -> str:
+        """Why ``m`` must not change anything here ('' when its sender may): system 0 is no sender's
+        id (it is the broadcast address), and this component's own ids are a spoof or a loop."""
+        src = (m.get_srcSystem(), m.get_srcComponent())
+        if src[0] == 0:
+            return f"{m.get_type()} from system 0 ignored (0 is the broadcast id, no sender's)"
+        if src == (self.system_id, self.component_id):
+            return f"{m.get_type()} from this vehicle's own system/component {src[0]}/{src[1]} ignored"
+        return ""
 
     def _next_text_id(self) -> int:
         self._text_id = self._text_id % 65535 + 1
@@ -149,6 +160,10 @@ class GroundStationProtocol:
             self.ignored += 1
             return []
         kind = m.get_type()
+        if kind in SENDER_CHECKED:
+            why = self._bad_sender(m)
+            if why:                     # not answered (an answer would go to no one or to us): reported to every peer
+                return [r._replace(to_sender=False) for r in self._reject("rejected_senders", why)]
         if kind in mission_service.MESSAGES:
             answer = self.missions.handle(m, now_us)
             out = self._reject("rejected_commands", answer.refused) if answer.refused else []
@@ -209,15 +224,8 @@ class GroundStationProtocol:
         return []
 
     def _on_command_int(self, m: Any) -> list[Reply]:
-        """COMMAND_INT: x, y are degE7 in the global frames (given to the handlers in degrees), z is
-        AMSL in MAV_FRAME_GLOBAL(_INT), relative to home in the *_RELATIVE_ALT frames."""
-        x, y, z = float(m.x), float(m.y), m.z
-        if m.frame in GLOBAL_FRAMES:
-            x, y = x * 1e-7, y * 1e-7
-            home = self.ap.home_amsl_m()
-            if m.frame in RELATIVE_ALT_FRAMES and home is not None:
-                z = z + home
-        return self._command(m.command, (m.param1, m.param2, m.param3, m.param4, x, y, z), m)
+        """COMMAND_INT: x, y, z read by ``frame`` (:func:`fc_firmware.mavlink.commands.dispatch`)."""
+        return self._command(m.command, (m.param1, m.param2, m.param3, m.param4, m.x, m.y, m.z), m, m.frame)
 
     def _on_set_mode(self, m: Any) -> list[Reply]:
         """The legacy SET_MODE message (custom mode in PX4's encoding); answered like DO_SET_MODE."""
@@ -227,15 +235,9 @@ class GroundStationProtocol:
     def _on_command_long(self, m: Any) -> list[Reply]:
         return self._command(m.command, (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7), m)
 
-    def _command(self, command: int, p: tuple, m: Any) -> list[Reply]:
-        entry = COMMANDS.get(command)
-        if entry is None:
-            self.counters.rejected_commands += 1
-            outcome = Outcome(M.MAV_RESULT_UNSUPPORTED, [])
-        elif not all(math.isfinite(v) or k in entry.nan_ok for k, v in enumerate(p[:entry.n_params])):
-            outcome = self.refuse(M.MAV_RESULT_DENIED, f"command {command}: parameter not finite")
-        else:
-            outcome = entry.handler(self, *p[:entry.n_params])
+    def _command(self, command: int, p: tuple, m: Any, frame: int | None = None) -> list[Reply]:
+        """The one COMMAND_ACK for a command (and the handler's replies): the only place one is built."""
+        outcome = commands.dispatch(self, command, p, frame)
         ack = M.MAVLink_command_ack_message(command, outcome.result, 0, 0, m.get_srcSystem(), m.get_srcComponent())
         return ([Reply(ack)] + [Reply(r) for r in outcome.replies]
                 + [Reply(b, to_sender=False) for b in outcome.broadcast])
