@@ -14,26 +14,11 @@ from fc_firmware.mission import items as it
 from fc_firmware.mission import transfer, validation
 from fc_firmware.mission.items import f32
 
-from mission_gcs import REL, Gcs, as_tuples, item_message, vehicle, waypoint
+from mission_gcs import REL, Gcs, as_tuples, item_message, texts, vehicle, waypoint
 
 SQUARE = [waypoint(0.0, 0.0, 5.0, command=it.TAKEOFF), waypoint(20.0, 0.0, 5.0, 1.0), waypoint(20.0, 20.0, 5.0),
           waypoint(0.0, 0.0, 5.0, command=it.LAND)]
 OTHER = [waypoint(-10.0, 5.0, 8.0), waypoint(-10.0, -5.0, 8.0, 2.0), it.make(it.RETURN_TO_LAUNCH, M.MAV_FRAME_MISSION)]
-
-
-def texts(msgs) -> list[str]:
-    """The STATUSTEXTs among ``msgs``, MAVLink 2 chunks (one id) joined."""
-    out: list[str] = []
-    last_id = None
-    for m in msgs:
-        if m.get_type() != "STATUSTEXT":
-            continue
-        if m.id and m.id == last_id:
-            out[-1] += m.text
-        else:
-            out.append(m.text)
-        last_id = m.id
-    return out
 
 
 def acks(msgs) -> list[int]:
