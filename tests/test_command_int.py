@@ -176,16 +176,21 @@ def test_bad_command_int_frames_and_coordinates_are_refused_with_a_reason(msg, r
 @pytest.mark.parametrize("param7, result, climb_m", [
     (NAN, M.MAV_RESULT_ACCEPTED, 2.5),                       # MIS_TAKEOFF_ALT
     (HOME.alt_m + 7.0, M.MAV_RESULT_ACCEPTED, 7.0),
-    (5.0, M.MAV_RESULT_DENIED, None),                         # 5 m AMSL: below home, not "5 m above home"
-    (0.0, M.MAV_RESULT_DENIED, None),                         # 0 m AMSL, not "the default"
-    (HOME.alt_m + 0.2, M.MAV_RESULT_DENIED, None),
+    (5.0, M.MAV_RESULT_ACCEPTED, 2.5),                        # 5 m AMSL, not "5 m above home": the minimum (PX4)
+    (0.0, M.MAV_RESULT_ACCEPTED, 2.5),                        # 0 m AMSL: the minimum, MIS_TAKEOFF_ALT
+    (HOME.alt_m + 0.2, M.MAV_RESULT_ACCEPTED, 2.5),
+    (HOME.alt_m + 2.45, M.MAV_RESULT_ACCEPTED, 2.5),
     (HOME.alt_m + 600.0, M.MAV_RESULT_DENIED, None),
     (math.inf, M.MAV_RESULT_DENIED, None),
 ])
 def test_take_off_altitude_is_amsl(param7, result, climb_m):
+    """param7 is AMSL; below home + MIS_TAKEOFF_ALT the minimum is climbed, said when 0.1 m short (PX4's
+    navigator), so a client sending the height above home (MAVProxy's ``takeoff 5``) still takes off."""
     gcs = armed()
     replies = gcs.send(long_(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, NAN, NAN, NAN, param7))
     assert acks(replies) == [result]
+    minimum = any("using the minimum take-off altitude" in t.text for t in gcs.g.reporter.take())
+    assert minimum == (math.isfinite(param7) and param7 - HOME.alt_m < 2.5 - 0.1)
     ap = gcs.g.ap
     if climb_m is None:
         assert gcs.g.commander.nav_mode != MODE_TAKEOFF and texts(replies)

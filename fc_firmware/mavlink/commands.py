@@ -74,19 +74,24 @@ def _mode_outcome(g: GroundStationProtocol, verdict: Verdict, what: str) -> Outc
 
 def takeoff(g: GroundStationProtocol, alt_amsl_m: float) -> Outcome:
     """param7: altitude AMSL, as PX4 reads it (never metres above home); NaN: MIS_TAKEOFF_ALT
-    above home. Params 1-6 are not used."""
+    above home. An altitude below home + MIS_TAKEOFF_ALT climbs to that minimum, with a notice
+    (PX4's navigator: "Using minimum takeoff altitude"), so a client that sends the height above
+    home (MAVProxy's ``takeoff 5``) still takes off. Params 1-6 are not used."""
     relative = None
     if math.isfinite(alt_amsl_m):
         home_amsl = g.ap.home_amsl_m()
         if home_amsl is None:
             return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, "takeoff: no home altitude yet")
         relative = alt_amsl_m - home_amsl
-        if not 0.5 <= relative <= MAX_TAKEOFF_M:
+        if relative > MAX_TAKEOFF_M:
             return g.refuse(M.MAV_RESULT_DENIED, f"takeoff: {alt_amsl_m:.1f} m AMSL is {relative:.1f} m above home "
-                            f"({home_amsl:.1f} m AMSL), outside [0.5, {MAX_TAKEOFF_M:g}] m (param7 is AMSL; "
-                            "NaN: MIS_TAKEOFF_ALT)")
-    if not g.fc.armed:
-        return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, "takeoff: disarmed")
+                            f"({home_amsl:.1f} m AMSL), more than {MAX_TAKEOFF_M:g} m (param7 is AMSL)")
+        minimum = g.fc.params["MIS_TAKEOFF_ALT"]
+        if relative < minimum:
+            if relative < minimum - 0.1:
+                g.reporter.say(M.MAV_SEVERITY_INFO, f"takeoff: {alt_amsl_m:.1f} m AMSL is below home + "
+                               f"MIS_TAKEOFF_ALT: using the minimum take-off altitude {minimum:g} m (param7 is AMSL)")
+            relative = minimum
     return _mode_outcome(g, g.ap.takeoff(g.time_us, relative), "takeoff")
 
 
