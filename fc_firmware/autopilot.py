@@ -46,6 +46,7 @@ STICK_TAKEOFF_M_S = 0.3       # a climb command above this takes off from the gr
 BATTERY_EVERY = 10            # iterations per battery update
 CLIMB_THRUST = 1.05           # thrust / hover thrust above which the land detector sees a climb
 TOUCHDOWN_THRUST = 0.2        # thrust / hover thrust once a descent has ground contact (below LNDMC_LOW_T_THR)
+DESCENT_M_S = 0.1             # a velocity setpoint descending faster than this commands a descent (as _climbs)
 
 
 class Home(NamedTuple):
@@ -178,9 +179,10 @@ class Autopilot:
         if c.nav_mode != self._mode_seen:
             self._enter(c.nav_mode)
         setpoint, idle = self._setpoint(s, dt)
-        if self.land.ground_contact and self._nav is not None and self._nav.descending:
-            # touching down: thrust to the land detector's "maybe landed" level (as PX4), so landing
-            # is confirmed within LNDMC_TRIG_TIME instead of waiting for the integrator to unwind
+        if self.land.ground_contact and self._pos_out is not None and not idle:
+            # touched down (ground contact needs low thrust and a commanded descent: never in the air):
+            # thrust to the land detector's "maybe landed" level, as PX4's position controller at
+            # ground contact, so maybe landed and landed follow within two stages
             setpoint = replace(setpoint, thrust_n=TOUCHDOWN_THRUST * p["VEH_MASS"] * GRAVITY_M_S2)
         if setpoint.thrust_n is not None and not idle:
             self._track_height(s.z_m)
@@ -333,13 +335,16 @@ class Autopilot:
 
     def _update_land_detector(self, now_us: int, out: StepOutput) -> None:
         """A climb is commanded while a task climbs (take-off, RTL's climb) or the thrust exceeds
-        CLIMB_THRUST x hover (a take-off from the ground in any mode: idling gives u1 = 0)."""
+        CLIMB_THRUST x hover (a take-off from the ground in any mode: idling gives u1 = 0). A descent
+        is commanded while a task lands or the position controller's velocity setpoint descends
+        faster than DESCENT_M_S (PX4: the trajectory's vertical velocity)."""
         hover_n = self.params["VEH_MASS"] * GRAVITY_M_S2
-        v, nav, u1 = self.state.velocity_m_s, self._nav, out.control.u1_n
+        v, nav, u1, pos = self.state.velocity_m_s, self._nav, out.control.u1_n, self._pos_out
         climbing = bool(nav and nav.climbing) or u1 > CLIMB_THRUST * hover_n
+        descending = bool(nav and nav.descending) or (pos is not None and pos.velocity_sp_m_s[2] > DESCENT_M_S)
         self.land.update(now_us, LandInput(self.fc.armed, v[2], math.hypot(v[0], v[1]),
                                            u1 / hover_n if self.fc.armed else 0.0,
-                                           bool(nav and nav.descending), climbing))
+                                           descending, climbing, climb_rate_control=pos is not None))
 
     def _drain(self, out: StepOutput, dt: float) -> None:
         """The rotors' shaft power d w^3 summed every iteration; the battery drawn every

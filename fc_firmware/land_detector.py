@@ -1,13 +1,32 @@
 """Multicopter land detector: landed or in the air, from speeds, thrust and the commanded motion (pure).
 
-PX4's ``land_detector`` role in the shape of its multicopter detector: three stages, each the
-previous one plus a tighter condition, each confirmed by a hysteresis on the way *in* and left at
-once on the way *out* (so a take-off is never delayed):
+PX4's ``land_detector`` role, following the behaviour of its multicopter detector
+(``MulticopterLandDetector``): three stages, each the previous one plus a tighter condition, each
+confirmed by a hysteresis on the way *in* and left at once on the way *out* (so a take-off is never
+delayed):
 
-1. ground contact: (low thrust, or a commanded descent) with |vertical speed| < LNDMC_Z_VEL_MAX,
-   horizontal speed < LNDMC_XY_VEL_MAX and no commanded climb;
-2. maybe landed: ground contact (confirmed) and low thrust;
+1. ground contact: low thrust, no vertical movement (|vertical speed| < LNDMC_Z_VEL_MAX), no
+   horizontal movement (< LNDMC_XY_VEL_MAX), no commanded climb, and, while the position
+   controller commands the thrust (PX4: climb-rate control enabled), a commanded descent, until
+   maybe landed;
+2. maybe landed: ground contact (confirmed) and minimal thrust;
 3. landed: maybe landed (confirmed).
+
+Low thrust is what tells touching down from descending. A commanded descent at a speed under
+LNDMC_Z_VEL_MAX (MPC_LAND_SPEED 0.2 .. 0.5 m/s against 0.5 m/s) is "still" in the air all the way
+down, so "descending and still" is never ground contact on its own, as in PX4: ground contact
+needs the thrust to have fallen too, which only the ground does, by holding the vehicle while
+the vertical velocity loop, still asked to descend, unwinds its thrust. The thresholds are PX4's,
+as fractions of the hover thrust (our minimum thrust fraction is ~0): under the position
+controller, which knows the hover thrust (PX4: a valid hover-thrust estimate), low is below
+LOW_THRUST_HOVER_KNOWN = 0.6 of hover; in the attitude modes (the paper's height loop, PX4: no
+climb-rate control, where the detector needs no commanded descent) below LNDMC_LOW_T_THR (0.3).
+Minimal thrust (maybe landed) is below LNDMC_LOW_T_THR: the autopilot drops to its touchdown
+thrust (0.2 of hover) once a commanded descent has ground contact (PX4's position controller
+goes to zero thrust at ground contact while flying), so maybe landed follows one stage later. A
+vehicle at 0.6 of its weight in thrust accelerates down at 0.4 g: from rest it leaves the speed
+window in 0.13 s, well inside a stage, so the air cannot pass stage 1; free fall (thrust low,
+speed growing at g) leaves it within ~50 ms.
 
 As PX4's LNDMC_TRIG_TIME, the parameter is the *total* time through the three stages, split evenly:
 each condition must hold for LNDMC_TRIG_TIME / 3 before its stage is confirmed, so a touchdown is
@@ -17,12 +36,7 @@ sum on the firmware's 10 ms iteration grid: a stage is confirmed at the first up
 its delay, so with iteration period h the landed instant is late by at most 3 h, and by none when
 LNDMC_TRIG_TIME / 3 is a multiple of h.
 
-Disarmed is landed, at once (all three stages). Thrust is low below LNDMC_LOW_T_THR of the hover
-thrust: 0.3, PX4's fraction of the (hover - minimum) thrust range, where our minimum is 0. A vehicle
-at 0.3 of its weight in thrust accelerates down at 0.7 g, so low thrust without vertical motion for
-0.3 s means the ground carries the weight, while a hovering vehicle (thrust ratio ~1) can never pass
-stage 1 or 2 unless it is told to descend and still cannot pass stage 2. Free fall (thrust low,
-vertical speed growing at g) leaves the speed window within ~50 ms, well inside the first stage.
+Disarmed is landed, at once (all three stages).
 
 A non-finite speed or thrust fails the landed conditions (as PX4 treats an invalid velocity as
 movement): a glitch can make a landed vehicle "in the air", never a flying one "landed".
@@ -44,6 +58,8 @@ PARAMS = ParamGroup("LNDMC", [
 
 #: the three stages share LNDMC_TRIG_TIME evenly
 STAGES = 3
+#: low thrust (ground contact) under the position controller, as a fraction of hover (PX4 with a hover-thrust estimate)
+LOW_THRUST_HOVER_KNOWN = 0.6
 
 
 class LandInput(NamedTuple):
@@ -55,6 +71,7 @@ class LandInput(NamedTuple):
     thrust_ratio: float              # collective thrust / hover thrust (0 when disarmed)
     descending: bool                 # the controller commands a descent (e.g. LAND)
     climbing: bool                   # the controller commands a climb (e.g. take-off)
+    climb_rate_control: bool = False  # the position controller commands the thrust (not an attitude mode)
 
 
 class _RisingHysteresis:
@@ -121,10 +138,11 @@ class LandDetector:
         p = self.params.values
         stage_us = round(p["LNDMC_TRIG_TIME"] * 1e6 / STAGES)
         # comparisons written so that NaN fails them (see the module docstring)
-        low_thrust = inp.thrust_ratio < p["LNDMC_LOW_T_THR"]
-        still = (abs(inp.vertical_speed_m_s) < p["LNDMC_Z_VEL_MAX"]
-                 and abs(inp.horizontal_speed_m_s) < p["LNDMC_XY_VEL_MAX"])
-        contact = (low_thrust or inp.descending) and still and not inp.climbing
+        minimal_thrust = inp.thrust_ratio < p["LNDMC_LOW_T_THR"]
+        low_thrust = inp.thrust_ratio < LOW_THRUST_HOVER_KNOWN if inp.climb_rate_control else minimal_thrust
+        still = abs(inp.vertical_speed_m_s) < p["LNDMC_Z_VEL_MAX"] and abs(inp.horizontal_speed_m_s) < p["LNDMC_XY_VEL_MAX"]
+        intent = inp.descending or not inp.climb_rate_control or self._maybe_landed.state or self._landed.state
+        contact = low_thrust and still and intent and not inp.climbing
         self._ground_contact.update(now_us, contact, stage_us)
-        self._maybe_landed.update(now_us, self._ground_contact.state and low_thrust, stage_us)
+        self._maybe_landed.update(now_us, self._ground_contact.state and minimal_thrust, stage_us)
         return self._landed.update(now_us, self._maybe_landed.state, stage_us)

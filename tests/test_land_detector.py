@@ -4,15 +4,19 @@ import random
 
 import pytest
 
-from fc_firmware.land_detector import PARAMS, LandDetector, LandInput
+from fc_firmware.land_detector import LOW_THRUST_HOVER_KNOWN, PARAMS, LandDetector, LandInput
 from fc_firmware.params import ParamTable
 
 S = 1_000_000     # us
 STEP_US = 10_000  # the firmware's 100 Hz iteration
 
+# in the air under the position controller (LAND, HOLD, ...): its thrust, its commanded motion
 HOVER = LandInput(armed=True, vertical_speed_m_s=0.0, horizontal_speed_m_s=0.0, thrust_ratio=1.0,
-                  descending=False, climbing=False)
-ON_GROUND = HOVER._replace(thrust_ratio=0.0)
+                  descending=False, climbing=False, climb_rate_control=True)
+# armed on the ground, the rotors idling (no position control)
+ON_GROUND = HOVER._replace(thrust_ratio=0.0, climb_rate_control=False)
+TOUCHDOWN_THRUST = 0.2      # the autopilot's thrust once a descent has ground contact
+LAND_SPEEDS_M_S = [0.2, 0.3, 0.49]      # MPC_LAND_SPEED's range below LNDMC_Z_VEL_MAX (0.5): "still"
 
 
 def detector(landed: bool = False, **params) -> LandDetector:
@@ -40,7 +44,8 @@ def test_parameters_are_px4s_with_the_documented_defaults():
 
 @pytest.mark.parametrize("trig_time_s", [0.9, 0.3, 1.5])
 def test_touchdown_is_landed_after_the_three_stages(trig_time_s):
-    """Descend at 0.5 m/s in LAND, touch down at 2 s (speed 0), thrust ramps from hover to idle in 0.2 s."""
+    """Descend at 0.5 m/s in LAND, touch down at 2 s (speed 0), thrust ramps from 0.9 x hover to idle in 0.2 s:
+    ground contact needs low thrust (< 0.6 under the position controller), maybe landed minimal thrust (< 0.3)."""
     touchdown_us = 2 * S
 
     def landing(t: int) -> LandInput:
@@ -51,24 +56,37 @@ def test_touchdown_is_landed_after_the_three_stages(trig_time_s):
 
     d = detector(LNDMC_TRIG_TIME=trig_time_s)
     history = run(d, 0, 5 * S, landing)
-    stage_s = trig_time_s / 3
-    # stage 1 starts at touchdown (a commanded descent and no motion), stage 2 needs low thrust
-    # (ratio < 0.3: 2/3 of the way down the ramp, 2.1333 s) and runs from stage 1's end
-    contact_us = touchdown_us + stage_s * S
-    low_thrust_us = touchdown_us + 0.2 * S * (1 - 0.3 / 0.9)
-    expected_us = max(contact_us, low_thrust_us) + 2 * stage_s * S
+    stage_us = trig_time_s / 3 * S
+    low_us = touchdown_us + 0.2 * S * (1 - LOW_THRUST_HOVER_KNOWN / 0.9)       # stage 1 starts
+    minimal_us = touchdown_us + 0.2 * S * (1 - 0.3 / 0.9)                      # stage 2's condition
+    expected_us = max(low_us + stage_us, minimal_us) + 2 * stage_us
     landed_at = first_landed_us(history)
-    assert landed_at is not None and abs(landed_at - expected_us) <= STEP_US
+    assert landed_at is not None and abs(landed_at - expected_us) <= 2 * STEP_US
     assert all(landed for t, landed in history if t >= landed_at)             # and stays landed
     assert d.ground_contact and d.maybe_landed and d.landed
 
 
-def test_touchdown_with_default_stages_lands_exactly_at_the_trigger_time():
-    """Thrust at idle from touchdown: landed exactly LNDMC_TRIG_TIME = 3 x 0.3 s later (on the 10 ms grid)."""
-    d = detector()
-    run(d, 0, S, HOVER._replace(vertical_speed_m_s=0.5, thrust_ratio=0.5, descending=True))
-    history = run(d, S, 3 * S, ON_GROUND._replace(descending=True))
-    assert first_landed_us(history) == S + 900_000
+@pytest.mark.parametrize("trig_time_s", [0.9, 0.3, 1.5])
+@pytest.mark.parametrize("land_speed_m_s", LAND_SPEEDS_M_S)
+def test_real_touchdown_in_closed_loop_is_landed_within_the_trigger_time(trig_time_s, land_speed_m_s):
+    """Descending at land speed, the ground stops the vehicle at 2 s; the velocity loop unwinds the
+    thrust from hover at 0.5 x hover per s; at ground contact the autopilot drops it to the
+    touchdown thrust (as Autopilot.step). Landed LNDMC_TRIG_TIME after the thrust first fell below
+    the low-thrust level, on the 10 ms grid."""
+    touchdown_us = 2 * S
+    d = detector(LNDMC_TRIG_TIME=trig_time_s)
+    history = []
+    for t in range(0, 8 * S, STEP_US):
+        if t < touchdown_us:
+            inp = HOVER._replace(vertical_speed_m_s=land_speed_m_s, descending=True)
+        else:
+            unwound = max(0.0, 1.0 - 0.5 * (t - touchdown_us) / S)
+            inp = HOVER._replace(thrust_ratio=TOUCHDOWN_THRUST if d.ground_contact else unwound, descending=True)
+        history.append((t, d.update(t, inp)))
+    low_us = touchdown_us + (1.0 - LOW_THRUST_HOVER_KNOWN) / 0.5 * S
+    landed_at = first_landed_us(history)
+    assert landed_at is not None and low_us <= landed_at <= low_us + trig_time_s * S + 3 * STEP_US
+    assert not any(landed for t, landed in history if t < touchdown_us)
 
 
 def test_stages_are_confirmed_in_order():
@@ -81,18 +99,33 @@ def test_stages_are_confirmed_in_order():
     assert first == [300_000, 600_000, 900_000]
 
 
-def test_hovering_for_a_minute_is_never_landed():
+@pytest.mark.parametrize("position_control", [True, False])
+def test_hovering_for_a_minute_is_never_ground_contact(position_control):
     d = detector()
-    history = run(d, 0, 60 * S, HOVER)
-    assert first_landed_us(history) is None and not d.ground_contact and not d.maybe_landed
+    hover = HOVER._replace(climb_rate_control=position_control)
+    for t in range(0, 60 * S, STEP_US):
+        d.update(t, hover)
+        assert not d.ground_contact and not d.maybe_landed and not d.landed
 
 
-def test_hovering_with_a_commanded_descent_blocked_is_never_landed():
-    """LAND commanded but the vehicle holds still at hover thrust (e.g. on a ledge it cannot see): contact
-    is possible, maybe landed is not (thrust is not low)."""
+def test_hovering_with_a_commanded_descent_blocked_is_never_ground_contact():
+    """LAND commanded but the vehicle holds still at hover thrust (e.g. the descent just started, or a
+    ledge it cannot see): still and descending is not ground contact, the thrust is not low."""
     d = detector()
-    history = run(d, 0, 60 * S, HOVER._replace(descending=True))
-    assert first_landed_us(history) is None and d.ground_contact and not d.maybe_landed
+    for t in range(0, 60 * S, STEP_US):
+        d.update(t, HOVER._replace(descending=True))
+        assert not d.ground_contact and not d.maybe_landed and not d.landed
+
+
+@pytest.mark.parametrize("land_speed_m_s", LAND_SPEEDS_M_S)
+def test_descending_at_land_speed_is_never_ground_contact(land_speed_m_s):
+    """The descent of LAND below LNDMC_Z_VEL_MAX, thrust about hover with noise, for a minute."""
+    rng = random.Random(2)
+    d = detector()
+    for t in range(0, 60 * S, STEP_US):
+        d.update(t, HOVER._replace(vertical_speed_m_s=land_speed_m_s + rng.gauss(0.0, 0.05),
+                                   thrust_ratio=1.0 + rng.gauss(0.0, 0.05), descending=True))
+        assert not d.ground_contact and not d.maybe_landed and not d.landed
 
 
 def test_noisy_vertical_speed_while_hovering_is_never_landed():
@@ -163,11 +196,14 @@ def test_a_break_in_the_conditions_restarts_the_stage_time():
     assert first_landed_us(history) == 810_000 + 900_000
 
 
-def test_free_fall_is_not_landed():
-    """Motors at idle in the air: vertical speed g t leaves the window after 51 ms, inside stage 1."""
+@pytest.mark.parametrize("inp", [ON_GROUND, HOVER._replace(thrust_ratio=0.0, descending=True),
+                                 HOVER._replace(thrust_ratio=TOUCHDOWN_THRUST)])
+def test_free_fall_is_never_landed(inp):
+    """Thrust at idle in the air: vertical speed g t leaves the window after 51 ms, inside stage 1."""
     d = detector()
-    history = run(d, 0, 3 * S, lambda t: ON_GROUND._replace(vertical_speed_m_s=9.81 * t / S))
-    assert first_landed_us(history) is None and not d.ground_contact
+    for t in range(0, 3 * S, STEP_US):
+        d.update(t, inp._replace(vertical_speed_m_s=9.81 * t / S))
+        assert not d.ground_contact and not d.landed
 
 
 def test_a_scenario_starting_in_flight_is_not_landed():

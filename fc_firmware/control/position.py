@@ -57,7 +57,10 @@ PARAMS = ParamGroup("MPC", [
     Param("MPC_ACC_HOR", 2.0, 0.5, 15.0, "m/s^2", "how fast the horizontal velocity setpoint may change"),
     Param("MPC_JERK_MAX", 2.0, 0.5, 80.0, "m/s^3", "how fast the horizontal acceleration may change: keeps "
           "the tilt references a ramp the attitude loop can follow"),
-    Param("MPC_ACC_UP_MAX", 2.0, 0.5, 15.0, "m/s^2", "how fast a vertical position reference may accelerate"),
+    Param("MPC_ACC_UP_MAX", 2.0, 0.5, 15.0, "m/s^2", "how fast a vertical position reference may accelerate; "
+          "the upward bound of a vertical velocity reference"),
+    Param("MPC_ACC_DOWN_MAX", 3.0, 2.0, 15.0, "m/s^2", "the downward acceleration bound of a vertical velocity "
+          "reference (LAND's start: thrust >= m (g - MPC_ACC_DOWN_MAX))"),
     Param("MPC_TILTMAX_AIR", 35.0, 10.0, 80.0, "deg", "largest tilt the position loops command"),
     Param("MPC_YAW_P", 1.0, 0.0, 5.0, "1/s", "yaw angle error to yaw-rate gain (as MC_YAW_P)"),
     Param("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "deg/s", "largest yaw rate the yaw angle loop commands"),
@@ -200,8 +203,13 @@ class PositionController:
         if math.isfinite(z):
             z, vz, az = self.vertical.to_position(z, s.position_m[2], s.velocity_m_s[2], dt_s,
                                                   lim.up_m_s, lim.down_m_s, p["MPC_ACC_UP_MAX"], JERK_Z_M_S3)
+        elif math.isfinite(vz) and not math.isfinite(az):
+            # a climb or descent rate (LAND, the sticks, offboard velocity): a ramp, as PX4's velocity
+            # smoothing, so a descent never starts with a thrust step below m (g - MPC_ACC_DOWN_MAX)
+            vz, az = self.vertical.to_velocity(min(max(vz, -lim.up_m_s), lim.down_m_s), s.velocity_m_s[2], dt_s,
+                                               p["MPC_ACC_UP_MAX"], p["MPC_ACC_DOWN_MAX"], JERK_Z_M_S3)
         else:
-            self.vertical.active = False
+            self.vertical.kind = ""
         a_max, j_max = p["MPC_ACC_HOR"], p["MPC_JERK_MAX"]
         if math.isfinite(x) and math.isfinite(y):
             (x, y), (vx, vy), (ax, ay) = t.to_position((x, y), (s.position_m[0], s.position_m[1]),

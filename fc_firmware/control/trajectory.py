@@ -70,25 +70,43 @@ class Trajectory:
 
 
 class VerticalTrajectory:
-    """The vertical position reference, as :class:`Trajectory` in one axis (NED: down positive)."""
+    """The vertical reference, as :class:`Trajectory` in one axis (NED: down positive): a position
+    reference (:meth:`to_position`) or a velocity reference (:meth:`to_velocity`)."""
 
     def __init__(self) -> None:
-        self.active = False
+        self.kind = ""                           # "position" or "velocity": what it follows now ("": nothing)
         self.z = self.v = self.a = 0.0
+
+    def _start(self, kind: str, here: float, velocity: float) -> None:
+        """A new kind of target: from where the vehicle is, at its speed, unaccelerated."""
+        if self.kind != kind:
+            self.kind, self.z, self.v, self.a = kind, here, velocity, 0.0
+
+    def _accelerate(self, v_des: float, dt: float, a_up: float, a_down: float, j_max: float) -> None:
+        """Towards ``v_des`` with gain TRACK_Z, the acceleration within [-a_up, a_down] and slewed at j_max."""
+        a_des = min(max(TRACK_Z * (v_des - self.v), -a_up), a_down)
+        self.a += min(max(a_des - self.a, -j_max * dt), j_max * dt)
+        self.v += self.a * dt
 
     def to_position(self, target: float, here: float, velocity: float, dt: float, up_m_s: float, down_m_s: float,
                     a_max: float, j_max: float) -> tuple[float, float, float]:
-        if not self.active:
-            self.active, self.z, self.v, self.a = True, here, velocity, 0.0
+        self._start("position", here, velocity)
         if dt > 0.0:
             d = target - self.z
             speed = min(APPROACH_Z * abs(d), math.sqrt(a_max * abs(d)), down_m_s if d > 0 else up_m_s)
-            v_des = math.copysign(speed, d)
-            a_des = min(max(TRACK_Z * (v_des - self.v), -a_max), a_max)
-            self.a += min(max(a_des - self.a, -j_max * dt), j_max * dt)
-            self.v += self.a * dt
+            self._accelerate(math.copysign(speed, d), dt, a_max, a_max, j_max)
             self.z += self.v * dt
         return self.z, self.v, self.a
+
+    def to_velocity(self, target: float, velocity: float, dt: float, a_up: float, a_down: float,
+                    j_max: float) -> tuple[float, float]:
+        """The velocity reference towards ``target`` (down positive), its acceleration bounded by
+        ``a_up`` upwards and ``a_down`` downwards (PX4's MPC_ACC_UP_MAX / MPC_ACC_DOWN_MAX) and its
+        jerk by ``j_max``; started at the vehicle's ``velocity``. Returns (velocity, acceleration)."""
+        self._start("velocity", 0.0, velocity)
+        if dt > 0.0:
+            self._accelerate(target, dt, a_up, a_down, j_max)
+        return self.v, self.a
 
 
 def _slew(last: tuple[float, float], target: tuple[float, float], step: float) -> tuple[float, float]:
