@@ -1,0 +1,110 @@
+"""LAND and RTL's landing in closed loop (lockstep, in process): no thrust cut in the air, no thrust
+step at the descent's start, touchdown detected and disarmed within a bound derived from the
+parameters. The flights take off to 8 m over flat ground, hold, then land (or return)."""
+import numpy as np
+import pytest
+
+from fc_firmware.land_detector import LOW_THRUST_HOVER_KNOWN
+from fc_firmware.param_table import make_param_table
+from gcs_tools.engine import fly_to_memory
+
+P = make_param_table()
+HOVER_N = P["VEH_MASS"] * 9.81
+LAND_AT_S = 15.0
+AIR_HEIGHT_M = 0.3          # above this true height the vehicle is in the air
+LANDING = 4                 # MAV_LANDED_STATE_LANDING: LAND, RTL's descent
+ARMED_LAND = """[scenario]
+name = "land8"
+description = "take off to 8 m, hold, {what}"
+duration_s = {duration}
+
+[plant]
+ground_z_m = 0.0
+
+[[firmware.schedule]]
+t_s = 0.5
+command = "arm"
+
+[[firmware.schedule]]
+t_s = 1.0
+command = "takeoff"
+altitude_m = 8.0
+"""
+LAND = """
+[[firmware.schedule]]
+t_s = {t}
+command = "land"
+"""
+RTL = """
+[[firmware.schedule]]
+t_s = 9.0
+command = "goto"
+target_m = [6.0, 0.0, -8.0]
+
+[[firmware.schedule]]
+t_s = {t}
+command = "rtl"
+"""
+
+
+def fly(tmp_path, command: str, params: list[str], duration_s: float = 60.0):
+    path = tmp_path / "land8.toml"
+    path.write_text(ARMED_LAND.format(what=command, duration=duration_s)
+                    + (LAND if command == "land" else RTL).format(t=LAND_AT_S))
+    return fly_to_memory(path, params)[1]
+
+
+def unwind_s(land_speed_m_s: float) -> float:
+    """Touchdown to low thrust: the ground holds the vehicle still while the vertical velocity loop,
+    asked for the land speed v, lowers the thrust by K_p v at once and K_i v per second, from hover
+    to LOW_THRUST_HOVER_KNOWN x hover (MPC_Z_VEL_MAX_DN caps v)."""
+    v = min(land_speed_m_s, P["MPC_Z_VEL_MAX_DN"])
+    return max(0.0, ((1.0 - LOW_THRUST_HOVER_KNOWN) * 9.81 - P["MPC_Z_VEL_P_ACC"] * v) / (P["MPC_Z_VEL_I_ACC"] * v))
+
+
+FLIGHTS = [("land", 0.2), ("land", 0.3), ("land", 0.5), ("land", 3.0), ("rtl", 0.5)]
+
+
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory):
+    out = {}
+    for command, speed in FLIGHTS:
+        params = [f"MPC_LAND_SPEED={speed:g}"] + (["RTL_RETURN_ALT=8"] if command == "rtl" else [])
+        out[command, speed] = fly(tmp_path_factory.mktemp(f"{command}{speed:g}"), command, params)
+    return out
+
+
+@pytest.mark.parametrize("command,speed", FLIGHTS)
+def test_the_thrust_is_never_cut_in_the_air(flights, command, speed):
+    """Achieved thrust >= 0.5 x hover while the true height is above 0.3 m, from the landing's start."""
+    d = flights[command, speed]
+    air = (d.t >= LAND_AT_S) & (-d["z_m"] > AIR_HEIGHT_M) & (d["armed"] == 1.0)
+    assert air.sum() > 500                                                  # the descent was flown
+    assert (d["u1_ach_n"][air] / HOVER_N).min() >= 0.5
+
+
+@pytest.mark.parametrize("command,speed", FLIGHTS)
+def test_the_descent_starts_without_a_thrust_step(flights, command, speed):
+    """The thrust stays above m (g - MPC_ACC_DOWN_MAX), less 1 %: the velocity reference's downward
+    acceleration is bounded, and the loop tracks a ramp closely (the 1 % is its tracking error and
+    the tilt's share of the thrust)."""
+    d = flights[command, speed]
+    t0 = d.t[np.nonzero((d.t >= LAND_AT_S) & (d["landed_state"] == LANDING))[0][0]]   # the descent's start
+    start = (d.t >= t0) & (d.t < t0 + 3.0)
+    floor_n = P["VEH_MASS"] * (9.81 - P["MPC_ACC_DOWN_MAX"])
+    assert d["u1_ach_n"][start].min() >= 0.99 * floor_n
+    assert d["vd_m_s"][start].max() > 0.3                                   # and it does descend
+
+
+@pytest.mark.parametrize("command,speed", FLIGHTS)
+def test_touchdown_is_detected_and_disarmed_within_the_derived_bound(flights, command, speed):
+    """Disarmed within unwind + LNDMC_TRIG_TIME + COM_DISARM_LAND + 0.2 s (the stages' iteration grid
+    and the settling of the vertical speed at the touchdown) after the true touchdown."""
+    d = flights[command, speed]
+    after = d.t >= LAND_AT_S
+    touchdown = d.t[np.nonzero(after & (-d["z_m"] < 0.005))[0][0]]
+    disarmed = np.nonzero(after & (d["armed"] == 0.0))[0]
+    assert disarmed.size, "never disarmed"
+    bound = unwind_s(speed) + P["LNDMC_TRIG_TIME"] + P["COM_DISARM_LAND"] + 0.2
+    assert 0.0 < d.t[disarmed[0]] - touchdown <= bound
+    assert any("landed: auto-disarm" in text for _, text in d.events)
