@@ -108,3 +108,21 @@ def test_touchdown_is_detected_and_disarmed_within_the_derived_bound(flights, co
     bound = unwind_s(speed) + P["LNDMC_TRIG_TIME"] + P["COM_DISARM_LAND"] + 0.2
     assert 0.0 < d.t[disarmed[0]] - touchdown <= bound
     assert any("landed: auto-disarm" in text for _, text in d.events)
+
+
+@pytest.mark.parametrize("rate_m_s", [0.2, 1.5, 4.0])
+def test_a_descent_rate_step_commands_at_most_mpc_acc_down_max(rate_m_s):
+    """The position controller flying a point mass (no lag) from hover at rest: a descent rate step
+    (LAND's setpoint) is a ramp, so every iteration's thrust is at least m (g - MPC_ACC_DOWN_MAX)
+    (level flight: no tilt share; the mass follows at once, so no tracking error adds to it)."""
+    from fc_firmware.control.position import PositionController, Setpoint, State
+    pc, m, dt = PositionController(P), P["VEH_MASS"], 0.01
+    z, vz, thrusts = -8.0, 0.0, []
+    for _ in range(300):
+        thrust = pc.update(State((0.0, 0.0, z), (0.0, 0.0, vz), 0.0),
+                           Setpoint(velocity_m_s=(np.nan, np.nan, rate_m_s)), dt).thrust_n
+        thrusts.append(thrust)
+        vz += (9.81 - thrust / m) * dt
+        z += vz * dt
+    assert min(thrusts) >= m * (9.81 - P["MPC_ACC_DOWN_MAX"]) - 1e-6
+    assert vz == pytest.approx(min(rate_m_s, P["MPC_Z_VEL_MAX_DN"]), abs=0.02)      # and it descends

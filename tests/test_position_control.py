@@ -84,13 +84,16 @@ def test_vertical_integrator_holds_while_thrust_saturates():
     p = make_param_table()
     p.set("HGT_U1_MAX", 7.0)               # a weak vehicle: a 3 m/s climb command saturates it
     pc = PositionController(p)
-    for _ in range(300):
+    held = None                            # the integrator when the thrust first saturated
+    for _ in range(300):                   # the climb rate's reference ramps up to 3 m/s
         out = pc.update(HOVER, Setpoint((NAN, NAN, NAN), (0.0, 0.0, -3.0)), DT)
+        if held is None and out.thrust_n == p["HGT_U1_MAX"]:
+            held = pc.integral_z
     assert out.thrust_n == p["HGT_U1_MAX"]
-    assert pc.integral_z == 0.0            # never integrated while saturated upwards
-    for _ in range(10):                    # asked to descend: integrates at once
+    assert held is not None and pc.integral_z == held     # never integrated while saturated upwards
+    for _ in range(300):                   # asked to descend: integrates again
         pc.update(HOVER, Setpoint((NAN, NAN, NAN), (0.0, 0.0, 1.0)), DT)
-    assert pc.integral_z > 0.0
+    assert pc.integral_z > held
 
 
 @pytest.mark.parametrize("distance", [0.5, 2.5, 10.0, 20.0, 50.0])
