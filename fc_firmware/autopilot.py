@@ -186,7 +186,10 @@ class Autopilot:
             setpoint = replace(setpoint, thrust_n=TOUCHDOWN_THRUST * p["VEH_MASS"] * GRAVITY_M_S2)
         if setpoint.thrust_n is not None and not idle:
             self._track_height(s.z_m)
-        out = self.fc.step(s, setpoint, idle=idle, estimate=not self.land.ground_contact)
+        # the inertia estimate holds through a landing's descent: the ground holds the vehicle from the
+        # touchdown until ground contact is confirmed, and those samples are no free response
+        landing = self._nav is not None and self._nav.descending
+        out = self.fc.step(s, setpoint, idle=idle, estimate=not (self.land.ground_contact or landing))
         self._update_land_detector(s.time_us, out)
         self._drain(out, dt)
         self.last = out._replace(nav=self._record())

@@ -8,6 +8,8 @@ from fc_firmware.land_detector import LOW_THRUST_HOVER_KNOWN
 from fc_firmware.param_table import make_param_table
 from gcs_tools.engine import fly_to_memory
 
+from conftest import SCENARIOS
+
 P = make_param_table()
 HOVER_N = P["VEH_MASS"] * 9.81
 LAND_AT_S = 15.0
@@ -126,3 +128,15 @@ def test_a_descent_rate_step_commands_at_most_mpc_acc_down_max(rate_m_s):
         z += vz * dt
     assert min(thrusts) >= m * (9.81 - P["MPC_ACC_DOWN_MAX"]) - 1e-6
     assert vz == pytest.approx(min(rate_m_s, P["MPC_Z_VEL_MAX_DN"]), abs=0.02)      # and it descends
+
+
+@pytest.mark.parametrize("att_mode", [1, 0])
+def test_the_inertia_estimate_holds_through_the_landing(att_mode):
+    """The shipped `flight` (goto legs that excite the estimator, RTL): the ground holds the vehicle
+    from the touchdown until ground contact is confirmed; those samples are no free response, so
+    the estimate holds from RTL's descent to the end (it jumped to 5 x under MIAC when it did not)."""
+    d = fly_to_memory(SCENARIOS / "flight.toml", [f"ATT_MODE={att_mode}"])[1]
+    k0 = np.nonzero(d["landed_state"] == LANDING)[0][0]
+    assert d["armed"][-1] == 0.0
+    for axis in ("roll", "pitch"):
+        assert d[f"{axis}_j_hat"][-1] == d[f"{axis}_j_hat"][k0]

@@ -24,7 +24,11 @@ with speed, acceleration (MPC_ACC_HOR) and jerk (MPC_JERK_MAX) limits; the contr
 reference point with its velocity and acceleration as feed-forward. So the tilt references are
 ramps the paper's attitude loop (settling ~0.6 s) follows closely, its supervisor's
 tracking-error limit is not a bound on how hard the vehicle manoeuvres, and since the reference
-runs open loop, its limits add no lag inside the feedback loop.
+runs open loop, its limits add no lag inside the feedback loop. Vertically, a position target goes
+through :class:`VerticalTrajectory` the same way, and a climb or descent rate (LAND, the sticks,
+offboard velocity) through its velocity reference: a ramp whose acceleration stays within
+MPC_ACC_UP_MAX upwards and MPC_ACC_DOWN_MAX downwards (jerk-limited), as PX4's velocity smoothing,
+so LAND's start lowers the thrust to no less than m (g - MPC_ACC_DOWN_MAX) instead of stepping it.
 
 Anti-windup. Horizontal: tracking anti-windup (Astrom & Hagglund, *Advanced PID Control*,
 sec. 3.5, as PX4's ``PositionControl::_velocityControl``): the integrator is fed the velocity
