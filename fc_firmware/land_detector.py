@@ -53,7 +53,8 @@ PARAMS = ParamGroup("LNDMC", [
     Param("LNDMC_TRIG_TIME", 0.9, 0.03, 10.0, "s",
           "total time through the three stages ground contact, maybe landed, landed (a third each)"),
     Param("LNDMC_LOW_T_THR", 0.3, 0.01, 0.9, "",
-          "thrust below this fraction of the hover thrust counts as low"),
+          "thrust below this fraction of the hover thrust is minimal (maybe landed), and low in the attitude "
+          "modes (under the position controller low is below 0.6)"),
 ])
 
 #: the three stages share LNDMC_TRIG_TIME evenly
