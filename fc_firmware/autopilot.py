@@ -355,8 +355,7 @@ class Autopilot:
         flying back to HGT_SP_M (a mode switch in the air)."""
         fc = self.fc
         fc.height_offset_m = -z_m - self.params["HGT_SP_M"]
-        fc.height.prefilter.reset(z_m)
-        fc.height.controller.reset(0.0)
+        fc.height.start_at(z_m)
 
     def _update_land_detector(self, now_us: int, out: StepOutput) -> None:
         """A climb is commanded while a task climbs (take-off, RTL's climb) or the thrust exceeds

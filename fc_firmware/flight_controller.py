@@ -164,7 +164,8 @@ class FlightController:
         if self.params.revision != self._revision:
             self.configure()
         if self.iteration == 0 and p["VEH_ARM_START"]:
-            self.arm()
+            self.arm()                  # started in the air: the height loop starts bumpless where the
+            self.height.start_at(s.z_m)  # vehicle is (hover thrust, no kick), as PX4's position control
         self.iteration += 1
 
         phi, theta, psi = quat_to_euler(*s.q)

@@ -11,8 +11,8 @@
   :class:`~fc_firmware.estimation.estimator.Estimator`'s estimate from HIL_SENSOR and HIL_GPS.
   HIL_STATE_QUATERNION, when the plant sends it, is only the ground truth: logged beside the
   estimate (:class:`~fc_firmware.records.EstimationRecord`), it sets the local origin (a datum,
-  like the EKF origin) and, with ``EST_ALIGN`` 1, the initial attitude of a scenario that starts
-  in flight. A plant that sends no HIL_STATE_QUATERNION is flown too: the first GPS fix and
+  like the EKF origin) and, with ``EST_ALIGN`` 1, the initial attitude and height of a scenario
+  that starts in flight. A plant that sends no HIL_STATE_QUATERNION is flown too: the first GPS fix and
   barometer sample set the origin.
 
 :meth:`StateInput.health_notices` turns the estimator's health into the texts the firmware
@@ -39,9 +39,10 @@ PARAMS = ParamGroup("EST", [
     Param("EST_RATES_SRC", 0, 0, 1, "", "with EST_SOURCE 0, where the body rates come from (read at start): "
           "0 HIL_STATE_QUATERNION, 1 the HIL_SENSOR gyro (for plants whose HIL_STATE_QUATERNION rates are "
           "not in the body FRD frame); the loop then runs on HIL_SENSOR", integer=True),
-    Param("EST_ALIGN", 0, 0, 1, "", "the onboard estimator's initial attitude: 0 from the accelerometer and "
-          "magnetometer (a vehicle at rest), 1 the plant's first HIL_STATE_QUATERNION (a scenario that "
-          "starts in flight, as the paper's figures do)", integer=True),
+    Param("EST_ALIGN", 0, 0, 1, "", "the onboard estimator's initial attitude and height: 0 from the "
+          "accelerometer and magnetometer, and the first barometer sample (a vehicle at rest), 1 the plant's "
+          "first HIL_STATE_QUATERNION, the height filter taken as converged (a scenario that starts in flight, "
+          "as the paper's figures do)", integer=True),
 ])
 
 TRUTH, SENSOR, GPS = "HIL_STATE_QUATERNION", "HIL_SENSOR", "HIL_GPS"
@@ -155,6 +156,7 @@ class StateInput:
             truth = to_sample(self.truth, self.origin or Origin.of(self.truth))
             if truth is not None:
                 est.attitude.align(s.time_us, truth.q)
+                est.position.align_down(s.time_us, truth.z_m, truth.velocity_ned_m_s[2])
         verdict = est.on_sensor(s)
         if verdict is not ALL_OK:                   # the usual sample: nothing to report
             bad = [f"{name} {r.value}" for name, r in zip(verdict._fields, verdict) if r in BAD]

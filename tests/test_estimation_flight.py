@@ -29,6 +29,8 @@ from pymavlink.dialects.v20 import common as M
 
 from conftest import ROOT, SCENARIOS, ensure_stopped, judge_shipped, run_sitl
 from fc_firmware.commander import MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_STABILIZED
+from fc_firmware.flight_controller import GRAVITY_M_S2
+from fc_firmware.param_table import make_param_table
 from gcs_tools.engine import fly_inprocess
 from gcs_tools.logread import FlightData, read_log
 from simlink.framing import MavStream
@@ -138,6 +140,20 @@ def test_goto_legs_position_within_0p3_m_rms_with_0p5_m_gps_noise_then_landed(fl
 
 
 # ------------------------------------------------------------------ the figures: estimate vs truth
+
+@pytest.mark.parametrize("name", ["fig5_1x_est", "fig5_2x_est", "fig5_4x_est", "fig7_est", "fig9_est"])
+def test_a_figure_started_in_the_air_on_the_estimate_starts_its_height_loop_at_hover_thrust(fly, name):
+    """The first second: the paper's height loop commands within 25 % of the weight (its start is
+    bumpless from the first height, and that height, aligned before the start, is not one barometer
+    sample 9 cm off), and the height estimate stays within 3 cm of the truth."""
+    d = fly(name)
+    first = window(d, 0.0, 1.0)
+    hover_n = make_param_table()["VEH_MASS"] * GRAVITY_M_S2     # the scenarios keep the default mass
+    thrust = d["u1_n"][first] / hover_n
+    assert thrust.min() >= 0.75 and thrust.max() <= 1.25, (thrust.min(), thrust.max())
+    err = np.abs(d["down_est_m"][first] - d["down_true_m"][first])
+    assert err.max() <= 0.03, err.max()
+
 
 def overshoot_pct(x_deg: np.ndarray, target_deg: float) -> float:
     return (x_deg.max() - target_deg) / target_deg * 100.0

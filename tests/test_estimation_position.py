@@ -300,3 +300,33 @@ def test_an_accelerometer_bias_at_rest_is_learnt_within_seconds_from_the_start()
             assert worst < p["LNDMC_Z_VEL_MAX"]                  # the land detector still sees it standing
         else:
             assert abs(b) < 0.2 and worst > p["LNDMC_Z_VEL_MAX"]
+
+
+def test_a_height_aligned_before_the_start_is_not_reset_to_the_first_noisy_barometer_sample():
+    """A scenario that starts in flight (EST_ALIGN 1): the height starts at the truth's and is
+    fused with the steady-state gain, so a first barometer sample 9 cm off (one sigma of the plant's
+    1 Pa noise) and the noisy ones after it move it by millimetres per sample (within 1 cm over the
+    first 0.1 s, 3 cm over 1 s: the samples' own mean), valid at once. Started without
+    it (a vehicle at rest), the height is reset to that sample and the start-up gains' running
+    mean of the first samples moves it by centimetres per sample, as EKF2's from its baro."""
+    from fc_firmware.estimation.position import PositionEstimator
+    rng = np.random.default_rng(5)
+    noise_m = np.concatenate(([-0.09], rng.normal(0.0, 0.083, 99)))     # down: + is below the truth (0)
+    for aligned in (True, False):
+        pos = PositionEstimator(make_param_table(), HOME)
+        t0 = 1_000_000
+        if aligned:
+            pos.align_down(t0, 0.0, 0.0)
+        downs = []
+        for k, dz in enumerate(noise_m):
+            t = t0 + 10_000 * k
+            pos.predict(t, (0.0, 0.0, -GRAVITY_M_S2), (1.0, 0.0, 0.0, 0.0))       # at rest (hovering)
+            pos.fuse_baro(t, HOME.alt_m - dz)
+            downs.append(pos.output().down_m)
+            assert pos.output().z_valid
+        steps = np.abs(np.diff(downs))
+        if aligned:
+            assert max(abs(d) for d in downs[:10]) < 0.01 and max(abs(d) for d in downs) < 0.03
+            assert steps.max() < 0.005 and pos.z_resets == 0
+        else:
+            assert downs[0] == pytest.approx(-0.09) and steps.max() > 0.02 and pos.z_resets == 1

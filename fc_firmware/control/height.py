@@ -36,6 +36,13 @@ class HeightController:
         self.controller.take_state(other.controller)
         self.prefilter.take_state(other.prefilter)
 
+    def start_at(self, z_m: float) -> None:
+        """Bumpless start at height ``z_m`` (NED): the prefiltered reference starts there (and glides
+        to the reference from there) and the PDT1 at zero error, so the next :meth:`update` commands
+        the weight (hover thrust) with no derivative kick, whatever the reference."""
+        self.prefilter.reset(z_m)
+        self.controller.reset(0.0)
+
     def update(self, z_ref_m: float, z_m: float) -> float:
         """u1 [N] for NED height reference and measurement (both z, down positive)."""
         z_s = self.prefilter.update(z_ref_m)

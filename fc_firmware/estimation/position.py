@@ -38,7 +38,9 @@ otherwise it is invalid and held still (EKF2's constant-position mode: no drift 
 aids it), and the next usable measurement resets position and velocity to it (counted, like
 EKF2's reset counters). A GPS position rejected for ``EKF2_NOAID_TOUT`` while its velocity is
 fused (a jump that stays) resets the position to it too. The first GPS fix sets the horizontal origin (unless one was given), the
-first barometer sample the height datum (the origin's altitude if given).
+first barometer sample the height datum (the origin's altitude if given). The first barometer sample
+sets the height, as EKF2's height initialisation from the baro; :meth:`PositionEstimator.align_down`
+instead starts it at a known height with the steady-state gains (a scenario that starts in flight).
 
 Tilt error hand-over (``ATT_ACC_COMP``): horizontally ``b`` is mostly gravity leaking through the
 attitude's tilt error, which GPS velocity reveals; :meth:`take_tilt` hands it to the attitude
@@ -398,6 +400,17 @@ class PositionEstimator:
         self.tilt_pending = False          # a GPS fusion changed the horizontal error state (see take_tilt)
         self.gps_used = self.gps_rejected = self.baro_used = 0   # counters
         self.gps_quality_fails = 0
+
+    def align_down(self, time_us: int, down_m: float, vd_m_s: float) -> None:
+        """Start the height at ``down_m`` and the vertical speed at ``vd_m_s`` at ``time_us``, before
+        the first sample: a scenario that starts in flight, whose estimator is taken as running
+        before it began (EST_ALIGN 1, as the attitude). The height counts as aided and converged:
+        the first barometer sample is fused with the steady-state gain instead of resetting the
+        height to it (one noisy sample), and no start-up gains follow (their running mean of the
+        first samples would move the height by centimetres per sample)."""
+        self.d.reset(down_m, vd_m_s)
+        self.last_z_aid_us = time_us
+        self._baro_fusions = STARTUP_MAX_FUSIONS
 
     def retune(self, params: ParamTable) -> None:
         """New parameter values: gains recomputed; states kept (a delay change applies to new inputs)."""
