@@ -42,7 +42,8 @@ def airframe_params(af: airframe_mod.Airframe) -> dict[str, float]:
     """The firmware parameters of airframe ``af``.
 
     Its physics: VEH_MASS, VEH_ARM_L (the lever L), ATT_J_X, ATT_J_Y (the design inertia), MOT_B,
-    MOT_D, MOT_OMEGA_MAX, MOT_TAU_S and the rotor table CA_ROTOR{n}_PX/PY/DIR. And the designs that
+    MOT_D, MOT_OMEGA_MAX, MOT_TAU_S and the rotor table CA_ROTOR{n}_PX/PY/DIR. The tilt loops' pole
+    ATT_POLE is the airframe's (``att_pole``: chosen for its motor lag). And the designs that
     follow from it, scaled from the paper's values so each loop keeps the paper's dynamics: the tilt
     limits and the MIAC start value, gate and bounds with J/L (the same angular acceleration per
     newton of u), the height loop's gain and thrust limits with the mass, the yaw-rate gain and limit
@@ -56,7 +57,7 @@ def airframe_params(af: airframe_mod.Airframe) -> dict[str, float]:
     out: dict[str, float] = {
         "VEH_MASS": af.mass_kg, "VEH_ARM_L": af.lever_m, "ATT_J_X": af.jx_kg_m2, "ATT_J_Y": af.jy_kg_m2,
         "MOT_B": af.thrust_b_ns2, "MOT_D": af.drag_d_nms2, "MOT_OMEGA_MAX": af.omega_max_rad_s,
-        "MOT_TAU_S": af.motor_tau_s,
+        "MOT_TAU_S": af.motor_tau_s, "ATT_POLE": af.att_pole,
         "ATT_U_MAX": 2.0 * per_lever, "MIAC_B0": 1.25e-2 / per_lever, "MIAC_U_MIN": 0.01 * per_lever,
         "MIAC_J_MIN": 1e-3 * inertia, "MIAC_J_MAX": 1.0 * inertia,
         "HGT_GAIN": -70.0 * mass, "HGT_U1_MIN": 1.0 * mass, "HGT_U1_MAX": 15.0 * mass,

@@ -2,7 +2,7 @@
 
     quadsitl margins                          # the shipped airframes and loop rates (docs/control.md)
     quadsitl margins x250_step --att-pole 0.92
-    quadsitl margins --propose                # also the fastest ATT_POLE with 2 samples of delay margin
+    quadsitl margins --poles                  # also the tilt poles: the paper's, or the fastest with 2 samples
 
 Each loop is the firmware's discrete design as the firmware builds it (its parameter table from the
 scenario file: airframe, loop period, VEH_DESIGN_T_US mapping; the gains from the firmware's own
@@ -31,8 +31,8 @@ SHIPPED = ("fig5_1x", "x250_step", "x250_step_250hz", "rotorpy_x_fig7")
 #: docs/control.md's generated tables (``quadsitl margins --docs`` rewrites them; tests/test_margins.py checks them)
 DOC = Path(__file__).resolve().parents[1] / "docs" / "control.md"
 BEGIN, END = "<!-- BEGIN MARGINS (generated: quadsitl margins --docs) -->", "<!-- END MARGINS -->"
-BEGIN_PROPOSAL, END_PROPOSAL = ("<!-- BEGIN POLE PROPOSAL (generated: quadsitl margins --docs) -->",
-                                "<!-- END POLE PROPOSAL -->")
+BEGIN_POLES, END_POLES = ("<!-- BEGIN TILT POLES (generated: quadsitl margins --docs) -->",
+                          "<!-- END TILT POLES -->")
 #: the extra transport delay the designs should tolerate [samples]
 DELAY_REQUIRED = 2
 #: the loops and where each is broken
@@ -238,7 +238,7 @@ def firmware_loops(params: Mapping[str, float], plant: Plant, gains: tuple[float
                    axis: str = "roll") -> dict[str, Loop]:
     """The loops of the firmware built from ``params`` (its table), around ``plant``, for the tilt
     ``axis`` (roll: horizontal east; pitch: north, the same loop with pitch's gains). ``gains``
-    (k_angle, k_rate, k_i): other tilt gains than the firmware's (a proposal)."""
+    (k_angle, k_rate, k_i): other tilt gains than the firmware's (another pole)."""
     from fc_firmware.flight_controller import GRAVITY_M_S2, FlightController
     from fc_firmware.param_table import make_param_table
 
@@ -317,20 +317,22 @@ def delay_samples_max(loop: Loop, limit: int = 100) -> int:
     return n
 
 
-def step_response(loop: Loop, amplitude: float, start_s: float, duration_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """(time_us, output) of the closed loop for a reference step of ``amplitude`` at ``start_s``,
-    from rest (the output at each sample, before that sample's command, as the firmware logs it)."""
-    T = loop.period_s
+def response(loop: Loop, reference: Sequence[float]) -> np.ndarray:
+    """The closed loop's output for the reference sequence ``reference`` (one value a sample), from
+    rest (the output at each sample, before that sample's command, as the firmware logs it)."""
     a = loop.closed()
-    n = round(duration_s / T)
     x = np.zeros((a.shape[0], 1))
-    t_us = np.arange(n) * round(T * 1e6)
-    y = np.empty(n)
-    for k in range(n):
+    y = np.empty(len(reference))
+    for k, r in enumerate(reference):
         y[k] = (loop.Y @ x)[0, 0]
-        r = amplitude if t_us[k] >= round(start_s * 1e6) else 0.0
         x = a @ x + loop.R * r
-    return t_us, y
+    return y
+
+
+def step_response(loop: Loop, amplitude: float, start_s: float, duration_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(time_us, output) of the closed loop for a reference step of ``amplitude`` at ``start_s``."""
+    t_us = np.arange(round(duration_s / loop.period_s)) * round(loop.period_s * 1e6)
+    return t_us, response(loop, np.where(t_us >= round(start_s * 1e6), amplitude, 0.0))
 
 
 # -- the shipped cases ----------------------------------------------------------------------------
@@ -381,11 +383,25 @@ def tilt_delay_samples_max(case: Case, pole: float) -> int:
     return delay_samples_max(firmware_loops(case.params, case.plant, tilt_gains_for_pole(case.params, pole))[TILT])
 
 
-def proposed_pole(case: Case, required: int = DELAY_REQUIRED, digits: int = 3) -> float:
-    """The fastest triple pole (rounded up to ``digits``) whose tilt loop survives ``required``
-    samples of extra delay: between the firmware's ATT_POLE (mapped to the loop period) and 0.999."""
-    lo = case.params["ATT_POLE"] if case.params["VEH_DESIGN_T_US"] == 0 else \
-        case.params["ATT_POLE"] ** (case.params["VEH_PERIOD_US"] / case.params["VEH_DESIGN_T_US"])
+def _at_loop_period(params: Mapping[str, float], pole: float) -> float:
+    """``pole`` as the firmware states ATT_POLE (for VEH_DESIGN_T_US), mapped to the loop period."""
+    from fc_firmware.control.discrete import period_ratio, pole_at
+
+    return pole_at(pole, period_ratio(params))
+
+
+def paper_pole(case: Case) -> float:
+    """The paper's tilt pole (ATT_POLE's declared default, 0.9 for 10 ms) at the case's loop period."""
+    from fc_firmware.param_table import make_param_table
+
+    return _at_loop_period(case.params, float(make_param_table()["ATT_POLE"]))
+
+
+def chosen_pole(case: Case, required: int = DELAY_REQUIRED, digits: int = 3) -> float:
+    """The tilt pole at the loop period the airframe should fly: the paper's (mapped to the loop
+    period) if its tilt loop survives ``required`` samples of extra delay, else the fastest triple
+    pole (rounded up to ``digits``) between it and 0.999 that does."""
+    lo = paper_pole(case)
     if tilt_delay_samples_max(case, lo) >= required:
         return lo
     step = 10.0 ** -digits
@@ -393,6 +409,11 @@ def proposed_pole(case: Case, required: int = DELAY_REQUIRED, digits: int = 3) -
     while p < 0.999 and tilt_delay_samples_max(case, p) < required:
         p = round(p + step, digits)
     return p
+
+
+def shipped_pole(case: Case) -> float:
+    """The tilt pole the case's firmware flies (its ATT_POLE), at the loop period."""
+    return _at_loop_period(case.params, case.params["ATT_POLE"])
 
 
 def _db(x: float) -> str:
@@ -411,17 +432,22 @@ def table_markdown(cases: Sequence[Case]) -> str:
     return "\n".join(rows)
 
 
-def proposal_markdown(cases: Sequence[Case], required: int = DELAY_REQUIRED) -> str:
-    rows = ["| airframe | rate | motor τ | ATT_POLE at the loop period | → stated for 10 ms | k_φ [N/rad] "
-            "| k_φ̇ [N s/rad] | k_I [N/rad] | delay margin [samples] (whole) | PM [°] |",
-            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+def poles_markdown(cases: Sequence[Case], required: int = DELAY_REQUIRED) -> str:
+    """Per case: the paper's pole's tilt delay margin, the pole :func:`chosen_pole` chooses, and
+    the shipped ATT_POLE with its gains and margins."""
+    rows = ["| airframe | rate | motor τ | paper's 0.9: delay margin [samples] (whole) | chosen pole at the loop period "
+            "| → stated for 10 ms | shipped ATT_POLE (as set) | k_φ [N/rad] | k_φ̇ [N s/rad] | k_I [N/rad] "
+            "| delay margin [samples] (whole) | PM [°] |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for c in cases:
-        pole = proposed_pole(c, required)
-        g = tilt_gains_for_pole(c.params, pole)
+        paper = margins(firmware_loops(c.params, c.plant, tilt_gains_for_pole(c.params, paper_pole(c)))[TILT])
+        pole = chosen_pole(c, required)
+        g = tilt_gains_for_pole(c.params, shipped_pole(c))
         m = margins(firmware_loops(c.params, c.plant, g)[TILT])
         stated = pole ** (10000 / c.params["VEH_PERIOD_US"])
-        rows.append(f"| `{c.airframe}` | {c.rate_hz:g} Hz | {c.plant.motor_tau_s * 1e3:g} ms | {pole:.4g} "
-                    f"| {stated:.4g} | {g[0]:.4g} | {g[1]:.4g} | {g[2]:.4g} | {m.delay_samples:.2f} "
+        rows.append(f"| `{c.airframe}` | {c.rate_hz:g} Hz | {c.plant.motor_tau_s * 1e3:g} ms "
+                    f"| {paper.delay_samples:.2f} ({paper.delay_samples_max}) | {pole:.4g} | {stated:.4g} "
+                    f"| {c.params['ATT_POLE']:.4g} | {g[0]:.4g} | {g[1]:.4g} | {g[2]:.4g} | {m.delay_samples:.2f} "
                     f"({m.delay_samples_max}) | {m.phase_deg:.1f} |")
     return "\n".join(rows)
 
@@ -430,8 +456,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("scenarios", nargs="*", default=list(SHIPPED),
                     help=f"scenario names or files (default: {' '.join(SHIPPED)})")
     ap.add_argument("--att-pole", type=float, default=None, help="the tilt loops' ATT_POLE instead of the file's")
-    ap.add_argument("--propose", action="store_true",
-                    help=f"also the fastest ATT_POLE whose tilt loop survives {DELAY_REQUIRED} samples of delay")
+    ap.add_argument("--poles", action="store_true",
+                    help=f"also the tilt poles: the paper's where its tilt loop survives {DELAY_REQUIRED} samples "
+                    "of extra delay, else the fastest that does, and the shipped ATT_POLE")
     ap.add_argument("--docs", action="store_true", help=f"rewrite the generated tables of {DOC.name} (shipped cases)")
 
 
@@ -440,7 +467,7 @@ def render_docs(text: str, cases: Sequence[Case]) -> str:
     from gcs_tools.docgen import _section      # the generated sections' one splicer
 
     text = _section(text, BEGIN, END, table_markdown(cases))
-    return _section(text, BEGIN_PROPOSAL, END_PROPOSAL, proposal_markdown(cases))
+    return _section(text, BEGIN_POLES, END_POLES, poles_markdown(cases))
 
 
 def main(args: argparse.Namespace) -> int:
@@ -451,9 +478,9 @@ def main(args: argparse.Namespace) -> int:
     if args.att_pole is not None:
         cases = [c._replace(params={**c.params, "ATT_POLE": args.att_pole}) for c in cases]
     print(table_markdown(cases))
-    if args.propose:
+    if args.poles:
         print()
-        print(proposal_markdown(cases))
+        print(poles_markdown(cases))
     return 0
 
 

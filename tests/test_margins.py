@@ -178,12 +178,19 @@ def test_the_phase_margin_is_the_phase_of_the_loop_gain_at_the_crossover():
         assert m.delay_s == pytest.approx(math.radians(m.phase_deg) / m.crossover_rad_s, rel=1e-9)
 
 
-def test_the_proposed_pole_is_the_fastest_with_two_samples_of_delay():
-    c = case("rotorpy_x_fig7")
-    p = mg.proposed_pole(c)
-    assert p > c.params["ATT_POLE"]                           # the paper's 0.9 does not survive 2 samples
-    assert mg.tilt_delay_samples_max(c, p) >= mg.DELAY_REQUIRED
-    assert mg.tilt_delay_samples_max(c, round(p - 0.001, 3)) < mg.DELAY_REQUIRED
+@pytest.mark.parametrize("name", mg.SHIPPED)
+def test_the_shipped_tilt_pole_is_the_papers_or_the_fastest_with_two_samples_of_delay(name):
+    """Every shipped design tolerates 2 samples of extra delay with its motor lag: the paper's pole
+    where that suffices, else the fastest (to 1e-3) that does (rotorpy_x)."""
+    c = case(name)
+    shipped, paper = mg.shipped_pole(c), mg.paper_pole(c)
+    assert mg.chosen_pole(c) == pytest.approx(shipped, abs=1e-12)
+    assert mg.tilt_delay_samples_max(c, shipped) >= mg.DELAY_REQUIRED
+    assert shipped >= paper - 1e-12
+    if shipped > paper + 1e-12:          # slower than the paper's: only because the paper's does not survive
+        assert mg.tilt_delay_samples_max(c, paper) < mg.DELAY_REQUIRED
+        assert mg.tilt_delay_samples_max(c, round(shipped - 0.001, 3)) < mg.DELAY_REQUIRED
+    assert (shipped > paper + 1e-12) == (c.airframe == "rotorpy_x")     # the one with the 50 ms lag
 
 
 # -- the docs --------------------------------------------------------------------------------------
@@ -195,7 +202,7 @@ def test_the_docs_tables_are_the_computed_ones():
     text = DOC.read_text()
     cases = [case(s) for s in mg.SHIPPED]
     assert _between(text, mg.BEGIN, mg.END) == mg.table_markdown(cases), "run: quadsitl margins --docs"
-    assert _between(text, mg.BEGIN_PROPOSAL, mg.END_PROPOSAL) == mg.proposal_markdown(cases)
+    assert _between(text, mg.BEGIN_POLES, mg.END_POLES) == mg.poles_markdown(cases)
 
 
 # -- the model against a flight ------------------------------------------------------------------
@@ -231,3 +238,25 @@ def test_the_tilt_model_flies_as_the_lockstep_flight(name, trajectory_deg):
     assert os_model == pytest.approx(os_flight, abs=0.01)
     assert ts_model == pytest.approx(ts_flight, abs=sc.sample_period_us * 1e-6 + 1e-9)
     assert math.isfinite(ts_model) and ts_model > 0.3      # a response that settles, not the reference itself
+
+
+def test_rotorpy_x_fig7s_settling_bounds_are_the_models():
+    """rotorpy_x_fig7's bounds on the error after the last edge (the ones that depend on the pole's
+    speed) are the closed-loop model's error on the same reference + 0.03 deg, rounded up to 0.01 deg
+    (the scenario's comments); the model flies as the MIAC flight once J_hat has converged (0.01 deg)."""
+    path = scenario.resolve("rotorpy_x_fig7")
+    sc = scenario.load(path)
+    _, flight = fly_to_memory(path)
+    tilt = loops("rotorpy_x_fig7")[mg.TILT]            # the airframe's pole, roll and pitch alike
+    columns = {}
+    for axis in ("roll", "pitch"):
+        ref = flight[f"{axis}_ref_rad"]
+        columns.update({f"{axis}_rad": mg.response(tilt, ref), f"{axis}_ref_rad": ref})
+    model = FlightData(flight.time_us, columns)
+    found = [e for e in expectations.parse(sc.expect, str(path), sc.duration_s, sc.sample_period_us)
+             if e.metric == "max_abs" and e.minus]
+    assert len(found) == 2
+    for e in found:
+        (m,), (f,) = (expectations.evaluate([e], d, sc.sample_period_us) for d in (model, flight))
+        assert f.passed and abs(f.measured - m.measured) < 0.01, (e.column, f.measured, m.measured)
+        assert e.hi == pytest.approx(math.ceil((m.measured + 0.03) * 100) / 100, abs=1e-12), (e.column, m.measured)
