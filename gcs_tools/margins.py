@@ -35,6 +35,9 @@ BEGIN_POLES, END_POLES = ("<!-- BEGIN TILT POLES (generated: quadsitl margins --
                           "<!-- END TILT POLES -->")
 #: the extra transport delay the designs should tolerate [samples]
 DELAY_REQUIRED = 2
+#: ... with damping left: with that delay the slowest closed-loop mode decays at least this fast
+#: (time constant [s]; merely stable is not enough: at the stability boundary the loop rings undamped)
+DECAY_MAX_S = 2.0
 #: the loops and where each is broken
 TILT = "roll/pitch tilt, at u2/u3"
 HEIGHT = "height (HGT), at u1"
@@ -317,7 +320,7 @@ def delay_samples_max(loop: Loop, limit: int = 100) -> int:
     return n
 
 
-def response(loop: Loop, reference: Sequence[float]) -> np.ndarray:
+def response(loop: Loop, reference: np.ndarray | Sequence[float]) -> np.ndarray:
     """The closed loop's output for the reference sequence ``reference`` (one value a sample), from
     rest (the output at each sample, before that sample's command, as the firmware logs it)."""
     a = loop.closed()
@@ -378,9 +381,26 @@ def case_rows(case: Case, gains: tuple[float, float, float] | None = None) -> li
                                                                                            HORIZONTAL_REF)]
 
 
+def _tilt(case: Case, pole: float) -> Loop:
+    return firmware_loops(case.params, case.plant, tilt_gains_for_pole(case.params, pole))[TILT]
+
+
 def tilt_delay_samples_max(case: Case, pole: float) -> int:
     """Whole samples of extra delay the tilt loop with triple pole ``pole`` survives (eigenvalues)."""
-    return delay_samples_max(firmware_loops(case.params, case.plant, tilt_gains_for_pole(case.params, pole))[TILT])
+    return delay_samples_max(_tilt(case, pole))
+
+
+def time_constant_s(loop: Loop, delay: int) -> float:
+    """The slowest closed-loop mode's time constant with ``delay`` samples of extra delay (inf: not stable)."""
+    r = spectral_radius(loop.closed(delay=delay))
+    return -loop.period_s / math.log(r) if r < 1.0 else math.inf
+
+
+def tilt_tolerates(case: Case, pole: float, required: int = DELAY_REQUIRED) -> bool:
+    """The tilt loop with triple pole ``pole`` stable with 0 .. ``required`` samples of extra delay,
+    its slowest mode's time constant at most DECAY_MAX_S with each."""
+    loop = _tilt(case, pole)
+    return all(time_constant_s(loop, n) <= DECAY_MAX_S for n in range(required + 1))
 
 
 def _at_loop_period(params: Mapping[str, float], pole: float) -> float:
@@ -399,14 +419,14 @@ def paper_pole(case: Case) -> float:
 
 def chosen_pole(case: Case, required: int = DELAY_REQUIRED, digits: int = 3) -> float:
     """The tilt pole at the loop period the airframe should fly: the paper's (mapped to the loop
-    period) if its tilt loop survives ``required`` samples of extra delay, else the fastest triple
-    pole (rounded up to ``digits``) between it and 0.999 that does."""
+    period) if its tilt loop tolerates ``required`` samples of extra delay (:func:`tilt_tolerates`),
+    else the fastest triple pole (rounded up to ``digits``) between it and 0.999 that does."""
     lo = paper_pole(case)
-    if tilt_delay_samples_max(case, lo) >= required:
+    if tilt_tolerates(case, lo, required):
         return lo
     step = 10.0 ** -digits
     p = math.ceil(lo / step) * step
-    while p < 0.999 and tilt_delay_samples_max(case, p) < required:
+    while p < 0.999 and not tilt_tolerates(case, p, required):
         p = round(p + step, digits)
     return p
 
@@ -435,20 +455,23 @@ def table_markdown(cases: Sequence[Case]) -> str:
 def poles_markdown(cases: Sequence[Case], required: int = DELAY_REQUIRED) -> str:
     """Per case: the paper's pole's tilt delay margin, the pole :func:`chosen_pole` chooses, and
     the shipped ATT_POLE with its gains and margins."""
-    rows = ["| airframe | rate | motor τ | paper's 0.9: delay margin [samples] (whole) | chosen pole at the loop period "
-            "| → stated for 10 ms | shipped ATT_POLE (as set) | k_φ [N/rad] | k_φ̇ [N s/rad] | k_I [N/rad] "
-            "| delay margin [samples] (whole) | PM [°] |",
-            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    rows = [f"| airframe | rate | motor τ | paper's 0.9: delay margin [samples] (whole), τ with {required} [s] "
+            "| chosen pole at the loop period | → stated for 10 ms | shipped ATT_POLE (as set) | k_φ [N/rad] "
+            f"| k_φ̇ [N s/rad] | k_I [N/rad] | delay margin [samples] (whole) | PM [°] | τ with {required} [s] |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for c in cases:
-        paper = margins(firmware_loops(c.params, c.plant, tilt_gains_for_pole(c.params, paper_pole(c)))[TILT])
+        paper_loop = _tilt(c, paper_pole(c))
+        paper = margins(paper_loop)
         pole = chosen_pole(c, required)
         g = tilt_gains_for_pole(c.params, shipped_pole(c))
-        m = margins(firmware_loops(c.params, c.plant, g)[TILT])
+        loop = firmware_loops(c.params, c.plant, g)[TILT]
+        m = margins(loop)
         stated = pole ** (10000 / c.params["VEH_PERIOD_US"])
         rows.append(f"| `{c.airframe}` | {c.rate_hz:g} Hz | {c.plant.motor_tau_s * 1e3:g} ms "
-                    f"| {paper.delay_samples:.2f} ({paper.delay_samples_max}) | {pole:.4g} | {stated:.4g} "
-                    f"| {c.params['ATT_POLE']:.4g} | {g[0]:.4g} | {g[1]:.4g} | {g[2]:.4g} | {m.delay_samples:.2f} "
-                    f"({m.delay_samples_max}) | {m.phase_deg:.1f} |")
+                    f"| {paper.delay_samples:.2f} ({paper.delay_samples_max}), {time_constant_s(paper_loop, required):.2f} "
+                    f"| {pole:.4g} | {stated:.4g} | {c.params['ATT_POLE']:.4g} | {g[0]:.4g} | {g[1]:.4g} | {g[2]:.4g} "
+                    f"| {m.delay_samples:.2f} ({m.delay_samples_max}) | {m.phase_deg:.1f} "
+                    f"| {time_constant_s(loop, required):.2f} |")
     return "\n".join(rows)
 
 

@@ -18,6 +18,14 @@ for a firmware that reads them from HIL_STATE_QUATERNION.
 
 At the end a JSON summary goes to ``--stats``: steps, steps flown without an answer (motors
 stopped), answers that echoed an older sample, the wall time per step.
+
+:func:`fly_lockstep` flies RotorPy's PX4Multirotor, constructed and stepped as its users do (on its
+ground, its own integrator and aerodynamics), with the firmware in this process instead of behind
+TCP: the MAVLink connection RotorPy opens is a :class:`LockstepLink` that hands each sample's
+messages to the firmware (as a receiver decodes them) and RotorPy's wait for the answer returns
+the firmware's answer, or the one ``answer_delay_samples`` samples older (none before the first:
+RotorPy stops the motors), as RotorPy consumes them once a slow firmware iteration has put it
+behind. Deterministic: no wall clock, RotorPy's noise from numpy's seeded global generator.
 """
 from __future__ import annotations
 
@@ -25,9 +33,13 @@ import argparse
 import json
 import sys
 import time
-from typing import Any
+from collections import deque
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Iterator, NamedTuple, Sequence
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
 
 INITIAL_ALTITUDE_M = 2.0
 
@@ -82,6 +94,102 @@ def fly(port: int, duration_s: float, step_s: float, altitude_m: float, frd_rate
     return {"steps": steps, "unanswered": vehicle.unanswered, "stale_answers": vehicle.stale,
             "wall_s": wall, "wall_ms_per_step": wall / max(steps, 1) * 1e3,
             "final_altitude_m": float(state["x"][2]), "final_q_xyzw": [float(c) for c in state["q"]]}
+
+
+class _Capture(mavlink2.MAVLink):
+    """RotorPy's ``conn.mav``: its ``*_send`` calls build the messages; they are kept, not packed."""
+
+    def __init__(self) -> None:
+        super().__init__(None)
+        self.sent: list = []
+
+    def send(self, mavmsg: Any, force_mavlink1: bool = False) -> None:
+        self.sent.append(mavmsg)
+
+
+class LockstepLink:
+    """The connection PX4Multirotor talks to, with the firmware of ``flight`` (an
+    :class:`gcs_tools.engine.InProcessFlight`) behind it; see :func:`fly_lockstep`."""
+
+    def __init__(self, flight: Any, answer_delay_samples: int = 0) -> None:
+        self.flight = flight
+        self.mav = _Capture()
+        self.late: deque = deque([None] * answer_delay_samples)
+        self.samples = self.unanswered = self.stale = 0
+
+    def wait_heartbeat(self, *args: Any, **kwargs: Any) -> None:
+        """The firmware is here already: nothing to wait for."""
+
+    def recv_match(self, type: str | None = None, blocking: bool = False, timeout: float | None = None) -> Any:
+        """The sample RotorPy has just sent flown by the firmware; the answer it gets now."""
+        from simlink.wire import through_wire
+        from sitl_plant.simulator import SampleOut
+
+        msgs, self.mav.sent = tuple(self.mav.sent), []
+        t_us = msgs[0].time_usec
+        self.late.append(self.flight.firmware(SampleOut(t_us, msgs, (), ())))
+        self.samples += 1
+        answer = self.late.popleft()
+        if answer is None:
+            self.unanswered += 1
+            return None
+        self.stale += answer.time_usec != t_us
+        return through_wire(answer)
+
+    def close(self) -> None:
+        """Nothing to close."""
+
+
+class LockstepFlight(NamedTuple):
+    data: Any                   # gcs_tools.logread.FlightData: the firmware's log
+    steps: int
+    unanswered: int             # steps RotorPy flew without an answer (motors stopped)
+    stale: int                  # answers of an older sample than the one they answered
+    final_state: dict           # RotorPy's state at the end (ENU, FLU)
+    wall_s: float
+
+
+@contextmanager
+def _rotorpy_connects_to(link: LockstepLink) -> Iterator[None]:
+    """RotorPy's ``mavutil.mavlink_connection`` returns ``link`` while inside."""
+    from rotorpy.vehicles import px4_multirotor
+
+    saved = px4_multirotor.mavutil.mavlink_connection
+    px4_multirotor.mavutil.mavlink_connection = lambda *a, **kw: link
+    try:
+        yield
+    finally:
+        px4_multirotor.mavutil.mavlink_connection = saved
+
+
+def fly_lockstep(path: Path, duration_s: float, answer_delay_samples: int = 0, seed: int = 0,
+                 params: Sequence[str] = (), step_s: float = 0.01) -> LockstepFlight:
+    """Scenario ``path``'s firmware (airframe, parameters, schedule; its ``[plant]`` otherwise
+    unused) flying RotorPy 3.0.0's PX4Multirotor with its ``px4_sihsim_quadx_params`` preset,
+    constructed with RotorPy's defaults (at rest on its ground at the origin, ground contact and
+    aerodynamics on, lockstep), stepped ``step_s`` at a time for ``duration_s``."""
+    from rotorpy.vehicles.px4_multirotor import PX4Multirotor
+    from rotorpy.vehicles.px4_sihsim_quadx_params import quad_params
+
+    from gcs_tools.engine import InProcessFlight, MemoryLog
+
+    flight = InProcessFlight(Path(path), "", params, duration_s, progress_s=1e9)
+    memory = MemoryLog()
+    flight.fw.flog = memory                 # type: ignore[assignment]
+    link = LockstepLink(flight, answer_delay_samples)
+    np.random.seed(seed)                    # RotorPy's IMU and motor noise draw from numpy's global generator
+    start = time.monotonic()
+    try:
+        with _rotorpy_connects_to(link):
+            vehicle = PX4Multirotor(quad_params, mavlink_url="lockstep", enable_ground=True)
+        state = vehicle.initial_state
+        control = {"cmd_motor_speeds": np.zeros(vehicle.num_rotors)}
+        steps = round(duration_s / step_s)
+        for _ in range(steps):
+            state = vehicle.step(state, control, step_s)
+    finally:
+        flight.fw.close()
+    return LockstepFlight(memory.data(), steps, link.unanswered, link.stale, state, time.monotonic() - start)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -59,10 +59,10 @@ class Airframe:
     motor_tau_s: float = 0.0    # first-order motor time constant (0: instantaneous)
     gyroscopic: str = "physical"
     lever_m: float = 0.0        # 0: mean rotor distance
-    #: the tilt loops' triple discrete pole (ATT_POLE, at the firmware's design period) chosen for this airframe's
-    #: motor lag: the paper's 0.9 where its tilt loop tolerates 2 samples (20 ms) of extra transport
-    #: delay with the lag, else the fastest pole that does (gcs_tools.margins; docs/control.md,
-    #: "Stability margins")
+    #: the tilt loops' triple discrete pole (ATT_POLE, at the firmware's design period) chosen for
+    #: this airframe's motor lag: the paper's 0.9 where its tilt loop tolerates 2 samples (20 ms) of
+    #: extra transport delay with the lag (stable, slowest mode's time constant <= 2 s), else the
+    #: fastest pole that does (gcs_tools.margins.chosen_pole; docs/control.md, "Stability margins")
     att_pole: float = 0.9
 
     def __post_init__(self) -> None:
@@ -125,13 +125,14 @@ X250 = Airframe(
     thrust_b_ns2=1.0e-6, drag_d_nms2=1.5e-8, omega_max_rad_s=2500.0, motor_tau_s=0.02)
 
 #: RotorPy 3.0.0's ``px4_sihsim_quadx_params`` (PX4's 10040_sihsim_quadx): rotors at (+-0.17, +-0.17) m.
-#: Its 50 ms motor lag leaves the paper's 0.9 tilt design 0.84 samples of delay margin; 0.926 is the
-#: fastest triple pole (to 1e-3) with 2 samples: delay margin 2.02 samples (20.2 ms), PM 19.6 deg.
+#: Its 50 ms motor lag leaves the paper's 0.9 tilt design 0.84 samples of delay margin; 0.931 is the
+#: fastest triple pole (to 1e-3) that tolerates 2 samples with damping left: delay margin 2.36 samples
+#: (23.6 ms), PM 21.7 deg, slowest mode with 2 samples 1.7 s (0.926, merely stable with 2: 23 s).
 ROTORPY_X = Airframe(
     "rotorpy_x", "RotorPy's PX4 SIH quad-X preset (px4_sihsim_quadx_params): 1 kg, 50 ms motor lag",
     (Rotor(0.17, 0.17, 1), Rotor(-0.17, -0.17, 1), Rotor(0.17, -0.17, -1), Rotor(-0.17, 0.17, -1)),
     mass_kg=1.0, jx_kg_m2=0.025, jy_kg_m2=0.025, jz_kg_m2=0.030, jr_kg_m2=0.0,
-    thrust_b_ns2=5e-6, drag_d_nms2=1e-7, omega_max_rad_s=1000.0, motor_tau_s=0.05, att_pole=0.926)
+    thrust_b_ns2=5e-6, drag_d_nms2=1e-7, omega_max_rad_s=1000.0, motor_tau_s=0.05, att_pole=0.931)
 
 AIRFRAMES: dict[str, Airframe] = {a.name: a for a in (PAPER_PLUS, X250, ROTORPY_X)}
 DEFAULT = PAPER_PLUS.name

@@ -179,18 +179,33 @@ def test_the_phase_margin_is_the_phase_of_the_loop_gain_at_the_crossover():
 
 
 @pytest.mark.parametrize("name", mg.SHIPPED)
-def test_the_shipped_tilt_pole_is_the_papers_or_the_fastest_with_two_samples_of_delay(name):
-    """Every shipped design tolerates 2 samples of extra delay with its motor lag: the paper's pole
-    where that suffices, else the fastest (to 1e-3) that does (rotorpy_x)."""
+def test_the_shipped_tilt_pole_is_the_papers_or_the_fastest_that_tolerates_two_samples_of_delay(name):
+    """Every shipped design tolerates 2 samples of extra delay with its motor lag (stable with 0, 1, 2
+    samples, slowest mode's time constant <= DECAY_MAX_S, checked here on the closed loop with the
+    delay line built by this test): the paper's pole where that suffices, else the fastest (to 1e-3)
+    that does (rotorpy_x)."""
     c = case(name)
     shipped, paper = mg.shipped_pole(c), mg.paper_pole(c)
     assert mg.chosen_pole(c) == pytest.approx(shipped, abs=1e-12)
-    assert mg.tilt_delay_samples_max(c, shipped) >= mg.DELAY_REQUIRED
+
+    def tolerates(pole):
+        loop = mg.firmware_loops(c.params, c.plant, mg.tilt_gains_for_pole(c.params, pole))[mg.TILT]
+        radii = [radius(loop.A + loop.B @ loop.C)] + [radius(closed_with_delay(loop, n)) for n in (1, 2)]
+        return max(radii) <= math.exp(-loop.period_s / mg.DECAY_MAX_S)
+    assert tolerates(shipped) and mg.tilt_delay_samples_max(c, shipped) >= mg.DELAY_REQUIRED
     assert shipped >= paper - 1e-12
-    if shipped > paper + 1e-12:          # slower than the paper's: only because the paper's does not survive
-        assert mg.tilt_delay_samples_max(c, paper) < mg.DELAY_REQUIRED
-        assert mg.tilt_delay_samples_max(c, round(shipped - 0.001, 3)) < mg.DELAY_REQUIRED
+    if shipped > paper + 1e-12:          # slower than the paper's: only because the paper's does not tolerate it
+        assert not tolerates(paper) and not tolerates(round(shipped - 0.001, 3))
     assert (shipped > paper + 1e-12) == (c.airframe == "rotorpy_x")     # the one with the 50 ms lag
+
+
+def test_merely_stable_with_two_samples_is_not_enough():
+    """rotorpy_x's fastest pole stable with 2 samples (0.926) rings with them for ~23 s: not tolerated."""
+    c = case("rotorpy_x_fig7")
+    assert mg.tilt_delay_samples_max(c, 0.926) == 2 and mg.tilt_delay_samples_max(c, 0.925) < 2
+    assert mg.time_constant_s(mg.firmware_loops(c.params, c.plant, mg.tilt_gains_for_pole(c.params, 0.926))[mg.TILT],
+                              2) > 10.0
+    assert not mg.tilt_tolerates(c, 0.926)
 
 
 # -- the docs --------------------------------------------------------------------------------------
