@@ -18,8 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from fc_firmware.flight_controller import FlightController, Sample
-from fc_firmware.param_table import make_param_table
+from fc_firmware.vehicle.inner_loop import FlightController, Sample
+from fc_firmware.parameters.param_table import make_param_table
 from sitl_plant.scenario import Scenario
 from sitl_plant.vehicle import Vehicle
 

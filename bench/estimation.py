@@ -49,13 +49,13 @@ one_blas_thread()          # as quadsitl's commands run
 
 from estimation_sim import HOME, MAG_DECL_DEG, Noise, fly_attitude, sensor_stream  # noqa: E402
 
-from fc_firmware.autopilot import Autopilot  # noqa: E402
+from fc_firmware.vehicle.autopilot import Autopilot  # noqa: E402
 from fc_firmware.estimation.attitude import AttitudeEstimator  # noqa: E402
 from fc_firmware.estimation.estimator import Estimator  # noqa: E402
 from fc_firmware.estimation.inputs import GpsInput, SensorInput, SensorValidator  # noqa: E402
 from fc_firmware.estimation.position import PositionEstimator  # noqa: E402
-from fc_firmware.flight_controller import FlightController, Sample  # noqa: E402
-from fc_firmware.param_table import make_param_table  # noqa: E402
+from fc_firmware.vehicle.inner_loop import FlightController, Sample  # noqa: E402
+from fc_firmware.parameters.param_table import make_param_table  # noqa: E402
 from simlink.process import quiet_gc  # noqa: E402
 
 FIG7 = {"ATT_MODE": 1, "REF_MODE": 2, "REF_AMP_DEG": 5.0, "REF_PERIOD_S": 2.0, "REF_AXES": 3}

@@ -1,5 +1,5 @@
 """``quadsitl fc``: the flight-controller process (its command line; the loop is
-:class:`fc_firmware.firmware_process.FirmwareProcess`).
+:class:`fc_firmware.vehicle.firmware_process.FirmwareProcess`).
 
 It connects to the plant (TCP client, PX4 convention), runs exactly one loop
 iteration per plant sample, answers with HIL_ACTUATOR_CONTROLS and writes the
@@ -11,13 +11,13 @@ import argparse
 import sys
 
 
-from fc_firmware.config import ConfigError, check_allocation, load_firmware_table
-from fc_firmware.firmware_process import FirmwareProcess, log
-from fc_firmware.autopilot import Autopilot
-from fc_firmware.param_table import make_param_table
+from fc_firmware.parameters.config import ConfigError, check_allocation, load_firmware_table
+from fc_firmware.vehicle.firmware_process import FirmwareProcess, log
+from fc_firmware.vehicle.autopilot import Autopilot
+from fc_firmware.parameters.param_table import make_param_table
 from fc_firmware.mavlink import signing
-from fc_firmware.mission import plan as mission_plan
-from fc_firmware.params import ParamError
+from fc_firmware.navigator.mission import plan as mission_plan
+from fc_firmware.parameters.params import ParamError
 from simlink.process import Terminate, stop_on_sigterm, stopping
 
 BASE_PLANT_PORT = 4560

@@ -12,7 +12,7 @@ simulation time (from ``time_boot_ms``/``time_usec``), and ``sysid``:
 
 Reverse path (``--setpoints``, off by default): JSON on ``quadsitl/<sysid>/setpoint``
 ``{"roll_deg": .., "pitch_deg": .., "yaw_rate_deg_s": .., "thrust": ..}`` is validated by the same
-function the firmware applies to SET_ATTITUDE_TARGET (fc_firmware.setpoints), with that vehicle's
+function the firmware applies to SET_ATTITUDE_TARGET (fc_firmware.setpoints.attitude_targets), with that vehicle's
 limits (LIMIT_PARAMS: read with PARAM_REQUEST_READ when the vehicle is first seen and again after
 its link came back, re-requested with each of its heartbeats until all have arrived, updated from
 every PARAM_VALUE for them; the firmware's defaults until then), and forwarded as one; malformed or
@@ -39,11 +39,11 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as M  # noqa: E402
 
 from simlink.process import logger  # noqa: E402
-from fc_firmware.commander import MODE_NAMES_PX4, mode_of_custom  # noqa: E402
-from fc_firmware.param_table import make_param_table  # noqa: E402
+from fc_firmware.commander.commander import MODE_NAMES_PX4, mode_of_custom  # noqa: E402
+from fc_firmware.parameters.param_table import make_param_table  # noqa: E402
 from fc_firmware.mavlink.param_service import decode_param  # noqa: E402
 from simlink.rotation import euler_to_quat  # noqa: E402
-from fc_firmware.setpoints import SetpointRejected, from_attitude_target, TiltSetpoint  # noqa: E402
+from fc_firmware.setpoints.attitude_targets import SetpointRejected, from_attitude_target, TiltSetpoint  # noqa: E402
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 LAW_NAMES = {0: "fixed", 1: "MIAC", 2: "MRAC"}

@@ -57,7 +57,7 @@ from typing import Any, Iterator, NamedTuple, Sequence
 
 import numpy as np
 
-from fc_firmware.config import ConfigError
+from fc_firmware.parameters.config import ConfigError
 from simlink import tables, textfile
 from sitl_plant import scenario as scenario_mod
 

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Callable, NamedTuple, Sequence, Union
 
 from simlink.process import Terminate, logger, restore_handlers, stop_on_sigterm, stopping
-from fc_firmware.config import ConfigError
+from fc_firmware.parameters.config import ConfigError
 from sitl_plant import scenario as scenario_mod
 
 from gcs_tools import expectations as ex

@@ -15,7 +15,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as M  # noqa: E402
 
-from fc_firmware.commander import FORCE_DISARM, MODE_OFFBOARD  # noqa: E402
+from fc_firmware.commander.commander import FORCE_DISARM, MODE_OFFBOARD  # noqa: E402
 from fc_firmware.mavlink.commands import CMD_APPLY_INERTIA, CMD_EXCITE  # noqa: E402
 from fc_firmware.mavlink.param_service import decode_param, encode_param  # noqa: E402
 from fc_firmware.mavlink import signing  # noqa: E402

@@ -1,5 +1,5 @@
 """Generate the generated sections of docs/mavlink.md: the parameters from the firmware's one
-parameter table, the mode transitions from the commander's gate (fc_firmware.transitions.RULES).
+parameter table, the mode transitions from the commander's gate (fc_firmware.commander.transitions.RULES).
 
     python -m gcs_tools.docgen            # rewrite docs/mavlink.md between the markers
     python -m gcs_tools.docgen --check    # exit 1 if the file is out of date
@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from fc_firmware.param_table import make_param_table
+from fc_firmware.parameters.param_table import make_param_table
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "mavlink.md"
 BEGIN, END = "<!-- BEGIN PARAMS (generated: python -m gcs_tools.docgen) -->", "<!-- END PARAMS -->"
@@ -29,8 +29,8 @@ def params_markdown() -> str:
 
 def transition_table() -> str:
     """The gate's rules, in order: the first row that matches decides."""
-    from fc_firmware.modes import MODE_NAMES_PX4
-    from fc_firmware.transitions import ALL_SOURCES, ANY, REFUSE, RULES
+    from fc_firmware.commander.modes import MODE_NAMES_PX4
+    from fc_firmware.commander.transitions import ALL_SOURCES, ANY, REFUSE, RULES
 
     rows = ["| # | request | from | when | result | why |", "|---:|---|---|---|---|---|"]
     for k, rule in enumerate(RULES, 1):

@@ -2,7 +2,7 @@
 
 ``quadsitl run --inprocess`` and ``quadsitl check`` (by default) fly a scenario here. It drives
 the same two shells as the two-process lockstep (:class:`sitl_plant.simulator.Simulator` and
-:class:`fc_firmware.firmware_process.FirmwareProcess`) through the same contract: every message
+:class:`fc_firmware.vehicle.firmware_process.FirmwareProcess`) through the same contract: every message
 crosses as :func:`simlink.wire.through_wire` makes it, with exactly the values a MAVLink receiver
 decodes (float32 fields, integer time, chars as bytes), in the order the plant sends them. So the
 firmware computes the same numbers and its onboard log is byte-identical to the two-process
@@ -23,10 +23,10 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fc_firmware import main as fc_main
-from fc_firmware.config import ConfigError
-from fc_firmware.firmware_process import FirmwareProcess
-from fc_firmware.params import ParamError
-from fc_firmware.flightlog import ARRAYS, CONTROL_ARRAY
+from fc_firmware.parameters.config import ConfigError
+from fc_firmware.vehicle.firmware_process import FirmwareProcess
+from fc_firmware.parameters.params import ParamError
+from fc_firmware.logger.flightlog import ARRAYS, CONTROL_ARRAY
 from gcs_tools.logread import COMMAND_TYPES, FlightData, LoggedMessage, LoggedPlan, StatusText
 from simlink.framing import statustext
 from simlink.process import logger, quiet_gc
@@ -83,7 +83,7 @@ def firmware_args(path: Path, log: str, params: Sequence[str], progress_s: float
 
 
 class MemoryLog:
-    """Stands in for the onboard log (:class:`fc_firmware.flightlog.FlightLog`) when a flight's
+    """Stands in for the onboard log (:class:`fc_firmware.logger.flightlog.FlightLog`) when a flight's
     records are wanted in memory, not in a file (``quadsitl sweep``): :meth:`data` is the
     :class:`~gcs_tools.logread.FlightData` that :func:`~gcs_tools.logread.read_log` would read
     from the .tlog of the same flight, value for value (the log holds float32, so do these

@@ -11,7 +11,7 @@ A scenario file states its own pass/fail criteria::
     max = 4.4
 
 :func:`parse` checks the raw tables (``sitl_plant.scenario.Scenario.expect``, which the plant
-keeps but never reads) against the firmware's log columns (``fc_firmware.flightlog.ARRAYS``), the
+keeps but never reads) against the firmware's log columns (``fc_firmware.logger.flightlog.ARRAYS``), the
 units in their names and the flight's duration, and returns :class:`Expectation` records; any
 mistake raises :class:`ExpectationError` naming the file, ``[expect #n]``, the key and what is
 allowed, before anything flies. :func:`evaluate` measures each expectation on a
@@ -27,8 +27,8 @@ from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 
-from fc_firmware.flightlog import ARRAYS
-from fc_firmware.records import ADAPT_FIELDS, ESTIMATION_FIELDS
+from fc_firmware.logger.flightlog import ARRAYS
+from fc_firmware.logger.records import ADAPT_FIELDS, ESTIMATION_FIELDS
 from sitl_plant.scenario import Scenario, ScenarioError
 
 from gcs_tools import safety

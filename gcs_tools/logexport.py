@@ -22,9 +22,9 @@ from typing import IO, Any, Iterator
 
 import numpy as np
 
-from fc_firmware.config import ConfigError, load_firmware_table
-from fc_firmware.flightlog import ADAPT_ARRAY, ARRAYS, CONTROL_ARRAY, ESTIMATION_ARRAY, NAV_ARRAY
-from fc_firmware.param_table import make_param_table
+from fc_firmware.parameters.config import ConfigError, load_firmware_table
+from fc_firmware.logger.flightlog import ADAPT_ARRAY, ARRAYS, CONTROL_ARRAY, ESTIMATION_ARRAY, NAV_ARRAY
+from fc_firmware.parameters.param_table import make_param_table
 from sitl_plant.scenario import ScenarioError
 
 from gcs_tools import ulog
@@ -32,7 +32,7 @@ from gcs_tools.logread import FlightData, LogError, read_firmware_log, warn_dama
 
 FORMATS = {"csv": ".csv", "parquet": ".parquet", "ulog": ".ulg"}
 EXTRA_HINT = "pip install 'quadsitl[export]'"
-#: ULog topic of each log array (fc_firmware.records: ControlRecord, AxisTelemetry per axis, NavRecord,
+#: ULog topic of each log array (fc_firmware.logger.records: ControlRecord, AxisTelemetry per axis, NavRecord,
 #: EstimationRecord)
 TOPICS = {CONTROL_ARRAY: "fc_control", ADAPT_ARRAY: "fc_adaptive", NAV_ARRAY: "fc_nav",
           ESTIMATION_ARRAY: "fc_estimation"}

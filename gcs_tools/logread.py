@@ -21,7 +21,7 @@ import numpy as np
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from fc_firmware.flightlog import ARRAYS, CONTROL_ARRAY, LOG_NAME  # noqa: E402
+from fc_firmware.logger.flightlog import ARRAYS, CONTROL_ARRAY, LOG_NAME  # noqa: E402
 
 STATUSTEXT_LEN = 50          # STATUSTEXT.text: a full chunk of a longer text has exactly this many bytes
 PROGRESS_RECORDS = 10_000    # read_log's progress callback: every this many records

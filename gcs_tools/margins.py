@@ -242,8 +242,8 @@ def firmware_loops(params: Mapping[str, float], plant: Plant, gains: tuple[float
     """The loops of the firmware built from ``params`` (its table), around ``plant``, for the tilt
     ``axis`` (roll: horizontal east; pitch: north, the same loop with pitch's gains). ``gains``
     (k_angle, k_rate, k_i): other tilt gains than the firmware's (another pole)."""
-    from fc_firmware.flight_controller import GRAVITY_M_S2, FlightController
-    from fc_firmware.param_table import make_param_table
+    from fc_firmware.vehicle.inner_loop import GRAVITY_M_S2, FlightController
+    from fc_firmware.parameters.param_table import make_param_table
 
     table = make_param_table()
     table.update(dict(params))
@@ -352,8 +352,8 @@ def load_case(name: str | Path) -> Case:
     """The firmware's parameter table and the plant of scenario ``name`` (a shipped name or a file)."""
     import tomllib
 
-    from fc_firmware.config import load_firmware_table
-    from fc_firmware.param_table import make_param_table
+    from fc_firmware.parameters.config import load_firmware_table
+    from fc_firmware.parameters.param_table import make_param_table
     from simlink import airframe
     from sitl_plant import scenario
 
@@ -412,7 +412,7 @@ def _at_loop_period(params: Mapping[str, float], pole: float) -> float:
 
 def paper_pole(case: Case) -> float:
     """The paper's tilt pole (ATT_POLE's declared default, 0.9 for 10 ms) at the case's loop period."""
-    from fc_firmware.param_table import make_param_table
+    from fc_firmware.parameters.param_table import make_param_table
 
     return _at_loop_period(case.params, float(make_param_table()["ATT_POLE"]))
 

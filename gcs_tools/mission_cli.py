@@ -20,9 +20,9 @@ from pathlib import Path
 from typing import Any
 
 from gcs_tools.client import DEFAULT_URL, NoVehicle, command, connect, result_name, say
-from fc_firmware.mission import items as it
-from fc_firmware.mission import plan as plan_mod
-from fc_firmware.mission.items import MissionItem
+from fc_firmware.navigator.mission import items as it
+from fc_firmware.navigator.mission import plan as plan_mod
+from fc_firmware.navigator.mission.items import MissionItem
 from pymavlink.dialects.v20 import common as M
 from simlink import textfile
 from simlink.tables import TableError

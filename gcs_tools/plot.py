@@ -14,7 +14,7 @@ import sys
 
 import numpy as np
 
-from fc_firmware.mission import items
+from fc_firmware.navigator.mission import items
 from gcs_tools.logread import FlightData, LogError, read_firmware_log, warn_damage
 from simlink.geo import GeoPoint, to_local
 

@@ -14,10 +14,10 @@ from pathlib import Path
 from typing import IO, Iterable, Sequence, TextIO
 
 from simlink.process import Terminate, logger, restore_handlers, stop_on_sigterm, stopping
-from fc_firmware.config import ConfigError, check_allocation, load_firmware_table
-from fc_firmware.mission import plan as mission_plan
-from fc_firmware.param_table import make_param_table
-from fc_firmware.params import ParamError, ParamTable
+from fc_firmware.parameters.config import ConfigError, check_allocation, load_firmware_table
+from fc_firmware.navigator.mission import plan as mission_plan
+from fc_firmware.parameters.param_table import make_param_table
+from fc_firmware.parameters.params import ParamError, ParamTable
 from sitl_plant import scenario as scenario_mod
 
 from gcs_tools import expectations

@@ -17,11 +17,11 @@ from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
 
-from fc_firmware.commander import FORCE_DISARM, MODE_NAMES_PX4, MODE_OFFBOARD, MODE_TAKEOFF, STICK_MODES
-from fc_firmware.config import apply_firmware_table
-from fc_firmware.geofence import Zone, zones_of
-from fc_firmware.mission import items as it
-from fc_firmware.param_table import make_param_table
+from fc_firmware.commander.commander import FORCE_DISARM, MODE_NAMES_PX4, MODE_OFFBOARD, MODE_TAKEOFF, STICK_MODES
+from fc_firmware.parameters.config import apply_firmware_table
+from fc_firmware.navigator.geofence import Zone, zones_of
+from fc_firmware.navigator.mission import items as it
+from fc_firmware.parameters.param_table import make_param_table
 from simlink.geo import GeoPoint, to_local
 from sitl_plant.scenario import Scenario
 

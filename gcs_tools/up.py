@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from simlink.process import Terminate, logger, stop_on_sigterm, stopping
-from fc_firmware.config import ConfigError
+from fc_firmware.parameters.config import ConfigError
 from sitl_plant import scenario as scenario_mod
 
 from gcs_tools.ports import add_port_arguments, port_argv

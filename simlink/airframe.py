@@ -1,7 +1,7 @@
 """Airframes: the vehicle both processes agree on (rotor geometry, mass, inertia, rotors, motors).
 
 Part of the link contract: the plant builds its model from an airframe (``sitl_plant.model``), the
-firmware gets the same airframe as parameters (``fc_firmware.config.airframe_params``: VEH_*,
+firmware gets the same airframe as parameters (``fc_firmware.parameters.config.airframe_params``: VEH_*,
 MOT_*, CA_ROTOR*), and a peer simulator can wire its motors from this table alone.
 
 Conventions (PX4's):

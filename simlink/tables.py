@@ -1,6 +1,6 @@
 """The checks of a TOML (or JSON) table, for every file the tools read: the scenario's sections
-(:mod:`sitl_plant.scenario`), its ``[firmware]`` table (:mod:`fc_firmware.config`), its ``[mission]``
-(:mod:`fc_firmware.mission.plan`) and a campaign (:mod:`gcs_tools.campaign`).
+(:mod:`sitl_plant.scenario`), its ``[firmware]`` table (:mod:`fc_firmware.parameters.config`), its ``[mission]``
+(:mod:`fc_firmware.navigator.mission.plan`) and a campaign (:mod:`gcs_tools.campaign`).
 
 One message style for all of them, naming the file and the key path: ``where`` is the file and
 the table (``"s.toml: [firmware.schedule #2]"``), the key follows (``"... t_s = -1: outside allowed

@@ -7,7 +7,7 @@ raises :class:`ScenarioError` naming the file, the key and what is allowed. The 
 (:mod:`sitl_plant.sensors`); the schema itself is :mod:`sitl_plant.schema`.
 This module checks the plant's sections; the ``[firmware]`` and ``[mission]`` tables belong to the
 firmware, which checks them against its own parameter table when it reads the same file
-(:func:`fc_firmware.config.load_firmware_table`, :func:`fc_firmware.mission.plan.load`;
+(:func:`fc_firmware.parameters.config.load_firmware_table`, :func:`fc_firmware.navigator.mission.plan.load`;
 ``quadsitl run`` and ``up`` check both sides before any process starts). The plant never imports the firmware. The ``[[expect]]`` tables
 (what the flight must achieve) are kept raw in :attr:`Scenario.expect` for
 ``gcs_tools.expectations``, which checks and evaluates them; the plant ignores them.

@@ -16,11 +16,11 @@ from typing import Callable, NamedTuple, Union
 
 import numpy as np
 
-from fc_firmware.autopilot import Autopilot
+from fc_firmware.vehicle.autopilot import Autopilot
 from fc_firmware.estimation.estimator import Estimator
 from fc_firmware.estimation.inputs import GpsInput, SensorInput
-from fc_firmware.flight_controller import FlightController, Sample
-from fc_firmware.param_table import make_param_table
+from fc_firmware.vehicle.inner_loop import FlightController, Sample
+from fc_firmware.parameters.param_table import make_param_table
 from simlink.geo import PX4_SITL_HOME, to_global
 from simlink.rotation import quat_to_euler, rotation_matrix
 from sitl_plant import atmosphere

@@ -6,11 +6,11 @@ import math
 
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.autopilot import Autopilot
-from fc_firmware.flight_controller import Sample
+from fc_firmware.vehicle.autopilot import Autopilot
+from fc_firmware.vehicle.inner_loop import Sample
 from fc_firmware.mavlink.protocol import GroundStationProtocol
-from fc_firmware.mission import items as it
-from fc_firmware.param_table import make_param_table
+from fc_firmware.navigator.mission import items as it
+from fc_firmware.parameters.param_table import make_param_table
 from simlink.geo import PX4_SITL_HOME, to_global
 
 HOME = PX4_SITL_HOME

@@ -7,9 +7,9 @@ import pytest
 from scipy.integrate import quad, solve_ivp
 from scipy.spatial.transform import Rotation
 
-from fc_firmware.config import ConfigError, airframe_params, load_firmware_table
+from fc_firmware.parameters.config import ConfigError, airframe_params, load_firmware_table
 from fc_firmware.control.motors import MotorModel
-from fc_firmware.param_table import make_param_table
+from fc_firmware.parameters.param_table import make_param_table
 from simlink import airframe
 from sitl_plant import scenario as scenario_mod
 from sitl_plant.model import PlantParams, derivative, virtual_inputs

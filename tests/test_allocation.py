@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from fc_firmware.control.mixer import PLUS, Allocation, AllocationError, MixerOutput, mix
-from fc_firmware.flight_controller import FlightController, Sample
-from fc_firmware.param_table import make_param_table
+from fc_firmware.vehicle.inner_loop import FlightController, Sample
+from fc_firmware.parameters.param_table import make_param_table
 from simlink import airframe
 
 B, D, WMAX = 1.55e-5, 2.82e-7, 600.0
@@ -95,7 +95,7 @@ def numpy_effectiveness(af: airframe.Airframe) -> np.ndarray:
 
 
 def params_of(af: airframe.Airframe):
-    from fc_firmware.config import airframe_params
+    from fc_firmware.parameters.config import airframe_params
     t = make_param_table()
     t.update(airframe_params(af))
     return t

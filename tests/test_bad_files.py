@@ -200,9 +200,9 @@ def test_one_table_check_names_the_file_and_the_key_path():
 
 def test_the_three_readers_share_the_table_check(tmp_path):
     """The scenario's plant side, its firmware side and its mission: each its own error, one message."""
-    from fc_firmware.config import ConfigError, load_firmware_table
-    from fc_firmware.mission import plan
-    from fc_firmware.param_table import make_param_table
+    from fc_firmware.parameters.config import ConfigError, load_firmware_table
+    from fc_firmware.navigator.mission import plan
+    from fc_firmware.parameters.param_table import make_param_table
     from sitl_plant.scenario import ScenarioError, load
     f = tmp_path / "s.toml"
     for text, error, read in (("[plant]\nmass = 1\n", ScenarioError, load),

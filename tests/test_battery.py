@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from fc_firmware.battery import (PARAMS, WARNING_CRITICAL, WARNING_EMERGENCY, WARNING_LOW, WARNING_NONE, BatterySim,
+from fc_firmware.commander.battery import (PARAMS, WARNING_CRITICAL, WARNING_EMERGENCY, WARNING_LOW, WARNING_NONE, BatterySim,
                                  charge_state)
-from fc_firmware.params import ParamTable
+from fc_firmware.parameters.params import ParamTable
 
 # the paper's quadrotor (Table I)
 MASS_KG, G_M_S2, B_NS2, D_NMS2 = 0.58, 9.81, 1.55e-5, 2.82e-7

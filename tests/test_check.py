@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, run_sitl
-from fc_firmware.flightlog import FlightLog
-from fc_firmware.records import ADAPT_FIELDS, CONTROL_FIELDS
+from fc_firmware.logger.flightlog import FlightLog
+from fc_firmware.logger.records import ADAPT_FIELDS, CONTROL_FIELDS
 from gcs_tools import check as check_mod
 from gcs_tools import report
 from gcs_tools import safety

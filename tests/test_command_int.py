@@ -8,7 +8,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.commander import MODE_HOLD, MODE_STABILIZED, MODE_TAKEOFF
+from fc_firmware.commander.commander import MODE_HOLD, MODE_STABILIZED, MODE_TAKEOFF
 from fc_firmware.mavlink import commands
 from fc_firmware.mavlink.param_service import encode_param
 from mission_gcs import HOME, Gcs, texts, vehicle

@@ -50,7 +50,7 @@ def test_compiled_logs_are_byte_identical(name, compiled_tree, flown, tmp_path):
     extra = ["--duration", str(duration)] if duration else []
     log = tmp_path / f"{name}.tlog"
     env = {**os.environ, "PYTHONPATH": str(compiled_tree)}
-    probe = subprocess.run([sys.executable, "-c", "import fc_firmware.autopilot as m; print(m.__file__)"],
+    probe = subprocess.run([sys.executable, "-c", "import fc_firmware.vehicle.autopilot as m; print(m.__file__)"],
                            cwd=compiled_tree, env=env, capture_output=True, text=True, timeout=60)
     assert probe.stdout.strip().endswith(".so"), probe.stdout + probe.stderr     # the compiled module runs
     compiled = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", name, "--inprocess", "--log", str(log),

@@ -91,7 +91,7 @@ def test_a_lockstep_stall_is_reported_but_kept_out_of_the_log(tmp_path):
     """A stall depends on the machine's speed, not on the flight: in lockstep it is reported (stderr,
     GCS) and the onboard log stays the flight's alone (same bytes on a loaded machine)."""
     from fc_firmware import main as fc_main
-    from fc_firmware.firmware_process import FirmwareProcess
+    from fc_firmware.vehicle.firmware_process import FirmwareProcess
     from gcs_tools.engine import firmware_args
     from gcs_tools.logread import read_log
 

@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from fc_firmware.estimation.attitude import MAG_NORM_TOL, TILT_SPREAD_S, AttitudeEstimator, attitude_from_vectors
 from fc_firmware.estimation.inputs import SensorInput
-from fc_firmware.param_table import make_param_table
+from fc_firmware.parameters.param_table import make_param_table
 from sitl_plant.sensors import MAG_NED_GAUSS
 
 from estimation_sim import (MAG_DECL_DEG, Noise, estimator_params, euler_error_deg, fly_attitude, rms, run_estimator,

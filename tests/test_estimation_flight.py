@@ -28,9 +28,9 @@ import pytest
 from pymavlink.dialects.v20 import common as M
 
 from conftest import ROOT, SCENARIOS, ensure_stopped, judge_shipped, run_sitl
-from fc_firmware.commander import MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_STABILIZED
-from fc_firmware.flight_controller import GRAVITY_M_S2
-from fc_firmware.param_table import make_param_table
+from fc_firmware.commander.commander import MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_STABILIZED
+from fc_firmware.vehicle.inner_loop import GRAVITY_M_S2
+from fc_firmware.parameters.param_table import make_param_table
 from gcs_tools.engine import fly_inprocess
 from gcs_tools.logread import FlightData, read_log
 from simlink.framing import MavStream

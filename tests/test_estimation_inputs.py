@@ -8,7 +8,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fc_firmware.estimation.estimator import Estimator
 from fc_firmware.estimation.inputs import (ACCEL_ABS_MAX_M_S2, GYRO_ABS_MAX_RAD_S, MAX_SENSOR_JUMP_US, GpsInput,
                                            GpsValidator, Reject, SensorInput, SensorValidator)
-from fc_firmware.param_table import make_param_table
+from fc_firmware.parameters.param_table import make_param_table
 
 from estimation_sim import HOME
 

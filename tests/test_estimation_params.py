@@ -1,8 +1,8 @@
 """The estimators' parameters: appended after every existing group (MAVLink param_index unchanged),
 PX4's names, defaults within their ranges."""
-from fc_firmware import state_input
+from fc_firmware.vehicle import state_input
 from fc_firmware.estimation import attitude, health, position
-from fc_firmware.param_table import ALL_GROUPS, make_param_table
+from fc_firmware.parameters.param_table import ALL_GROUPS, make_param_table
 
 ESTIMATION = (attitude.PARAMS, position.PARAMS, health.PARAMS, state_input.PARAMS)
 

@@ -11,7 +11,7 @@ from fc_firmware.estimation.health import GPS_TIMEOUT_US
 from fc_firmware.estimation.inputs import GpsInput, SensorInput
 from fc_firmware.estimation.position import (GRAVITY_M_S2, STARTUP_REL_TOL, _Axis, startup_gains,
                                              steady_state_gains)
-from fc_firmware.param_table import make_param_table
+from fc_firmware.parameters.param_table import make_param_table
 
 from estimation_sim import (HOME, Noise, estimator_params, euler_error_deg, fly_attitude, fly_autopilot, rms,
                             run_estimator, sensor_stream)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from fc_firmware.config import load_firmware_table
-from fc_firmware.param_table import make_param_table
+from fc_firmware.parameters.config import load_firmware_table
+from fc_firmware.parameters.param_table import make_param_table
 from gcs_tools import expectations as ex
 from gcs_tools import safety
 from gcs_tools import run as run_mod
@@ -169,8 +169,8 @@ def test_events_by_text_and_regex_in_the_window():
 
 def test_a_long_statustext_in_a_real_log_matches_whole(tmp_path):
     """The firmware's log splits a text longer than 50 bytes into chunks; the reader joins them."""
-    from fc_firmware.flightlog import FlightLog
-    from fc_firmware.records import ADAPT_FIELDS, CONTROL_FIELDS
+    from fc_firmware.logger.flightlog import FlightLog
+    from fc_firmware.logger.records import ADAPT_FIELDS, CONTROL_FIELDS
     from gcs_tools.logread import read_log
     path = tmp_path / "t.tlog"
     log = FlightLog(str(path))

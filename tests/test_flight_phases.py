@@ -8,7 +8,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from fc_firmware.param_table import make_param_table
+from fc_firmware.parameters.param_table import make_param_table
 from gcs_tools.logread import read_log
 
 from conftest import SCENARIOS, run_sitl

@@ -9,8 +9,8 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.param_table import make_param_table
-from fc_firmware.commander import MODE_HOLD, MODE_OFFBOARD, MODE_STABILIZED, px4_custom_mode
+from fc_firmware.parameters.param_table import make_param_table
+from fc_firmware.commander.commander import MODE_HOLD, MODE_OFFBOARD, MODE_STABILIZED, px4_custom_mode
 from fc_firmware.mavlink.commands import CMD_APPLY_INERTIA
 from simlink.rotation import euler_to_quat
 

@@ -4,8 +4,8 @@ import math
 from hypothesis import given, settings, strategies as st
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.autopilot import Autopilot
-from fc_firmware.param_table import make_param_table
+from fc_firmware.vehicle.autopilot import Autopilot
+from fc_firmware.parameters.param_table import make_param_table
 from fc_firmware.mavlink.param_service import decode_param
 from fc_firmware.mavlink.protocol import GroundStationProtocol
 

@@ -5,9 +5,9 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.autopilot import Autopilot
-from fc_firmware.flight_controller import Sample
-from fc_firmware.param_table import make_param_table
+from fc_firmware.vehicle.autopilot import Autopilot
+from fc_firmware.vehicle.inner_loop import Sample
+from fc_firmware.parameters.param_table import make_param_table
 from fc_firmware.mavlink.param_service import decode_param, encode_param
 from fc_firmware.mavlink.protocol import GroundStationProtocol, addressed_to
 from fc_firmware.mavlink.reporter import StatusReporter, reason_of

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from matplotlib.path import Path as MplPath
 
-from fc_firmware.commander import CRITICAL, FAILSAFES, MODE_HOLD, MODE_LAND, MODE_RTL, Commander, Situation
-from fc_firmware.geofence import GeofenceMonitor, Zone, inside_polygon, zones_of
-from fc_firmware.mission import items as it
-from fc_firmware.mission.storage import MissionStore
-from fc_firmware.param_table import make_param_table
+from fc_firmware.commander.commander import CRITICAL, FAILSAFES, MODE_HOLD, MODE_LAND, MODE_RTL, Commander, Situation
+from fc_firmware.navigator.geofence import GeofenceMonitor, Zone, inside_polygon, zones_of
+from fc_firmware.navigator.mission import items as it
+from fc_firmware.navigator.mission.storage import MissionStore
+from fc_firmware.parameters.param_table import make_param_table
 from simlink.geo import GeoPoint, to_local
 
 from mission_gcs import HOME, waypoint

@@ -1,8 +1,8 @@
 """The paper's height loop started in the air (pure, synthetic time): bumpless from the first height."""
 import math
 
-from fc_firmware.flight_controller import GRAVITY_M_S2, FlightController, Sample
-from fc_firmware.param_table import make_param_table
+from fc_firmware.vehicle.inner_loop import GRAVITY_M_S2, FlightController, Sample
+from fc_firmware.parameters.param_table import make_param_table
 
 T_US = 10_000
 Q_LEVEL = (1.0, 0.0, 0.0, 0.0)

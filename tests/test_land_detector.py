@@ -4,8 +4,8 @@ import random
 
 import pytest
 
-from fc_firmware.land_detector import LOW_THRUST_HOVER_KNOWN, PARAMS, LandDetector, LandInput
-from fc_firmware.params import ParamTable
+from fc_firmware.land_detector.land_detector import LOW_THRUST_HOVER_KNOWN, PARAMS, LandDetector, LandInput
+from fc_firmware.parameters.params import ParamTable
 
 S = 1_000_000     # us
 STEP_US = 10_000  # the firmware's 100 Hz iteration

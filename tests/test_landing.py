@@ -4,8 +4,8 @@ parameters. The flights take off to 8 m over flat ground, hold, then land (or re
 import numpy as np
 import pytest
 
-from fc_firmware.land_detector import LOW_THRUST_HOVER_KNOWN
-from fc_firmware.param_table import make_param_table
+from fc_firmware.land_detector.land_detector import LOW_THRUST_HOVER_KNOWN
+from fc_firmware.parameters.param_table import make_param_table
 from gcs_tools.engine import fly_to_memory
 
 from conftest import SCENARIOS

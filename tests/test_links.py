@@ -11,7 +11,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fc_firmware.flightlog import ARRAYS
+from fc_firmware.logger.flightlog import ARRAYS
 from simlink.framing import MavStream
 from gcs_tools.logread import read_log
 from simlink.hil import ARMED_BIT

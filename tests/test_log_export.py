@@ -16,8 +16,8 @@ from pyulog import ULog
 from pyulog.info import show_info
 
 from conftest import ROOT, run_sitl
-from fc_firmware.flightlog import ARRAYS, FlightLog
-from fc_firmware.param_table import make_param_table
+from fc_firmware.logger.flightlog import ARRAYS, FlightLog
+from fc_firmware.parameters.param_table import make_param_table
 from gcs_tools import cli, logread, ulog
 from gcs_tools.logexport import TOPICS, events_path
 from gcs_tools.logread import StatusText, read_log

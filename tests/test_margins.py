@@ -11,8 +11,8 @@ import pytest
 
 from fc_firmware.control.attitude import IntegralStateController, TiltGains
 from fc_firmware.control.position import PositionController, Setpoint, State
-from fc_firmware.flight_controller import GRAVITY_M_S2, FlightController
-from fc_firmware.param_table import make_param_table
+from fc_firmware.vehicle.inner_loop import GRAVITY_M_S2, FlightController
+from fc_firmware.parameters.param_table import make_param_table
 from gcs_tools import expectations, margins as mg
 from gcs_tools.engine import fly_to_memory
 from gcs_tools.logread import FlightData

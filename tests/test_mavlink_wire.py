@@ -132,7 +132,7 @@ def test_ignored_messages_are_crc_checked_and_counted_not_built():
 
 def test_the_log_packs_its_arrays_as_pymavlink_does(tmp_path):
     """FlightLog packs DEBUG_FLOAT_ARRAY straight from the values: the bytes are pymavlink's."""
-    from fc_firmware.flightlog import FlightLog
+    from fc_firmware.logger.flightlog import FlightLog
     log = FlightLog(str(tmp_path / "x.tlog"))
     control, adapt, nav = tuple(float(i) for i in range(29)), (0.5,) * 36, (1.0, float("nan")) + (2.0,) * 20
     log.record(123_456, control, adapt, nav)

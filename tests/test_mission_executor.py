@@ -6,11 +6,11 @@ import math
 import pytest
 
 from fc_firmware.control.position import State
-from fc_firmware.mission import items as it
-from fc_firmware.mission.executor import Context, Handover, MissionExecutor, item_position
-from fc_firmware.mission.storage import MissionStore
-from fc_firmware.navigator import Navigator, Task
-from fc_firmware.param_table import make_param_table
+from fc_firmware.navigator.mission import items as it
+from fc_firmware.navigator.mission.executor import Context, Handover, MissionExecutor, item_position
+from fc_firmware.navigator.mission.storage import MissionStore
+from fc_firmware.navigator.navigator import Navigator, Task
+from fc_firmware.parameters.param_table import make_param_table
 from simlink.geo import GeoPoint, to_local
 
 from mission_gcs import HOME, waypoint

@@ -3,8 +3,8 @@ validation.check_feasible): PX4's mission feasibility check of the geofence."""
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.mission import items as it
-from fc_firmware.mission.validation import Limits, check_feasible, limits_from
+from fc_firmware.navigator.mission import items as it
+from fc_firmware.navigator.mission.validation import Limits, check_feasible, limits_from
 
 from mission_gcs import HOME, waypoint
 

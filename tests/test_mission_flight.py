@@ -9,8 +9,8 @@ import tomllib
 import numpy as np
 import pytest
 
-from fc_firmware.commander import MODE_HOLD, MODE_MISSION, MODE_RTL
-from fc_firmware.param_table import make_param_table
+from fc_firmware.commander.commander import MODE_HOLD, MODE_MISSION, MODE_RTL
+from fc_firmware.parameters.param_table import make_param_table
 from gcs_tools import engine
 from gcs_tools.logread import read_log
 from simlink.geo import PX4_SITL_HOME, GeoPoint, to_local

@@ -8,9 +8,9 @@ import tomllib
 
 import pytest
 
-from fc_firmware.mission import items as it
-from fc_firmware.mission import plan as plan_mod
-from fc_firmware.param_table import make_param_table
+from fc_firmware.navigator.mission import items as it
+from fc_firmware.navigator.mission import plan as plan_mod
+from fc_firmware.parameters.param_table import make_param_table
 from gcs_tools import mission_cli
 from gcs_tools import run as run_mod
 from simlink.geo import PX4_SITL_HOME, GeoPoint, to_local

@@ -10,9 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.mission import items as it
-from fc_firmware.mission import transfer, validation
-from fc_firmware.mission.items import f32
+from fc_firmware.navigator.mission import items as it
+from fc_firmware.navigator.mission import transfer, validation
+from fc_firmware.navigator.mission.items import f32
 
 from mission_gcs import REL, Gcs, as_tuples, item_message, texts, vehicle, waypoint
 

@@ -9,11 +9,11 @@ import math
 import numpy as np
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.commander import MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_OFFBOARD, MODE_RTL, Situation
-from fc_firmware.flight_controller import Sample
-from fc_firmware.mission import items as it
-from fc_firmware.param_table import make_param_table
-from fc_firmware.state_input import Health
+from fc_firmware.commander.commander import MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_OFFBOARD, MODE_RTL, Situation
+from fc_firmware.vehicle.inner_loop import Sample
+from fc_firmware.navigator.mission import items as it
+from fc_firmware.parameters.param_table import make_param_table
+from fc_firmware.vehicle.state_input import Health
 from gcs_tools import engine
 from gcs_tools.logread import read_log
 

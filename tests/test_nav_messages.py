@@ -14,7 +14,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fc_firmware.mavlink import nav_messages as nm
 from fc_firmware.mavlink.time_services import ping_reply, timesync_reply
-from fc_firmware.records import CONTROL_FIELDS, NAV_FIELDS, ControlRecord, NavRecord
+from fc_firmware.logger.records import CONTROL_FIELDS, NAV_FIELDS, ControlRecord, NavRecord
 from simlink.geo import PX4_SITL_HOME, GeoPoint, to_global, to_local
 
 M = mavlink2

@@ -7,8 +7,8 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.commander import MODE_OFFBOARD, MODE_STABILIZED
-from fc_firmware.flight_controller import Sample
+from fc_firmware.commander.commander import MODE_OFFBOARD, MODE_STABILIZED
+from fc_firmware.vehicle.inner_loop import Sample
 from mission_gcs import HOME, Gcs, texts, vehicle
 from simlink.geo import to_global
 

@@ -4,9 +4,9 @@ import sys
 
 import pytest
 
-from fc_firmware.config import ConfigError, apply_firmware_table, load_firmware_table
-from fc_firmware.param_table import make_param_table
-from fc_firmware.params import Param, ParamError
+from fc_firmware.parameters.config import ConfigError, apply_firmware_table, load_firmware_table
+from fc_firmware.parameters.param_table import make_param_table
+from fc_firmware.parameters.params import Param, ParamError
 from sitl_plant.scenario import ScenarioError, load
 
 from conftest import ROOT, SCENARIOS

@@ -9,11 +9,11 @@ from pymavlink.dialects.v20 import common as M
 
 from fc_firmware.control.position import GRAVITY_M_S2, PositionController, Setpoint, State
 from fc_firmware.control.trajectory import Trajectory, VerticalTrajectory
-from fc_firmware.manual_tasks import altitude_task, position_task
-from fc_firmware.navigator import Navigator, Task
-from fc_firmware.param_table import make_param_table
-from fc_firmware.position_setpoints import from_global_int, from_local_ned
-from fc_firmware.setpoints import SetpointRejected, TiltSetpoint
+from fc_firmware.setpoints.manual_tasks import altitude_task, position_task
+from fc_firmware.navigator.navigator import Navigator, Task
+from fc_firmware.parameters.param_table import make_param_table
+from fc_firmware.setpoints.position_targets import from_global_int, from_local_ned
+from fc_firmware.setpoints.attitude_targets import SetpointRejected, TiltSetpoint
 from simlink.rotation import rotation_matrix, euler_to_quat
 
 P = make_param_table()

@@ -1,8 +1,8 @@
 """Parameter changes in flight keep every state: a retune rebuilds only what the change affects (pure)."""
 import math
 
-from fc_firmware.flight_controller import FlightController, Sample
-from fc_firmware.param_table import make_param_table
+from fc_firmware.vehicle.inner_loop import FlightController, Sample
+from fc_firmware.parameters.param_table import make_param_table
 from simlink.rotation import euler_to_quat
 
 T_US = 10_000

@@ -11,9 +11,9 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from conftest import SCENARIOS, monitor_violations
-from fc_firmware.commander import MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF
-from fc_firmware.flightlog import ARRAYS, ESTIMATION_ARRAY
-from fc_firmware.mission import items as it
+from fc_firmware.commander.commander import MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF
+from fc_firmware.logger.flightlog import ARRAYS, ESTIMATION_ARRAY
+from fc_firmware.navigator.mission import items as it
 from gcs_tools import expectations as ex
 from gcs_tools import safety
 from gcs_tools.logread import FlightData, LoggedMessage, LoggedPlan, StatusText

@@ -4,12 +4,12 @@ from types import SimpleNamespace
 
 import pytest
 
-from fc_firmware.config import ScheduledAction
-from fc_firmware.autopilot import Autopilot
-from fc_firmware.param_table import make_param_table
-from fc_firmware.sample_gate import MAX_SAMPLE_JUMP_US, Origin, TimeBase, Verdict, to_sample
+from fc_firmware.parameters.config import ScheduledAction
+from fc_firmware.vehicle.autopilot import Autopilot
+from fc_firmware.parameters.param_table import make_param_table
+from fc_firmware.vehicle.sample_gate import MAX_SAMPLE_JUMP_US, Origin, TimeBase, Verdict, to_sample
 from simlink.geo import to_global
-from fc_firmware.schedule import Schedule, apply
+from fc_firmware.vehicle.schedule import Schedule, apply
 
 T = 10_000
 

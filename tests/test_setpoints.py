@@ -6,10 +6,10 @@ import pytest
 from hypothesis import given, strategies as st
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.param_table import make_param_table
+from fc_firmware.parameters.param_table import make_param_table
 from fc_firmware.mavlink.param_service import decode_param, encode_param
 from simlink.rotation import euler_to_quat, quat_to_euler
-from fc_firmware.setpoints import (SetpointRejected, SetpointStream, TiltSetpoint, from_attitude_target,
+from fc_firmware.setpoints.attitude_targets import (SetpointRejected, SetpointStream, TiltSetpoint, from_attitude_target,
                                    from_manual_control)
 
 P = make_param_table()

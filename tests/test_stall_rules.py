@@ -1,9 +1,9 @@
 """The real-time rules on synthetic time: a plant gap (stall or loss), the plant's answer gap, the GCS budget."""
 from types import SimpleNamespace
 
-from fc_firmware.loop_stats import Ring
+from fc_firmware.logger.loop_stats import Ring
 from fc_firmware.mavlink.rx_budget import RxBudget
-from fc_firmware.plant_watch import Gap, LossAction, PlantWatch, loss_action, newest_ticks
+from fc_firmware.commander.plant_watch import Gap, LossAction, PlantWatch, loss_action, newest_ticks
 from sitl_plant.actuator_watch import ActuatorWatch
 
 MS = 1e-3
@@ -134,7 +134,7 @@ def test_gcs_serving_stops_at_the_budget_and_keeps_the_datagram_read(monkeypatch
 
 
 def test_the_time_base_refuses_one_jump_and_resyncs_on_a_second_that_follows_it():
-    from fc_firmware.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, Verdict
+    from fc_firmware.vehicle.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, Verdict
     T = 10_000
     c = TimeBase()
     c.check(0, T)

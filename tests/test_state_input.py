@@ -1,13 +1,13 @@
-"""fc_firmware.state_input: which plant message runs the loop and the state it runs on (pure)."""
+"""fc_firmware.vehicle.state_input: which plant message runs the loop and the state it runs on (pure)."""
 from __future__ import annotations
 
 import math
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fc_firmware.param_table import make_param_table
-from fc_firmware.sample_gate import Origin, to_sample
-from fc_firmware.state_input import StateInput
+from fc_firmware.parameters.param_table import make_param_table
+from fc_firmware.vehicle.sample_gate import Origin, to_sample
+from fc_firmware.vehicle.state_input import StateInput
 
 Q = (math.cos(0.05), math.sin(0.05), 0.0, 0.0)          # 5.7 deg of roll
 

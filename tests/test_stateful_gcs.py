@@ -22,8 +22,8 @@ from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, precondition, rule
 from pymavlink.dialects.v20 import common as M
 
-from fc_firmware.mission import items as it
-from fc_firmware.modes import MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_POSCTL, MODE_RTL, MODE_STABILIZED
+from fc_firmware.navigator.mission import items as it
+from fc_firmware.commander.modes import MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_POSCTL, MODE_RTL, MODE_STABILIZED
 from fc_firmware.mavlink.gcs_links import LOGGED_COMMANDS
 from gcs_tools import safety
 from gcs_tools.engine import InProcessFlight, MemoryLog

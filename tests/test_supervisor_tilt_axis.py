@@ -3,8 +3,8 @@ import math
 
 import pytest
 
-from fc_firmware.flight_controller import FlightController, Sample
-from fc_firmware.param_table import make_param_table
+from fc_firmware.vehicle.inner_loop import FlightController, Sample
+from fc_firmware.parameters.param_table import make_param_table
 from fc_firmware.control.supervisor import Supervisor
 
 

@@ -1,6 +1,6 @@
 """The commander's mode gate, checked on every state, every request and every source.
 
-The gate's table (fc_firmware.transitions.RULES, shown in docs/mavlink.md) is checked here not by
+The gate's table (fc_firmware.commander.transitions.RULES, shown in docs/mavlink.md) is checked here not by
 example but exhaustively: every combination of the gate's flags, every mode (and an unknown one),
 every source, with and without a goto and its target inside or outside the fence, against the
 flight-safety properties the table must have, written independently of it.
@@ -11,10 +11,10 @@ import itertools
 
 import pytest
 
-from fc_firmware import transitions as tr
-from fc_firmware.modes import (MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_NAMES_PX4, MODE_OFFBOARD,
+from fc_firmware.commander import transitions as tr
+from fc_firmware.commander.modes import (MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_NAMES_PX4, MODE_OFFBOARD,
                                MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF)
-from fc_firmware.transitions import Request, Source, State
+from fc_firmware.commander.transitions import Request, Source, State
 from gcs_tools import docgen
 
 UNKNOWN_MODE = 5                     # PX4's main mode 5 (ACRO) is not flown here

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Sequence
 
-from fc_firmware.params import Param, ParamGroup
+from fc_firmware.parameters.params import Param, ParamGroup
 
 PARAMS = ParamGroup("ATT", [
     Param("ATT_POLE", 0.9, 0.0, 0.999, "", "discrete closed-loop pole (triple) of the tilt loops"),

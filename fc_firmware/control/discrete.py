@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from typing import Mapping
 
-from fc_firmware.params import Param, ParamGroup
+from fc_firmware.parameters.params import Param, ParamGroup
 
 PARAMS = ParamGroup("VEH", [
     Param("VEH_DESIGN_T_US", 0, 0, 100000, "us", "period the discrete poles and zeros (ATT_POLE, HGT_*, YAW_PF_POLE) "

@@ -9,7 +9,7 @@ The negative gain is right: a reference below the vehicle (e > 0) lowers the thr
 from __future__ import annotations
 
 from fc_firmware.control.filters import pdt1, pt1_prefilter
-from fc_firmware.params import Param, ParamGroup
+from fc_firmware.parameters.params import Param, ParamGroup
 
 PARAMS = ParamGroup("HGT", [
     Param("HGT_GAIN", -70.0, -1000.0, 0.0, "N/m", "PDT1 gain of G_z (negative with z down)"),

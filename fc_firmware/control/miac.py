@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 
-from fc_firmware.params import Param, ParamGroup
+from fc_firmware.parameters.params import Param, ParamGroup
 from fc_firmware.control.rls import RecursiveLeastSquares2
 
 PARAMS = ParamGroup("MIAC", [

@@ -35,7 +35,7 @@ import math
 from fractions import Fraction
 from typing import Mapping, NamedTuple, Sequence
 
-from fc_firmware.params import Param, ParamGroup
+from fc_firmware.parameters.params import Param, ParamGroup
 from simlink.rotor_rows import row_sum as _row, terms as _terms
 
 ROTORS = 4

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from fc_firmware.params import Param, ParamGroup
+from fc_firmware.parameters.params import Param, ParamGroup
 
 PARAMS = ParamGroup("MOT", [
     Param("MOT_TAU_S", 0.0, 0.0, 1.0, "s", "motor time constant (first-order lag) MIAC's regression models; "

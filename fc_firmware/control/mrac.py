@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fc_firmware.params import Param, ParamGroup
+from fc_firmware.parameters.params import Param, ParamGroup
 
 PARAMS = ParamGroup("MRAC", [
     Param("MRAC_OMEGA", 10.0, 0.1, 100.0, "rad/s", "reference-model double pole -omega (paper: -10)"),

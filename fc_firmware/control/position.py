@@ -9,7 +9,7 @@ serves position, velocity and acceleration setpoints and any mix (e.g. hold x, y
 a climb rate). The horizontal components come in pairs, as in PX4's
 ``PositionControl::_inputValid``: x and y of the position, of the velocity and of the
 acceleration are each both set or both NaN (the trajectory smoothing below runs only on a whole
-pair); the offboard intake (:mod:`fc_firmware.position_setpoints`) refuses a half pair, and the
+pair); the offboard intake (:mod:`fc_firmware.setpoints.position_targets`) refuses a half pair, and the
 navigator's and the stick tasks' setpoints are whole pairs.
 
 Acceleration to attitude (NED, z down; thrust along the body's -z axis, ZYX Euler angles):
@@ -46,7 +46,7 @@ import math
 from typing import NamedTuple
 
 from fc_firmware.control.trajectory import JERK_Z_M_S3, Trajectory, VerticalTrajectory, limit_norm
-from fc_firmware.params import Param, ParamGroup, ParamTable
+from fc_firmware.parameters.params import Param, ParamGroup, ParamTable
 
 PARAMS = ParamGroup("MPC", [
     Param("MPC_XY_P", 0.95, 0.0, 2.0, "1/s", "horizontal position error to velocity gain"),

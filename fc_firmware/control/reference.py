@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from fc_firmware.params import Param, ParamGroup
+from fc_firmware.parameters.params import Param, ParamGroup
 
 OFF, STEP, SQUARE, SWEEP = 0, 1, 2, 3
 AXIS_ROLL, AXIS_PITCH = 1, 2

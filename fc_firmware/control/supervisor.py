@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 
-from fc_firmware.params import Param, ParamGroup
+from fc_firmware.parameters.params import Param, ParamGroup
 
 PARAMS = ParamGroup("SUP", [
     Param("SUP_ENABLE", 1, 0, 1, "", "1: fall back to the fixed controller when adaptation misbehaves", integer=True),

@@ -20,7 +20,7 @@ from fc_firmware.control.attitude import IntegralStateController, TiltGains, is_
 from fc_firmware.control.miac import InertiaEstimator
 from fc_firmware.control.mrac import MracController
 from fc_firmware.control.supervisor import Supervisor
-from fc_firmware.records import AxisTelemetry
+from fc_firmware.logger.records import AxisTelemetry
 
 FIXED, MIAC, MRAC = 0, 1, 2
 MODE_NAMES = {FIXED: "fixed", MIAC: "MIAC", MRAC: "MRAC"}

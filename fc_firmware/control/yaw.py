@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from fc_firmware.control.filters import pt1_prefilter
-from fc_firmware.params import Param, ParamGroup
+from fc_firmware.parameters.params import Param, ParamGroup
 
 PARAMS = ParamGroup("YAW", [
     Param("YAW_KP", 0.1, 0.0, 10.0, "N m s/rad", "yaw-rate gain k_p"),

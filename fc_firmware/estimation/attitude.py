@@ -47,7 +47,7 @@ import math
 from typing import NamedTuple
 
 from simlink.rotation import rotation_matrix
-from fc_firmware.params import Param, ParamGroup, ParamTable
+from fc_firmware.parameters.params import Param, ParamGroup, ParamTable
 
 PARAMS = ParamGroup("ATT", [
     Param("ATT_W_ACC", 0.2, 0.0, 1.0, "1/s", "complementary filter: accelerometer (tilt) correction weight"),

@@ -23,7 +23,7 @@ from fc_firmware.estimation.health import (IMU_TIMEOUT_US, EstimatorStatus, Last
                                            SensorTimeouts, estimator_status, sensor_health)
 from fc_firmware.estimation.inputs import GpsInput, GpsValidator, Reject, SensorInput, SensorValidator, SensorVerdict
 from fc_firmware.estimation.position import PositionEstimate, PositionEstimator, timed_out
-from fc_firmware.params import ParamTable
+from fc_firmware.parameters.params import ParamTable
 from simlink.geo import GeoPoint
 
 NONE = Reject.NONE

@@ -23,7 +23,7 @@ from pymavlink.dialects.v20 import common as M
 
 from fc_firmware.estimation.attitude import AttitudeEstimate
 from fc_firmware.estimation.position import PositionEstimate, timed_out
-from fc_firmware.params import Param, ParamGroup
+from fc_firmware.parameters.params import Param, ParamGroup
 
 PARAMS = ParamGroup("COM", [
     Param("COM_POSCTL_NAVL", 0, 0, 1, "", "estimate loss in a mode that needs it: 0 altitude hold (stabilised "

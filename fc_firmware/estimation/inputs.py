@@ -35,7 +35,7 @@ from enum import Enum
 from math import isfinite
 from typing import Any, NamedTuple
 
-from fc_firmware.params import Param, ParamGroup
+from fc_firmware.parameters.params import Param, ParamGroup
 
 PARAMS = ParamGroup("EST", [
     Param("EST_STALE_N", 10, 0, 1000, "", "samples in a row a sensor axis may repeat its reading exactly before "

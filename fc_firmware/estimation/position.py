@@ -56,7 +56,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fc_firmware.params import Param, ParamGroup, ParamTable
+from fc_firmware.parameters.params import Param, ParamGroup, ParamTable
 from simlink.geo import GeoPoint, to_local
 
 PARAMS = ParamGroup("EKF2", [

@@ -14,10 +14,10 @@ from typing import TYPE_CHECKING, Any, Callable, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fc_firmware.commander import FORCE_DISARM, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_NAMES_PX4, MODE_RTL, Verdict, mode_key
+from fc_firmware.commander.commander import FORCE_DISARM, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_NAMES_PX4, MODE_RTL, Verdict, mode_key
 from fc_firmware.mavlink import messages
-from fc_firmware.mission import items as mission_items
-from fc_firmware.params import ParamError
+from fc_firmware.navigator.mission import items as mission_items
+from fc_firmware.parameters.params import ParamError
 
 if TYPE_CHECKING:
     from fc_firmware.mavlink.protocol import GroundStationProtocol

@@ -14,7 +14,7 @@ from typing import Callable, Iterator
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fc_firmware.loop_stats import report_due
+from fc_firmware.logger.loop_stats import report_due
 from fc_firmware.mavlink import signing
 from fc_firmware.mavlink.link import UdpLink
 from fc_firmware.mavlink.protocol import GroundStationProtocol, addressed_to

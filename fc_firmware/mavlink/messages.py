@@ -2,7 +2,7 @@
 
 The vehicle presents itself as a PX4 quadrotor (MAV_AUTOPILOT_PX4), so stock clients use PX4's
 conventions (custom_mode encoding, bytewise parameters). Attitude streams come from the last
-iteration's :class:`~fc_firmware.records.ControlRecord`, by column name.
+iteration's :class:`~fc_firmware.logger.records.ControlRecord`, by column name.
 """
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fc_firmware.commander import MODE_OFFBOARD, px4_custom_mode
-from fc_firmware.records import ControlRecord
+from fc_firmware.commander.commander import MODE_OFFBOARD, px4_custom_mode
+from fc_firmware.logger.records import ControlRecord
 from simlink.rotation import euler_to_quat
 
 M = mavlink2

@@ -1,12 +1,12 @@
 """The mission microservice on the GCS links: transfers, current item, progress (pure).
 
-Routes the mission messages to :class:`~fc_firmware.mission.transfer.MissionTransfer` (upload,
+Routes the mission messages to :class:`~fc_firmware.navigator.mission.transfer.MissionTransfer` (upload,
 download, clear for the mission, fence and rally plans of the autopilot's store), answers
 ``MISSION_SET_CURRENT``, and builds what a ground station watches: ``MISSION_CURRENT`` (streamed,
 and broadcast whenever the current item changes), ``MISSION_ITEM_REACHED`` (broadcast for every
 completed item), and the upload retries due on simulation time. It keeps the stored mission's
 feasibility current: whenever the mission, the fence, home or a GF_MAX_* limit changes, the
-mission is checked again (:func:`~fc_firmware.mission.validation.check_feasible`, as PX4's
+mission is checked again (:func:`~fc_firmware.navigator.mission.validation.check_feasible`, as PX4's
 navigator checks it again on a new fence or home) and marked infeasible with a WARNING, or
 feasible again; the executor does not fly an infeasible mission (it holds, as PX4).
 """
@@ -16,13 +16,13 @@ from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fc_firmware.commander import INFO, MODE_MISSION, WARNING
-from fc_firmware.mission import items as it
-from fc_firmware.mission import validation
-from fc_firmware.mission.transfer import Answer, MissionTransfer
+from fc_firmware.commander.commander import INFO, MODE_MISSION, WARNING
+from fc_firmware.navigator.mission import items as it
+from fc_firmware.navigator.mission import validation
+from fc_firmware.navigator.mission.transfer import Answer, MissionTransfer
 
 if TYPE_CHECKING:
-    from fc_firmware.autopilot import Autopilot
+    from fc_firmware.vehicle.autopilot import Autopilot
 
 M = mavlink2
 UINT16_MAX = 65535

@@ -21,7 +21,7 @@ from typing import Any, NamedTuple
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fc_firmware.mavlink.messages import SENSORS, SENSORS_FROM_PLANT
-from fc_firmware.records import ControlRecord, NavRecord
+from fc_firmware.logger.records import ControlRecord, NavRecord
 from simlink.geo import GeoPoint, to_global, to_local
 
 M = mavlink2

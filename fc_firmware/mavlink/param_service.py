@@ -12,7 +12,7 @@ from typing import Any, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fc_firmware.params import ParamError, ParamTable
+from fc_firmware.parameters.params import ParamError, ParamTable
 
 M = mavlink2
 INT_TYPES = (M.MAV_PARAM_TYPE_UINT8, M.MAV_PARAM_TYPE_INT8, M.MAV_PARAM_TYPE_UINT16, M.MAV_PARAM_TYPE_INT16,

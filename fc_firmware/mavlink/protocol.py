@@ -6,7 +6,7 @@ streams due at that time. The link shell (:mod:`fc_firmware.mavlink.link`) moves
 
 This module only routes: addressing (MAVLink's rules: a message with a target is ours when its
 target system is 0 or ours and its target component 0 or ours), then the services: the
-commander (modes, failsafes; :mod:`fc_firmware.commander`), the parameter protocol
+commander (modes, failsafes; :mod:`fc_firmware.commander.commander`), the parameter protocol
 (:mod:`.param_service`), the command table (:mod:`.commands`), the stream schedule
 (:mod:`.streams`), the message builders (:mod:`.messages`) and the rate-limited STATUSTEXT queue
 (:mod:`.reporter`). docs/mavlink.md lists every message.
@@ -18,9 +18,9 @@ from typing import Any, Callable, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fc_firmware.autopilot import Autopilot
-from fc_firmware.estimate_monitor import ConvergenceMonitor
-from fc_firmware import position_setpoints
+from fc_firmware.vehicle.autopilot import Autopilot
+from fc_firmware.control.inertia_convergence import ConvergenceMonitor
+from fc_firmware.setpoints import position_targets as position_setpoints
 from fc_firmware.mavlink import messages, mission_service, nav_messages, time_services
 from fc_firmware.mavlink import commands
 from fc_firmware.mavlink.mission_service import MissionService
@@ -28,7 +28,7 @@ from fc_firmware.mavlink.nav_messages import NavView
 from fc_firmware.mavlink.param_service import ParamAnswer, ParamService
 from fc_firmware.mavlink.reporter import StatusReporter
 from fc_firmware.mavlink.streams import DEFAULT_INTERVALS_US, StreamSchedule
-from fc_firmware.setpoints import (SetpointRejected, SetpointStream, TiltSetpoint, from_attitude_target,
+from fc_firmware.setpoints.attitude_targets import (SetpointRejected, SetpointStream, TiltSetpoint, from_attitude_target,
                                    from_manual_control)
 from simlink.framing import statustext
 

@@ -10,7 +10,7 @@ the links stay served.
 """
 from __future__ import annotations
 
-from fc_firmware.params import Param, ParamGroup
+from fc_firmware.parameters.params import Param, ParamGroup
 
 PARAMS = ParamGroup("GCS", [
     Param("GCS_RX_BUDGET_US", 5000, 100, 100000, "us", "wall time the GCS links may take per loop iteration "

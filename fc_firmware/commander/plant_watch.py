@@ -1,0 +1,116 @@
+"""Plant samples silent: a stall to ride out or a loss, and what to do about it (pure).
+
+The shell asks only after it has drained the plant's socket (a sample waiting in the buffer is
+not silence) and passes its own monotonic clock [s]; nothing here reads a clock.
+
+In real time a host stalls now and then (a process descheduled, a page fault, a busy machine:
+tens of ms, sometimes more); a short gap is ridden out: reported, the last command stays at the
+rotors (the plant holds it), no mode change. A gap of COM_PLANT_LOSS_T counts as a loss of the
+sensors: in the air the failsafe COM_PLANT_ACT (HOLD or LAND) is taken and flown as soon as
+samples return, never a disarm (PX4's commander: a sensor or estimator loss in the air falls back
+to a mode that can still fly, down to descending; only flight termination, when enabled, stops
+the rotors). On the ground an armed vehicle is disarmed (it is landed: PX4 may disarm there).
+In lockstep the simulation's time stands still while the plant is silent: only reported.
+"""
+from __future__ import annotations
+
+from enum import Enum
+from typing import NamedTuple
+
+from fc_firmware.parameters.params import Param, ParamGroup
+
+PARAMS = ParamGroup("COM", [
+    Param("COM_PLANT_LOSS_T", 1.0, 0.05, 30.0, "s", "real time: plant samples silent this long (after draining the "
+          "link) count as lost: failsafe COM_PLANT_ACT in the air, disarm on the ground; shorter gaps are ridden out"),
+    Param("COM_PLANT_ACT", 2, 0, 2, "", "plant samples lost in the air: 0 warn only, 1 HOLD, 2 LAND (never a "
+          "disarm in the air)", integer=True),
+])
+
+REPORT_EVERY = 10        # after the first report, every 10th report interval of one gap
+
+
+class Gap(Enum):
+    NONE = "none"            # a sample within the report time
+    STALL = "stall"          # silent longer than the report time: ride it out
+    LOST = "lost"            # silent for COM_PLANT_LOSS_T
+
+
+class WatchStep(NamedTuple):
+    gap: Gap
+    silent_s: float
+    report: bool = False     # report the gap now (first report interval, then every REPORT_EVERY-th)
+    lost_now: bool = False   # the gap became a loss at this check: the action is due (once per gap)
+
+
+class LossAction(Enum):
+    NONE = "none"
+    WARN = "warn"
+    HOLD = "hold"
+    LAND = "land"
+    DISARM = "disarm"        # only on the ground
+
+
+class PlantWatch:
+    """The time since the last plant sample and what it amounts to."""
+
+    def __init__(self, report_s: float) -> None:
+        self.report_s = report_s
+        self.last_heard_s: float | None = None
+        self.reports = 0                 # report intervals of the current gap passed
+        self.lost = False                # the current gap became a loss
+        self.stalls = 0                  # gaps longer than the report time, ridden out or not
+        self.losses = 0
+        self.longest_gap_s = 0.0
+
+    def heard(self, now_s: float) -> float | None:
+        """A sample came at ``now_s``: the gap it ends [s] when that gap was reported, else None."""
+        last, self.last_heard_s = self.last_heard_s, now_s
+        if last is None:
+            return None
+        gap = now_s - last
+        self.longest_gap_s = max(self.longest_gap_s, gap)
+        ended = gap if self.reports else None
+        self.reports, self.lost = 0, False
+        return ended
+
+    def check(self, now_s: float, loss_s: float) -> WatchStep:
+        """No sample read at ``now_s`` (the link drained): how long, and what it amounts to."""
+        if self.last_heard_s is None:          # no sample yet this session: the time starts now
+            self.last_heard_s = now_s
+        silent = now_s - self.last_heard_s
+        if silent < self.report_s:
+            return WatchStep(Gap.NONE, silent)
+        intervals = int(silent / self.report_s)
+        report = intervals > self.reports and (self.reports == 0 or intervals // REPORT_EVERY > self.reports // REPORT_EVERY)
+        if self.reports == 0:
+            self.stalls += 1
+        self.reports = max(self.reports, intervals)
+        lost_now = silent >= loss_s and not self.lost
+        if lost_now:
+            self.lost = True
+            self.losses += 1
+        return WatchStep(Gap.LOST if self.lost else Gap.STALL, silent, report or lost_now, lost_now)
+
+    def reset(self) -> None:
+        """A new plant session."""
+        self.last_heard_s = None
+        self.reports, self.lost = 0, False
+
+
+def loss_action(armed: bool, landed: bool, act: int) -> LossAction:
+    """What a loss of the plant's samples calls for (COM_PLANT_ACT ``act``)."""
+    if not armed:
+        return LossAction.NONE
+    if landed:
+        return LossAction.DISARM
+    return {0: LossAction.WARN, 1: LossAction.HOLD}.get(act, LossAction.LAND)
+
+
+def newest_ticks(kinds: list[str], tick: str) -> list[bool]:
+    """Which messages of one read to hand on (in order): every tick but the last is dropped.
+
+    After a stall the samples queued meanwhile arrive together; the loop answers the newest (the
+    plant applies the newest command anyway), the older ones are counted as stale. The other
+    messages (GPS fixes, texts, the truth before a sensor tick) are all handed on, in order."""
+    last = max((i for i, k in enumerate(kinds) if k == tick), default=-1)
+    return [k != tick or i == last for i, k in enumerate(kinds)]

@@ -1,0 +1,447 @@
+"""The autopilot: PX4's roles around the paper's attitude loop, one step per iteration (pure).
+
+    commander ── mode, failsafes, arming ──┐
+    navigator (auto modes) ─┐               │
+    sticks / offboard ──────┴─> trajectory ─┴─> position control ─> tilt refs + thrust ─┐
+                                     (attitude modes: tilt refs + climb rate) ──────────┴─> FlightController
+    land detector <── thrust, speeds                      battery <── rotor speeds ─────┘
+
+Whatever the mode, :class:`~fc_firmware.vehicle.inner_loop.FlightController` (fixed, MIAC or
+MRAC tilt control, the mixer) is the inner loop, and its inertia estimates stay live. STABILIZED
+and attitude OFFBOARD setpoints keep the paper's height loop, so the paper's figure scenarios fly
+exactly as before; position modes command the thrust from the vertical velocity loop instead.
+No I/O, no clocks: time is the sample's.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Callable, NamedTuple
+
+from fc_firmware.commander.battery import BatterySim, BatteryState
+from fc_firmware.commander.commander import (FAILSAFES, INFO, MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_OFFBOARD,
+                                   MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF, Commander, Situation,
+                                   Verdict)
+from fc_firmware.commander.transitions import Request, Source
+from fc_firmware.commander import transitions
+from fc_firmware.control.position import AttitudeSetpoint, Limits, PositionController, Setpoint, State
+from fc_firmware.vehicle.inner_loop import FlightController, Sample, StepOutput
+from fc_firmware.navigator.geofence import GeofenceMonitor
+from fc_firmware.land_detector.land_detector import LandDetector, LandInput
+from fc_firmware.setpoints.manual_tasks import altitude_task, position_task
+from fc_firmware.navigator.mission import items as mission_items
+from fc_firmware.navigator.mission.executor import Context as MissionContext, MissionExecutor, item_position
+from fc_firmware.navigator.mission.plan import ScenarioPlan
+from fc_firmware.navigator.mission.storage import MissionStore
+from fc_firmware.navigator.navigator import Navigator, NavOutput, Task
+from fc_firmware.parameters.params import ParamTable
+from fc_firmware.logger.records import NavRecord
+from fc_firmware.setpoints.attitude_targets import TiltSetpoint
+from fc_firmware.vehicle.state_input import StateInput
+from simlink.geo import GeoPoint, to_global, to_local
+from simlink.rotation import quat_to_euler
+
+GRAVITY_M_S2 = 9.81
+NAN = math.nan
+LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 1, 2, 3, 4     # MAV_LANDED_STATE
+STICK_TAKEOFF_M_S = 0.3       # a climb command above this takes off from the ground in a stick mode
+BATTERY_EVERY = 10            # iterations per battery update
+CLIMB_THRUST = 1.05           # thrust / hover thrust above which the land detector sees a climb
+TOUCHDOWN_THRUST = 0.2        # thrust / hover thrust once a descent has ground contact (below LNDMC_LOW_T_THR)
+DESCENT_M_S = 0.1             # a velocity setpoint descending faster than this commands a descent (as _climbs)
+
+
+class Home(NamedTuple):
+    north_m: float
+    east_m: float
+    down_m: float
+    yaw_rad: float
+
+
+class Autopilot:
+    def __init__(self, params: ParamTable) -> None:
+        self.params = params
+        self.fc = FlightController(params)
+        self.commander = Commander(params)
+        self.navigator = Navigator(params)
+        self.position = PositionController(params)
+        self.land = LandDetector(params)
+        self.battery = BatterySim(params)
+        self.missions = MissionStore()                     # mission, fence and rally plans (the GCS uploads them)
+        self.mission = MissionExecutor(params, self.navigator, self.missions)
+        self.fence = GeofenceMonitor(params, self.missions)
+        self.battery_state: BatteryState = self.battery.state
+        self.state_input = StateInput(params)    # the state flown on: the plant's truth or the onboard estimate
+        self.home: Home | None = None
+        self.origin: GeoPoint | None = None      # the local NED origin (set by the shell from the first sample)
+        self.plant_ok = False
+        self.state = State((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
+        self.last: StepOutput | None = None
+        self._started = False
+        self._epoch_seen = -1                    # the commander's transitions started here (Commander.epoch)
+        self._hold: tuple[float, float, float] = (NAN, NAN, NAN)    # stick modes: position held at centre
+        self._pos_out: AttitudeSetpoint | None = None
+        self._traj: Setpoint | None = None
+        self._scripted: Setpoint | None = None   # an onboard offboard setpoint (scenario schedule)
+        self._shaft_j = 0.0                      # rotor shaft energy since the last battery update [J]
+        self._drain_steps = 0
+        self._nav: NavOutput | None = None
+        self._plan: ScenarioPlan | None = None   # a scenario's mission, stored at the first sample
+        self._plans_seen = -1                    # MissionStore.changes when the plans were last taken
+
+    # -- requests (ground station, schedule) ---------------------------------------------------
+    def situation(self) -> Situation:
+        h = self.state_input.health      # None: the truth (always valid)
+        return Situation(self.fc.armed, self.land.landed, self.plant_ok, self.battery_state.warning,
+                         h is None or h.attitude, h is None or h.xy, h is None or h.z, self.mission.valid,
+                         self.inside_fence(self.state.position_m))
+
+    def inside_fence(self, position_m: tuple[float, float, float]) -> bool:
+        """Is ``position_m`` (NED) inside the geofence as enforced (every zone and distance limit,
+        GF_ACTION not 0)? Arming there, or a goto to it, is allowed."""
+        fence = self.fence
+        if not fence.active:
+            return True
+        home = self.home or Home(0.0, 0.0, 0.0, 0.0)
+        return fence.arming_check(position_m, (home.north_m, home.east_m, home.down_m)).accepted
+
+    def arm(self) -> Verdict:
+        verdict = self.commander.may_arm(self.situation())
+        if verdict.accepted and not self.fc.armed:
+            self.fc.arm()
+            self.position.reset()
+            self._set_home()
+        return verdict
+
+    def disarm(self, force: bool = False) -> Verdict:
+        verdict = self.commander.may_disarm(self.situation(), force)
+        if verdict.accepted:
+            self.fc.disarm()
+        return verdict
+
+    def set_mode(self, mode: int, now_us: int) -> Verdict:
+        return self.commander.request_mode(mode, now_us, self.situation())
+
+    def takeoff(self, now_us: int, altitude_m: float | None = None) -> Verdict:
+        verdict = self.set_mode(MODE_TAKEOFF, now_us)
+        if verdict.accepted:
+            self._epoch_seen = self.commander.epoch
+            self._hold = self.state.position_m
+            self.mission.activate(False)
+            self.navigator.takeoff(self.state, self._home_down(), altitude_m)
+        return verdict
+
+    def goto(self, now_us: int, target_m: tuple[float, float, float], yaw_rad: float = NAN) -> Verdict:
+        """Fly to ``target_m`` (NED) and hold there (MAV_CMD_DO_REPOSITION); only in the air."""
+        verdict = self.commander.request_mode(MODE_HOLD, now_us, self.situation(), goto=True,
+                                              target_inside_fence=self.inside_fence(target_m))
+        if verdict.accepted:
+            self._epoch_seen = self.commander.epoch
+            self._hold = self.state.position_m
+            self.mission.activate(False)
+            self.navigator.loiter(self.state, target_m, yaw_rad)
+        return verdict
+
+    def load_plan(self, plan: ScenarioPlan) -> None:
+        """A scenario's mission, fence and rally points: stored at the first sample, when the origin
+        is known (items in local metres are placed about it)."""
+        self._plan = plan
+
+    def start_mission(self, now_us: int, first: int | None = None) -> Verdict:
+        """MAV_CMD_MISSION_START: fly AUTO.MISSION from item ``first`` (None: the current one),
+        arming first on the ground (PX4)."""
+        m = self.mission
+        if not m.valid:
+            return Verdict(False, f"mission start: {m.unflyable}")
+        m.sync(self.fc.armed)                     # a mission stored since the last iteration
+        if first is not None and not m.set_current(first):
+            return Verdict(False, f"mission start: no item {first} (the mission has {len(m.items)})")
+        if not self.fc.armed:
+            # the mode first, as PX4: a mission the gate refuses does not leave the vehicle armed
+            c = self.commander
+            mode = transitions.decide(Request(MODE_MISSION, Source.OPERATOR),
+                                      c.gate_state(self.situation(), now_us)._replace(armed=True))
+            if not mode.accepted:
+                return Verdict(False, mode.reason)
+            verdict = self.arm()
+            if not verdict.accepted:
+                return verdict
+        return self.set_mode(MODE_MISSION, now_us)
+
+    def fly_scripted(self, now_us: int, sp: Setpoint) -> Verdict:
+        """From now on feed ``sp`` as the offboard setpoint every iteration and fly OFFBOARD."""
+        self._scripted = sp
+        self.commander.offboard.accept(sp, now_us, "schedule")
+        return self.set_mode(MODE_OFFBOARD, now_us)
+
+    # -- one iteration -------------------------------------------------------------------------
+    def step(self, s: Sample) -> StepOutput:
+        p = self.params.values
+        dt = p["VEH_PERIOD_US"] * 1e-6
+        if not self._started:
+            self._started = True
+            self._set_home(s)             # home: the first position (PX4), set again at arming
+            if self._plan is not None and self.origin is not None:
+                for mission_type, items in self._plan.place(self.origin).items():
+                    if items:
+                        self.missions.replace(mission_type, items)
+            if p["VEH_ARM_START"]:        # the scenario starts armed in the air (the paper's figures)
+                self.fc.arm()
+                self.land.reset(landed=False)
+        phi, theta, psi = quat_to_euler(*s.q)
+        self.state = State((s.north_east_m[0], s.north_east_m[1], s.z_m), s.velocity_ned_m_s, psi)
+        if not self.fc.armed:
+            self._set_home()              # disarmed, home follows the settling estimate until arming (PX4)
+        c = self.commander
+        if self._scripted is not None and c.nav_mode == MODE_OFFBOARD:
+            c.offboard.accept(self._scripted, s.time_us, "schedule")
+        c.update(s.time_us, self.situation())
+        self._plans_and_fence()
+        if c.take_disarm():
+            self.fc.disarm()
+        if c.epoch != self._epoch_seen:
+            self._enter(c.nav_mode)
+        setpoint, idle = self._setpoint(s, dt)
+        if self.land.ground_contact and self._pos_out is not None and not idle:
+            # touched down (ground contact needs low thrust and a commanded descent: never in the air):
+            # thrust to the land detector's "maybe landed" level, as PX4's position controller at
+            # ground contact, so maybe landed and landed follow within two stages
+            setpoint = replace(setpoint, thrust_n=TOUCHDOWN_THRUST * p["VEH_MASS"] * GRAVITY_M_S2)
+        if setpoint.thrust_n is not None and not idle:
+            self._track_height(s.z_m)
+        # the inertia estimate holds through a landing's descent: the ground holds the vehicle from the
+        # touchdown until ground contact is confirmed, and those samples are no free response
+        landing = self._nav is not None and self._nav.descending
+        out = self.fc.step(s, setpoint, idle=idle, estimate=not (self.land.ground_contact or landing))
+        self._update_land_detector(s.time_us, out)
+        self._drain(out, dt)
+        self.last = out._replace(nav=self._record())
+        return self.last
+
+    def _enter(self, mode: int) -> None:
+        """Start what ``mode`` needs (the navigator's task, the stick modes' hold point): every
+        transition starts its mode afresh, so a failsafe's HOLD ends a goto and a scripted stream."""
+        self._epoch_seen = self.commander.epoch
+        if self.commander.last_source is Source.FAILSAFE:
+            self._scripted = None
+        s, nav = self.state, self.navigator
+        self._hold = s.position_m
+        self.mission.activate(mode == MODE_MISSION)
+        if mode == MODE_TAKEOFF:
+            nav.takeoff(s, self._home_down())
+        elif mode == MODE_HOLD:
+            nav.loiter(s)
+        elif mode == MODE_LAND:
+            nav.land(s)
+        elif mode == MODE_RTL:
+            nav.rtl(s, self._rtl_destination())
+        elif mode == MODE_MISSION:
+            pass                          # the executor starts the current item at the next update
+        else:
+            nav.stop()
+
+    def _setpoint(self, s: Sample, dt: float) -> tuple[TiltSetpoint, bool]:
+        """The inner loop's setpoint for this iteration, and whether the rotors only idle."""
+        c, mode = self.commander, self.commander.nav_mode
+        landed = self.fc.armed and self.land.landed
+        self._pos_out, self._nav = None, None
+        sticks = c.sticks.setpoint if isinstance(c.sticks.setpoint, TiltSetpoint) else TiltSetpoint()
+        if mode == MODE_STABILIZED:
+            return sticks, landed and not self._lifts(sticks)
+        if mode == MODE_OFFBOARD:
+            sp = c.offboard.setpoint
+            if isinstance(sp, TiltSetpoint):
+                return sp, landed and not self._lifts(sp)
+            return self._fly(sp, None, dt), landed and not _climbs(sp, self.state)
+        if mode in (MODE_ALTCTL, MODE_POSCTL):
+            if landed and not sticks.climb_m_s > STICK_TAKEOFF_M_S:
+                self._hold = self.state.position_m
+                return TiltSetpoint(), True
+            task = altitude_task if mode == MODE_ALTCTL else position_task
+            traj, self._hold, tilt = task(self.params, self.state, sticks, self._hold)
+            return self._fly(traj, None, dt, tilt), False
+        if mode == MODE_MISSION:
+            nav = self._fly_mission(s.time_us)
+        else:
+            nav = self.navigator.update(self.state, self.land.landed, self._home_down())
+        self._nav = nav
+        if nav.task is Task.TAKEOFF and nav.done:
+            c.takeoff_done(self.situation())
+            self._epoch_seen = c.epoch
+            self.navigator.hold_target(self.state)
+        if landed and (nav.task in (Task.LAND, Task.RTL_LAND, Task.IDLE) or mode == MODE_HOLD):
+            return TiltSetpoint(), True
+        return self._fly(nav.setpoint, nav.limits, dt), False
+
+    def _fly_mission(self, now_us: int) -> NavOutput:
+        """AUTO.MISSION: the executor's navigator output; its texts reported, its hand-over applied."""
+        m = self.mission
+        nav = m.update(MissionContext(self.state, self.land.landed, self.fc.armed, now_us, self._home_down(),
+                                      self._locate))
+        for text in m.take_texts():
+            self.commander.notify(INFO, text)
+        handover = m.take_mode_request()
+        if handover is not None:
+            self.commander.navigator_mode({"rtl": MODE_RTL, "hold": MODE_HOLD}.get(handover, MODE_LAND),
+                                          self.situation())
+        return nav
+
+    def _locate(self, item: mission_items.MissionItem) -> tuple[float, float, float]:
+        origin = self.origin
+        assert origin is not None, "a mission flies only after the first sample (the origin)"
+        return item_position(item, lambda lat, lon, alt: to_local(origin, GeoPoint(lat, lon, alt)),
+                             origin.alt_m - self._home_down(), self.state.position_m)
+
+    def _to_ne(self) -> Callable[[float, float], tuple[float, float]] | None:
+        origin = self.origin
+        if origin is None:
+            return None
+        return lambda lat, lon: to_local(origin, GeoPoint(lat, lon, origin.alt_m))[:2]
+
+    def _plans_and_fence(self) -> None:
+        """Newly stored plans taken; the geofence checked on this sample (a breach's action starts
+        in this iteration). Cheap when nothing is stored and no GF_MAX_* is set."""
+        m, fence = self.mission, self.fence
+        if self.missions.changes != self._plans_seen or (m.finished and not self.fc.armed) or m.has_texts:
+            self._plans_seen = self.missions.changes
+            m.sync(self.fc.armed)
+            for text in m.take_texts():
+                self.commander.notify(INFO, text)
+            if fence.stale():
+                fence.load(self._to_ne())
+                if fence.stale():              # no origin yet: look again next time
+                    self._plans_seen = -1
+        p = self.params.values
+        if not (fence.zones or p["GF_MAX_HOR_DIST"] > 0.0 or p["GF_MAX_VER_DIST"] > 0.0):
+            return
+        home = self.home or Home(0.0, 0.0, 0.0, 0.0)
+        breach = fence.update(self.state.position_m, (home.north_m, home.east_m, home.down_m),
+                              self.fc.armed and not self.land.landed)
+        if breach is not None:
+            self.commander.failsafe_action("geofence", breach.mode, breach.text, self.situation(),
+                                           terminate=breach.action == 4)
+
+    def _rtl_destination(self) -> tuple[float, float, float]:
+        """Home, or the nearest rally point when one is nearer (PX4's RTL_TYPE 0): north, east and
+        home's down (the landing is on the ground there)."""
+        home = self.home or Home(0.0, 0.0, 0.0, 0.0)
+        best = (home.north_m, home.east_m, home.down_m)
+        rally, to_ne = self.missions.items(mission_items.RALLY), self._to_ne()
+        if not rally or to_ne is None:
+            return best
+        here = self.state.position_m
+        for point in rally:
+            north, east = to_ne(point.lat_deg, point.lon_deg)
+            if math.hypot(north - here[0], east - here[1]) < math.hypot(best[0] - here[0], best[1] - here[1]):
+                best = (north, east, home.down_m)
+        return best
+
+    def _lifts(self, sp: TiltSetpoint) -> bool:
+        """Does this attitude-level setpoint ask to leave the ground (a climb, or thrust above hover)?"""
+        if sp.thrust_n is not None:
+            return sp.thrust_n > CLIMB_THRUST * self.params["VEH_MASS"] * GRAVITY_M_S2
+        return sp.climb_m_s > STICK_TAKEOFF_M_S
+
+    def _fly(self, sp: Setpoint, limits: Limits | None, dt: float,
+             tilt: tuple[float, float] | None = None) -> TiltSetpoint:
+        if self.land.landed:               # leaving the ground: start the integrators from zero
+            self.position.reset()
+        h = self.state_input.health
+        if h is not None and not h.xy:     # no horizontal estimate: horizontal position and speed uncontrolled
+            sp = sp._replace(position_m=(NAN, NAN, sp.position_m[2]), velocity_m_s=(NAN, NAN, sp.velocity_m_s[2]))
+        out = self.position.update(self.state, sp, dt, limits, tilt)
+        self._pos_out = out
+        self._traj = sp
+        return TiltSetpoint(out.roll_rad, out.pitch_rad, out.yaw_rate_rad_s, 0.0, out.thrust_n)
+
+    def _track_height(self, z_m: float) -> None:
+        """While the position loops command the thrust, keep the paper's height loop (STABILIZED,
+        attitude OFFBOARD) at the height flown, so switching to it holds that height instead of
+        flying back to HGT_SP_M (a mode switch in the air)."""
+        fc = self.fc
+        fc.height_offset_m = -z_m - self.params["HGT_SP_M"]
+        fc.height.start_at(z_m)
+
+    def _update_land_detector(self, now_us: int, out: StepOutput) -> None:
+        """A climb is commanded while a task climbs (take-off, RTL's climb) or the thrust exceeds
+        CLIMB_THRUST x hover (a take-off from the ground in any mode: idling gives u1 = 0). A descent
+        is commanded while a task lands or the position controller's velocity setpoint descends
+        faster than DESCENT_M_S (PX4: the trajectory's vertical velocity)."""
+        hover_n = self.params["VEH_MASS"] * GRAVITY_M_S2
+        v, nav, u1, pos = self.state.velocity_m_s, self._nav, out.control.u1_n, self._pos_out
+        climbing = bool(nav and nav.climbing) or u1 > CLIMB_THRUST * hover_n
+        descending = bool(nav and nav.descending) or (pos is not None and pos.velocity_sp_m_s[2] > DESCENT_M_S)
+        self.land.update(now_us, LandInput(self.fc.armed, v[2], math.hypot(v[0], v[1]),
+                                           u1 / hover_n if self.fc.armed else 0.0,
+                                           descending, climbing, climb_rate_control=pos is not None))
+
+    def _drain(self, out: StepOutput, dt: float) -> None:
+        """The rotors' shaft power d w^3 summed every iteration; the battery drawn every
+        BATTERY_EVERY iterations with the mean (a battery changes slowly; this keeps the loop cheap)."""
+        c = out.control
+        w1, w2, w3, w4 = c.omega1_rad_s, c.omega2_rad_s, c.omega3_rad_s, c.omega4_rad_s
+        self._shaft_j += (w1 * w1 * w1 + w2 * w2 * w2 + w3 * w3 * w3 + w4 * w4 * w4) * self.params["MOT_D"] * dt
+        self._drain_steps += 1
+        if self._drain_steps >= BATTERY_EVERY:
+            span = self._drain_steps * dt
+            self.battery_state = self.battery.draw(span, self._shaft_j / span / self.params["SIM_BAT_EFF"])
+            self._shaft_j, self._drain_steps = 0.0, 0
+
+    # -- bookkeeping ---------------------------------------------------------------------------
+    def _set_home(self, s: Sample | None = None) -> None:
+        pos = self.state.position_m if s is None else (s.north_east_m[0], s.north_east_m[1], s.z_m)
+        yaw = self.state.yaw_rad if s is None else quat_to_euler(*s.q)[2]
+        self.home = Home(pos[0], pos[1], pos[2], yaw)
+
+    def _home_down(self) -> float:
+        return self.home.down_m if self.home else self.state.position_m[2]
+
+    def home_amsl_m(self) -> float | None:
+        """Home's altitude above mean sea level (the origin's before arming), or None."""
+        if self.origin is None:
+            return None
+        return self.origin.alt_m - (self.home.down_m if self.home else 0.0)
+
+    def home_global(self) -> GeoPoint | None:
+        if self.origin is None or self.home is None:
+            return None
+        return to_global(self.origin, self.home.north_m, self.home.east_m, self.home.down_m)
+
+    def global_to_local(self, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> tuple[float, float, float] | None:
+        """NED of a geographic point; a NaN coordinate keeps the vehicle's current one. None without an origin."""
+        if self.origin is None:
+            return None
+        here = self.state.position_m
+        north, east, down = to_local(self.origin, GeoPoint(lat_deg if math.isfinite(lat_deg) else self.origin.lat_deg,
+                                                          lon_deg if math.isfinite(lon_deg) else self.origin.lon_deg,
+                                                          alt_amsl_m if math.isfinite(alt_amsl_m) else 0.0))
+        return (north if math.isfinite(lat_deg) else here[0], east if math.isfinite(lon_deg) else here[1],
+                down if math.isfinite(alt_amsl_m) else here[2])
+
+    def landed_state(self) -> int:
+        if not self.fc.armed or self.land.landed:
+            return LANDED_ON_GROUND
+        nav = self._nav
+        if nav is not None and nav.task is Task.TAKEOFF:
+            return LANDED_TAKEOFF
+        if nav is not None and nav.descending:
+            return LANDED_LANDING
+        return LANDED_IN_AIR
+
+    def _record(self) -> NavRecord:
+        s, b, home = self.state, self.battery_state, self.home
+        traj = self._traj if self._pos_out is not None else None
+        pos_ref = traj.position_m if traj is not None else (NAN, NAN, NAN)
+        vel_ref = self._pos_out.velocity_sp_m_s if self._pos_out is not None else (NAN, NAN, NAN)
+        yaw_ref = traj.yaw_rad if traj is not None else NAN
+        h = (home.north_m, home.east_m, home.down_m) if home else (NAN, NAN, NAN)
+        return NavRecord(s.position_m[0], s.position_m[1], *s.velocity_m_s, *pos_ref, *vel_ref, yaw_ref,
+                         float(self.commander.nav_mode), float(self.landed_state()),
+                         float(FAILSAFES[self.commander.failsafe]), b.voltage_v, b.current_a, b.used_mah,
+                         b.remaining, *h)
+
+
+def _climbs(sp: Setpoint, s: State) -> bool:
+    """Does this trajectory setpoint ask to leave the ground (upwards position or velocity)?"""
+    z, vz = sp.position_m[2], sp.velocity_m_s[2]
+    return (math.isfinite(z) and z < s.position_m[2] - 0.1) or (math.isfinite(vz) and vz < -0.1)
