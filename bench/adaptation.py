@@ -2,7 +2,7 @@
 
     python bench/adaptation.py [--duration 30] [--iterations 20000] [--repeats 15]
 
-In-process: FlightController.step on a recorded-like hover with a square-wave reference
+In-process: InnerLoop.step on a recorded-like hover with a square-wave reference
 (perf_counter_ns per call). Through the processes: the Fig. 7 scenario flown in lockstep
 with ATT_MODE = 0, 1, 2 in the same run; the ratio against fixed is the figure of merit
 (the goal: adaptation may cost at most 10 % of the real-time factor).
@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from fc_firmware.vehicle.inner_loop import FlightController, Sample
+from fc_firmware.vehicle.inner_loop import InnerLoop, Sample
 from fc_firmware.parameters.param_table import make_param_table
 from sitl_plant.scenario import Scenario
 from sitl_plant.vehicle import Vehicle
@@ -30,7 +30,7 @@ MODES = {0: "fixed", 1: "MIAC", 2: "MRAC"}
 def step_cost_us(mode: int, n: int) -> tuple[float, float]:
     p = make_param_table()
     p.update({"VEH_ARM_START": 1, "ATT_MODE": mode, "REF_MODE": 2})
-    fc = FlightController(p)
+    fc = InnerLoop(p)
     v = Vehicle(Scenario())
     samples = []
     for _ in range(n):     # closed loop once to get realistic samples
@@ -38,7 +38,7 @@ def step_cost_us(mode: int, n: int) -> tuple[float, float]:
         s = Sample(v.time_us, tuple(x[3:7]), tuple(x[7:10]), x[12])
         samples.append(s)
         v.step([c * 600 for c in fc.step(s).controls])
-    fc = FlightController(p)
+    fc = InnerLoop(p)
     times = []
     for s in samples:
         t0 = time.perf_counter_ns()

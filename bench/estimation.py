@@ -10,7 +10,7 @@ delay, PX4 Gazebo noise densities: ``tests/estimation_sim.py``):
   * the whole estimator per HIL_SENSOR (``Estimator.on_sensor`` plus the HIL_GPS at 10 Hz, and
     ``output()``), and its parts: the HIL_SENSOR validator, ``AttitudeEstimator.update``, the
     position estimator (``predict`` + ``fuse_baro`` + ``fuse_gps``);
-  * the baselines: ``FlightController.step`` (the paper's inner loop) and ``Autopilot.step``
+  * the baselines: ``InnerLoop.step`` (the paper's inner loop) and ``Autopilot.step``
     (the whole per-iteration firmware step), on the same samples;
 
 perf_counter_ns around each call: per call the median (robust to the other processes of a shared
@@ -54,7 +54,7 @@ from fc_firmware.estimation.attitude import AttitudeEstimator  # noqa: E402
 from fc_firmware.estimation.estimator import Estimator  # noqa: E402
 from fc_firmware.estimation.inputs import GpsInput, SensorInput, SensorValidator  # noqa: E402
 from fc_firmware.estimation.position import PositionEstimator  # noqa: E402
-from fc_firmware.vehicle.inner_loop import FlightController, Sample  # noqa: E402
+from fc_firmware.vehicle.inner_loop import InnerLoop, Sample  # noqa: E402
 from fc_firmware.parameters.param_table import make_param_table  # noqa: E402
 from simlink.process import quiet_gc  # noqa: E402
 
@@ -122,7 +122,7 @@ def baseline_costs(samples: list[Sample]) -> dict[str, list[int]]:
     p.update({"VEH_ARM_START": 1, **FIG7})
     out: dict[str, list[int]] = {}
     clock = time.perf_counter_ns
-    for name, unit in (("FlightController.step", FlightController(p)), ("Autopilot.step", Autopilot(p))):
+    for name, unit in (("InnerLoop.step", InnerLoop(p)), ("Autopilot.step", Autopilot(p))):
         times = []
         for s in samples:
             t0 = clock()
@@ -206,9 +206,9 @@ def main() -> None:
     runs: dict[str, list[float]] = {}
     p50: dict[str, list[float]] = {}
     p99: dict[str, list[float]] = {}
-    ratios: dict[str, list[float]] = {"FlightController.step": [], "Autopilot.step": []}
+    ratios: dict[str, list[float]] = {"InnerLoop.step": [], "Autopilot.step": []}
     for k in range(a.repeats):
-        print(f"[{k + 1}/{a.repeats}] {len(samples)} iterations: estimator, its parts, FlightController.step, "
+        print(f"[{k + 1}/{a.repeats}] {len(samples)} iterations: estimator, its parts, InnerLoop.step, "
               "Autopilot.step ...", flush=True)
         costs = {**estimator_costs(events, params), **baseline_costs(samples)}
         for name, times in costs.items():
@@ -220,7 +220,7 @@ def main() -> None:
     print()
     labels = {"estimator": "estimator per HIL_SENSOR (all)", "validator": "  HIL_SENSOR validator",
               "attitude": "  AttitudeEstimator.update", "position": "  position (predict, baro, GPS)",
-              "FlightController.step": "FlightController.step", "Autopilot.step": "Autopilot.step"}
+              "InnerLoop.step": "InnerLoop.step", "Autopilot.step": "Autopilot.step"}
     for name, label in labels.items():
         v = runs[name]
         print(f"{label:34s} {statistics.median(p50[name]):7.1f} us median, {statistics.median(v):.1f} us mean "

@@ -43,7 +43,8 @@ from fc_firmware.commander.commander import MODE_NAMES_PX4, mode_of_custom  # no
 from fc_firmware.parameters.param_table import make_param_table  # noqa: E402
 from fc_firmware.mavlink.param_service import decode_param  # noqa: E402
 from simlink.rotation import euler_to_quat  # noqa: E402
-from fc_firmware.setpoints.attitude_targets import SetpointRejected, from_attitude_target, TiltSetpoint  # noqa: E402
+from fc_firmware.setpoints.attitude_targets import from_attitude_target
+from fc_firmware.setpoints.types import SetpointRejected, TiltSetpoint  # noqa: E402
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 LAW_NAMES = {0: "fixed", 1: "MIAC", 2: "MRAC"}

@@ -242,12 +242,12 @@ def firmware_loops(params: Mapping[str, float], plant: Plant, gains: tuple[float
     """The loops of the firmware built from ``params`` (its table), around ``plant``, for the tilt
     ``axis`` (roll: horizontal east; pitch: north, the same loop with pitch's gains). ``gains``
     (k_angle, k_rate, k_i): other tilt gains than the firmware's (another pole)."""
-    from fc_firmware.vehicle.inner_loop import GRAVITY_M_S2, FlightController
+    from fc_firmware.vehicle.inner_loop import GRAVITY_M_S2, InnerLoop
     from fc_firmware.parameters.param_table import make_param_table
 
     table = make_param_table()
     table.update(dict(params))
-    fc = FlightController(table)            # the firmware's own controllers, gains and filters
+    fc = InnerLoop(table)            # the firmware's own controllers, gains and filters
     T = fc.roll.cfg.period_s
     p = params
     tilt = tilt_controller(*(tuple(fc.axes[axis].isc.gains) if gains is None else gains))

@@ -19,7 +19,7 @@ import numpy as np
 from fc_firmware.vehicle.autopilot import Autopilot
 from fc_firmware.estimation.estimator import Estimator
 from fc_firmware.estimation.inputs import GpsInput, SensorInput
-from fc_firmware.vehicle.inner_loop import FlightController, Sample
+from fc_firmware.vehicle.inner_loop import InnerLoop, Sample
 from fc_firmware.parameters.param_table import make_param_table
 from simlink.geo import PX4_SITL_HOME, to_global
 from simlink.rotation import quat_to_euler, rotation_matrix
@@ -69,11 +69,11 @@ def _hover_start(v: Vehicle) -> None:
 
 
 def fly_attitude(duration_s: float, params: dict) -> Truth:
-    """The paper's inner loop (FlightController) on the true state with ``params`` (e.g. the Fig. 7
+    """The paper's inner loop (InnerLoop) on the true state with ``params`` (e.g. the Fig. 7
     square waves), from hover at the origin."""
     p = make_param_table()
     p.update({"VEH_ARM_START": 1, **params})
-    fc = FlightController(p)
+    fc = InnerLoop(p)
     v = Vehicle(Scenario())
     _hover_start(v)
     rows: list = []

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from fc_firmware.control.mixer import PLUS, Allocation, AllocationError, MixerOutput, mix
-from fc_firmware.vehicle.inner_loop import FlightController, Sample
+from fc_firmware.vehicle.inner_loop import InnerLoop, Sample
 from fc_firmware.parameters.param_table import make_param_table
 from simlink import airframe
 
@@ -170,7 +170,7 @@ def test_bad_geometries_are_refused():
 
 
 def test_firmware_keeps_its_mixer_while_a_geometry_is_refused():
-    fc = FlightController(make_param_table())
+    fc = InnerLoop(make_param_table())
     fc.params.update({"VEH_ARM_START": 1, "CA_ROTOR1_DIR": 1, "CA_ROTOR3_DIR": 1})   # all CCW: no yaw authority
     out = fc.step(Sample(0, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0))
     assert fc.allocation is PLUS and any("rotor geometry refused" in e for e in out.events)

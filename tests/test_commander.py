@@ -4,7 +4,7 @@ import pytest
 from fc_firmware.commander.commander import (MODE_HOLD, MODE_LAND, MODE_OFFBOARD, MODE_POSCTL, MODE_RTL, MODE_STABILIZED,
                                    MODE_TAKEOFF, Commander, Situation, mode_key, mode_of_custom, px4_custom_mode)
 from fc_firmware.parameters.param_table import make_param_table
-from fc_firmware.setpoints.attitude_targets import TiltSetpoint
+from fc_firmware.setpoints.types import TiltSetpoint
 
 S = 1_000_000     # us
 T = 10_000

@@ -1,7 +1,7 @@
 """The paper's height loop started in the air (pure, synthetic time): bumpless from the first height."""
 import math
 
-from fc_firmware.vehicle.inner_loop import GRAVITY_M_S2, FlightController, Sample
+from fc_firmware.vehicle.inner_loop import GRAVITY_M_S2, InnerLoop, Sample
 from fc_firmware.parameters.param_table import make_param_table
 
 T_US = 10_000
@@ -14,7 +14,7 @@ def first_thrusts(z0_m: float, n: int = 20) -> list[float]:
     measured moving from z0 to the reference at the prefilter's own rate (the vehicle follows it)."""
     p = make_param_table()
     p.update({"VEH_ARM_START": 1})
-    fc = FlightController(p)
+    fc = InnerLoop(p)
     pole = p["HGT_PF_POLE"]
     return [fc.step(Sample(k * T_US, Q_LEVEL, (0.0, 0.0, 0.0), z0_m * pole ** k)).control.u1_n for k in range(n)]
 

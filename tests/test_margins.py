@@ -11,7 +11,7 @@ import pytest
 
 from fc_firmware.control.attitude import IntegralStateController, TiltGains
 from fc_firmware.control.position import PositionController, Setpoint, State
-from fc_firmware.vehicle.inner_loop import GRAVITY_M_S2, FlightController
+from fc_firmware.vehicle.inner_loop import GRAVITY_M_S2, InnerLoop
 from fc_firmware.parameters.param_table import make_param_table
 from gcs_tools import expectations, margins as mg
 from gcs_tools.engine import fly_to_memory
@@ -63,7 +63,7 @@ def test_the_tilt_controller_model_is_the_firmwares_integral_state_controller():
 
 
 def test_the_height_model_is_the_firmwares_height_controller():
-    fc = FlightController(make_param_table())
+    fc = InnerLoop(make_param_table())
     h = fc.height.controller
     z = np.random.default_rng(RNG_SEED).normal(0.0, 0.01, (200, 1))
     firmware = [fc.height.update(0.0, float(zk[0])) - fc.height.weight_n for zk in z]

@@ -13,7 +13,7 @@ from fc_firmware.setpoints.manual_tasks import altitude_task, position_task
 from fc_firmware.navigator.navigator import Navigator, Task
 from fc_firmware.parameters.param_table import make_param_table
 from fc_firmware.setpoints.position_targets import from_global_int, from_local_ned
-from fc_firmware.setpoints.attitude_targets import SetpointRejected, TiltSetpoint
+from fc_firmware.setpoints.types import SetpointRejected, TiltSetpoint
 from simlink.rotation import rotation_matrix, euler_to_quat
 
 P = make_param_table()

@@ -1,7 +1,7 @@
 """Parameter changes in flight keep every state: a retune rebuilds only what the change affects (pure)."""
 import math
 
-from fc_firmware.vehicle.inner_loop import FlightController, Sample
+from fc_firmware.vehicle.inner_loop import InnerLoop, Sample
 from fc_firmware.parameters.param_table import make_param_table
 from simlink.rotation import euler_to_quat
 
@@ -18,7 +18,7 @@ def fly(n: int, toggle_every: int | None, param: str = "GCS_HB_LOSS_T", values=(
     """n iterations in MIAC; every ``toggle_every`` iterations ``param`` alternates between ``values``."""
     p = make_param_table()
     p.update({"VEH_ARM_START": 1, "ATT_MODE": 1})
-    fc = FlightController(p)
+    fc = InnerLoop(p)
     outs = []
     for k in range(n):
         if toggle_every and k % toggle_every == 0:

@@ -7,7 +7,7 @@ import pytest
 from fc_firmware.parameters.config import ScheduledAction
 from fc_firmware.vehicle.autopilot import Autopilot
 from fc_firmware.parameters.param_table import make_param_table
-from fc_firmware.vehicle.sample_gate import MAX_SAMPLE_JUMP_US, Origin, TimeBase, Verdict, to_sample
+from fc_firmware.vehicle.sample_gate import MAX_SAMPLE_JUMP_US, Origin, TimeBase, SampleTime, to_sample
 from simlink.geo import to_global
 from fc_firmware.vehicle.schedule import Schedule, apply
 
@@ -16,10 +16,10 @@ T = 10_000
 
 def test_new_samples_count_missed_periods_and_report_odd_spacing_once():
     c = TimeBase()
-    assert c.check(0, T).verdict is Verdict.NEW
-    assert c.check(T, T) == (Verdict.NEW, 0, False, False)
-    assert c.check(4 * T, T) == (Verdict.NEW, 2, False, False)           # two samples missed
-    assert c.check(5 * T + 1, T) == (Verdict.NEW, 0, True, False)        # spacing not a whole period: said once
+    assert c.check(0, T).verdict is SampleTime.NEW
+    assert c.check(T, T) == (SampleTime.NEW, 0, False, False)
+    assert c.check(4 * T, T) == (SampleTime.NEW, 2, False, False)           # two samples missed
+    assert c.check(5 * T + 1, T) == (SampleTime.NEW, 0, True, False)        # spacing not a whole period: said once
     assert c.check(6 * T + 2, T).odd_spacing is False
     assert c.missed == 2 and c.last_us == 6 * T + 2
 
@@ -27,13 +27,13 @@ def test_new_samples_count_missed_periods_and_report_odd_spacing_once():
 def test_repeated_out_of_order_and_implausible_times_do_not_move_the_clock():
     c = TimeBase()
     c.check(5 * T, T)
-    assert c.check(5 * T, T).verdict is Verdict.REPEATED
-    assert c.check(3 * T, T).verdict is Verdict.OUT_OF_ORDER
-    assert c.check(5 * T + MAX_SAMPLE_JUMP_US + 1, T).verdict is Verdict.IMPLAUSIBLE
-    assert c.check(5 * T + MAX_SAMPLE_JUMP_US, T).verdict is Verdict.NEW   # exactly the limit: adopted
+    assert c.check(5 * T, T).verdict is SampleTime.REPEATED
+    assert c.check(3 * T, T).verdict is SampleTime.OUT_OF_ORDER
+    assert c.check(5 * T + MAX_SAMPLE_JUMP_US + 1, T).verdict is SampleTime.IMPLAUSIBLE
+    assert c.check(5 * T + MAX_SAMPLE_JUMP_US, T).verdict is SampleTime.NEW   # exactly the limit: adopted
     assert (c.repeated, c.out_of_order, c.implausible) == (1, 1, 1)
     c.reset()
-    assert c.check(0, T).verdict is Verdict.NEW                    # a new plant session starts over
+    assert c.check(0, T).verdict is SampleTime.NEW                    # a new plant session starts over
 
 
 def state(q, rates=(0.0, 0.0, 0.0), alt_mm=488_000, lat_e7=473977420, lon_e7=85455940, v_cm_s=(0, 0, 0)):

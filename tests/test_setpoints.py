@@ -9,8 +9,8 @@ from pymavlink.dialects.v20 import common as M
 from fc_firmware.parameters.param_table import make_param_table
 from fc_firmware.mavlink.param_service import decode_param, encode_param
 from simlink.rotation import euler_to_quat, quat_to_euler
-from fc_firmware.setpoints.attitude_targets import (SetpointRejected, SetpointStream, TiltSetpoint, from_attitude_target,
-                                   from_manual_control)
+from fc_firmware.setpoints.attitude_targets import from_attitude_target, from_manual_control
+from fc_firmware.setpoints.types import SetpointRejected, SetpointStream, TiltSetpoint
 
 P = make_param_table()
 

@@ -134,17 +134,17 @@ def test_gcs_serving_stops_at_the_budget_and_keeps_the_datagram_read(monkeypatch
 
 
 def test_the_time_base_refuses_one_jump_and_resyncs_on_a_second_that_follows_it():
-    from fc_firmware.vehicle.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, Verdict
+    from fc_firmware.vehicle.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, SampleTime
     T = 10_000
     c = TimeBase()
     c.check(0, T)
     far = 2 * MAX_SAMPLE_JUMP_US
-    assert c.check(far, T).verdict is Verdict.IMPLAUSIBLE           # one bad frame: refused
-    assert c.check(T, T).verdict is Verdict.NEW and c.last_us == T   # the real samples go on
-    assert c.check(far + T, T).verdict is Verdict.IMPLAUSIBLE      # after a real gap of 2 s: the first refused ...
+    assert c.check(far, T).verdict is SampleTime.IMPLAUSIBLE           # one bad frame: refused
+    assert c.check(T, T).verdict is SampleTime.NEW and c.last_us == T   # the real samples go on
+    assert c.check(far + T, T).verdict is SampleTime.IMPLAUSIBLE      # after a real gap of 2 s: the first refused ...
     step = c.check(far + 2 * T, T)                                  # ... the next one re-syncs
-    assert step.verdict is Verdict.NEW and step.resynced and c.last_us == far + 2 * T
-    assert c.check(far + 3 * T, T) == (Verdict.NEW, 0, False, False)
+    assert step.verdict is SampleTime.NEW and step.resynced and c.last_us == far + 2 * T
+    assert c.check(far + 3 * T, T) == (SampleTime.NEW, 0, False, False)
 
 
 def test_log_max_mb_bounds_the_log(tmp_path):

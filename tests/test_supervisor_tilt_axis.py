@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from fc_firmware.vehicle.inner_loop import FlightController, Sample
+from fc_firmware.vehicle.inner_loop import InnerLoop, Sample
 from fc_firmware.parameters.param_table import make_param_table
 from fc_firmware.control.supervisor import Supervisor
 
@@ -28,7 +28,7 @@ def hover_sample(k):
 def test_apply_inertia_estimates_sets_design_parameters():
     p = make_param_table()
     p.update({"VEH_ARM_START": 1})
-    fc = FlightController(p)
+    fc = InnerLoop(p)
     fc.step(hover_sample(0))
     fc.roll.estimator.rls.theta[:] = [0.25 * 1e-4 / 0.06, 0.25 * 1e-4 / 0.06]      # J_hat = 0.03
     fc.roll.estimator.raw_inertia = fc.roll.estimator._inertia_of(fc.roll.estimator.rls.theta)
@@ -43,7 +43,7 @@ def test_apply_inertia_estimates_sets_design_parameters():
 def test_freeze_parameter_freezes_both_estimators_in_flight():
     p = make_param_table()
     p.update({"VEH_ARM_START": 1, "MIAC_FREEZE": 1})
-    fc = FlightController(p)
+    fc = InnerLoop(p)
     assert fc.roll.estimator.frozen and fc.pitch.estimator.frozen
     p.set("MIAC_FREEZE", 0)
     fc.step(hover_sample(0))
@@ -53,7 +53,7 @@ def test_freeze_parameter_freezes_both_estimators_in_flight():
 def test_mode_request_clears_a_latched_fallback():
     p = make_param_table()
     p.update({"VEH_ARM_START": 1, "ATT_MODE": 2})
-    fc = FlightController(p)
+    fc = InnerLoop(p)
     fc.fallback = True
     assert fc.active_mode == 0
     p.set("ATT_MODE", 1)

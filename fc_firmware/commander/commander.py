@@ -58,7 +58,7 @@ from fc_firmware.commander.modes import (MODE_ALTCTL, MODE_AUTO, MODE_HOLD, MODE
                                MODE_NAMES_PX4, MODE_OFFBOARD, MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF,
                                POSITION_MODES, STICK_MODES, mode_key, mode_of_custom, px4_custom_mode)
 from fc_firmware.parameters.params import Param, ParamGroup, ParamTable
-from fc_firmware.setpoints.attitude_targets import SetpointStream, TiltSetpoint
+from fc_firmware.setpoints.types import SetpointStream, TiltSetpoint
 from fc_firmware.commander.transitions import Decision, Request, Source
 
 PARAMS = [

@@ -1,1 +1,1 @@
-""""""
+"""The land detector (PX4's land_detector): ground contact, maybe landed, landed."""

@@ -28,8 +28,8 @@ from fc_firmware.mavlink.nav_messages import NavView
 from fc_firmware.mavlink.param_service import ParamAnswer, ParamService
 from fc_firmware.mavlink.reporter import StatusReporter
 from fc_firmware.mavlink.streams import DEFAULT_INTERVALS_US, StreamSchedule
-from fc_firmware.setpoints.attitude_targets import (SetpointRejected, SetpointStream, TiltSetpoint, from_attitude_target,
-                                   from_manual_control)
+from fc_firmware.setpoints.attitude_targets import from_attitude_target, from_manual_control
+from fc_firmware.setpoints.types import SetpointRejected, SetpointStream, TiltSetpoint
 from simlink.framing import statustext
 
 M = mavlink2

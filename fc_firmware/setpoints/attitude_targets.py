@@ -18,11 +18,9 @@ tilt references), hold height, zero yaw rate.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fc_firmware.control.position import Setpoint as Trajectory
+from fc_firmware.setpoints.types import SetpointRejected, TiltSetpoint
 from fc_firmware.parameters.params import Param, ParamGroup
 from simlink.rotation import quat_to_euler
 
@@ -39,22 +37,6 @@ PARAMS = ParamGroup("SP", [
 YAW_RATE_IGNORE = mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
 THROTTLE_IGNORE = mavlink2.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE
 ATTITUDE_IGNORE = mavlink2.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
-
-
-@dataclass(frozen=True)
-class TiltSetpoint:
-    """An attitude-level setpoint: tilt references, yaw rate, and the vertical channel as either a
-    climb rate for the paper's height loop or a collective thrust from the position loops."""
-
-    roll_rad: float = 0.0
-    pitch_rad: float = 0.0
-    yaw_rate_rad_s: float = 0.0
-    climb_m_s: float = 0.0          # up positive
-    thrust_n: float | None = None   # set: u1 [N] directly (the height loop is not used)
-
-
-class SetpointRejected(ValueError):
-    """A setpoint that must not reach the controller (the message says why)."""
 
 
 def _finite(*values) -> bool:
@@ -106,37 +88,3 @@ def from_manual_control(m, p) -> TiltSetpoint:
     return TiltSetpoint(roll_rad=m.y / 1000.0 * tilt, pitch_rad=-m.x / 1000.0 * tilt,
                         yaw_rate_rad_s=m.r / 1000.0 * math.radians(p["SP_YAWR_MAX"]),
                         climb_m_s=(m.z - 500) / 500.0 * p["SP_CLIMB_MAX"])
-
-
-class SetpointStream:
-    """The newest accepted setpoint and its proof of life (simulation time, us). Sticks give tilt
-    setpoints; an offboard stream either kind (the newest wins)."""
-
-    def __init__(self) -> None:
-        self.setpoint: TiltSetpoint | Trajectory = TiltSetpoint()
-        self.last_us: int | None = None
-        self.source = ""
-        self.lost = False
-        self.accepted = 0
-        self.rejected = 0
-
-    def accept(self, sp: TiltSetpoint | Trajectory, now_us: int, source: str) -> None:
-        self.setpoint, self.last_us, self.source, self.lost = sp, now_us, source, False
-        self.accepted += 1
-
-    def clear(self) -> None:
-        """Forget the setpoint (a failsafe took over): only a new one makes the stream fresh again."""
-        self.setpoint = TiltSetpoint()
-        self.last_us = None
-        self.lost = False
-
-    def fresh(self, now_us: int, timeout_s: float) -> bool:
-        return self.last_us is not None and now_us - self.last_us <= timeout_s * 1e6
-
-    def check_loss(self, now_us: int, timeout_s: float) -> bool:
-        """True once, at the iteration the stream is found lost (the failsafe starts)."""
-        if self.last_us is None or self.lost or self.fresh(now_us, timeout_s):
-            return False
-        self.lost = True
-        self.setpoint = TiltSetpoint()          # failsafe: level, hold height, no yaw rate
-        return True

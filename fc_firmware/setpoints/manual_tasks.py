@@ -17,7 +17,7 @@ import math
 
 from fc_firmware.control.position import Setpoint, State
 from fc_firmware.parameters.params import Param, ParamGroup, ParamTable
-from fc_firmware.setpoints.attitude_targets import TiltSetpoint
+from fc_firmware.setpoints.types import TiltSetpoint
 
 PARAMS = ParamGroup("MPC", [
     Param("MPC_VEL_MANUAL", 5.0, 1.0, 20.0, "m/s", "horizontal speed at full stick in POSCTL"),

@@ -28,7 +28,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fc_firmware.control.position import Setpoint, State
 from fc_firmware.parameters.params import ParamTable
-from fc_firmware.setpoints.attitude_targets import SetpointRejected
+from fc_firmware.setpoints.types import SetpointRejected
 
 M = mavlink2
 MAX_DISTANCE_M = 10_000.0

@@ -3,10 +3,10 @@
     commander ── mode, failsafes, arming ──┐
     navigator (auto modes) ─┐               │
     sticks / offboard ──────┴─> trajectory ─┴─> position control ─> tilt refs + thrust ─┐
-                                     (attitude modes: tilt refs + climb rate) ──────────┴─> FlightController
+                                     (attitude modes: tilt refs + climb rate) ──────────┴─> InnerLoop
     land detector <── thrust, speeds                      battery <── rotor speeds ─────┘
 
-Whatever the mode, :class:`~fc_firmware.vehicle.inner_loop.FlightController` (fixed, MIAC or
+Whatever the mode, :class:`~fc_firmware.vehicle.inner_loop.InnerLoop` (fixed, MIAC or
 MRAC tilt control, the mixer) is the inner loop, and its inertia estimates stay live. STABILIZED
 and attitude OFFBOARD setpoints keep the paper's height loop, so the paper's figure scenarios fly
 exactly as before; position modes command the thrust from the vertical velocity loop instead.
@@ -25,7 +25,7 @@ from fc_firmware.commander.commander import (FAILSAFES, INFO, MODE_ALTCTL, MODE_
 from fc_firmware.commander.transitions import Request, Source
 from fc_firmware.commander import transitions
 from fc_firmware.control.position import AttitudeSetpoint, Limits, PositionController, Setpoint, State
-from fc_firmware.vehicle.inner_loop import FlightController, Sample, StepOutput
+from fc_firmware.vehicle.inner_loop import InnerLoop, Sample, StepOutput
 from fc_firmware.navigator.geofence import GeofenceMonitor
 from fc_firmware.land_detector.land_detector import LandDetector, LandInput
 from fc_firmware.setpoints.manual_tasks import altitude_task, position_task
@@ -36,7 +36,7 @@ from fc_firmware.navigator.mission.storage import MissionStore
 from fc_firmware.navigator.navigator import Navigator, NavOutput, Task
 from fc_firmware.parameters.params import ParamTable
 from fc_firmware.logger.records import NavRecord
-from fc_firmware.setpoints.attitude_targets import TiltSetpoint
+from fc_firmware.setpoints.types import TiltSetpoint
 from fc_firmware.vehicle.state_input import StateInput
 from simlink.geo import GeoPoint, to_global, to_local
 from simlink.rotation import quat_to_euler
@@ -61,7 +61,7 @@ class Home(NamedTuple):
 class Autopilot:
     def __init__(self, params: ParamTable) -> None:
         self.params = params
-        self.fc = FlightController(params)
+        self.fc = InnerLoop(params)
         self.commander = Commander(params)
         self.navigator = Navigator(params)
         self.position = PositionController(params)

@@ -3,7 +3,7 @@
 One iteration per plant sample (HIL_STATE_QUATERNION, or HIL_SENSOR with EST_SOURCE 1: the state
 input's tick, :mod:`fc_firmware.vehicle.state_input`): the time base decides whether the sample is
 run (:mod:`fc_firmware.vehicle.sample_gate`), the schedule is applied,
-:class:`~fc_firmware.vehicle.inner_loop.FlightController` computes the rotor commands, the log is
+:class:`~fc_firmware.vehicle.inner_loop.InnerLoop` computes the rotor commands, the log is
 written, the plant answered; then telemetry is sent and the ground-station links are read within
 their wall-time budget (:mod:`fc_firmware.mavlink.rx_budget`). The plant's socket is always
 drained before the loop judges it silent (:mod:`fc_firmware.commander.plant_watch`); of the samples queued
@@ -35,7 +35,7 @@ from fc_firmware.mavlink.protocol import GroundStationProtocol
 from fc_firmware.navigator.mission.storage import log_messages as mission_log_messages
 from fc_firmware.commander.commander import MODE_HOLD, MODE_LAND
 from fc_firmware.commander.plant_watch import Gap, LossAction, PlantWatch, loss_action, newest_ticks
-from fc_firmware.vehicle.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, Verdict
+from fc_firmware.vehicle.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, SampleTime
 from simlink.framing import LinkClosed, MavStream
 from simlink.hil import ARMED_BIT, LOCKSTEP_FLAG
 from simlink.process import logger, quiet_gc
@@ -104,7 +104,7 @@ class FirmwareProcess:
         """A sample time the clock did not adopt: reported (rate-limited), never run."""
         if report_due(count):
             last = self.clock.last_us
-            why = (f"jumps more than {MAX_SAMPLE_JUMP_US} us ahead" if step.verdict is Verdict.IMPLAUSIBLE
+            why = (f"jumps more than {MAX_SAMPLE_JUMP_US} us ahead" if step.verdict is SampleTime.IMPLAUSIBLE
                    else f"not after {last} us")
             self.event(last, f"sample t={time_us} us {why}: ignored (#{count})", mavlink2.MAV_SEVERITY_WARNING)
 
@@ -155,12 +155,12 @@ class FirmwareProcess:
         period = self.fc.params.integer("VEH_PERIOD_US")
         last_us = self.clock.last_us
         step = self.clock.check(t_us, period)
-        if step.verdict is Verdict.REPEATED:
+        if step.verdict is SampleTime.REPEATED:
             if self._last_answer is not None:   # the plant re-sent it (a frame was lost): answer again
                 link.send(self._last_answer)
             return
-        if step.verdict is not Verdict.NEW:
-            self._refused(t_us, step, self.clock.implausible if step.verdict is Verdict.IMPLAUSIBLE
+        if step.verdict is not SampleTime.NEW:
+            self._refused(t_us, step, self.clock.implausible if step.verdict is SampleTime.IMPLAUSIBLE
                           else self.clock.out_of_order)
             return
         if not self.args.lockstep:      # real time: how regularly the samples (our loop ticks) arrive

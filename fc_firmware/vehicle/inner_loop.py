@@ -1,6 +1,6 @@
 """The per-iteration flight control law, wired from the pure parts (no I/O, no clocks).
 
-One call of :meth:`FlightController.step` is one firmware loop iteration:
+One call of :meth:`InnerLoop.step` is one firmware loop iteration:
 measured state in, rotor commands, a log record and events out. The process
 shell (:mod:`fc_firmware.main`) feeds it samples from the plant link and
 writes what it returns.
@@ -17,7 +17,7 @@ from fc_firmware.control.height import HeightController
 from fc_firmware.parameters.params import Param, ParamGroup, ParamTable
 from fc_firmware.control.reference import ReferenceGenerator
 from simlink.rotation import euler_rates, quat_to_euler
-from fc_firmware.setpoints.attitude_targets import TiltSetpoint
+from fc_firmware.setpoints.types import TiltSetpoint
 from fc_firmware.control.tilt_axis import FIXED, MODE_NAMES, AxisConfig, TiltAxis
 from fc_firmware.control.yaw import YawRateController
 
@@ -54,7 +54,7 @@ class StepOutput(NamedTuple):
     nav: NavRecord | None = None                         # the log's navigation columns (the autopilot's)
 
 
-class FlightController:
+class InnerLoop:
     """Tilt control (fixed / MIAC / MRAC), height and yaw-rate control, and the mixer."""
 
     def __init__(self, params: ParamTable) -> None:

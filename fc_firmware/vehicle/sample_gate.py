@@ -29,7 +29,9 @@ MAX_SAMPLE_JUMP_US = 1_000_000
 QUAT_NORM_TOLERANCE = 0.1
 
 
-class Verdict(Enum):
+class SampleTime(Enum):
+    """What a sample's time stamp is to the loop."""
+
     NEW = "new"
     REPEATED = "repeated"
     OUT_OF_ORDER = "out of order"
@@ -37,7 +39,7 @@ class Verdict(Enum):
 
 
 class TimeStep(NamedTuple):
-    verdict: Verdict
+    verdict: SampleTime
     missed: int = 0              # whole periods skipped before this sample
     odd_spacing: bool = False    # first spacing that is not a multiple of the period
     resynced: bool = False       # adopted after a refused jump it follows closely (a real jump)
@@ -62,17 +64,17 @@ class TimeBase:
         last = self.last_us
         if time_us == last:
             self.repeated += 1
-            return TimeStep(Verdict.REPEATED)
+            return TimeStep(SampleTime.REPEATED)
         resync = False
         if last >= 0 and time_us - last > self.max_jump_us:
             jumped, self._jumped_to_us = self._jumped_to_us, time_us
             if not (jumped >= 0 and 0 < time_us - jumped <= self.max_jump_us):
                 self.implausible += 1
-                return TimeStep(Verdict.IMPLAUSIBLE)
+                return TimeStep(SampleTime.IMPLAUSIBLE)
             resync = True
         if time_us < last:
             self.out_of_order += 1
-            return TimeStep(Verdict.OUT_OF_ORDER)
+            return TimeStep(SampleTime.OUT_OF_ORDER)
         missed, odd = 0, False
         if last >= 0:
             gap = time_us - last
@@ -82,7 +84,7 @@ class TimeBase:
         self.missed += missed
         self.last_us = time_us
         self._jumped_to_us = -1
-        return TimeStep(Verdict.NEW, missed, odd, resync)
+        return TimeStep(SampleTime.NEW, missed, odd, resync)
 
 
 class Origin(NamedTuple):
