@@ -191,3 +191,26 @@ class BatterySim:
             time_remaining_s = 0.0
         return BatteryState(voltage_v=voltage_v, current_a=current_a, used_mah=self._used_mah,
                             remaining=remaining, warning=warning, time_remaining_s=time_remaining_s)
+
+
+class BatteryDrain:
+    """The pack drawn from the rotors' shaft power d w^3, summed every iteration and drawn every
+    ``every`` iterations with the mean (a battery changes slowly; this keeps the loop cheap)."""
+
+    def __init__(self, battery: BatterySim, params: ParamTable, every: int = 10) -> None:
+        self.battery = battery
+        self.params = params
+        self.every = every
+        self._shaft_j = 0.0                      # rotor shaft energy since the last draw [J]
+        self._steps = 0
+
+    def add(self, w1: float, w2: float, w3: float, w4: float, dt_s: float) -> BatteryState | None:
+        """One iteration of the rotor speeds ``w1..w4`` [rad/s]; the pack's new state when drawn, else None."""
+        self._shaft_j += (w1 * w1 * w1 + w2 * w2 * w2 + w3 * w3 * w3 + w4 * w4 * w4) * self.params["MOT_D"] * dt_s
+        self._steps += 1
+        if self._steps < self.every:
+            return None
+        span = self._steps * dt_s
+        state = self.battery.draw(span, self._shaft_j / span / self.params["SIM_BAT_EFF"])
+        self._shaft_j, self._steps = 0.0, 0
+        return state

@@ -149,3 +149,14 @@ NAV_FIELDS: tuple[str, ...] = NavRecord._fields
 ESTIMATION_FIELDS: tuple[str, ...] = EstimationRecord._fields
 AXES = ("roll", "pitch")
 ADAPT_FIELDS: tuple[str, ...] = tuple(f"{axis}_{name}" for axis in AXES for name in AxisTelemetry._fields)
+
+
+def nav_record(position_m: tuple[float, float, float], velocity_m_s: tuple[float, float, float],
+               position_ref_m: tuple[float, float, float], velocity_ref_m_s: tuple[float, float, float],
+               yaw_ref_rad: float, mode: int, landed_state: int, failsafe: int, battery_v: float,
+               battery_a: float, battery_used_mah: float, battery_remaining: float,
+               home_m: tuple[float, float, float]) -> NavRecord:
+    """The log's nav record of one iteration (a reference not controlled: NaN)."""
+    return NavRecord(position_m[0], position_m[1], *velocity_m_s, *position_ref_m, *velocity_ref_m_s, yaw_ref_rad,
+                     float(mode), float(landed_state), float(failsafe), battery_v, battery_a, battery_used_mah,
+                     battery_remaining, *home_m)

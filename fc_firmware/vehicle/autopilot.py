@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Callable, NamedTuple
+from typing import Callable
 
-from fc_firmware.commander.battery import BatterySim, BatteryState
+from fc_firmware.commander.battery import BatteryDrain, BatterySim, BatteryState
 from fc_firmware.commander.commander import (FAILSAFES, INFO, MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_OFFBOARD,
                                    MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF, Commander, Situation,
                                    Verdict)
@@ -33,29 +33,25 @@ from fc_firmware.navigator.mission import items as mission_items
 from fc_firmware.navigator.mission.executor import Context as MissionContext, MissionExecutor, item_position
 from fc_firmware.navigator.mission.plan import ScenarioPlan
 from fc_firmware.navigator.mission.storage import MissionStore
+from fc_firmware.navigator import home as home_mod
+from fc_firmware.navigator.home import NO_HOME, Home
 from fc_firmware.navigator.navigator import Navigator, NavOutput, Task
 from fc_firmware.parameters.params import ParamTable
-from fc_firmware.logger.records import NavRecord
+from fc_firmware.logger.records import NavRecord, nav_record
 from fc_firmware.setpoints.types import TiltSetpoint
 from fc_firmware.vehicle.state_input import StateInput
-from simlink.geo import GeoPoint, to_global, to_local
+from simlink.geo import GeoPoint, to_local
 from simlink.rotation import quat_to_euler
 
 GRAVITY_M_S2 = 9.81
 NAN = math.nan
+NAN3 = (NAN, NAN, NAN)
 LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 1, 2, 3, 4     # MAV_LANDED_STATE
 STICK_TAKEOFF_M_S = 0.3       # a climb command above this takes off from the ground in a stick mode
 BATTERY_EVERY = 10            # iterations per battery update
 CLIMB_THRUST = 1.05           # thrust / hover thrust above which the land detector sees a climb
 TOUCHDOWN_THRUST = 0.2        # thrust / hover thrust once a descent has ground contact (below LNDMC_LOW_T_THR)
 DESCENT_M_S = 0.1             # a velocity setpoint descending faster than this commands a descent (as _climbs)
-
-
-class Home(NamedTuple):
-    north_m: float
-    east_m: float
-    down_m: float
-    yaw_rad: float
 
 
 class Autopilot:
@@ -67,6 +63,7 @@ class Autopilot:
         self.position = PositionController(params)
         self.land = LandDetector(params)
         self.battery = BatterySim(params)
+        self.drain = BatteryDrain(self.battery, params, BATTERY_EVERY)
         self.missions = MissionStore()                     # mission, fence and rally plans (the GCS uploads them)
         self.mission = MissionExecutor(params, self.navigator, self.missions)
         self.fence = GeofenceMonitor(params, self.missions)
@@ -83,8 +80,6 @@ class Autopilot:
         self._pos_out: AttitudeSetpoint | None = None
         self._traj: Setpoint | None = None
         self._scripted: Setpoint | None = None   # an onboard offboard setpoint (scenario schedule)
-        self._shaft_j = 0.0                      # rotor shaft energy since the last battery update [J]
-        self._drain_steps = 0
         self._nav: NavOutput | None = None
         self._plan: ScenarioPlan | None = None   # a scenario's mission, stored at the first sample
         self._plans_seen = -1                    # MissionStore.changes when the plans were last taken
@@ -102,7 +97,7 @@ class Autopilot:
         fence = self.fence
         if not fence.active:
             return True
-        home = self.home or Home(0.0, 0.0, 0.0, 0.0)
+        home = self.home or NO_HOME
         return fence.arming_check(position_m, (home.north_m, home.east_m, home.down_m)).accepted
 
     def arm(self) -> Verdict:
@@ -293,10 +288,7 @@ class Autopilot:
                              origin.alt_m - self._home_down(), self.state.position_m)
 
     def _to_ne(self) -> Callable[[float, float], tuple[float, float]] | None:
-        origin = self.origin
-        if origin is None:
-            return None
-        return lambda lat, lon: to_local(origin, GeoPoint(lat, lon, origin.alt_m))[:2]
+        return home_mod.north_east(self.origin)
 
     def _plans_and_fence(self) -> None:
         """Newly stored plans taken; the geofence checked on this sample (a breach's action starts
@@ -314,7 +306,7 @@ class Autopilot:
         p = self.params.values
         if not (fence.zones or p["GF_MAX_HOR_DIST"] > 0.0 or p["GF_MAX_VER_DIST"] > 0.0):
             return
-        home = self.home or Home(0.0, 0.0, 0.0, 0.0)
+        home = self.home or NO_HOME
         breach = fence.update(self.state.position_m, (home.north_m, home.east_m, home.down_m),
                               self.fc.armed and not self.land.landed)
         if breach is not None:
@@ -322,19 +314,9 @@ class Autopilot:
                                            terminate=breach.action == 4)
 
     def _rtl_destination(self) -> tuple[float, float, float]:
-        """Home, or the nearest rally point when one is nearer (PX4's RTL_TYPE 0): north, east and
-        home's down (the landing is on the ground there)."""
-        home = self.home or Home(0.0, 0.0, 0.0, 0.0)
-        best = (home.north_m, home.east_m, home.down_m)
-        rally, to_ne = self.missions.items(mission_items.RALLY), self._to_ne()
-        if not rally or to_ne is None:
-            return best
-        here = self.state.position_m
-        for point in rally:
-            north, east = to_ne(point.lat_deg, point.lon_deg)
-            if math.hypot(north - here[0], east - here[1]) < math.hypot(best[0] - here[0], best[1] - here[1]):
-                best = (north, east, home.down_m)
-        return best
+        to_ne = self._to_ne()
+        rally = [to_ne(p.lat_deg, p.lon_deg) for p in self.missions.items(mission_items.RALLY)] if to_ne else []
+        return home_mod.rtl_destination(self.home or NO_HOME, self.state.position_m, rally)
 
     def _lifts(self, sp: TiltSetpoint) -> bool:
         """Does this attitude-level setpoint ask to leave the ground (a climb, or thrust above hover)?"""
@@ -376,16 +358,10 @@ class Autopilot:
                                            descending, climbing, climb_rate_control=pos is not None))
 
     def _drain(self, out: StepOutput, dt: float) -> None:
-        """The rotors' shaft power d w^3 summed every iteration; the battery drawn every
-        BATTERY_EVERY iterations with the mean (a battery changes slowly; this keeps the loop cheap)."""
         c = out.control
-        w1, w2, w3, w4 = c.omega1_rad_s, c.omega2_rad_s, c.omega3_rad_s, c.omega4_rad_s
-        self._shaft_j += (w1 * w1 * w1 + w2 * w2 * w2 + w3 * w3 * w3 + w4 * w4 * w4) * self.params["MOT_D"] * dt
-        self._drain_steps += 1
-        if self._drain_steps >= BATTERY_EVERY:
-            span = self._drain_steps * dt
-            self.battery_state = self.battery.draw(span, self._shaft_j / span / self.params["SIM_BAT_EFF"])
-            self._shaft_j, self._drain_steps = 0.0, 0
+        state = self.drain.add(c.omega1_rad_s, c.omega2_rad_s, c.omega3_rad_s, c.omega4_rad_s, dt)
+        if state is not None:
+            self.battery_state = state
 
     # -- bookkeeping ---------------------------------------------------------------------------
     def _set_home(self, s: Sample | None = None) -> None:
@@ -398,25 +374,14 @@ class Autopilot:
 
     def home_amsl_m(self) -> float | None:
         """Home's altitude above mean sea level (the origin's before arming), or None."""
-        if self.origin is None:
-            return None
-        return self.origin.alt_m - (self.home.down_m if self.home else 0.0)
+        return home_mod.home_amsl_m(self.origin, self.home)
 
     def home_global(self) -> GeoPoint | None:
-        if self.origin is None or self.home is None:
-            return None
-        return to_global(self.origin, self.home.north_m, self.home.east_m, self.home.down_m)
+        return home_mod.home_global(self.origin, self.home)
 
     def global_to_local(self, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> tuple[float, float, float] | None:
         """NED of a geographic point; a NaN coordinate keeps the vehicle's current one. None without an origin."""
-        if self.origin is None:
-            return None
-        here = self.state.position_m
-        north, east, down = to_local(self.origin, GeoPoint(lat_deg if math.isfinite(lat_deg) else self.origin.lat_deg,
-                                                          lon_deg if math.isfinite(lon_deg) else self.origin.lon_deg,
-                                                          alt_amsl_m if math.isfinite(alt_amsl_m) else 0.0))
-        return (north if math.isfinite(lat_deg) else here[0], east if math.isfinite(lon_deg) else here[1],
-                down if math.isfinite(alt_amsl_m) else here[2])
+        return home_mod.global_to_local(self.origin, self.state.position_m, lat_deg, lon_deg, alt_amsl_m)
 
     def landed_state(self) -> int:
         if not self.fc.armed or self.land.landed:
@@ -429,16 +394,12 @@ class Autopilot:
         return LANDED_IN_AIR
 
     def _record(self) -> NavRecord:
-        s, b, home = self.state, self.battery_state, self.home
-        traj = self._traj if self._pos_out is not None else None
-        pos_ref = traj.position_m if traj is not None else (NAN, NAN, NAN)
-        vel_ref = self._pos_out.velocity_sp_m_s if self._pos_out is not None else (NAN, NAN, NAN)
-        yaw_ref = traj.yaw_rad if traj is not None else NAN
-        h = (home.north_m, home.east_m, home.down_m) if home else (NAN, NAN, NAN)
-        return NavRecord(s.position_m[0], s.position_m[1], *s.velocity_m_s, *pos_ref, *vel_ref, yaw_ref,
-                         float(self.commander.nav_mode), float(self.landed_state()),
-                         float(FAILSAFES[self.commander.failsafe]), b.voltage_v, b.current_a, b.used_mah,
-                         b.remaining, *h)
+        s, b, home, out = self.state, self.battery_state, self.home, self._pos_out
+        traj = self._traj if out is not None else None
+        return nav_record(s.position_m, s.velocity_m_s, traj.position_m if traj is not None else NAN3,
+                          out.velocity_sp_m_s if out is not None else NAN3, traj.yaw_rad if traj is not None else NAN,
+                          self.commander.nav_mode, self.landed_state(), FAILSAFES[self.commander.failsafe],
+                          b.voltage_v, b.current_a, b.used_mah, b.remaining, home.ned_m if home else NAN3)
 
 
 def _climbs(sp: Setpoint, s: State) -> bool:
