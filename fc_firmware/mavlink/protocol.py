@@ -20,7 +20,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fc_firmware.vehicle.autopilot import Autopilot
 from fc_firmware.control.inertia_convergence import ConvergenceMonitor
-from fc_firmware.setpoints import position_targets as position_setpoints
+from fc_firmware.setpoints import position_targets
 from fc_firmware.mavlink import messages, mission_service, nav_messages, time_services
 from fc_firmware.mavlink import commands
 from fc_firmware.mavlink.mission_service import MissionService
@@ -205,10 +205,10 @@ class GroundStationProtocol:
 
     def _on_set_position_target_local_ned(self, m: Any) -> list[Reply]:
         return self._setpoint(self.commander.offboard, m,
-                              lambda: position_setpoints.from_local_ned(m, self.ap.params, self.ap.state))
+                              lambda: position_targets.from_local_ned(m, self.ap.params, self.ap.state))
 
     def _on_set_position_target_global_int(self, m: Any) -> list[Reply]:
-        return self._setpoint(self.commander.offboard, m, lambda: position_setpoints.from_global_int(
+        return self._setpoint(self.commander.offboard, m, lambda: position_targets.from_global_int(
             m, self.ap.params, self.ap.state, self.ap.global_to_local, self.ap.home_amsl_m()))
 
     def _on_manual_control(self, m: Any) -> list[Reply]:

@@ -8,13 +8,13 @@ from __future__ import annotations
 
 from fc_firmware.commander import battery
 from fc_firmware.commander import commander
-from fc_firmware.vehicle import inner_loop as flight_controller
+from fc_firmware.vehicle import inner_loop
 from fc_firmware.navigator import geofence
 from fc_firmware.land_detector import land_detector
 from fc_firmware.setpoints import manual_tasks
 from fc_firmware.navigator import navigator
 from fc_firmware.commander import plant_watch
-from fc_firmware.setpoints import attitude_targets as setpoints
+from fc_firmware.setpoints import attitude_targets
 from fc_firmware.vehicle import state_input
 from fc_firmware.control import attitude, discrete, height, miac, mixer, motors, mrac, position, reference, supervisor, yaw
 from fc_firmware.estimation import attitude as attitude_estimation, health as estimation_health
@@ -24,8 +24,8 @@ from fc_firmware.navigator.mission import executor
 from fc_firmware.parameters.params import ParamGroup, ParamTable
 
 ALL_GROUPS: tuple[ParamGroup, ...] = (
-    flight_controller.PARAMS, attitude.PARAMS, miac.PARAMS, mrac.PARAMS, supervisor.PARAMS, height.PARAMS,
-    yaw.PARAMS, mixer.PARAMS, reference.PARAMS, setpoints.PARAMS, *commander.PARAMS, position.PARAMS,
+    inner_loop.PARAMS, attitude.PARAMS, miac.PARAMS, mrac.PARAMS, supervisor.PARAMS, height.PARAMS,
+    yaw.PARAMS, mixer.PARAMS, reference.PARAMS, attitude_targets.PARAMS, *commander.PARAMS, position.PARAMS,
     *navigator.PARAMS, manual_tasks.PARAMS, land_detector.PARAMS, *battery.PARAMS,
     attitude_estimation.PARAMS, position_estimation.PARAMS, estimation_health.PARAMS, state_input.PARAMS,
     mixer.CA_PARAMS, motors.PARAMS, discrete.PARAMS,
