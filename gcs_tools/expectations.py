@@ -33,6 +33,7 @@ from sitl_plant.scenario import Scenario, ScenarioError
 
 from gcs_tools import safety
 from gcs_tools.logread import FlightData
+from simlink.gravity import STANDARD_GRAVITY_M_S2
 
 
 class ExpectationError(ScenarioError):
@@ -55,7 +56,7 @@ CONVERSIONS: dict[str, dict[str, float]] = {
     "rad_s": {"rad_s": 1.0, "deg_s": 180.0 / math.pi},
     "m": {"m": 1.0, "cm": 100.0, "mm": 1000.0},
     "m_s": {"m_s": 1.0, "cm_s": 100.0, "km_h": 3.6},
-    "m_s2": {"m_s2": 1.0, "g": 1.0 / 9.80665},
+    "m_s2": {"m_s2": 1.0, "g": 1.0 / STANDARD_GRAVITY_M_S2},
     "n": {"n": 1.0}, "nm": {"nm": 1.0}, "v": {"v": 1.0}, "a": {"a": 1.0}, "mah": {"mah": 1.0},
     "kg_m2": {"kg_m2": 1.0},
     "1": {"1": 1.0, "pct": 100.0},

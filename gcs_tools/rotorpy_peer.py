@@ -46,7 +46,8 @@ INITIAL_ALTITUDE_M = 2.0
 
 def _hover_state(quad_params: dict, altitude_m: float) -> dict:
     """Level, at rest ``altitude_m`` above RotorPy's ground, rotors at the hover speed."""
-    omega = float(np.sqrt(quad_params["mass"] * 9.81 / (quad_params["num_rotors"] * quad_params["k_eta"])))
+    omega = float(np.sqrt(quad_params["mass"] * 9.81 /   # RotorPy's own g (Multirotor.g)
+                               (quad_params["num_rotors"] * quad_params["k_eta"])))
     return {"x": np.array([0.0, 0.0, altitude_m]), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]),
             "w": np.zeros(3), "wind": np.zeros(3), "rotor_speeds": np.full(quad_params["num_rotors"], omega)}
 

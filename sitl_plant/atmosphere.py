@@ -11,11 +11,11 @@ R = 8.31446 J/(mol K). Altitudes are geopotential [m]; the difference from geome
 negligible at a multicopter's heights. Pure functions, no state.
 """
 from __future__ import annotations
+from simlink.gravity import STANDARD_GRAVITY_M_S2
 
 SEA_LEVEL_TEMPERATURE_K = 288.15
 SEA_LEVEL_PRESSURE_PA = 101_325.0
 LAPSE_RATE_K_M = 0.0065
-STANDARD_GRAVITY_M_S2 = 9.80665
 MOLAR_MASS_AIR_KG_MOL = 0.0289644
 GAS_CONSTANT_J_MOL_K = 8.31446
 CELSIUS_ZERO_K = 273.15

@@ -36,6 +36,7 @@ from simlink.geo import PX4_SITL_HOME, to_global
 from simlink.hil import ARMED_BIT
 from sitl_plant.gps import GpsFix
 from sitl_plant.sensors import SensorSample
+from simlink.gravity import STANDARD_GRAVITY_M_S2
 
 #: the NED origin: PX4's default SITL home (Zurich), WGS-84; flat-earth projection around it
 HOME = PX4_SITL_HOME
@@ -90,7 +91,8 @@ def state_message(time_us: int, m) -> object:
     return mavlink2.MAVLink_hil_state_quaternion_message(
         time_us, list(m.q), *m.rates_rad_s, int(round(lat * 1e7)), int(round(lon * 1e7)),
         max(-2**31, min(2**31 - 1, alt_mm)), _clip_i16(vn * 100), _clip_i16(ve * 100), _clip_i16(vd * 100),
-        0, 0, _clip_i16(an / 9.80665 * 1000), _clip_i16(ae / 9.80665 * 1000), _clip_i16(ad / 9.80665 * 1000))
+        0, 0, _clip_i16(an / STANDARD_GRAVITY_M_S2 * 1000), _clip_i16(ae / STANDARD_GRAVITY_M_S2 * 1000),
+        _clip_i16(ad / STANDARD_GRAVITY_M_S2 * 1000))
 
 
 @dataclass

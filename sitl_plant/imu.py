@@ -17,8 +17,8 @@ from typing import Any, NamedTuple
 from sitl_plant.noise import ACCEL_STREAM, GYRO_STREAM, NormalRows, stream_rng
 from sitl_plant.schema import Key, override, vector
 from sitl_plant.triad import Triad, TriadErrors
+from simlink.gravity import STANDARD_GRAVITY_M_S2
 
-STANDARD_GRAVITY_M_S2 = 9.80665
 
 
 class ImuConfig(NamedTuple):

@@ -28,6 +28,7 @@ from typing import Sequence
 from simlink.airframe import Airframe
 from simlink.rotation import rotation_matrix
 from simlink.rotor_rows import row_sum as _row, terms as _terms
+from simlink.gravity import GRAVITY_M_S2
 
 #: indices into the 13-state vector
 VX, VY, VZ, Q0, Q1, Q2, Q3, WX, WY, WZ, PX, PY, PZ = range(13)
@@ -46,7 +47,7 @@ class PlantParams:
     jr_kg_m2: float = 3.8e-5
     drag_d_nms2: float = 2.82e-7
     thrust_b_ns2: float = 1.55e-5
-    gravity_m_s2: float = 9.81
+    gravity_m_s2: float = GRAVITY_M_S2
     omega_max_rad_s: float = 600.0
     motor_tau_s: float = 0.0        # first-order rotor-speed lag (0: the rotors follow the command at once)
     # eq. (7)'s rows as (rotor index, coefficient) over the nonzero coefficients, PX4 motor order;

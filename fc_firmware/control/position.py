@@ -47,6 +47,7 @@ from typing import NamedTuple
 
 from fc_firmware.control.trajectory import JERK_Z_M_S3, Trajectory, VerticalTrajectory, limit_norm
 from fc_firmware.parameters.params import Param, ParamGroup, ParamTable
+from simlink.gravity import GRAVITY_M_S2
 
 PARAMS = ParamGroup("MPC", [
     Param("MPC_XY_P", 0.95, 0.0, 2.0, "1/s", "horizontal position error to velocity gain"),
@@ -74,7 +75,6 @@ PARAMS = ParamGroup("MPC", [
     Param("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "deg/s", "largest yaw rate the yaw angle loop commands"),
 ])
 
-GRAVITY_M_S2 = 9.81
 NAN = math.nan
 
 

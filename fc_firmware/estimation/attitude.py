@@ -48,6 +48,7 @@ from typing import NamedTuple
 
 from simlink.rotation import rotation_matrix
 from fc_firmware.parameters.params import Param, ParamGroup, ParamTable
+from simlink.gravity import GRAVITY_M_S2
 
 PARAMS = ParamGroup("ATT", [
     Param("ATT_W_ACC", 0.2, 0.0, 1.0, "1/s", "complementary filter: accelerometer (tilt) correction weight"),
@@ -60,7 +61,6 @@ PARAMS = ParamGroup("ATT", [
           "(position estimator), not from the accelerometer's gravity direction", integer=True),
 ])
 
-GRAVITY_M_S2 = 9.80665
 ACC_NORM_MIN = 0.5 * GRAVITY_M_S2        # accelerometer norms outside [0.5 g, 1.5 g] do not correct tilt
 ACC_NORM_MAX = 1.5 * GRAVITY_M_S2
 BIAS_LEARN_MAX_RATE_RAD_S = 0.175        # 10 deg/s (PX4)

@@ -58,6 +58,7 @@ import numpy as np
 
 from fc_firmware.parameters.params import Param, ParamGroup, ParamTable
 from simlink.geo import GeoPoint, to_local
+from simlink.gravity import GRAVITY_M_S2
 
 PARAMS = ParamGroup("EKF2", [
     Param("EKF2_GPS_DELAY", 110.0, 0.0, 300.0, "ms", "GPS measurement delay relative to its message"),
@@ -80,7 +81,6 @@ PARAMS = ParamGroup("EKF2", [
           "the start-up gains learn a bias of this size within seconds"),
 ])
 
-GRAVITY_M_S2 = 9.80665
 GPS_FIX_3D = 3
 GPS_RATES_HZ = (20.0, 10.0, 5.0)    # GPS rates whose gains are computed at construction
 DT_MAX_S = 0.05                      # a longer gap between accelerometer samples integrates at most this long

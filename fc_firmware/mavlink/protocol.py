@@ -31,10 +31,10 @@ from fc_firmware.mavlink.streams import DEFAULT_INTERVALS_US, StreamSchedule
 from fc_firmware.setpoints.attitude_targets import from_attitude_target, from_manual_control
 from fc_firmware.setpoints.types import SetpointRejected, SetpointStream, TiltSetpoint
 from simlink.framing import statustext
+from simlink.gravity import GRAVITY_M_S2
 
 M = mavlink2
 INERTIA_NAMES = ("EST_JX", "EST_JY", "EST_CONV", "EST_MODE")
-GRAVITY_M_S2 = 9.81
 #: the streams built from the navigation view (fc_firmware.mavlink.nav_messages)
 NAV_BUILDERS: dict[int, Callable[[NavView], Any]] = {
     M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: nav_messages.global_position_int,

@@ -42,8 +42,8 @@ from fc_firmware.setpoints.types import TiltSetpoint
 from fc_firmware.vehicle.state_input import StateInput
 from simlink.geo import GeoPoint, to_local
 from simlink.rotation import quat_to_euler
+from simlink.gravity import GRAVITY_M_S2
 
-GRAVITY_M_S2 = 9.81
 NAN = math.nan
 NAN3 = (NAN, NAN, NAN)
 LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 1, 2, 3, 4     # MAV_LANDED_STATE

@@ -20,8 +20,8 @@ from simlink.rotation import euler_rates, quat_to_euler
 from fc_firmware.setpoints.types import TiltSetpoint
 from fc_firmware.control.tilt_axis import FIXED, MODE_NAMES, AxisConfig, TiltAxis
 from fc_firmware.control.yaw import YawRateController
+from simlink.gravity import GRAVITY_M_S2
 
-GRAVITY_M_S2 = 9.81
 
 PARAMS = ParamGroup("VEH", [
     Param("VEH_MASS", 0.58, 0.01, 100.0, "kg", "vehicle mass for weight compensation (Table I)"),
