@@ -14,6 +14,7 @@ time, and the plant's resend of a lost sample (nothing is lost here).
 from __future__ import annotations
 
 import argparse
+import copy
 import math
 import time
 from pathlib import Path
@@ -114,7 +115,7 @@ class MemoryLog:
     def message(self, time_us: int, msg) -> None:
         """Another message of the log (the stored plans and their origin, commands and acks), kept as
         read_log keeps it."""
-        m = through_wire(msg)
+        m = through_wire(copy.copy(msg))      # a copy: packing stamps the header, and a command is still to be handled
         kind = m.get_type()
         if kind == "MISSION_COUNT":
             self.plans.append(LoggedPlan(time_us, m.mission_type, []))

@@ -209,6 +209,7 @@ def parse(data: dict[str, Any], path: str = "<scenario>") -> Scenario:
         kind = ev.get("type")
         if kind not in EVENT_TYPES:
             raise ScenarioError(f"{path}: [{section}] type = {kind!r}: expected one of {', '.join(EVENT_TYPES)}")
+        section = f"events #{i + 1} ({kind})"        # its type named: which keys it needs depends on it
         keys = [Key("t_s", float, 0.0, 1e7, unit="s"), Key("type", str, choices=EVENT_TYPES)] + EVENT_KEYS[kind]
         check_table(path, section, ev, keys)
         tables.table(f"{path}: [{section}]", ev, [k.name for k in keys], ScenarioError,

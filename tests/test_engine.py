@@ -5,6 +5,8 @@ import random
 import subprocess
 import sys
 
+import time
+
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -100,7 +102,8 @@ def test_a_lockstep_stall_is_reported_but_kept_out_of_the_log(tmp_path):
     ap, schedule = fc_main.build_controller(args)
     fw = FirmwareProcess(args, ap, schedule)
     fw.event(0, "a flight event")
-    fw._plant_silent(0.2, 1)                  # what the loop calls after 0.1 s without a sample
+    fw.watch.heard(time.monotonic() - 0.2)    # the last sample 0.2 s ago ...
+    fw._check_silence()                       # ... what the loop calls when the drained link is quiet
     fw.close()
     texts = [e.text for e in read_log(str(log)).statustexts]
     assert texts == ["a flight event"]

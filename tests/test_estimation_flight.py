@@ -446,12 +446,12 @@ def test_bad_sensor_input_to_a_real_firmware_is_refused_counted_and_never_fused(
     assert sum("HIL_GPS" in text and "out of range" in text for text in texts) == 2
     assert any("HIL_GPS" in text and "time went backwards" in text for text in texts)
     assert len(texts) == expected_refusals                          # one per refused message, nothing else
-    # the HIL_SENSOR from the past ran no iteration: the loop's time base refused it
-    assert any("sample t=2300000 us not after 2340000 us: ignored" in s.text for s in d.statustexts)
-    # counted: the log's column and the firmware's statistics
+    # counted: the log's column and the firmware's statistics; the HIL_SENSOR from the past, read
+    # together with the newer one, ran no iteration (only the newest of a read runs: a stale sample)
     assert d["sensor_rejects"][-1] == expected_refusals
     summary = json.loads(stats.read_text())
-    assert summary["sensor_input_refused"] == expected_refusals and summary["out_of_order"] == 1
+    assert summary["sensor_input_refused"] == expected_refusals
+    assert summary["out_of_order"] + summary["stale_samples"] == 1
     # never fused: the estimate stays where a vehicle at rest at home is, finite throughout
     assert len(d.t) == 300 and np.all(np.diff(d.time_us) == PERIOD_US)
     est = ["roll_est_rad", "pitch_est_rad", "north_est_m", "east_est_m", "down_est_m", "vn_est_m_s", "vd_est_m_s"]

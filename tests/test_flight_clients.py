@@ -66,7 +66,7 @@ def test_pymavlink_refusals_take_off_disarmed_disarm_in_air_bad_setpoints_and_fo
         wait_for(conn, "GLOBAL_POSITION_INT", timeout=5.0)
         # take-off while disarmed: PX4 answers TEMPORARILY_REJECTED and says why
         assert command(conn, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7) == M.MAV_RESULT_TEMPORARILY_REJECTED
-        assert "disarmed" in wait_text(conn, lambda t: "takeoff" in t)
+        assert "disarmed" in wait_text(conn, lambda t: "TAKEOFF" in t)
         assert command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == M.MAV_RESULT_ACCEPTED
         assert command(conn, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7) == M.MAV_RESULT_ACCEPTED
         wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1 and m.custom_mode == HOLD, timeout=15.0)

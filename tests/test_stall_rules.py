@@ -47,9 +47,17 @@ def test_the_loss_action_never_disarms_in_the_air():
 
 def test_of_the_samples_queued_after_a_stall_only_the_newest_tick_runs():
     kinds = ["HIL_STATE_QUATERNION", "HIL_GPS", "HIL_SENSOR", "HIL_STATE_QUATERNION", "HIL_SENSOR", "STATUSTEXT"]
-    assert newest_ticks(kinds, "HIL_SENSOR") == [True, True, False, True, True, True]
-    assert newest_ticks(kinds, "HIL_STATE_QUATERNION") == [False, True, True, True, True, True]
-    assert newest_ticks(["HIL_GPS"], "HIL_SENSOR") == [True]
+    times = [10_000, 0, 10_000, 20_000, 20_000, 0]
+    assert newest_ticks(kinds, times, "HIL_SENSOR") == [True, True, False, True, True, True]
+    assert newest_ticks(kinds, times, "HIL_STATE_QUATERNION") == [False, True, True, True, True, True]
+    assert newest_ticks(["HIL_GPS"], [0], "HIL_SENSOR") == [True]
+
+
+def test_a_sample_from_the_past_behind_a_newer_one_runs_no_iteration():
+    """The newest in time runs, whatever the order of the read (a plant that re-sends an old sample)."""
+    kinds = ["HIL_SENSOR", "HIL_GPS", "HIL_SENSOR"]
+    assert newest_ticks(kinds, [30_000, 0, 20_000], "HIL_SENSOR") == [True, True, False]
+    assert newest_ticks(kinds, [20_000, 0, 20_000], "HIL_SENSOR") == [False, True, True]      # equals: the last
 
 
 def test_the_plant_holds_the_command_while_an_answer_is_late_and_stops_once_after_the_timeout():

@@ -106,11 +106,16 @@ def loss_action(armed: bool, landed: bool, act: int) -> LossAction:
     return {0: LossAction.WARN, 1: LossAction.HOLD}.get(act, LossAction.LAND)
 
 
-def newest_ticks(kinds: list[str], tick: str) -> list[bool]:
-    """Which messages of one read to hand on (in order): every tick but the last is dropped.
+def newest_ticks(kinds: list[str], times_us: list[int], tick: str) -> list[bool]:
+    """Which messages of one read to hand on (in order): of the ticks only the newest in time (the
+    last of equals), every other tick dropped.
 
     After a stall the samples queued meanwhile arrive together; the loop answers the newest (the
-    plant applies the newest command anyway), the older ones are counted as stale. The other
-    messages (GPS fixes, texts, the truth before a sensor tick) are all handed on, in order."""
-    last = max((i for i, k in enumerate(kinds) if k == tick), default=-1)
-    return [k != tick or i == last for i, k in enumerate(kinds)]
+    plant applies the newest command anyway), the older ones are counted as stale, whatever their
+    order in the read (a sample from the past behind a newer one runs no iteration either). The
+    other messages (GPS fixes, texts, the truth before a sensor tick) are all handed on, in order."""
+    ticks = [i for i, k in enumerate(kinds) if k == tick]
+    if not ticks:
+        return [True] * len(kinds)
+    newest = max(ticks, key=lambda i: (times_us[i], i))
+    return [k != tick or i == newest for i, k in enumerate(kinds)]

@@ -16,6 +16,8 @@ up to the last finished iteration whatever stops the process (even SIGKILL).
 """
 from __future__ import annotations
 
+import copy
+
 import os
 import struct
 
@@ -76,8 +78,10 @@ class FlightLog:
             self._add(time_us, msg)
 
     def message(self, time_us: int, msg) -> None:
-        """Queue any other message (the stored mission plans); written with the next record."""
-        self._add(time_us, msg)
+        """Queue any other message (the stored plans, the commands received and the acks sent);
+        written with the next record. Packed from a copy: packing stamps the log's own system and
+        component into a message's header, and a received command is still to be handled."""
+        self._add(time_us, copy.copy(msg))
 
     def flush(self) -> None:
         if self._pending:

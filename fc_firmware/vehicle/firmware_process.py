@@ -140,7 +140,8 @@ class FirmwareProcess:
         """The messages of one read from the plant, in order; of several ticks (samples queued during
         a stall) only the newest runs an iteration, the older ones are counted as stale."""
         tick = self.state_input.tick
-        keep = newest_ticks([m.get_type() for m in msgs], tick) if len(msgs) > 1 else [True] * len(msgs)
+        keep = (newest_ticks([m.get_type() for m in msgs], [getattr(m, "time_usec", 0) for m in msgs], tick)
+                if len(msgs) > 1 else [True] * len(msgs))
         newest = next((m.time_usec for m, k in zip(msgs, keep) if k and m.get_type() == tick), None)
         for m, k in zip(msgs, keep):
             if k:
