@@ -113,13 +113,23 @@ def test_gcs_serving_stops_at_the_budget_and_keeps_the_datagram_read(monkeypatch
         bad_frames=0, unsigned_rejected=0, gcs_dropped=0, rejected_commands=0), status_text=lambda *a: None)
     links = gcs_links.GcsLinks(proto, lambda text: None)
 
+    from pymavlink.dialects.v20 import common as M
+    frame = M.MAVLink_param_set_message(1, 1, b"NO_SUCH", 1.0, 9).pack(M.MAVLink(None, 255, 190))
+
+    reads = []                                          # every datagram read, in order
+
     class Flood:
         def __init__(self, name):
             self.name, self.n, self.bad_frames, self.unsigned_rejected, self.kernel_dropped = name, 0, 0, 0, 0
 
-        def read_one(self):
+        def read_datagram(self):
             self.n += 1
-            return [(SimpleNamespace(get_type=lambda: "PARAM_SET", k=(self.name, self.n)), ("h", 1))]
+            reads.append((self.name, self.n))
+            return frame + f"{self.name}:{self.n}".encode(), ("h", 1)      # a PARAM_SET frame, tagged
+
+        def parse(self, data, addr):
+            name, n = data[len(frame):].decode().split(":")
+            return [(SimpleNamespace(get_type=lambda: "PARAM_SET", k=(name, int(n))), addr)]
 
     links.links = [Flood("gcs"), Flood("api")]
     clock = iter(range(0, 10**9, 100_000))             # every clock read 0.1 ms later
@@ -127,11 +137,11 @@ def test_gcs_serving_stops_at_the_budget_and_keeps_the_datagram_read(monkeypatch
     links.budget.open(0)
     links.serve(0, budget_ns=1_000_000, period_ns=10_000_000)
     first = [m.k for m in handled]
-    assert 5 <= len(first) <= 10 and {k[0] for k in first} == {"gcs", "api"}     # by time, both links
+    assert 3 <= len(first) <= 5 and {k[0] for k in first} == {"gcs", "api"}     # by time, both links
     assert links.budget.exhausted == 1 and links.budget.used_up
-    read = {(f.name, n) for f in links.links for n in range(1, f.n + 1)}
-    held = read - set(first)
-    assert len(held) == 1                               # read when the budget ran out, not handled yet
+    assert 3 <= links.shed <= 6                         # past half the budget the flood is shed, counted
+    assert len(reads) == len(first) + links.shed + 1    # ... and the one read when the budget ran out is held
+    held = {reads[-1]}
     handled.clear()
     links.budget.open(20_000_000)
     links.serve(0, budget_ns=1_000_000, period_ns=10_000_000)
@@ -171,3 +181,25 @@ def test_log_max_mb_bounds_the_log(tmp_path):
     assert 1.0 <= size_mb < 1.0 + 0.7, size_mb           # the limit + at most one check interval (10 s, ~0.65 MB)
     d = read_log(log)
     assert d.t[-1] < 25.0 and any("--log-max-mb" in text for _, text in d.events)
+
+
+def test_a_flood_is_shed_past_half_the_budget_but_heartbeats_and_setpoints_are_not():
+    from pymavlink.dialects.v20 import common as M
+
+    from fc_firmware.mavlink.link import first_message_id
+    from fc_firmware.mavlink.rx_budget import SHED_FRACTION, Admission, admit
+
+    budget = 5_000_000
+    param_set = M.MAVLink_param_set_message(1, 1, b"NO_SUCH", 1.0, 9).pack(M.MAVLink(None, 255, 190))
+    setpoint = M.MAVLink_set_attitude_target_message(0, 1, 1, 0, [1, 0, 0, 0], 0, 0, 0, 0.5).pack(M.MAVLink(None, 255, 190))
+    assert first_message_id(param_set) == M.MAVLINK_MSG_ID_PARAM_SET
+    assert first_message_id(setpoint) == M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET
+    assert first_message_id(b"\x00garbage") is None
+    early, late = int(0.4 * budget), int(SHED_FRACTION * budget)
+    assert admit(first_message_id(param_set), early, budget) is Admission.HANDLE
+    assert admit(first_message_id(param_set), late, budget) is Admission.SHED
+    assert admit(first_message_id(setpoint), late, budget) is Admission.HANDLE
+    assert admit(M.MAVLINK_MSG_ID_HEARTBEAT, budget - 1, budget) is Admission.HANDLE
+    assert admit(None, late, budget) is Admission.SHED                    # not a frame: nothing urgent
+    for msg_id in (M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_PARAM_SET):
+        assert admit(msg_id, budget, budget) is Admission.STOP            # spent: the rest waits

@@ -16,9 +16,9 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fc_firmware.logger.loop_stats import report_due
 from fc_firmware.mavlink import signing
-from fc_firmware.mavlink.link import UdpLink
+from fc_firmware.mavlink.link import UdpLink, first_message_id
 from fc_firmware.mavlink.protocol import GroundStationProtocol, addressed_to
-from fc_firmware.mavlink.rx_budget import RxBudget
+from fc_firmware.mavlink.rx_budget import Admission, RxBudget, admit
 SETPOINT_MESSAGES = ("SET_ATTITUDE_TARGET", "MANUAL_CONTROL")
 LOGGED_COMMANDS = ("COMMAND_LONG", "COMMAND_INT", "SET_MODE")   # into the onboard log, with the acks sent
 UNSIGNED_REPORT_EVERY = 100
@@ -35,7 +35,9 @@ class GcsLinks:
         self.budget = RxBudget()
         self._log = log
         self._dropped_reported = 0
-        self._held: dict[UdpLink, list] = {}      # a datagram read when the budget ran out: handled first next time
+        self._held: dict[UdpLink, tuple[bytes, tuple[str, int]]] = {}   # read when the budget ran out: first next time
+        self.shed = 0                              # datagrams dropped under a flood (rx_budget.admit)
+        self._shed_reported = 0
 
     def open(self, bind: str, endpoints: list[tuple[str, int, str]], system_id: int, key_file: str | None) -> None:
         """One link per ``(name, port, "host:port" remote)``; signed when ``key_file`` is given."""
@@ -50,38 +52,45 @@ class GcsLinks:
     def serve(self, now_us: int, budget_ns: int, period_ns: int) -> None:
         """Read and answer the links for what is left of this iteration's ``budget_ns`` (also while
         the plant is silent: the budget then reopens every ``period_ns``); the time is the loop's
-        monotonic clock, read between datagrams."""
+        monotonic clock, read between datagrams. Past part of the budget a flood is shed: only
+        heartbeats and setpoints are still handled (:func:`~fc_firmware.mavlink.rx_budget.admit`)."""
         if not self.links:
             return
         start = time.monotonic_ns()
         left = self.budget.remaining_ns(start, budget_ns, period_ns)
-        now, input_left = start, False
-        for gl, got in self._datagrams():
-            now = time.monotonic_ns()
-            if now - start >= left:
-                input_left = True         # the next datagram waits for the next iteration
+        input_left = False
+        for gl, data, addr in self._datagrams():
+            action = admit(first_message_id(data), time.monotonic_ns() - start, left)
+            if action is Admission.STOP:
+                self._held[gl] = (data, addr)      # read, not handled: first at the next call
+                input_left = True
                 break
-            self._handle(gl, got, now_us)
+            if action is Admission.SHED:
+                self.shed += 1
+                continue
+            self._handle(gl, gl.parse(data, addr), now_us)
         if self.budget.charge(time.monotonic_ns() - start, input_left) and report_due(self.budget.exhausted):
             self._log(f"GCS input beyond GCS_RX_BUDGET_US ({budget_ns // 1000} us) this iteration: the rest waits "
                       f"(#{self.budget.exhausted})")
+        if self.shed > self._shed_reported and report_due(self.shed):
+            self._shed_reported = self.shed
+            self._log(f"GCS flood: {self.shed} datagrams shed so far (only heartbeats and setpoints handled "
+                      f"past half of GCS_RX_BUDGET_US)")
         self._count()
 
-    def _datagrams(self) -> Iterator[tuple[UdpLink, list]]:
-        """One datagram from each link in turn while any has one (the caller stops when out of budget;
-        the datagram read then is handled first at the next call)."""
+    def _datagrams(self) -> Iterator[tuple[UdpLink, bytes, tuple[str, int]]]:
+        """One datagram from each link in turn while any has one (the caller stops when out of budget
+        and holds the datagram it read then)."""
         pending = list(self.links)
         while pending:
             for gl in list(pending):
                 got = self._held.pop(gl, None) if self._held else None
                 if got is None:
-                    got = gl.read_one()
+                    got = gl.read_datagram()
                 if got is None:
                     pending.remove(gl)
                     continue
-                self._held[gl] = got      # until handled: read, but not yet within the budget
-                yield gl, got
-                self._held.pop(gl, None)
+                yield gl, got[0], got[1]
 
     def _handle(self, gl: UdpLink, got: list, now_us: int) -> None:
         g = self.protocol
@@ -109,7 +118,7 @@ class GcsLinks:
         g = self.protocol
         g.counters.bad_frames = sum(gl.bad_frames for gl in self.links)
         dropped = self.kernel_dropped
-        g.counters.gcs_dropped = dropped
+        g.counters.gcs_dropped = dropped + self.shed
         if dropped > 2 * self._dropped_reported:         # rate-limited: each time the count doubles
             self._dropped_reported = dropped
             self._log(f"GCS input dropped by the kernel, its buffer full: {dropped} datagrams so far")
@@ -152,7 +161,8 @@ class GcsLinks:
 
     def summary(self) -> dict[str, int]:
         return {"gcs_datagrams": sum(gl.datagrams for gl in self.links),
-                "gcs_budget_exhausted": self.budget.exhausted, "gcs_kernel_dropped": self.kernel_dropped}
+                "gcs_budget_exhausted": self.budget.exhausted, "gcs_kernel_dropped": self.kernel_dropped,
+                "gcs_shed": self.shed}
 
     def close(self) -> None:
         for gl in self.links:

@@ -60,6 +60,15 @@ class UdpLink:
     def read_one(self) -> list[tuple[Any, tuple[str, int]]] | None:
         """The messages of the next datagram, with their sender (maybe none: a malformed one), or
         None when no datagram is waiting; never blocks."""
+        got = self.read_datagram()
+        return None if got is None else self.parse(*got)
+
+    def parse(self, data: bytes, addr: tuple[str, int]) -> list[tuple[Any, tuple[str, int]]]:
+        """The messages of datagram ``data`` from ``addr``."""
+        return [(m, addr) for m in self._parse(data)]
+
+    def read_datagram(self) -> tuple[bytes, tuple[str, int]] | None:
+        """The next datagram and its sender, unparsed, or None when none is waiting; never blocks."""
         while True:
             try:
                 if self._ovfl:
@@ -77,7 +86,7 @@ class UdpLink:
         self.datagrams += 1
         if addr not in self.peers and len(self.peers) < MAX_PEERS:
             self.peers.append(addr)
-        return [(m, addr) for m in self._parse(data)]
+        return data, addr
 
     def _parse(self, data: bytes) -> list:
         """Every frame in one datagram; a datagram never continues into the next."""
@@ -96,3 +105,13 @@ class UdpLink:
 
     def close(self) -> None:
         self.sock.close()
+
+
+def first_message_id(data: bytes) -> int | None:
+    """The message id of a datagram's first frame, read from its header without decoding it
+    (MAVLink 2: 0xFD, id in bytes 7-9; MAVLink 1: 0xFE, id in byte 5), or None if it is no frame."""
+    if len(data) >= 10 and data[0] == 0xFD:
+        return data[7] | data[8] << 8 | data[9] << 16
+    if len(data) >= 6 and data[0] == 0xFE:
+        return data[5]
+    return None

@@ -7,8 +7,18 @@ costly messages takes the same share of the period. Input beyond the budget stay
 for the next iteration (the kernel drops what overflows its buffer; the shell counts both). When
 no sample comes for a whole period (the plant silent), the budget opens again at the period, so
 the links stay served.
+
+Under a flood the budget also sheds (:func:`admit`): past ``SHED_FRACTION`` of it, a datagram is
+still read but handled only if it carries what must not wait (a heartbeat, a setpoint: their
+header names them, no decoding needed); the others are dropped and counted. So a flood of
+PARAM_SET or COMMAND_LONG on the link of the setpoints costs them at most a period of latency,
+while the budget bounds the loop's work.
 """
 from __future__ import annotations
+
+from enum import Enum
+
+from pymavlink.dialects.v20 import common as mavlink2
 
 from fc_firmware.parameters.params import Param, ParamGroup
 
@@ -56,3 +66,26 @@ class RxBudget:
     def used_up(self) -> bool:
         """The current window's budget ran out (wait only for the plant until the next iteration)."""
         return self._exhausted_now
+
+
+SHED_FRACTION = 0.5              # past this share of the budget only urgent datagrams are handled
+URGENT_IDS = frozenset({          # a datagram whose first message is one of these is never shed
+    mavlink2.MAVLINK_MSG_ID_HEARTBEAT, mavlink2.MAVLINK_MSG_ID_MANUAL_CONTROL,
+    mavlink2.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET, mavlink2.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
+    mavlink2.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT,
+})
+
+
+class Admission(Enum):
+    HANDLE = "handle"            # decode it, hand it to the protocol, reply
+    SHED = "shed"                # read and dropped (counted): a flood's surplus
+    STOP = "stop"                # the budget is spent: leave the rest in the socket
+
+
+def admit(message_id: int | None, spent_ns: int, budget_ns: int) -> Admission:
+    """What to do with the next datagram (its first message's id) with ``spent_ns`` of ``budget_ns`` used."""
+    if spent_ns >= budget_ns:
+        return Admission.STOP
+    if spent_ns < SHED_FRACTION * budget_ns or message_id in URGENT_IDS:
+        return Admission.HANDLE
+    return Admission.SHED
