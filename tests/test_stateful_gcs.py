@@ -259,3 +259,22 @@ def test_random_ground_station_sessions_stay_safe():
 @pytest.mark.slow
 def test_ten_thousand_random_ground_station_sessions_stay_safe():
     run_sessions(10_000)
+
+
+# -- sequences hypothesis found and shrank, kept as regression tests -------------------------------------
+def test_arming_again_while_falling_after_a_forced_disarm_is_refused():
+    """Found by the stateful test: a forced disarm at 6 m, then an arm 1 s later while falling, was
+    accepted (disarmed counts as landed at once) and the vehicle flew off again from 1.3 m."""
+    session = GroundStationSession()
+    session.start(start="air", height_m=6.191107772287055)
+    session.safe()
+    session.disarm(force=True)
+    session.wait(seconds=1.0)
+    replies = session.v.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    assert [r.result for r in replies if r.get_type() == "COMMAND_ACK"] == [M.MAV_RESULT_TEMPORARILY_REJECTED]
+    session.wait(seconds=1.0)
+    session.safe()
+    session.arm()                               # on the ground now, at rest: arming is allowed again
+    assert session.v.flight.fw.ap.fc.armed
+    session.wait(seconds=1.0)
+    session.safe()

@@ -109,6 +109,7 @@ class Situation(NamedTuple):
     z_valid: bool = True
     mission_ok: bool = False           # a mission is stored (AUTO.MISSION may be entered)
     inside_fence: bool = True          # inside every inclusion zone, outside every exclusion zone, within the limits
+    still: bool = True                 # not moving (the land detector's speeds): at rest, not falling
 
 
 class Commander:
@@ -180,8 +181,8 @@ class Commander:
     def may_arm(self, sit: Situation, now_us: int | None = None) -> Verdict:
         if not sit.plant_ok:
             return Verdict(False, "arm: no plant samples")
-        if not sit.landed:
-            return Verdict(False, "arm: not on the ground")
+        if not sit.landed or not sit.still:    # still: a vehicle falling after a forced disarm is not landed yet
+            return Verdict(False, "arm: not on the ground" if not sit.landed else "arm: the vehicle is moving")
         if sit.battery_warning >= BAT_CRITICAL:
             return Verdict(False, "arm: battery critical")
         if not sit.attitude_valid:       # the onboard estimate (EST_SOURCE 1) not ready yet (PX4's preflight check)

@@ -131,6 +131,13 @@ class LandDetector:
     def ground_contact(self) -> bool:
         return self._ground_contact.state
 
+    def still(self, vertical_speed_m_s: float, horizontal_speed_m_s: float) -> bool:
+        """No vertical or horizontal movement (below LNDMC_Z_VEL_MAX, LNDMC_XY_VEL_MAX; NaN moves).
+        Disarmed counts as landed at once, so arming asks this too: a vehicle falling after a forced
+        disarm is not on the ground yet."""
+        p = self.params.values
+        return abs(vertical_speed_m_s) < p["LNDMC_Z_VEL_MAX"] and abs(horizontal_speed_m_s) < p["LNDMC_XY_VEL_MAX"]
+
     def update(self, now_us: int, inp: LandInput) -> bool:
         """Advance the stages to ``now_us`` (simulation time) with this iteration's inputs; return landed."""
         if not inp.armed:
@@ -141,7 +148,7 @@ class LandDetector:
         # comparisons written so that NaN fails them (see the module docstring)
         minimal_thrust = inp.thrust_ratio < p["LNDMC_LOW_T_THR"]
         low_thrust = inp.thrust_ratio < LOW_THRUST_HOVER_KNOWN if inp.climb_rate_control else minimal_thrust
-        still = abs(inp.vertical_speed_m_s) < p["LNDMC_Z_VEL_MAX"] and abs(inp.horizontal_speed_m_s) < p["LNDMC_XY_VEL_MAX"]
+        still = self.still(inp.vertical_speed_m_s, inp.horizontal_speed_m_s)
         intent = inp.descending or not inp.climb_rate_control or self._maybe_landed.state or self._landed.state
         contact = low_thrust and still and intent and not inp.climbing
         self._ground_contact.update(now_us, contact, stage_us)

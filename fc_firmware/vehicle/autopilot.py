@@ -89,7 +89,11 @@ class Autopilot:
         h = self.state_input.health      # None: the truth (always valid)
         return Situation(self.fc.armed, self.land.landed, self.plant_ok, self.battery_state.warning,
                          h is None or h.attitude, h is None or h.xy, h is None or h.z, self.mission.valid,
-                         self.inside_fence(self.state.position_m))
+                         self.inside_fence(self.state.position_m), self._still())
+
+    def _still(self) -> bool:
+        v = self.state.velocity_m_s
+        return self.land.still(v[2], math.hypot(v[0], v[1]))
 
     def inside_fence(self, position_m: tuple[float, float, float]) -> bool:
         """Is ``position_m`` (NED) inside the geofence as enforced (every zone and distance limit,
