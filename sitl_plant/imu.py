@@ -66,6 +66,8 @@ KEYS: list[Key] = [
 EVENT_KEYS: dict[str, list[Key]] = {
     "gyro_bias_step": [Key("bias_rad_s", float, -10.0, 10.0, length=3, unit="rad/s",
                            desc="added to the gyro bias from now on")],
+    "accel_bias_step": [Key("bias_m_s2", float, -100.0, 100.0, length=3, unit="m/s^2",
+                            desc="added to the accelerometer bias from now on")],
     "accel_clipping": [Key("range_m_s2", float, 1.0, 10_000.0, unit="m/s^2",
                            desc="the accelerometer's full scale from now on")],
 }
@@ -95,5 +97,9 @@ class Imu:
             step = vector(values["bias_rad_s"])
             self.gyro.step_bias(step)
             return "gyro bias step " + " ".join(f"{c:g}" for c in step) + " rad/s"
+        if kind == "accel_bias_step":
+            step = vector(values["bias_m_s2"])
+            self.accel.step_bias(step)
+            return "accel bias step " + " ".join(f"{c:g}" for c in step) + " m/s^2"
         self.accel.range = float(values["range_m_s2"])
         return f"accel range {self.accel.range:g} m/s^2 (clipping)"

@@ -10,7 +10,7 @@
 ``[sensors] model = "ideal"`` makes the defaults of the realistic models error-free (the truth,
 no delay); keys in ``[sensors.imu]``, ``[sensors.baro]``, ``[sensors.mag]`` and
 ``[sensors.gps]`` override the defaults of either model. Fault events (``gyro_bias_step``,
-``accel_clipping``, ``baro_fault``, ``gps_fault``, ``mag_disturbance``) change a model from the
+``accel_bias_step``, ``accel_clipping``, ``baro_fault``, ``gps_fault``, ``mag_disturbance``) change a model from the
 sample they are due at. Pure (no I/O, no clocks).
 """
 from __future__ import annotations

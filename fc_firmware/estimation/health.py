@@ -35,7 +35,9 @@ IMU_TIMEOUT_US = 200_000             # gyro, accelerometer
 MAG_TIMEOUT_US = 300_000
 BARO_TIMEOUT_US = 200_000            # EKF2's barometer timeout
 GPS_TIMEOUT_US = 400_000             # one lost message at 5 Hz is not a loss, two are
-ACCEL_ERROR_HOLD_US = 500_000        # a rejected accelerometer sample flags an accelerometer error this long
+ACCEL_ERROR_HOLD_US = 500_000        # a rejected accelerometer sample (or a height reset for a bad vertical
+#                                      acceleration) flags an accelerometer error this long
+BARO_REJECT_REPORT_US = 100_000      # the barometer rejected this long: reported (not one noisy sample)
 
 
 class LastAccepted(NamedTuple):
@@ -121,11 +123,17 @@ def estimator_status(now_us: int, att: AttitudeEstimate, pos: PositionEstimate, 
         flags |= M.ESTIMATOR_VELOCITY_VERT | M.ESTIMATOR_POS_VERT_ABS
     if pos.gps_pos_rejected or pos.gps_vel_rejected:
         flags |= M.ESTIMATOR_GPS_GLITCH
-    if accel_error(now_us, last, timeouts):
+    if accel_error(now_us, last, timeouts) or not timed_out(now_us, pos.bad_vert_accel_us, ACCEL_ERROR_HOLD_US):
         flags |= M.ESTIMATOR_ACCEL_ERROR
     return EstimatorStatus(now_us, flags, _ratio(pos.gps_vel_test_ratio), _ratio(pos.gps_pos_test_ratio),
                            _ratio(pos.baro_test_ratio), _ratio(att.mag_test_ratio), 0.0, 0.0,
                            pos.pos_horiz_accuracy_m, pos.pos_vert_accuracy_m)
+
+
+def height_innovations_failing(now_us: int, pos: PositionEstimate) -> bool:
+    """The barometer has been rejected by its innovation check for BARO_REJECT_REPORT_US or longer
+    (the height estimate and the barometer disagree: one of them is wrong)."""
+    return pos.baro_reject_since_us >= 0 and now_us - pos.baro_reject_since_us >= BARO_REJECT_REPORT_US
 
 
 def accel_error(now_us: int, last: LastAccepted, timeouts: SensorTimeouts) -> bool:

@@ -37,7 +37,12 @@ Validity and resets. An axis is aided while a measurement was fused within ``EKF
 otherwise it is invalid and held still (EKF2's constant-position mode: no drift while nothing
 aids it), and the next usable measurement resets position and velocity to it (counted, like
 EKF2's reset counters). A GPS position rejected for ``EKF2_NOAID_TOUT`` while its velocity is
-fused (a jump that stays) resets the position to it too. The first GPS fix sets the horizontal origin (unless one was given), the
+fused (a jump that stays) resets the position to it too. The height is reset to the barometer
+(EKF2's reset to the baro, the height's reference) when it was rejected with one sign for
+BAD_ACC_RESET_DELAY_US (EKF2's bad vertical acceleration: the height runs away on a wrong
+acceleration) or not fused for ``EKF2_NOAID_TOUT`` (EKF2's height fusion timeout): the vertical speed
+is set to 0, the jump kept (``z_reset_delta_m``, EKF2's delta_z) and counted, the start-up gains
+restart (after a bad vertical acceleration from BAD_ACC_BIAS_SIGMA_M_S2, so the bias is relearnt). The first GPS fix sets the horizontal origin (unless one was given), the
 first barometer sample the height datum (the origin's altitude if given). The first barometer sample
 sets the height, as EKF2's height initialisation from the baro; :meth:`PositionEstimator.align_down`
 instead starts it at a known height with the steady-state gains (a scenario that starts in flight).
@@ -88,6 +93,10 @@ MAX_INTERVAL_SAMPLES = 50            # a longer measurement interval (a loss) ke
 VEL_INIT_SIGMA_M_S = 0.5             # initial velocity uncertainty of the start-up gains
 STARTUP_REL_TOL = 0.01               # the start-up gains end within this of the steady state's
 STARTUP_MAX_FUSIONS = 5000           # ... or after this many measurements
+BAD_ACC_RESET_DELAY_US = 500_000     # EKF2's bad_acc_reset_delay_us: the barometer rejected with one sign this long
+#                                      (the vertical acceleration wrong, not noise) resets the height to it
+BAD_ACC_BIAS_SIGMA_M_S2 = 1.0        # the bias uncertainty the start-up gains restart from after that reset (EKF2
+#                                      raises its accelerometer bias process noise after a bad vertical acceleration)
 
 
 class PositionConfig(NamedTuple):
@@ -355,6 +364,10 @@ class PositionEstimate(NamedTuple):
     z_resets: int
     pos_horiz_accuracy_m: float      # 1 sigma of the steady state while aided, NaN when not
     pos_vert_accuracy_m: float
+    z_reset_delta_m: float           # the last height reset's jump (down; EKF2's delta_z), 0 before one
+    baro_rejects: int                # barometer samples rejected by the innovation gate
+    baro_reject_since_us: int        # the first barometer sample rejected since the last fusion (-1: fusing)
+    bad_vert_accel_us: int           # the last height reset for a bad vertical acceleration (-1: none)
 
     @property
     def position_ned_m(self) -> tuple[float, float, float]:
@@ -397,6 +410,13 @@ class PositionEstimator:
         self.gps_pos_ratio = self.gps_vel_ratio = self.baro_ratio = NAN
         self.gps_pos_rejected = self.gps_vel_rejected = self.baro_rejected = False
         self.xy_resets = self.z_resets = 0
+        self.z_reset_delta_m = 0.0         # the last height reset's jump (down, now; EKF2's delta_z)
+        self.baro_rejects = 0              # barometer samples rejected by the innovation gate
+        self.baro_reject_since_us = -1     # the first of the barometer samples rejected since the last fusion
+        self._good_vert_accel_us = -1      # last barometer fusion, or rejection of the other sign (EKF2's
+        self._reject_sign = 0.0            # _time_good_vert_accel), and the sign of the last rejection
+        self.bad_vert_accel_us = -1        # the last height reset for a bad vertical acceleration
+        self._baro_kind = "baro"           # the start-up gains of the barometer: "baro", or "baro_bad_acc" after it
         self.tilt_pending = False          # a GPS fusion changed the horizontal error state (see take_tilt)
         self.gps_used = self.gps_rejected = self.baro_used = 0   # counters
         self.gps_quality_fails = 0
@@ -522,10 +542,11 @@ class PositionEstimator:
                                          c.gps_v_noise_m_s, (c.gps_p_noise_m, VEL_INIT_SIGMA_M_S, c.abias_init_m_s2),
                                          self._gain(kind, n))
             else:
+                sigma_b = BAD_ACC_BIAS_SIGMA_M_S2 if kind == "baro_bad_acc" else c.abias_init_m_s2
                 schedule = startup_gains(c.period_s, n, c.acc_noise_m_s2, c.acc_b_noise_m_s3, c.baro_noise_m, None,
-                                         (c.baro_noise_m, VEL_INIT_SIGMA_M_S, c.abias_init_m_s2), self._gain(kind, n))
+                                         (c.baro_noise_m, VEL_INIT_SIGMA_M_S, sigma_b), self._gain("baro", n))
             self._startup[key] = schedule
-        return schedule[fusions] if fusions < len(schedule) else self._gain(kind, n)
+        return schedule[fusions] if fusions < len(schedule) else self._gain("gps" if kind == "gps" else "baro", n)
 
     def _interval(self, last_us: int, now_us: int, regular: int) -> int:
         """Measurement interval in loop periods; a gap (loss) keeps the last regular interval."""
@@ -564,25 +585,51 @@ class PositionEstimator:
         now = d.t_us
         if now < 0:
             return
-        if not self.z_aided(now):
-            d.reset(z, 0.0)
-            self._baro_fusions = 0
-            self.z_resets += 1
-            self.last_z_aid_us = now
-            self.baro_innov, self.baro_ratio, self.baro_rejected = 0.0, 0.0, False
+        if not self.z_aided(now):           # lost (no barometer, or rejected for EKF2_NOAID_TOUT): reset to it
+            self._reset_height(z, now, bad_accel=False)
             return
-        g = self._gain_now("baro", self._baro_n or 1, self._baro_fusions)
+        g = self._gain_now(self._baro_kind, self._baro_n or 1, self._baro_fusions)
         nu = z - d.pd
         ratio = nu * nu / (self.config.baro_gate ** 2 * g.s_p)
         self.baro_innov, self.baro_ratio = nu, ratio
         self.baro_rejected = ratio > 1.0
         if self.baro_rejected:
+            self.baro_rejects += 1
+            if self.baro_reject_since_us < 0:
+                self.baro_reject_since_us = now
+            sign = math.copysign(1.0, nu)
+            if sign != self._reject_sign:
+                self._good_vert_accel_us = now
+                self._reject_sign = sign
+            if timed_out(now, self._good_vert_accel_us, BAD_ACC_RESET_DELAY_US):
+                self._reset_height(z, now, bad_accel=True)
             return
         k = g.k_p
         d.correct(k[0] * nu, k[1] * nu, k[2] * nu)
-        self.last_z_aid_us = now
+        self.last_z_aid_us = self._good_vert_accel_us = now
+        self._reject_sign = 0.0
+        self.baro_reject_since_us = -1
         self.baro_used += 1
         self._baro_fusions += 1
+
+    def _reset_height(self, z: float, now: int, bad_accel: bool) -> None:
+        """EKF2's reset to the barometer: the height (at the horizon, carried to now) to ``z``, the
+        vertical speed to 0 (nothing else measures it), counted with its jump; the start-up gains
+        restart (after a bad vertical acceleration from a wider bias uncertainty, so the bias is
+        learnt within seconds)."""
+        d = self.d
+        before = d.p
+        d.reset(z, 0.0)
+        self.z_reset_delta_m = d.p - before
+        self._baro_fusions = 0
+        self._baro_kind = "baro_bad_acc" if bad_accel else "baro"
+        if bad_accel:
+            self.bad_vert_accel_us = now
+        self.z_resets += 1
+        self.last_z_aid_us = self._good_vert_accel_us = now
+        self._reject_sign = 0.0
+        self.baro_reject_since_us = -1
+        self.baro_innov, self.baro_ratio, self.baro_rejected = 0.0, 0.0, False
 
     # --- GPS ------------------------------------------------------------------------------------
     def gps_quality_ok(self, fix_type: int, satellites: int, eph_cm: int) -> bool:
@@ -673,10 +720,11 @@ class PositionEstimator:
         n, e, d = self.n, self.e, self.d
         xy, z = self.xy_aided(now), self.z_aided(now)
         gx = self._gain_now("gps", self._gps_n, self._gps_fusions) if xy and self._gps_n else None
-        gz = self._gain_now("baro", self._baro_n, self._baro_fusions) if z and self._baro_n else None
+        gz = self._gain_now(self._baro_kind, self._baro_n, self._baro_fusions) if z and self._baro_n else None
         return PositionEstimate(
             now, n.p, e.p, d.p, n.v, e.v, d.v, -d.p, -d.v, n.b, e.b, d.b, xy, z,
             self.gps_pos_innov[0], self.gps_pos_innov[1], self.gps_vel_innov[0], self.gps_vel_innov[1],
             self.baro_innov, self.gps_pos_ratio, self.gps_vel_ratio, self.baro_ratio,
             self.gps_pos_rejected, self.gps_vel_rejected, self.baro_rejected, self.xy_resets, self.z_resets,
-            gx.sigma_p_m if gx is not None else NAN, gz.sigma_p_m if gz is not None else NAN)
+            gx.sigma_p_m if gx is not None else NAN, gz.sigma_p_m if gz is not None else NAN,
+            self.z_reset_delta_m, self.baro_rejects, self.baro_reject_since_us, self.bad_vert_accel_us)

@@ -24,6 +24,7 @@ import math
 from typing import Any, NamedTuple
 
 from fc_firmware.estimation.estimator import Estimator
+from fc_firmware.estimation.health import height_innovations_failing
 from fc_firmware.estimation.inputs import ALL_OK, GpsInput, Reject, SensorInput
 from fc_firmware.vehicle.inner_loop import Sample
 from fc_firmware.parameters.params import Param, ParamGroup, ParamTable
@@ -64,6 +65,7 @@ class Health(NamedTuple):
     baro: bool
     gps: bool
     mag_field: bool                  # the magnetometer's field as at initialisation (not disturbed)
+    hgt_innov: bool                  # the barometer passes the height innovation check
 
 
 #: the text of each health item when it goes, and when it comes back
@@ -77,6 +79,8 @@ HEALTH_TEXTS = {
     "baro": ("barometer lost (no usable sample)", "barometer back"),
     "gps": ("GPS lost (no usable fix)", "GPS back"),
     "mag_field": ("magnetometer field disturbed: heading not corrected", "magnetometer field consistent again"),
+    "hgt_innov": ("height estimate and barometer disagree: barometer rejected by the innovation check",
+                  "barometer height consistent again"),
 }
 
 
@@ -100,6 +104,7 @@ class StateInput:
         self.last_rejected = ""                     # what the last one was
         self._health: Health | None = None
         self._reported: Health | None = None
+        self._z_resets = 0                          # height resets reported (or before the estimate was valid)
         self._revision = params.revision
 
     @property
@@ -200,7 +205,7 @@ class StateInput:
         disturbed = att.mag_test_ratio > 1.0 if att.mag_test_ratio == att.mag_test_ratio else (
             self._health is not None and not self._health.mag_field)       # not measured this sample: as before
         return Health(att.valid, pos.xy_valid, pos.z_valid, not t.gyro, not t.accel, not t.mag, not t.baro, not t.gps,
-                      not disturbed)
+                      not disturbed, not height_innovations_failing(now_us, pos))
 
     @property
     def health(self) -> Health | None:
@@ -217,6 +222,7 @@ class StateInput:
             if not (h.attitude and h.z):
                 return []
             self._reported = h
+            self._z_resets = self._estimator().position.z_resets
             return [(False, text) for name, (lost, text) in HEALTH_TEXTS.items() if name == "xy" and h.xy]
         changes = []
         for name, (lost, back) in HEALTH_TEXTS.items():
@@ -224,6 +230,10 @@ class StateInput:
             if was != now:
                 changes.append((not now, back if now else lost))
         self._reported = h
+        pos = self._estimator().position
+        if pos.z_resets != self._z_resets:          # EKF2's reset counter: one text per reset, with its jump
+            self._z_resets = pos.z_resets
+            changes.append((True, f"height estimate reset to the barometer: {-pos.z_reset_delta_m:+.1f} m jump"))
         return changes
 
     # -- the log -------------------------------------------------------------------------------
