@@ -146,7 +146,7 @@ def level(t_us: int, z_m: float = 0.0) -> Sample:
 def no_position(g):
     """The onboard estimate without a horizontal position (as after a GPS loss)."""
     g.ap.state_input._health = Health(attitude=True, xy=False, z=True, gyro=True, accel=True, mag=True, baro=True,
-                                      gps=False, mag_field=True)
+                                      gps=False, mag_field=True, hgt_innov=True)
 
 
 def test_a_refused_mission_start_leaves_the_vehicle_disarmed():

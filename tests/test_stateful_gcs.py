@@ -278,3 +278,16 @@ def test_arming_again_while_falling_after_a_forced_disarm_is_refused():
     assert session.v.flight.fw.ap.fc.armed
     session.wait(seconds=1.0)
     session.safe()
+
+
+def test_arming_in_rtl_selected_on_the_ground_is_refused():
+    """Found by the stateful test (10 000 sessions), shrunk: RTL selected on the ground, arm, then an
+    offboard stream: armed in AUTO.RTL, the vehicle climbed at once without a take-off request."""
+    session = GroundStationSession()
+    session.start(start="ground", height_m=2.0)
+    session.rtl()
+    replies = session.v.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    assert [r.result for r in replies if r.get_type() == "COMMAND_ACK"] == [M.MAV_RESULT_TEMPORARILY_REJECTED]
+    session.offboard_start(east=0.0, height=1.0, kind="position", north=0.0)
+    session.wait(seconds=1.0)
+    session.safe()

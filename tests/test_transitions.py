@@ -145,8 +145,10 @@ def test_arming_needs_the_selected_mode_available(mode):
         if s.armed or not s.landed:
             continue
         d = tr.available(mode, s)
-        enterable = tr.decide(Request(mode, Source.OPERATOR), s).accepted
-        assert d.accepted == enterable
+        just_armed = s._replace(armed=True)
+        assert d.accepted == tr.decide(Request(mode, Source.OPERATOR), just_armed).accepted
+        if mode in (MODE_LAND, MODE_RTL):
+            assert not d.accepted          # armed on the ground, RTL would climb away and LAND do nothing
 
 
 def test_the_docs_show_the_table():
@@ -154,3 +156,11 @@ def test_the_docs_show_the_table():
     assert docgen.transition_table() in text
     for rule in tr.RULES:
         assert rule.why in text and rule.condition in text
+
+
+def test_arming_in_rtl_then_streaming_offboard_does_not_take_off_unasked():
+    """Found by the stateful test (10 000 sessions): RTL selected on the ground, then arming was
+    accepted in AUTO.RTL, which climbed at once: no take-off had been asked for."""
+    on_ground = State(armed=False, landed=True)
+    assert tr.decide(Request(MODE_RTL, Source.OPERATOR), on_ground).accepted      # selecting it disarmed is fine
+    assert not tr.available(MODE_RTL, on_ground).accepted                          # arming in it is not

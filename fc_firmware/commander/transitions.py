@@ -61,7 +61,7 @@ ANY = frozenset(MODE_NAMES_PX4)
 ALL_SOURCES = frozenset(Source)
 OPERATOR_OR_NAVIGATOR = frozenset({Source.OPERATOR, Source.NAVIGATOR})
 FAILSAFE_ONLY = frozenset({Source.FAILSAFE})
-POSITION_MODES = frozenset({MODE_POSCTL, MODE_TAKEOFF, MODE_HOLD, MODE_MISSION})   # need a horizontal position
+HOLDS_POSITION = frozenset({MODE_POSCTL, MODE_TAKEOFF, MODE_HOLD, MODE_MISSION})   # fly or hold a horizontal position (RTL: rule of its own)
 REFUSE = -1                            # Rule.result: refused
 
 
@@ -107,9 +107,9 @@ RULES: tuple[Rule, ...] = (
          "the target would breach the fence (PX4's GF_PREDICT)"),
     Rule(frozenset({MODE_RTL}), ALL_SOURCES, "no position estimate", _no_xy, MODE_LAND,
          "RTL cannot fly home without a position: it lands where it is (PX4)"),
-    Rule(POSITION_MODES, OPERATOR_OR_NAVIGATOR, "no position estimate", _no_xy, REFUSE,
+    Rule(HOLDS_POSITION, OPERATOR_OR_NAVIGATOR, "no position estimate", _no_xy, REFUSE,
          "the mode holds or flies a horizontal position"),
-    Rule(POSITION_MODES, FAILSAFE_ONLY, "no position estimate", _no_xy, MODE_LAND,
+    Rule(HOLDS_POSITION, FAILSAFE_ONLY, "no position estimate", _no_xy, MODE_LAND,
          "a failsafe without a position lands (descends without horizontal control)"),
     Rule(frozenset({MODE_ALTCTL}), OPERATOR_OR_NAVIGATOR, "no height estimate", lambda s, r: not s.z_valid, REFUSE,
          "ALTCTL holds a height"),
@@ -140,5 +140,7 @@ def decide(request: Request, state: State) -> Decision:
 
 
 def available(mode: int, state: State) -> Decision:
-    """May the vehicle arm in ``mode``? (PX4's arming check that the selected mode can run)."""
-    return decide(Request(mode, Source.OPERATOR), state._replace(armed=False))
+    """May the vehicle arm in ``mode``? (PX4's arming check that the selected mode can run): the
+    operator could enter it just after arming, on the ground. So AUTO.LAND and AUTO.RTL, which
+    the table refuses on the ground (RTL would climb away), cannot be armed in."""
+    return decide(Request(mode, Source.OPERATOR), state._replace(armed=True, landed=True))
