@@ -66,10 +66,10 @@ def test_a_mission_rtl_item_after_its_landing_does_not_take_off_again(tmp_path):
     assert any("AUTO.RTL: already landed" in t for t in said), said
 
 
-GOTO_THROUGH_EXCLUSION = """
+GOTO_AFTER_TAKEOFF = """
 [scenario]
-name = "goto_exclusion"
-duration_s = 30.0
+name = "{name}"
+duration_s = {duration_s}
 [plant]
 ground_z_m = 0.0
 [firmware.params]
@@ -84,12 +84,16 @@ altitude_m = 4.0
 [[firmware.schedule]]
 t_s = 8.0
 command = "goto"
-target_m = [40.0, 0.0, -4.0]
+target_m = [{north_m}, 0.0, -4.0]
 [[mission.fence]]
-type = "circle_exclusion"
-center_m = [20.0, 0.0]
-radius_m = 5.0
+type = "{fence}"
+center_m = [{fence_north_m}, 0.0]
+radius_m = {radius_m}
 """
+GOTO_THROUGH_EXCLUSION = GOTO_AFTER_TAKEOFF.format(name="goto_exclusion", duration_s=30.0, north_m=40.0,
+                                                   fence="circle_exclusion", fence_north_m=20.0, radius_m=5.0)
+GOTO_OUTSIDE_INCLUSION = GOTO_AFTER_TAKEOFF.format(name="goto_outside", duration_s=14.0, north_m=50.0,
+                                                   fence="circle_inclusion", fence_north_m=0.0, radius_m=20.0)
 
 
 def test_a_fence_hold_ends_the_goto_it_interrupts(tmp_path):
@@ -105,30 +109,6 @@ def test_a_fence_hold_ends_the_goto_it_interrupts(tmp_path):
     assert north[k:].max() < north[k] + v * v / (2.0 * a) + v * a / (2.0 * j) + 1.0
     assert north.max() < 25.0 and abs(north[-1] - north[k]) < 2.0          # never on to 40 m
     assert d["north_ref_m"][-1] < 25.0                                      # the goto target is gone
-
-
-GOTO_OUTSIDE_INCLUSION = """
-[scenario]
-name = "goto_outside"
-duration_s = 14.0
-[plant]
-ground_z_m = 0.0
-[[firmware.schedule]]
-t_s = 0.5
-command = "arm"
-[[firmware.schedule]]
-t_s = 1.0
-command = "takeoff"
-altitude_m = 4.0
-[[firmware.schedule]]
-t_s = 8.0
-command = "goto"
-target_m = [50.0, 0.0, -4.0]
-[[mission.fence]]
-type = "circle_inclusion"
-center_m = [0.0, 0.0]
-radius_m = 20.0
-"""
 
 
 def test_a_goto_beyond_the_inclusion_fence_is_refused(tmp_path):
