@@ -6,54 +6,26 @@ stalled link or a stopped peer would leave it) and then sends them all at once.
 Records every answer (sample time, armed bit) and the vehicle's height, for the tests to judge."""
 from __future__ import annotations
 
-import socket
-import threading
 import time
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from peer_plant import StandInPlant
 from simlink.framing import MavStream
 from sitl_plant import scenario as scenario_mod
 from sitl_plant.model import PZ
 from sitl_plant.simulator import Simulator
 
 
-class LatePlant:
+class LatePlant(StandInPlant):
     def __init__(self, scenario_path, duration_s: float, hold_at_s: float, late_s: float) -> None:
         self.sim = Simulator(scenario_mod.load(scenario_path))
         self.duration_us = round(duration_s * 1e6)
         self.hold_at_us, self.late_s = round(hold_at_s * 1e6), late_s
-        self.srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        self.srv.bind(("127.0.0.1", 0))
-        self.srv.listen(1)
-        self.srv.settimeout(30.0)
-        self.port = self.srv.getsockname()[1]
+        super().__init__()
         self.answers: dict[int, bool] = {}         # sample time -> armed
         self.heights: list[tuple[int, float]] = []   # (time_us, height above ground m)
         self.late_times: list[int] = []            # the samples delivered late
-        self.error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def start(self) -> None:
-        self._thread.start()
-
-    def join(self, timeout_s: float) -> None:
-        self._thread.join(timeout_s)
-        assert not self._thread.is_alive(), "the stand-in plant did not finish"
-        if self.error is not None:
-            raise self.error
-
-    def _run(self) -> None:
-        try:
-            conn, _ = self.srv.accept()
-            self.srv.close()
-            link = MavStream(conn, 1, 51)
-            try:
-                self._fly(link)
-            finally:
-                link.close()
-        except BaseException as exc:     # reported by join()
-            self.error = exc
 
     def _take(self, msgs) -> None:
         for m in msgs:

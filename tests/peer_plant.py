@@ -26,20 +26,16 @@ from sitl_plant.simulator import Simulator
 ANSWER = "HIL_ACTUATOR_CONTROLS"
 
 
-class RotorPyLikePlant:
-    """Run in a thread: ``start()``, fly the firmware to ``port``, ``join()``; then the counters."""
+class StandInPlant:
+    """A plant on a loopback TCP port, run in a thread: ``start()``, the firmware connects to ``port``,
+    ``join()`` re-raises what went wrong in it. A subclass's ``_fly(link)`` is the flight."""
 
-    def __init__(self, scenario_path, steps: int, answer_window_s: float = 0.01, work_s: float = 0.008,
-                 accept_timeout_s: float = 30.0) -> None:
-        self.sim = Simulator(scenario_mod.load(scenario_path))
-        self.steps = steps
-        self.answer_window_s, self.work_s = answer_window_s, work_s
+    def __init__(self, accept_timeout_s: float = 30.0) -> None:
         self.srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self.srv.bind(("127.0.0.1", 0))
         self.srv.listen(1)
         self.srv.settimeout(accept_timeout_s)
         self.port = self.srv.getsockname()[1]
-        self.unanswered = self.stale = self.heartbeats = self.steps_done = 0
         self.error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, daemon=True)
 
@@ -63,6 +59,21 @@ class RotorPyLikePlant:
                 link.close()
         except BaseException as exc:      # reported by join()
             self.error = exc
+
+    def _fly(self, link: MavStream) -> None:
+        raise NotImplementedError
+
+
+class RotorPyLikePlant(StandInPlant):
+    """Run in a thread: ``start()``, fly the firmware to ``port``, ``join()``; then the counters."""
+
+    def __init__(self, scenario_path, steps: int, answer_window_s: float = 0.01, work_s: float = 0.008,
+                 accept_timeout_s: float = 30.0) -> None:
+        self.sim = Simulator(scenario_mod.load(scenario_path))
+        self.steps = steps
+        self.answer_window_s, self.work_s = answer_window_s, work_s
+        super().__init__(accept_timeout_s)
+        self.unanswered = self.stale = self.heartbeats = self.steps_done = 0
 
     def _fly(self, link: MavStream) -> None:
         pending: deque = deque()            # what pymavlink would have buffered, in arrival order
