@@ -4,7 +4,8 @@
 
 Flies ``--scenario`` (default ``hover``: on the ground, then the onboard estimator, EST_SOURCE 1)
 in this process with the in-process engine, the firmware's log written to a file as a flight
-writes it: arm, take off to 5 m, then hover for ``--minutes`` simulated minutes. Every ``--every``
+writes it: arm, take off to 5 m, then hover for ``--minutes`` simulated minutes (the simulated
+battery held at 50 % by ``SIM_BAT_MIN_PCT``, as PX4's SITL battery, so no battery failsafe ends the hover). Every ``--every``
 simulated minutes it prints the process's resident memory (``/proc/self/statm``; the baseline is
 the first minute, so start-up allocations do not count), with ``--trace`` the Python heap traced
 by tracemalloc (the firmware's and the plant's objects), and the log file's size. The figures: the growth of each
@@ -48,12 +49,16 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default="hover")
     ap.add_argument("--every", type=float, default=1.0, help="simulated minutes between reports")
     ap.add_argument("--trace", action="store_true", help="also the Python heap (tracemalloc: about 3 x slower)")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                    help="a firmware parameter (repeatable); the simulated battery is held at 50 %% "
+                         "(SIM_BAT_MIN_PCT=50) unless given, so that the hover lasts the whole run")
     a = ap.parse_args(argv)
     path = scenario_mod.resolve(a.scenario)
     with tempfile.TemporaryDirectory() as tmp:
         log = Path(tmp) / "hover.tlog"
         duration_s = 20.0 + a.minutes * 60.0
-        flight = InProcessFlight(path, str(log), ["EST_ALIGN=0"], duration_s=duration_s, progress_s=1e9)
+        params = ["EST_ALIGN=0", "SIM_BAT_MIN_PCT=50", *a.param]      # later entries win
+        flight = InProcessFlight(path, str(log), params, duration_s=duration_s, progress_s=1e9)
         gcs = flight.fw.gcs
         mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
         rx = M.MAVLink(None)
