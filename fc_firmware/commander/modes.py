@@ -4,17 +4,22 @@ from __future__ import annotations
 
 MODE_ALTCTL, MODE_POSCTL, MODE_AUTO, MODE_OFFBOARD, MODE_STABILIZED = 2, 3, 4, 6, 7     # PX4 main modes
 SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 2, 3, 4, 5, 6                   # PX4 AUTO sub modes
+SUB_FOLLOW_TARGET = 8                                                                     # PX4 AUTO sub mode
+SUB_ORBIT = 1               # PX4's POSCTL sub mode: NAVIGATION_STATE_ORBIT is reported as POSCTL / ORBIT
 MODE_TAKEOFF = MODE_AUTO | SUB_TAKEOFF << 8
 MODE_HOLD = MODE_AUTO | SUB_LOITER << 8
 MODE_RTL = MODE_AUTO | SUB_RTL << 8
 MODE_LAND = MODE_AUTO | SUB_LAND << 8
 MODE_MISSION = MODE_AUTO | SUB_MISSION << 8
+MODE_FOLLOW = MODE_AUTO | SUB_FOLLOW_TARGET << 8
+MODE_ORBIT = MODE_POSCTL | SUB_ORBIT << 8
 MODE_NAMES_PX4 = {MODE_STABILIZED: "STABILIZED", MODE_ALTCTL: "ALTCTL", MODE_POSCTL: "POSCTL",
                   MODE_OFFBOARD: "OFFBOARD", MODE_TAKEOFF: "AUTO.TAKEOFF", MODE_HOLD: "HOLD",
-                  MODE_RTL: "AUTO.RTL", MODE_LAND: "AUTO.LAND", MODE_MISSION: "AUTO.MISSION"}
+                  MODE_RTL: "AUTO.RTL", MODE_LAND: "AUTO.LAND", MODE_MISSION: "AUTO.MISSION",
+                  MODE_ORBIT: "ORBIT", MODE_FOLLOW: "AUTO.FOLLOW_TARGET"}
 STICK_MODES = (MODE_STABILIZED, MODE_ALTCTL, MODE_POSCTL)
 #: the modes whose setpoints come from the position controller (they need a position or a height estimate)
-POSITION_MODES = (MODE_POSCTL, MODE_TAKEOFF, MODE_HOLD, MODE_RTL, MODE_LAND, MODE_MISSION)
+POSITION_MODES = (MODE_POSCTL, MODE_TAKEOFF, MODE_HOLD, MODE_RTL, MODE_LAND, MODE_MISSION, MODE_ORBIT, MODE_FOLLOW)
 
 
 def px4_custom_mode(mode: int) -> int:
@@ -23,8 +28,9 @@ def px4_custom_mode(mode: int) -> int:
 
 
 def mode_key(main_mode: int, sub_mode: int) -> int:
-    """The mode key of PX4's (main, sub) pair (the sub mode counts only for AUTO)."""
-    return main_mode | (sub_mode << 8 if main_mode == MODE_AUTO else 0)
+    """The mode key of PX4's (main, sub) pair (the sub mode counts for AUTO, and for POSCTL's ORBIT)."""
+    counts = main_mode == MODE_AUTO or (main_mode == MODE_POSCTL and sub_mode == SUB_ORBIT)
+    return main_mode | (sub_mode << 8 if counts else 0)
 
 
 def mode_of_custom(custom_mode: int) -> int:

@@ -19,8 +19,8 @@ from __future__ import annotations
 from enum import Enum
 from typing import Callable, NamedTuple
 
-from fc_firmware.commander.modes import (MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_NAMES_PX4, MODE_OFFBOARD,
-                               MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF)
+from fc_firmware.commander.modes import (MODE_ALTCTL, MODE_FOLLOW, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_NAMES_PX4,
+                               MODE_OFFBOARD, MODE_ORBIT, MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF)
 
 
 class Source(Enum):
@@ -47,8 +47,8 @@ class State(NamedTuple):
 class Request(NamedTuple):
     mode: int                          # the mode key asked for
     source: Source
-    goto: bool = False                 # a new target in that mode (MAV_CMD_DO_REPOSITION, a scenario goto)
-    target_inside_fence: bool = True   # the target of a goto is inside the geofence (PX4's GF_PREDICT)
+    goto: bool = False                 # a new target in that mode (MAV_CMD_DO_REPOSITION, MAV_CMD_DO_ORBIT, a scenario goto)
+    target_inside_fence: bool = True   # the target of a goto (every point of an orbit's circle) is inside the geofence (PX4's GF_PREDICT)
 
 
 class Decision(NamedTuple):
@@ -61,7 +61,9 @@ ANY = frozenset(MODE_NAMES_PX4)
 ALL_SOURCES = frozenset(Source)
 OPERATOR_OR_NAVIGATOR = frozenset({Source.OPERATOR, Source.NAVIGATOR})
 FAILSAFE_ONLY = frozenset({Source.FAILSAFE})
-HOLDS_POSITION = frozenset({MODE_POSCTL, MODE_TAKEOFF, MODE_HOLD, MODE_MISSION})   # fly or hold a horizontal position (RTL: rule of its own)
+HOLDS_POSITION = frozenset({MODE_POSCTL, MODE_TAKEOFF, MODE_HOLD, MODE_MISSION, MODE_ORBIT,
+                            MODE_FOLLOW})    # fly or hold a horizontal position (RTL: rule of its own)
+FLY_AROUND = frozenset({MODE_ORBIT, MODE_FOLLOW})   # fly about a point or a target: only in the air
 REFUSE = -1                            # Rule.result: refused
 
 
@@ -102,9 +104,14 @@ RULES: tuple[Rule, ...] = (
     Rule(frozenset({MODE_HOLD}), OPERATOR_OR_NAVIGATOR, "goto: not flying",
          lambda s, r: r.goto and (not s.armed or s.landed), REFUSE,
          "a goto moves a flying vehicle; on the ground take off first"),
+    Rule(FLY_AROUND, OPERATOR_OR_NAVIGATOR, "not flying", lambda s, r: not s.armed or s.landed, REFUSE,
+         "an orbit or a follow flies a flying vehicle about a point; on the ground take off first"),
     Rule(frozenset({MODE_HOLD}), OPERATOR_OR_NAVIGATOR, "goto: target outside the geofence",
          lambda s, r: r.goto and not r.target_inside_fence, REFUSE,
          "the target would breach the fence (PX4's GF_PREDICT)"),
+    Rule(frozenset({MODE_ORBIT}), OPERATOR_OR_NAVIGATOR, "orbit: circle outside the geofence",
+         lambda s, r: r.goto and not r.target_inside_fence, REFUSE,
+         "a point of the circle would breach the fence (as a goto's target, PX4's GF_PREDICT)"),
     Rule(frozenset({MODE_RTL}), ALL_SOURCES, "no position estimate", _no_xy, MODE_LAND,
          "RTL cannot fly home without a position: it lands where it is (PX4)"),
     Rule(HOLDS_POSITION, OPERATOR_OR_NAVIGATOR, "no position estimate", _no_xy, REFUSE,

@@ -18,6 +18,7 @@ from fc_firmware.commander.commander import FORCE_DISARM, MODE_HOLD, MODE_LAND, 
 from fc_firmware.mavlink import messages
 from fc_firmware.navigator.mission import items as mission_items
 from fc_firmware.parameters.params import ParamError
+from fc_firmware.setpoints import orbit as orbit_task
 
 if TYPE_CHECKING:
     from fc_firmware.mavlink.protocol import GroundStationProtocol
@@ -117,6 +118,28 @@ def reposition(g: GroundStationProtocol, yaw_deg: float, lat_deg: float, lon_deg
         return g.refuse(M.MAV_RESULT_DENIED, f"goto: target more than {MAX_GOTO_M:g} m away")
     yaw = math.radians(yaw_deg) if math.isfinite(yaw_deg) else math.nan
     return _mode_outcome(g, g.ap.goto(g.time_us, target, yaw), "goto")
+
+
+def do_orbit(g: GroundStationProtocol, radius_m: float, speed_m_s: float, yaw_behaviour: float,
+             lat_deg: float, lon_deg: float, alt_amsl_m: float) -> Outcome:
+    """MAV_CMD_DO_ORBIT (MAVSDK's do_orbit): ORBIT about lat, lon at alt (AMSL); NaN (INT32_MAX in
+    COMMAND_INT) keeps the current orbit's value or the vehicle's (fc_firmware.setpoints.orbit.plan)."""
+    if (math.isfinite(lat_deg) and not abs(lat_deg) <= 90.0) or (math.isfinite(lon_deg) and not abs(lon_deg) <= 180.0):
+        return g.refuse(M.MAV_RESULT_DENIED, f"orbit: lat {lat_deg:.7f} / lon {lon_deg:.7f} deg outside "
+                        "[-90, 90] / [-180, 180]")
+    ap = g.ap
+    centre = ap.global_to_local(lat_deg, lon_deg, alt_amsl_m)
+    if centre is None:
+        return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, "orbit: no position yet")
+    given = math.isfinite(lat_deg) and math.isfinite(lon_deg)
+    if given and math.hypot(centre[0] - ap.state.position_m[0], centre[1] - ap.state.position_m[1]) > MAX_GOTO_M:
+        return g.refuse(M.MAV_RESULT_DENIED, f"orbit: centre more than {MAX_GOTO_M:g} m away")
+    o = orbit_task.plan(ap.params, ap.state, radius_m, speed_m_s, yaw_behaviour,
+                        (centre[0], centre[1]) if given else None, centre[2] if math.isfinite(alt_amsl_m) else math.nan,
+                        ap.orbit_plan())
+    if isinstance(o, str):
+        return g.refuse(M.MAV_RESULT_DENIED, o)
+    return _mode_outcome(g, ap.orbit(g.time_us, o), "orbit")
 
 
 def mission_start(g: GroundStationProtocol, first: float) -> Outcome:
@@ -237,6 +260,7 @@ COMMANDS = {
     M.MAV_CMD_NAV_LAND: Command(land),
     M.MAV_CMD_NAV_RETURN_TO_LAUNCH: Command(return_to_launch),
     M.MAV_CMD_DO_REPOSITION: Command(reposition, (3, 4, 5, 6), ALL, position=True),
+    M.MAV_CMD_DO_ORBIT: Command(do_orbit, (0, 1, 2, 4, 5, 6), ALL, position=True),
     M.MAV_CMD_DO_SET_MODE: Command(set_mode, (0, 1, 2)),
     M.MAV_CMD_MISSION_START: Command(mission_start, (0,), frozenset({0})),
     M.MAV_CMD_DO_SET_MISSION_CURRENT: Command(set_mission_current, (0, 1), frozenset({1})),

@@ -16,12 +16,14 @@ sent as the field's "unknown" marker where MAVLink defines one (UINT16_MAX, -1, 
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fc_firmware.mavlink.messages import SENSORS, SENSORS_FROM_PLANT
 from fc_firmware.logger.records import ControlRecord, NavRecord
+from fc_firmware.setpoints.follow import CAP_VELOCITY, TargetFix
+from fc_firmware.setpoints.orbit import OrbitPlan
 from simlink.geo import GeoPoint, to_global, to_local
 
 M = mavlink2
@@ -308,3 +310,29 @@ def system_time(v: NavView) -> Any:
     """SYSTEM_TIME: time since boot from simulation time; time_unix_usec 0 (the firmware has no calendar
     clock: simulation time is not wall time, and a made-up date would be worse than none)."""
     return M.MAVLink_system_time_message(0, _ms(v))
+
+
+def orbit_execution_status(time_us: int, o: OrbitPlan, origin: GeoPoint) -> Any:
+    """ORBIT_EXECUTION_STATUS while orbiting: the signed radius (positive clockwise), the centre
+    (lat, lon degE7) and the altitude AMSL, in MAV_FRAME_GLOBAL (as PX4)."""
+    c = to_global(origin, o.centre_ne_m[0], o.centre_ne_m[1], o.down_m)
+    radius = o.radius_m if o.speed_m_s >= 0.0 else -o.radius_m
+    return M.MAVLink_orbit_execution_status_message(time_us, radius, M.MAV_FRAME_GLOBAL, round(c.lat_deg * 1e7),
+                                                    round(c.lon_deg * 1e7), c.alt_m)
+
+
+def target_fix(m: Any, now_us: int, to_local: Callable[[float, float, float], tuple[float, float, float] | None]
+               ) -> TargetFix | str:
+    """FOLLOW_TARGET as a target fix at ``now_us`` (reception time), or why it is refused. The
+    velocity counts only with est_capabilities bit 1 (MAVSDK sends the position only)."""
+    lat, lon, alt = m.lat * 1e-7, m.lon * 1e-7, float(m.alt)
+    if not (abs(lat) <= 90.0 and abs(lon) <= 180.0):
+        return f"follow target: lat {lat:.7f} / lon {lon:.7f} deg outside [-90, 90] / [-180, 180]"
+    local = to_local(lat, lon, alt if math.isfinite(alt) else math.nan)
+    if local is None:
+        return "follow target: no position yet"
+    pos = (local[0], local[1], local[2] if math.isfinite(alt) else math.nan)
+    vel = tuple(float(v) for v in m.vel) if m.est_capabilities & CAP_VELOCITY else (math.nan,) * 3
+    if not all(math.isfinite(v) for v in vel) and m.est_capabilities & CAP_VELOCITY:
+        return "follow target: velocity not finite"
+    return TargetFix(now_us, pos, vel)  # type: ignore[arg-type]

@@ -211,6 +211,14 @@ class GroundStationProtocol:
         return self._setpoint(self.commander.offboard, m, lambda: position_targets.from_global_int(
             m, self.ap.params, self.ap.state, self.ap.global_to_local, self.ap.home_amsl_m()))
 
+    def _on_follow_target(self, m: Any) -> list[Reply]:
+        """FOLLOW_TARGET (MAVSDK's follow_me): the target's position (and velocity, when it says so)."""
+        fix = nav_messages.target_fix(m, self.time_us, self.ap.global_to_local)
+        if isinstance(fix, str):
+            return self._reject("rejected_setpoints", fix)
+        self.ap.follow_target(fix)
+        return []
+
     def _on_manual_control(self, m: Any) -> list[Reply]:
         return self._setpoint(self.commander.sticks, m, lambda: from_manual_control(m, self.fc.params))
 
@@ -312,6 +320,9 @@ class GroundStationProtocol:
             return self._sys_status()
         if msg_id == M.MAVLINK_MSG_ID_MISSION_CURRENT:
             return self.missions.current_message()
+        if msg_id == M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS:     # only while orbiting
+            o, origin = self.ap.orbit_plan(), self.ap.origin
+            return nav_messages.orbit_execution_status(self.time_us, o, origin) if o and origin else None
         if msg_id == M.MAVLINK_MSG_ID_ESTIMATOR_STATUS:     # only with the onboard estimator (EST_SOURCE 1)
             est = self.ap.state_input.estimator
             return M.MAVLink_estimator_status_message(*est.status(self.time_us)) if est is not None else None

@@ -15,12 +15,16 @@ from simlink import airframe as airframe_mod
 from simlink import tables, textfile
 
 FIRMWARE_KEYS = ("params", "schedule")
-SCHEDULE_KEYS = ("t_s", "params", "command", "target_m", "velocity_m_s", "altitude_m", "yaw_deg")
+SCHEDULE_KEYS = ("t_s", "params", "command", "target_m", "velocity_m_s", "altitude_m", "yaw_deg", "center_m", "radius_m",
+                 "speed_m_s", "yaw_behaviour", "target_velocity_m_s")
 COMMANDS = ("apply_inertia", "arm", "disarm", "takeoff", "land", "rtl", "hold", "goto", "offboard_velocity",
-            "offboard_position", "mission")
+            "offboard_position", "mission", "orbit", "follow")
 #: the extra keys each command takes (vectors of 3 numbers, NED), all others refused
 COMMAND_KEYS = {"takeoff": ("altitude_m",), "goto": ("target_m", "yaw_deg"),
-                "offboard_velocity": ("velocity_m_s", "yaw_deg"), "offboard_position": ("target_m", "yaw_deg")}
+                "offboard_velocity": ("velocity_m_s", "yaw_deg"), "offboard_position": ("target_m", "yaw_deg"),
+                "orbit": ("center_m", "radius_m", "speed_m_s", "yaw_behaviour"),
+                "follow": ("target_m", "target_velocity_m_s")}
+VECTOR_KEYS = ("target_m", "velocity_m_s", "center_m", "target_velocity_m_s")     # [north, east, down]
 VECTOR_LIMIT = 10_000.0
 
 
@@ -131,7 +135,7 @@ def _parse_schedule(table: ParamTable, entries: Any, path: str) -> list[Schedule
 
 
 def _check_arg(where: str, key: str, value: Any) -> None:
-    if key in ("target_m", "velocity_m_s"):        # [north, east, down]
+    if key in VECTOR_KEYS:
         tables.vector(where, key, value, 3, -VECTOR_LIMIT, VECTOR_LIMIT, error=ConfigError)
     else:
         tables.number(where, key, value, error=ConfigError)

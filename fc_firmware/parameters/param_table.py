@@ -11,7 +11,7 @@ from fc_firmware.commander import commander
 from fc_firmware.vehicle import inner_loop
 from fc_firmware.navigator import geofence
 from fc_firmware.land_detector import land_detector
-from fc_firmware.setpoints import manual_tasks
+from fc_firmware.setpoints import follow, manual_tasks, orbit
 from fc_firmware.navigator import navigator
 from fc_firmware.commander import plant_watch
 from fc_firmware.setpoints import attitude_targets
@@ -32,6 +32,7 @@ ALL_GROUPS: tuple[ParamGroup, ...] = (
     executor.PARAMS, geofence.PARAMS,
     estimation_inputs.PARAMS,
     plant_watch.PARAMS, rx_budget.PARAMS,
+    orbit.PARAMS, follow.PARAMS,
 )
 
 

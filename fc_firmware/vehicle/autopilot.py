@@ -22,6 +22,7 @@ from fc_firmware.commander.battery import BatteryDrain, BatterySim, BatteryState
 from fc_firmware.commander.commander import (FAILSAFES, INFO, MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_OFFBOARD,
                                    MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF, Commander, Situation,
                                    Verdict)
+from fc_firmware.commander.modes import MODE_FOLLOW, MODE_ORBIT
 from fc_firmware.commander.transitions import Request, Source
 from fc_firmware.commander import transitions
 from fc_firmware.control.position import AttitudeSetpoint, Limits, PositionController, Setpoint, State
@@ -29,6 +30,9 @@ from fc_firmware.vehicle.inner_loop import InnerLoop, Sample, StepOutput
 from fc_firmware.navigator.geofence import GeofenceMonitor
 from fc_firmware.land_detector.land_detector import LandDetector, LandInput
 from fc_firmware.setpoints.manual_tasks import altitude_task, position_task
+from fc_firmware.setpoints import orbit as orbit_task
+from fc_firmware.setpoints.follow import FollowTarget, TargetFix
+from fc_firmware.setpoints.orbit import Orbit, OrbitPlan
 from fc_firmware.navigator.mission import items as mission_items
 from fc_firmware.navigator.mission.executor import Context as MissionContext, MissionExecutor, item_position
 from fc_firmware.navigator.mission.plan import ScenarioPlan
@@ -51,6 +55,7 @@ STICK_TAKEOFF_M_S = 0.3       # a climb command above this takes off from the gr
 BATTERY_EVERY = 10            # iterations per battery update
 CLIMB_THRUST = 1.05           # thrust / hover thrust above which the land detector sees a climb
 TOUCHDOWN_THRUST = 0.2        # thrust / hover thrust once a descent has ground contact (below LNDMC_LOW_T_THR)
+SCRIPTED_FIX_US = 1_000_000   # a scenario's moving target: one FOLLOW_TARGET fix a second (as MAVSDK)
 DESCENT_M_S = 0.1             # a velocity setpoint descending faster than this commands a descent (as _climbs)
 
 
@@ -83,6 +88,10 @@ class Autopilot:
         self._nav: NavOutput | None = None
         self._plan: ScenarioPlan | None = None   # a scenario's mission, stored at the first sample
         self._plans_seen = -1                    # MissionStore.changes when the plans were last taken
+        self._orbit: Orbit | None = None         # ORBIT: the circle flown
+        self._follow: FollowTarget | None = None  # AUTO.FOLLOW_TARGET: the target followed
+        self._target_fix: TargetFix | None = None  # the newest FOLLOW_TARGET fix
+        self._scripted_target: TargetFix | None = None  # a scenario's moving target (its start and velocity)
 
     # -- requests (ground station, schedule) ---------------------------------------------------
     def situation(self) -> Situation:
@@ -119,7 +128,38 @@ class Autopilot:
         return verdict
 
     def set_mode(self, mode: int, now_us: int) -> Verdict:
+        if mode == MODE_ORBIT:                 # the mode alone: PX4's default orbit about where it is
+            return self.orbit(now_us, self._default_orbit())
         return self.commander.request_mode(mode, now_us, self.situation())
+
+    def orbit(self, now_us: int, o: OrbitPlan) -> Verdict:
+        """Fly the orbit ``o`` (MAV_CMD_DO_ORBIT): only in the air, and only a circle inside the
+        geofence (every point of it, as PX4's GF_PREDICT for a goto)."""
+        inside = all(self.inside_fence(pt) for pt in orbit_task.circle_points(o))
+        verdict = self.commander.request_mode(MODE_ORBIT, now_us, self.situation(), goto=True,
+                                              target_inside_fence=inside)
+        if verdict.accepted:
+            self._epoch_seen = self.commander.epoch
+            self.mission.activate(False)
+            self.navigator.stop()
+            self._orbit, self._follow = Orbit(o, self.state), None
+        return verdict
+
+    def _default_orbit(self) -> OrbitPlan:
+        """The orbit of the mode alone (no command): the current one, else PX4's default about here."""
+        o = orbit_task.plan(self.params, self.state, NAN, NAN, NAN, None, NAN, self.orbit_plan())
+        assert isinstance(o, OrbitPlan), o      # the defaults are within the limits
+        return o
+
+    def orbit_plan(self) -> OrbitPlan | None:
+        """The orbit flown (ORBIT_EXECUTION_STATUS), or None in another mode."""
+        return self._orbit.plan if self._orbit is not None and self.commander.nav_mode == MODE_ORBIT else None
+
+    def follow_target(self, fix: TargetFix) -> None:
+        """A FOLLOW_TARGET fix: the target's estimate (followed in AUTO.FOLLOW_TARGET)."""
+        self._target_fix = fix
+        if self._follow is not None:
+            self._follow.fix(fix)
 
     def takeoff(self, now_us: int, altitude_m: float | None = None) -> Verdict:
         verdict = self.set_mode(MODE_TAKEOFF, now_us)
@@ -173,6 +213,22 @@ class Autopilot:
         self.commander.offboard.accept(sp, now_us, "schedule")
         return self.set_mode(MODE_OFFBOARD, now_us)
 
+    def script_target(self, now_us: int, start_m: tuple[float, float, float],
+                      velocity_m_s: tuple[float, float, float]) -> None:
+        """From now on feed a target moving from ``start_m`` at ``velocity_m_s`` (NED), a fix every
+        SCRIPTED_FIX_US, as a ground station's follow-me would (a scenario's schedule)."""
+        self._scripted_target = TargetFix(now_us, start_m, velocity_m_s)
+        self._feed_scripted_target(now_us)
+
+    def _feed_scripted_target(self, now_us: int) -> None:
+        t = self._scripted_target
+        last = self._target_fix
+        if t is None or (last is not None and now_us - last.time_us < SCRIPTED_FIX_US):
+            return
+        dt = (now_us - t.time_us) * 1e-6
+        self.follow_target(TargetFix(now_us, tuple(p + v * dt for p, v in zip(t.position_m, t.velocity_m_s)),  # type: ignore[arg-type]
+                                     t.velocity_m_s))
+
     # -- one iteration -------------------------------------------------------------------------
     def step(self, s: Sample) -> StepOutput:
         p = self.params.values
@@ -194,6 +250,7 @@ class Autopilot:
         c = self.commander
         if self._scripted is not None and c.nav_mode == MODE_OFFBOARD:
             c.offboard.accept(self._scripted, s.time_us, "schedule")
+        self._feed_scripted_target(s.time_us)
         c.update(s.time_us, self.situation())
         self._plans_and_fence()
         if c.take_disarm():
@@ -238,6 +295,13 @@ class Autopilot:
             pass                          # the executor starts the current item at the next update
         else:
             nav.stop()
+        if mode != MODE_ORBIT:
+            self._orbit = None
+        elif self._orbit is None:         # entered by another path than orbit(): the default orbit
+            self._orbit = Orbit(self._default_orbit(), s)
+        self._follow = FollowTarget(self.params, s, self._home_down()) if mode == MODE_FOLLOW else None
+        if self._follow is not None and self._target_fix is not None:
+            self._follow.fix(self._target_fix)
 
     def _setpoint(self, s: Sample, dt: float) -> tuple[TiltSetpoint, bool]:
         """The inner loop's setpoint for this iteration, and whether the rotors only idle."""
@@ -259,6 +323,12 @@ class Autopilot:
             task = altitude_task if mode == MODE_ALTCTL else position_task
             traj, self._hold, tilt = task(self.params, self.state, sticks, self._hold)
             return self._fly(traj, None, dt, tilt), False
+        p = self.params.values
+        cruise = Limits(p["MPC_XY_CRUISE"], p["MPC_Z_VEL_MAX_UP"], p["MPC_Z_VEL_MAX_DN"])
+        if mode == MODE_ORBIT and self._orbit is not None:        # _enter starts both tasks
+            return self._fly(*self._orbit.update(self.state, cruise), dt), False
+        if mode == MODE_FOLLOW and self._follow is not None:
+            return self._fly(*self._follow.update(self.state, s.time_us, cruise), dt), False
         if mode == MODE_MISSION:
             nav = self._fly_mission(s.time_us)
         else:

@@ -4,7 +4,11 @@ Commands: ``arm``, ``disarm`` (forced), ``apply_inertia``, ``takeoff`` (``altitu
 ``rtl``, ``hold``, ``goto`` (``target_m`` NED, ``yaw_deg``), ``offboard_velocity``
 (``velocity_m_s`` NED, ``yaw_deg``) and ``offboard_position`` (``target_m``): these two feed an
 onboard offboard setpoint from then on, as a companion computer would, and switch to OFFBOARD;
-``mission`` flies the scenario's ``[mission]`` (AUTO.MISSION, arming first, as MAV_CMD_MISSION_START).
+``mission`` flies the scenario's ``[mission]`` (AUTO.MISSION, arming first, as MAV_CMD_MISSION_START);
+``orbit`` (``center_m`` NED, default here; ``radius_m``, ``speed_m_s`` signed, ``yaw_behaviour``) as
+MAV_CMD_DO_ORBIT; ``follow`` (``target_m`` NED, ``target_velocity_m_s``) feeds a target moving from
+``target_m`` at that velocity (a FOLLOW_TARGET fix a second, as MAVSDK's follow_me) and enters
+AUTO.FOLLOW_TARGET.
 
 Run onboard, from the firmware's own clock, so lockstep runs reproduce them exactly
 (``[[firmware.schedule]]`` in a scenario file; :mod:`fc_firmware.parameters.config` parses it).
@@ -15,6 +19,8 @@ import math
 
 from fc_firmware.vehicle.autopilot import Autopilot
 from fc_firmware.commander.commander import MODE_HOLD, MODE_LAND, MODE_RTL, Verdict
+from fc_firmware.commander.modes import MODE_FOLLOW
+from fc_firmware.setpoints import orbit as orbit_task
 from fc_firmware.parameters.config import ScheduledAction
 from fc_firmware.control.position import Setpoint
 
@@ -62,6 +68,15 @@ def apply(action: ScheduledAction, ap: Autopilot, now_us: int) -> list[str]:
         verdict = ap.fly_scripted(now_us, Setpoint(position_m=tuple(a["target_m"]), yaw_rad=yaw))
     elif cmd == "mission":
         verdict = ap.start_mission(now_us)
+    elif cmd == "orbit":
+        centre = a.get("center_m")
+        o = orbit_task.plan(ap.params, ap.state, a.get("radius_m", math.nan), a.get("speed_m_s", math.nan),
+                            a.get("yaw_behaviour", math.nan), (centre[0], centre[1]) if centre else None,
+                            centre[2] if centre else math.nan, ap.orbit_plan())
+        verdict = Verdict(False, o) if isinstance(o, str) else ap.orbit(now_us, o)
+    elif cmd == "follow":
+        ap.script_target(now_us, tuple(a["target_m"]), tuple(a.get("target_velocity_m_s", (0.0, 0.0, 0.0))))
+        verdict = ap.set_mode(MODE_FOLLOW, now_us)
     if verdict is not None and not verdict.accepted:
         texts.append(f"schedule: {cmd} refused: {verdict.reason}")
     return texts
