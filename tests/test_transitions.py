@@ -12,14 +12,15 @@ import itertools
 import pytest
 
 from fc_firmware.commander import transitions as tr
-from fc_firmware.commander.modes import (MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_NAMES_PX4, MODE_OFFBOARD,
-                               MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF)
+from fc_firmware.commander.modes import (MODE_ALTCTL, MODE_FOLLOW, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_NAMES_PX4,
+                               MODE_OFFBOARD, MODE_ORBIT, MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF)
 from fc_firmware.commander.transitions import Request, Source, State
 from gcs_tools import docgen
 
 UNKNOWN_MODE = 5                     # PX4's main mode 5 (ACRO) is not flown here
 MODES = (*MODE_NAMES_PX4, UNKNOWN_MODE)
-NEEDS_XY = {MODE_POSCTL, MODE_TAKEOFF, MODE_HOLD, MODE_MISSION, MODE_RTL}   # fly or hold a horizontal position
+NEEDS_XY = {MODE_POSCTL, MODE_TAKEOFF, MODE_HOLD, MODE_MISSION, MODE_RTL, MODE_ORBIT,
+            MODE_FOLLOW}   # fly or hold a horizontal position
 
 
 def every_state():
@@ -119,6 +120,13 @@ def test_a_goto_needs_the_air_and_a_target_inside_the_fence():
     for s, r, d in CASES:
         if r.goto and r.mode == MODE_HOLD and r.source is not Source.FAILSAFE:
             assert d.accepted == (s.armed and not s.landed and r.target_inside_fence and s.xy_valid), (s, r, d)
+
+
+def test_orbit_and_follow_need_the_air_and_an_orbit_a_circle_inside_the_fence():
+    for s, r, d in CASES:
+        if r.mode in (MODE_ORBIT, MODE_FOLLOW) and r.source is not Source.FAILSAFE:
+            inside = r.target_inside_fence or not r.goto or r.mode == MODE_FOLLOW
+            assert d.accepted == (s.armed and not s.landed and s.xy_valid and inside), (s, r, d)
 
 
 def test_the_operator_may_always_take_stabilized():

@@ -153,8 +153,12 @@ class FollowTarget:
         yaw = math.atan2(-to_vehicle[1], -to_vehicle[0]) if d > FACE_TARGET_M else NAN
         if abs(down - s.position_m[2]) > ALT_ACCEPTANCE_M:      # the height first
             return Setpoint((NAN, NAN, down), (0.0, 0.0, NAN), yaw_rad=yaw), limits
-        point = (target[0] + self._offset_dir[0] * dist, target[1] + self._offset_dir[1] * dist, down)
-        return Setpoint(point, (v[0], v[1], NAN), yaw_rad=yaw), limits
+        point = (target[0] + self._offset_dir[0] * dist, target[1] + self._offset_dir[1] * dist)
+        # the target's velocity plus the position error at MPC_XY_P: no lag behind a steady target
+        # (the position controller's own trajectory would end at rest on the point)
+        k = p["MPC_XY_P"]
+        vel = (v[0] + k * (point[0] - s.position_m[0]), v[1] + k * (point[1] - s.position_m[1]), NAN)
+        return Setpoint((NAN, NAN, down), vel, yaw_rad=yaw), limits
 
     def _turn(self, current: tuple[float, float], wanted: tuple[float, float], dt: float) -> tuple[float, float]:
         """``current`` turned towards ``wanted`` at most FLW_TGT_MAX_VEL / FLW_TGT_DST x ``dt``."""
