@@ -13,6 +13,9 @@ from fc_firmware.setpoints import orbit
 from fc_firmware.setpoints.follow import FollowTarget, TargetFix, smooth
 from gcs_tools import engine
 from gcs_tools.logread import read_log
+from mission_gcs import HOME, Gcs, vehicle
+from pymavlink.dialects.v20 import common as M
+from simlink.geo import to_global
 
 CRUISE = Limits(5.0, 3.0, 1.5)
 DT = 0.004
@@ -70,6 +73,21 @@ def test_the_orbit_approaches_the_nearest_point_of_the_circle_first():
     sp, _ = task.update(State((9.8, 0.0, -10.0), (0.0, 0.0, 0.0), 0.0), CRUISE)
     assert not task.approaching and math.isnan(sp.position_m[0])
     assert abs(sp.yaw_rad - (-math.pi / 2)) < 1e-9       # tangent, clockwise from the south: heading west
+
+
+def test_do_orbit_as_mavsdk_sends_it_orbits_at_the_amsl_altitude():
+    """MAVSDK's do_orbit: COMMAND_INT in its default frame GLOBAL_RELATIVE_ALT, z an altitude AMSL
+    (its example: home + 10 m). PX4 reads no frame there: the orbit is 10 m above home, not 498 m."""
+    gcs = Gcs(vehicle(VEH_ARM_START=1))
+    centre = to_global(HOME, 30.0, -40.0, 0.0)
+    for frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_FRAME_GLOBAL_INT):
+        replies = gcs.send(M.MAVLink_command_int_message(1, 1, frame, M.MAV_CMD_DO_ORBIT, 0, 0, 10.0, 2.0, 0, math.nan,
+                                                         round(centre.lat_deg * 1e7), round(centre.lon_deg * 1e7),
+                                                         HOME.alt_m + 10.0))
+        assert [r.result for r in replies if r.get_type() == "COMMAND_ACK"] == [M.MAV_RESULT_ACCEPTED]
+        o = gcs.g.ap.orbit_plan()
+        assert o is not None and abs(o.down_m + 10.0) < 0.01, (frame, o)
+        assert abs(o.centre_ne_m[0] - 30.0) < 0.05 and abs(o.centre_ne_m[1] + 40.0) < 0.05
 
 
 def test_the_circle_is_checked_whole_against_the_fence():

@@ -251,6 +251,7 @@ class Command(NamedTuple):
     params: tuple[int, ...] = ()           # which of param1..7 (0-based) it takes, in order
     nan_ok: frozenset[int] = frozenset()   # which of them may be NaN ("unset", MAVLink's convention)
     position: bool = False                 # params 5-7 are a position (COMMAND_INT: global frames only)
+    z_amsl: bool = False                   # COMMAND_INT's z is AMSL in every global frame (PX4 reads no frame)
 
 
 ALL = frozenset(range(7))
@@ -260,7 +261,8 @@ COMMANDS = {
     M.MAV_CMD_NAV_LAND: Command(land),
     M.MAV_CMD_NAV_RETURN_TO_LAUNCH: Command(return_to_launch),
     M.MAV_CMD_DO_REPOSITION: Command(reposition, (3, 4, 5, 6), ALL, position=True),
-    M.MAV_CMD_DO_ORBIT: Command(do_orbit, (0, 1, 2, 4, 5, 6), ALL, position=True),
+    # MAVSDK's do_orbit sends an AMSL altitude in its default frame GLOBAL_RELATIVE_ALT; PX4 takes z as AMSL
+    M.MAV_CMD_DO_ORBIT: Command(do_orbit, (0, 1, 2, 4, 5, 6), ALL, position=True, z_amsl=True),
     M.MAV_CMD_DO_SET_MODE: Command(set_mode, (0, 1, 2)),
     M.MAV_CMD_MISSION_START: Command(mission_start, (0,), frozenset({0})),
     M.MAV_CMD_DO_SET_MISSION_CURRENT: Command(set_mission_current, (0, 1), frozenset({1})),
@@ -289,7 +291,8 @@ def _int_params(g: GroundStationProtocol, command: int, entry: Command, frame: i
                 p: tuple[float, ...]) -> tuple[float, ...] | Outcome:
     """COMMAND_INT's param1..4, x, y, z as COMMAND_LONG's param1..7, or the refusal. x, y: degE7 in
     the global frames, metres x 1e4 in the local ones (MAVLink), INT32_MAX in both: unset (NaN, as
-    PX4); z: AMSL, above home in the *_RELATIVE_ALT frames (made AMSL here)."""
+    PX4); z: AMSL, above home in the *_RELATIVE_ALT frames (made AMSL here) unless the command's z is
+    AMSL in every frame (``Command.z_amsl``)."""
     x, y, z = p[4], p[5], p[6]
     if frame not in COMMAND_INT_FRAMES:
         return g.refuse(M.MAV_RESULT_UNSUPPORTED, f"command {command}: COMMAND_INT frame {frame} not supported "
@@ -302,7 +305,7 @@ def _int_params(g: GroundStationProtocol, command: int, entry: Command, frame: i
                         "INT32_MAX means unset)")
     scale = FRAME_SCALE[frame]
     px, py = (math.nan, math.nan) if x == INT32_MAX and y == INT32_MAX else (x * scale, y * scale)
-    if entry.position and frame in RELATIVE_ALT_FRAMES and math.isfinite(z):
+    if entry.position and not entry.z_amsl and frame in RELATIVE_ALT_FRAMES and math.isfinite(z):
         home_amsl = g.ap.home_amsl_m()
         if home_amsl is None:
             return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, f"command {command}: no home for a relative altitude")
