@@ -45,8 +45,11 @@ class Vehicle:
                 self.proc.wait()
 
 
-def start_vehicle(scenario, log_dir, *extra) -> Vehicle:
+def start_vehicle(scenario, log_dir, *extra, api_port: int | None = None) -> Vehicle:
+    """``api_port``: where the offboard API listens (default a free port; a client with a fixed port,
+    such as MAVSDK's examples on 14540, runs in a private network namespace)."""
     gcs, api, fw_gcs, fw_api = (free_port() for _ in range(4))
+    api = api if api_port is None else api_port
     plant = free_port(socket.SOCK_STREAM)
     cmd = [sys.executable, "-m", "gcs_tools.cli", "up", "--scenario", str(scenario), "--log-dir", str(log_dir),
            "--gcs-remote-port", str(gcs), "--api-remote-port", str(api), "--gcs-port", str(fw_gcs),
@@ -103,7 +106,12 @@ def wait_text(conn, pred=lambda text: True, timeout=5.0):
 def run_mavsdk_flow(flow: str | None = None, timeout: float = 180.0) -> dict:
     """Run a flow of tests/mavsdk_flight.py (MAVSDK-Python with its own mavsdk_server and vehicle)
     in a private network namespace, so its fixed UDP ports meet nothing else; its RESULT line."""
-    script = f"{sys.executable} tests/mavsdk_flight.py" + (f" {flow}" if flow else "")
+    return run_private("tests/mavsdk_flight.py" + (f" {flow}" if flow else ""), timeout)
+
+
+def run_private(script: str, timeout: float = 180.0) -> dict:
+    """``python3 SCRIPT ARGS`` in a private network namespace (only loopback); its RESULT line."""
+    script = f"{sys.executable} {script}"
     proc = subprocess.Popen(["unshare", "-n", "sh", "-c", f"ip link set lo up && exec {script}"], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:

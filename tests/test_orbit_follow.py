@@ -5,7 +5,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
+from conftest import assert_safe
 from fc_firmware.commander.modes import MODE_FOLLOW, MODE_ORBIT, mode_key, mode_of_custom, px4_custom_mode
 from fc_firmware.control.position import Limits, State
 from fc_firmware.parameters.param_table import make_param_table
@@ -134,7 +136,8 @@ def test_follow_without_a_target_holds():
     assert sp.position_m == (1.0, 1.0, -8.0)
     task.fix(TargetFix(0, (20.0, 0.0, math.nan), (0.0, 0.0, 0.0)))
     sp, _ = task.update(State((1.5, 1.0, -8.0), (0.0, 0.0, 0.0), 0.0), 100_000, CRUISE)
-    assert sp.velocity_m_s[0] > 0.0                        # towards the target
+    away = np.array([1.5 - 20.0, 1.0]) / math.hypot(1.5 - 20.0, 1.0)   # not moving yet: its side is "behind"
+    assert sp.position_m[:2] == pytest.approx(tuple(np.array([20.0, 0.0]) + 8.0 * away))   # FLW_TGT_DST from it
     sp, _ = task.update(State((2.5, 1.0, -8.0), (0.0, 0.0, 0.0), 0.0), 6_000_000, CRUISE)   # silent 6 s: lost
     assert sp.position_m == (2.5, 1.0, -8.0)
 
@@ -180,15 +183,43 @@ def test_a_lockstep_orbit_circles_its_centre(tmp_path):
     rate = np.polyfit(t[on], angle, 1)[0]
     assert abs(rate - 2.0 / 10.0) < 0.02            # clockwise at v / r: the bearing from the centre grows
     assert np.all(np.abs(np.asarray(d["z_m"])[on] + 10.0) < 0.2)
+    assert_safe(tmp_path / "orbit.toml", d)
 
 
 def test_a_lockstep_follow_keeps_behind_a_moving_target(tmp_path):
+    """A target at constant velocity, a fix a second: the task's point (the target carried on with its
+    velocity, through a lag fed with its velocity's lead) is exact, and the controller flies it with
+    the target's velocity as feed-forward and an integrator in its velocity loop: no steady-state
+    error in this model. 0.5 m bounds what the plant's transients leave 8 s after the entry (7.5 m
+    away); a loop that swings about the point (1-3 m) fails it."""
     d, t, n, e = fly(tmp_path, "follow", 40.0, 'command = "follow"\ntarget_m = [10.0, 0.0, 0.0]\n'
                      'target_velocity_m_s = [1.0, 1.0, 0.0]')
     assert set(d["nav_state"][t > 8.1]) == {MODE_FOLLOW}
-    late = t > 30.0
+    assert_safe(tmp_path / "follow.toml", d)
+    late = t > 16.0
     tn, te = 10.0 + (t[late] - 8.0), t[late] - 8.0
     behind = np.array([-1.0, -1.0]) / math.sqrt(2.0) * 5.0
     err = np.hypot(n[late] - (tn + behind[0]), e[late] - (te + behind[1]))
-    assert np.median(err) < 2.0 and err.max() < 4.0, (np.median(err), err.max())   # oscillates about 1-3 m
+    assert err.max() < 0.5, (np.median(err), err.max())
     assert math.hypot(n[-1], e[-1]) > 30.0          # it moved with the target
+
+
+def test_the_follow_point_has_no_lag_behind_a_steady_target():
+    """Closed form: fixes a second without a velocity (it comes from the motion), FLW_TGT_RS 0.1:
+    once the course is known the setpoint is the exact point behind the target, with the target's
+    velocity as feed-forward, flown as given (not through the position controller's trajectory)."""
+    p = make_param_table()
+    p.update({"FLW_TGT_DST": 5.0, "FLW_TGT_RS": 0.1})
+    task = FollowTarget(p, State((-5.0, 0.0, -8.0), (0.0, 0.0, 0.0), 0.0), 0.0)
+    v = (1.5, -0.5)
+    course = np.array(v) / math.hypot(*v)
+    for k in range(3000):                                  # 30 s at 100 Hz
+        t_us = k * 10_000
+        tgt = (v[0] * t_us * 1e-6, v[1] * t_us * 1e-6)
+        if k % 100 == 0:
+            task.fix(TargetFix(t_us, (tgt[0], tgt[1], math.nan), (math.nan,) * 3))
+        here = (tgt[0] - 5.0 * course[0], tgt[1] - 5.0 * course[1], -8.0)
+        sp, _ = task.update(State(here, (v[0], v[1], 0.0), 0.0), t_us, CRUISE)
+    assert sp.direct_xy
+    assert math.hypot(sp.position_m[0] - here[0], sp.position_m[1] - here[1]) < 1e-6, (sp, here)
+    assert sp.velocity_m_s[:2] == pytest.approx(v, abs=1e-9)

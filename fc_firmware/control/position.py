@@ -28,7 +28,9 @@ with speed, acceleration (MPC_ACC_HOR) and jerk (MPC_JERK_MAX) limits; the contr
 reference point with its velocity and acceleration as feed-forward. So the tilt references are
 ramps the paper's attitude loop (settling ~0.6 s) follows closely, its supervisor's
 tracking-error limit is not a bound on how hard the vehicle manoeuvres, and since the reference
-runs open loop, its limits add no lag inside the feedback loop. Vertically, a position target goes
+runs open loop, its limits add no lag inside the feedback loop (a task that closes its own loop
+around a moving point, follow-target, marks its setpoint ``direct_xy``: flown as given horizontally,
+as PX4's follow-target task feeds PositionControl directly). Vertically, a position target goes
 through :class:`VerticalTrajectory` the same way, and a climb or descent rate (LAND, the sticks,
 offboard velocity) through its velocity reference: a ramp whose acceleration stays within
 MPC_ACC_UP_MAX upwards and MPC_ACC_DOWN_MAX downwards (jerk-limited), as PX4's velocity smoothing,
@@ -86,6 +88,9 @@ class Setpoint(NamedTuple):
     acceleration_m_s2: tuple[float, float, float] = (NAN, NAN, NAN)  # feed-forward
     yaw_rad: float = NAN
     yaw_rate_rad_s: float = NAN                                       # feed-forward when yaw is set
+    # the horizontal position and velocity flown as given, not through the trajectory: a task that
+    # closes its own loop on a moving point (follow-target) must not have the trajectory's lag inside it
+    direct_xy: bool = False
 
 
 class State(NamedTuple):
@@ -219,7 +224,9 @@ class PositionController:
         else:
             self.vertical.kind = ""
         a_max, j_max = p["MPC_ACC_HOR"], p["MPC_JERK_MAX"]
-        if math.isfinite(x) and math.isfinite(y):
+        if sp.direct_xy:
+            t.kind = ""                          # a later smoothed setpoint starts from the vehicle
+        elif math.isfinite(x) and math.isfinite(y):
             (x, y), (vx, vy), (ax, ay) = t.to_position((x, y), (s.position_m[0], s.position_m[1]),
                                                        (s.velocity_m_s[0], s.velocity_m_s[1]),
                                                        dt_s, lim.xy_m_s, a_max, j_max)
@@ -228,7 +235,7 @@ class PositionController:
                                                (s.velocity_m_s[0], s.velocity_m_s[1]), dt_s, a_max, j_max)
         else:
             t.kind = ""
-        return Setpoint((x, y, z), (vx, vy, vz), (ax, ay, az), sp.yaw_rad, sp.yaw_rate_rad_s)
+        return Setpoint((x, y, z), (vx, vy, vz), (ax, ay, az), sp.yaw_rad, sp.yaw_rate_rad_s, sp.direct_xy)
 
 
     def _vertical_acceleration(self, s: State, vel_sp, acc_ff, d_vel) -> float:

@@ -20,6 +20,13 @@ terrain here, so as 0) holds the altitude the mode was entered at, at least FLW_
 home; 2 tracks the target's altitude + FLW_TGT_HT. Never below :data:`MIN_HEIGHT_M` above home
 (PX4's minimum safety altitude). As PX4, the vehicle first reaches its height (within
 :data:`ALT_ACCEPTANCE_M`) and only then moves horizontally; it faces the target beyond 1 m.
+
+The point is smoothed open loop, as PX4's target position filter: a first-order lag of
+:data:`POINT_FILTER_S` fed with the point carried :data:`POINT_FILTER_S` ahead at the target's
+velocity, so a fix's jump is spread out and a target at constant velocity is not lagged. The
+setpoint is the point with the target's velocity as feed-forward, flown as given (``direct_xy``:
+not through the position controller's trajectory, whose lag inside this loop made the vehicle
+swing metres about a moving point), as PX4's follow task feeds its position controller.
 """
 from __future__ import annotations
 
@@ -49,6 +56,7 @@ MIN_COURSE_SPEED_M_S = 0.3      # slower than this the target's course is kept (
 MIN_HEIGHT_M = 1.0              # never lower above home (PX4's minimum safety altitude)
 ALT_ACCEPTANCE_M = 3.0          # height first, then horizontally (PX4's ALT_ACCEPTANCE_THRESHOLD)
 FACE_TARGET_M = 1.0             # faces the target when farther than this
+POINT_FILTER_S = 1.0            # the vehicle's point is filtered over about one fix (MAVSDK: 1 Hz)
 CAP_VELOCITY = 2                # FOLLOW_TARGET est_capabilities: bit 1, the velocity is valid
 
 
@@ -109,6 +117,7 @@ class FollowTarget:
         self._entry_down_m = s.position_m[2]
         self._home_down_m = home_down_m
         self._last_us: int | None = None
+        self._point: tuple[float, float] | None = None         # the vehicle's point, filtered
 
     def fix(self, f: TargetFix) -> None:
         self.estimate = smooth(self.estimate, self._last_fix, f, self.params["FLW_TGT_RS"])
@@ -133,7 +142,7 @@ class FollowTarget:
         e = self.estimate
         if e is None or self.lost(now_us):        # no target: hold where it was when the target went
             if not self._holding:
-                self._hold, self._holding, self._offset_dir = s.position_m, True, None
+                self._hold, self._holding, self._offset_dir, self._point = s.position_m, True, None, None
             return Setpoint(self._hold), cruise
         self._holding = False
         target = predict(e, now_us)
@@ -152,13 +161,26 @@ class FollowTarget:
         down = self.desired_down_m(target[2])
         yaw = math.atan2(-to_vehicle[1], -to_vehicle[0]) if d > FACE_TARGET_M else NAN
         if abs(down - s.position_m[2]) > ALT_ACCEPTANCE_M:      # the height first
+            self._point = None
             return Setpoint((NAN, NAN, down), (0.0, 0.0, NAN), yaw_rad=yaw), limits
-        point = (target[0] + self._offset_dir[0] * dist, target[1] + self._offset_dir[1] * dist)
-        # the target's velocity plus the position error at MPC_XY_P: no lag behind a steady target
-        # (the position controller's own trajectory would end at rest on the point)
-        k = p["MPC_XY_P"]
-        vel = (v[0] + k * (point[0] - s.position_m[0]), v[1] + k * (point[1] - s.position_m[1]), NAN)
-        return Setpoint((NAN, NAN, down), vel, yaw_rad=yaw), limits
+        point = self._filtered((target[0] + self._offset_dir[0] * dist, target[1] + self._offset_dir[1] * dist),
+                               v, dt)
+        # the point and the target's velocity as feed-forward, flown as given (direct_xy): the position
+        # controller's trajectory would put its lag inside this loop around a moving point and swing
+        return Setpoint((point[0], point[1], down), (v[0], v[1], NAN), yaw_rad=yaw, direct_xy=True), limits
+
+    def _filtered(self, point: tuple[float, float], v: tuple[float, float, float], dt: float) -> tuple[float, float]:
+        """``point`` through a first-order lag of POINT_FILTER_S, fed ``point + v POINT_FILTER_S`` (as
+        PX4's target position filter fed its prediction): a fix's jump is smoothed, and a target at
+        constant velocity is not lagged (the lag of a ramp is its slope times the time constant)."""
+        f = self._point
+        if f is None:
+            self._point = point
+            return point
+        a = dt / (POINT_FILTER_S + dt)
+        lead = (point[0] + v[0] * POINT_FILTER_S, point[1] + v[1] * POINT_FILTER_S)
+        self._point = (f[0] + a * (lead[0] - f[0]), f[1] + a * (lead[1] - f[1]))
+        return self._point
 
     def _turn(self, current: tuple[float, float], wanted: tuple[float, float], dt: float) -> tuple[float, float]:
         """``current`` turned towards ``wanted`` at most FLW_TGT_MAX_VEL / FLW_TGT_DST x ``dt``."""
