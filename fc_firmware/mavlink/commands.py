@@ -18,6 +18,7 @@ from fc_firmware.commander.commander import FORCE_DISARM, MODE_HOLD, MODE_LAND, 
 from fc_firmware.mavlink import messages
 from fc_firmware.navigator.mission import items as mission_items
 from fc_firmware.parameters.params import ParamError
+from fc_firmware.setpoints import orbit as orbit_task
 
 if TYPE_CHECKING:
     from fc_firmware.mavlink.protocol import GroundStationProtocol
@@ -117,6 +118,28 @@ def reposition(g: GroundStationProtocol, yaw_deg: float, lat_deg: float, lon_deg
         return g.refuse(M.MAV_RESULT_DENIED, f"goto: target more than {MAX_GOTO_M:g} m away")
     yaw = math.radians(yaw_deg) if math.isfinite(yaw_deg) else math.nan
     return _mode_outcome(g, g.ap.goto(g.time_us, target, yaw), "goto")
+
+
+def do_orbit(g: GroundStationProtocol, radius_m: float, speed_m_s: float, yaw_behaviour: float,
+             lat_deg: float, lon_deg: float, alt_amsl_m: float) -> Outcome:
+    """MAV_CMD_DO_ORBIT (MAVSDK's do_orbit): ORBIT about lat, lon at alt (AMSL); NaN (INT32_MAX in
+    COMMAND_INT) keeps the current orbit's value or the vehicle's (fc_firmware.setpoints.orbit.plan)."""
+    if (math.isfinite(lat_deg) and not abs(lat_deg) <= 90.0) or (math.isfinite(lon_deg) and not abs(lon_deg) <= 180.0):
+        return g.refuse(M.MAV_RESULT_DENIED, f"orbit: lat {lat_deg:.7f} / lon {lon_deg:.7f} deg outside "
+                        "[-90, 90] / [-180, 180]")
+    ap = g.ap
+    centre = ap.global_to_local(lat_deg, lon_deg, alt_amsl_m)
+    if centre is None:
+        return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, "orbit: no position yet")
+    given = math.isfinite(lat_deg) and math.isfinite(lon_deg)
+    if given and math.hypot(centre[0] - ap.state.position_m[0], centre[1] - ap.state.position_m[1]) > MAX_GOTO_M:
+        return g.refuse(M.MAV_RESULT_DENIED, f"orbit: centre more than {MAX_GOTO_M:g} m away")
+    o = orbit_task.plan(ap.params, ap.state, radius_m, speed_m_s, yaw_behaviour,
+                        (centre[0], centre[1]) if given else None, centre[2] if math.isfinite(alt_amsl_m) else math.nan,
+                        ap.orbit_plan())
+    if isinstance(o, str):
+        return g.refuse(M.MAV_RESULT_DENIED, o)
+    return _mode_outcome(g, ap.orbit(g.time_us, o), "orbit")
 
 
 def mission_start(g: GroundStationProtocol, first: float) -> Outcome:
@@ -228,6 +251,7 @@ class Command(NamedTuple):
     params: tuple[int, ...] = ()           # which of param1..7 (0-based) it takes, in order
     nan_ok: frozenset[int] = frozenset()   # which of them may be NaN ("unset", MAVLink's convention)
     position: bool = False                 # params 5-7 are a position (COMMAND_INT: global frames only)
+    z_amsl: bool = False                   # COMMAND_INT's z is AMSL in every global frame (PX4 reads no frame)
 
 
 ALL = frozenset(range(7))
@@ -237,6 +261,8 @@ COMMANDS = {
     M.MAV_CMD_NAV_LAND: Command(land),
     M.MAV_CMD_NAV_RETURN_TO_LAUNCH: Command(return_to_launch),
     M.MAV_CMD_DO_REPOSITION: Command(reposition, (3, 4, 5, 6), ALL, position=True),
+    # MAVSDK's do_orbit sends an AMSL altitude in its default frame GLOBAL_RELATIVE_ALT; PX4 takes z as AMSL
+    M.MAV_CMD_DO_ORBIT: Command(do_orbit, (0, 1, 2, 4, 5, 6), ALL, position=True, z_amsl=True),
     M.MAV_CMD_DO_SET_MODE: Command(set_mode, (0, 1, 2)),
     M.MAV_CMD_MISSION_START: Command(mission_start, (0,), frozenset({0})),
     M.MAV_CMD_DO_SET_MISSION_CURRENT: Command(set_mission_current, (0, 1), frozenset({1})),
@@ -265,7 +291,8 @@ def _int_params(g: GroundStationProtocol, command: int, entry: Command, frame: i
                 p: tuple[float, ...]) -> tuple[float, ...] | Outcome:
     """COMMAND_INT's param1..4, x, y, z as COMMAND_LONG's param1..7, or the refusal. x, y: degE7 in
     the global frames, metres x 1e4 in the local ones (MAVLink), INT32_MAX in both: unset (NaN, as
-    PX4); z: AMSL, above home in the *_RELATIVE_ALT frames (made AMSL here)."""
+    PX4); z: AMSL, above home in the *_RELATIVE_ALT frames (made AMSL here) unless the command's z is
+    AMSL in every frame (``Command.z_amsl``)."""
     x, y, z = p[4], p[5], p[6]
     if frame not in COMMAND_INT_FRAMES:
         return g.refuse(M.MAV_RESULT_UNSUPPORTED, f"command {command}: COMMAND_INT frame {frame} not supported "
@@ -278,7 +305,7 @@ def _int_params(g: GroundStationProtocol, command: int, entry: Command, frame: i
                         "INT32_MAX means unset)")
     scale = FRAME_SCALE[frame]
     px, py = (math.nan, math.nan) if x == INT32_MAX and y == INT32_MAX else (x * scale, y * scale)
-    if entry.position and frame in RELATIVE_ALT_FRAMES and math.isfinite(z):
+    if entry.position and not entry.z_amsl and frame in RELATIVE_ALT_FRAMES and math.isfinite(z):
         home_amsl = g.ap.home_amsl_m()
         if home_amsl is None:
             return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, f"command {command}: no home for a relative altitude")
