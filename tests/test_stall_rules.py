@@ -196,10 +196,38 @@ def test_a_flood_is_shed_past_half_the_budget_but_heartbeats_and_setpoints_are_n
     assert first_message_id(setpoint) == M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET
     assert first_message_id(b"\x00garbage") is None
     early, late = int(0.4 * budget), int(SHED_FRACTION * budget)
-    assert admit(first_message_id(param_set), early, budget) is Admission.HANDLE
-    assert admit(first_message_id(param_set), late, budget) is Admission.SHED
-    assert admit(first_message_id(setpoint), late, budget) is Admission.HANDLE
-    assert admit(M.MAVLINK_MSG_ID_HEARTBEAT, budget - 1, budget) is Admission.HANDLE
-    assert admit(None, late, budget) is Admission.SHED                    # not a frame: nothing urgent
+    assert admit(first_message_id(param_set), early, budget, True) is Admission.HANDLE
+    assert admit(first_message_id(param_set), late, budget, True) is Admission.SHED
+    assert admit(first_message_id(setpoint), late, budget, True) is Admission.HANDLE
+    assert admit(M.MAVLINK_MSG_ID_HEARTBEAT, budget - 1, budget, True) is Admission.HANDLE
+    assert admit(None, late, budget, True) is Admission.SHED                    # not a frame: nothing urgent
     for msg_id in (M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_PARAM_SET):
-        assert admit(msg_id, budget, budget) is Admission.STOP            # spent: the rest waits
+        assert admit(msg_id, budget, budget, True) is Admission.STOP            # spent: the rest waits
+
+
+def test_without_a_flood_nothing_is_shed_a_slow_command_waits_instead():
+    """A few commands whose handling is slow (a busy machine) are never dropped without their ACK:
+    shedding starts only after a window ran out with input waiting, and stops once one drains."""
+    from pymavlink.dialects.v20 import common as M
+
+    from fc_firmware.mavlink.rx_budget import SHED_FRACTION, Admission, RxBudget, admit
+
+    budget, period = 5_000_000, 10_000_000
+    late = int(SHED_FRACTION * budget) + 1
+    b = RxBudget()
+    b.remaining_ns(0, budget, period)
+    assert not b.flooded
+    assert admit(M.MAVLINK_MSG_ID_COMMAND_LONG, late, budget, b.flooded) is Admission.HANDLE
+    assert admit(M.MAVLINK_MSG_ID_COMMAND_LONG, budget, budget, b.flooded) is Admission.STOP   # waits, not dropped
+    b.charge(budget, input_left=True)                         # this window ran out with input waiting
+    b.remaining_ns(period, budget, period)                    # the next window: flooded
+    assert b.flooded
+    assert admit(M.MAVLINK_MSG_ID_COMMAND_LONG, late, budget, b.flooded) is Admission.SHED
+    b.note_shed()
+    b.charge(late, input_left=False)                          # drained, but it shed: still a flood
+    b.remaining_ns(2 * period, budget, period)
+    assert b.flooded
+    b.charge(1000, input_left=False)                          # a quiet window: the flood is over
+    b.remaining_ns(3 * period, budget, period)
+    assert not b.flooded
+    assert admit(M.MAVLINK_MSG_ID_COMMAND_LONG, late, budget, b.flooded) is Admission.HANDLE

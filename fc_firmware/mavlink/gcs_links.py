@@ -52,7 +52,7 @@ class GcsLinks:
     def serve(self, now_us: int, budget_ns: int, period_ns: int) -> None:
         """Read and answer the links for what is left of this iteration's ``budget_ns`` (also while
         the plant is silent: the budget then reopens every ``period_ns``); the time is the loop's
-        monotonic clock, read between datagrams. Past part of the budget a flood is shed: only
+        monotonic clock, read between datagrams. Under a flood, past part of the budget, input is shed: only
         heartbeats and setpoints are still handled (:func:`~fc_firmware.mavlink.rx_budget.admit`)."""
         if not self.links:
             return
@@ -60,13 +60,14 @@ class GcsLinks:
         left = self.budget.remaining_ns(start, budget_ns, period_ns)
         input_left = False
         for gl, data, addr in self._datagrams():
-            action = admit(first_message_id(data), time.monotonic_ns() - start, left)
+            action = admit(first_message_id(data), time.monotonic_ns() - start, left, self.budget.flooded)
             if action is Admission.STOP:
                 self._held[gl] = (data, addr)      # read, not handled: first at the next call
                 input_left = True
                 break
             if action is Admission.SHED:
                 self.shed += 1
+                self.budget.note_shed()
                 continue
             self._handle(gl, gl.parse(data, addr), now_us)
         if self.budget.charge(time.monotonic_ns() - start, input_left) and report_due(self.budget.exhausted):

@@ -8,11 +8,14 @@ for the next iteration (the kernel drops what overflows its buffer; the shell co
 no sample comes for a whole period (the plant silent), the budget opens again at the period, so
 the links stay served.
 
-Under a flood the budget also sheds (:func:`admit`): past ``SHED_FRACTION`` of it, a datagram is
-still read but handled only if it carries what must not wait (a heartbeat, a setpoint: their
+Under a flood the budget also sheds (:func:`admit`): while the link is flooded (the previous
+window ran out with input still waiting, or shed), past ``SHED_FRACTION`` of the budget a datagram
+is still read but handled only if it carries what must not wait (a heartbeat, a setpoint: their
 header names them, no decoding needed); the others are dropped and counted. So a flood of
 PARAM_SET or COMMAND_LONG on the link of the setpoints costs them at most a period of latency,
-while the budget bounds the loop's work.
+while the budget bounds the loop's work. Without a flood nothing is shed: a few commands whose
+handling is slow on a busy machine wait for the next window instead (a command dropped without
+its COMMAND_ACK would look to its client like a lost link).
 """
 from __future__ import annotations
 
@@ -36,10 +39,18 @@ class RxBudget:
         self.spent_ns = 0
         self.exhausted = 0               # windows whose budget ran out with input still waiting
         self._exhausted_now = False
+        self._shed_now = False
+        self.flooded = False             # the previous window ran out or shed: shedding allowed (admit)
 
     def open(self, now_ns: int) -> None:
         """A new iteration (its sample answered) at ``now_ns``: a fresh budget."""
-        self.window_start_ns, self.spent_ns, self._exhausted_now = now_ns, 0, False
+        if self.window_start_ns is not None:
+            self.flooded = self._exhausted_now or self._shed_now
+        self.window_start_ns, self.spent_ns, self._exhausted_now, self._shed_now = now_ns, 0, False, False
+
+    def note_shed(self) -> None:
+        """A datagram of this window was shed (the flood goes on into the next window)."""
+        self._shed_now = True
 
     def remaining_ns(self, now_ns: int, budget_ns: int, period_ns: int) -> int:
         """What is left at ``now_ns`` [ns] (<= 0: nothing); a window older than a period reopens."""
@@ -82,10 +93,11 @@ class Admission(Enum):
     STOP = "stop"                # the budget is spent: leave the rest in the socket
 
 
-def admit(message_id: int | None, spent_ns: int, budget_ns: int) -> Admission:
-    """What to do with the next datagram (its first message's id) with ``spent_ns`` of ``budget_ns`` used."""
+def admit(message_id: int | None, spent_ns: int, budget_ns: int, flooded: bool) -> Admission:
+    """What to do with the next datagram (its first message's id) with ``spent_ns`` of ``budget_ns``
+    used; ``flooded``: the link was flooded in the previous window (:attr:`RxBudget.flooded`)."""
     if spent_ns >= budget_ns:
         return Admission.STOP
-    if spent_ns < SHED_FRACTION * budget_ns or message_id in URGENT_IDS:
+    if not flooded or spent_ns < SHED_FRACTION * budget_ns or message_id in URGENT_IDS:
         return Admission.HANDLE
     return Admission.SHED
