@@ -1,6 +1,6 @@
 """Lockstep real-time factor of the two-process SITL, with baselines measured in the same run.
 
-    python bench/rtf.py [--duration 60] [--round-trips 5000] [--repeats 3]
+    python bench/rtf.py [--duration 60] [--round-trips 5000] [--repeats 3] [--load-duration 20] [--load-repeats 2]
 
 Prints:
   * the project's lockstep RTF at the defaults (the default scenario: 100 Hz, MIAC on, square
@@ -11,9 +11,13 @@ Prints:
     messages (HIL_SENSOR + HIL_STATE_QUATERNION one way, HIL_ACTUATOR_CONTROLS back);
   * a bare-socket ping-pong of the same byte counts, blocking and polling (the project polls for
     its lockstep peer when each process has a core: `quadsitl run --spin-us`);
-  * the project again with --spin-us 0;
+  * the project again with --spin-us 0 (block at once) and --spin-us 2000 (the former fixed
+    default: poll 2 ms, then block);
   * the project on a flight with position control on (the shipped ``flight`` scenario: take-off,
     goto legs under the position loops, MIAC inside), beside the attitude-only figure;
+  * the waiting beside other work: the project at its default (--spin-us auto), blocking
+    (--spin-us 0) and spinning a fixed 2 ms, idle and beside 1 and 2 CPU-bound processes that the
+    bench starts itself (--load-duration simulated s, --load-repeats interleaved rounds);
 and the ratios, so the figure holds on a noisy machine.
 """
 from __future__ import annotations
@@ -21,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
+from contextlib import contextmanager
 import os
 import socket
 import statistics
@@ -134,6 +139,66 @@ def mavlink_cost_us(n: int = 3000) -> tuple[float, float]:
     return generic, (time.perf_counter() - t0) / n * 1e6
 
 
+def burn(stop) -> None:
+    """A CPU-bound process (the other work on the machine)."""
+    x = 0
+    while not stop.is_set():
+        x += 1
+
+
+@contextmanager
+def busy(n: int):
+    """``n`` CPU-bound processes running while the block runs."""
+    stop = mp.Event()
+    hogs = [mp.Process(target=burn, args=(stop,), daemon=True) for _ in range(n)]
+    for h in hogs:
+        h.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        for h in hogs:
+            h.join()
+
+
+WAITS = {"auto": [], "block": ["--spin-us", "0"], "fixed 2000 us": ["--spin-us", "2000"]}
+
+
+def beside_load(scenario: str, duration: float, repeats: int) -> dict[int, dict[str, list[dict]]]:
+    """{busy processes: {wait: [run, ...]}} for 0, 1, 2 CPU-bound processes beside the flight, the
+    waits interleaved within each round (the same minute for each)."""
+    out: dict[int, dict[str, list[dict]]] = {n: {w: [] for w in WAITS} for n in (0, 1, 2)}
+    for k in range(repeats):
+        for n in (0, 1, 2):
+            print(f"[load {k + 1}/{repeats}] beside {n} busy process(es): quadsitl run {scenario} --duration "
+                  f"{duration:g} with {', '.join(WAITS)} ...", flush=True)
+            with busy(n):
+                for w, extra in WAITS.items():
+                    out[n][w].append(project_rtf(scenario, duration, extra))
+    return out
+
+
+def print_load(runs: dict[int, dict[str, list[dict]]]) -> None:
+    med = {n: {w: statistics.median(r["plant"]["rtf"] for r in rs) for w, rs in ws.items()} for n, ws in runs.items()}
+    for n, ws in runs.items():
+        for w, rs in ws.items():
+            rtfs = [r["plant"]["rtf"] for r in rs]
+            missed = sum(r["fc"]["missed_samples"] + r["plant"]["missed_commands"] for r in rs)
+            r = rs[len(rs) // 2]
+            spins = "; ".join(f"{who} {r[who]['spin_hits']}/{r[who]['spin_misses']}/{r[who]['spin_blocked']}"
+                              for who in ("plant", "fc"))
+            print(f"beside {n} busy, {w:13s} {med[n][w]:7.1f} x  ({min(rtfs):.1f}-{max(rtfs):.1f}); ratio to "
+                  f"blocking {med[n][w] / med[n]['block']:.2f}; missed samples {missed}; spins hit/miss/blocked "
+                  f"{spins}")
+    gain_auto = med[0]["auto"] / med[0]["block"]
+    gain_fixed = med[0]["fixed 2000 us"] / med[0]["block"]
+    one = med[1]["auto"] / med[1]["block"]
+    print(f"goal: beside 1 busy process auto >= 0.9 x blocking: {one:.2f} {'met' if one >= 0.9 else 'not met'}; "
+          f"idle polling gain auto {gain_auto:.2f} >= 0.95 x the fixed spin's {gain_fixed:.2f}: "
+          f"{gain_auto / gain_fixed:.2f} {'met' if gain_auto >= 0.95 * gain_fixed else 'not met'}; "
+          f"beside 2 busy processes every run finished")
+
+
 def project_rtf(scenario: str, duration: float, extra: list[str] = ()) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         fc_stats, plant_stats = Path(tmp) / "fc.json", Path(tmp) / "plant.json"
@@ -156,14 +221,22 @@ def main() -> None:
     ap.add_argument("--round-trips", type=int, default=5000)
     ap.add_argument("--repeats", type=int, default=3,
                     help="interleaved repeats of every measurement; medians are reported (min-max beside)")
+    ap.add_argument("--load-duration", type=float, default=20.0,
+                    help="simulated seconds per run beside the CPU-bound processes (0: skip that part)")
+    ap.add_argument("--load-repeats", type=int, default=2, help="interleaved rounds beside 0, 1, 2 busy processes")
+    ap.add_argument("--only-load", action="store_true", help="measure only the waiting beside other work")
     a = ap.parse_args()
+    if a.only_load:
+        print_load(beside_load(a.scenario, a.load_duration, a.load_repeats))
+        return
     print(f"machine: {os.cpu_count()} cores, python {sys.version.split()[0]}", flush=True)
-    runs: dict[str, list] = {k: [] for k in ("project", "block", "position", "mavlink", "raw", "raw-poll")}
+    runs: dict[str, list] = {k: [] for k in ("project", "block", "fixed", "position", "mavlink", "raw", "raw-poll")}
     for k in range(a.repeats):
         print(f"[{k + 1}/{a.repeats}] quadsitl run {a.scenario} --duration {a.duration} (lockstep, defaults); "
-              "again with --spin-us 0; ping-pongs: pymavlink, socket, socket polling ...", flush=True)
+              "again with --spin-us 0 and 2000; ping-pongs: pymavlink, socket, socket polling ...", flush=True)
         runs["project"].append(project_rtf(a.scenario, a.duration))
         runs["block"].append(project_rtf(a.scenario, a.duration, ["--spin-us", "0"])["plant"]["rtf"])
+        runs["fixed"].append(project_rtf(a.scenario, a.duration, ["--spin-us", "2000"])["plant"]["rtf"])
         runs["position"].append(project_rtf(a.position_scenario, a.duration))
         for mode in ("mavlink", "raw", "raw-poll"):
             runs[mode].append(ping_pong(mode, a.round_trips))
@@ -176,14 +249,17 @@ def main() -> None:
     pos = runs["position"][pos_order[len(pos_order) // 2]]
     pos_rtfs = [x["plant"]["rtf"] for x in runs["position"]]
     rtf_block, mav_rt, raw_rt, poll_rt = med["block"], med["mavlink"], med["raw"], med["raw-poll"]
+    load = beside_load(a.scenario, a.load_duration, a.load_repeats) if a.load_duration > 0 else None
     print("MAVLink encode/decode cost ...", flush=True)
     generic_us, mav_us = mavlink_cost_us()
     it_us = 1e6 * PERIOD_S / rtf
     print()
     print(f"project lockstep RTF            {rtf:8.1f} x   median of {a.repeats} ({min(rtfs):.1f}-{max(rtfs):.1f}); "
-          f"{it_us:.0f} us per iteration, both processes; spin {r['spin_us']:g} us")
+          f"{it_us:.0f} us per iteration, both processes; spin {r['spin_us']}")
     print(f"  same, processes block at once {rtf_block:8.1f} x   (ratio {rtf / rtf_block:.2f}; "
           f"{min(runs['block']):.1f}-{max(runs['block']):.1f})")
+    print(f"  same, fixed 2 ms spin         {med['fixed']:8.1f} x   (its gain over blocking {med['fixed'] / rtf_block:.2f}; "
+          f"the default's gain / it {rtf / med['fixed']:.2f})")
     print(f"  firmware compute / iteration  {r['fc']['compute_us_mean']:8.1f} us mean, "
           f"{r['fc']['compute_us_p99']:.1f} us p99")
     print(f"  plant physics / iteration     {r['plant']['physics_us_per_sample']:8.1f} us")
@@ -202,6 +278,8 @@ def main() -> None:
               f"ratio project / it {rtf / (rt * PERIOD_S):.2f}")
     print(f"goal: >= 40 x real time  {'met' if rtf >= 40 else 'not yet'}; normalised to a reference machine "
           f"(pymavlink ping-pong 55 x): {55 * rtf / (mav_rt * PERIOD_S):.1f} x")
+    if load is not None:
+        print_load(load)
 
 if __name__ == "__main__":
     main()

@@ -19,6 +19,7 @@ from fc_firmware.mavlink import signing
 from fc_firmware.navigator.mission import plan as mission_plan
 from fc_firmware.parameters.params import ParamError
 from simlink.process import Terminate, stop_on_sigterm, stopping
+from simlink.spin import parse_spin_us
 
 BASE_PLANT_PORT = 4560
 GCS_PORT, GCS_REMOTE_PORT = 18570, 14550       # PX4 SITL: GCS link
@@ -39,8 +40,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--connect-timeout-s", type=float, default=30.0, help="wait this long for the plant")
     ap.add_argument("--progress-s", type=float, default=1.0, help="print a status line every this many simulated s")
     ap.add_argument("--stats", help="write loop statistics (JSON) here at the end")
-    ap.add_argument("--spin-us", type=float, default=0.0,
-                    help="lockstep: poll the links this long before blocking (0: block at once); for a core per process")
+    ap.add_argument("--spin-us", type=parse_spin_us, default=None, metavar="auto|US",
+                    help="lockstep: poll the links before blocking: auto (default) only while polling pays, "
+                         "US a fixed budget, 0 block at once")
     ap.add_argument("--no-gcs", dest="gcs", action="store_false", help="no ground-station links")
     ap.add_argument("--bind", default="127.0.0.1", help="address the GCS links bind to (default loopback only)")
     ap.add_argument("--gcs-port", type=int, help=f"GCS link port (default {GCS_PORT}+instance; 0: free port)")

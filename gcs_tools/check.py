@@ -20,7 +20,6 @@ import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
-from functools import partial
 from pathlib import Path
 from typing import Callable, NamedTuple, Sequence, Union
 
@@ -31,7 +30,7 @@ from sitl_plant import scenario as scenario_mod
 from gcs_tools import expectations as ex
 from gcs_tools import forkserver
 from gcs_tools import report
-from gcs_tools.run import describe_exit, spin_us, validate
+from gcs_tools.run import describe_exit, validate
 
 DEFAULT_TIMEOUT_S = 600.0     # wall clock per scenario
 DEFAULT_OUT = "logs/check"
@@ -153,11 +152,11 @@ def run_child(argv: Sequence[str], timeout_s: float) -> None:
         raise FlightFailed(f"{describe_exit('the flight', p.returncode)}: {last_error(err)}")
 
 
-def fly_processes(path: Path, log: Path, timeout_s: float, spin: float = 0.0) -> None:
-    """Plant and firmware as two processes over MAVLink: ``quadsitl run SCENARIO --no-expect``
-    (``spin``: its ``--spin-us``)."""
+def fly_processes(path: Path, log: Path, timeout_s: float) -> None:
+    """Plant and firmware as two processes over MAVLink: ``quadsitl run SCENARIO --no-expect`` (each
+    process polls for its peer only while that pays, however many flights share the cores)."""
     run_child([sys.executable, "-m", "gcs_tools.cli", "run", str(path), "--log", str(log), "--no-expect",
-               "--progress-s", "1e9", "--spin-us", str(spin)], timeout_s)
+               "--progress-s", "1e9"], timeout_s)
 
 
 class ForkedFlight:
@@ -250,7 +249,7 @@ def judge_inprocess(item: Item, timeout_s: float) -> report.ScenarioReport:
 #: how check flies a scenario (made for ``--jobs`` flights at once): --processes selects
 #: "processes", the default is DEFAULT_ENGINE
 ENGINES: dict[str, Callable[[int], Judge]] = {
-    "processes": lambda jobs: judged(partial(fly_processes, spin=spin_us(jobs, realtime=False))),
+    "processes": lambda jobs: judged(fly_processes),
     "inprocess": lambda jobs: judge_inprocess,
 }
 DEFAULT_ENGINE = "inprocess"

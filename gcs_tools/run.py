@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import argparse
 import difflib
-import os
 import queue
 import signal
 import subprocess
@@ -23,24 +22,11 @@ from sitl_plant import scenario as scenario_mod
 from gcs_tools import expectations
 from gcs_tools import report as report_mod
 from gcs_tools.ports import add_port_arguments, port_argv
+from simlink.spin import parse_spin_us, spin_text
 
 DEFAULT_SCENARIO = "default"
-LOCKSTEP_SPIN_US = 2000.0     # poll this long for the peer before blocking (see spin_us)
 START_TIMEOUT_S = 90.0        # last resort: the firmware gives up connecting after 30 s, the plant after 60 s
 POLL_S = 0.02                 # how often a waiting launcher looks at its children
-
-
-def spin_us(instances: int, realtime: bool, speed: float = 0.0) -> float:
-    """How long each process polls for its lockstep peer before blocking, by default.
-
-    Unpaced lockstep is a serial hand-off between two processes; a blocked process wakes tens of
-    microseconds after its input arrives (about 50 us on this project's virtual machines), a
-    polling one at once. Polling pays only when every process has a core: one vehicle per two
-    cores, unpaced lockstep. Otherwise 0 (block at once).
-    """
-    if realtime or speed > 0 or 2 * instances > (os.cpu_count() or 1):
-        return 0.0
-    return LOCKSTEP_SPIN_US
 
 
 def resolve_scenario(name: str) -> Path:
@@ -229,8 +215,8 @@ class Run:
             plant_argv += ["--duration", str(a.duration)]
         if a.realtime:
             plant_argv.append("--realtime")
-        spin = spin_us(a.instances, a.realtime) if a.spin_us is None else a.spin_us
-        plant_argv += ["--spin-us", str(spin)]
+        spin = spin_text(a.spin_us)
+        plant_argv += ["--spin-us", spin]
         if a.plant_stats:
             plant_argv += ["--stats", _nth(a.plant_stats, k, a.instances)]
         plant = self._spawn("plant", "sitl_plant.main", plant_argv, stdout=subprocess.PIPE, text=True)
@@ -241,7 +227,7 @@ class Run:
         log = _nth(log, k, a.instances)
         Path(log).parent.mkdir(parents=True, exist_ok=True)
         fc_argv = ["--plant", address, "--scenario", str(path), "--log", log, "--once",
-                   "--instance", str(instance), "--progress-s", str(a.progress_s), "--spin-us", str(spin)]
+                   "--instance", str(instance), "--progress-s", str(a.progress_s), "--spin-us", spin]
         if a.realtime:
             fc_argv.append("--realtime")
         if not a.gcs:
@@ -357,9 +343,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--gcs", action="store_true",
                     help="open the firmware's GCS links (UDP 18570+i -> 14550+i, 14580+i -> 14540+i)")
     add_port_arguments(ap)
-    ap.add_argument("--spin-us", type=float, default=None,
-                    help=f"lockstep: each process polls for its peer this long before blocking (default: "
-                         f"{LOCKSTEP_SPIN_US:g} when there are two cores per vehicle, else 0)")
+    ap.add_argument("--spin-us", type=parse_spin_us, default=None, metavar="auto|US",
+                    help="lockstep: how long each process polls for its peer before blocking: auto (default) "
+                         "only while polling pays, US a fixed budget, 0 block at once")
     ap.add_argument("--fc-stats", help="write the firmware's loop statistics (JSON) here")
     ap.add_argument("--plant-stats", help="write the plant's run statistics (JSON) here")
     ap.add_argument("--no-expect", action="store_true",

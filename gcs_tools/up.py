@@ -18,7 +18,7 @@ from fc_firmware.parameters.config import ConfigError
 from sitl_plant import scenario as scenario_mod
 
 from gcs_tools.ports import add_port_arguments, port_argv
-from gcs_tools.run import ChildLines, resolve_scenario, spin_us, validate, wait_for_line
+from gcs_tools.run import ChildLines, resolve_scenario, validate, wait_for_line
 
 
 say = logger("quadsitl up")          # one write per line (children share this stderr)
@@ -63,8 +63,6 @@ def main(a: argparse.Namespace) -> int:
             plant_port = off(a.plant_port, 4560 + a.instance_base)
             plant_argv = [str(path), "--port", str(plant_port), "--duration", str(a.duration)]
             plant_argv += ["--realtime"] if a.realtime else ["--speed", str(a.speed)]
-            spin = ["--spin-us", str(spin_us(a.instances, a.realtime, a.speed))]
-            plant_argv += spin
             plant = subprocess.Popen([sys.executable, "-u", "-m", "sitl_plant.main", *plant_argv],
                                      stdout=subprocess.PIPE, text=True)
             vehicles[1 + i] = [plant]
@@ -72,7 +70,7 @@ def main(a: argparse.Namespace) -> int:
             line = wait_for_line(lines, "LISTENING", [("plant", plant)], what=f"plant {i} to listen")
             fc_argv = ["--plant", line.split()[1], "--scenario", str(path), "--instance", str(i),
                        "--log", str(Path(a.log_dir) / f"vehicle{1 + i}.tlog"), "--progress-s", "1e9",
-                       *port_argv(a, k), *spin]
+                       *port_argv(a, k)]
             if a.realtime:
                 fc_argv.append("--realtime")
             if a.signing_key:

@@ -13,6 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from simlink.framing import LinkClosed, MavStream
 from simlink.process import Terminate, logger, percentiles_us, quiet_gc, stop_on_sigterm, stopping
+from simlink.spin import parse_spin_us, policy_for, spin_text
 
 from sitl_plant import scenario as scenario_mod
 from sitl_plant.actuator_watch import ActuatorWatch
@@ -38,6 +39,7 @@ class PlantProcess:
         self.vehicle = self.sim.vehicle
         self.check = self.sim.check
         self.wait = LockstepWait(args.resend_s, free_start=args.px4_start)
+        self.spin = policy_for(args.spin_us)          # lockstep: how long to poll for the answer
         self.answers = ActuatorWatch(round(args.actuator_timeout_s * 1e9))
         self._heartbeats_seen = 0
         self._last_heartbeat_sent = -1.0
@@ -117,8 +119,11 @@ class PlantProcess:
                     if waited >= self.args.stall_timeout_s:
                         raise RuntimeError(f"firmware did not answer sample t={t_us} us within "
                                            f"{self.args.stall_timeout_s} s")
-                msgs = link.receive(wait.remaining_s(now), spin_s=self.args.spin_us * 1e-6)
+                budget_ns = self.spin.budget_ns()
+                wait_ns = time.perf_counter_ns()
+                msgs = link.receive(wait.remaining_s(now), spin_s=budget_ns / 1e9)
                 read_ns = time.perf_counter_ns()
+                self.spin.waited(budget_ns, read_ns - wait_ns)
                 if self._take_answer(link, msgs):
                     break
             self._step()
@@ -245,7 +250,7 @@ class PlantProcess:
             "rtf": self.vehicle.time_us / 1e6 / max(wall, 1e-9),
             "physics_us_per_sample": self.step_ns / 1e3 / max(n, 1),
             "turnaround_us_mean": self.turnaround_ns / 1e3 / max(n, 1),
-            "spin_us": self.args.spin_us,
+            "spin_us": spin_text(self.args.spin_us), **self.spin.state().report(),
             **percentiles_us("send_late_us", self.send_late_ns),
             "bad_frames": link.bad_frames, "rejected_nonfinite": self.check.rejected_nonfinite,
             "clamped": self.check.clamped, "stalls": self.stalls, "resends": self.wait.resends,
@@ -278,8 +283,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                          "after this long without one (an ESC's signal-loss timeout)")
     ap.add_argument("--accept-timeout-s", type=float, default=60.0, help="wait this long for the firmware")
     ap.add_argument("--stats", help="write run statistics (JSON) here at the end")
-    ap.add_argument("--spin-us", type=float, default=0.0,
-                    help="lockstep: poll for the answer this long before blocking (0: block at once); for a core per process")
+    ap.add_argument("--spin-us", type=parse_spin_us, default=None, metavar="auto|US",
+                    help="lockstep: poll for the answer before blocking: auto (default) only while polling pays, "
+                         "US a fixed budget, 0 block at once")
     ap.add_argument("--px4-start", action="store_true",
                     help="lockstep start-up as PX4 SITL needs it: first sample at one period, samples at real time "
                          "without waiting until the first HIL_ACTUATOR_CONTROLS arrives, then lockstep")

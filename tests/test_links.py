@@ -145,7 +145,7 @@ def test_log_complete_after_sigterm(tmp_path, fake_plant_server):
 def test_lockstep_logs_are_byte_identical(tmp_path):
     """Run to run, and whether the processes poll for each other or block (--spin-us)."""
     logs = []
-    for i, extra in enumerate([(), (), ("--spin-us", "0"), ("--spin-us", "500")]):
+    for i, extra in enumerate([(), (), ("--spin-us", "0"), ("--spin-us", "500"), ("--spin-us", "auto")]):
         log = tmp_path / f"run{i}.tlog"
         res = run_sitl(SCENARIOS / "default.toml", log, "--duration", "2", *extra)
         assert res.returncode == 0, res.stderr
@@ -154,15 +154,16 @@ def test_lockstep_logs_are_byte_identical(tmp_path):
     assert all(log == logs[0] for log in logs[1:])
 
 
-def test_lockstep_polls_only_with_a_core_per_process(monkeypatch):
-    from gcs_tools import run as run_mod
-    monkeypatch.setattr(run_mod.os, "cpu_count", lambda: 2)
-    assert run_mod.spin_us(1, realtime=False) == run_mod.LOCKSTEP_SPIN_US > 0
-    assert run_mod.spin_us(2, realtime=False) == 0.0          # 4 processes on 2 cores: block
-    assert run_mod.spin_us(1, realtime=True) == 0.0           # real time paces itself
-    assert run_mod.spin_us(1, realtime=False, speed=1.0) == 0.0   # paced lockstep waits anyway
-    monkeypatch.setattr(run_mod.os, "cpu_count", lambda: 8)
-    assert run_mod.spin_us(4, realtime=False) > 0
+def test_both_processes_poll_adaptively_by_default(tmp_path):
+    """The default --spin-us is auto in both processes, and each reports what its policy learned."""
+    fc, plant = tmp_path / "fc.json", tmp_path / "plant.json"
+    res = run_sitl(SCENARIOS / "default.toml", tmp_path / "a.tlog", "--duration", "1",
+                   "--fc-stats", str(fc), "--plant-stats", str(plant))
+    assert res.returncode == 0, res.stderr
+    for stats in (json.loads(fc.read_text()), json.loads(plant.read_text())):
+        assert stats["spin_us"] == "auto"
+        assert stats["spin_hits"] + stats["spin_misses"] + stats["spin_blocked"] >= 100   # one wait per sample at least
+        assert 0 < stats["spin_budget_us"] <= 2000
 
 
 def test_run_reports_a_dead_plant(tmp_path):

@@ -39,6 +39,7 @@ from fc_firmware.vehicle.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, Sample
 from simlink.framing import LinkClosed, MavStream
 from simlink.hil import ARMED_BIT, LOCKSTEP_FLAG
 from simlink.process import logger, quiet_gc
+from simlink.spin import policy_for, spin_text
 
 
 log = logger("fc")
@@ -87,6 +88,7 @@ class FirmwareProcess:
         self._last_wall_ns = 0
         self._plans_logged = dict(ap.missions.revision)   # the plan revisions already in the log
         self.read_ns = 0                  # when the current sample was read (turnaround statistics)
+        self.spin = policy_for(args.spin_us if args.lockstep else 0.0)   # real time never polls
 
     def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO, logged: bool = True) -> None:
         """Report ``text`` (stderr, GCS); ``logged``: also into the onboard log (not for wall-clock notices
@@ -375,10 +377,13 @@ class FirmwareProcess:
                        logged=not self.args.lockstep)
 
     def _wait(self, sel: selectors.BaseSelector, timeout_s: float) -> list:
-        """Ready links: in lockstep polled for --spin-us first (no wake-up latency), then waited for."""
-        if self.args.lockstep and self.args.spin_us > 0:
-            return self._poll(sel, self.args.spin_us * 1e-6) or sel.select(timeout_s)
-        return sel.select(timeout_s)
+        """Ready links: in lockstep polled first for the spin policy's budget (no wake-up latency,
+        :mod:`simlink.spin`), then waited for."""
+        budget_ns = self.spin.budget_ns()
+        t0 = time.perf_counter_ns()
+        ready = (self._poll(sel, budget_ns / 1e9) if budget_ns > 0 else []) or sel.select(timeout_s)
+        self.spin.waited(budget_ns, time.perf_counter_ns() - t0)
+        return ready
 
     @staticmethod
     def _poll(sel: selectors.BaseSelector, duration_s: float) -> list:
@@ -437,6 +442,7 @@ class FirmwareProcess:
                                          "repeated_samples": c.repeated, "implausible_time": c.implausible,
                                          "sensor_input_refused": self.state_input.rejected,
                                          "gcs_faults": self.links.faults}),
+                   "spin_us": spin_text(self.args.spin_us), **self.spin.state().report(),
                    **self.links.summary()}
         log("done: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()))
         if self.args.stats:
