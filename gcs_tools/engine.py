@@ -30,7 +30,8 @@ from fc_firmware.parameters.params import ParamError
 from fc_firmware.logger.flightlog import ARRAYS, CONTROL_ARRAY
 from gcs_tools.logread import COMMAND_TYPES, FlightData, LoggedMessage, LoggedPlan, StatusText
 from simlink.framing import statustext
-from simlink.process import logger, quiet_gc
+from simlink import slack_gc
+from simlink.process import logger
 from simlink.wire import through_wire
 from sitl_plant import scenario as scenario_mod
 from sitl_plant.simulator import SampleOut, Simulator
@@ -210,7 +211,7 @@ class InProcessFlight:
     def run(self, timeout_s: float | None = None) -> FlightSummary:
         """Fly to the end; close the log (also when a step raises). A flight still going after
         ``timeout_s`` wall-clock seconds raises :class:`FlightFailed`."""
-        quiet_gc()
+        slack_gc.start()          # the firmware collects after each answer (simlink.slack_gc)
         start = time.monotonic()
         deadline = math.inf if timeout_s is None else start + timeout_s
         n = 0
@@ -224,6 +225,7 @@ class InProcessFlight:
                                        f"(at t = {self.sim.time_us / 1e6:g} s of {self.duration_us / 1e6:g} s)")
         finally:
             self.fw.close()
+            slack_gc.stop()
         sc = self.scenario
         return FlightSummary(sc.name, self.log, self.sim.time_us / 1e6, time.monotonic() - start,
                              self.sim.time_us // sc.sample_period_us, self.plant_warnings)

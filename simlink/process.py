@@ -5,9 +5,13 @@ from __future__ import annotations
 import gc
 import signal
 import sys
-from typing import Any, Callable, Iterable
+from array import array
+from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
+
+
+STATS_WINDOW = 100_000          # samples kept per wall-clock statistic (a bounded ring)
 
 
 class Terminate(Exception):
@@ -70,18 +74,59 @@ def stopping() -> None:
     _ignore_further_signals()
 
 
-def percentiles_us(name: str, values_ns: Iterable[int]) -> dict[str, float]:
-    """``{name_p50, name_p99, name_max}`` of nanosecond values, in microseconds (0.0 when empty).
+#: the percentiles reported, as exact fractions (``p999`` is p99.9: the slow tail, 1 in 1000)
+PERCENTILES = {"p50": (1, 2), "p99": (99, 100), "p999": (999, 1000), "max": (1, 1)}
+#: the slow tail's histogram: how many values exceed each bound (us)
+SLOW_TAIL_US = (500, 1000, 2000, 5000)
 
-    Nearest rank (numpy's ``method="inverted_cdf"``): the pXX is the smallest sample with at least
-    XX % of the samples at or below it, always a measured value, never an interpolation; for the
-    values 1..100 p50 = 50 and p99 = 99.
+
+def percentiles_us(name: str, values_ns: Iterable[int]) -> dict[str, float]:
+    """``{name_p50, name_p99, name_p999, name_max}`` of nanosecond values, in microseconds (0.0 when
+    empty); ``p999`` is p99.9.
+
+    Nearest rank: the pXX is the smallest sample with at least XX % of the samples at or below it
+    (rank ceil(XX % of n), in integers: no rounding at the boundaries), always a measured value,
+    never an interpolation; for the values 1..100 p50 = 50 and p99 = 99.
     """
+    v = np.sort(np.fromiter(values_ns, dtype=np.int64))
+    n = int(v.size)
+    if n == 0:
+        return {f"{name}_{k}": 0.0 for k in PERCENTILES}
+    return {f"{name}_{k}": float(v[max(1, -(-num * n // den)) - 1]) / 1e3 for k, (num, den) in PERCENTILES.items()}
+
+
+def slow_tail(name: str, values_ns: Iterable[int]) -> dict[str, int]:
+    """``{name_over_500us: n, ...}``: how many of the nanosecond values exceed each of ``SLOW_TAIL_US``."""
     v = np.fromiter(values_ns, dtype=np.int64)
-    if v.size == 0:
-        return {f"{name}_{k}": 0.0 for k in ("p50", "p99", "max")}
-    p50, p99, top = np.percentile(v, [50.0, 99.0, 100.0], method="inverted_cdf")
-    return {f"{name}_p50": float(p50) / 1e3, f"{name}_p99": float(p99) / 1e3, f"{name}_max": float(top) / 1e3}
+    return {f"{name}_over_{b}us": int(np.count_nonzero(v > b * 1000)) for b in SLOW_TAIL_US}
+
+
+class Ring:
+    """The last ``size`` integers appended, in a buffer allocated once: its memory never grows.
+
+    (A ``deque`` of Python ints grows by about 36 bytes a value until it is full: at 100 Hz, a
+    statistic of 100 000 values takes 17 minutes to stop growing.)"""
+
+    def __init__(self, size: int = STATS_WINDOW) -> None:
+        self._buf = array("q", bytes(8 * size))
+        self._size = size
+        self._count = 0             # values ever appended
+
+    def append(self, value: int) -> None:
+        self._buf[self._count % self._size] = value
+        self._count += 1
+
+    def __len__(self) -> int:
+        return min(self._count, self._size)
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(self._buf[:len(self)])
+
+    def __bool__(self) -> bool:
+        return self._count > 0
+
+    def total(self) -> int:
+        return sum(self._buf[:len(self)])
 
 
 def logger(prefix: str) -> Callable[[str], None]:

@@ -12,7 +12,8 @@ from collections import deque
 from pymavlink.dialects.v20 import common as mavlink2
 
 from simlink.framing import LinkClosed, MavStream
-from simlink.process import Terminate, logger, percentiles_us, quiet_gc, stop_on_sigterm, stopping
+from simlink import slack_gc
+from simlink.process import Ring, Terminate, logger, percentiles_us, slow_tail, stop_on_sigterm, stopping
 from simlink.spin import parse_spin_us, policy_for, spin_text
 
 from sitl_plant import scenario as scenario_mod
@@ -47,6 +48,8 @@ class PlantProcess:
         self.stalls = 0
         self.missed_commands = 0
         self.step_ns = 0
+        self.physics_ns = Ring()         # per sample: the physics step's wall time
+        self.gc = slack_gc.SlackCollector()    # the cyclic collector, run while the firmware computes
         self.turnaround_ns = 0           # lockstep, summed: command read -> next sample sent
         self.send_late_ns: deque[int] = deque(maxlen=100_000)   # real time: sample sent after its instant
         self.wall_start = 0.0
@@ -83,7 +86,9 @@ class PlantProcess:
     def _step(self) -> None:
         t0 = time.perf_counter_ns()
         self.sim.step()
-        self.step_ns += time.perf_counter_ns() - t0
+        dt = time.perf_counter_ns() - t0
+        self.step_ns += dt
+        self.physics_ns.append(dt)
 
     def run_lockstep(self, link: MavStream) -> None:
         speed = self.args.speed
@@ -97,6 +102,7 @@ class PlantProcess:
                     time.sleep(pause_s)
             t_us = self._send_sample(link)
             wait.sent(t_us, time.monotonic())
+            self.gc.collect()         # slack: the firmware computes its answer meanwhile
             if read_ns:
                 self.turnaround_ns += time.perf_counter_ns() - read_ns
             if not wait.waits:        # PX4's start-up: real time, no waiting, until its first command
@@ -176,6 +182,7 @@ class PlantProcess:
             t_us = self._send_sample(link)
             watch.sent(time.monotonic_ns())
             self.send_late_ns.append(time.monotonic_ns() - (deadline - period_ns))   # vs the sample's instant
+            self.gc.collect()         # slack: before the wait for the next deadline
             answered = False
             while True:     # socket timeouts wait in whole milliseconds (poll): coarse wait on the socket,
                 now = time.monotonic_ns()          # then sleep the last stretch (nanosleep) to the deadline
@@ -229,7 +236,7 @@ class PlantProcess:
         log(f"firmware connected from {peer[0]}:{peer[1]}")
         print(f"CONNECTED {peer[0]}:{peer[1]}", flush=True)
         link = MavStream(conn, PLANT_SYSID, PLANT_COMPID)
-        quiet_gc()
+        slack_gc.start()
         self.wall_start = time.monotonic()
         try:
             (self.run_lockstep if self.args.mode == "lockstep" else self.run_realtime)(link)
@@ -249,6 +256,8 @@ class PlantProcess:
             "sim_time_s": self.vehicle.time_us / 1e6, "wall_s": wall, "samples": n,
             "rtf": self.vehicle.time_us / 1e6 / max(wall, 1e-9),
             "physics_us_per_sample": self.step_ns / 1e3 / max(n, 1),
+            **percentiles_us("physics_us", self.physics_ns), **slow_tail("physics", self.physics_ns),
+            **self.gc.report(),
             "turnaround_us_mean": self.turnaround_ns / 1e3 / max(n, 1),
             "spin_us": spin_text(self.args.spin_us), **self.spin.state().report(),
             **percentiles_us("send_late_us", self.send_late_ns),

@@ -1,19 +1,22 @@
 """simlink.process: the statistics percentiles and SIGTERM as one clean stop."""
 import math
 import random
+from fractions import Fraction
 
-from simlink.process import percentiles_us
+from simlink.process import percentiles_us, slow_tail
 
 
 def nearest_rank(values, q):
     """The nearest-rank percentile: the smallest value with at least q of the values at or below it."""
     v = sorted(values)
-    return v[max(1, math.ceil(q * len(v))) - 1]
+    return v[max(1, math.ceil(Fraction(q) * len(v))) - 1]
 
 
 def test_percentiles_1_to_100_are_the_ranks():
     p = percentiles_us("x", [k * 1000 for k in range(1, 101)])      # 1..100 us, in ns
-    assert p == {"x_p50": 50.0, "x_p99": 99.0, "x_max": 100.0}
+    assert p == {"x_p50": 50.0, "x_p99": 99.0, "x_p999": 100.0, "x_max": 100.0}
+    p = percentiles_us("x", [k * 1000 for k in range(1, 2001)])     # 1..2000 us: p99.9 = 1998
+    assert (p["x_p99"], p["x_p999"], p["x_max"]) == (1980.0, 1998.0, 2000.0)
 
 
 def test_percentiles_match_the_nearest_rank_definition():
@@ -21,12 +24,19 @@ def test_percentiles_match_the_nearest_rank_definition():
     for n in (1, 2, 3, 7, 10, 99, 100, 101, 1000, 12345):
         values = [rng.randrange(0, 10**7) for _ in range(n)]
         p = percentiles_us("t", iter(values))                         # any iterable (a deque, a generator)
-        for key, q in (("p50", 0.5), ("p99", 0.99), ("max", 1.0)):
+        for key, q in (("p50", "1/2"), ("p99", "99/100"), ("p999", "999/1000"), ("max", 1)):
             assert p[f"t_{key}"] == nearest_rank(values, q) / 1e3, (n, key)
 
 
 def test_percentiles_of_nothing_are_zero():
-    assert percentiles_us("e", []) == {"e_p50": 0.0, "e_p99": 0.0, "e_max": 0.0}
+    assert percentiles_us("e", []) == {"e_p50": 0.0, "e_p99": 0.0, "e_p999": 0.0, "e_max": 0.0}
+
+
+def test_the_slow_tail_counts_values_above_each_bound():
+    values_ns = [100_000] * 50 + [600_000, 1_500_000, 1_500_000, 2_000_000, 7_000_000]
+    assert slow_tail("c", values_ns) == {"c_over_500us": 5, "c_over_1000us": 4, "c_over_2000us": 1,
+                                         "c_over_5000us": 1}
+    assert slow_tail("c", []) == {"c_over_500us": 0, "c_over_1000us": 0, "c_over_2000us": 0, "c_over_5000us": 0}
 
 
 # -- SIGTERM (and Ctrl-C) as one clean stop ------------------------------------------------------------

@@ -38,7 +38,8 @@ from fc_firmware.commander.plant_watch import Gap, LossAction, PlantWatch, loss_
 from fc_firmware.vehicle.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, SampleTime
 from simlink.framing import LinkClosed, MavStream
 from simlink.hil import ARMED_BIT, LOCKSTEP_FLAG
-from simlink.process import logger, quiet_gc
+from simlink import slack_gc
+from simlink.process import logger
 from simlink.spin import policy_for, spin_text
 
 
@@ -89,6 +90,7 @@ class FirmwareProcess:
         self._plans_logged = dict(ap.missions.revision)   # the plan revisions already in the log
         self.read_ns = 0                  # when the current sample was read (turnaround statistics)
         self.spin = policy_for(args.spin_us if args.lockstep else 0.0)   # real time never polls
+        self.gc = slack_gc.SlackCollector()     # the cyclic collector, run after the answer is sent
 
     def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO, logged: bool = True) -> None:
         """Report ``text`` (stderr, GCS); ``logged``: also into the onboard log (not for wall-clock notices
@@ -237,6 +239,7 @@ class FirmwareProcess:
         self.stats.iterations += 1
         self.send_telemetry(t_us)
         self.serve_gcs(t_us)
+        self.gc.collect()
 
     def serve_gcs(self, now_us: int) -> None:
         """The GCS links, within what is left of this iteration's budget (after the plant's answer)."""
@@ -297,7 +300,7 @@ class FirmwareProcess:
                 time.sleep(0.05)
 
     def run(self) -> int:
-        quiet_gc()
+        slack_gc.start()
         while True:
             link = self.connect()
             try:
@@ -442,7 +445,7 @@ class FirmwareProcess:
                                          "repeated_samples": c.repeated, "implausible_time": c.implausible,
                                          "sensor_input_refused": self.state_input.rejected,
                                          "gcs_faults": self.links.faults}),
-                   "spin_us": spin_text(self.args.spin_us), **self.spin.state().report(),
+                   "spin_us": spin_text(self.args.spin_us), **self.spin.state().report(), **self.gc.report(),
                    **self.links.summary()}
         log("done: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()))
         if self.args.stats:
