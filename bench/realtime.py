@@ -6,8 +6,13 @@
    (|wall spacing of consecutive samples - 10 ms|) p50/p99/max and missed samples, on an idle
    machine (--rt-repeats runs, each reported, the median judged) and again with a CPU-bound
    process beside it; and how late the plant sent each sample after its instant (its pacing).
+   The firmware's compute time per iteration (p50/p99/p99.9/max) beside a baseline measured in
+   the same run: a bare Python loop with the same sleep-and-wake pattern (100 Hz, sleep to the
+   deadline) doing the same amount of work per wake (pure-Python arithmetic calibrated to the
+   firmware's mean compute), so the host's jitter and the code's are told apart.
 2. Lockstep, --long-duration simulated seconds (10 min by default): RSS of plant and firmware
-   near the start and near the end.
+   near the start and near the end; the firmware's compute and the plant's physics per sample
+   (p99.9, max) and the garbage collector's passes (run in the slack time, simlink.slack_gc).
 3. Start-up: wall time from launching `quadsitl run` to its first sample (best of 3).
 """
 from __future__ import annotations
@@ -23,6 +28,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from simlink.process import percentiles_us  # noqa: E402
+
+PERIOD_NS = 10_000_000
 
 
 def burn(stop):
@@ -31,25 +40,72 @@ def burn(stop):
         x += 1
 
 
+def work(n: int) -> float:
+    """Pure-Python arithmetic, ``n`` rounds (the baseline's work per wake)."""
+    x = 0.0
+    for k in range(n):
+        x = x * 0.5 + k * 1e-3
+    return x
+
+
+def rounds_for(us: float) -> int:
+    """How many rounds of :func:`work` take ``us`` microseconds here (calibrated now)."""
+    n = 20_000
+    t0 = time.perf_counter_ns()
+    work(n)
+    return max(1, round(n * us * 1e3 / max(time.perf_counter_ns() - t0, 1)))
+
+
+def bare_loop(duration: float, work_us: float, hog: bool) -> dict:
+    """The baseline: sleep to each 10 ms deadline, then ``work_us`` of work, timed per wake."""
+    n = rounds_for(work_us)
+    times: list[int] = []
+    with hogging(hog):
+        start = time.monotonic_ns()
+        for k in range(1, round(duration * 1e9 / PERIOD_NS) + 1):
+            pause = start + k * PERIOD_NS - time.monotonic_ns()
+            if pause > 0:
+                time.sleep(pause / 1e9)
+            t0 = time.perf_counter_ns()
+            work(n)
+            times.append(time.perf_counter_ns() - t0)
+    return percentiles_us("compute_us", times)
+
+
+class hogging:
+    """A CPU-bound process running inside the block (when ``on``)."""
+
+    def __init__(self, on: bool) -> None:
+        self.stop = mp.Event()
+        self.hogs = [mp.Process(target=burn, args=(self.stop,))] if on else []
+
+    def __enter__(self) -> None:
+        for h in self.hogs:
+            h.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop.set()
+        for h in self.hogs:
+            h.join()
+
+
 def rt_run(duration: float, hog: bool) -> dict:
-    stop = mp.Event()
-    hogs = [mp.Process(target=burn, args=(stop,))] if hog else []
-    for h in hogs:
-        h.start()
-    try:
+    with hogging(hog):
         with tempfile.TemporaryDirectory() as tmp:
             subprocess.run([sys.executable, "-m", "gcs_tools.cli", "run", "default", "--realtime", "--duration",
                             str(duration), "--log", f"{tmp}/r.tlog", "--fc-stats", f"{tmp}/f.json", "--plant-stats",
                             f"{tmp}/p.json", "--progress-s", "1e9"], cwd=ROOT, capture_output=True, check=True)
             f = json.loads(Path(f"{tmp}/f.json").read_text())
             p = json.loads(Path(f"{tmp}/p.json").read_text())
-    finally:
-        stop.set()
-        for h in hogs:
-            h.join()
     return {"p50": f["period_error_us_p50"], "p99": f["period_error_us_p99"], "max": f["period_error_us_max"],
             "missed": f["missed_samples"], "late": p["missed_commands"], "overruns": f["overruns"],
-            "send": (p["send_late_us_p50"], p["send_late_us_p99"], p["send_late_us_max"])}
+            "send": (p["send_late_us_p50"], p["send_late_us_p99"], p["send_late_us_max"]), "fc": f,
+            "baseline": bare_loop(duration, f["compute_us_mean"], hog)}
+
+
+def tail(stats: dict, name: str) -> str:
+    """``p50/p99/p99.9/max`` of ``name`` in a statistics file, in ms."""
+    return "/".join(f"{stats[f'{name}_{k}'] / 1e3:.3f}" for k in ("p50", "p99", "p999", "max")) + " ms"
 
 
 def rss_mib(pid: int) -> float:
@@ -62,7 +118,8 @@ def rss_mib(pid: int) -> float:
 def long_run(duration: float) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         proc = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", "default", "--duration", str(duration),
-                                 "--log", f"{tmp}/l.tlog", "--progress-s", "1e9", "--plant-stats", f"{tmp}/p.json"],
+                                 "--log", f"{tmp}/l.tlog", "--progress-s", "1e9", "--plant-stats", f"{tmp}/p.json",
+                                 "--fc-stats", f"{tmp}/f.json"],
                                 cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         lines: list[str] = []
         threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True).start()
@@ -84,10 +141,10 @@ def long_run(duration: float) -> dict:
                 if rss > 0:             # an exiting (zombie) process has no VmRSS any more
                     end[k] = rss
             time.sleep(0.5)
-        rtf = json.loads(Path(f"{tmp}/p.json").read_text())["rtf"]
+        plant = json.loads(Path(f"{tmp}/p.json").read_text())
         log_mb = Path(f"{tmp}/l.tlog").stat().st_size / 2**20
-        return {"rss": {names[k]: (start[k], end[k]) for k in kids}, "wall_s": time.monotonic() - t0, "rtf": rtf,
-                "log_mib": log_mb}
+        return {"rss": {names[k]: (start[k], end[k]) for k in kids}, "wall_s": time.monotonic() - t0,
+                "rtf": plant["rtf"], "log_mib": log_mb, "plant": plant, "fc": json.loads(Path(f"{tmp}/f.json").read_text())}
 
 
 def startup() -> float:
@@ -126,11 +183,27 @@ def main() -> None:
               f"max {r['max'] / 1e3:.3f} ms  missed samples {r['missed']}  late commands {r['late']}  "
               f"overruns {r['overruns']}; plant sent its samples late by p50/p99/max "
               + "/".join(f"{v / 1e3:.3f}" for v in r["send"]) + " ms")
+        f = r["fc"]
+        print(f"  firmware compute p50/p99/p99.9/max {tail(f, 'compute_us')} (mean {f['compute_us_mean']:.0f} us; "
+              f"{f['compute_over_500us']} over 0.5 ms, {f['compute_over_2000us']} over 2 ms; gc passes "
+              f"{f['gc_gen0_passes']}+{f['gc_gen1_passes']}, longest {f['gc_us_max'] / 1e3:.3f} ms, after the answer)")
+        print(f"  baseline: bare loop, same wake pattern and work   {tail(r['baseline'], 'compute_us')}")
     for name, (s0, s1) in sorted(lr["rss"].items()):
         print(f"lockstep {a.long_duration:g} s: {name:5s} RSS start {s0:.1f} MiB, end {s1:.1f} MiB "
               f"(growth {s1 - s0:+.1f} MiB)")
     print(f"lockstep {a.long_duration:g} s took {lr['wall_s']:.0f} s wall (RTF {lr['rtf']:.1f}), log {lr['log_mib']:.1f} MiB")
+    f, p = lr["fc"], lr["plant"]
+    print(f"lockstep {a.long_duration:g} s: firmware compute p50/p99/p99.9/max {tail(f, 'compute_us')}; plant physics "
+          f"{tail(p, 'physics_us')}; gc passes firmware {f['gc_gen0_passes']}+{f['gc_gen1_passes']} (longest "
+          f"{f['gc_us_max'] / 1e3:.3f} ms), plant {p['gc_gen0_passes']}+{p['gc_gen1_passes']} (longest "
+          f"{p['gc_us_max'] / 1e3:.3f} ms), in the slack time")
     print(f"start-up: quadsitl run to first sample {st:.2f} s (goal <= 2 s)")
+    fi = idle["fc"]
+    print(f"goal: idle real-time firmware compute max <= 2 ms and p99.9 <= 0.5 ms: {fi['compute_us_max'] / 1e3:.3f} / "
+          f"{fi['compute_us_p999'] / 1e3:.3f} ms "
+          f"{'met' if fi['compute_us_max'] <= 2000 and fi['compute_us_p999'] <= 500 else 'not met'}; lockstep "
+          f"the same for the plant: {p['physics_us_max'] / 1e3:.3f} / {p['physics_us_p999'] / 1e3:.3f} ms "
+          f"{'met' if p['physics_us_max'] <= 2000 and p['physics_us_p999'] <= 500 else 'not met'}")
     print(f"goal: real-time p99 <= 0.5 ms idle (median of {len(idles)} runs: {idle['p99'] / 1e3:.3f} ms): "
           f"{'met' if idle['p99'] <= 500 and idle['missed'] == 0 else 'not met'}")
 
