@@ -187,9 +187,10 @@ def print_load(runs: dict[int, dict[str, list[dict]]]) -> None:
             r = rs[len(rs) // 2]
             spins = "; ".join(f"{who} {r[who]['spin_hits']}/{r[who]['spin_misses']}/{r[who]['spin_blocked']}"
                               for who in ("plant", "fc"))
+            paired = statistics.median(r["plant"]["rtf"] / b["plant"]["rtf"] for r, b in zip(rs, ws["block"]))
             print(f"beside {n} busy, {w:13s} {med[n][w]:7.1f} x  ({min(rtfs):.1f}-{max(rtfs):.1f}); ratio to "
-                  f"blocking {med[n][w] / med[n]['block']:.2f}; missed samples {missed}; spins hit/miss/blocked "
-                  f"{spins}")
+                  f"blocking {med[n][w] / med[n]['block']:.2f} (median of the rounds' own ratios {paired:.2f}); "
+                  f"missed samples {missed}; spins hit/miss/blocked {spins}")
     gain_auto = med[0]["auto"] / med[0]["block"]
     gain_fixed = med[0]["fixed 2000 us"] / med[0]["block"]
     one = med[1]["auto"] / med[1]["block"]
