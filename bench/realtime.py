@@ -94,7 +94,7 @@ def rt_run(duration: float, hog: bool) -> dict:
         with tempfile.TemporaryDirectory() as tmp:
             subprocess.run([sys.executable, "-m", "gcs_tools.cli", "run", "default", "--realtime", "--duration",
                             str(duration), "--log", f"{tmp}/r.tlog", "--fc-stats", f"{tmp}/f.json", "--plant-stats",
-                            f"{tmp}/p.json", "--progress-s", "1e9"], cwd=ROOT, capture_output=True, check=True)
+                            f"{tmp}/p.json", "--progress-s", "1e9", "--no-expect"], cwd=ROOT, capture_output=True, check=True)
             f = json.loads(Path(f"{tmp}/f.json").read_text())
             p = json.loads(Path(f"{tmp}/p.json").read_text())
     return {"p50": f["period_error_us_p50"], "p99": f["period_error_us_p99"], "max": f["period_error_us_max"],
