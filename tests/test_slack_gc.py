@@ -16,6 +16,7 @@ class Node:
 
 @pytest.fixture
 def gc_restored():
+    gc.collect()            # counts from 0, and no garbage of earlier tests freed during this one
     yield
     gc.unfreeze()
     gc.set_threshold(700, 10, 10)
