@@ -12,7 +12,9 @@ from collections import deque
 from pymavlink.dialects.v20 import common as mavlink2
 
 from simlink.framing import LinkClosed, MavStream
-from simlink.process import Terminate, logger, percentiles_us, quiet_gc, stop_on_sigterm, stopping
+from simlink import slack_gc
+from simlink.process import Ring, Terminate, logger, percentiles_us, slow_tail, stop_on_sigterm, stopping
+from simlink.spin import parse_spin_us, policy_for, spin_text
 
 from sitl_plant import scenario as scenario_mod
 from sitl_plant.actuator_watch import ActuatorWatch
@@ -38,6 +40,7 @@ class PlantProcess:
         self.vehicle = self.sim.vehicle
         self.check = self.sim.check
         self.wait = LockstepWait(args.resend_s, free_start=args.px4_start)
+        self.spin = policy_for(args.spin_us)          # lockstep: how long to poll for the answer
         self.answers = ActuatorWatch(round(args.actuator_timeout_s * 1e9))
         self._heartbeats_seen = 0
         self._last_heartbeat_sent = -1.0
@@ -45,6 +48,8 @@ class PlantProcess:
         self.stalls = 0
         self.missed_commands = 0
         self.step_ns = 0
+        self.physics_ns = Ring()         # per sample: the physics step's wall time
+        self.gc = slack_gc.SlackCollector()    # the cyclic collector, run while the firmware computes
         self.turnaround_ns = 0           # lockstep, summed: command read -> next sample sent
         self.send_late_ns: deque[int] = deque(maxlen=100_000)   # real time: sample sent after its instant
         self.wall_start = 0.0
@@ -81,7 +86,9 @@ class PlantProcess:
     def _step(self) -> None:
         t0 = time.perf_counter_ns()
         self.sim.step()
-        self.step_ns += time.perf_counter_ns() - t0
+        dt = time.perf_counter_ns() - t0
+        self.step_ns += dt
+        self.physics_ns.append(dt)
 
     def run_lockstep(self, link: MavStream) -> None:
         speed = self.args.speed
@@ -95,6 +102,7 @@ class PlantProcess:
                     time.sleep(pause_s)
             t_us = self._send_sample(link)
             wait.sent(t_us, time.monotonic())
+            self.gc.collect()         # slack: the firmware computes its answer meanwhile
             if read_ns:
                 self.turnaround_ns += time.perf_counter_ns() - read_ns
             if not wait.waits:        # PX4's start-up: real time, no waiting, until its first command
@@ -117,8 +125,11 @@ class PlantProcess:
                     if waited >= self.args.stall_timeout_s:
                         raise RuntimeError(f"firmware did not answer sample t={t_us} us within "
                                            f"{self.args.stall_timeout_s} s")
-                msgs = link.receive(wait.remaining_s(now), spin_s=self.args.spin_us * 1e-6)
+                budget_ns = self.spin.budget_ns()
+                wait_ns = time.perf_counter_ns()
+                msgs = link.receive(wait.remaining_s(now), spin_s=budget_ns / 1e9)
                 read_ns = time.perf_counter_ns()
+                self.spin.waited(budget_ns, read_ns - wait_ns)
                 if self._take_answer(link, msgs):
                     break
             self._step()
@@ -171,6 +182,7 @@ class PlantProcess:
             t_us = self._send_sample(link)
             watch.sent(time.monotonic_ns())
             self.send_late_ns.append(time.monotonic_ns() - (deadline - period_ns))   # vs the sample's instant
+            self.gc.collect()         # slack: before the wait for the next deadline
             answered = False
             while True:     # socket timeouts wait in whole milliseconds (poll): coarse wait on the socket,
                 now = time.monotonic_ns()          # then sleep the last stretch (nanosleep) to the deadline
@@ -224,7 +236,7 @@ class PlantProcess:
         log(f"firmware connected from {peer[0]}:{peer[1]}")
         print(f"CONNECTED {peer[0]}:{peer[1]}", flush=True)
         link = MavStream(conn, PLANT_SYSID, PLANT_COMPID)
-        quiet_gc()
+        slack_gc.start()
         self.wall_start = time.monotonic()
         try:
             (self.run_lockstep if self.args.mode == "lockstep" else self.run_realtime)(link)
@@ -244,8 +256,10 @@ class PlantProcess:
             "sim_time_s": self.vehicle.time_us / 1e6, "wall_s": wall, "samples": n,
             "rtf": self.vehicle.time_us / 1e6 / max(wall, 1e-9),
             "physics_us_per_sample": self.step_ns / 1e3 / max(n, 1),
+            **percentiles_us("physics_us", self.physics_ns), **slow_tail("physics", self.physics_ns),
+            **self.gc.report(),
             "turnaround_us_mean": self.turnaround_ns / 1e3 / max(n, 1),
-            "spin_us": self.args.spin_us,
+            "spin_us": spin_text(self.args.spin_us), **self.spin.state().report(),
             **percentiles_us("send_late_us", self.send_late_ns),
             "bad_frames": link.bad_frames, "rejected_nonfinite": self.check.rejected_nonfinite,
             "clamped": self.check.clamped, "stalls": self.stalls, "resends": self.wait.resends,
@@ -278,8 +292,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                          "after this long without one (an ESC's signal-loss timeout)")
     ap.add_argument("--accept-timeout-s", type=float, default=60.0, help="wait this long for the firmware")
     ap.add_argument("--stats", help="write run statistics (JSON) here at the end")
-    ap.add_argument("--spin-us", type=float, default=0.0,
-                    help="lockstep: poll for the answer this long before blocking (0: block at once); for a core per process")
+    ap.add_argument("--spin-us", type=parse_spin_us, default=None, metavar="auto|US",
+                    help="lockstep: poll for the answer before blocking: auto (default) only while polling pays, "
+                         "US a fixed budget, 0 block at once")
     ap.add_argument("--px4-start", action="store_true",
                     help="lockstep start-up as PX4 SITL needs it: first sample at one period, samples at real time "
                          "without waiting until the first HIL_ACTUATOR_CONTROLS arrives, then lockstep")
