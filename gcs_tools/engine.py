@@ -265,10 +265,12 @@ class TeeLog:
         self.file.close()
 
 
-def fly_and_keep(path: Path, log: str, timeout_s: float | None = None) -> tuple[FlightSummary, FlightData]:
+def fly_and_keep(path: Path, log: str, timeout_s: float | None = None, params: Sequence[str] = (),
+                 duration_s: float | None = None, progress_s: float = NO_PROGRESS_S, instance: int = 0,
+                 stats: str | None = None) -> tuple[FlightSummary, FlightData]:
     """Fly ``path`` in this process writing its .tlog to ``log`` (as :func:`fly_inprocess`) and return
     the log's contents too (:class:`MemoryLog`: no reading back)."""
-    flight = InProcessFlight(path, log, progress_s=NO_PROGRESS_S)
+    flight = InProcessFlight(path, log, params, duration_s, progress_s, instance, stats)
     memory = MemoryLog()
     flight.fw.flog = TeeLog(flight.fw.flog, memory)        # type: ignore[assignment]   # FlightLog's calls
     return flight.run(timeout_s), memory.data()

@@ -10,8 +10,10 @@ commands print :func:`damage_warning` on stderr.
 """
 from __future__ import annotations
 
+import binascii
 import math
 import os
+import struct
 import sys
 from dataclasses import dataclass, field
 from typing import Any, Callable, NamedTuple
@@ -21,7 +23,7 @@ import numpy as np
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from fc_firmware.logger.flightlog import ARRAYS, CONTROL_ARRAY, LOG_NAME  # noqa: E402
+from fc_firmware.logger.flightlog import ARRAYS, CONTROL_ARRAY, LOG_NAME, MAX_FIELDS  # noqa: E402
 
 STATUSTEXT_LEN = 50          # STATUSTEXT.text: a full chunk of a longer text has exactly this many bytes
 PROGRESS_RECORDS = 10_000    # read_log's progress callback: every this many records
@@ -139,7 +141,173 @@ def read_log(path: str, progress: Callable[[int], None] | None = None) -> Flight
     several MAVLink 2 chunks, so several events); ``statustexts`` has one :class:`StatusText` per
     text, its chunks (same nonzero id, consecutive chunk_seq, all but the last 50 bytes long)
     joined. ``progress``, if given, is called with the number of records read so far every
-    :data:`PROGRESS_RECORDS` records."""
+    :data:`PROGRESS_RECORDS` records.
+
+    An intact log of the firmware's own layout is read by :func:`read_log_fast` (the per-iteration
+    frames as numpy arrays); any other file (damaged, MAVLink 1, signed or unknown frames) by
+    :func:`read_log_pymavlink`, the reference: both give the same contents."""
+    data = read_log_fast(path)
+    if data is None:
+        return read_log_pymavlink(path, progress)
+    if progress is not None:
+        for n in range(PROGRESS_RECORDS, len(data.time_us) + 1, PROGRESS_RECORDS):
+            progress(n)
+    return data
+
+
+# ---------------------------------------------------------------- the fast reader of the firmware's layout
+
+MAGIC_V2 = 0xFD
+HEADER_LEN = 10                 # MAVLink 2: magic, len, incompat, compat, seq, sysid, compid, msgid[3]
+CRC_LEN = 2
+_REVERSED_BITS = bytes(int(f"{b:08b}"[::-1], 2) for b in range(256))
+
+
+def _chain(a: np.ndarray) -> np.ndarray | None:
+    """The offsets of the records of ``a`` (the file's bytes), each following the last, if they tile the
+    file from its first byte to its last as unsigned MAVLink 2 records; else None.
+
+    Vectorised: every place whose byte 8 is the MAVLink 2 magic (with no incompat flags) is a
+    candidate record, pointing at the candidate its length says comes next; the records are the
+    candidates reached from offset 0, found by pointer doubling (each round doubles the reach)."""
+    n = len(a)
+    if n < TIME_STAMP_LEN + HEADER_LEN + CRC_LEN:
+        return None
+    cand = np.flatnonzero(a[TIME_STAMP_LEN:n - HEADER_LEN - CRC_LEN + 1] == MAGIC_V2)
+    cand = cand[a[cand + TIME_STAMP_LEN + 2] == 0]
+    if len(cand) == 0 or cand[0] != 0:
+        return None
+    k = len(cand)
+    after = cand + (TIME_STAMP_LEN + HEADER_LEN + CRC_LEN) + a[cand + TIME_STAMP_LEN + 1]
+    at = np.minimum(np.searchsorted(cand, after), k - 1)
+    end, broken = k, k + 1                                   # two sentinels, each its own successor
+    jump = np.where(cand[at] == after, at, np.where(after == n, end, broken))
+    jump = np.append(jump, [end, broken])
+    on = np.zeros(k + 2, dtype=bool)                         # on the path from offset 0 (so far)
+    on[0] = True
+    while jump[0] < end:                                     # the path's first 2**r nodes are marked
+        on[jump[np.flatnonzero(on)]] = True
+        jump = jump[jump]
+    on[jump[np.flatnonzero(on)]] = True
+    if on[broken] or not on[end]:
+        return None
+    return cand[on[:k]]
+
+
+def read_log_fast(path: str) -> FlightData | None:
+    """:func:`read_log` of an intact firmware log: the per-iteration frames (DEBUG_FLOAT_ARRAY, every
+    one the same 252-byte payload before MAVLink 2 trims its trailing zeros) decoded at once with
+    numpy, the few others (STATUSTEXT, plans, commands) by pymavlink. None for a file it does not
+    read whole (a record that is not an unsigned MAVLink 2 frame of a known type with a valid
+    checksum, or a cut one): :func:`read_log_pymavlink` reads those.
+
+    The checksum (X.25, CRC-16/MCRF4XX) is :func:`binascii.crc_hqx` (the same polynomial
+    unreflected, in C) on the bit-reversed bytes: a reflected CRC is the unreflected one of the
+    bit-reversed input, its result bit-reversed."""
+    with open(path, "rb") as f:
+        buf = f.read()
+    a = np.frombuffer(buf, dtype=np.uint8)
+    offsets = _chain(a)
+    if offsets is None:
+        return None
+    mavutil.set_dialect("common")
+    dialect = mavutil.mavlink
+    dfa = dialect.MAVLink_debug_float_array_message
+    start = offsets + TIME_STAMP_LEN
+    length = a[start + 1].astype(np.int64)
+    msgid = a[start + 7].astype(np.int64) | a[start + 8].astype(np.int64) << 8 | a[start + 9].astype(np.int64) << 16
+    end = start + HEADER_LEN + length                       # where the CRC is
+    known = np.array(sorted(dialect.mavlink_map), dtype=np.int64)
+    if not np.all(np.isin(msgid, known)):
+        return None
+    extra = np.zeros(known[-1] + 1, dtype=np.uint8)
+    extra[known] = [_REVERSED_BITS[dialect.mavlink_map[int(i)].crc_extra] for i in known]
+    rev = buf.translate(_REVERSED_BITS)
+    ra = np.frombuffer(rev, dtype=np.uint8)
+    crc_hqx, view = binascii.crc_hqx, memoryview(rev)
+    body = np.array([crc_hqx(view[s:e], 0xFFFF) for s, e in zip((start + 1).tolist(), end.tolist())], dtype=np.int64)
+    got = _CRC_BYTE[body >> 8 ^ extra[msgid]] ^ ((body << 8) & 0xFFFF)      # and the CRC_EXTRA byte
+    want = ra[end].astype(np.int64) << 8 | ra[end + 1]
+    if not np.array_equal(got, want):
+        return None
+    is_dfa = msgid == dfa.id
+    dfa_size = dfa.unpacker.size
+    payload = np.zeros((int(is_dfa.sum()), dfa_size), dtype=np.uint8)     # trimmed zeros put back
+    first, size = start[is_dfa] + HEADER_LEN, length[is_dfa]
+    for n in np.unique(size).tolist():
+        rows = np.flatnonzero(size == n)
+        payload[rows, :n] = a[first[rows, None] + np.arange(n)]
+    others = list(zip(offsets[~is_dfa].tolist(), (end[~is_dfa] + CRC_LEN).tolist()))
+    return _decode(buf, payload, others, len(offsets), dialect)
+
+
+def _crc_table() -> np.ndarray:
+    """One byte of the unreflected CRC-16 (polynomial 0x1021) as a table: the CRC of a byte ``b`` from 0,
+    so that crc(state, byte) = table[(state >> 8) ^ byte] ^ (state << 8) & 0xFFFF."""
+    return np.array([binascii.crc_hqx(bytes((b,)), 0) for b in range(256)], dtype=np.int64)
+
+
+_CRC_BYTE = _crc_table()
+
+
+def _decode(buf: bytes, payload: np.ndarray, others: list[tuple[int, int]], frames: int,
+            dialect: Any) -> FlightData | None:
+    """The per-iteration frames' payloads (joined, each padded to the full size) as columns, and the
+    other frames decoded one by one, as :func:`read_log_pymavlink` keeps them."""
+    layout = np.dtype([("time_usec", "<u8"), ("array_id", "<u2"), ("name", "S10"), ("data", "<f4", (MAX_FIELDS,))])
+    records = payload.view(layout)[:, 0]
+    ours = records["name"] == LOG_NAME.encode()
+    rows: dict[int, Any] = {}
+    times: dict[int, Any] = {}
+    for array_id, fields in ARRAYS.items():
+        mine = ours & (records["array_id"] == array_id)
+        times[array_id] = records["time_usec"][mine].astype(np.int64)
+        rows[array_id] = records["data"][mine, :len(fields)].astype(np.float64)
+    events: list[tuple[int, str]] = []
+    texts: list[StatusText] = []
+    plans: list[LoggedPlan] = []
+    origin: tuple[float, float, float] | None = None
+    commands: list[LoggedMessage] = []
+    open_text: tuple[int, int] | None = None
+    mav = dialect.MAVLink(None)
+    mav.robust_parsing = False
+    for o, end in others:
+        m = mav.decode(bytearray(buf[o + TIME_STAMP_LEN:end]))
+        m._timestamp = struct.unpack(">Q", buf[o:o + TIME_STAMP_LEN])[0] * 1.0e-6
+        kind = m.get_type()
+        if kind == "MISSION_COUNT":
+            plans.append(LoggedPlan(int(round(m._timestamp * 1e6)), m.mission_type, []))
+        elif kind == "MISSION_ITEM_INT":
+            if plans and plans[-1].mission_type == m.mission_type:
+                plans[-1].items.append(m)
+        elif kind == "GPS_GLOBAL_ORIGIN":
+            origin = (m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3)
+        elif kind in COMMAND_TYPES:
+            commands.append(LoggedMessage(int(round(m._timestamp * 1e6)), m))
+        elif kind == "STATUSTEXT":
+            open_text = _statustext(m, events, texts, open_text)
+    stamps_us, columns, incomplete = _rows(times, rows)
+    return FlightData(stamps_us, columns, events, texts, plans, origin, commands, LogDamage(0, 0, 0, incomplete),
+                      frames)
+
+
+def _statustext(m: Any, events: list[tuple[int, str]], texts: list[StatusText],
+                open_text: tuple[int, int] | None) -> tuple[int, int] | None:
+    """One STATUSTEXT chunk added to ``events`` and joined into ``texts``; the open text it leaves."""
+    time_us = int(round(m._timestamp * 1e6))
+    events.append((time_us, m.text))
+    if open_text is not None and open_text == (m.id, m.chunk_seq - 1):
+        first = texts[-1]
+        texts[-1] = first._replace(text=first.text + m.text)
+    else:
+        texts.append(StatusText(time_us, m.severity, m.text))
+    full = m.id != 0 and len(m.text.encode(errors="replace")) >= STATUSTEXT_LEN
+    return (m.id, m.chunk_seq) if full else None
+
+
+def read_log_pymavlink(path: str, progress: Callable[[int], None] | None = None) -> FlightData:
+    """:func:`read_log` by pymavlink's generic parser, frame by frame: any .tlog, a damaged one read
+    whole (see the module docstring)."""
     # The reader mavlink_connection picks for an existing file, opened by itself: mavlink_connection
     # chooses by the name and would read a .tlog named *.log or *.bin as a DataFlash log, open a
     # socket for a name with a colon and execute a file whose path contains /bin/.
@@ -147,7 +315,7 @@ def read_log(path: str, progress: Callable[[int], None] | None = None) -> Flight
     conn = mavutil.mavmmaplog(str(path))
     rows: dict[int, list] = {i: [] for i in ARRAYS}
     times: dict[int, list] = {i: [] for i in ARRAYS}
-    events = []
+    events: list[tuple[int, str]] = []
     texts: list[StatusText] = []
     open_text: tuple[int, int] | None = None      # (id, chunk_seq) of a full chunk that a next one may continue
     plans: list[LoggedPlan] = []
@@ -174,15 +342,7 @@ def read_log(path: str, progress: Callable[[int], None] | None = None) -> Flight
             elif kind in COMMAND_TYPES:
                 commands.append(LoggedMessage(int(round(m._timestamp * 1e6)), m))
             elif kind == "STATUSTEXT":
-                time_us = int(round(m._timestamp * 1e6))
-                events.append((time_us, m.text))
-                if open_text is not None and open_text == (m.id, m.chunk_seq - 1):
-                    first = texts[-1]
-                    texts[-1] = first._replace(text=first.text + m.text)
-                else:
-                    texts.append(StatusText(time_us, m.severity, m.text))
-                full = m.id != 0 and len(m.text.encode(errors="replace")) >= STATUSTEXT_LEN
-                open_text = (m.id, m.chunk_seq) if full else None
+                open_text = _statustext(m, events, texts, open_text)
             elif kind == "DEBUG_FLOAT_ARRAY" and m.name == LOG_NAME and m.array_id in ARRAYS:
                 times[m.array_id].append(m.time_usec)
                 rows[m.array_id].append(m.data[:len(ARRAYS[m.array_id])])
@@ -196,13 +356,13 @@ def read_log(path: str, progress: Callable[[int], None] | None = None) -> Flight
                       frames)
 
 
-def _rows(times: dict[int, list], rows: dict[int, list]) -> tuple[np.ndarray, dict[str, np.ndarray], int]:
+def _rows(times: dict[int, Any], rows: dict[int, Any]) -> tuple[np.ndarray, dict[str, np.ndarray], int]:
     """The iterations' time stamps, every column, and how many iterations lack some array.
 
     The arrays of one iteration share its time stamp: a record lost in the middle leaves NaN in
     its own columns there. The last iteration is kept only if complete (a kill between two arrays
     leaves it short); logs from before an array existed lack it."""
-    present = [i for i in ARRAYS if rows[i]]
+    present = [i for i in ARRAYS if len(rows[i])]
     stamps = {i: np.array(times[i], dtype=np.int64) for i in present}
     if not all(np.all(np.diff(t) > 0) for t in stamps.values()):     # time going back (logs joined): by position
         n = min(len(rows[i]) for i in present)

@@ -22,6 +22,7 @@ from sitl_plant import scenario as scenario_mod
 
 from gcs_tools import expectations
 from gcs_tools import report as report_mod
+from gcs_tools.logread import FlightData
 from gcs_tools.ports import add_port_arguments, port_argv
 
 DEFAULT_SCENARIO = "default"
@@ -330,11 +331,15 @@ def judged(sc: scenario_mod.Scenario, duration_s: float | None) -> tuple[expecta
 
 
 def judge(sc: scenario_mod.Scenario, expect: Sequence[expectations.Expectation], logs: Sequence[str],
-          duration_s: float | None) -> int:
-    """The scenario's [[expect]] tables evaluated on each log, printed as a table: 0 all passed, else 1."""
+          duration_s: float | None, data: FlightData | None = None) -> int:
+    """The scenario's [[expect]] tables evaluated on each log (or on ``data``, the contents of the one
+    log kept in memory as it was written), printed as a table: 0 all passed, else 1."""
     if not expect:
         return 0
-    reports = [report_mod.assess(sc, expect, log, duration_s=duration_s) for log in logs]
+    if data is not None:
+        reports = [report_mod.judge_data(sc, expect, data, logs[0], duration_s=duration_s)]
+    else:
+        reports = [report_mod.assess(sc, expect, log, duration_s=duration_s) for log in logs]
     report_mod.print_report(reports, sys.stdout)
     return 0 if all(r.passed for r in reports) else 1
 
@@ -375,8 +380,8 @@ def main(args: argparse.Namespace) -> int:
         return 2
     expect = () if args.no_expect else judged(sc, args.duration)
     if args.inprocess:
-        rc = run_inprocess(args, path, sc)
-        return rc or judge(sc, expect, [args.log or str(Path("logs") / f"{sc.name}.tlog")], args.duration)
+        rc, data = run_inprocess(args, path, sc, keep=bool(expect))
+        return rc or judge(sc, expect, [args.log or str(Path("logs") / f"{sc.name}.tlog")], args.duration, data)
     run = Run(args)
     old = stop_on_sigterm()    # the first SIGTERM / Ctrl-C stops the run; later ones cannot cut its cleanup short
     report = False
@@ -407,8 +412,11 @@ INPROCESS_UNAVAILABLE = {"gcs": "--gcs (the GCS links need the firmware process:
                          "spin_us": "--spin-us (no peer to poll for)"}
 
 
-def run_inprocess(args: argparse.Namespace, path: Path, sc: scenario_mod.Scenario) -> int:
-    """``quadsitl run --inprocess``: one process, the same onboard log (gcs_tools.engine)."""
+def run_inprocess(args: argparse.Namespace, path: Path, sc: scenario_mod.Scenario,
+                  keep: bool = False) -> tuple[int, FlightData | None]:
+    """``quadsitl run --inprocess``: one process, the same onboard log (gcs_tools.engine); with ``keep``
+    the log's contents kept in memory as they are written too (the expectations are judged on them,
+    not on the file read back)."""
     from gcs_tools import engine
 
     refused = [why for flag, why in INPROCESS_UNAVAILABLE.items() if getattr(args, flag) not in (None, False, 0)]
@@ -416,18 +424,23 @@ def run_inprocess(args: argparse.Namespace, path: Path, sc: scenario_mod.Scenari
         refused.append("--instances (one vehicle per in-process run)")
     if refused:
         say(f"error: --inprocess cannot take {'; '.join(refused)}")
-        return 2
+        return 2, None
     log = args.log or str(Path("logs") / f"{sc.name}.tlog")
     say(f"vehicle {1 + args.instance}: in-process engine (no GCS links), firmware log {log}")
+    data = None
     try:
-        summary = engine.fly_inprocess(path, log, args.param, args.duration, args.progress_s, args.instance,
-                                       args.fc_stats)
+        if keep:
+            summary, data = engine.fly_and_keep(path, log, None, args.param, args.duration, args.progress_s,
+                                                args.instance, args.fc_stats)
+        else:
+            summary = engine.fly_inprocess(path, log, args.param, args.duration, args.progress_s, args.instance,
+                                           args.fc_stats)
     except engine.FlightFailed as exc:
         say(f"error: {exc}")
-        return 1
+        return 1, None
     except KeyboardInterrupt:
         say("interrupted")
-        return 130
+        return 130, None
     say(f"done: {sc.name}, log {log}; {summary.sim_time_s:g} s simulated in {summary.wall_s:.2f} s "
         f"(real-time factor {summary.rtf:.0f}x)")
-    return 0
+    return 0, data

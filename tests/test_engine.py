@@ -128,3 +128,26 @@ def test_the_log_kept_in_memory_is_what_read_log_reads_from_the_file_written_bes
     def plans(d):       # repr: NaN fields (a yaw left to the vehicle) compare equal
         return [(p.time_us, p.mission_type, [repr(m.to_dict()) for m in p.items]) for p in d.plans]
     assert plans(data) == plans(disk)
+
+
+def test_run_inprocess_judges_the_flight_without_reading_its_log_back(tmp_path, monkeypatch, capsys):
+    """``run --inprocess`` judges the expectations on the records kept as they were written (TeeLog):
+    the same table as judging the file, and no reading of the file after the flight."""
+    from gcs_tools import cli, logread, report
+
+    log = tmp_path / "fig5.tlog"
+    assert cli.main(["run", "fig5_1x", "--inprocess", "--log", str(log), "--progress-s", "1000"]) == 0
+    kept = capsys.readouterr().out
+    assert "PASS" in kept
+    sc = __import__("sitl_plant.scenario", fromlist=["load"]).load(SCENARIOS / "fig5_1x.toml")
+    from gcs_tools import expectations
+    read_back = report.table([report.assess(sc, expectations.for_scenario(sc), log)])
+    assert read_back in kept
+
+    def no_reading(*_a, **_k):
+        raise AssertionError("the log was read back")
+    monkeypatch.setattr(report, "read_log", no_reading)
+    monkeypatch.setattr(logread, "read_log", no_reading)
+    assert cli.main(["run", "fig5_1x", "--inprocess", "--log", str(tmp_path / "again.tlog"),
+                     "--progress-s", "1000"]) == 0
+    assert read_back in capsys.readouterr().out
