@@ -1,8 +1,9 @@
 """A regular install (a wheel, not the source tree) can fly: the shipped scenarios are package data.
 
 Builds a wheel from a copy of the repository (no build isolation, nothing downloaded), installs it
-into a fresh venv that borrows the machine's numpy/scipy/pymavlink/zenoh (--system-site-packages),
-and flies `quadsitl run fig4` from another directory with PYTHONPATH unset.
+into a fresh venv that borrows the machine's numpy/scipy/pymavlink/zenoh (--system-site-packages, and
+the site-packages of the environment the tests run in: inside a virtual environment the system's lack
+them), and flies `quadsitl run fig4` from another directory with PYTHONPATH unset.
 """
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import importlib.util
 import os
 import re
 import shutil
+import site
 import subprocess
 import sys
 from pathlib import Path
@@ -43,11 +45,24 @@ def installed(tmp_path_factory) -> Path:
     assert len(wheels) == 1, wheels
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", str(venv)],
                    check=True, timeout=120)
+    borrow_site_packages(venv)
     # the venv has no pip of its own: the machine's runs in it (installs into the venv); --ignore-installed:
     # the project's editable install in the system site-packages is neither used nor touched
     subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "-q", "--no-deps", "--no-index",
                     "--ignore-installed", str(wheels[0])], env=env, check=True, timeout=120, capture_output=True)
     return venv / "bin"
+
+
+def borrow_site_packages(venv: Path) -> None:
+    """The tests' own site-packages on the new venv's path, after its own (a path line in a .pth file:
+    the .pth files there, the project's editable install among them, are not run). Run from a virtual
+    environment, ``--system-site-packages`` borrows the base interpreter's, which lack the dependencies."""
+    mine = [p for p in site.getsitepackages() if Path(p).is_dir()]
+    if sys.prefix == sys.base_prefix or not mine:
+        return
+    pure = subprocess.run([str(venv / "bin" / "python"), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
+                          capture_output=True, text=True, check=True, timeout=60).stdout.strip()
+    Path(pure, "_quadsitl_test_borrowed.pth").write_text("".join(f"{p}\n" for p in mine))
 
 
 def test_wheel_ships_the_scenarios(installed, tmp_path):

@@ -13,7 +13,9 @@ import pytest
 
 from conftest import ROOT
 
-BOUND_S = 5.0          # a generous bound: the checks take well under a second, the old hang 60 s
+BOUND_S = 5.0          # the least bound: the checks take well under a second on an idle machine
+HANG_S = 60.0          # the old hang (the plant's accept timeout) the bounds must tell apart
+STARTUPS_PER_BOUND = 4  # a refusal at once: a few start-ups of the command line, as measured in this run
 
 
 def free_udp_port() -> int:
@@ -48,6 +50,24 @@ def quadsitl(*argv: str, cwd=ROOT, timeout: float = 30.0) -> tuple[int | None, s
     return rc, err, time.monotonic() - t0
 
 
+def at_once_s(startup_s: float) -> float:
+    """The wall-clock bound of "at once" given the command line's start-up measured now (a loaded
+    machine starts slower): a few start-ups, at least :data:`BOUND_S`, always well below the hang."""
+    return min(max(BOUND_S, STARTUPS_PER_BOUND * startup_s), HANG_S / 4)
+
+
+def test_the_bound_follows_the_start_up_and_stays_below_the_hang():
+    assert at_once_s(0.3) == BOUND_S
+    assert at_once_s(2.0) == 8.0
+    assert at_once_s(40.0) == HANG_S / 4 < HANG_S
+
+
+@pytest.fixture(scope="module")
+def bound_s() -> float:
+    """:func:`at_once_s` of the start-up of ``quadsitl run --help`` (the same imports), the quicker of two."""
+    return at_once_s(min(quadsitl("run", "--help")[2] for _ in range(2)))
+
+
 def command(kind: str, *extra: str) -> list[str]:
     if kind == "run":
         return ["run", "fig4", "--log", os.devnull, "--progress-s", "1000", *extra]
@@ -63,12 +83,13 @@ BAD_PARAMS = [
 ]
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("kind", ["run", "up"])
 @pytest.mark.parametrize("param,expected", BAD_PARAMS, ids=[p for p, _ in BAD_PARAMS])
-def test_bad_param_exits_2_at_once_naming_it(tmp_path, kind, param, expected):
+def test_bad_param_exits_2_at_once_naming_it(tmp_path, kind, param, expected, bound_s):
     rc, err, wall = quadsitl(*command(kind, "--param", param, *loopback_ports()), cwd=tmp_path)
     assert rc == 2, err
-    assert wall < BOUND_S, f"{wall:.1f} s"
+    assert wall < bound_s, f"{wall:.1f} s (bound {bound_s:.1f} s)"
     assert "--param" in err
     for text in expected:
         assert text in err, err
@@ -89,6 +110,7 @@ def test_param_checked_after_the_scenario_and_accepted_when_valid(tmp_path):
         validate(bad, ["ATT_POLE=0.5"])
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("kind", ["run", "up"])
 def test_firmware_dying_at_start_fails_at_once(tmp_path, kind):
     """The firmware cannot open its GCS link (port taken) and exits 3: reported at once, plant stopped."""
@@ -101,7 +123,7 @@ def test_firmware_dying_at_start_fails_at_once(tmp_path, kind):
             extra.append("--gcs")
         rc, err, wall = quadsitl(*command(kind, *extra), cwd=tmp_path, timeout=90)
     assert rc == 1, err
-    assert wall < 15.0, f"{wall:.1f} s"          # not the plant's 60 s accept timeout
+    assert wall < HANG_S / 4, f"{wall:.1f} s"    # not the plant's 60 s accept timeout
     assert "firmware exited with code 3" in err, err
     assert "Traceback" not in err
 
@@ -110,7 +132,8 @@ def _child(code: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
 
 
-def test_waiting_for_the_plant_notices_a_dead_firmware():
+@pytest.mark.realtime
+def test_waiting_for_the_plant_notices_a_dead_firmware(bound_s):
     from gcs_tools.run import ChildFailed, ChildLines, wait_for_line
     plant = _child("import time; print('LISTENING 127.0.0.1:1', flush=True); time.sleep(60)")
     fc = subprocess.Popen([sys.executable, "-c", "import sys; sys.exit(3)"])
@@ -120,7 +143,7 @@ def test_waiting_for_the_plant_notices_a_dead_firmware():
         t0 = time.monotonic()
         with pytest.raises(ChildFailed, match="firmware exited with code 3") as info:
             wait_for_line(lines, "CONNECTED", [("plant", plant), ("firmware", fc)], timeout_s=30)
-        assert time.monotonic() - t0 < BOUND_S
+        assert time.monotonic() - t0 < bound_s
         assert "CONNECTED" in str(info.value) or "connect" in str(info.value)
         assert plant.poll() is None                   # the caller stops the survivors
     finally:
