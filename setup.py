@@ -3,10 +3,11 @@
 Everything about the package is in pyproject.toml; this file only adds extension modules, and
 only when asked:
 
+    python3 -m pip install 'mypy>=2.4,<2.5' 'numpy>=1.26' 'setuptools>=68' wheel
     QUADSITL_COMPILE=1 python3 -m pip install --no-build-isolation '.[compile]'
 
-(``--no-build-isolation``: the build uses the mypy installed here; the ``compile`` extra brings
-it). The same source, compiled; the onboard logs are byte-identical to the pure-Python build's
+(``--no-build-isolation``: the build uses the mypy installed here, and mypyc checks the modules
+against numpy's types, so both are installed first; docs/running.md has the command). The same source, compiled; the onboard logs are byte-identical to the pure-Python build's
 (``tests/test_compiled.py``), and the in-process engine runs about twice as fast
 (docs/benchmarks.md). Without QUADSITL_COMPILE the package is pure Python, as always. Not for
 editable installs: compiled modules beside the sources would shadow later edits of them.

@@ -63,3 +63,36 @@ def test_compiled_logs_are_byte_identical(name, compiled_tree, flown, tmp_path):
         ensure_stopped(compiled)
     assert compiled.returncode == 0, err[-3000:]
     assert log.read_bytes() == reference.read_bytes()
+
+
+def documented_compile_command() -> str:
+    """The compiled build's install command, as docs/running.md gives it (the one ``sh`` block after
+    "Compiled build")."""
+    text = (ROOT / "docs" / "running.md").read_text()
+    block = text[text.index("**Compiled build"):].split("```sh\n", 1)[1].split("```", 1)[0]
+    lines = [line for line in block.splitlines() if line.strip()]
+    assert len(lines) == 1 and "QUADSITL_COMPILE=1" in lines[0], lines
+    return lines[0]
+
+
+@pytest.mark.slow
+def test_the_documented_compiled_install_works_in_a_fresh_virtual_environment(tmp_path):
+    """Exactly the documented command, from a copy of the clone, in a new virtual environment with its
+    own pip and nothing else (the packages come from the configured index); then the compiled modules
+    are the ones imported. About 3-6 minutes on 2 cores (the dependencies, then the C compiler)."""
+    if not (shutil.which("cc") or shutil.which("gcc")):
+        pytest.skip("no C compiler on this machine: the compiled build needs one")
+    src, venv = tmp_path / "src", tmp_path / "venv"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".git", "build", "dist", "*.egg-info", "__pycache__",
+                                                             "logs", ".pytest_cache", "*.tlog", ".venv*", "*.so"))
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV", "QUADSITL_COMPILE")}
+    env.update(VIRTUAL_ENV=str(venv), PATH=f"{venv / 'bin'}{os.pathsep}{env.get('PATH', '')}")
+    res = subprocess.run(["sh", "-c", documented_compile_command()], cwd=src, env=env, capture_output=True,
+                         text=True, timeout=1800)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
+    where = subprocess.run(["python3", "-c", "import sitl_plant.model as m; print(m.__file__)"], cwd=tmp_path,
+                           env=env, capture_output=True, text=True, timeout=120)
+    assert where.returncode == 0, where.stderr
+    compiled = Path(where.stdout.strip())
+    assert compiled.suffix == ".so" and compiled.resolve().is_relative_to(venv.resolve()), compiled
