@@ -1,20 +1,20 @@
-"""Adaptation safeguards, supervisor and bumpless switching, through the real processes (lockstep)."""
+"""Adaptation safeguards, supervisor and bumpless switching, flown in lockstep by the in-process engine
+(the two-process lockstep's log, byte for byte: tests/test_engine.py; the link is tested there and in
+test_plant_link.py, not here)."""
 import numpy as np
 
+from gcs_tools.engine import fly_inprocess
 from gcs_tools.logread import read_log
-
-from conftest import run_sitl
 
 SQUARE = 'REF_MODE = 2\nREF_AMP_DEG = 5.0\nREF_PERIOD_S = 2.0\n'
 NOISE = '[sensors]\nattitude_noise_rad = 1e-4\ngyro_noise_rad_s = 0.002\n'
 
 
-def fly(tmp_path, name, text, *extra):
+def fly(tmp_path, name, text):
     f = tmp_path / f"{name}.toml"
     f.write_text(text)
     log = tmp_path / f"{name}.tlog"
-    res = run_sitl(f, log, *extra)
-    assert res.returncode == 0, res.stderr[-3000:]
+    fly_inprocess(f, str(log), progress_s=1e9)
     return read_log(log)
 
 

@@ -11,7 +11,7 @@ import pytest
 from fc_firmware.parameters.param_table import make_param_table
 from gcs_tools.logread import read_log
 
-from conftest import SCENARIOS, run_sitl
+from conftest import SCENARIOS
 
 P = make_param_table()
 ON_GROUND, IN_AIR, TAKEOFF, LANDING = 1, 2, 3, 4
@@ -120,12 +120,13 @@ ARM_AND_TAKE_OFF = ('[[firmware.schedule]]\nt_s = 0.5\ncommand = "arm"\n'
 
 
 def fly(tmp_path_factory, name: str, scenario_text: str):
-    """Fly ``scenario_text`` in lockstep; its log."""
+    """Fly ``scenario_text`` in lockstep (the in-process engine: the two-process log, byte for byte); its log."""
+    from gcs_tools.engine import fly_inprocess
+
     d = tmp_path_factory.mktemp(name)
     scen, log = d / f"{name}.toml", d / f"{name}.tlog"
     scen.write_text(scenario_text)
-    res = run_sitl(scen, log)
-    assert res.returncode == 0, res.stderr[-2000:]
+    fly_inprocess(scen, str(log), progress_s=1e9)
     return read_log(log)
 
 
