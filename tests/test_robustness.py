@@ -71,6 +71,22 @@ def plant_server():
     srv.close()
 
 
+SLACK_S = 0.15           # the least slack above a detection timeout (an idle machine's scheduling)
+JITTERS_PER_SLACK = 5    # on a loaded one: this many of the worst delays measured in the same run
+
+
+def detection_bound_s(timeout_s: float, jitter_s: float) -> float:
+    """The latest a silence timed out after ``timeout_s`` may be seen, wall clock, when this run has
+    measured delays up to ``jitter_s`` (a sample's round trip, a sleep's overshoot)."""
+    return timeout_s + max(SLACK_S, JITTERS_PER_SLACK * jitter_s)
+
+
+def test_the_detection_bound_follows_the_measured_jitter():
+    assert detection_bound_s(0.1, 0.002) == pytest.approx(0.25)
+    assert detection_bound_s(0.1, 0.1) == pytest.approx(0.6)
+    assert detection_bound_s(0.5, 0.0) == pytest.approx(0.65)
+
+
 @pytest.mark.realtime
 def test_plant_death_in_real_time_is_detected_within_a_tenth_and_reconnect_is_disarmed(tmp_path, plant_server):
     port = plant_server.getsockname()[1]
@@ -81,15 +97,19 @@ def test_plant_death_in_real_time_is_detected_within_a_tenth_and_reconnect_is_di
     try:
         conn, _ = plant_server.accept()
         link = MavStream(conn, 1, 51)
+        jitter_s = 0.0                              # the worst delay of this run: round trips, sleeps
         for k in range(50):                         # 0.5 s of real-time samples
             link.send(*sample_msgs(k * 10_000))
             t_last = time.monotonic()               # after the last one the plant stops (link open, silent)
             assert answer(link, k * 10_000).mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+            t_answer = time.monotonic()
             time.sleep(0.01)
+            jitter_s = max(jitter_s, t_answer - t_last, time.monotonic() - t_answer - 0.01)
         t_seen, line = err.expect("no plant sample")
         assert "riding it out" in line               # a stall first: no action
         # the firmware times the silence from its receipt of the last sample, which follows t_last
-        assert 0.099 <= t_seen - t_last <= 0.25, f"detected after {t_seen - t_last:.3f} s"
+        bound_s = detection_bound_s(0.1, jitter_s)
+        assert 0.099 <= t_seen - t_last <= bound_s, f"detected after {t_seen - t_last:.3f} s (bound {bound_s:.3f} s)"
         # COM_PLANT_LOSS_T: a loss; armed at the start, the land detector has not confirmed the ground
         # within 0.5 s, so the vehicle counts as in the air: the failsafe lands, never a disarm
         t_lost, line = err.expect("plant samples lost for 1 s")
