@@ -174,9 +174,14 @@ def test_a_worker_killed_mid_campaign_loses_no_run_and_counts_none_twice(client,
     assert len(client.nthreads()) == 2 and killed["pid"] not in client.run(os.getpid).values()
 
 
+RUN_TIMEOUT_S = 5.0     # the short run (1.5 s simulated, ~0.1 s idle) ends within it on a machine 30x slower;
+LONG_FLIGHT_S = 1e5     # the long one cannot (it would need 20 000x real time)
+
+
+@pytest.mark.realtime
 def test_a_run_that_times_out_is_a_row_with_its_error_and_the_campaign_goes_on(client, tmp_path):
-    extra = '[[axes]]\nname = "length_s"\nkey = "scenario.duration_s"\nvalues = [1.5, 400.0]'
-    c = campaign(tmp_path, name="slow", repeats=1, ratios="[1.0]", extra=extra, more="timeout_s = 0.5")
+    extra = f'[[axes]]\nname = "length_s"\nkey = "scenario.duration_s"\nvalues = [1.5, {LONG_FLIGHT_S}]'
+    c = campaign(tmp_path, name="slow", repeats=1, ratios="[1.0]", extra=extra, more=f"timeout_s = {RUN_TIMEOUT_S}")
     out = tmp_path / "out"
     store = sweep.ResultStore(out, c, resume=False)
     s = sweep.sweep(c, client, store, progress_out=None)
@@ -184,8 +189,8 @@ def test_a_run_that_times_out_is_a_row_with_its_error_and_the_campaign_goes_on(c
     rows = table(out)
     assert s.done == 4 and s.failed >= 2
     for r in rows:
-        if r["length_s"] == 400.0:
-            assert "timed out: still flying after 0.5 s" in r["error"] and not r["passed"]
+        if r["length_s"] == LONG_FLIGHT_S:
+            assert f"timed out: still flying after {RUN_TIMEOUT_S:g} s" in r["error"] and not r["passed"]
             assert math.isnan(r["overshoot"]) and r["wall_s"] < 30.0
         else:
             assert r["error"] == "" and math.isfinite(r["overshoot"])
