@@ -37,6 +37,7 @@ from sitl_plant.simulator import SampleOut, Simulator
 
 say = logger("engine")
 ANSWER = mavlink2.MAVLink_hil_actuator_controls_message    # what answers a sample (HEARTBEATs are not)
+INJECTION = mavlink2.MAVLink_command_long_message          # a failure injection (simlink.failures)
 PLANT_WARNINGS_SHOWN = 10      # plant warnings printed in full; the rest counted
 TIMEOUT_CHECK_SAMPLES = 100    # the wall clock is read every this many samples (when a timeout is set)
 NO_PROGRESS_S = 1e9            # fly_to_memory: a status line only at the start
@@ -190,6 +191,9 @@ class InProcessFlight:
             if type(msg).id not in ignored:
                 fw.handle(box, through_wire(msg))
         answer = next((m for m in reversed(box.sent) if type(m) is ANSWER and m.time_usec == out.time_us), None)
+        for m in box.sent:          # a failure injection, as the plant process takes it before the answer's step
+            if type(m) is INJECTION:
+                self.sim.inject(through_wire(m))
         box.sent.clear()
         if answer is None:
             raise FlightFailed(f"the firmware did not answer sample t={out.time_us} us")

@@ -6,8 +6,9 @@ at the true altitude above mean sea level plus noise and drift, ``pressure_alt``
 of that measured pressure, ``temperature`` the ISA temperature at the true altitude. Defaults
 (``model = "realistic"``): PX4-SITL_gazebo-classic ``gazebo_barometer_plugin.cpp`` (1 Pa RMS
 pressure noise) and the Iris's ``baroDriftPaPerSec`` 0 (``models/iris/iris.sdf.jinja``).
-Faults: ``freeze`` repeats the last reading, ``nan`` reports NaN in all three fields, ``none``
-is a working sensor again.
+Faults: ``freeze`` repeats the last reading, ``nan`` reports NaN in all three fields, ``off``
+delivers no reading (the HIL_SENSOR marks the pressure fields not updated; the values are the
+last reading), ``none`` is a working sensor again.
 """
 from __future__ import annotations
 
@@ -36,8 +37,9 @@ KEYS: list[Key] = [
     Key("drift_pa_s", float, -100.0, 100.0, unit="Pa/s", desc="linear pressure drift (pressure error = rate * t)"),
 ]
 
-FAULTS = ("none", "freeze", "nan")
-EVENT_KEYS: dict[str, list[Key]] = {"baro_fault": [Key("fault", str, choices=FAULTS, desc="none (working), freeze or nan")]}
+FAULTS = ("none", "freeze", "nan", "off")
+EVENT_KEYS: dict[str, list[Key]] = {"baro_fault": [Key("fault", str, choices=FAULTS,
+                                                       desc="none (working), freeze, nan or off (no reading)")]}
 
 
 class BaroReading(NamedTuple):
@@ -69,7 +71,12 @@ class Baro:
             self.last = BaroReading(p_pa / 100.0, alt, atmosphere.temperature_c(altitude_amsl_m))
         elif self.fault == "nan":
             self.last = BaroReading(NAN, NAN, NAN)
-        return self.last                             # frozen: the last reading again
+        return self.last                             # frozen or off: the last reading again
+
+    @property
+    def off(self) -> bool:
+        """No reading delivered (fault ``off``)."""
+        return self.fault == "off"
 
     def apply(self, kind: str, values: dict[str, Any]) -> str:
         """A ``baro_fault`` event; the text reported for it."""

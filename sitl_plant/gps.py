@@ -15,7 +15,9 @@ and vertical velocity 1.2 times the horizontal, the ratios of PX4's ``SensorGpsS
 satellites (``SIM_GPS_USED``) and a 3D fix; horizontal velocity noise 0.1 m/s.
 ``model = "ideal"``: no noise, no delay.
 Faults: ``lost`` (no fix is sent), ``no_fix`` (a fix with fix_type 1, no satellites and no
-position: see :mod:`sitl_plant.hil_link`), ``none`` (working again).
+position: see :mod:`sitl_plant.hil_link`), ``stuck`` (the last fix sent again, stamped with its
+new time), ``wrong`` (PX4's wrong GPS: the fix 1° north and 1° east, 100 m higher, its velocity
+5 m/s more north, 8 m/s more west, 2 m/s more down), ``none`` (working again).
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ import math
 from collections import deque
 from typing import Any, NamedTuple
 
+from simlink.geo import PX4_SITL_HOME, GeoPoint, to_local
 from sitl_plant.noise import GPS_STREAM, NormalRows, stream_rng
 from sitl_plant.schema import Key, override
 
@@ -62,8 +65,14 @@ KEYS: list[Key] = [
     Key("satellites_visible", int, 0, 254, desc="reported satellite count"),
 ]
 
-FAULTS = ("none", "lost", "no_fix")
-EVENT_KEYS: dict[str, list[Key]] = {"gps_fault": [Key("fault", str, choices=FAULTS, desc="none (working), lost or no_fix")]}
+FAULTS = ("none", "lost", "no_fix", "stuck", "wrong")
+EVENT_KEYS: dict[str, list[Key]] = {"gps_fault": [Key("fault", str, choices=FAULTS,
+                                                      desc="none (working), lost, no_fix, stuck or wrong")]}
+#: fault ``wrong``: the position offset [m NED] of 1 deg north, 1 deg east and 100 m up from the home
+#: (flat-earth, as the fix's projection), and the velocity offset [m/s NED] (PX4's FailureInjection)
+WRONG_OFFSET_NED_M = to_local(PX4_SITL_HOME, GeoPoint(PX4_SITL_HOME.lat_deg + 1.0, PX4_SITL_HOME.lon_deg + 1.0,
+                                                      PX4_SITL_HOME.alt_m + 100.0))
+WRONG_VELOCITY_NED_M_S = (5.0, -8.0, 2.0)
 
 
 class GpsFix(NamedTuple):
@@ -92,6 +101,7 @@ class Gps:
         self._next_us = 0
         self._rows = NormalRows(stream_rng(seed, GPS_STREAM), 6)
         self.fault = "none"
+        self._last: GpsFix | None = None     # the last fix sent (fault stuck)
 
     def sample(self, time_us: int, position_ned_m, velocity_ned_m_s) -> GpsFix | None:
         """Record this sample's true state; the fix to send now, if one is due."""
@@ -108,8 +118,14 @@ class Gps:
         h, v, hv, vv = c.horizontal_noise_m, c.vertical_noise_m, c.horizontal_velocity_noise_m_s, c.vertical_velocity_noise_m_s
         if self.fault == "no_fix":
             return GpsFix(time_us, GPS_FIX_TYPE_NO_FIX, (math.nan,) * 3, (math.nan,) * 3, math.nan, math.nan, 0)
-        return GpsFix(time_us, c.fix_type, (n + h * w[0], e + h * w[1], d + v * w[2]),
-                      (vn + hv * w[3], ve + hv * w[4], vd + vv * w[5]), c.eph_m, c.epv_m, c.satellites_visible)
+        if self.fault == "stuck" and self._last is not None:
+            return self._last._replace(time_us=time_us)
+        if self.fault == "wrong":
+            (on, oe, od), (ovn, ove, ovd) = WRONG_OFFSET_NED_M, WRONG_VELOCITY_NED_M_S
+            n, e, d, vn, ve, vd = n + on, e + oe, d + od, vn + ovn, ve + ove, vd + ovd
+        self._last = GpsFix(time_us, c.fix_type, (n + h * w[0], e + h * w[1], d + v * w[2]),
+                            (vn + hv * w[3], ve + hv * w[4], vd + vv * w[5]), c.eph_m, c.epv_m, c.satellites_visible)
+        return self._last
 
     def apply(self, kind: str, values: dict[str, Any]) -> str:
         """A ``gps_fault`` event; the text reported for it."""

@@ -21,6 +21,8 @@ Plant -> firmware, once per sample, in this order:
                         on it, as PX4's does, with the sample's truth and GPS already received
                         (RotorPy's order too: state, then sensor)
 Firmware -> plant, once per sample:
+  COMMAND_LONG          MAV_CMD_INJECT_FAILURE, before the answer, when a failure is injected (simlink.failures):
+                        applied before the step that answer commands (sitl_plant.failures)
   HIL_ACTUATOR_CONTROLS time_usec echoing the sample; controls[0..3] = omega_i / omega_max in [0, 1];
                         mode bit MAV_MODE_FLAG_SAFETY_ARMED; flags bit 0 = lockstep
 A firmware ignores the messages it does not use (the paper's firmware reads HIL_STATE_QUATERNION only).
@@ -44,6 +46,8 @@ HOME_ALT_M = HOME.alt_m
 FIELDS_UPDATED_ALL = 0x1FFF   # accel, gyro, mag (bits 0-8), abs/diff pressure, pressure alt, temperature
 UNKNOWN_U16 = 65535           # HIL_GPS eph, epv, vel, cog: unknown
 GPS_FIX_TYPE_2D_FIX = mavlink2.GPS_FIX_TYPE_2D_FIX
+#: HIL_SENSOR fields_updated bits of each sensor (HIL_SENSOR_UPDATED_FLAGS): cleared while it is off
+SENSOR_BITS = {"accel": 0b111, "gyro": 0b111 << 3, "mag": 0b111 << 6, "baro": 0b1111 << 9}
 
 
 def _clip_i16(v: float) -> int:
@@ -73,9 +77,12 @@ def gps_message(fix: GpsFix):
 def sample_messages(time_us: int, s: SensorSample) -> tuple:
     """HIL_STATE_QUATERNION, HIL_GPS (when a fix is sent at this sample) and HIL_SENSOR for one sample."""
     b = s.baro
+    updated = FIELDS_UPDATED_ALL
+    for name in s.off:
+        updated &= ~SENSOR_BITS[name]
     sensor = mavlink2.MAVLink_hil_sensor_message(
         time_us, *s.accel_m_s2, *s.gyro_rad_s, *s.mag_gauss, b.abs_pressure_hpa, 0.0, b.pressure_alt_m,
-        b.temperature_c, FIELDS_UPDATED_ALL, 0)
+        b.temperature_c, updated, 0)
     state = state_message(time_us, s.truth)
     if s.gps is None:
         return state, sensor

@@ -16,7 +16,7 @@ from typing import Any, NamedTuple
 
 from sitl_plant.noise import ACCEL_STREAM, GYRO_STREAM, NormalRows, stream_rng
 from sitl_plant.schema import Key, override, vector
-from sitl_plant.triad import Triad, TriadErrors
+from sitl_plant.triad import FAULTS, Triad, TriadErrors
 from simlink.gravity import STANDARD_GRAVITY_M_S2
 
 
@@ -70,6 +70,9 @@ EVENT_KEYS: dict[str, list[Key]] = {
                             desc="added to the accelerometer bias from now on")],
     "accel_clipping": [Key("range_m_s2", float, 1.0, 10_000.0, unit="m/s^2",
                            desc="the accelerometer's full scale from now on")],
+    "gyro_fault": [Key("fault", str, choices=FAULTS, desc="none (working), stuck (last reading repeated) or off "
+                       "(no reading: HIL_SENSOR marks the gyro not updated)")],
+    "accel_fault": [Key("fault", str, choices=FAULTS, desc="none, stuck or off, as gyro_fault")],
 }
 
 
@@ -93,6 +96,10 @@ class Imu:
 
     def apply(self, kind: str, values: dict[str, Any]) -> str:
         """A fault event of :data:`EVENT_KEYS`; the text reported for it."""
+        if kind in ("gyro_fault", "accel_fault"):
+            triad = self.gyro if kind == "gyro_fault" else self.accel
+            triad.fault = values["fault"]
+            return f"{kind[:-len('_fault')]} fault {triad.fault}"
         if kind == "gyro_bias_step":
             step = vector(values["bias_rad_s"])
             self.gyro.step_bias(step)

@@ -14,7 +14,7 @@ from typing import Any, NamedTuple
 
 from sitl_plant.noise import MAG_STREAM, NormalRows, stream_rng
 from sitl_plant.schema import Key, override, vector
-from sitl_plant.triad import Triad, TriadErrors
+from sitl_plant.triad import FAULTS, Triad, TriadErrors
 
 #: Earth field in NED [gauss] (roughly central Europe)
 MAG_NED_GAUSS = (0.21, 0.015, 0.43)
@@ -47,6 +47,7 @@ EVENT_KEYS: dict[str, list[Key]] = {
     "mag_disturbance": [Key("field_gauss", float, -10.0, 10.0, length=3, unit="gauss",
                             desc="the extra field from now on (replaces that frame's previous one)"),
                         Key("frame", str, choices=FRAMES, optional=True, desc="body (default) or ned")],
+    "mag_fault": [Key("fault", str, choices=FAULTS, desc="none, stuck or off, as gyro_fault")],
 }
 
 
@@ -75,7 +76,10 @@ class Mag:
                                   r02 * x + r12 * y + r22 * z + dz)
 
     def apply(self, kind: str, values: dict[str, Any]) -> str:
-        """A ``mag_disturbance`` event; the text reported for it."""
+        """A ``mag_disturbance`` or ``mag_fault`` event; the text reported for it."""
+        if kind == "mag_fault":
+            self.triad.fault = values["fault"]
+            return f"mag fault {self.triad.fault}"
         field = vector(values["field_gauss"])
         frame = values.get("frame", "body")
         if frame == "body":

@@ -68,6 +68,7 @@ class PlantProcess:
         answered = False
         for m in msgs:
             if m.get_type() != "HIL_ACTUATOR_CONTROLS":
+                self._inject(m, t_us)
                 continue
             if self.answers.stopped:
                 log(f"t={t_us / 1e6:.3f} s: actuator commands back: motors follow them again")
@@ -77,6 +78,17 @@ class PlantProcess:
                 self._warn(warning)
             answered = answered or m.time_usec == t_us
         return answered
+
+    def _inject(self, m, t_us: int) -> None:
+        """A failure injection from the firmware (COMMAND_LONG MAV_CMD_INJECT_FAILURE): applied now."""
+        if m.get_type() == "COMMAND_LONG":
+            refused = self.sim.injections_refused
+            if not self.sim.inject(m):
+                return
+            if self.sim.injections_refused > refused:
+                self._warn(f"failure injection {m.param1:g}/{m.param2:g}/{m.param3:g}: no such fault model, ignored")
+            else:
+                log(f"t={t_us / 1e6:.3f} s: failure injected by the firmware")
 
     def _step(self) -> None:
         t0 = time.perf_counter_ns()
@@ -127,6 +139,8 @@ class PlantProcess:
     def _take_answer(self, link: MavStream, msgs) -> bool:
         """Consume the messages read (heartbeats answered, warnings logged); True if one was the
         answer, which the plant then applies."""
+        for m in msgs:
+            self._inject(m, self.vehicle.time_us)
         answer, warnings = self.wait.take(msgs)
         self._answer_heartbeats(link)
         for text in warnings:

@@ -10,8 +10,10 @@
 ``[sensors] model = "ideal"`` makes the defaults of the realistic models error-free (the truth,
 no delay); keys in ``[sensors.imu]``, ``[sensors.baro]``, ``[sensors.mag]`` and
 ``[sensors.gps]`` override the defaults of either model. Fault events (``gyro_bias_step``,
-``accel_bias_step``, ``accel_clipping``, ``baro_fault``, ``gps_fault``, ``mag_disturbance``) change a model from the
-sample they are due at. Pure (no I/O, no clocks).
+``accel_bias_step``, ``accel_clipping``, ``gyro_fault``, ``accel_fault``, ``mag_fault``, ``baro_fault``,
+``gps_fault``, ``mag_disturbance``; an injected failure is one of these too, :mod:`sitl_plant.failures`)
+change a model from the sample they are due at; a sensor that is off is named in
+:attr:`SensorSample.off` (HIL_SENSOR marks its fields not updated). Pure (no I/O, no clocks).
 """
 from __future__ import annotations
 
@@ -51,6 +53,11 @@ class SensorSample(NamedTuple):
     mag_gauss: tuple[float, float, float]     # body frame
     baro: BaroReading
     gps: GpsFix | None                        # HIL_GPS, when a fix is sent at this sample
+    off: tuple[str, ...] = ()                 # the sensors delivering no reading (of OFF_SENSORS)
+
+
+#: the sensors that can be off, in HIL_SENSOR's order
+OFF_SENSORS = ("accel", "gyro", "mag", "baro")
 
 
 class Sensors:
@@ -68,10 +75,14 @@ class Sensors:
         for model, kinds in ((self.imu, imu.EVENT_KEYS), (self.baro, baro.EVENT_KEYS), (self.gps, gps.EVENT_KEYS),
                              (self.mag, mag.EVENT_KEYS)):
             self._appliers.update(dict.fromkeys(kinds, model.apply))
+        self.off: tuple[str, ...] = ()
 
     def apply(self, kind: str, values: dict[str, Any]) -> str:
         """A sensor fault event (a kind of :data:`EVENT_KEYS`); the text reported for it."""
-        return self._appliers[kind](kind, values)
+        text = self._appliers[kind](kind, values)
+        off = {"accel": self.imu.accel.off, "gyro": self.imu.gyro.off, "mag": self.mag.triad.off, "baro": self.baro.off}
+        self.off = tuple(name for name in OFF_SENSORS if off[name])
+        return text
 
     def measure(self, time_us: int, x: Sequence[float], xdot: Sequence[float], accel_ned_m_s2: Sequence[float],
                 gravity_m_s2: float, rate_rad_s: Sequence[float] | None = None) -> SensorSample:
@@ -92,4 +103,4 @@ class Sensors:
         position = tuple(x[PX:PZ + 1])
         return SensorSample(self.truth.measure(x, xdot), gyro, accel, self.mag.measure(R),
                             self.baro.measure(HOME_ALT_M - x[PZ]),
-                            self.gps.sample(time_us, position, tuple(x[VX:VZ + 1])))
+                            self.gps.sample(time_us, position, tuple(x[VX:VZ + 1])), self.off)

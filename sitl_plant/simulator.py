@@ -6,6 +6,9 @@
 the firmware through :func:`simlink.wire.through_wire` (the values the wire would deliver) and back.
 Scenario events (the plant's and the sensor faults) are applied at the sample time, before the
 sample is measured, and told to the firmware as STATUSTEXT after the sample, so its log shows them.
+A failure the firmware injects (:meth:`Simulator.inject`, a COMMAND_LONG MAV_CMD_INJECT_FAILURE it
+sends before its answer: :mod:`sitl_plant.failures`) is applied at once, as the same fault events:
+the step that answer commands flies with it, the next sample measures with it and reports it.
 
 Transport delays (``[plant] sample_delay_samples``, ``answer_delay_samples``, N >= 0, default 0),
 counted in samples so lockstep stays deterministic: a sample carries what was measured N samples
@@ -21,8 +24,10 @@ from typing import Generic, NamedTuple, TypeVar
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from simlink import failures as link_failures
 from simlink.framing import statustext
 
+from sitl_plant import failures
 from sitl_plant.hil_link import CommandCheck, sample_messages, state_message
 from sitl_plant.scenario import PLANT_EVENT_KEYS, Event, EventQueue, Scenario
 from sitl_plant.sensors import Sensors
@@ -67,6 +72,8 @@ class Simulator:
         self._events = EventQueue(sc.events)
         self.check = CommandCheck()
         self.events_applied = 0
+        self.injected: list[AppliedEvent] = []       # injected since the last sample (reported with it)
+        self.injections_refused = 0                  # injections the plant has no model for
         self._measured: DelayLine | None = DelayLine(sc.sample_delay_samples) if sc.sample_delay_samples else None
         self._answers: DelayLine[tuple[float, ...]] | None = (
             DelayLine(sc.answer_delay_samples, STOPPED) if sc.answer_delay_samples else None)
@@ -81,7 +88,8 @@ class Simulator:
         skips what the wire would only CRC-check; the truth and its noise stream are the same)."""
         v = self.vehicle
         t_us = v.time_us
-        events = tuple(AppliedEvent(t_us, self._apply(ev)) for ev in self._events.due(t_us))
+        events = tuple(self.injected) + tuple(AppliedEvent(t_us, self._apply(ev)) for ev in self._events.due(t_us))
+        self.injected.clear()
         texts: list = []
         for ev in events:
             self.events_applied += 1
@@ -104,6 +112,21 @@ class Simulator:
         if ev.kind in PLANT_EVENT_KEYS:
             return self.vehicle.apply(ev)
         return self.sensors.apply(ev.kind, ev.values)
+
+    def inject(self, msg) -> bool:
+        """A message from the firmware other than its answer: a failure injection is applied now
+        (True); anything else is not for the simulator (False). An injection the plant has no model
+        for changes nothing and is counted."""
+        inj = link_failures.of_message(msg)
+        if inj is None:
+            return False
+        todo = failures.events(inj)
+        if not todo:
+            self.injections_refused += 1
+        for kind, values in todo:
+            text = self._apply(Event(self.vehicle.time_us, kind, values))
+            self.injected.append(AppliedEvent(self.vehicle.time_us, f"injected {inj.text}: {text}"))
+        return True
 
     def command(self, msg) -> str | None:
         """Take a HIL_ACTUATOR_CONTROLS; a warning text when it was rejected or clamped."""

@@ -14,6 +14,11 @@ discretised [Maybeck 4-114]; tau = 0 here means no decay, a pure random walk: si
 sqrt(dt)); b_on the turn-on bias, one draw of standard deviation ``turn_on_bias_sigma`` per axis
 at start; s the scale factor; step the sum of bias steps from scenario events; ``range`` the
 full scale the reading saturates at. Pure scalar maths on plain floats (no I/O, no clocks).
+
+Faults (:data:`FAULTS`, a sensor's ``*_fault`` event, or an injected failure): ``stuck`` repeats
+the last reading; ``off`` the sensor delivers no reading (:attr:`Triad.off`: the HIL_SENSOR marks
+its fields not updated; the value is the last one); ``none`` works again. A faulty sensor still
+draws its row of noise every sample, so a fault does not shift the noise of later readings.
 """
 from __future__ import annotations
 
@@ -22,6 +27,7 @@ from typing import NamedTuple
 
 from sitl_plant.noise import NormalRows
 
+FAULTS = ("none", "stuck", "off")
 
 class TriadErrors(NamedTuple):
     noise_density: float                  # N [unit/sqrt(Hz)]
@@ -53,6 +59,13 @@ class Triad:
         self.turn_on_bias = tuple(sigma_on * w for w in rows.draws(3))
         self.offset = list(self.turn_on_bias)          # turn-on bias plus the bias steps of events
         self.walk = [0.0, 0.0, 0.0]                    # the Gauss-Markov bias b[k]
+        self.fault = "none"                            # one of FAULTS
+        self.last: tuple[float, float, float] = (math.nan, math.nan, math.nan)   # the last reading delivered
+
+    @property
+    def off(self) -> bool:
+        """No reading delivered (fault ``off``)."""
+        return self.fault == "off"
 
     @property
     def bias(self) -> tuple[float, float, float]:
@@ -76,6 +89,9 @@ class Triad:
         mx = s[0] * x + o[0] + b0 + sw * w[3]
         my = s[1] * y + o[1] + b1 + sw * w[4]
         mz = s[2] * z + o[2] + b2 + sw * w[5]
-        return (r if mx > r else -r if mx < -r else mx,
-                r if my > r else -r if my < -r else my,
-                r if mz > r else -r if mz < -r else mz)
+        if self.fault != "none":              # stuck or off: the last reading delivered again
+            return self.last
+        self.last = (r if mx > r else -r if mx < -r else mx,
+                     r if my > r else -r if my < -r else my,
+                     r if mz > r else -r if mz < -r else mz)
+        return self.last

@@ -223,6 +223,13 @@ def excite(g: GroundStationProtocol, start: float) -> Outcome:
     return _accepted()
 
 
+def inject_failure(g: GroundStationProtocol, unit: float, failure_type: float, instance: float) -> Outcome:
+    """param1 failure unit, param2 failure type, param3 instance (0 all): forwarded to the plant
+    (:mod:`fc_firmware.commander.failure_injection`); DENIED unless SYS_FAILURE_EN is 1."""
+    decision = g.ap.inject_failure(unit, failure_type, instance)
+    return _accepted() if decision.injection is not None else g.refuse(decision.result, decision.text)
+
+
 class Command(NamedTuple):
     handler: Callable[..., Outcome]
     params: tuple[int, ...] = ()           # which of param1..7 (0-based) it takes, in order
@@ -248,6 +255,7 @@ COMMANDS = {
     M.MAV_CMD_GET_HOME_POSITION: Command(home),
     CMD_APPLY_INERTIA: Command(apply_inertia),
     CMD_EXCITE: Command(excite, (0,)),
+    M.MAV_CMD_INJECT_FAILURE: Command(inject_failure, (0, 1, 2)),
 }
 
 # -- COMMAND_INT: x, y, z by frame ---------------------------------------------------------------

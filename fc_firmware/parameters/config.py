@@ -12,15 +12,19 @@ from typing import Any
 from fc_firmware.control import mixer
 from fc_firmware.parameters.params import ParamError, ParamTable
 from simlink import airframe as airframe_mod
-from simlink import tables, textfile
+from simlink import failures, tables, textfile
 
 FIRMWARE_KEYS = ("params", "schedule")
-SCHEDULE_KEYS = ("t_s", "params", "command", "target_m", "velocity_m_s", "altitude_m", "yaw_deg")
+SCHEDULE_KEYS = ("t_s", "params", "command", "target_m", "velocity_m_s", "altitude_m", "yaw_deg",
+                 "unit", "failure", "instance")
 COMMANDS = ("apply_inertia", "arm", "disarm", "takeoff", "land", "rtl", "hold", "goto", "offboard_velocity",
-            "offboard_position", "mission")
+            "offboard_position", "mission", "inject_failure")
 #: the extra keys each command takes (vectors of 3 numbers, NED), all others refused
 COMMAND_KEYS = {"takeoff": ("altitude_m",), "goto": ("target_m", "yaw_deg"),
-                "offboard_velocity": ("velocity_m_s", "yaw_deg"), "offboard_position": ("target_m", "yaw_deg")}
+                "offboard_velocity": ("velocity_m_s", "yaw_deg"), "offboard_position": ("target_m", "yaw_deg"),
+                "inject_failure": ("unit", "failure", "instance")}
+#: inject_failure's names (MAV_CMD_INJECT_FAILURE's FAILURE_UNIT and FAILURE_TYPE, simlink.failures)
+CHOICES = {"unit": tuple(failures.UNITS), "failure": tuple(failures.TYPES)}
 VECTOR_LIMIT = 10_000.0
 
 
@@ -124,6 +128,9 @@ def _parse_schedule(table: ParamTable, entries: Any, path: str) -> list[Schedule
         for key in ("target_m", "velocity_m_s"):
             if key in allowed and key not in args:
                 raise ConfigError(f"{where} command {command!r} needs {key} = [north, east, down]")
+        for key in CHOICES:
+            if key in allowed and key not in args:
+                raise ConfigError(f"{where} command {command!r} needs {key} = one of {', '.join(CHOICES[key])}")
         params = e.get("params", {})
         _check_params(table, params, where)
         out.append(ScheduledAction(round(t * 1e6), dict(params), command, args))
@@ -133,6 +140,11 @@ def _parse_schedule(table: ParamTable, entries: Any, path: str) -> list[Schedule
 def _check_arg(where: str, key: str, value: Any) -> None:
     if key in ("target_m", "velocity_m_s"):        # [north, east, down]
         tables.vector(where, key, value, 3, -VECTOR_LIMIT, VECTOR_LIMIT, error=ConfigError)
+    elif key in CHOICES:
+        if value not in CHOICES[key]:
+            raise ConfigError(f"{where} {key} = {value!r}: expected one of {', '.join(CHOICES[key])}")
+    elif key == "instance":
+        tables.number(where, key, value, 0, 255, integer=True, error=ConfigError)
     else:
         tables.number(where, key, value, error=ConfigError)
 

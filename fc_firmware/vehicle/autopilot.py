@@ -23,6 +23,7 @@ from fc_firmware.commander.commander import (FAILSAFES, INFO, MODE_ALTCTL, MODE_
                                    MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF, Commander, Situation,
                                    Verdict)
 from fc_firmware.commander.transitions import Request, Source
+from fc_firmware.commander import failure_injection
 from fc_firmware.commander import transitions
 from fc_firmware.control.position import AttitudeSetpoint, Limits, PositionController, Setpoint, State
 from fc_firmware.vehicle.inner_loop import InnerLoop, Sample, StepOutput
@@ -83,6 +84,8 @@ class Autopilot:
         self._nav: NavOutput | None = None
         self._plan: ScenarioPlan | None = None   # a scenario's mission, stored at the first sample
         self._plans_seen = -1                    # MissionStore.changes when the plans were last taken
+        #: accepted failure injections, forwarded to the plant before the next answer (never read here)
+        self.injections: list[failure_injection.Injection] = []
 
     # -- requests (ground station, schedule) ---------------------------------------------------
     def situation(self) -> Situation:
@@ -111,6 +114,14 @@ class Autopilot:
             self.position.reset()
             self._set_home()
         return verdict
+
+    def inject_failure(self, unit: float, failure_type: float, instance: float) -> failure_injection.Decision:
+        """MAV_CMD_INJECT_FAILURE (:mod:`fc_firmware.commander.failure_injection`): an accepted one is
+        queued for the plant."""
+        decision = failure_injection.decide(bool(self.params.integer("SYS_FAILURE_EN")), unit, failure_type, instance)
+        if decision.injection is not None:
+            self.injections.append(decision.injection)
+        return decision
 
     def disarm(self, force: bool = False) -> Verdict:
         verdict = self.commander.may_disarm(self.situation(), force)

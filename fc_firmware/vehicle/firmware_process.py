@@ -36,6 +36,7 @@ from fc_firmware.navigator.mission.storage import log_messages as mission_log_me
 from fc_firmware.commander.commander import MODE_HOLD, MODE_LAND
 from fc_firmware.commander.plant_watch import Gap, LossAction, PlantWatch, loss_action, newest_ticks
 from fc_firmware.vehicle.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, SampleTime
+from simlink import failures
 from simlink.framing import LinkClosed, MavStream
 from simlink.hil import ARMED_BIT, LOCKSTEP_FLAG
 from simlink.process import logger, quiet_gc
@@ -217,7 +218,10 @@ class FirmwareProcess:
         mode = ARMED_BIT if self.fc.armed else 0
         flags = LOCKSTEP_FLAG if self.args.lockstep else 0
         self._last_answer = mavlink2.MAVLink_hil_actuator_controls_message(t_us, list(controls) + [0.0] * 12, mode, flags)
-        link.send(self._last_answer)
+        if self.ap.injections:          # before the answer: the plant applies them to the step it commands
+            link.send(*self._forward_injections(t_us), self._last_answer)
+        else:
+            link.send(self._last_answer)
         sent_ns = time.perf_counter_ns()
         self.stats.turnaround_ns += sent_ns - self.read_ns
         if sent_ns - self.read_ns > period * 1000:
@@ -235,6 +239,15 @@ class FirmwareProcess:
         self.stats.iterations += 1
         self.send_telemetry(t_us)
         self.serve_gcs(t_us)
+
+    def _forward_injections(self, t_us: int) -> list:
+        """The accepted failure injections as the plant's COMMAND_LONGs (simlink.failures), reported."""
+        out = []
+        for inj in self.ap.injections:
+            self.event(t_us, f"failure injected: {inj.text}", mavlink2.MAV_SEVERITY_WARNING)
+            out.append(failures.to_plant(inj))
+        self.ap.injections.clear()
+        return out
 
     def serve_gcs(self, now_us: int) -> None:
         """The GCS links, within what is left of this iteration's budget (after the plant's answer)."""

@@ -4,7 +4,9 @@ Commands: ``arm``, ``disarm`` (forced), ``apply_inertia``, ``takeoff`` (``altitu
 ``rtl``, ``hold``, ``goto`` (``target_m`` NED, ``yaw_deg``), ``offboard_velocity``
 (``velocity_m_s`` NED, ``yaw_deg``) and ``offboard_position`` (``target_m``): these two feed an
 onboard offboard setpoint from then on, as a companion computer would, and switch to OFFBOARD;
-``mission`` flies the scenario's ``[mission]`` (AUTO.MISSION, arming first, as MAV_CMD_MISSION_START).
+``mission`` flies the scenario's ``[mission]`` (AUTO.MISSION, arming first, as MAV_CMD_MISSION_START);
+``inject_failure`` (``unit``, ``failure``, ``instance``: MAV_CMD_INJECT_FAILURE's unit and type by
+name, e.g. ``gps``, ``off``) injects a failure as the command does (``SYS_FAILURE_EN`` 1 needed).
 
 Run onboard, from the firmware's own clock, so lockstep runs reproduce them exactly
 (``[[firmware.schedule]]`` in a scenario file; :mod:`fc_firmware.parameters.config` parses it).
@@ -17,6 +19,7 @@ from fc_firmware.vehicle.autopilot import Autopilot
 from fc_firmware.commander.commander import MODE_HOLD, MODE_LAND, MODE_RTL, Verdict
 from fc_firmware.parameters.config import ScheduledAction
 from fc_firmware.control.position import Setpoint
+from simlink import failures
 
 
 class Schedule:
@@ -62,6 +65,10 @@ def apply(action: ScheduledAction, ap: Autopilot, now_us: int) -> list[str]:
         verdict = ap.fly_scripted(now_us, Setpoint(position_m=tuple(a["target_m"]), yaw_rad=yaw))
     elif cmd == "mission":
         verdict = ap.start_mission(now_us)
+    elif cmd == "inject_failure":
+        decision = ap.inject_failure(failures.UNITS[a["unit"]], failures.TYPES[a["failure"]], a.get("instance", 0))
+        if decision.injection is None:
+            texts.append(f"schedule: {cmd} refused: {decision.text}")
     if verdict is not None and not verdict.accepted:
         texts.append(f"schedule: {cmd} refused: {verdict.reason}")
     return texts
