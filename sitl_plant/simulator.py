@@ -125,7 +125,7 @@ class Simulator:
             self.injections_refused += 1
         for kind, values in todo:
             text = self._apply(Event(self.vehicle.time_us, kind, values))
-            self.injected.append(AppliedEvent(self.vehicle.time_us, f"injected {inj.text}: {text}"))
+            self.injected.append(AppliedEvent(self.vehicle.time_us, f"{text} (injected)"))
         return True
 
     def command(self, msg) -> str | None:

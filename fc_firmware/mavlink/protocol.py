@@ -22,6 +22,7 @@ from fc_firmware.vehicle.autopilot import Autopilot
 from fc_firmware.control.inertia_convergence import ConvergenceMonitor
 from fc_firmware.setpoints import position_targets
 from fc_firmware.mavlink import messages, mission_service, nav_messages, time_services
+from fc_firmware.mavlink import imu_messages
 from fc_firmware.mavlink import commands
 from fc_firmware.mavlink.mission_service import MissionService
 from fc_firmware.mavlink.nav_messages import NavView
@@ -315,6 +316,10 @@ class GroundStationProtocol:
         if msg_id == M.MAVLINK_MSG_ID_ESTIMATOR_STATUS:     # only with the onboard estimator (EST_SOURCE 1)
             est = self.ap.state_input.estimator
             return M.MAVLink_estimator_status_message(*est.status(self.time_us)) if est is not None else None
+        imu = imu_messages.BUILDERS.get(msg_id)
+        if imu is not None:            # while HIL_SENSOR is read (EST_SOURCE 1 or EST_RATES_SRC 1)
+            sensor = self.ap.state_input.sensor
+            return imu(sensor) if sensor is not None else None
         last, view = self.fc.last, self.view()
         if last is None or view is None or msg_id not in DEFAULT_INTERVALS_US:
             return None

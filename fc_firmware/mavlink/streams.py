@@ -1,5 +1,8 @@
 """Telemetry stream schedule: which message is due when, and SET/GET_MESSAGE_INTERVAL (pure).
 
+A stream whose default interval is -1 is off until a client sets its rate (the IMU streams);
+interval 0 restores the default.
+
 Intervals are in simulation time, so lockstep runs stream at the same simulated rates at any
 speed. A stream cannot be faster than the loop: an interval below the loop period is clamped to
 it, and the actual interval is reported back (MESSAGE_INTERVAL, as PX4 does).
@@ -34,6 +37,11 @@ DEFAULT_INTERVALS_US = {
     M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 1_000_000,
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1_000_000,
     M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 1_000_000,     # with the onboard estimator only (EST_SOURCE 1)
+    # the IMU and barometer (while HIL_SENSOR is read): off by default, as in PX4's normal link mode
+    M.MAVLINK_MSG_ID_HIGHRES_IMU: DISABLED,
+    M.MAVLINK_MSG_ID_SCALED_IMU: DISABLED,
+    M.MAVLINK_MSG_ID_RAW_IMU: DISABLED,
+    M.MAVLINK_MSG_ID_SCALED_PRESSURE: DISABLED,
 }
 
 

@@ -99,6 +99,7 @@ class StateInput:
         self.tick = SENSOR if self.onboard or self.gyro_rates else TRUTH
         self.origin: Origin | None = None          # truth mode, and onboard when the plant sends truth
         self.truth: Any = None                      # the last HIL_STATE_QUATERNION (onboard mode)
+        self.sensor: SensorInput | None = None      # the last HIL_SENSOR read (the IMU streams show it)
         self.estimator: Estimator | None = None
         self.rejected = 0                           # bad HIL_SENSOR fields / HIL_GPS messages refused
         self.last_rejected = ""                     # what the last one was
@@ -156,7 +157,7 @@ class StateInput:
         if self.params.revision != self._revision:
             self._revision = self.params.revision
             est.retune(self.params)
-        s = SensorInput.of(m)
+        s = self.sensor = SensorInput.of(m)
         if self.align and est.attitude.q is None and self.truth is not None:
             truth = to_sample(self.truth, self.origin or Origin.of(self.truth))
             if truth is not None:
@@ -180,7 +181,7 @@ class StateInput:
         if self.truth is None or self.origin is None:
             return None
         truth = to_sample(self.truth, self.origin)
-        s = SensorInput.of(m)
+        s = self.sensor = SensorInput.of(m)
         gyro = s.gyro_rad_s
         if truth is None or not all(math.isfinite(w) and abs(w) <= GYRO_RATE_MAX_RAD_S for w in gyro):
             if truth is not None:
