@@ -89,11 +89,13 @@ def to_plant(inj: Injection) -> Any:
                                           float(inj.unit), float(inj.type), float(inj.instance), 0.0, 0.0, 0.0, 0.0)
 
 
+def is_injection(m: Any) -> bool:
+    """Is ``m`` (a message from the firmware) a failure injection?"""
+    return m.get_type() == "COMMAND_LONG" and m.command == M.MAV_CMD_INJECT_FAILURE
+
+
 def of_message(m: Any) -> Injection | None:
-    """The injection a message from the firmware carries, or None (another message, or params that
-    are no integers)."""
-    if m.get_type() != "COMMAND_LONG" or m.command != M.MAV_CMD_INJECT_FAILURE:
-        return None
+    """The injection a failure injection message carries, or None (params that are no integers)."""
     p = (m.param1, m.param2, m.param3)
     if not all(math.isfinite(v) and abs(v) < 2**31 for v in p):
         return None

@@ -117,10 +117,10 @@ class Simulator:
         """A message from the firmware other than its answer: a failure injection is applied now
         (True); anything else is not for the simulator (False). An injection the plant has no model
         for changes nothing and is counted."""
-        inj = link_failures.of_message(msg)
-        if inj is None:
+        if not link_failures.is_injection(msg):
             return False
-        todo = failures.events(inj)
+        inj = link_failures.of_message(msg)
+        todo = failures.events(inj) if inj is not None else []
         if not todo:
             self.injections_refused += 1
         for kind, values in todo:
