@@ -6,6 +6,7 @@
     quadsitl plot logs/fig9.tlog --compare logs/fig7_fixed.tlog --figure 9 -o fig9.png
     quadsitl plot logs/flight.tlog --figure track -o track.png     # a flight's track and phases
     quadsitl plot logs/est_goto.tlog --figure estimation -o est.png # onboard estimate against the truth
+    quadsitl plot logs/motor70.tlog --compare logs/motor70_fixed.tlog --figure motor -o motor70.png
 """
 from __future__ import annotations
 
@@ -86,11 +87,12 @@ def _tilt_panels(axes, d, law: str, compare, reference_model: bool = False) -> N
         ax.legend(loc="upper right", fontsize=8)
 
 
-def figure7(plt, logs, compare):
+def _miac_figure(plt, logs, compare, title: str):
+    """Roll, pitch (with the fixed law's log to compare), MIAC's inertia estimates, rotor speeds."""
     d = _read(logs[0])
     fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
     _tilt_panels(axes, d, "MIAC", compare)
-    axes[0].set_title("Fig. 7: MIAC self-tuning, load change at 5 s")
+    axes[0].set_title(title)
     axes[2].plot(d.t, d["roll_j_hat"], label=r"$\hat J_x$")
     axes[2].plot(d.t, d["pitch_j_hat"], label=r"$\hat J_y$")
     axes[2].set_ylabel(r"$\hat J$ [kg m$^2$]")
@@ -101,6 +103,15 @@ def figure7(plt, logs, compare):
     axes[3].set_xlabel("time [s]")
     axes[3].legend(ncol=4, fontsize=8)
     return fig
+
+
+def figure7(plt, logs, compare):
+    return _miac_figure(plt, logs, compare, "Fig. 7: MIAC self-tuning, load change at 5 s")
+
+
+def motor(plt, logs, compare):
+    """A weak motor (motor70.toml): MIAC against the fixed law (``--compare``)."""
+    return _miac_figure(plt, logs, compare, "Motor 1 at 70 % thrust from 2 s: hover, square waves from 6 s")
 
 
 def figure9(plt, logs, compare):
@@ -274,14 +285,16 @@ def estimation(plt, logs, compare):
     return fig
 
 
-FIGURES = {"4": figure4, "5": figure5, "7": figure7, "9": figure9, "track": track, "estimation": estimation}
+FIGURES = {"4": figure4, "5": figure5, "7": figure7, "9": figure9, "track": track, "estimation": estimation,
+           "motor": motor}
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("logs", nargs="+", help="firmware log(s); Fig. 5 takes one per inertia")
     ap.add_argument("--figure", choices=list(FIGURES), required=True,
-                    help="a paper figure (4, 5, 7, 9), a flight's track and phases (track), or the onboard "
-                         "estimate against the truth (estimation: a log flown with EST_SOURCE 1)")
+                    help="a paper figure (4, 5, 7, 9), a flight's track and phases (track), the onboard "
+                         "estimate against the truth (estimation: a log flown with EST_SOURCE 1), or a weak "
+                         "motor, MIAC against the fixed law (motor: motor70.toml with --compare motor70_fixed)")
     ap.add_argument("--compare", help="a second log to overlay (the fixed controller in Figs. 7 and 9)")
     ap.add_argument("-o", "--output", help="PNG file (default: fig<N>.png)")
 

@@ -9,8 +9,9 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from conftest import run_sitl
+from conftest import judge_shipped, run_sitl
 from gcs_tools.engine import InProcessFlight, fly_inprocess
+from gcs_tools.logread import read_log
 from fc_firmware.estimation.inputs import Reject
 from fc_firmware.mavlink import imu_messages
 from simlink import failures
@@ -200,6 +201,23 @@ def test_a_motor_at_70_percent_and_an_injected_motor_off_in_closed_form():
     every = sim_of(plant=plant)
     every.inject(inject(MOTOR, OFF, 0))
     assert accelerations(every)[0] == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("name", ["motor70", "motor70_fixed"])
+def test_the_weak_motor_scenarios_meet_their_expectations(flown, name):
+    judge_shipped(name, flown(name))
+
+
+def test_the_weak_motor_makes_miac_chatter_where_the_fixed_law_is_calm(flown):
+    """MIAC takes the missing torque for inertia: Ĵy grows several-fold and with that gain the front
+    and rear rotors chatter in hover; the fixed law's rotors hold steady speeds (docs/figures.md)."""
+    spread = {}
+    for name in ("motor70", "motor70_fixed"):
+        d = read_log(flown(name))
+        hover = (d.t >= 3.0) & (d.t < 6.0)
+        spread[name] = [float(d[f"omega{i}_rad_s"][hover].std()) for i in (1, 3)]
+        assert max(float(d[f"omega{i}_rad_s"][hover].std()) for i in (2, 4)) < 10.0    # the side rotors: steady
+    assert min(spread["motor70"]) > 20.0 and max(spread["motor70_fixed"]) < 5.0
 
 
 # -- the firmware: what its estimator receives ---------------------------------------------------

@@ -9,7 +9,7 @@ from conftest import ROOT
 
 @pytest.mark.parametrize("figure,names,compare", [
     (4, ["fig4"], None), (5, ["fig5_1x", "fig5_2x", "fig5_4x"], None), (7, ["fig7"], "fig7_fixed"), (9, ["fig9"], None),
-    ("track", ["flight"], None), ("estimation", ["est_goto"], None),
+    ("track", ["flight"], None), ("estimation", ["est_goto"], None), ("motor", ["motor70"], "motor70_fixed"),
 ])
 def test_plot_writes_a_png(flown, tmp_path, figure, names, compare):
     out = tmp_path / f"fig{figure}.png"
