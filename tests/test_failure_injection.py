@@ -4,12 +4,17 @@ failed motor in closed form, what the firmware's estimator then receives, the IM
 it, and the same flight in both engines."""
 from __future__ import annotations
 
+import json
 import math
+import os
+import signal
+import subprocess
+import sys
 
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from conftest import judge_shipped, run_sitl
+from conftest import ROOT, judge_shipped, run_sitl
 from gcs_tools.engine import InProcessFlight, fly_inprocess
 from gcs_tools.logread import read_log
 from fc_firmware.estimation.inputs import Reject
@@ -341,3 +346,43 @@ def test_an_injection_flies_the_same_in_both_engines(tmp_path):
     fly_inprocess(path, str(one), progress_s=1e9)
     assert one.read_bytes() == two.read_bytes()
     assert b"mag fault stuck (injected)" in one.read_bytes()
+
+
+# -- real time, as a user: MAVSDK-Python's own examples, unmodified ---------------------------
+def run_example(example: str, log_dir, timeout_s: float) -> dict:
+    """tests/mavsdk_example.py in a private network namespace (the example's fixed port 14540)."""
+    script = f"{sys.executable} tests/mavsdk_example.py {example} {log_dir} {timeout_s:g}"
+    proc = subprocess.Popen(["unshare", "-n", "sh", "-c", f"ip link set lo up && exec {script}"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=timeout_s + 90)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+    lines = [ln for ln in out.splitlines() if ln.startswith("RESULT ")]
+    assert lines, f"no result; stderr: {err[-3000:]}"
+    return json.loads(lines[-1][7:])
+
+
+@pytest.mark.realtime
+def test_mavsdk_examples_failure_injection_exits_0_and_the_gps_fails_in_the_flight(tmp_path):
+    r = run_example("failure_injection.py", tmp_path, 240)
+    assert r["returncode"] == 0, r["output"][-3000:]
+    assert "-- Injecting GPS failure" in r["output"] and "-- Disabling failure injection" in r["output"]
+    d = read_log(r["logs"][0])
+    texts = [(e.time_us, e.text) for e in d.statustexts]
+    injected = next(t for t, text in texts if text == "failure injected: gps off")
+    plant = next(t for t, text in texts if text == "plant event: gps fault lost (injected)")
+    lost = next(t for t, text in texts if text.startswith("position estimate lost"))
+    assert injected < plant <= injected + 20_000 < lost          # the next sample; the estimate lost later
+    assert d["down_true_m"][d.t >= injected / 1e6].max() < -5.0  # still flying, never fell to the ground
+
+
+@pytest.mark.realtime
+def test_mavsdk_examples_highres_imu_prints_imu_samples(tmp_path):
+    r = run_example("highres_imu.py", tmp_path, 25)     # it prints until stopped
+    out = r["output"]
+    assert r["returncode"] is None, out[-3000:]          # still printing at the timeout
+    assert out.count("HIGHRES_IMU (105)") >= 20, out[-3000:]
+    z = [float(line.split(":")[1]) for line in out.splitlines() if line.startswith("Z Acceleration (m/s^2):")]
+    assert -10.5 < sum(z) / len(z) < -9.1                 # on the ground: the accelerometer reads -g
