@@ -50,7 +50,8 @@ def test_injection_is_denied_unless_sys_failure_en_is_1():
     (MAG, OK, 0, M.MAV_RESULT_ACCEPTED), (BARO, STUCK, 0, M.MAV_RESULT_ACCEPTED),
     (GPS, WRONG, 0, M.MAV_RESULT_ACCEPTED), (MOTOR, OFF, 4, M.MAV_RESULT_ACCEPTED), (MOTOR, OK, 0, M.MAV_RESULT_ACCEPTED),
     (GPS, GARBAGE, 0, M.MAV_RESULT_UNSUPPORTED), (GYRO, WRONG, 0, M.MAV_RESULT_UNSUPPORTED),
-    (MOTOR, STUCK, 1, M.MAV_RESULT_UNSUPPORTED), (BATTERY, OFF, 0, M.MAV_RESULT_UNSUPPORTED),
+    (MOTOR, STUCK, 1, M.MAV_RESULT_UNSUPPORTED), (BATTERY, STUCK, 0, M.MAV_RESULT_UNSUPPORTED),
+    (BATTERY, OFF, 1, M.MAV_RESULT_DENIED),
     (M.FAILURE_UNIT_SENSOR_AIRSPEED, OFF, 0, M.MAV_RESULT_UNSUPPORTED), (77, OFF, 0, M.MAV_RESULT_UNSUPPORTED),
     (GPS, 42, 0, M.MAV_RESULT_UNSUPPORTED),
     (MOTOR, OFF, 5, M.MAV_RESULT_DENIED), (GYRO, OFF, 2, M.MAV_RESULT_DENIED),
@@ -59,6 +60,20 @@ def test_the_answer_to_each_unit_and_type(unit, kind, instance, result):
     g = protocol(SYS_FAILURE_EN=1)
     assert acks(command(g, INJECT, unit, kind, instance)) == [result]
     assert g.ap.injections == ([failures.Injection(unit, kind, instance)] if result == M.MAV_RESULT_ACCEPTED else [])
+
+
+def test_battery_off_makes_the_battery_simulator_read_empty_until_ok():
+    """As PX4's battery simulator: not the plant's (the simulated pack runs beside the firmware)."""
+    g = protocol(SYS_FAILURE_EN=1)
+    full = g.ap.battery.draw(1.0, 50.0)
+    assert acks(command(g, INJECT, BATTERY, OFF, 0)) == [M.MAV_RESULT_ACCEPTED]
+    assert g.ap.injections == []                             # nothing for the plant
+    empty = g.ap.battery.draw(1.0, 50.0)
+    assert empty.remaining == 0.0 and empty.warning == 3 and empty.voltage_v < full.voltage_v
+    assert any(n.text == "failure injected: battery off" for n in g.ap.commander.take_notices())
+    assert acks(command(g, INJECT, BATTERY, OK, 0)) == [M.MAV_RESULT_ACCEPTED]
+    again = g.ap.battery.draw(1.0, 50.0)
+    assert full.remaining - 3e-3 < again.remaining < full.remaining and again.warning == 0    # its own charge again
 
 
 def test_non_finite_params_are_denied():

@@ -20,6 +20,11 @@ The electrical state over a step is solved at the charge at the step's start (ex
 SIM_BAT_MIN_PCT is PX4's name, but its default here is 0 (PX4: 50) so that the low-battery
 failsafes can be exercised; PX4 keeps the simulated battery from ever running low.
 
+An injected battery failure (``MAV_CMD_INJECT_FAILURE`` battery off, as PX4's battery simulator
+takes it: :mod:`fc_firmware.commander.failure_injection`) makes the pack read empty while it
+lasts (:attr:`BatterySim.force_empty`): its charge taken at the SIM_BAT_MIN_PCT floor for the
+voltage and the warnings; the charge drawn goes on underneath and is read again after ``ok``.
+
 Warnings from the remaining charge, as PX4's BAT_LOW_THR, BAT_CRIT_THR, BAT_EMERGEN_THR
 (``remaining < threshold``; the most severe threshold crossed wins): ``WARNING_NONE`` 0, ``WARNING_LOW``
 1, ``WARNING_CRITICAL`` 2, ``WARNING_EMERGENCY`` 3. :func:`charge_state` maps them to MAVLink's
@@ -108,6 +113,8 @@ class BatterySim:
         self.power_limited = False
         #: electrical power the motors demanded in the last step [W]
         self.power_w = 0.0
+        #: an injected failure: the pack reads empty (the floor) while set
+        self.force_empty = False
         self.state = self._state(0.0, self.open_circuit_voltage_v())
 
     def _floor(self) -> float:
@@ -117,7 +124,11 @@ class BatterySim:
         """V_oc of the pack at the present charge (a span V_CHARGED < V_EMPTY counts as 0)."""
         p = self.params
         span_v = max(0.0, p["BAT1_V_CHARGED"] - p["BAT1_V_EMPTY"])
-        return p.integer("BAT1_N_CELLS") * (p["BAT1_V_EMPTY"] + self._soc * span_v)
+        return p.integer("BAT1_N_CELLS") * (p["BAT1_V_EMPTY"] + self._read_soc() * span_v)
+
+    def _read_soc(self) -> float:
+        """The charge the pack reads: its own, or the floor while :attr:`force_empty`."""
+        return self._floor() if self.force_empty else self._soc
 
     def electrical_power_w(self, rotor_omega_rad_s: tuple[float, ...], drag_d_nms2: float) -> float:
         """sum_i d |w_i|^3 / SIM_BAT_EFF; non-finite inputs count as 0 (and are counted)."""
@@ -176,7 +187,7 @@ class BatterySim:
 
     def _state(self, current_a: float, voltage_v: float) -> BatteryState:
         p = self.params
-        remaining = min(1.0, max(0.0, self._soc))
+        remaining = min(1.0, max(0.0, self._read_soc()))
         if remaining < p["BAT_EMERGEN_THR"]:
             warning = WARNING_EMERGENCY
         elif remaining < p["BAT_CRIT_THR"]:

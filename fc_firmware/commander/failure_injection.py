@@ -6,7 +6,9 @@ failure injector answer so); an instance the vehicle does not have is ``DENIED``
 does nothing). An accepted failure is not applied here: it is forwarded to the plant
 (:mod:`simlink.failures`), which changes what its sensors measure and what thrust its motors give.
 The firmware's estimator then sees the failed sensor as it would a real one, and nothing in the
-firmware reads the injected state.
+firmware reads the injected state. The battery is the exception, as in PX4: its simulator runs
+beside the firmware (:mod:`fc_firmware.commander.battery`), so battery off (instance 0) makes that
+simulator read empty and ok makes it read its charge again; the commander sees an empty pack.
 """
 from __future__ import annotations
 
@@ -25,13 +27,18 @@ PARAMS = ParamGroup("SYS", [
           "1 enabled", integer=True),
 ])
 SUPPORTED = "; ".join(f"{UNIT_NAMES[u]}: {', '.join(TYPE_NAMES[t] for t in sorted(ts))}"
-                      for u, ts in PLANT_TYPES.items())
+                      for u, ts in PLANT_TYPES.items()) + "; battery: ok, off"
+
+
+BATTERY = M.FAILURE_UNIT_SYSTEM_BATTERY
+BATTERY_TYPES = (M.FAILURE_TYPE_OK, M.FAILURE_TYPE_OFF)
 
 
 class Decision(NamedTuple):
     result: int                          # MAV_RESULT
     text: str                            # what was injected, or why not
     injection: Injection | None = None   # accepted: to forward to the plant
+    battery_empty: bool | None = None    # accepted battery failure: the battery simulator reads empty or not
 
 
 def decide(enabled: bool, unit: float, failure_type: float, instance: float) -> Decision:
@@ -39,6 +46,10 @@ def decide(enabled: bool, unit: float, failure_type: float, instance: float) -> 
     if not enabled:
         return Decision(M.MAV_RESULT_DENIED, "failure injection disabled (SYS_FAILURE_EN 0)")
     inj = Injection(round(unit), round(failure_type), round(instance))
+    if inj.unit == BATTERY and inj.type in BATTERY_TYPES:
+        if inj.instance != 0:
+            return Decision(M.MAV_RESULT_DENIED, f"failure injection: battery instance {inj.instance} (0 only)")
+        return Decision(M.MAV_RESULT_ACCEPTED, f"failure injected: {inj.text}", battery_empty=inj.type != M.FAILURE_TYPE_OK)
     if not plant_models(inj):
         return Decision(M.MAV_RESULT_UNSUPPORTED, f"failure injection: {inj.text} not supported ({SUPPORTED})")
     if not valid_instance(inj):

@@ -224,10 +224,11 @@ def excite(g: GroundStationProtocol, start: float) -> Outcome:
 
 
 def inject_failure(g: GroundStationProtocol, unit: float, failure_type: float, instance: float) -> Outcome:
-    """param1 failure unit, param2 failure type, param3 instance (0 all): forwarded to the plant
-    (:mod:`fc_firmware.commander.failure_injection`); DENIED unless SYS_FAILURE_EN is 1."""
+    """param1 failure unit, param2 failure type, param3 instance (0 all): forwarded to the plant, or
+    the battery simulator's (:mod:`fc_firmware.commander.failure_injection`); DENIED unless
+    SYS_FAILURE_EN is 1."""
     decision = g.ap.inject_failure(unit, failure_type, instance)
-    return _accepted() if decision.injection is not None else g.refuse(decision.result, decision.text)
+    return _accepted() if decision.result == M.MAV_RESULT_ACCEPTED else g.refuse(decision.result, decision.text)
 
 
 class Command(NamedTuple):

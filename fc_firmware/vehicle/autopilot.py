@@ -19,7 +19,7 @@ from dataclasses import replace
 from typing import Callable
 
 from fc_firmware.commander.battery import BatteryDrain, BatterySim, BatteryState
-from fc_firmware.commander.commander import (FAILSAFES, INFO, MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_OFFBOARD,
+from fc_firmware.commander.commander import (FAILSAFES, INFO, WARNING, MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_OFFBOARD,
                                    MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF, Commander, Situation,
                                    Verdict)
 from fc_firmware.commander.transitions import Request, Source
@@ -117,10 +117,13 @@ class Autopilot:
 
     def inject_failure(self, unit: float, failure_type: float, instance: float) -> failure_injection.Decision:
         """MAV_CMD_INJECT_FAILURE (:mod:`fc_firmware.commander.failure_injection`): an accepted one is
-        queued for the plant."""
+        queued for the plant, or, the battery, given to the battery simulator."""
         decision = failure_injection.decide(bool(self.params.integer("SYS_FAILURE_EN")), unit, failure_type, instance)
         if decision.injection is not None:
             self.injections.append(decision.injection)
+        if decision.battery_empty is not None:
+            self.battery.force_empty = decision.battery_empty
+            self.commander.notify(WARNING if decision.battery_empty else INFO, decision.text)
         return decision
 
     def disarm(self, force: bool = False) -> Verdict:

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import math
 
+from pymavlink.dialects.v20 import common as mavlink2
+
 from fc_firmware.vehicle.autopilot import Autopilot
 from fc_firmware.commander.commander import MODE_HOLD, MODE_LAND, MODE_RTL, Verdict
 from fc_firmware.parameters.config import ScheduledAction
@@ -67,7 +69,7 @@ def apply(action: ScheduledAction, ap: Autopilot, now_us: int) -> list[str]:
         verdict = ap.start_mission(now_us)
     elif cmd == "inject_failure":
         decision = ap.inject_failure(failures.UNITS[a["unit"]], failures.TYPES[a["failure"]], a.get("instance", 0))
-        if decision.injection is None:
+        if decision.result != mavlink2.MAV_RESULT_ACCEPTED:
             texts.append(f"schedule: {cmd} refused: {decision.text}")
     if verdict is not None and not verdict.accepted:
         texts.append(f"schedule: {cmd} refused: {verdict.reason}")
