@@ -18,9 +18,10 @@ ORBIT_CENTRE = GeoPoint(47.398036222362471, 8.5450146439425509, PX4_SITL_HOME.al
 ORBIT_RADIUS_M, ORBIT_SPEED_M_S = 10.0, 2.0
 
 
-def run_example(name: str, tmp_path, timeout_s: float):
+def run_example(name: str, tmp_path, timeout_s: float, exits: bool = True):
+    """``exits``: the example ends by itself (exit 0); else it prints until stopped at the timeout."""
     r = run_private(f"tests/mavsdk_example.py {name} {tmp_path} {timeout_s:g}", timeout=timeout_s + 60)
-    assert r["exit"] == 0, r
+    assert r["exit"] == (0 if exits else None), r
     d = read_log(str(tmp_path / "vehicle1.tlog"))
     assert_safe(SCENARIOS / "hover.toml", d)          # the flight-safety monitor finds nothing
     return r, d, np.asarray(d.t), np.asarray(d["north_m"]), np.asarray(d["east_m"])
@@ -65,3 +66,25 @@ def test_follow_me_example_exits_0_and_the_vehicle_follows(tmp_path):
     first_target = to_local(PX4_SITL_HOME, GeoPoint(47.398039859999997, 8.5455725400000002, 480.0))
     assert math.hypot(fn[-1] - first_target[0], fe[-1] - first_target[1]) < math.hypot(
         fn[0] - first_target[0], fe[0] - first_target[1]) - 5.0   # towards the targets it was given
+
+
+@pytest.mark.realtime
+def test_failure_injection_example_exits_0_and_the_gps_fails_in_the_flight(tmp_path):
+    r, d, t, n, e = run_example("failure_injection", tmp_path, 240)
+    out = "\n".join(r["stdout"])
+    assert "-- Injecting GPS failure" in out and "-- Disabling failure injection" in out
+    texts = [(ev.time_us, ev.text) for ev in d.statustexts]
+    injected = next(tu for tu, text in texts if text == "failure injected: gps off")
+    plant = next(tu for tu, text in texts if text == "plant event: gps fault lost (injected)")
+    lost = next(tu for tu, text in texts if text.startswith("position estimate lost"))
+    assert injected < plant <= injected + 20_000 < lost          # the next sample; the estimate lost later
+    assert np.asarray(d["down_true_m"])[t >= injected / 1e6].max() < -5.0  # still flying, never fell
+
+
+@pytest.mark.realtime
+def test_highres_imu_example_prints_imu_samples(tmp_path):
+    r, d, t, n, e = run_example("highres_imu", tmp_path, 25, exits=False)     # it prints until stopped
+    out = r["stdout"]
+    assert sum("HIGHRES_IMU (105)" in line for line in out) >= 20, out[-50:]
+    z = [float(line.split(":")[1]) for line in out if line.startswith("Z Acceleration (m/s^2):")]
+    assert -10.5 < sum(z) / len(z) < -9.1                 # on the ground: the accelerometer reads -g

@@ -19,11 +19,12 @@ from dataclasses import replace
 from typing import Callable
 
 from fc_firmware.commander.battery import BatteryDrain, BatterySim, BatteryState
-from fc_firmware.commander.commander import (FAILSAFES, INFO, MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_OFFBOARD,
+from fc_firmware.commander.commander import (FAILSAFES, INFO, WARNING, MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_OFFBOARD,
                                    MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF, Commander, Situation,
                                    Verdict)
 from fc_firmware.commander.modes import MODE_FOLLOW, MODE_ORBIT
 from fc_firmware.commander.transitions import Request, Source
+from fc_firmware.commander import failure_injection
 from fc_firmware.commander import transitions
 from fc_firmware.control.position import AttitudeSetpoint, Limits, PositionController, Setpoint, State
 from fc_firmware.vehicle.inner_loop import InnerLoop, Sample, StepOutput
@@ -92,6 +93,8 @@ class Autopilot:
         self._follow: FollowTarget | None = None  # AUTO.FOLLOW_TARGET: the target followed
         self._target_fix: TargetFix | None = None  # the newest FOLLOW_TARGET fix
         self._scripted_target: TargetFix | None = None  # a scenario's moving target (its start and velocity)
+        #: accepted failure injections, forwarded to the plant before the next answer (never read here)
+        self.injections: list[failure_injection.Injection] = []
 
     # -- requests (ground station, schedule) ---------------------------------------------------
     def situation(self) -> Situation:
@@ -120,6 +123,17 @@ class Autopilot:
             self.position.reset()
             self._set_home()
         return verdict
+
+    def inject_failure(self, unit: float, failure_type: float, instance: float) -> failure_injection.Decision:
+        """MAV_CMD_INJECT_FAILURE (:mod:`fc_firmware.commander.failure_injection`): an accepted one is
+        queued for the plant, or, the battery, given to the battery simulator."""
+        decision = failure_injection.decide(bool(self.params.integer("SYS_FAILURE_EN")), unit, failure_type, instance)
+        if decision.injection is not None:
+            self.injections.append(decision.injection)
+        if decision.battery_empty is not None:
+            self.battery.force_empty = decision.battery_empty
+            self.commander.notify(WARNING if decision.battery_empty else INFO, decision.text)
+        return decision
 
     def disarm(self, force: bool = False) -> Verdict:
         verdict = self.commander.may_disarm(self.situation(), force)

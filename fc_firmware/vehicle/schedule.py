@@ -9,6 +9,8 @@ onboard offboard setpoint from then on, as a companion computer would, and switc
 MAV_CMD_DO_ORBIT; ``follow`` (``target_m`` NED, ``target_velocity_m_s``) feeds a target moving from
 ``target_m`` at that velocity (a FOLLOW_TARGET fix a second, as MAVSDK's follow_me) and enters
 AUTO.FOLLOW_TARGET.
+``inject_failure`` (``unit``, ``failure``, ``instance``: MAV_CMD_INJECT_FAILURE's unit and type by
+name, e.g. ``gps``, ``off``) injects a failure as the command does (``SYS_FAILURE_EN`` 1 needed).
 
 Run onboard, from the firmware's own clock, so lockstep runs reproduce them exactly
 (``[[firmware.schedule]]`` in a scenario file; :mod:`fc_firmware.parameters.config` parses it).
@@ -17,12 +19,15 @@ from __future__ import annotations
 
 import math
 
+from pymavlink.dialects.v20 import common as mavlink2
+
 from fc_firmware.vehicle.autopilot import Autopilot
 from fc_firmware.commander.commander import MODE_HOLD, MODE_LAND, MODE_RTL, Verdict
 from fc_firmware.commander.modes import MODE_FOLLOW
 from fc_firmware.setpoints import orbit as orbit_task
 from fc_firmware.parameters.config import ScheduledAction
 from fc_firmware.control.position import Setpoint
+from simlink import failures
 
 
 class Schedule:
@@ -77,6 +82,10 @@ def apply(action: ScheduledAction, ap: Autopilot, now_us: int) -> list[str]:
     elif cmd == "follow":
         ap.script_target(now_us, tuple(a["target_m"]), tuple(a.get("target_velocity_m_s", (0.0, 0.0, 0.0))))
         verdict = ap.set_mode(MODE_FOLLOW, now_us)
+    elif cmd == "inject_failure":
+        decision = ap.inject_failure(failures.UNITS[a["unit"]], failures.TYPES[a["failure"]], a.get("instance", 0))
+        if decision.result != mavlink2.MAV_RESULT_ACCEPTED:
+            texts.append(f"schedule: {cmd} refused: {decision.text}")
     if verdict is not None and not verdict.accepted:
         texts.append(f"schedule: {cmd} refused: {verdict.reason}")
     return texts
