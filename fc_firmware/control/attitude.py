@@ -16,7 +16,8 @@ PARAMS = ParamGroup("ATT", [
     Param("ATT_J_X", 0.01, 1e-4, 1.0, "kg m^2", "roll inertia the fixed gains are designed for"),
     Param("ATT_J_Y", 0.01, 1e-4, 1.0, "kg m^2", "pitch inertia the fixed gains are designed for"),
     Param("ATT_U_MAX", 2.0, 0.1, 10.0, "N", "limit of u2 and u3 (footnote 2: 2 N)"),
-    Param("ATT_MODE", 0, 0, 2, "", "tilt control law: 0 fixed (Sec. III), 1 MIAC (IV-A), 2 MRAC (IV-B)", integer=True),
+    Param("ATT_MODE", 0, 0, 4, "", "tilt control law: 0 fixed (Sec. III), 1 MIAC (IV-A), 2 MRAC (IV-B), "
+          "3 PX4 cascade, 4 INDI", integer=True),
     Param("ATT_BLEND_S", 0.1, 0.0, 10.0, "s", "time constant of the bumpless-transfer offset into MRAC"),
 ])
 

@@ -1,5 +1,7 @@
-"""First-order discrete filters (pure): the PT1 prefilters and the PDT1 height controller."""
+"""Discrete filters (pure): the PT1 prefilters, the PDT1 height controller, the INDI low-pass."""
 from __future__ import annotations
+
+import math
 
 
 class FirstOrderFilter:
@@ -34,3 +36,36 @@ def pt1_prefilter(pole: float) -> FirstOrderFilter:
 def pdt1(gain: float, zero: float, pole: float) -> FirstOrderFilter:
     """PDT1 G(z) = gain (z - zero) / (z - pole); footnote 2 height: -70 (z - 0.99) / (z - 0.7)."""
     return FirstOrderFilter(gain, -gain * zero, pole)
+
+
+class SecondOrderLowPass:
+    """Second-order Butterworth low-pass (bilinear transform, cutoff pre-warped), unit DC gain;
+    cutoff 0: passes its input through. Direct form II transposed."""
+
+    def __init__(self, cutoff_hz: float, period_s: float) -> None:
+        self.passthrough = cutoff_hz <= 0.0
+        if self.passthrough:
+            self.b, self.a = (1.0, 0.0, 0.0), (0.0, 0.0)
+        else:
+            k = math.tan(math.pi * cutoff_hz * period_s)      # pre-warped analogue cutoff, times T/2
+            q = math.sqrt(2.0)
+            norm = 1.0 / (1.0 + q * k + k * k)
+            b0 = k * k * norm
+            self.b = (b0, 2.0 * b0, b0)
+            self.a = (2.0 * (k * k - 1.0) * norm, (1.0 - q * k + k * k) * norm)
+        self.s1 = self.s2 = 0.0
+
+    def reset(self, value: float) -> None:
+        """The steady state for a constant input ``value``."""
+        b0, b1, b2 = self.b
+        a1, a2 = self.a
+        self.s1 = value * (1.0 - b0)
+        self.s2 = value * (b2 - a2)
+
+    def update(self, x: float) -> float:
+        b0, b1, b2 = self.b
+        a1, a2 = self.a
+        y = b0 * x + self.s1
+        self.s1 = b1 * x - a1 * y + self.s2
+        self.s2 = b2 * x - a2 * y
+        return y

@@ -1,4 +1,4 @@
-"""One tilt axis (roll or pitch): fixed, MIAC and MRAC control laws, bumpless switching, supervision.
+"""One tilt axis (roll or pitch): fixed, MIAC, MRAC, PX4 cascade and INDI laws, bumpless switching, supervision.
 
 Roll and pitch are two instances, each with its own parameters (design inertia).
 The inertia estimator runs in every mode (it identifies the plant from the
@@ -8,7 +8,8 @@ MIAC uses it to re-synthesise the integral state controller every iteration.
 Bumpless transfer: on a switch between the two integral-structure laws (fixed,
 MIAC) the integrator is re-initialised so the new law's output equals the
 previous output; on a switch into MRAC the difference is carried as an offset
-that fades out with the time constant ATT_BLEND_S.
+that fades out with the time constant ATT_BLEND_S. Into the PX4 cascade its rate integrator takes
+the difference (within its limit); INDI starts incrementally from the last output.
 """
 from __future__ import annotations
 
@@ -16,14 +17,18 @@ import math
 from dataclasses import dataclass
 
 from fc_firmware.control.discrete import period_ratio, pole_at
+from fc_firmware.control import cascade
 from fc_firmware.control.attitude import IntegralStateController, TiltGains, is_finite_gains, tilt_gains
+from fc_firmware.control.indi import IndiConfig, IndiController
 from fc_firmware.control.miac import InertiaEstimator
 from fc_firmware.control.mrac import MracController
 from fc_firmware.control.supervisor import Supervisor
 from fc_firmware.logger.records import AxisTelemetry
 
-FIXED, MIAC, MRAC = 0, 1, 2
-MODE_NAMES = {FIXED: "fixed", MIAC: "MIAC", MRAC: "MRAC"}
+FIXED, MIAC, MRAC, CASCADE, INDI = 0, 1, 2, 3, 4
+MODE_NAMES = {FIXED: "fixed", MIAC: "MIAC", MRAC: "MRAC", CASCADE: "PX4", INDI: "INDI"}
+#: the PX4 cascade's parameter names per axis, by the axis's design-inertia parameter
+CASCADE_PARAMS = {"ATT_J_X": cascade.ROLL, "ATT_J_Y": cascade.PITCH}
 ZERO_GAINS = TiltGains(0.0, 0.0, 0.0)
 
 @dataclass(frozen=True)
@@ -38,6 +43,8 @@ class AxisConfig:
     blend_s: float
     miac: dict
     mrac: dict
+    cascade: cascade.CascadeGains
+    indi: IndiConfig
     sup_enable: bool
     sup_err_rad: float
     sup_trip_samples: int
@@ -55,6 +62,9 @@ class AxisConfig:
                    mrac=dict(omega_rad_s=p["MRAC_OMEGA"], q=p["MRAC_Q"], gamma=p["MRAC_GAMMA"],
                              sigma=p["MRAC_SIGMA"], project=bool(p["MRAC_PROJ"]), j_max=p["MIAC_J_MAX"],
                              u_max_n=p["ATT_U_MAX"], bias=bool(p["MRAC_BIAS"])),
+                   cascade=cascade.CascadeGains.from_params(p, CASCADE_PARAMS[j_design_param], p["ATT_U_MAX"]),
+                   indi=IndiConfig(T, p["VEH_ARM_L"] / p[j_design_param], p["INDI_ATT_K"], p["INDI_RATE_K"],
+                                   p["INDI_ACT_TAU_S"], p["INDI_FILT_HZ"], p["ATT_U_MAX"]),
                    sup_enable=bool(p["SUP_ENABLE"]), sup_err_rad=math.radians(p["SUP_ERR_DEG"]),
                    sup_trip_samples=round(p["SUP_TRIP_S"] / T))
 
@@ -71,6 +81,8 @@ class TiltAxis:
         self.estimator = InertiaEstimator(cfg.period_s, cfg.lever_m, **cfg.miac)
         self.estimator.frozen = freeze
         self.mrac = MracController(cfg.period_s, cfg.lever_m, j_nominal=cfg.j_design, **cfg.mrac)
+        self.cascade = cascade.CascadeController(cfg.cascade, cfg.period_s, cfg.u_max_n)
+        self.indi = IndiController(cfg.indi)
         self.supervisor = Supervisor(cfg.sup_enable, cfg.sup_err_rad, cfg.sup_trip_samples)
         self.mode = FIXED
         self.offset_n = 0.0         # bumpless-transfer offset into MRAC [N]
@@ -107,6 +119,10 @@ class TiltAxis:
             old = self.mrac
             self.mrac = MracController(cfg.period_s, cfg.lever_m, j_nominal=cfg.j_design, **cfg.mrac)
             self.mrac.k, self.mrac.v, self.mrac.d, self.mrac.xg = old.k, old.v, old.d, old.xg
+        self.cascade.gains, self.cascade.u_max_n = cfg.cascade, cfg.u_max_n
+        if cfg.indi != old_cfg.indi:      # new filter and actuator model, their states kept
+            old_indi, self.indi = self.indi, IndiController(cfg.indi)
+            self.indi.take_state(old_indi)
         self.supervisor.configure(cfg.sup_enable, cfg.sup_err_rad, cfg.sup_trip_samples)
 
     def _hand_over(self, gains: TiltGains) -> None:
@@ -120,17 +136,23 @@ class TiltAxis:
         """At arming: controller states to zero (the estimate is kept)."""
         self.isc.reset()
         self.mrac.reset()
+        self.cascade.reset()
+        self.indi.reset()
         self.offset_n = 0.0
         self.u_n = 0.0
 
-    def set_mode(self, mode: int, angle_rad: float, rate_rad_s: float) -> None:
+    def set_mode(self, mode: int, angle_rad: float, rate_rad_s: float, ref_rad: float = 0.0) -> None:
         """Switch control law without a bump in u."""
         if mode == self.mode:
             return
         self._x = (angle_rad, rate_rad_s)
+        self.offset_n = 0.0
         if mode in (FIXED, MIAC):
             self._hand_over(self._fixed_gains(self.cfg) if mode == FIXED else self._miac_gains())
-            self.offset_n = 0.0
+        elif mode == CASCADE:
+            self.cascade.hand_over(self.u_n, ref_rad, angle_rad, rate_rad_s)
+        elif mode == INDI:
+            self.indi.reset(self.u_n, rate_rad_s)
         else:   # the offset is taken at the first MRAC update, where the law's output is known
             self.mrac.reset(angle_rad, rate_rad_s)
             self._blend_pending = True
@@ -143,11 +165,14 @@ class TiltAxis:
         return tilt_gains(self.cfg.period_s, self.cfg.lever_m, self.estimator.inertia, (self.cfg.pole,) * 3)
 
     def update(self, ref_rad: float, angle_rad: float, rate_rad_s: float, u_applied_prev_n: float,
-               limited_prev: int, estimate: bool = True, u_applied_tail_n: float | None = None) -> tuple[float, str | None]:
+               limited_prev: int, estimate: bool = True, u_applied_tail_n: float | None = None,
+               u_achieved_prev_n: float | None = None) -> tuple[float, str | None]:
         """u [N] for this sample, and a fallback reason if the supervisor tripped this iteration.
         ``estimate`` False: the inertia estimate holds (the vehicle touches the ground).
         ``u_applied_tail_n``: with a motor lag, the last interval's tail mean of the applied u
-        (``u_applied_prev_n`` its head mean; see :meth:`InertiaEstimator.update`)."""
+        (``u_applied_prev_n`` its head mean; see :meth:`InertiaEstimator.update`).
+        ``u_achieved_prev_n``: what the mixer achieved of the last output (INDI's actuator model;
+        None: ``u_applied_prev_n``, the same without a motor lag)."""
         est = self.estimator
         self._x = (angle_rad, rate_rad_s)
         self.est_updated = est.update(angle_rad, u_applied_prev_n, limited_prev, hold=not estimate,
@@ -163,6 +188,14 @@ class TiltAxis:
             error = self.mrac.error[0]
             m = self.mrac
             finite = math.isfinite(u) and all(map(math.isfinite, (m.k[0], m.k[1], m.v, m.d)))
+        elif self.mode in (CASCADE, INDI):
+            if self.mode == CASCADE:
+                u = self.cascade.update(ref_rad, angle_rad, rate_rad_s, limited_prev)
+            else:
+                u = self.indi.update(ref_rad, angle_rad, rate_rad_s,
+                                     u_applied_prev_n if u_achieved_prev_n is None else u_achieved_prev_n)
+            error = 0.0           # not adaptive: no tracking-error rule (as the fixed law), finiteness only
+            finite = math.isfinite(u)
         else:
             if self.mode == MIAC:
                 self.isc.gains = self._miac_gains()
@@ -173,6 +206,8 @@ class TiltAxis:
         if self.mode != FIXED:
             if self.mode == MIAC:
                 in_bounds, text = est.j_min <= est.raw_inertia <= est.j_max, "inertia estimate outside its bounds"
+            elif self.mode in (CASCADE, INDI):
+                in_bounds, text = True, ""
             else:
                 in_bounds, text = not self.mrac.at_bound, "MRAC gains held at their projection bound"
             reason = self.supervisor.check(error, in_bounds, finite, text)

@@ -61,7 +61,7 @@ class AxisTelemetry(NamedTuple):
     mrac_k_rate: float
     mrac_v: float
     mrac_d: float
-    mode: float                      # control law: 0 fixed, 1 MIAC, 2 MRAC
+    mode: float                      # control law: 0 fixed, 1 MIAC, 2 MRAC, 3 PX4 cascade, 4 INDI
     k_angle: float                   # integral state controller gains in use
     k_rate: float
     k_i: float

@@ -46,7 +46,8 @@ def airframe_params(af: airframe_mod.Airframe) -> dict[str, float]:
     ATT_POLE is the airframe's (``att_pole``: chosen for its motor lag). And the designs that
     follow from it, scaled from the paper's values so each loop keeps the paper's dynamics: the tilt
     limits and the MIAC start value, gate and bounds with J/L (the same angular acceleration per
-    newton of u), the height loop's gain and thrust limits with the mass, the yaw-rate gain and limit
+    newton of u; the PX4 cascade's gains are fractions of ATT_U_MAX, so they follow), INDI's actuator
+    model the motor lag, the height loop's gain and thrust limits with the mass, the yaw-rate gain and limit
     with Jz. ``paper_plus`` gives the defaults exactly (every factor is 1.0)."""
     ref = airframe_mod.PAPER_PLUS
     j, j_ref = 0.5 * (af.jx_kg_m2 + af.jy_kg_m2), 0.5 * (ref.jx_kg_m2 + ref.jy_kg_m2)
@@ -62,6 +63,7 @@ def airframe_params(af: airframe_mod.Airframe) -> dict[str, float]:
         "MIAC_J_MIN": 1e-3 * inertia, "MIAC_J_MAX": 1.0 * inertia,
         "HGT_GAIN": -70.0 * mass, "HGT_U1_MIN": 1.0 * mass, "HGT_U1_MAX": 15.0 * mass,
         "YAW_KP": 0.1 * yaw, "YAW_U4_MAX": 0.05 * yaw,
+        "INDI_ACT_TAU_S": af.motor_tau_s,
     }
     for n, r in enumerate(af.rotors):
         out.update({f"CA_ROTOR{n}_PX": r.x_m, f"CA_ROTOR{n}_PY": r.y_m, f"CA_ROTOR{n}_DIR": r.spin})

@@ -17,6 +17,7 @@ from fc_firmware.commander import plant_watch
 from fc_firmware.setpoints import attitude_targets
 from fc_firmware.vehicle import state_input
 from fc_firmware.control import attitude, discrete, height, miac, mixer, motors, mrac, position, reference, supervisor, yaw
+from fc_firmware.control import cascade, indi
 from fc_firmware.estimation import attitude as attitude_estimation, health as estimation_health
 from fc_firmware.estimation import inputs as estimation_inputs, position as position_estimation
 from fc_firmware.mavlink import rx_budget
@@ -32,6 +33,7 @@ ALL_GROUPS: tuple[ParamGroup, ...] = (
     executor.PARAMS, geofence.PARAMS,
     estimation_inputs.PARAMS,
     plant_watch.PARAMS, rx_budget.PARAMS,
+    cascade.PARAMS, indi.PARAMS,
 )
 
 

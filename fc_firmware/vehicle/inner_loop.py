@@ -55,7 +55,7 @@ class StepOutput(NamedTuple):
 
 
 class InnerLoop:
-    """Tilt control (fixed / MIAC / MRAC), height and yaw-rate control, and the mixer."""
+    """Tilt control (fixed / MIAC / MRAC / PX4 cascade / INDI), height and yaw-rate control, and the mixer."""
 
     def __init__(self, params: ParamTable) -> None:
         self.params = params
@@ -181,9 +181,9 @@ class InnerLoop:
 
         mode = self.active_mode
         lim = self._limit
-        for axis, angle, rate in ((self.roll, phi, dphi), (self.pitch, theta, dtheta)):
+        for axis, angle, rate, ref in ((self.roll, phi, dphi, ref_roll), (self.pitch, theta, dtheta, ref_pitch)):
             if axis.mode != mode:
-                axis.set_mode(mode, angle, rate)
+                axis.set_mode(mode, angle, rate, ref)
         if self.armed and idle:
             u1 = u2 = u3 = u4 = 0.0
             self.height_offset_m = 0.0      # a later climb in STABILIZED starts from the ground
@@ -200,8 +200,9 @@ class InnerLoop:
                 h2, h3, t2, t3 = self._u_applied[1], self._u_applied[2], None, None
             else:
                 h2, h3, t2, t3 = self._u_moments
-            u2, why_roll = self.roll.update(ref_roll, phi, dphi, h2, lim[1], estimate, t2)
-            u3, why_pitch = self.pitch.update(ref_pitch, theta, dtheta, h3, lim[2], estimate, t3)
+            ach = self._u_applied
+            u2, why_roll = self.roll.update(ref_roll, phi, dphi, h2, lim[1], estimate, t2, ach[1])
+            u3, why_pitch = self.pitch.update(ref_pitch, theta, dtheta, h3, lim[2], estimate, t3, ach[2])
             u4 = self.yaw.update(setpoint.yaw_rate_rad_s, dpsi)
             why = why_roll or why_pitch
             if why:
