@@ -57,6 +57,7 @@ from typing import Any, Iterator, NamedTuple, Sequence
 
 import numpy as np
 
+from fc_firmware.control import tilt_axis
 from fc_firmware.parameters.config import ConfigError
 from simlink import tables, textfile
 from sitl_plant import scenario as scenario_mod
@@ -87,7 +88,7 @@ DEFAULT_RETRIES = 2              # resubmissions of a run whose worker failed (n
 MAX_RANGE_POINTS = 100_000
 SEED_KEY = "scenario.seed"
 #: the controller modes (ATT_MODE) by value, for tables and plots
-MODE_NAMES = {0: "fixed", 1: "MIAC", 2: "MRAC"}
+MODE_NAMES = tilt_axis.MODE_NAMES
 MODE_KEY = "firmware.params.ATT_MODE"
 
 

@@ -6,6 +6,10 @@ table (scenario, expectation, measured, bound, result) and a one-line summary fo
 and ``--json`` write the same for CI. Exit 0 only if every flight completed and every
 expectation passed, 1 otherwise, 2 for bad input, 130 interrupted. A crashing child, a timeout
 or a missing or short log is a failed test case with its reason, never a hang or a pass.
+
+``--laws 0,1,2,3,4`` (or ``all``) flies every scenario once with each tilt law (ATT_MODE): a copy
+of the file per law (``<out>/laws/<name>-<law>.toml``) with ATT_MODE set and the ``[[expect]]``
+tables that hold for that law (:func:`gcs_tools.expectations.with_law`).
 """
 from __future__ import annotations
 
@@ -24,6 +28,7 @@ from functools import partial
 from pathlib import Path
 from typing import Callable, NamedTuple, Sequence, Union
 
+from simlink import textfile
 from simlink.process import Terminate, logger, restore_handlers, stop_on_sigterm, stopping
 from fc_firmware.parameters.config import ConfigError
 from sitl_plant import scenario as scenario_mod
@@ -290,6 +295,38 @@ def collect(paths: Sequence[str]) -> list[Path]:
     return list(unique.values())
 
 
+def parse_laws(text: str) -> tuple[int, ...]:
+    """``"all"``, or tilt laws by number or name, comma-separated (``"0,3,INDI"``)."""
+    from fc_firmware.control.tilt_axis import MODE_NAMES
+    by_name = {v.lower(): k for k, v in MODE_NAMES.items()} | {str(k): k for k in MODE_NAMES}
+    if text.strip().lower() == "all":
+        return tuple(MODE_NAMES)
+    laws = []
+    for part in text.split(","):
+        law = by_name.get(part.strip().lower())
+        if law is None:
+            names = ", ".join(f"{k} {v}" for k, v in MODE_NAMES.items())
+            raise argparse.ArgumentTypeError(f"{part.strip()!r}: not a tilt law (all, or of: {names})")
+        if law not in laws:
+            laws.append(law)
+    return tuple(laws)
+
+
+def with_laws(files: Sequence[Path], laws: Sequence[int], folder: Path) -> list[Path]:
+    """Each scenario file once per tilt law, written to ``folder`` (:func:`gcs_tools.expectations.with_law`)."""
+    from gcs_tools.campaign import dumps
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for f in files:
+        data = textfile.read_toml(str(f), "scenario file", scenario_mod.ScenarioError)
+        for law in laws:
+            derived = ex.with_law(data, law)
+            path = folder / f"{derived['scenario']['name']}.toml"
+            path.write_text(dumps(derived))
+            out.append(path)
+    return out
+
+
 def prepare(files: Sequence[Path], out_dir: Path) -> list[Item]:
     """Validate every scenario (both sides and the expectations); raise :class:`BadInput` listing
     every bad one. Logs: ``out_dir/<name>.tlog`` (``-2``, ``-3`` for repeated names)."""
@@ -358,6 +395,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                          "(default: the in-process engine, the same log byte for byte)")
     ap.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
                     help=f"folder for the flights' logs (default: {DEFAULT_OUT})")
+    ap.add_argument("--laws", type=parse_laws, metavar="LAWS",
+                    help="fly each scenario with each of these tilt laws (ATT_MODE numbers or names, "
+                         "comma-separated, or all)")
     ap.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="S",
                     help=f"wall-clock limit per scenario; beyond it the flight fails (default: {DEFAULT_TIMEOUT_S:g})")
 
@@ -370,7 +410,10 @@ def main(args: argparse.Namespace) -> int:
     if not args.processes:
         forkserver.start()     # started already by gcs_tools.cli; its imports overlap the validation below
     try:
-        items = prepare(collect(args.paths), out_dir)
+        files = collect(args.paths)
+        if getattr(args, "laws", None):
+            files = with_laws(files, args.laws, out_dir / "laws")
+        items = prepare(files, out_dir)
         if not items:
             raise BadInput("no scenarios to check")
         out_dir.mkdir(parents=True, exist_ok=True)

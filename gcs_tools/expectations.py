@@ -27,6 +27,7 @@ from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 
+from fc_firmware.control.tilt_axis import MODE_NAMES
 from fc_firmware.logger.flightlog import ARRAYS
 from fc_firmware.logger.records import ADAPT_FIELDS, ESTIMATION_FIELDS
 from sitl_plant.scenario import Scenario, ScenarioError
@@ -165,7 +166,7 @@ METRICS = VALUE_METRICS + STEP_METRICS + ("converged_within_s",) + EVENT_METRICS
     "saturated_samples", "missed_samples", SAFETY)
 MEASURED_UNITS = {SAFETY: "violations", "overshoot_pct": "%", "settling_time_s": "s", "converged_within_s": "s",
                   "event": "events", "no_event": "events", "saturated_samples": "samples", "missed_samples": "samples"}
-COMMON_KEYS = ("metric", "name", "t_s", "min", "max")
+COMMON_KEYS = ("metric", "name", "t_s", "min", "max", "laws")
 METRIC_KEYS: dict[str, tuple[str, ...]] = {
     **{m: ("column", "unit") for m in VALUE_METRICS},
     "overshoot_pct": ("column", "unit", "reference", "step_s", "initial"),
@@ -215,11 +216,47 @@ class _Table:
         return name
 
 
+def law_of(firmware: Any) -> int:
+    """The tilt law (ATT_MODE) a scenario's ``[firmware]`` table selects (the default 0: fixed)."""
+    params = firmware.get("params", {}) if isinstance(firmware, dict) else {}
+    mode = params.get("ATT_MODE", 0) if isinstance(params, dict) else 0
+    return int(mode) if isinstance(mode, (int, float)) and not isinstance(mode, bool) else 0
+
+
+def applies(table: Any, own_law: int, law: int) -> bool:
+    """Whether an ``[[expect]]`` table holds for a flight with tilt law ``law`` of a scenario written
+    for ``own_law``: a table with ``laws = [...]`` for the laws it lists, one without for the
+    scenario's own law (the paper's figures' numbers are its laws')."""
+    laws = table.get("laws") if isinstance(table, dict) else None
+    return law == own_law if laws is None else isinstance(laws, list) and law in laws
+
+
+def with_law(data: dict[str, Any], law: int) -> dict[str, Any]:
+    """Scenario file ``data`` flown with tilt law ``law``: ATT_MODE set, the name suffixed with the
+    law's name, and only the ``[[expect]]`` tables that hold for it (:func:`applies`)."""
+    own = law_of(data.get("firmware"))
+    out = dict(data)
+    firmware = dict(out.get("firmware", {}))
+    firmware["params"] = dict(firmware.get("params", {}), ATT_MODE=law)
+    out["firmware"] = firmware
+    scenario = dict(out.get("scenario", {}))
+    scenario["name"] = f"{scenario.get('name', 'scenario')}-{MODE_NAMES[law]}"
+    out["scenario"] = scenario
+    out["expect"] = [t for t in out.get("expect", []) if applies(t, own, law) or
+                     (isinstance(t, dict) and t.get("metric") == SAFETY)]
+    return out
+
+
 def for_scenario(sc: Scenario, duration_s: float | None = None) -> tuple[Expectation, ...]:
-    """The scenario's checked expectations, for a flight of ``duration_s`` (default: the scenario's),
-    then the built-in safety invariants (:func:`safety_expectations`)."""
+    """The scenario's checked expectations that hold for its own tilt law (:func:`applies`), for a
+    flight of ``duration_s`` (default: the scenario's), then the built-in safety invariants
+    (:func:`safety_expectations`)."""
     duration_s = sc.duration_s if duration_s is None else duration_s
-    return parse(sc.expect, sc.path, duration_s, sc.sample_period_us) + safety_expectations(sc, duration_s)
+    own = law_of(sc.firmware)
+    found = parse(sc.expect, sc.path, duration_s, sc.sample_period_us)
+    tables = [t for t in sc.expect if t.get("metric") != SAFETY]       # parse checked: tables
+    return (tuple(e for e, t in zip(found, tables) if applies(t, own, own))
+            + safety_expectations(sc, duration_s))
 
 
 def safety_expectations(sc: Scenario, duration_s: float | None = None) -> tuple[Expectation, ...]:
@@ -285,6 +322,9 @@ def _parse_one(tb: _Table, index: int, duration_s: float, period_us: int) -> Exp
             raise ExpectationError(f"{tb.where} unknown key {key!r} for metric {metric}; "
                                    f"allowed: {', '.join(sorted(allowed))}")
     name = tb.string("name")
+    laws = raw.get("laws", [0])
+    if not isinstance(laws, list) or not laws or any(isinstance(v, bool) or v not in MODE_NAMES for v in laws):
+        raise tb.error("laws", f"expected a list of tilt laws (ATT_MODE), of: {', '.join(map(str, MODE_NAMES))}")
     t0_us, t1_us = _window(tb, duration_s, period_us)
     lo, hi = _bounds(tb, metric)
     kw: dict[str, Any] = {}
