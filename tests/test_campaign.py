@@ -224,7 +224,7 @@ def test_the_shipped_campaigns_load():
     c = cm.load(CAMPAIGNS / "inertia_ratio.toml")
     ratio = next(a for a in c.axes if a.name == "inertia_ratio")
     assert min(ratio.values) == 0.5 and max(ratio.values) == 6.0 and ratio.keys == ("plant.jx_kg_m2", "plant.jy_kg_m2")
-    assert next(a for a in c.axes if a.is_mode).values == (0, 1, 2) and c.repeats == 5
+    assert next(a for a in c.axes if a.is_mode).values == (0, 1, 2, 3, 4) and c.repeats == 5   # every tilt law
 
 
 # ---------------------------------------------------------------- one run, the results store, progress

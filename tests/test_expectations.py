@@ -243,7 +243,7 @@ BASE = '[scenario]\nduration_s = 5.0\n[firmware.params]\nVEH_ARM_START = 1\n'
     ('metric = "peak"\ncolumn = "roll_rad"', r"\[expect #2\] metric = 'peak': unknown metric; allowed: max_abs, rms"),
     ('column = "roll_rad"', r"\[expect #2\]: missing key 'metric'"),
     ('metric = "max"\ncolumn = "roll_rad"\nunit = "deg"\nmax = 1\nband = 2',
-     r"unknown key 'band' for metric max; allowed: column, max, metric, min, name, t_s, unit"),
+     r"unknown key 'band' for metric max; allowed: column, laws, max, metric, min, name, t_s, unit"),
     ('metric = "max"\ncolumn = "rol_rad"\nunit = "deg"\nmax = 1', r"column = 'rol_rad': not a log column; did you mean roll_rad"),
     ('metric = "max"\ncolumn = "roll_rad - z_m"\nunit = "deg"\nmax = 1', r"cannot subtract z_m \[m\] from roll_rad \[rad\]"),
     ('metric = "max"\ncolumn = "roll_rad - nope"\nunit = "deg"\nmax = 1', r"'nope' is not a log column"),
