@@ -7,6 +7,7 @@ flight's own reference. The firmware flies the nonlinear plant in lockstep.
 """
 from __future__ import annotations
 
+import argparse
 import math
 
 import numpy as np
@@ -15,7 +16,7 @@ from scipy import signal
 
 from fc_firmware.control import cascade, indi
 from fc_firmware.control.filters import SecondOrderLowPass
-from fc_firmware.control.tilt_axis import CASCADE, FIXED, INDI, AxisConfig, TiltAxis
+from fc_firmware.control.tilt_axis import CASCADE, FIXED, INDI, MODE_NAMES, AxisConfig, TiltAxis
 from fc_firmware.parameters.param_table import make_param_table
 from gcs_tools import expectations
 from gcs_tools.engine import fly_to_memory
@@ -271,3 +272,32 @@ def test_the_actuator_model_is_the_first_order_lag_of_the_achieved_input():
     exact = [1.0 - math.exp(-k * T / tau) * (tau / T) * (1.0 - math.exp(-T / tau)) for k in range(3)]
     assert means == pytest.approx(exact, abs=1e-12)
     assert law.actuator_n == pytest.approx(1.0 - math.exp(-3 * T / tau), abs=1e-12)
+
+
+# -- every scenario with every law ----------------------------------------------------------------
+
+def test_a_scenarios_expectations_hold_for_its_own_law_and_laws_tables_for_theirs():
+    sc = scenario.load(scenario.resolve("fig5_4x"))           # the fixed law's figure
+    own = expectations.for_scenario(sc)
+    derived = {law: expectations.with_law({"scenario": {"name": "fig5_4x"}, "firmware": sc.firmware,
+                                           "expect": list(sc.expect)}, law) for law in (0, 3, 4)}
+    assert all(not ("laws" in t) or 0 in t["laws"] for t in derived[0]["expect"])
+    assert len(derived[0]["expect"]) == len([e for e in own if e.metric != "safety"])
+    for law in (3, 4):
+        d = derived[law]
+        assert d["firmware"]["params"]["ATT_MODE"] == law and d["scenario"]["name"] == f"fig5_4x-{MODE_NAMES[law]}"
+        assert d["expect"] and all(law in t["laws"] for t in d["expect"])       # the paper's 8..25 % is gone
+
+
+def test_a_bad_laws_key_is_refused_before_flying():
+    raw = [{"metric": "max", "column": "roll_rad", "unit": "deg", "max": 1.0, "laws": [7]}]
+    with pytest.raises(expectations.ExpectationError, match="laws = \\[7\\]: expected a list of tilt laws"):
+        expectations.parse(raw, "f.toml", 3.0, 10000)
+
+
+def test_check_parses_laws_by_number_name_or_all():
+    from gcs_tools.check import parse_laws
+    assert parse_laws("all") == (0, 1, 2, 3, 4)
+    assert parse_laws("0, indi,PX4,4") == (0, 4, 3)
+    with pytest.raises(argparse.ArgumentTypeError, match="'9': not a tilt law"):
+        parse_laws("9")
