@@ -119,7 +119,7 @@ class TiltAxis:
             old = self.mrac
             self.mrac = MracController(cfg.period_s, cfg.lever_m, j_nominal=cfg.j_design, **cfg.mrac)
             self.mrac.k, self.mrac.v, self.mrac.d, self.mrac.xg = old.k, old.v, old.d, old.xg
-        self.cascade.gains, self.cascade.u_max_n = cfg.cascade, cfg.u_max_n
+        self.cascade.gains, self.cascade.u_max_n, self.cascade.T = cfg.cascade, cfg.u_max_n, cfg.period_s
         if cfg.indi != old_cfg.indi:      # new filter and actuator model, their states kept
             old_indi, self.indi = self.indi, IndiController(cfg.indi)
             self.indi.take_state(old_indi)
