@@ -301,3 +301,18 @@ def test_check_parses_laws_by_number_name_or_all():
     assert parse_laws("0, indi,PX4,4") == (0, 4, 3)
     with pytest.raises(argparse.ArgumentTypeError, match="'9': not a tilt law"):
         parse_laws("9")
+
+
+def test_retuning_the_new_laws_in_flight_keeps_their_states():
+    table = make_param_table()
+    axis = TiltAxis(AxisConfig.from_params(table.values, "ATT_J_X"))
+    for mode in (CASCADE, INDI):
+        axis.set_mode(mode, 0.0, 0.0)
+        for _ in range(20):
+            u, _ = axis.update(0.1, 0.0, 0.0, axis.u_n, 0)
+        x_i, act = axis.cascade.x_i, axis.indi.actuator_n
+        table.update({"MC_ROLL_P": 5.0, "INDI_FILT_HZ": 30.0} if mode == CASCADE else {"INDI_FILT_HZ": 25.0})
+        axis.retune(AxisConfig.from_params(table.values, "ATT_J_X"), False)
+        assert axis.cascade.x_i == x_i and axis.indi.actuator_n == act
+        assert axis.cfg.indi.filter_hz == table.values["INDI_FILT_HZ"]
+        assert axis.indi.cfg.filter_hz == table.values["INDI_FILT_HZ"]
