@@ -18,6 +18,7 @@ from fc_firmware.commander import plant_watch
 from fc_firmware.setpoints import attitude_targets
 from fc_firmware.vehicle import state_input
 from fc_firmware.control import attitude, discrete, height, miac, mixer, motors, mrac, position, reference, supervisor, yaw
+from fc_firmware.control import cascade, indi
 from fc_firmware.estimation import attitude as attitude_estimation, health as estimation_health
 from fc_firmware.estimation import inputs as estimation_inputs, position as position_estimation
 from fc_firmware.mavlink import rx_budget
@@ -35,6 +36,7 @@ ALL_GROUPS: tuple[ParamGroup, ...] = (
     plant_watch.PARAMS, rx_budget.PARAMS,
     orbit.PARAMS, follow.PARAMS,
     failure_injection.PARAMS,
+    cascade.PARAMS, indi.PARAMS,
 )
 
 
