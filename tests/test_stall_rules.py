@@ -106,7 +106,8 @@ def test_a_ring_keeps_the_last_values_in_memory_allocated_once():
 
 def test_gcs_serving_stops_at_the_budget_and_keeps_the_datagram_read(monkeypatch):
     """A flood: the links are served until the budget is spent (monotonic time given by a fake clock),
-    the datagram read when it ran out is handled first next time, both links take turns."""
+    the datagram read when it ran out is handled first next time, both links take turns; from the
+    window after one that ran out, past half the budget the flood is shed."""
     from fc_firmware.mavlink import gcs_links
     handled = []
     proto = SimpleNamespace(handle=lambda m, now: handled.append(m) or [], counters=SimpleNamespace(
@@ -137,17 +138,18 @@ def test_gcs_serving_stops_at_the_budget_and_keeps_the_datagram_read(monkeypatch
     links.budget.open(0)
     links.serve(0, budget_ns=1_000_000, period_ns=10_000_000)
     first = [m.k for m in handled]
-    assert 3 <= len(first) <= 5 and {k[0] for k in first} == {"gcs", "api"}     # by time, both links
+    assert 7 <= len(first) <= 10 and {k[0] for k in first} == {"gcs", "api"}     # by time, both links
     assert links.budget.exhausted == 1 and links.budget.used_up
-    assert 3 <= links.shed <= 6                         # past half the budget the flood is shed, counted
-    assert len(reads) == len(first) + links.shed + 1    # ... and the one read when the budget ran out is held
+    assert links.shed == 0                              # not yet a flood: nothing dropped
+    assert len(reads) == len(first) + 1                 # ... and the one read when the budget ran out is held
     held = {reads[-1]}
     handled.clear()
-    links.budget.open(20_000_000)
+    links.budget.open(20_000_000)                       # the next window: flooded (the last one ran out)
     links.serve(0, budget_ns=1_000_000, period_ns=10_000_000)
     nxt = [m.k for m in handled]
     (h,) = held
     assert next(k for k in nxt if k[0] == h[0]) == h    # ... handled first (of its link) at the next iteration
+    assert 3 <= len(nxt) <= 5 and 3 <= links.shed <= 6  # past half the budget the flood is shed, counted
     assert len(set(first + nxt)) == len(first) + len(nxt)          # nothing handled twice
 
 
