@@ -104,6 +104,18 @@ SAME = [
     ("apply inertia", in_air, long_(commands.CMD_APPLY_INERTIA), int_(commands.CMD_APPLY_INERTIA, MISSION),
      M.MAV_RESULT_ACCEPTED),
     ("excite", in_air, long_(commands.CMD_EXCITE, 1), int_(commands.CMD_EXCITE, MISSION, 1), M.MAV_RESULT_ACCEPTED),
+    ("change speed", in_air, long_(M.MAV_CMD_DO_CHANGE_SPEED, 1, 3.0, -1), int_(M.MAV_CMD_DO_CHANGE_SPEED, MISSION, 1, 3.0, -1),
+     M.MAV_RESULT_ACCEPTED),
+    ("set home there", on_ground, long_(M.MAV_CMD_DO_SET_HOME, 0, 0, 0, NAN, LAT_E7 * 1e-7, LON_E7 * 1e-7, HOME.alt_m),
+     int_(M.MAV_CMD_DO_SET_HOME, GLOBAL, 0, 0, 0, NAN, LAT_E7, LON_E7, HOME.alt_m), M.MAV_RESULT_ACCEPTED),
+    ("fence disable", in_air, long_(M.MAV_CMD_DO_FENCE_ENABLE, 0), int_(M.MAV_CMD_DO_FENCE_ENABLE, MISSION, 0),
+     M.MAV_RESULT_ACCEPTED),
+    ("loiter unlimited here", in_air, long_(M.MAV_CMD_NAV_LOITER_UNLIM, 0, 0, 0, NAN, NAN, NAN, NAN),
+     int_(M.MAV_CMD_NAV_LOITER_UNLIM, GLOBAL, 0, 0, 0, NAN, INT32_MAX, INT32_MAX, NAN), M.MAV_RESULT_ACCEPTED),
+    ("land start without a mission", in_air, long_(M.MAV_CMD_DO_LAND_START),
+     int_(M.MAV_CMD_DO_LAND_START, GLOBAL, x=INT32_MAX, y=INT32_MAX, z=NAN), M.MAV_RESULT_ACCEPTED),
+    ("motor test", on_ground, long_(M.MAV_CMD_DO_MOTOR_TEST, 1, 0, 10, 1, 0), int_(M.MAV_CMD_DO_MOTOR_TEST, MISSION,
+     1, 0, 10, 1, x=0), M.MAV_RESULT_ACCEPTED),
 ]
 
 

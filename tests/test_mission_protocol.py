@@ -205,8 +205,8 @@ def test_counts_fences_and_types_get_their_results():
     assert gcs.upload([vertex, vertex], it.FENCE)[0] == M.MAV_MISSION_INVALID_PARAM1          # < 3 vertices
     v4 = [waypoint(n, e, 0, command=it.POLYGON_INCLUSION)._replace(param1=4.0) for n, e in ((0, 0), (0, 9), (9, 9))]
     assert gcs.upload(v4, it.FENCE)[0] == M.MAV_MISSION_INVALID_PARAM1                        # ends short
-    circle = waypoint(0, 0, 0, command=it.CIRCLE_EXCLUSION)
-    assert gcs.upload([circle], it.FENCE)[0] == M.MAV_MISSION_INVALID_PARAM1                  # radius 0
+    circle = waypoint(0, 0, 0, command=it.CIRCLE_EXCLUSION)._replace(param1=-1.0)
+    assert gcs.upload([circle], it.FENCE)[0] == M.MAV_MISSION_INVALID_PARAM1                  # radius < 0
     assert gcs.upload([waypoint(5, 5, 5)], it.RALLY)[0] == M.MAV_MISSION_UNSUPPORTED          # not a rally point
     assert gcs.download(it.FENCE) == [] and gcs.download(it.RALLY) == []
     assert acks(gcs.send(M.MAVLink_mission_request_int_message(1, 1, 3, it.MISSION))) == [

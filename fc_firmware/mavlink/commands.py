@@ -223,6 +223,84 @@ def excite(g: GroundStationProtocol, start: float) -> Outcome:
     return _accepted()
 
 
+def change_speed(g: GroundStationProtocol, kind: float, speed_m_s: float) -> Outcome:
+    """MAV_CMD_DO_CHANGE_SPEED (MAVSDK's set_current_speed): p1 the speed type (0 air, 1 ground:
+    horizontal; 2 climb, 3 descent), p2 the speed, <= 0 (-1, -2) the default; from now on for the
+    goto, mission leg or return being flown (PX4's navigator: one cruising speed; always accepted).
+    p3 (throttle) not used."""
+    if kind not in (0.0, 1.0, 2.0, 3.0):
+        return g.refuse(M.MAV_RESULT_DENIED, f"change speed: speed type {kind:g} not 0..3")
+    text = g.ap.navigator.change_speed(int(kind), speed_m_s if speed_m_s > 0.0 else None)
+    g.reporter.say(M.MAV_SEVERITY_INFO, text)
+    return _accepted()
+
+
+def set_home(g: GroundStationProtocol, current: float, yaw_deg: float, lat_deg: float, lon_deg: float,
+             alt_amsl_m: float) -> Outcome:
+    """MAV_CMD_DO_SET_HOME: p1 1 (> 0.5) where the vehicle is now, else p5-p7 lat, lon, alt (AMSL;
+    all finite, else DENIED) with p4 the heading (NaN: kept); kept through arming (PX4's manual
+    home). HOME_POSITION is sent to every peer."""
+    ap = g.ap
+    if current > 0.5:
+        if ap.origin is None:
+            return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, "set home: no position yet")
+        ap.set_home(None)
+    else:
+        if not all(map(math.isfinite, (lat_deg, lon_deg, alt_amsl_m))) or abs(lat_deg) > 90.0 or abs(lon_deg) > 180.0:
+            return g.refuse(M.MAV_RESULT_DENIED, f"set home: lat {lat_deg:g} / lon {lon_deg:g} / alt {alt_amsl_m:g} "
+                            "not a position (param1 0: param5-7 needed)")
+        target = ap.global_to_local(lat_deg, lon_deg, alt_amsl_m)
+        if target is None:
+            return g.refuse(M.MAV_RESULT_TEMPORARILY_REJECTED, "set home: no position yet")
+        here = ap.state.position_m
+        if math.hypot(target[0] - here[0], target[1] - here[1]) > MAX_GOTO_M:
+            return g.refuse(M.MAV_RESULT_DENIED, f"set home: more than {MAX_GOTO_M:g} m away")
+        ap.set_home(target, math.radians(yaw_deg) if math.isfinite(yaw_deg) else math.nan)
+    home_msg = g.message_by_id(M.MAVLINK_MSG_ID_HOME_POSITION)
+    g.reporter.say(M.MAV_SEVERITY_INFO, "home set" + (" (kept through arming)" if ap.manual_home else " here"))
+    return Outcome(M.MAV_RESULT_ACCEPTED, [], () if home_msg is None else (home_msg,))
+
+
+def fence_enable(g: GroundStationProtocol, enable: float) -> Outcome:
+    """MAV_CMD_DO_FENCE_ENABLE (MAVProxy's fence enable / disable): p1 1 enables the geofence, 0
+    disables it (zones and limits; the stored plan is kept); 2 (the floor only) UNSUPPORTED."""
+    if enable == 2.0:
+        return g.refuse(M.MAV_RESULT_UNSUPPORTED, "fence: no floor fence to disable (param1 2)")
+    if enable not in (0.0, 1.0):
+        return g.refuse(M.MAV_RESULT_DENIED, f"fence: param1 {enable:g} not 0 or 1")
+    g.ap.fence.enabled = enable == 1.0
+    g.reporter.say(M.MAV_SEVERITY_INFO, "geofence " + ("enabled" if enable else "disabled"))
+    return _accepted()
+
+
+def loiter_unlimited(g: GroundStationProtocol, yaw_deg: float, lat_deg: float, lon_deg: float,
+                     alt_amsl_m: float) -> Outcome:
+    """MAV_CMD_NAV_LOITER_UNLIM as a command: HOLD where the vehicle is (p5-p7 unset), else fly to
+    p5-p7 and hold there, as DO_REPOSITION (p4 yaw; p3 radius not used: a multicopter holds a point)."""
+    if not any(map(math.isfinite, (lat_deg, lon_deg, alt_amsl_m))):
+        return _mode_outcome(g, g.ap.set_mode(MODE_HOLD, g.time_us), "loiter")
+    return reposition(g, yaw_deg, lat_deg, lon_deg, alt_amsl_m)
+
+
+def land_start(g: GroundStationProtocol) -> Outcome:
+    """MAV_CMD_DO_LAND_START (MAVProxy's ``land``): the mission's landing sequence (from its
+    DO_LAND_START item, PX4's navigator) when one is stored and the vehicle flies, else AUTO.LAND."""
+    verdict, text = g.ap.land_start(g.time_us)
+    if verdict.accepted and text:
+        g.reporter.say(M.MAV_SEVERITY_INFO, text)
+    return _mode_outcome(g, verdict, "land start")
+
+
+def motor_test(g: GroundStationProtocol, motor: float, throttle_type: float, throttle_pct: float,
+               timeout_s: float, count: float) -> Outcome:
+    """MAV_CMD_DO_MOTOR_TEST, disarmed only (:mod:`fc_firmware.commander.motor_test`, PX4's rules)."""
+    answer = g.ap.motor_test.request(g.ap.fc.armed, g.time_us, motor, throttle_type, throttle_pct, timeout_s, count)
+    if answer.result != M.MAV_RESULT_ACCEPTED:
+        return g.refuse(answer.result, answer.text)
+    g.reporter.say(M.MAV_SEVERITY_INFO, answer.text)
+    return _accepted()
+
+
 class Command(NamedTuple):
     handler: Callable[..., Outcome]
     params: tuple[int, ...] = ()           # which of param1..7 (0-based) it takes, in order
@@ -248,6 +326,12 @@ COMMANDS = {
     M.MAV_CMD_GET_HOME_POSITION: Command(home),
     CMD_APPLY_INERTIA: Command(apply_inertia),
     CMD_EXCITE: Command(excite, (0,)),
+    M.MAV_CMD_DO_CHANGE_SPEED: Command(change_speed, (0, 1)),
+    M.MAV_CMD_DO_SET_HOME: Command(set_home, (0, 3, 4, 5, 6), frozenset({3, 4, 5, 6}), position=True),
+    M.MAV_CMD_DO_FENCE_ENABLE: Command(fence_enable, (0,)),
+    M.MAV_CMD_NAV_LOITER_UNLIM: Command(loiter_unlimited, (3, 4, 5, 6), ALL, position=True),
+    M.MAV_CMD_DO_LAND_START: Command(land_start),
+    M.MAV_CMD_DO_MOTOR_TEST: Command(motor_test, (0, 1, 2, 3, 4)),
 }
 
 # -- COMMAND_INT: x, y, z by frame ---------------------------------------------------------------
@@ -286,6 +370,12 @@ def _int_params(g: GroundStationProtocol, command: int, entry: Command, frame: i
     return (*p[:4], px, py, z)
 
 
+def command_name(command: int) -> str:
+    """The command's MAV_CMD name (pymavlink's enums), with its number: "MAV_CMD_DO_SET_ROI (201)"."""
+    entry = M.enums["MAV_CMD"].get(command)
+    return f"{entry.name} ({command})" if entry is not None and entry.name.startswith("MAV_CMD_") else f"command {command}"
+
+
 def dispatch(g: GroundStationProtocol, command: int, p: tuple[float, ...], frame: int | None = None) -> Outcome:
     """The one answer to a command: COMMAND_LONG's param1..7 (``frame`` None) or COMMAND_INT's
     param1..4, x, y, z in ``frame``. Never raises: a fault in a handler is counted, reported
@@ -299,9 +389,8 @@ def dispatch(g: GroundStationProtocol, command: int, p: tuple[float, ...], frame
 
 def _answer(g: GroundStationProtocol, command: int, p: tuple[float, ...], frame: int | None) -> Outcome:
     entry = COMMANDS.get(command)
-    if entry is None:
-        g.counters.rejected_commands += 1
-        return Outcome(M.MAV_RESULT_UNSUPPORTED, [])
+    if entry is None:       # counted, and said (rate-limited per command) by its MAVLink name
+        return g.refuse(M.MAV_RESULT_UNSUPPORTED, f"command unsupported: {command_name(command)}")
     if frame is not None:
         converted = _int_params(g, command, entry, frame, p)
         if isinstance(converted, Outcome):

@@ -9,11 +9,23 @@ is inside when it is inside every inclusion zone and outside every exclusion zon
 GF_MAX_HOR_DIST of home and GF_MAX_VER_DIST above it (each 0: no limit). Altitudes of fence
 items are not used (the zones are vertical prisms).
 
+A circle of radius 0 (MAVSDK's geofence example uploads one as a placeholder beside its polygon)
+is stored but is no zone: as in PX4's geofence, where a point is inside a circle only when
+strictly nearer than its radius, it encloses no point; PX4 drops such an inclusion circle when the
+fence is loaded (it does not contain home: "Geofence invalid, doesn't contain Home position") and
+such an exclusion circle excludes nothing. So the rest of the fence holds, and the drop is
+reported once (WARNING) when the fence is taken.
+
 A breach is the crossing from inside to outside while flying, checked on every sample, so its
 action starts in the iteration of the first sample outside: GF_ACTION 0 nothing, 1 a warning,
 2 HOLD, 3 RTL, 4 flight termination (the rotors stop: a forced disarm), 5 LAND; a CRITICAL
 STATUSTEXT says which limit, and the failsafe is in effect until the operator picks a mode. The
 next breach counts once the vehicle has been inside again.
+
+MAV_CMD_DO_FENCE_ENABLE (param1 1 enable, 0 disable) switches the whole fence (zones and distance
+limits: breaches, the arming check and the goto check) on and off at run time; the stored plan
+is kept. PX4's commander has no handler for it (it answers UNSUPPORTED); this follows MAVLink's
+definition, which MAVProxy's ``fence enable`` / ``fence disable`` use. It starts enabled.
 """
 from __future__ import annotations
 
@@ -79,8 +91,9 @@ def zones_of(items: Sequence[MissionItem], to_ne: Callable[[float, float], NE]) 
     while k < len(items):
         item = items[k]
         if item.command in (it.CIRCLE_INCLUSION, it.CIRCLE_EXCLUSION):
-            zones.append(Zone(item.command == it.CIRCLE_INCLUSION, center=to_ne(item.lat_deg, item.lon_deg),
-                              radius_m=item.param1))
+            if item.param1 > 0.0:            # radius 0 encloses nothing: no zone (PX4)
+                zones.append(Zone(item.command == it.CIRCLE_INCLUSION, center=to_ne(item.lat_deg, item.lon_deg),
+                                  radius_m=item.param1))
             k += 1
             continue
         n = max(int(item.param1), 1)
@@ -120,24 +133,31 @@ class GeofenceMonitor:
         self.zones: tuple[Zone, ...] = ()
         self.outside = False              # outside since the last breach (the next one counts once back in)
         self.breaches = 0
+        self.enabled = True               # MAV_CMD_DO_FENCE_ENABLE (MAVProxy's ``fence enable`` / ``disable``)
         self._revision = -1                  # the store's fence not taken yet
 
     def stale(self) -> bool:
         """A new fence plan is stored and not yet taken."""
         return self.store.revision[it.FENCE] != self._revision
 
-    def load(self, to_ne: Callable[[float, float], NE] | None) -> None:
-        """Take the stored fence (``to_ne`` None: no origin yet, wait for it)."""
-        if to_ne is not None:
-            self._revision = self.store.revision[it.FENCE]
-            self.zones = zones_of(self.store.items(it.FENCE), to_ne)
-            self.outside = False
+    def load(self, to_ne: Callable[[float, float], NE] | None) -> list[str]:
+        """Take the stored fence (``to_ne`` None: no origin yet, wait for it); what to report."""
+        if to_ne is None:
+            return []
+        self._revision = self.store.revision[it.FENCE]
+        items = self.store.items(it.FENCE)
+        self.zones = zones_of(items, to_ne)
+        self.outside = False
+        empty = [seq for seq, item in enumerate(items)
+                 if item.command in (it.CIRCLE_INCLUSION, it.CIRCLE_EXCLUSION) and item.param1 <= 0.0]
+        return [f"geofence: circle item(s) {', '.join(map(str, empty))} of radius 0 enclose nothing: ignored"] \
+            if empty else []
 
     @property
     def active(self) -> bool:
-        """Anything to check: zones, or a distance limit from home."""
+        """Anything to check: enabled, with zones or a distance limit from home."""
         p = self.params.values
-        return bool(self.zones) or p["GF_MAX_HOR_DIST"] > 0.0 or p["GF_MAX_VER_DIST"] > 0.0
+        return self.enabled and (bool(self.zones) or p["GF_MAX_HOR_DIST"] > 0.0 or p["GF_MAX_VER_DIST"] > 0.0)
 
     def violation(self, position_m: Vec3, home_m: Vec3) -> str | None:
         """Why ``position_m`` (NED) is outside the fence, or None when it is inside."""

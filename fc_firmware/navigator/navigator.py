@@ -13,6 +13,12 @@ LAND       descend over the entry position (MPC_Z_VEL_MAX_DN above MPC_LAND_ALT2
            landed (the commander disarms after COM_DISARM_LAND)
 RTL        climb to RTL_RETURN_ALT above home (or stay higher), fly home at MPC_XY_CRUISE, land
 =========  ==================================================================================
+
+The cruise speeds (horizontal, climb, descent) are the parameters' unless changed: a mission's
+DO_CHANGE_SPEED item or the DO_CHANGE_SPEED command (MAVSDK's ``set_current_speed``) set them for
+every task from then on (the current goto, mission leg or return), at most MPC_XY_VEL_MAX /
+MPC_Z_VEL_MAX_UP / _DN, until the default is asked back, a take-off starts or a mission is
+(re)loaded or started again (as PX4's navigator, one cruising speed for mission, goto and RTL).
 """
 from __future__ import annotations
 
@@ -64,12 +70,39 @@ class NavOutput(NamedTuple):
     descending: bool
 
 
+class Speeds(NamedTuple):
+    """Cruise speeds that replace the parameters' (None: the parameter)."""
+
+    xy_m_s: float | None = None
+    up_m_s: float | None = None
+    down_m_s: float | None = None
+
+
+DEFAULT_SPEEDS = Speeds()
+SPEED_KINDS = ("horizontal", "horizontal", "climb", "descent")     # DO_CHANGE_SPEED param1 0..3
+
+
 class Navigator:
     def __init__(self, params: ParamTable) -> None:
         self.params = params
         self.task = Task.IDLE
         self.target_m = (NAN, NAN, NAN)      # NED
         self.yaw_rad = NAN
+        self.speeds = DEFAULT_SPEEDS
+
+    def change_speed(self, kind: int, speed_m_s: float | None) -> str:
+        """DO_CHANGE_SPEED: the ``kind`` (0, 1 horizontal, 2 climb, 3 descent) cruise speed from now
+        on (None: the default); what changed, as a text."""
+        field = ("xy_m_s", "xy_m_s", "up_m_s", "down_m_s")[kind]
+        self.speeds = self.speeds._replace(**{field: speed_m_s})
+        return f"{SPEED_KINDS[kind]} speed " + ("default" if speed_m_s is None else f"{speed_m_s:g} m/s")
+
+    def limits(self) -> Limits:
+        """The cruise limits: the changed speeds (at most the parameters' maxima), else the defaults."""
+        p, s = self.params.values, self.speeds
+        return Limits(p["MPC_XY_CRUISE"] if s.xy_m_s is None else min(s.xy_m_s, p["MPC_XY_VEL_MAX"]),
+                      p["MPC_Z_VEL_MAX_UP"] if s.up_m_s is None else min(s.up_m_s, p["MPC_Z_VEL_MAX_UP"]),
+                      p["MPC_Z_VEL_MAX_DN"] if s.down_m_s is None else min(s.down_m_s, p["MPC_Z_VEL_MAX_DN"]))
 
     # -- starting a task -----------------------------------------------------------------------
     def takeoff(self, s: State, home_down_m: float, altitude_m: float | None = None) -> None:
@@ -110,7 +143,7 @@ class Navigator:
     # -- every iteration -----------------------------------------------------------------------
     def update(self, s: State, landed: bool, home_down_m: float) -> NavOutput:
         p = self.params.values
-        cruise = Limits(p["MPC_XY_CRUISE"], p["MPC_Z_VEL_MAX_UP"], p["MPC_Z_VEL_MAX_DN"])
+        cruise = self.limits()
         t = self.task
         if t is Task.RTL_CLIMB and abs(s.position_m[2] - self.target_m[2]) <= p["NAV_MC_ALT_RAD"]:
             self.task = t = Task.RTL_RETURN

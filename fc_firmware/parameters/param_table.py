@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from fc_firmware.commander import battery
 from fc_firmware.commander import commander
+from fc_firmware.commander import motor_test
 from fc_firmware.vehicle import inner_loop
 from fc_firmware.navigator import geofence
 from fc_firmware.land_detector import land_detector
@@ -32,6 +33,7 @@ ALL_GROUPS: tuple[ParamGroup, ...] = (
     executor.PARAMS, geofence.PARAMS,
     estimation_inputs.PARAMS,
     plant_watch.PARAMS, rx_budget.PARAMS,
+    motor_test.PARAMS,
 )
 
 

@@ -19,9 +19,10 @@ from dataclasses import replace
 from typing import Callable
 
 from fc_firmware.commander.battery import BatteryDrain, BatterySim, BatteryState
-from fc_firmware.commander.commander import (FAILSAFES, INFO, MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_OFFBOARD,
+from fc_firmware.commander.commander import (FAILSAFES, INFO, WARNING, MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_OFFBOARD,
                                    MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF, Commander, Situation,
                                    Verdict)
+from fc_firmware.commander.motor_test import MotorTest
 from fc_firmware.commander.transitions import Request, Source
 from fc_firmware.commander import transitions
 from fc_firmware.control.position import AttitudeSetpoint, Limits, PositionController, Setpoint, State
@@ -30,12 +31,12 @@ from fc_firmware.navigator.geofence import GeofenceMonitor
 from fc_firmware.land_detector.land_detector import LandDetector, LandInput
 from fc_firmware.setpoints.manual_tasks import altitude_task, position_task
 from fc_firmware.navigator.mission import items as mission_items
-from fc_firmware.navigator.mission.executor import Context as MissionContext, MissionExecutor, item_position
+from fc_firmware.navigator.mission.executor import Context as MissionContext, MissionExecutor, item_position, land_start
 from fc_firmware.navigator.mission.plan import ScenarioPlan
 from fc_firmware.navigator.mission.storage import MissionStore
 from fc_firmware.navigator import home as home_mod
 from fc_firmware.navigator.home import NO_HOME, Home
-from fc_firmware.navigator.navigator import Navigator, NavOutput, Task
+from fc_firmware.navigator.navigator import DEFAULT_SPEEDS, Navigator, NavOutput, Task
 from fc_firmware.parameters.params import ParamTable
 from fc_firmware.logger.records import NavRecord, nav_record
 from fc_firmware.setpoints.types import TiltSetpoint
@@ -67,9 +68,11 @@ class Autopilot:
         self.missions = MissionStore()                     # mission, fence and rally plans (the GCS uploads them)
         self.mission = MissionExecutor(params, self.navigator, self.missions)
         self.fence = GeofenceMonitor(params, self.missions)
+        self.motor_test = MotorTest(params)     # MAV_CMD_DO_MOTOR_TEST, disarmed
         self.battery_state: BatteryState = self.battery.state
         self.state_input = StateInput(params)    # the state flown on: the plant's truth or the onboard estimate
         self.home: Home | None = None
+        self.manual_home = False                 # set by MAV_CMD_DO_SET_HOME: arming keeps it (PX4)
         self.origin: GeoPoint | None = None      # the local NED origin (set by the shell from the first sample)
         self.plant_ok = False
         self.state = State((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
@@ -107,6 +110,7 @@ class Autopilot:
     def arm(self) -> Verdict:
         verdict = self.commander.may_arm(self.situation())
         if verdict.accepted and not self.fc.armed:
+            self.motor_test.stop()
             self.fc.arm()
             self.position.reset()
             self._set_home()
@@ -127,7 +131,7 @@ class Autopilot:
             self._epoch_seen = self.commander.epoch
             self._hold = self.state.position_m
             self.mission.activate(False)
-            self.navigator.takeoff(self.state, self._home_down(), altitude_m)
+            self._takeoff_task(altitude_m)
         return verdict
 
     def goto(self, now_us: int, target_m: tuple[float, float, float], yaw_rad: float = NAN) -> Verdict:
@@ -140,6 +144,29 @@ class Autopilot:
             self.mission.activate(False)
             self.navigator.loiter(self.state, target_m, yaw_rad)
         return verdict
+
+    def land_start(self, now_us: int) -> tuple[Verdict, str]:
+        """MAV_CMD_DO_LAND_START (MAVProxy's ``land``): in the air, fly the stored mission's landing
+        sequence (from its DO_LAND_START item, PX4's navigator); without one, AUTO.LAND here. The
+        verdict, and what was flown."""
+        m = self.mission
+        m.sync(self.fc.armed)
+        start = land_start(m.items) if m.valid else None
+        if start is None or not self.fc.armed or self.land.landed:
+            verdict = self.set_mode(MODE_LAND, now_us)
+            return verdict, "no landing sequence in the mission: landing here" if start is None else ""
+        return self.start_mission(now_us, start), f"landing sequence from mission item {start}"
+
+    def set_home(self, home_m: tuple[float, float, float] | None, yaw_rad: float = NAN) -> None:
+        """MAV_CMD_DO_SET_HOME: home at ``home_m`` (NED; kept through arming, as PX4's manual home)
+        with heading ``yaw_rad`` (NaN: the heading kept), or (None) where the vehicle is now."""
+        if home_m is None:
+            self.manual_home = False
+            self._set_home()
+            return
+        yaw = yaw_rad if math.isfinite(yaw_rad) else (self.home.yaw_rad if self.home else self.state.yaw_rad)
+        self.home = Home(home_m[0], home_m[1], home_m[2], yaw)
+        self.manual_home = True
 
     def load_plan(self, plan: ScenarioPlan) -> None:
         """A scenario's mission, fence and rally points: stored at the first sample, when the origin
@@ -211,7 +238,8 @@ class Autopilot:
         # the inertia estimate holds through a landing's descent: the ground holds the vehicle from the
         # touchdown until ground contact is confirmed, and those samples are no free response
         landing = self._nav is not None and self._nav.descending
-        out = self.fc.step(s, setpoint, idle=idle, estimate=not (self.land.ground_contact or landing))
+        test = None if self.fc.armed else self.motor_test.output(s.time_us)
+        out = self.fc.step(s, setpoint, idle=idle, estimate=not (self.land.ground_contact or landing), motor_test=test)
         self._update_land_detector(s.time_us, out)
         self._drain(out, dt)
         self.last = out._replace(nav=self._record())
@@ -227,7 +255,7 @@ class Autopilot:
         self._hold = s.position_m
         self.mission.activate(mode == MODE_MISSION)
         if mode == MODE_TAKEOFF:
-            nav.takeoff(s, self._home_down())
+            self._takeoff_task()
         elif mode == MODE_HOLD:
             nav.loiter(s)
         elif mode == MODE_LAND:
@@ -238,6 +266,11 @@ class Autopilot:
             pass                          # the executor starts the current item at the next update
         else:
             nav.stop()
+
+    def _takeoff_task(self, altitude_m: float | None = None) -> None:
+        """AUTO.TAKEOFF's task, at the default cruise speeds (PX4's take-off resets the cruising speed)."""
+        self.navigator.speeds = DEFAULT_SPEEDS
+        self.navigator.takeoff(self.state, self._home_down(), altitude_m)
 
     def _setpoint(self, s: Sample, dt: float) -> tuple[TiltSetpoint, bool]:
         """The inner loop's setpoint for this iteration, and whether the rotors only idle."""
@@ -304,7 +337,8 @@ class Autopilot:
             for text in m.take_texts():
                 self.commander.notify(INFO, text)
             if fence.stale():
-                fence.load(self._to_ne())
+                for text in fence.load(self._to_ne()):
+                    self.commander.notify(WARNING, text)
                 if fence.stale():              # no origin yet: look again next time
                     self._plans_seen = -1
         p = self.params.values
@@ -369,6 +403,8 @@ class Autopilot:
 
     # -- bookkeeping ---------------------------------------------------------------------------
     def _set_home(self, s: Sample | None = None) -> None:
+        if self.manual_home and self.home is not None:
+            return                        # set by the operator: kept (PX4's manual home)
         pos = self.state.position_m if s is None else (s.north_east_m[0], s.north_east_m[1], s.z_m)
         yaw = self.state.yaw_rad if s is None else quat_to_euler(*s.q)[2]
         self.home = Home(pos[0], pos[1], pos[2], yaw)

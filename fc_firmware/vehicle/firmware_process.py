@@ -214,7 +214,7 @@ class FirmwareProcess:
                 if self.stats.iterations % LOG_SIZE_CHECK_EVERY == 0:
                     self._check_log_size(t_us)
         self.last_controls = controls
-        mode = ARMED_BIT if self.fc.armed else 0
+        mode = ARMED_BIT if self.fc.armed or self.ap.motor_test.running else 0   # a motor test drives the rotors
         flags = LOCKSTEP_FLAG if self.args.lockstep else 0
         self._last_answer = mavlink2.MAVLink_hil_actuator_controls_message(t_us, list(controls) + [0.0] * 12, mode, flags)
         link.send(self._last_answer)

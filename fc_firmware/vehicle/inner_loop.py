@@ -155,11 +155,13 @@ class InnerLoop:
 
     # -- one loop iteration --------------------------------------------------------------------
     def step(self, s: Sample, setpoint: TiltSetpoint = TiltSetpoint(), idle: bool = False,
-             estimate: bool = True) -> StepOutput:
+             estimate: bool = True, motor_test: tuple[float, float, float, float] | None = None) -> StepOutput:
         """One iteration. ``setpoint``: tilt references, yaw rate, and either a climb rate for the
         paper's height loop or (``thrust_n`` set) the collective thrust of the position loops.
         ``idle``: armed on the ground, rotors at MOT_IDLE, control laws held at zero. ``estimate``
-        False: the inertia estimates hold (ground contact: the samples are not free flight)."""
+        False: the inertia estimates hold (ground contact: the samples are not free flight).
+        ``motor_test``: disarmed, the rotor commands of a motor test (rotor speed / MOT_OMEGA_MAX)
+        in the mixer's place."""
         p = self.params.values
         if self.params.revision != self._revision:
             self.configure()
@@ -213,6 +215,12 @@ class InnerLoop:
             out = self.allocation.mix(u1, u2, u3, u4, p["MOT_B"], p["MOT_D"], p["MOT_OMEGA_MAX"])
             self._limit = out.limit
             omega, self._u_applied = out.omega_rad_s, out.u_achieved
+        elif motor_test is not None:
+            u1 = u2 = u3 = u4 = 0.0
+            w_max = p["MOT_OMEGA_MAX"]
+            omega = (motor_test[0] * w_max, motor_test[1] * w_max, motor_test[2] * w_max, motor_test[3] * w_max)
+            self._u_applied = self.allocation.forward(tuple(w * w for w in omega), p["MOT_B"], p["MOT_D"])
+            self._limit = (0, 0, 0, 0)
         else:
             u1 = u2 = u3 = u4 = 0.0
             omega = self._u_applied = (0.0, 0.0, 0.0, 0.0)

@@ -21,6 +21,8 @@ DO_CHANGE_SPEED        the mission's horizontal (type 0, 1), climb (2) or descen
                        on (-1: unchanged, -2: the default; at most MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_*)
 DO_JUMP                go to item param1, param2 times (counted per DO_JUMP; the counts start over
                        when the mission is loaded or started again)
+DO_LAND_START          nothing when flown through; marks the landing sequence that the
+                       DO_LAND_START command (MAVProxy's ``land``) jumps to (:func:`land_start`)
 =====================  ===========================================================================
 
 A position item first takes off (to its altitude, at least MIS_TAKEOFF_ALT) when the vehicle is
@@ -44,13 +46,13 @@ from __future__ import annotations
 import math
 from collections import deque
 from enum import Enum
-from typing import Callable, NamedTuple
+from typing import Callable, NamedTuple, Sequence
 
-from fc_firmware.control.position import Limits, State
+from fc_firmware.control.position import State
 from fc_firmware.navigator.mission import items as it
 from fc_firmware.navigator.mission.items import MissionItem
 from fc_firmware.navigator.mission.storage import MissionStore
-from fc_firmware.navigator.navigator import Navigator, NavOutput, Task
+from fc_firmware.navigator.navigator import DEFAULT_SPEEDS, Navigator, NavOutput, Task
 from fc_firmware.parameters.params import Param, ParamGroup, ParamTable
 
 PARAMS = ParamGroup("MIS", [
@@ -119,9 +121,6 @@ class MissionExecutor:
         self._yaw = NAN
         self._hold_until_us = 0
         self._jumps: dict[int, int] = {}
-        self._speed_xy: float | None = None
-        self._speed_up: float | None = None
-        self._speed_down: float | None = None
         self._climb_down = NAN
         self._announce = False
         self._texts: list[str] = []
@@ -182,7 +181,7 @@ class MissionExecutor:
         self.started = self.finished = False
         self._announce = self.active
         self._jumps.clear()
-        self._speed_xy = self._speed_up = self._speed_down = None
+        self.nav.speeds = DEFAULT_SPEEDS
         self._phase = Phase.START
 
     def _set_current(self, seq: int) -> None:
@@ -270,12 +269,7 @@ class MissionExecutor:
             return out._replace(task=Task.IDLE, climbing=False, descending=False)
         if out.task is Task.TAKEOFF:                 # never "done" to the autopilot: the mission moves on
             out = out._replace(done=False)
-        p = self.params.values
-        lim = out.limits
-        return out._replace(limits=Limits(
-            min(self._speed_xy, p["MPC_XY_VEL_MAX"]) if self._speed_xy else lim.xy_m_s,
-            min(self._speed_up, p["MPC_Z_VEL_MAX_UP"]) if self._speed_up else lim.up_m_s,
-            min(self._speed_down, p["MPC_Z_VEL_MAX_DN"]) if self._speed_down else lim.down_m_s))
+        return out
 
     def _step(self, ctx: Context) -> bool:
         """Advance the current item once; True if something changed that needs another look now."""
@@ -324,6 +318,8 @@ class MissionExecutor:
         cmd = item.command
         if cmd == it.DO_CHANGE_SPEED:
             self._change_speed(item)
+            return self._complete(ctx)
+        if cmd == it.DO_LAND_START:
             return self._complete(ctx)
         if cmd == it.DO_JUMP:
             target, repeat = int(item.param1), int(item.param2)
@@ -390,15 +386,7 @@ class MissionExecutor:
         speed = item.param2
         if speed == -1.0:
             return
-        value = None if speed == -2.0 else speed
-        if kind in (0, 1):
-            self._speed_xy = value
-        elif kind == 2:
-            self._speed_up = value
-        else:
-            self._speed_down = value
-        self._texts.append(f"mission: {('horizontal', 'horizontal', 'climb', 'descent')[kind]} speed "
-                           + ("default" if value is None else f"{value:g} m/s"))
+        self._texts.append("mission: " + self.nav.change_speed(kind, None if speed == -2.0 else speed))
 
     def _report(self, item: MissionItem) -> None:
         self.reached.append(self.current)
@@ -433,6 +421,12 @@ class MissionExecutor:
         self._mode_request = handover
         self._texts.append("mission finished" + (f": {handover.value.upper()}" if handover else
                                                  ", landed" if ctx.landed else ", holding"))
+
+
+def land_start(items: Sequence[MissionItem]) -> int | None:
+    """The index of the mission's (first) DO_LAND_START item, the start of its landing sequence
+    (PX4's ``get_land_start_index``), or None without one."""
+    return next((seq for seq, item in enumerate(items) if item.command == it.DO_LAND_START), None)
 
 
 def item_position(item: MissionItem, to_local: Callable[[float, float, float], Vec3], home_amsl_m: float,

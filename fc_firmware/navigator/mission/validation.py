@@ -14,7 +14,9 @@ MAV_MISSION_INVALID_PARAM1..4  a parameter the command uses out of its range or 
                                yaw finite or NaN, speed type 0..3, speed > 0 or -1 / -2, jump
                                target an existing other item, repeat count 0..10000, polygon
                                vertex count >= 3 and its vertices consecutive, circle radius
-                               > 0); NaN means "default" where MAVLink says so
+                               0..MAX_RADIUS_M: 0 is stored and encloses nothing, see
+                               fc_firmware.navigator.geofence); NaN means "default" where
+                               MAVLink says so
 MAV_MISSION_INVALID_PARAM5_X   latitude outside +-90 deg or not finite, or the point farther
                                from home than MAX_DISTANCE_M (GF_MAX_HOR_DIST when set)
 MAV_MISSION_INVALID_PARAM6_Y   longitude outside +-180 deg or not finite
@@ -191,7 +193,7 @@ def _check_params(c: _Check, item: MissionItem, seq: int, count: int, before: Se
             c.need(False, M.MAV_MISSION_INVALID_PARAM1,
                    f"the polygon before it has {done} of its {first.param1:g} vertices")
     if cmd in (it.CIRCLE_INCLUSION, it.CIRCLE_EXCLUSION):
-        _param(c, item, 1, math.isfinite(p1) and 0.0 < p1 <= MAX_RADIUS_M, f"radius [m] (0..{MAX_RADIUS_M:g})")
+        _param(c, item, 1, math.isfinite(p1) and 0.0 <= p1 <= MAX_RADIUS_M, f"radius [m] (0..{MAX_RADIUS_M:g})")
 
 
 def _open_polygon(before: Sequence[MissionItem]) -> tuple[MissionItem, int] | None:
