@@ -7,6 +7,8 @@ one flight, real time: health, arm, take-off, offboard velocity and position leg
 ``python3 tests/mavsdk_flight.py mission`` (test_mission_clients.py): the mission plugin, real time:
 upload, download, clear, start from the ground, pause (HOLD) and resume, progress, RTL after the
 mission, landed and disarmed.
+``python3 tests/mavsdk_flight.py geofence`` (test_stock_clients.py): the geofence example's upload
+(a square and a zero-radius circle), then arming inside the square.
 """
 import asyncio
 import json
@@ -240,6 +242,28 @@ async def mission(api_port: int, grpc_port: int, out: dict) -> None:
     out["after_clear"] = len((await drone.mission.download_mission()).mission_items)
 
 
+async def geofence(api_port: int, grpc_port: int, out: dict) -> None:
+    """What MAVSDK's geofence example uploads: a +-0.0001 deg inclusion square about home and a
+    placeholder inclusion circle of radius 0; then arming inside the square."""
+    from mavsdk.geofence import Circle, FenceType, GeofenceData, Point, Polygon
+    drone = System(mavsdk_server_address="127.0.0.1", port=grpc_port)
+    await asyncio.wait_for(drone.connect(), 20)
+    async for health in drone.telemetry.health():
+        if health.is_global_position_ok and health.is_home_position_ok:
+            break
+    async for home in drone.telemetry.home():
+        lat, lon = home.latitude_deg, home.longitude_deg
+        break
+    square = [Point(lat - 0.0001, lon - 0.0001), Point(lat + 0.0001, lon - 0.0001),
+              Point(lat + 0.0001, lon + 0.0001), Point(lat - 0.0001, lon + 0.0001)]
+    data = GeofenceData([Polygon(square, FenceType.INCLUSION)], [Circle(Point(lat, lon), 0.0, FenceType.INCLUSION)])
+    await drone.geofence.upload_geofence(data)
+    out["uploaded"] = True
+    await drone.action.arm()
+    out["armed"] = True
+    await drone.action.disarm()
+
+
 def main() -> None:
     import tempfile
     out: dict = {}
@@ -252,7 +276,7 @@ def main() -> None:
         srv = subprocess.Popen([server, "-p", str(grpc), f"udpin://127.0.0.1:{v.api_port}"],
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
-            run = {"flight": flight, "mission": mission}.get(flow, fly)
+            run = {"flight": flight, "mission": mission, "geofence": geofence}.get(flow, fly)
             asyncio.run(asyncio.wait_for(run(v.api_port, grpc, out), 150))
         except Exception as exc:     # reported, the test asserts on what was reached
             out["error"] = repr(exc)

@@ -94,3 +94,8 @@ def test_mavsdk_connects_streams_params_and_flies_offboard_attitude():
     assert r["SUP_ERR_DEG"] == pytest.approx(11.0) and r["REF_AXES"] == 3
     assert r["roll_in_offboard_deg"] == pytest.approx(8.0, abs=0.5)
     assert r["flight_mode"] == "OFFBOARD"
+
+
+def test_mavsdk_geofence_example_upload_with_a_zero_radius_circle_is_accepted():
+    r = run_mavsdk_flow("geofence")
+    assert r["uploaded"] and r["armed"]
