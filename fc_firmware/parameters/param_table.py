@@ -9,6 +9,7 @@ from __future__ import annotations
 from fc_firmware.commander import battery
 from fc_firmware.commander import commander
 from fc_firmware.commander import failure_injection
+from fc_firmware.commander import motor_test
 from fc_firmware.vehicle import inner_loop
 from fc_firmware.navigator import geofence
 from fc_firmware.land_detector import land_detector
@@ -37,6 +38,7 @@ ALL_GROUPS: tuple[ParamGroup, ...] = (
     orbit.PARAMS, follow.PARAMS,
     failure_injection.PARAMS,
     cascade.PARAMS, indi.PARAMS,
+    motor_test.PARAMS,
 )
 
 
