@@ -278,7 +278,7 @@ def fly_and_keep(path: Path, log: str, timeout_s: float | None = None, params: S
     the log's contents too (:class:`MemoryLog`: no reading back)."""
     flight = InProcessFlight(path, log, params, duration_s, progress_s, instance, stats)
     memory = MemoryLog()
-    flight.fw.flog = TeeLog(flight.fw.flog, memory)        # type: ignore[assignment]   # FlightLog's calls
+    flight.fw.flog = TeeLog(flight.fw.flog, memory)
     return flight.run(timeout_s), memory.data()
 
 
@@ -290,5 +290,5 @@ def fly_to_memory(path: Path, params: Sequence[str] = (), duration_s: float | No
     and for a flight longer than ``timeout_s`` wall-clock seconds."""
     flight = InProcessFlight(path, "", params, duration_s, progress_s=NO_PROGRESS_S)
     memory = MemoryLog()
-    flight.fw.flog = memory                 # type: ignore[assignment]   # the same three calls as FlightLog
+    flight.fw.flog = memory
     return flight.run(timeout_s), memory.data()

@@ -176,7 +176,7 @@ def fly_lockstep(path: Path, duration_s: float, answer_delay_samples: int = 0, s
 
     flight = InProcessFlight(Path(path), "", params, duration_s, progress_s=1e9)
     memory = MemoryLog()
-    flight.fw.flog = memory                 # type: ignore[assignment]
+    flight.fw.flog = memory
     link = LockstepLink(flight, answer_delay_samples)
     np.random.seed(seed)                    # RotorPy's IMU and motor noise draw from numpy's global generator
     start = time.monotonic()

@@ -20,6 +20,7 @@ import copy
 
 import os
 import struct
+from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -36,6 +37,22 @@ MAX_FIELDS = 58  # DEBUG_FLOAT_ARRAY.data length
 ZEROS = (0.0,) * MAX_FIELDS
 NAME_RAW = LOG_NAME.encode()
 assert all(len(f) <= MAX_FIELDS for f in ARRAYS.values())
+
+
+class LogSink(Protocol):
+    """What the firmware writes its onboard log through: :class:`FlightLog` (the .tlog), or the
+    in-process engine's stand-ins that keep the records in memory (``gcs_tools.engine``)."""
+
+    def record(self, time_us: int, control: tuple[float, ...], adapt: tuple[float, ...],
+               nav: tuple[float, ...] | None = None, estimation: tuple[float, ...] | None = None) -> None: ...
+
+    def event(self, time_us: int, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None: ...
+
+    def message(self, time_us: int, msg: Any) -> None: ...
+
+    def flush(self) -> None: ...
+
+    def close(self) -> None: ...
 
 
 class FlightLog:

@@ -28,7 +28,7 @@ from fc_firmware.parameters.config import ScheduledAction
 from fc_firmware.control.tilt_axis import MODE_NAMES
 from fc_firmware.vehicle.autopilot import Autopilot
 from fc_firmware.vehicle.inner_loop import StepOutput
-from fc_firmware.logger.flightlog import FlightLog
+from fc_firmware.logger.flightlog import FlightLog, LogSink
 from fc_firmware.logger.loop_stats import LoopStats, report_due
 from fc_firmware.mavlink.gcs_links import GcsLinks
 from fc_firmware.mavlink.protocol import GroundStationProtocol
@@ -76,7 +76,7 @@ class FirmwareProcess:
             self.links.open(args.bind, [("gcs", args.gcs_port, args.gcs_remote), ("api", args.api_port, args.api_remote)],
                             self.system_id, args.signing_key)
         self._last_idle_heartbeat = 0.0
-        self.flog = FlightLog(args.log, self.system_id) if args.log else None
+        self.flog: LogSink | None = FlightLog(args.log, self.system_id) if args.log else None
         self._log_full = False               # --log-max-mb reached: control records stop, events go on
         self.stats = LoopStats()
         self.watch = PlantWatch(args.sample_timeout_s)
