@@ -268,8 +268,7 @@ def test_rotorpy_x_fig7s_settling_bounds_are_the_models():
         ref = flight[f"{axis}_ref_rad"]
         columns.update({f"{axis}_rad": mg.response(tilt, ref), f"{axis}_ref_rad": ref})
     model = FlightData(flight.time_us, columns)
-    found = [e for e in expectations.parse(sc.expect, str(path), sc.duration_s, sc.sample_period_us)
-             if e.metric == "max_abs" and e.minus]
+    found = [e for e in expectations.for_scenario(sc) if e.metric == "max_abs" and e.minus]   # its own law's
     assert len(found) == 2
     for e in found:
         (m,), (f,) = (expectations.evaluate([e], d, sc.sample_period_us) for d in (model, flight))
