@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
+import json
 import os
 import sys
 import time
@@ -157,6 +158,21 @@ def scenario_params(scenario: str, overrides: list[str]) -> tuple[dict[str, int 
     return values, defaults
 
 
+def read_params_json(path: Path) -> tuple[dict[str, int | float], dict[str, int | float]]:
+    """``{"values": {NAME: value}, "defaults": {NAME: default}}`` (the firmware writes it for the logs
+    it serves: its parameters in effect), or :class:`ExportError` naming the file."""
+    try:
+        doc = json.loads(path.read_text())
+        values, defaults = doc["values"], doc.get("defaults", {})
+        ok = all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                 for v in (*values.values(), *defaults.values()))
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise ExportError(f"--params-json {path}: {exc}") from None
+    if not ok:
+        raise ExportError(f"--params-json {path}: values must be numbers")
+    return dict(values), dict(defaults)
+
+
 def ulog_topics(data: FlightData) -> list[ulog.Topic]:
     """One topic per log array present, its columns in the log's order."""
     stamps = data.time_us.astype(np.uint64)
@@ -185,8 +201,11 @@ def export(a: argparse.Namespace) -> tuple[FlightData, list[Path]]:
     (raises :class:`ExportError`)."""
     log = Path(a.log)
     out = Path(a.output) if a.output else log.with_suffix(FORMATS[a.format])
-    if (a.scenario or a.param) and a.format != "ulog":
-        raise ExportError("--scenario and --param give the ULog's parameters; use them with --format ulog")
+    params_json = getattr(a, "params_json", None)
+    if (a.scenario or a.param or params_json) and a.format != "ulog":
+        raise ExportError("--scenario, --param and --params-json give the ULog's parameters; use them with --format ulog")
+    if params_json and a.scenario:
+        raise ExportError("--params-json and --scenario both give the parameters; give one")
     if a.param and not a.scenario:
         raise ExportError("--param overrides the parameters of a --scenario; give the scenario flown too")
     if a.format == "parquet":
@@ -206,6 +225,8 @@ def export(a: argparse.Namespace) -> tuple[FlightData, list[Path]]:
             raise ExportError(f"--scenario {a.scenario}: {exc}") from None
         except ConfigError as exc:             # names the scenario file or the --param item
             raise ExportError(str(exc)) from None
+    if params_json:
+        params, defaults = read_params_json(Path(params_json))
     data = load(log)
     try:
         if a.format == "csv":
@@ -243,4 +264,6 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", help="ULog only: the scenario flown (file or shipped name), for the ULog's parameters")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="ULog only: a parameter override given to that run")
+    p.add_argument("--params-json", metavar="FILE", help='ULog only: the parameters as JSON {"values": {...}, '
+                   '"defaults": {...}} (what the firmware writes for the logs it serves)')
     p.set_defaults(func=export_main)

@@ -21,6 +21,9 @@ from fc_firmware.mavlink.protocol import GroundStationProtocol, addressed_to
 from fc_firmware.mavlink.rx_budget import Admission, RxBudget, admit
 SETPOINT_MESSAGES = ("SET_ATTITUDE_TARGET", "MANUAL_CONTROL")
 LOGGED_COMMANDS = ("COMMAND_LONG", "COMMAND_INT", "SET_MODE")   # into the onboard log, with the acks sent
+#: the requests answered later for one client (file transfers): where that client was last heard is kept
+ROUTED = ("FILE_TRANSFER_PROTOCOL", "LOG_REQUEST_LIST", "LOG_REQUEST_DATA")
+MAX_ROUTES = 16
 UNSIGNED_REPORT_EVERY = 100
 
 
@@ -38,6 +41,7 @@ class GcsLinks:
         self._held: dict[UdpLink, tuple[bytes, tuple[str, int]]] = {}   # read when the budget ran out: first next time
         self.shed = 0                              # datagrams dropped under a flood (rx_budget.admit)
         self._shed_reported = 0
+        self._routes: dict[tuple[int, int], tuple[UdpLink, tuple[str, int]]] = {}   # client -> its link, address
 
     def open(self, bind: str, endpoints: list[tuple[str, int, str]], system_id: int, key_file: str | None) -> None:
         """One link per ``(name, port, "host:port" remote)``; signed when ``key_file`` is given."""
@@ -97,6 +101,8 @@ class GcsLinks:
         for m, addr in got:
             if self.setpoint_read_ns is None and m.get_type() in SETPOINT_MESSAGES:
                 self.setpoint_read_ns = time.perf_counter_ns()
+            if m.get_type() in ROUTED:
+                self._route(m.get_srcSystem(), m.get_srcComponent(), gl, addr)
             record = self._record if m.get_type() in LOGGED_COMMANDS and addressed_to(
                 m, g.system_id, g.component_id) else None
             if record is not None:
@@ -113,6 +119,12 @@ class GcsLinks:
                     gl.send(r.msg, addr)
                 else:
                     self.send(r.msg)
+
+    def _route(self, system: int, component: int, gl: UdpLink, addr: tuple[str, int]) -> None:
+        key = (system, component)
+        if key not in self._routes and len(self._routes) >= MAX_ROUTES:
+            self._routes.pop(next(iter(self._routes)))          # the oldest client
+        self._routes[key] = (gl, addr)
 
     def _count(self) -> None:
         g = self.protocol
@@ -152,6 +164,15 @@ class GcsLinks:
             return
         for msg in msgs:
             self.send(msg)
+        try:
+            transfers = self.protocol.transfers(now_us)
+        except Exception as exc:
+            self._fault(f"transfers: {exc!r}")
+            return
+        for d in transfers:                 # to the client that asked, where it was last heard
+            route = self._routes.get(d.sender)
+            if route is not None:
+                route[0].send(d.msg, route[1])
 
     def _fault(self, text: str) -> None:
         self.protocol.counters.rejected_commands += 1

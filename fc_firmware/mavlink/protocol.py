@@ -23,6 +23,9 @@ from fc_firmware.control.inertia_convergence import ConvergenceMonitor
 from fc_firmware.setpoints import position_targets
 from fc_firmware.mavlink import messages, mission_service, nav_messages, time_services
 from fc_firmware.mavlink import commands
+from fc_firmware.mavlink.ftp import FtpServer
+from fc_firmware.mavlink.log_service import Directed, LogService, LogStore
+from fc_firmware.mavlink.vehicle_files import VehicleFiles
 from fc_firmware.mavlink.mission_service import MissionService
 from fc_firmware.mavlink.nav_messages import NavView
 from fc_firmware.mavlink.param_service import ParamAnswer, ParamService
@@ -50,6 +53,9 @@ NAV_BUILDERS: dict[int, Callable[[NavView], Any]] = {
 #: messages that change the vehicle's state and are refused from system 0 or from this very
 #: component (a spoofed or looped-back sender; PX4 ignores commands from its own system and component)
 SENDER_CHECKED = ("PARAM_SET", "COMMAND_LONG", "COMMAND_INT", "SET_MODE")
+#: file data (FTP burst reads, LOG_DATA) sent per telemetry call, i.e. per loop iteration: a download
+#: takes a bounded share of each iteration (about 8 FTP or 23 LOG_DATA messages)
+TRANSFER_BYTES_PER_CALL = 2048
 
 
 @dataclass
@@ -110,6 +116,8 @@ class GroundStationProtocol:
         self.reporter = StatusReporter()
         self.estimates = ConvergenceMonitor()
         self.missions = MissionService(autopilot)
+        self.logs = LogService()
+        self.ftp = FtpServer(VehicleFiles(autopilot.params, self.logs.store))
         self.time_us = 0
         self.ignored = 0                # messages for another system or component
         self._text_id = 0
@@ -121,6 +129,11 @@ class GroundStationProtocol:
     @plant_ok.setter
     def plant_ok(self, ok: bool) -> None:
         self.ap.plant_ok = ok
+
+    def serve_logs(self, store: LogStore) -> None:
+        """Serve ``store``'s logs (log download and FTP ``/log``; the firmware's shell gives its store)."""
+        self.logs.store = store
+        self.ftp.tree = VehicleFiles(self.ap.params, store)
 
     # -- events ------------------------------------------------------------------------------
     def status_text(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
@@ -189,6 +202,29 @@ class GroundStationProtocol:
 
     def _on_param_set(self, m: Any) -> list[Reply]:
         return self._param_replies(self.params.set(m.param_id, m.param_value, m.param_type))
+
+    def _on_file_transfer_protocol(self, m: Any) -> list[Reply]:
+        sender = (m.get_srcSystem(), m.get_srcComponent())
+        return [Reply(self._ftp_message(sender, p)) for p in self.ftp.handle(bytes(m.payload), sender, self.time_us)]
+
+    @staticmethod
+    def _ftp_message(sender: tuple[int, int], payload: bytes) -> Any:
+        return M.MAVLink_file_transfer_protocol_message(0, sender[0], sender[1], list(payload))
+
+    def _on_log(self, m: Any) -> list[Reply]:
+        self.logs.handle(m, (m.get_srcSystem(), m.get_srcComponent()))
+        return []                           # answered by transfers()
+
+    _on_log_request_list = _on_log_request_data = _on_log_erase = _on_log_request_end = _on_log
+
+    def transfers(self, now_us: int) -> list[Directed]:
+        """File data and deferred answers for one client each (FTP first, then log download), at most
+        :data:`TRANSFER_BYTES_PER_CALL` of file data."""
+        self.time_us = now_us
+        out = [Directed(t.sender, self._ftp_message(t.sender, t.payload))
+               for t in self.ftp.transfers(TRANSFER_BYTES_PER_CALL, now_us)]
+        sent = sum(len(d.msg.payload) for d in out)
+        return out + self.logs.transfers(max(TRANSFER_BYTES_PER_CALL - sent, 0))
 
     def _on_timesync(self, m: Any) -> list[Reply]:
         reply = time_services.timesync_reply(m, self.time_us)

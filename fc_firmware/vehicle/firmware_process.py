@@ -29,6 +29,7 @@ from fc_firmware.control.tilt_axis import MODE_NAMES
 from fc_firmware.vehicle.autopilot import Autopilot
 from fc_firmware.vehicle.inner_loop import StepOutput
 from fc_firmware.logger.flightlog import FlightLog
+from fc_firmware.logger.log_store import SnapshotStore
 from fc_firmware.logger.loop_stats import LoopStats, report_due
 from fc_firmware.mavlink.gcs_links import GcsLinks
 from fc_firmware.mavlink.protocol import GroundStationProtocol
@@ -74,6 +75,9 @@ class FirmwareProcess:
                             self.system_id, args.signing_key)
         self._last_idle_heartbeat = 0.0
         self.flog = FlightLog(args.log, self.system_id) if args.log else None
+        self.log_store = SnapshotStore(args.log, ap.params, log) if args.log and args.gcs else None
+        if self.log_store is not None:      # log download and FTP /log serve the onboard log as ULog
+            self.gcs.serve_logs(self.log_store)
         self._log_full = False               # --log-max-mb reached: control records stop, events go on
         self.stats = LoopStats()
         self.watch = PlantWatch(args.sample_timeout_s)
@@ -430,6 +434,8 @@ class FirmwareProcess:
 
     def close(self) -> None:
         self.links.close()
+        if self.log_store is not None:
+            self.log_store.close()
         if self.flog:
             self.flog.close()
         c = self.clock

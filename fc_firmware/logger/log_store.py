@@ -1,0 +1,174 @@
+"""The logs the firmware serves over MAVLink (log download, FTP ``/log``): its onboard log as ULog (shell).
+
+The onboard log is the project's ``.tlog`` (:mod:`fc_firmware.logger.flightlog`), written every
+iteration. A ground station asks for ULog (PX4's format), so on request (a LOG_REQUEST_LIST, or
+an FTP listing of ``/log``) the current ``.tlog`` is converted, as it stands, into a ULog snapshot
+beside it (``<log>.ulg``, ``quadsitl log export --format ulog``'s conversion with the parameters
+in effect). The conversion reads the whole log (numpy, a second or more for a long flight), so it
+runs in a child process (:mod:`gcs_tools.ulog_converter`, started with the firmware at a lower
+priority so that its imports are paid before a ground station waits), never in the loop: the loop
+only looks whether the child has answered (a non-blocking read) and serves the finished file in bounded chunks per iteration
+(:mod:`fc_firmware.mavlink.log_service`, :mod:`fc_firmware.mavlink.ftp`). A snapshot is made again
+only when the ``.tlog`` has grown since the last; a download in progress keeps reading the
+snapshot it started on (an open file survives its replacement).
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Callable
+
+from fc_firmware.parameters.params import ParamTable
+
+
+class SnapshotFile:
+    """One finished ULog snapshot, open for reading."""
+
+    def __init__(self, path: Path, time_utc_s: int) -> None:
+        self.name = path.name
+        self._f = open(path, "rb")
+        self.size = os.fstat(self._f.fileno()).st_size
+        self.time_utc_s = time_utc_s
+
+    def read(self, offset: int, n: int) -> bytes:
+        return os.pread(self._f.fileno(), n, offset)
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def _lower_priority() -> None:
+    os.nice(5)
+
+
+class SnapshotStore:
+    """The onboard log's ULog snapshot, remade on request (see the module docstring)."""
+
+    def __init__(self, tlog: str, table: ParamTable, log: Callable[[str], None]) -> None:
+        self.tlog = Path(tlog)
+        self.ulog = self.tlog.with_suffix(".ulg")
+        self._tmp = self.ulog.with_name(f".{self.ulog.name}.new")
+        self._params = self.tlog.with_name(f".{self.tlog.stem}.params.json")
+        self.table = table
+        self._log = log
+        self._proc: subprocess.Popen | None = None
+        self._reply = b""
+        self._waiting = False                # a request sent, its answer not read yet
+        self._made_from = -1                 # the .tlog's size when the current snapshot was started
+        self._started_from = -1
+        self.current: SnapshotFile | None = None
+        self.failures = 0
+        self._start()                        # warm: its imports are paid before the first request
+
+    def _start(self) -> bool:
+        try:
+            self._proc = subprocess.Popen([sys.executable, "-m", "gcs_tools.ulog_converter"], stdin=subprocess.PIPE,
+                                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                          preexec_fn=_lower_priority)
+        except OSError as exc:
+            self._failed(f"cannot start the ULog converter: {exc}")
+            self._proc = None
+            return False
+        assert self._proc.stdout is not None
+        os.set_blocking(self._proc.stdout.fileno(), False)
+        self._reply, self._waiting = b"", False
+        return True
+
+    def _write_params(self) -> None:
+        values = dict(self.table.values)
+        defaults = {p.name: p.check(p.default) for p in self.table if p.check(p.default) != values[p.name]}
+        self._params.write_text(json.dumps({"values": values, "defaults": defaults}))
+
+    def refresh(self) -> None:
+        """A new snapshot when the .tlog has grown since the last (and none is being made)."""
+        if self.busy:
+            return
+        try:
+            size = self.tlog.stat().st_size
+        except OSError:
+            return
+        if size == self._made_from or size == 0:
+            return
+        if (self._proc is None or self._proc.poll() is not None) and not self._start():
+            return
+        assert self._proc is not None and self._proc.stdin is not None
+        try:
+            self._write_params()
+            self._proc.stdin.write(json.dumps({"log": str(self.tlog), "out": str(self._tmp),
+                                               "params": str(self._params)}).encode() + b"\n")
+            self._proc.stdin.flush()
+        except OSError as exc:               # the converter gone: started again at the next request
+            self._failed(f"cannot ask the ULog converter: {exc}")
+            self._proc.kill()
+            self._proc = None
+            return
+        self._waiting, self._started_from = True, size
+
+    def _failed(self, text: str) -> None:
+        self.failures += 1
+        self._log(f"log download: {text}")
+
+    def _poll(self) -> None:
+        """Read the converter's answer if it has come (never blocks)."""
+        proc = self._proc
+        if not self._waiting or proc is None or proc.stdout is None:
+            return
+        try:
+            chunk = proc.stdout.read()
+        except OSError:
+            chunk = None
+        if chunk:
+            self._reply += chunk
+        elif chunk == b"" or proc.poll() is not None:    # end of its output: it died
+            self._waiting, self._proc = False, None
+            self._failed(f"the ULog converter stopped ({proc.poll()})")
+            return
+        if b"\n" not in self._reply:
+            return
+        line, _, self._reply = self._reply.partition(b"\n")
+        self._waiting = False
+        self._made_from = self._started_from          # failed or not: not again until the log grows
+        answer = line.decode(errors="replace").strip()
+        if answer != "ok":
+            self._failed(f"ULog conversion: {answer}")
+            return
+        try:
+            os.replace(self._tmp, self.ulog)
+            self.current = SnapshotFile(self.ulog, int(time.time()))
+        except OSError as exc:
+            self._failed(f"cannot open the ULog snapshot: {exc}")
+
+    @property
+    def busy(self) -> bool:
+        self._poll()
+        return self._waiting
+
+    def files(self) -> list[SnapshotFile]:
+        self._poll()
+        return [self.current] if self.current is not None else []
+
+    def erase(self) -> None:
+        """LOG_ERASE: the served snapshot goes (the .tlog, the vehicle's own record, stays)."""
+        self.current = None
+        self._made_from = -1
+        try:
+            self.ulog.unlink()
+        except OSError:
+            pass
+
+    def close(self) -> None:
+        proc, self._proc = self._proc, None
+        if proc is not None:
+            if proc.stdin is not None:
+                proc.stdin.close()
+            try:
+                proc.wait(timeout=2)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            if proc.stdout is not None:
+                proc.stdout.close()

@@ -1,0 +1,39 @@
+"""A warm ULog converter for the firmware's log download (``python -m gcs_tools.ulog_converter``).
+
+The firmware (``fc_firmware.logger.log_store``) starts it once, at a lower priority, so that the
+imports (numpy, pymavlink) are paid before the first request, not while a ground station waits
+for its log list. Each line on stdin is a request, JSON ``{"log": TLOG, "out": ULG, "params":
+JSON_FILE}``; each is answered by one line on stdout: ``ok`` or ``error: why``. It ends at the
+end of stdin (the firmware gone).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from gcs_tools.logexport import ExportError, export
+
+
+def convert(request: str) -> str:
+    try:
+        r = json.loads(request)
+        a = argparse.Namespace(log=r["log"], output=r["out"], format="ulog", scenario=None, param=[],
+                               params_json=r.get("params"))
+        data, _ = export(a)
+    except ExportError as exc:
+        return f"error: {exc}"
+    except (ValueError, KeyError, TypeError) as exc:
+        return f"error: bad request: {exc!r}"
+    return "ok"
+
+
+def main() -> int:
+    for line in sys.stdin:
+        if line.strip():
+            print(convert(line), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
