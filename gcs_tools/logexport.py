@@ -29,6 +29,7 @@ from fc_firmware.parameters.param_table import make_param_table
 from sitl_plant.scenario import ScenarioError
 
 from gcs_tools import ulog
+from gcs_tools.px4_topics import px4_topics
 from gcs_tools.logread import FlightData, LogError, read_firmware_log, warn_damage
 
 FORMATS = {"csv": ".csv", "parquet": ".parquet", "ulog": ".ulg"}
@@ -173,15 +174,17 @@ def read_params_json(path: Path) -> tuple[dict[str, int | float], dict[str, int 
     return dict(values), dict(defaults)
 
 
-def ulog_topics(data: FlightData) -> list[ulog.Topic]:
-    """One topic per log array present, its columns in the log's order."""
+def ulog_topics(data: FlightData, params: dict[str, int | float] | None = None) -> list[ulog.Topic]:
+    """One topic per log array present, its columns in the log's order, then PX4's standard topics
+    made from them (:mod:`gcs_tools.px4_topics`; the parameters they need default to the firmware's)."""
     stamps = data.time_us.astype(np.uint64)
     topics = []
     for array_id, fields in ARRAYS.items():
         cols = {n: data.columns[n].astype(column_dtype(data.columns[n])) for n in fields if n in data.columns}
         if cols:
             topics.append(ulog.Topic(TOPICS[array_id], stamps, cols))
-    return topics
+    values = {**{p.name: p.default for p in make_param_table()}, **(params or {})}
+    return topics + px4_topics(stamps, data.columns, values, data.origin)
 
 
 def write_ulog(data: FlightData, out: Path, source: str, params: dict[str, int | float],
@@ -192,7 +195,7 @@ def write_ulog(data: FlightData, out: Path, source: str, params: dict[str, int |
         info["quadsitl_scenario"] = scenario
     strings = [ulog.LoggedString(e.time_us, e.severity, e.text) for e in data.statustexts]
     with replacing(out) as f:
-        ulog.write(f, ulog_topics(data), strings, info=info, params=params, defaults=defaults)
+        ulog.write(f, ulog_topics(data, params), strings, info=info, params=params, defaults=defaults)
     return [out]
 
 

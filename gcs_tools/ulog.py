@@ -7,8 +7,9 @@ flag-bits message): a 16-byte header (magic, version, start time), the definitio
 then the data section: one ``A`` subscription per topic (all of them before any data, so that
 readers which end the definitions at the first ``A`` see every format), ``D`` data messages and
 ``L`` logged strings in time order. All little endian. Every topic's format starts with
-``uint64_t timestamp`` [us], followed by its columns as ``float`` or ``double``; nothing needs
-padding (8-byte timestamp, then fields of one size per column).
+``uint64_t timestamp`` [us], followed by its columns: ``float``, ``double``, ``bool`` or an
+integer type, each a value or a fixed-size array (``float[4] q``, PX4's topics); the messages are
+packed as their format lists the fields, with no padding (ULog readers read the fields in order).
 
 Why not pyulog's writer: ``ULog.write_ulog`` (pyulog 1.3.0) re-serialises a log that pyulog has
 parsed (its data and format objects are built from a file's bytes); a log made from arrays would
@@ -35,7 +36,10 @@ BLOCK_ROWS = 4096                                # data rows packed per block
 #: MAV_SEVERITY uses the same numbers 0..7
 LOG_LEVELS = tuple(ord("0") + i for i in range(8))
 
-FIELD_TYPES = {np.dtype("<f4"): "float", np.dtype("<f8"): "double"}
+FIELD_TYPES = {np.dtype("<f4"): "float", np.dtype("<f8"): "double", np.dtype("bool"): "bool",
+               np.dtype("i1"): "int8_t", np.dtype("u1"): "uint8_t", np.dtype("<i2"): "int16_t",
+               np.dtype("<u2"): "uint16_t", np.dtype("<i4"): "int32_t", np.dtype("<u4"): "uint32_t",
+               np.dtype("<i8"): "int64_t", np.dtype("<u8"): "uint64_t"}
 PARAM_TYPES = {int: ("int32_t", "<i"), float: ("float", "<f")}
 
 
@@ -49,7 +53,9 @@ class LoggedString(NamedTuple):
 
 @dataclass
 class Topic:
-    """A subscribed topic: its timestamps [us] and its columns (float32 or float64, one value per row)."""
+    """A subscribed topic: its timestamps [us] and its columns, one value per row (a 1-D array) or a
+    fixed-size array per row (2-D, ``(rows, n)``: the ULog field ``type[n] name``, which readers
+    such as pyulog expand to ``name[0]`` .. ``name[n-1]``); numeric types and bool."""
 
     name: str
     timestamp_us: np.ndarray
@@ -67,11 +73,12 @@ class Topic:
             check_name(name, f"field of {self.name!r}")
             if name == "timestamp" or name.startswith("_padding"):
                 raise ValueError(f"topic {self.name!r}: {name!r} is a reserved ULog field name")
-            if col.dtype not in FIELD_TYPES:
-                raise ValueError(f"topic {self.name!r}: column {name!r} is {col.dtype}, not float32 or float64")
+            if col.dtype not in FIELD_TYPES or col.ndim not in (1, 2):
+                raise ValueError(f"topic {self.name!r}: column {name!r} is {col.dtype} ({col.ndim}-D), not a "
+                                 "1-D or 2-D array of a ULog type (float32, float64, bool, integers)")
             if len(col) != n:
                 raise ValueError(f"topic {self.name!r}: column {name!r} has {len(col)} rows, the timestamps {n}")
-            fields.append((name, col.dtype))
+            fields.append((name, col.dtype) if col.ndim == 1 else (name, col.dtype, (col.shape[1],)))
         if n and (np.any(np.diff(self.timestamp_us.astype(np.int64)) < 0) or self.timestamp_us[0] < 0):
             raise ValueError(f"topic {self.name!r}: timestamps must be non-negative and non-decreasing")
         self._dtype = np.dtype([("timestamp", "<u8"), *fields])
@@ -81,9 +88,13 @@ class Topic:
     @property
     def format(self) -> str:
         """The ``F`` message's text: ``name:uint64_t timestamp;float a;double b;``."""
-        return f"{self.name}:" + "".join(
-            f"{'uint64_t' if name == 'timestamp' else FIELD_TYPES[self._dtype[name]]} {name};"
-            for name in self._dtype.names or ())
+        def field(name: str) -> str:
+            dt = self._dtype[name]
+            if dt.subdtype is None:
+                return f"{FIELD_TYPES[dt]} {name};"
+            base, shape = dt.subdtype
+            return f"{FIELD_TYPES[base]}[{shape[0]}] {name};"
+        return f"{self.name}:" + "".join(field(name) for name in self._dtype.names or ())
 
     @property
     def message_dtype(self) -> np.dtype:

@@ -18,7 +18,7 @@ from pyulog.info import show_info
 from conftest import ROOT, run_sitl
 from fc_firmware.logger.flightlog import ARRAYS, FlightLog
 from fc_firmware.parameters.param_table import make_param_table
-from gcs_tools import cli, logread, ulog
+from gcs_tools import cli, logread, px4_topics, ulog
 from gcs_tools.logexport import TOPICS, events_path
 from gcs_tools.logread import StatusText, read_log
 
@@ -172,7 +172,7 @@ def test_ulog_round_trip(flight, tmp_path, capsys):
     assert export(log, "--format", "ulog", "-o", out, "--scenario", scenario, "--param", "yaw_kp=0.2") == 0
     u = ULog(str(out))
     assert not u.file_corruption
-    assert sorted(x.name for x in u.data_list) == sorted(TOPICS.values())
+    assert sorted(x.name for x in u.data_list) == sorted([*TOPICS.values(), *px4_topics.SCHEMAS])
     for array_id, fields in ARRAYS.items():
         ds = u.get_dataset(TOPICS[array_id])
         assert [f.field_name for f in ds.field_data] == ["timestamp", *fields]
@@ -214,12 +214,79 @@ def test_ulog_round_trip(flight, tmp_path, capsys):
     kinds = "".join(k for k, _, _ in msgs)
     assert kinds[0] == "B" and msgs[0][1] == 40 and msgs[0][2][0] == ulog.COMPAT_DEFAULT_PARAMETERS
     first_a = kinds.index("A")
-    n = len(TOPICS)                                   # this flight's log has every array
+    n = len(TOPICS) + len(px4_topics.SCHEMAS)         # this flight's log has every array (EST_SOURCE 1)
     assert set(kinds[1:first_a]) == {"F", "I", "P", "Q"} and kinds[first_a:first_a + n] == "A" * n
     assert set(kinds[first_a + n:]) == {"D", "L"}
     stamps = [struct.unpack_from("<Q", p, 2 if k == "D" else 1)[0] for k, _, p in msgs[first_a + n:]]
     assert stamps == sorted(stamps)
     assert kinds.count("D") == n * len(d.time_us) and kinds.count("L") == len(d.statustexts)
+
+
+ULOG_TYPES = {"<f4": "float", "<f8": "double", "bool": "bool", "i1": "int8_t", "u1": "uint8_t", "<i2": "int16_t",
+              "<u2": "uint16_t", "<i4": "int32_t", "<u4": "uint32_t", "<u8": "uint64_t"}
+
+
+def test_ulog_px4_topics(flight, tmp_path):
+    """PX4's standard topics beside the project's: every field of PX4's definitions, values from the log."""
+    scenario, log, d = flight
+    out = tmp_path / "px4.ulg"
+    assert export(log, "--format", "ulog", "-o", out, "--scenario", scenario) == 0
+    u = ULog(str(out))
+    for name in px4_topics.SCHEMAS:
+        ds = u.get_dataset(name)
+        want = ["timestamp"] + [f"{f}[{i}]" if n else f for f, _, n in px4_topics.fields(name)
+                                for i in (range(n) if n else [0])]
+        assert [f.field_name for f in ds.field_data] == want, name
+        types = {f: t for f, t, _ in px4_topics.fields(name)}
+        for f in ds.field_data[1:]:
+            assert f.type_str == ULOG_TYPES[types[f.field_name.split("[")[0]]], (name, f.field_name)
+        assert ds.data["timestamp"].tolist() == d.time_us.tolist()
+    att = u.get_dataset("vehicle_attitude").data
+    w, x, y, z = (att[f"q[{i}]"].astype(np.float64) for i in range(4))
+    np.testing.assert_allclose(w * w + x * x + y * y + z * z, 1.0, atol=1e-6)
+    np.testing.assert_allclose(np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)), d["roll_rad"], atol=1e-5)
+    np.testing.assert_allclose(np.arcsin(2 * (w * y - z * x)), d["pitch_rad"], atol=1e-5)
+    np.testing.assert_allclose(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)), d["yaw_rad"], atol=1e-5)
+    lpos = u.get_dataset("vehicle_local_position").data
+    for px4, ours in (("x", "north_m"), ("y", "east_m"), ("z", "z_m"), ("vx", "vn_m_s"), ("vz", "vd_m_s")):
+        assert_same(lpos[px4], d[ours], px4)
+    assert lpos["ref_lat"][0] == pytest.approx(47.397742) and lpos["xy_global"].all()
+    gpos = u.get_dataset("vehicle_global_position").data
+    np.testing.assert_allclose(gpos["alt"], 488.0 - d["z_m"], atol=1e-3)
+    np.testing.assert_allclose(gpos["lat"], 47.397742 + np.degrees(d["north_m"] / 6_371_000.0), atol=1e-9)
+    motors = u.get_dataset("actuator_motors").data
+    armed = d["armed"] > 0.5
+    assert armed.any() and (~armed).any()               # the flight arms during the log
+    for i in range(4):
+        c = motors[f"control[{i}]"]
+        assert np.isnan(c[~armed]).all() and ((c[armed] >= 0) & (c[armed] <= 1)).all()
+        np.testing.assert_allclose(c[armed], d[f"omega{i + 1}_rad_s"][armed] / make_param_table()["MOT_OMEGA_MAX"],
+                                   rtol=1e-6)
+    assert all(np.isnan(motors[f"control[{i}]"]).all() for i in range(4, 12))
+    status = u.get_dataset("vehicle_status").data
+    assert (status["arming_state"] == np.where(armed, 2, 1)).all()
+    assert 17 in set(status["nav_state"].tolist())      # the scenario's take-off: AUTO.TAKEOFF
+    first_armed = d.time_us[np.argmax(armed)]
+    assert set(status["armed_time"][armed].tolist()) == {first_armed}
+    bat = u.get_dataset("battery_status").data
+    assert_same(bat["voltage_v"], d["battery_v"], "voltage_v")
+    assert np.isnan(bat["temperature"]).all() and (bat["connected"] == 1).all()
+    land = u.get_dataset("vehicle_land_detected").data
+    assert (land["landed"] == (d["landed_state"] == 1)).all()
+    sens = u.get_dataset("sensor_combined").data
+    ang = u.get_dataset("vehicle_angular_velocity").data
+    tilt = np.maximum(np.abs(d["roll_rad"]), np.abs(d["pitch_rad"]))
+    assert tilt.max() < 0.05                            # nearly level: body z is down
+    accel = [np.gradient(d[v], d.t) for v in ("vn_m_s", "ve_m_s", "vd_m_s")]
+    down_force = accel[2] - 9.80665                     # specific force = acceleration - gravity
+    bound = 1e-3 + tilt * 1.5 * (np.abs(accel[0]) + np.abs(accel[1])) + tilt ** 2 * np.abs(down_force)
+    assert (np.abs(sens["accelerometer_m_s2[2]"] - down_force) <= bound).all()
+    assert (np.abs(sens["gyro_rad[0]"] - (ang["xyz[0]"] + d["gyro_bias_x_rad_s"])) < 1e-5).all()
+    bound = np.abs(d["yaw_rate_rad_s"] * np.sin(d["pitch_rad"])) + 1e-5
+    assert (np.abs(ang["xyz[0]"] - d["roll_rate_rad_s"]) <= bound).all()
+    est = u.get_dataset("estimator_status").data
+    assert (est["solution_status_flags"] == d["est_flags"]).all()
+    assert_same(est["pos_test_ratio"], d["gps_pos_test_ratio"], "pos_test_ratio")
 
 
 def test_ulog_without_scenario_has_no_parameters_and_is_reproducible(flight, tmp_path):
@@ -283,8 +350,10 @@ def test_ulog_writer_alone():
         ulog.Topic("a b", t, {"x": x})
     with pytest.raises(ValueError, match="reserved"):
         ulog.Topic("a", t, {"timestamp": x})
-    with pytest.raises(ValueError, match="float32 or float64"):
-        ulog.Topic("a", t, {"x": np.arange(3)})
+    with pytest.raises(ValueError, match="ULog type"):
+        ulog.Topic("a", t, {"x": np.arange(3) * 1j})
+    with pytest.raises(ValueError, match="ULog type"):
+        ulog.Topic("a", t, {"x": np.zeros((3, 2, 2), np.float32)})
     with pytest.raises(ValueError, match="rows"):
         ulog.Topic("a", t, {"x": x[:2]})
     with pytest.raises(ValueError, match="non-decreasing"):

@@ -1,0 +1,198 @@
+"""Log download and MAVLink FTP against a running vehicle (``quadsitl up``, lockstep at 1x): pymavlink
+as the client, and MAVProxy's ``param ftp``, ``log list`` and ``log download``."""
+from __future__ import annotations
+
+import importlib.util
+import queue
+import struct
+import subprocess
+import sys
+import threading
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import SCENARIOS, ensure_stopped
+from gcs_fixtures import gcs_connection, start_vehicle
+from fc_firmware.mavlink import ftp
+from fc_firmware.mavlink.ftp import Err, Op, Packet
+
+pyulog = pytest.importorskip("pyulog")
+LIST_TIMEOUT_S = 60.0          # the conversion runs beside the flight on a shared 2-core machine
+
+
+def log_list(conn):
+    conn.mav.log_request_list_send(conn.target_system, 1, 0, 0xFFFF)
+    m = conn.recv_match(type="LOG_ENTRY", blocking=True, timeout=LIST_TIMEOUT_S)
+    assert m is not None, "no LOG_ENTRY"
+    return m
+
+
+def log_download(conn, entry) -> bytes:
+    """LOG_REQUEST_DATA for the whole log, then the gaps (UDP may drop some)."""
+    buf, have = bytearray(entry.size), set()
+    conn.mav.log_request_data_send(conn.target_system, 1, entry.id, 0, 0xFFFFFFFF)
+    deadline = time.monotonic() + 120
+    while len(have) < -(-entry.size // 90) and time.monotonic() < deadline:
+        m = conn.recv_match(type="LOG_DATA", blocking=True, timeout=2)
+        if m is None:
+            missing = sorted(set(range(-(-entry.size // 90))) - have)
+            conn.mav.log_request_data_send(conn.target_system, 1, entry.id, missing[0] * 90, 90 * 20)
+            continue
+        if m.count:
+            buf[m.ofs:m.ofs + m.count] = bytes(m.data[:m.count])
+            have.add(m.ofs // 90)
+    conn.mav.log_request_end_send(conn.target_system, 1)
+    assert len(have) == -(-entry.size // 90), "download incomplete"
+    return bytes(buf)
+
+
+class FtpClient:
+    def __init__(self, conn) -> None:
+        self.conn, self.seq = conn, 100
+
+    def send(self, op, data=b"", session=0, offset=0, size=None):
+        self.seq = (self.seq + 1) & 0xFFFF
+        raw = bytearray(Packet(self.seq, session, op, 0, 0, 0, offset, data).encode())
+        raw[4] = len(data) if size is None else size
+        self.conn.mav.file_transfer_protocol_send(0, self.conn.target_system, 1, list(raw))
+
+    def reply(self, seq, timeout=LIST_TIMEOUT_S):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            m = self.conn.recv_match(type="FILE_TRANSFER_PROTOCOL", blocking=True, timeout=1)
+            if m is not None and m.target_system == 255:
+                p = ftp.decode(bytes(m.payload))
+                if p.seq == seq:
+                    return p
+        raise AssertionError(f"no FTP reply {seq}")
+
+    def __call__(self, op, data=b"", **kw):
+        self.send(op, data, **kw)
+        return self.reply((self.seq + 1) & 0xFFFF)
+
+    def get(self, path: bytes, session=1) -> bytes:
+        r = self(Op.OPEN_FILE_RO, path, session=session)
+        assert r.opcode == Op.ACK, r
+        size, out = struct.unpack("<I", r.data)[0], bytearray()
+        while len(out) < size:
+            self.send(Op.BURST_READ_FILE, session=session, offset=len(out), size=239)
+            seq = (self.seq + 1) & 0xFFFF
+            while True:
+                p = self.reply(seq, timeout=5)
+                seq = (seq + 1) & 0xFFFF
+                if p.opcode == Op.NAK or p.offset != len(out):
+                    break                   # the end, or a lost packet: ask again from there
+                out += p.data
+                if p.burst_complete:
+                    break
+        assert self(Op.TERMINATE_SESSION, session=session).opcode == Op.ACK
+        return bytes(out)
+
+
+def test_log_download_and_ftp_with_pymavlink(tmp_path):
+    v = start_vehicle(SCENARIOS / "hover.toml", tmp_path)
+    try:
+        conn = gcs_connection(v, timeout=60)
+        time.sleep(2.0)
+        entry = log_list(conn)
+        assert entry.num_logs == 1 and entry.id == 0 and entry.size > 10_000
+        data = log_download(conn, entry)
+        path = tmp_path / "downloaded.ulg"
+        path.write_bytes(data)
+        u = pyulog.ULog(str(path))
+        names = {d.name for d in u.data_list}
+        assert {"fc_control", "fc_nav", "vehicle_attitude", "vehicle_local_position"} <= names
+        assert u.initial_parameters["GCS_RX_BUDGET_US"] == 5000 and len(u.initial_parameters) > 100
+        att = u.get_dataset("vehicle_attitude").data
+        assert len(att["timestamp"]) > 100
+        norm = np.sqrt(sum(att[f"q[{i}]"] ** 2 for i in range(4)))
+        assert np.allclose(norm, 1.0, atol=1e-5)
+
+        f = FtpClient(conn)
+        listing = f(Op.LIST_DIRECTORY, b"/log")
+        assert listing.opcode == Op.ACK and listing.data.startswith(b"Fvehicle1.ulg\t"), listing
+        served = f.get(b"/log/vehicle1.ulg")
+        assert len(served) == int(listing.data[len(b"Fvehicle1.ulg\t"):-1])
+        pyulog.ULog(str(_write(tmp_path / "ftp.ulg", served)))
+        crc = f(Op.CALC_FILE_CRC32, b"/log/vehicle1.ulg")
+        assert struct.unpack("<I", crc.data)[0] == zlib.crc32(served, 0xFFFFFFFF) ^ 0xFFFFFFFF
+        pck = f.get(b"/@PARAM/param.pck", session=7)
+        assert struct.unpack("<HHH", pck[:6])[0] == 0x671B and struct.unpack("<HHH", pck[:6])[1] > 100
+        for path in (b"/../../../etc/passwd", b"/log/../../" + str(tmp_path).encode() + b"/vehicle1.tlog",
+                     b"/" + str(tmp_path / "vehicle1.tlog").encode()):
+            r = f(Op.OPEN_FILE_RO, path, session=2)
+            assert r.opcode == Op.NAK and r.data[0] == Err.FILE_NOT_FOUND, path
+    finally:
+        v.stop()
+        ensure_stopped(v.proc)
+
+
+def _write(path: Path, data: bytes) -> Path:
+    path.write_bytes(data)
+    return path
+
+
+class MavProxy:
+    """MAVProxy 1.8 driven through its console (stdin), its output read line by line."""
+
+    def __init__(self, port: int, state_dir: Path) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "MAVProxy.mavproxy", "--master", f"udpin:127.0.0.1:{port}", "--source-system", "255",
+             "--state-basedir", str(state_dir), "--default-modules", "log,ftp,param"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=state_dir)
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.seen: list[str] = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.put(line.rstrip())
+
+    def command(self, text: str) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(text + "\n")
+        self.proc.stdin.flush()
+
+    def expect(self, needle: str, timeout_s: float) -> str:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                line = self.lines.get(timeout=0.5)
+            except queue.Empty:
+                continue
+            self.seen.append(line)
+            if needle in line:
+                return line
+        raise AssertionError(f"MAVProxy never printed {needle!r}; it printed:\n" + "\n".join(self.seen[-40:]))
+
+
+@pytest.mark.skipif(importlib.util.find_spec("MAVProxy") is None, reason="MAVProxy not installed (see README)")
+def test_mavproxy_param_ftp_log_list_and_download(tmp_path):
+    v = start_vehicle(SCENARIOS / "hover.toml", tmp_path)
+    state = tmp_path / "mavproxy"
+    state.mkdir()
+    mp = MavProxy(v.gcs_port, state)
+    try:
+        line = mp.expect("parameters (ftp)", 90)            # its start-up fetch: param ftp
+        assert int(line.split()[1]) > 100
+        mp.command("param ftp")
+        mp.expect("parameters (ftp)", 60)
+        mp.command("log list")
+        entry = mp.expect("numLogs 1", LIST_TIMEOUT_S)
+        assert entry.startswith("Log 0") or "Log 0" in entry
+        out = tmp_path / "mp.ulg"
+        mp.command(f"log download 0 {out}")
+        done = mp.expect("Finished downloading", 120)
+        assert " 0 bytes" not in done
+        u = pyulog.ULog(str(out))
+        assert "vehicle_attitude" in {d.name for d in u.data_list}
+    finally:
+        mp.proc.kill()
+        mp.proc.wait()
+        v.stop()
+        ensure_stopped(v.proc)

@@ -1,0 +1,93 @@
+"""Log download (fc_firmware.mavlink.log_service): LOG_REQUEST_LIST / LOG_REQUEST_DATA / LOG_ERASE /
+LOG_REQUEST_END against a synthetic store."""
+from __future__ import annotations
+
+from pymavlink.dialects.v20 import common as M
+
+from fc_firmware.mavlink.log_service import DATA_LEN, LogService
+from test_ftp import Log, Store
+
+CLIENT = (255, 190)
+
+
+def request_list(svc, start=0, end=0xFFFF):
+    svc.handle(M.MAVLink_log_request_list_message(1, 1, start, end), CLIENT)
+
+
+def download(svc, log_id=0, ofs=0, count=0xFFFFFFFF, max_bytes=1000, calls=10_000):
+    svc.handle(M.MAVLink_log_request_data_message(1, 1, log_id, ofs, count), CLIENT)
+    got = []
+    for _ in range(calls):
+        out = svc.transfers(max_bytes)
+        assert len(out) <= max_bytes // DATA_LEN + 1          # bounded per call
+        got += [d.msg for d in out]
+        if svc.download is None:
+            return got
+    raise AssertionError("download did not end")
+
+
+def test_no_logs_one_empty_entry():
+    svc = LogService(Store([]))
+    request_list(svc)
+    (d,) = svc.transfers(1000)
+    assert d.sender == CLIENT and d.msg.get_type() == "LOG_ENTRY" and d.msg.num_logs == 0 and d.msg.size == 0
+
+
+def test_list_waits_for_the_store():
+    store = Store([Log(b"a" * 500), Log(b"b" * 20, "x.ulg")], busy_for=2)
+    svc = LogService(store)
+    request_list(svc)
+    assert store.refreshes == 1
+    assert svc.transfers(1000) == [] and svc.transfers(1000) == []
+    entries = [d.msg for d in svc.transfers(1000)]
+    assert [(e.id, e.num_logs, e.last_log_num, e.size, e.time_utc) for e in entries] == [
+        (0, 2, 1, 500, 1_700_000_000), (1, 2, 1, 20, 1_700_000_000)]
+    assert svc.transfers(1000) == []                     # answered once
+    request_list(svc, 1, 1)
+    assert [d.msg.id for d in svc.transfers(1000)] == [1]
+
+
+def test_download_whole_log_ends_with_a_short_packet():
+    data = bytes(range(256)) * 40 + b"xyz"
+    svc = LogService(Store([Log(data)]))
+    msgs = download(svc)
+    assert all(m.id == 0 for m in msgs)
+    assert b"".join(bytes(m.data[:m.count]) for m in msgs) == data
+    assert [m.ofs for m in msgs] == list(range(0, len(data), DATA_LEN))
+    assert msgs[-1].count == len(data) % DATA_LEN
+
+
+def test_download_on_a_90_byte_boundary_ends_with_an_empty_packet():
+    data = b"q" * (DATA_LEN * 7)
+    msgs = download(LogService(Store([Log(data)])))
+    assert [m.count for m in msgs] == [DATA_LEN] * 7 + [0] and msgs[-1].ofs == len(data)
+
+
+def test_range_request_stops_at_its_end():
+    data = bytes(range(200)) * 20
+    msgs = download(LogService(Store([Log(data)])), ofs=900, count=450)     # MAVSDK asks chunk by chunk
+    assert [m.ofs for m in msgs] == [900, 990, 1080, 1170, 1260]
+    assert b"".join(bytes(m.data[:m.count]) for m in msgs) == data[900:1350]
+
+
+def test_request_past_the_end_or_for_no_log():
+    svc = LogService(Store([Log(b"z" * 100)]))
+    msgs = download(svc, ofs=100)
+    assert [(m.ofs, m.count) for m in msgs] == [(100, 0)]
+    svc.handle(M.MAVLink_log_request_data_message(1, 1, 5, 0, 90), CLIENT)
+    (d,) = svc.transfers(1000)
+    assert (d.msg.id, d.msg.count) == (5, 0) and svc.transfers(1000) == []
+
+
+def test_end_and_erase_stop_the_download():
+    store = Store([Log(b"w" * 10_000)])
+    svc = LogService(store)
+    svc.handle(M.MAVLink_log_request_data_message(1, 1, 0, 0, 0xFFFFFFFF), CLIENT)
+    assert len(svc.transfers(300)) == 4
+    svc.handle(M.MAVLink_log_request_end_message(1, 1), CLIENT)
+    assert svc.transfers(300) == []
+    svc.handle(M.MAVLink_log_request_data_message(1, 1, 0, 0, 0xFFFFFFFF), CLIENT)
+    svc.handle(M.MAVLink_log_erase_message(1, 1), CLIENT)
+    assert svc.transfers(300) == [] and store.files() == []
+    request_list(svc)
+    assert svc.transfers(300)[0].msg.num_logs == 0
