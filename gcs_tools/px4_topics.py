@@ -193,7 +193,6 @@ def px4_topics(stamps: np.ndarray, cols: Mapping[str, np.ndarray], params: Mappi
     motors = np.full((len(stamps), 12), np.nan, np.float32)
     for i in range(4):
         motors[:, i] = np.where(armed, c[f"omega{i + 1}_rad_s"] / omega_max, np.nan)   # NaN: disarmed (PX4)
-    zeros3 = np.zeros((len(stamps), 3))
     out = [
         topic("vehicle_attitude", stamps, {"timestamp_sample": stamps, "q": q}),
         topic("vehicle_attitude_setpoint", stamps, {

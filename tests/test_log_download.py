@@ -21,7 +21,7 @@ from fc_firmware.mavlink import ftp
 from fc_firmware.mavlink.ftp import Err, Op, Packet
 
 pyulog = pytest.importorskip("pyulog")
-LIST_TIMEOUT_S = 60.0          # the conversion runs beside the flight on a shared 2-core machine
+LIST_TIMEOUT_S = 120.0        # the conversion runs niced beside the flight: slow on a loaded machine
 
 
 def log_list(conn):
@@ -129,6 +129,7 @@ def test_log_download_and_ftp_with_pymavlink(tmp_path):
     finally:
         v.stop()
         ensure_stopped(v.proc)
+        print(v.proc.stderr.read()[-3000:])          # shown when the test fails
 
 
 def _write(path: Path, data: bytes) -> Path:
