@@ -7,8 +7,8 @@ types of :data:`SCHEMAS`, in the definition's order), filled from the log where 
 quantity, derived where it follows from it (the quaternion from the Euler angles, body rates from
 the Euler-angle rates, accelerations by differencing), and otherwise left as PX4 initialises a
 message it does not fill: 0 (false), or NaN / -1 where PX4's definition says that is "unknown".
-docs/telemetry.md lists the fields filled and those that are not. One message per loop iteration
-per topic, stamped with the log's time.
+docs/telemetry.md lists the fields filled and those that are not. One message per loop iteration,
+at PX4's default logging interval of the topic (:data:`INTERVALS_MS`), stamped with the log's time.
 """
 from __future__ import annotations
 
@@ -92,6 +92,15 @@ SCHEMAS: dict[str, str] = {
         "float32 mag_inclination_ref_deg; float32 mag_strength_gs; float32 mag_strength_ref_gs"),
 }
 
+#: how often PX4's logger writes each topic by default [ms] (src/modules/logger/logged_topics.cpp; 0: every
+#: sample). vehicle_status and vehicle_land_detected are logged on every publication there, which their
+#: publishers make a few times a second and on a change: 200 ms here
+INTERVALS_MS = {"vehicle_attitude": 50, "vehicle_attitude_setpoint": 50, "vehicle_rates_setpoint": 20,
+                "vehicle_angular_velocity": 20, "vehicle_local_position": 100, "vehicle_local_position_setpoint": 100,
+                "vehicle_global_position": 200, "actuator_motors": 100, "battery_status": 200, "vehicle_status": 200,
+                "vehicle_land_detected": 200, "sensor_combined": 0, "estimator_status": 200}
+assert set(INTERVALS_MS) == set(SCHEMAS)
+
 #: the commander's mode key (main | sub << 8, PX4's custom mode) -> PX4's vehicle_status.nav_state
 NAV_STATES = {7: 15, 2: 1, 3: 2, 6: 14, 1: 0, 5: 10, 4 | 2 << 8: 17, 4 | 3 << 8: 4, 4 | 4 << 8: 3, 4 | 5 << 8: 5,
               4 | 6 << 8: 18}
@@ -114,8 +123,20 @@ def fields(topic: str) -> list[tuple[str, str, int]]:
     return out
 
 
+def logged_rows(stamps: np.ndarray, interval_ms: int) -> np.ndarray:
+    """The rows PX4's logger would write at ``interval_ms``: the first of each interval (all for 0)."""
+    if interval_ms <= 0 or not len(stamps):
+        return np.ones(len(stamps), bool)
+    bucket = stamps.astype(np.int64) // (interval_ms * 1000)
+    return np.concatenate([[True], bucket[1:] != bucket[:-1]])
+
+
 def topic(name: str, stamps: np.ndarray, values: Mapping[str, np.ndarray | float]) -> ulog.Topic:
-    """The PX4 topic ``name``: every field of its definition, from ``values`` or 0 (PX4's initial value)."""
+    """The PX4 topic ``name``: every field of its definition, from ``values`` or 0 (PX4's initial value),
+    at PX4's logging interval (:data:`INTERVALS_MS`)."""
+    keep = logged_rows(stamps, INTERVALS_MS[name])
+    values = {k: (v[keep] if np.ndim(v) else v) for k, v in values.items()}
+    stamps = stamps[keep]
     n = len(stamps)
     known = {f[0] for f in fields(name)}
     unknown = set(values) - known

@@ -171,30 +171,53 @@ def logged_string(s: LoggedString) -> bytes:
 def data_section(topics: Sequence[Topic], strings: Sequence[LoggedString]) -> Iterator[bytes]:
     """Subscriptions, then data and logged strings in time order, a block at a time.
 
-    The topics must share their timestamps (one row per loop iteration, every topic); a string
-    goes before the first row stamped at or after it (the firmware's .tlog has the same order)."""
-    t = topics[0].timestamp_us if topics else np.zeros(0, np.uint64)
-    for topic in topics[1:]:
-        if not np.array_equal(topic.timestamp_us, t):
-            raise ValueError(f"topic {topic.name!r} has other timestamps than {topics[0].name!r}")
+    Each topic has its own timestamps (a topic logged at a lower rate has fewer rows, as PX4's
+    logger writes a topic at its interval); at equal times the topics go in their order, and a
+    string goes before the rows stamped at or after it (the firmware's .tlog has the same order)."""
     yield b"".join(message("A", struct.pack("<BH", topic.multi_id, msg_id) + topic.name.encode())
                    for msg_id, topic in enumerate(topics))
     strings = sorted(strings, key=lambda s: s.time_us)          # stable: equal times keep their order
-    at = np.searchsorted(t, np.array([s.time_us for s in strings], dtype=np.int64), side="left")
-    k, n = 0, len(t)
-    for start in range(0, n, BLOCK_ROWS):
-        stop = min(start + BLOCK_ROWS, n)
-        rows = np.empty(stop - start, [(f"m{i}", topic.message_dtype) for i, topic in enumerate(topics)])
-        for i, topic in enumerate(topics):
-            rows[f"m{i}"] = topic.data_messages(i, start, stop)
-        cut = start
-        while k < len(strings) and at[k] < stop:
-            yield rows[cut - start:at[k] - start].tobytes()
-            yield logged_string(strings[k])
-            cut = int(at[k])
-            k += 1
-        yield rows[cut - start:].tobytes()
-    yield b"".join(logged_string(s) for s in strings[k:])      # after the last row
+    packed = [logged_string(s) for s in strings]
+    string_t = np.array([s.time_us for s in strings], dtype=np.int64)
+    stamps = [t.timestamp_us.astype(np.int64) for t in topics]
+    longest = max(stamps, key=len) if stamps else np.zeros(0, np.int64)
+    edges = [int(longest[i]) for i in range(BLOCK_ROWS, len(longest), BLOCK_ROWS)]
+    lo: int | None = None
+    for hi in [*edges, None]:                                  # blocks of time [lo, hi)
+        parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []   # (times, keys, message bytes)
+        for i, (topic, t) in enumerate(zip(topics, stamps)):
+            a = 0 if lo is None else int(np.searchsorted(t, lo, side="left"))
+            b = len(t) if hi is None else int(np.searchsorted(t, hi, side="left"))
+            if b > a:
+                raw = topic.data_messages(i, a, b).view(np.uint8).reshape(b - a, -1)
+                parts.append((t[a:b], np.full(b - a, i), raw))
+        sa = 0 if lo is None else int(np.searchsorted(string_t, lo, side="left"))
+        sb = len(strings) if hi is None else int(np.searchsorted(string_t, hi, side="left"))
+        yield _interleave(parts, string_t[sa:sb], packed[sa:sb])
+        lo = hi
+
+
+def _interleave(parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], string_t: np.ndarray,
+                strings: list[bytes]) -> bytes:
+    """The messages of ``parts`` (and the strings, before the rows of their time) in time order."""
+    times = np.concatenate([p[0] for p in parts] + [string_t])
+    keys = np.concatenate([p[1] for p in parts] + [np.full(len(strings), -1)])
+    sizes = np.concatenate([np.full(len(p[0]), p[2].shape[1]) for p in parts] + [np.array([len(x) for x in strings],
+                                                                                           dtype=np.int64)])
+    if not len(times):
+        return b""
+    order = np.lexsort((keys, times))
+    start = np.empty(len(order), np.int64)
+    start[order] = np.concatenate([[0], np.cumsum(sizes[order])[:-1]])
+    out = np.empty(int(sizes.sum()), np.uint8)
+    k = 0
+    for _, _, raw in parts:
+        n, size = raw.shape
+        out[start[k:k + n, None] + np.arange(size)] = raw
+        k += n
+    for j, text in enumerate(strings):
+        out[start[k + j]:start[k + j] + len(text)] = np.frombuffer(text, np.uint8)
+    return out.tobytes()
 
 
 def write(out: IO[bytes], topics: Sequence[Topic], strings: Sequence[LoggedString] = (),

@@ -219,7 +219,8 @@ def test_ulog_round_trip(flight, tmp_path, capsys):
     assert set(kinds[first_a + n:]) == {"D", "L"}
     stamps = [struct.unpack_from("<Q", p, 2 if k == "D" else 1)[0] for k, _, p in msgs[first_a + n:]]
     assert stamps == sorted(stamps)
-    assert kinds.count("D") == n * len(d.time_us) and kinds.count("L") == len(d.statustexts)
+    rows = len(TOPICS) * len(d.time_us) + sum(len(u.get_dataset(name).data["timestamp"]) for name in px4_topics.SCHEMAS)
+    assert kinds.count("D") == rows and kinds.count("L") == len(d.statustexts)
 
 
 ULOG_TYPES = {"<f4": "float", "<f8": "double", "bool": "bool", "i1": "int8_t", "u1": "uint8_t", "<i2": "int16_t",
@@ -240,39 +241,45 @@ def test_ulog_px4_topics(flight, tmp_path):
         types = {f: t for f, t, _ in px4_topics.fields(name)}
         for f in ds.field_data[1:]:
             assert f.type_str == ULOG_TYPES[types[f.field_name.split("[")[0]]], (name, f.field_name)
-        assert ds.data["timestamp"].tolist() == d.time_us.tolist()
+        every_ms = px4_topics.INTERVALS_MS[name]        # PX4's logger intervals: a row per interval
+        assert len(ds.data["timestamp"]) == (len(d.time_us) if every_ms == 0 else 1000 // every_ms), name
+        assert ds.data["timestamp"].tolist() == d.time_us[px4_topics.logged_rows(d.time_us, every_ms)].tolist()
+    def col(topic: str, name: str) -> np.ndarray:       # the log's column at the topic's rows
+        return d[name][px4_topics.logged_rows(d.time_us, px4_topics.INTERVALS_MS[topic])]
+
     att = u.get_dataset("vehicle_attitude").data
     w, x, y, z = (att[f"q[{i}]"].astype(np.float64) for i in range(4))
     np.testing.assert_allclose(w * w + x * x + y * y + z * z, 1.0, atol=1e-6)
-    np.testing.assert_allclose(np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)), d["roll_rad"], atol=1e-5)
-    np.testing.assert_allclose(np.arcsin(2 * (w * y - z * x)), d["pitch_rad"], atol=1e-5)
-    np.testing.assert_allclose(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)), d["yaw_rad"], atol=1e-5)
+    np.testing.assert_allclose(np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)), col("vehicle_attitude", "roll_rad"), atol=1e-5)
+    np.testing.assert_allclose(np.arcsin(2 * (w * y - z * x)), col("vehicle_attitude", "pitch_rad"), atol=1e-5)
+    np.testing.assert_allclose(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)), col("vehicle_attitude", "yaw_rad"), atol=1e-5)
     lpos = u.get_dataset("vehicle_local_position").data
     for px4, ours in (("x", "north_m"), ("y", "east_m"), ("z", "z_m"), ("vx", "vn_m_s"), ("vz", "vd_m_s")):
-        assert_same(lpos[px4], d[ours], px4)
+        assert_same(lpos[px4], col("vehicle_local_position", ours), px4)
     assert lpos["ref_lat"][0] == pytest.approx(47.397742) and lpos["xy_global"].all()
     gpos = u.get_dataset("vehicle_global_position").data
-    np.testing.assert_allclose(gpos["alt"], 488.0 - d["z_m"], atol=1e-3)
-    np.testing.assert_allclose(gpos["lat"], 47.397742 + np.degrees(d["north_m"] / 6_371_000.0), atol=1e-9)
+    np.testing.assert_allclose(gpos["alt"], 488.0 - col("vehicle_global_position", "z_m"), atol=1e-3)
+    np.testing.assert_allclose(gpos["lat"], 47.397742 + np.degrees(col("vehicle_global_position", "north_m") / 6_371_000.0), atol=1e-9)
     motors = u.get_dataset("actuator_motors").data
-    armed = d["armed"] > 0.5
+    armed = col("actuator_motors", "armed") > 0.5
     assert armed.any() and (~armed).any()               # the flight arms during the log
     for i in range(4):
         c = motors[f"control[{i}]"]
         assert np.isnan(c[~armed]).all() and ((c[armed] >= 0) & (c[armed] <= 1)).all()
-        np.testing.assert_allclose(c[armed], d[f"omega{i + 1}_rad_s"][armed] / make_param_table()["MOT_OMEGA_MAX"],
+        np.testing.assert_allclose(c[armed], col("actuator_motors", f"omega{i + 1}_rad_s")[armed] / make_param_table()["MOT_OMEGA_MAX"],
                                    rtol=1e-6)
     assert all(np.isnan(motors[f"control[{i}]"]).all() for i in range(4, 12))
     status = u.get_dataset("vehicle_status").data
-    assert (status["arming_state"] == np.where(armed, 2, 1)).all()
+    armed_s = col("vehicle_status", "armed") > 0.5
+    assert (status["arming_state"] == np.where(armed_s, 2, 1)).all()
     assert 17 in set(status["nav_state"].tolist())      # the scenario's take-off: AUTO.TAKEOFF
-    first_armed = d.time_us[np.argmax(armed)]
-    assert set(status["armed_time"][armed].tolist()) == {first_armed}
+    first_armed = d.time_us[np.argmax(d["armed"] > 0.5)]
+    assert set(status["armed_time"][armed_s].tolist()) == {first_armed}
     bat = u.get_dataset("battery_status").data
-    assert_same(bat["voltage_v"], d["battery_v"], "voltage_v")
+    assert_same(bat["voltage_v"], col("battery_status", "battery_v"), "voltage_v")
     assert np.isnan(bat["temperature"]).all() and (bat["connected"] == 1).all()
     land = u.get_dataset("vehicle_land_detected").data
-    assert (land["landed"] == (d["landed_state"] == 1)).all()
+    assert (land["landed"] == (col("vehicle_land_detected", "landed_state") == 1)).all()
     sens = u.get_dataset("sensor_combined").data
     ang = u.get_dataset("vehicle_angular_velocity").data
     tilt = np.maximum(np.abs(d["roll_rad"]), np.abs(d["pitch_rad"]))
@@ -281,12 +288,14 @@ def test_ulog_px4_topics(flight, tmp_path):
     down_force = accel[2] - 9.80665                     # specific force = acceleration - gravity
     bound = 1e-3 + tilt * 1.5 * (np.abs(accel[0]) + np.abs(accel[1])) + tilt ** 2 * np.abs(down_force)
     assert (np.abs(sens["accelerometer_m_s2[2]"] - down_force) <= bound).all()
-    assert (np.abs(sens["gyro_rad[0]"] - (ang["xyz[0]"] + d["gyro_bias_x_rad_s"])) < 1e-5).all()
-    bound = np.abs(d["yaw_rate_rad_s"] * np.sin(d["pitch_rad"])) + 1e-5
-    assert (np.abs(ang["xyz[0]"] - d["roll_rate_rad_s"]) <= bound).all()
+    at_av = px4_topics.logged_rows(d.time_us, px4_topics.INTERVALS_MS["vehicle_angular_velocity"])
+    assert (np.abs(sens["gyro_rad[0]"][at_av] - (ang["xyz[0]"] + d["gyro_bias_x_rad_s"][at_av])) < 1e-5).all()
+    av = lambda name: col("vehicle_angular_velocity", name)      # noqa: E731
+    bound = np.abs(av("yaw_rate_rad_s") * np.sin(av("pitch_rad"))) + 1e-5
+    assert (np.abs(ang["xyz[0]"] - av("roll_rate_rad_s")) <= bound).all()
     est = u.get_dataset("estimator_status").data
-    assert (est["solution_status_flags"] == d["est_flags"]).all()
-    assert_same(est["pos_test_ratio"], d["gps_pos_test_ratio"], "pos_test_ratio")
+    assert (est["solution_status_flags"] == col("estimator_status", "est_flags")).all()
+    assert_same(est["pos_test_ratio"], col("estimator_status", "gps_pos_test_ratio"), "pos_test_ratio")
 
 
 def test_ulog_without_scenario_has_no_parameters_and_is_reproducible(flight, tmp_path):
@@ -358,8 +367,14 @@ def test_ulog_writer_alone():
         ulog.Topic("a", t, {"x": x[:2]})
     with pytest.raises(ValueError, match="non-decreasing"):
         ulog.Topic("a", t[::-1].copy(), {"x": x})
-    with pytest.raises(ValueError, match="other timestamps"):
-        ulog.write(io.BytesIO(), [ulog.Topic("a", t, {"x": x}), ulog.Topic("b", t + 1, {"x": x})])
+    f = io.BytesIO()                                     # topics at their own rates: interleaved by time
+    ulog.write(f, [ulog.Topic("a", t, {"x": x}), ulog.Topic("b", t[1:] - 1, {"y": y[1:], "q": np.eye(2, 3)})],
+               [ulog.LoggedString(199, 6, "s")])
+    u = ULog(io.BytesIO(f.getvalue()))
+    assert u.get_dataset("b").data["timestamp"].tolist() == [199, 299]
+    assert u.get_dataset("b").data["q[1]"].tolist() == [0.0, 1.0]
+    rows = [(k, struct.unpack_from("<Q", p, 2 if k == "D" else 1)[0]) for k, _, p in walk(f.getvalue()) if k in "DL"]
+    assert rows == [("D", 100), ("L", 199), ("D", 199), ("D", 200), ("D", 299), ("D", 300)]
     with pytest.raises(ValueError, match="severity"):
         ulog.write(io.BytesIO(), [ulog.Topic("a", t, {"x": x})], [ulog.LoggedString(1, 8, "?")])
 
