@@ -135,7 +135,7 @@ def topic(name: str, stamps: np.ndarray, values: Mapping[str, np.ndarray | float
     """The PX4 topic ``name``: every field of its definition, from ``values`` or 0 (PX4's initial value),
     at PX4's logging interval (:data:`INTERVALS_MS`)."""
     keep = logged_rows(stamps, INTERVALS_MS[name])
-    values = {k: (v[keep] if np.ndim(v) else v) for k, v in values.items()}
+    values = {k: (np.asarray(v)[keep] if np.ndim(v) else v) for k, v in values.items()}
     stamps = stamps[keep]
     n = len(stamps)
     known = {f[0] for f in fields(name)}

@@ -68,7 +68,7 @@ class Topic:
         if not self.columns:
             raise ValueError(f"topic {self.name!r} has no columns")
         n = len(self.timestamp_us)
-        fields: list[tuple[str, np.dtype]] = []
+        fields: list[tuple] = []                      # (name, dtype) or (name, dtype, (n,))
         for name, col in self.columns.items():
             check_name(name, f"field of {self.name!r}")
             if name == "timestamp" or name.startswith("_padding"):
