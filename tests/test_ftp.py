@@ -224,13 +224,22 @@ def test_unknown_opcode_and_bad_size():
     assert c(Op.NONE).opcode == Op.ACK
 
 
-def test_listing_deferred_while_the_log_is_made():
-    store = Store([Log(LOG_BYTES)], busy_for=3)
+def test_listing_deferred_while_the_first_log_is_made():
+    store = Store([], busy_for=3)
     srv = server(store)[0]
     c = Client(srv)
     assert c(Op.LIST_DIRECTORY, b"/log") is None and store.refreshes == 1
     answers = []
     for _ in range(5):
         answers += srv.transfers(1000, 0)
+        if not store.busy_for:
+            store._files = [Log(LOG_BYTES)]
     assert store.refreshes == 1                          # looked at again, not remade
     assert len(answers) == 1 and ftp.decode(answers[0].payload).data.startswith(b"Fvehicle1.ulg")
+
+
+def test_listing_answered_at_once_with_the_snapshot_there_is():
+    store = Store([Log(LOG_BYTES)], busy_for=3)        # a new one being made
+    c = Client(server(store)[0])
+    assert c(Op.LIST_DIRECTORY, b"/log").data == f"Fvehicle1.ulg\t{len(LOG_BYTES)}\0".encode()
+    assert store.refreshes == 1

@@ -5,7 +5,9 @@
 
 A path is looked up in this tree only (PX4's ``/fs/microsd`` prefix is taken as its root): there
 is no host path behind it, so no request reaches a file outside it. Listing ``/log`` asks the
-store to refresh (convert the current onboard log); while it works the listing is answered later.
+store to refresh (convert the current onboard log) and lists the snapshot there is (FTP clients
+time out within a second or two: MAVSDK); only while the first is being made is the listing
+answered later.
 """
 from __future__ import annotations
 
@@ -33,8 +35,8 @@ class VehicleFiles:
         if path == (LOG_DIR,):
             if request:
                 self.logs.refresh()
-            if self.logs.busy:
-                return NOT_READY
+            if self.logs.busy and not self.logs.files():
+                return NOT_READY               # the first conversion: answered when it is done
             return [DirEntry(name, f.size) for name, f in self._logs().items()]
         return None
 
