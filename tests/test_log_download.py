@@ -1,13 +1,10 @@
 """Log download and MAVLink FTP against a running vehicle (``quadsitl up``, lockstep at 1x): pymavlink
-as the client, and MAVProxy's ``param ftp``, ``log list`` and ``log download``."""
+as the client, and MAVProxy's ``param ftp``, ``log list`` and ``log download`` (MAVProxy driven
+through its console; reliable here, with generous timeouts for a loaded machine)."""
 from __future__ import annotations
 
 import importlib.util
-import queue
 import struct
-import subprocess
-import sys
-import threading
 import time
 import zlib
 from pathlib import Path
@@ -17,6 +14,7 @@ import pytest
 
 from conftest import SCENARIOS, ensure_stopped
 from gcs_fixtures import gcs_connection, start_vehicle
+from test_stock_clients import Console
 from fc_firmware.mavlink import ftp
 from fc_firmware.mavlink.ftp import Err, Op, Packet
 
@@ -137,63 +135,27 @@ def _write(path: Path, data: bytes) -> Path:
     return path
 
 
-class MavProxy:
-    """MAVProxy 1.8 driven through its console (stdin), its output read line by line."""
-
-    def __init__(self, port: int, state_dir: Path) -> None:
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "MAVProxy.mavproxy", "--master", f"udpin:127.0.0.1:{port}", "--source-system", "255",
-             "--state-basedir", str(state_dir), "--default-modules", "log,ftp,param"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=state_dir)
-        self.lines: queue.Queue[str] = queue.Queue()
-        self.seen: list[str] = []
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.put(line.rstrip())
-
-    def command(self, text: str) -> None:
-        assert self.proc.stdin is not None
-        self.proc.stdin.write(text + "\n")
-        self.proc.stdin.flush()
-
-    def expect(self, needle: str, timeout_s: float) -> str:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            try:
-                line = self.lines.get(timeout=0.5)
-            except queue.Empty:
-                continue
-            self.seen.append(line)
-            if needle in line:
-                return line
-        raise AssertionError(f"MAVProxy never printed {needle!r}; it printed:\n" + "\n".join(self.seen[-40:]))
-
-
 @pytest.mark.skipif(importlib.util.find_spec("MAVProxy") is None, reason="MAVProxy not installed (see README)")
 def test_mavproxy_param_ftp_log_list_and_download(tmp_path):
     v = start_vehicle(SCENARIOS / "hover.toml", tmp_path)
     state = tmp_path / "mavproxy"
     state.mkdir()
-    mp = MavProxy(v.gcs_port, state)
+    mp = Console(v.gcs_url, state, param_ftp=True)
     try:
         line = mp.expect("parameters (ftp)", 90)            # its start-up fetch: param ftp
         assert int(line.split()[1]) > 100
-        mp.command("param ftp")
+        mp.send("param ftp")
         mp.expect("parameters (ftp)", 60)
-        mp.command("log list")
+        mp.send("log list")
         entry = mp.expect("numLogs 1", LIST_TIMEOUT_S)
         assert entry.startswith("Log 0") or "Log 0" in entry
         out = tmp_path / "mp.ulg"
-        mp.command(f"log download 0 {out}")
+        mp.send(f"log download 0 {out}")
         done = mp.expect("Finished downloading", 120)
         assert " 0 bytes" not in done
         u = pyulog.ULog(str(out))
         assert "vehicle_attitude" in {d.name for d in u.data_list}
     finally:
-        mp.proc.kill()
-        mp.proc.wait()
+        mp.close()
         v.stop()
         ensure_stopped(v.proc)

@@ -21,10 +21,12 @@ def vehicle(tmp_path):
 
 
 class Console:
-    """MAVProxy with stdin/stdout pipes; lines read on a thread."""
+    """MAVProxy with stdin/stdout pipes; lines read on a thread (``param_ftp``: its parameter fetch over
+    MAVLink FTP at start-up, else the classic protocol)."""
 
-    def __init__(self, url, state_dir):
-        self.proc = subprocess.Popen(["mavproxy.py", f"--master={url}", "--nowait", "--cmd=set param_ftp 0",
+    def __init__(self, url, state_dir, param_ftp=False):
+        self.proc = subprocess.Popen(["mavproxy.py", f"--master={url}", "--nowait",
+                                      *([] if param_ftp else ["--cmd=set param_ftp 0"]),
                                       f"--state-basedir={state_dir}", f"--logfile={state_dir}/mav.tlog"],
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      text=True, cwd=state_dir, start_new_session=True)
