@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
+import json
 import os
 import sys
 import time
@@ -28,6 +29,7 @@ from fc_firmware.parameters.param_table import make_param_table
 from sitl_plant.scenario import ScenarioError
 
 from gcs_tools import ulog
+from gcs_tools.px4_topics import px4_topics
 from gcs_tools.logread import FlightData, LogError, read_firmware_log, warn_damage
 
 FORMATS = {"csv": ".csv", "parquet": ".parquet", "ulog": ".ulg"}
@@ -157,15 +159,32 @@ def scenario_params(scenario: str, overrides: list[str]) -> tuple[dict[str, int 
     return values, defaults
 
 
-def ulog_topics(data: FlightData) -> list[ulog.Topic]:
-    """One topic per log array present, its columns in the log's order."""
+def read_params_json(path: Path) -> tuple[dict[str, int | float], dict[str, int | float]]:
+    """``{"values": {NAME: value}, "defaults": {NAME: default}}`` (the firmware writes it for the logs
+    it serves: its parameters in effect), or :class:`ExportError` naming the file."""
+    try:
+        doc = json.loads(path.read_text())
+        values, defaults = doc["values"], doc.get("defaults", {})
+        ok = all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                 for v in (*values.values(), *defaults.values()))
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise ExportError(f"--params-json {path}: {exc}") from None
+    if not ok:
+        raise ExportError(f"--params-json {path}: values must be numbers")
+    return dict(values), dict(defaults)
+
+
+def ulog_topics(data: FlightData, params: dict[str, int | float] | None = None) -> list[ulog.Topic]:
+    """One topic per log array present, its columns in the log's order, then PX4's standard topics
+    made from them (:mod:`gcs_tools.px4_topics`; the parameters they need default to the firmware's)."""
     stamps = data.time_us.astype(np.uint64)
     topics = []
     for array_id, fields in ARRAYS.items():
         cols = {n: data.columns[n].astype(column_dtype(data.columns[n])) for n in fields if n in data.columns}
         if cols:
             topics.append(ulog.Topic(TOPICS[array_id], stamps, cols))
-    return topics
+    values = {**{p.name: p.default for p in make_param_table()}, **(params or {})}
+    return topics + px4_topics(stamps, data.columns, values, data.origin)
 
 
 def write_ulog(data: FlightData, out: Path, source: str, params: dict[str, int | float],
@@ -176,7 +195,7 @@ def write_ulog(data: FlightData, out: Path, source: str, params: dict[str, int |
         info["quadsitl_scenario"] = scenario
     strings = [ulog.LoggedString(e.time_us, e.severity, e.text) for e in data.statustexts]
     with replacing(out) as f:
-        ulog.write(f, ulog_topics(data), strings, info=info, params=params, defaults=defaults)
+        ulog.write(f, ulog_topics(data, params), strings, info=info, params=params, defaults=defaults)
     return [out]
 
 
@@ -185,8 +204,11 @@ def export(a: argparse.Namespace) -> tuple[FlightData, list[Path]]:
     (raises :class:`ExportError`)."""
     log = Path(a.log)
     out = Path(a.output) if a.output else log.with_suffix(FORMATS[a.format])
-    if (a.scenario or a.param) and a.format != "ulog":
-        raise ExportError("--scenario and --param give the ULog's parameters; use them with --format ulog")
+    params_json = getattr(a, "params_json", None)
+    if (a.scenario or a.param or params_json) and a.format != "ulog":
+        raise ExportError("--scenario, --param and --params-json give the ULog's parameters; use them with --format ulog")
+    if params_json and a.scenario:
+        raise ExportError("--params-json and --scenario both give the parameters; give one")
     if a.param and not a.scenario:
         raise ExportError("--param overrides the parameters of a --scenario; give the scenario flown too")
     if a.format == "parquet":
@@ -206,6 +228,8 @@ def export(a: argparse.Namespace) -> tuple[FlightData, list[Path]]:
             raise ExportError(f"--scenario {a.scenario}: {exc}") from None
         except ConfigError as exc:             # names the scenario file or the --param item
             raise ExportError(str(exc)) from None
+    if params_json:
+        params, defaults = read_params_json(Path(params_json))
     data = load(log)
     try:
         if a.format == "csv":
@@ -243,4 +267,6 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", help="ULog only: the scenario flown (file or shipped name), for the ULog's parameters")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="ULog only: a parameter override given to that run")
+    p.add_argument("--params-json", metavar="FILE", help='ULog only: the parameters as JSON {"values": {...}, '
+                   '"defaults": {...}} (what the firmware writes for the logs it serves)')
     p.set_defaults(func=export_main)

@@ -7,8 +7,9 @@ flag-bits message): a 16-byte header (magic, version, start time), the definitio
 then the data section: one ``A`` subscription per topic (all of them before any data, so that
 readers which end the definitions at the first ``A`` see every format), ``D`` data messages and
 ``L`` logged strings in time order. All little endian. Every topic's format starts with
-``uint64_t timestamp`` [us], followed by its columns as ``float`` or ``double``; nothing needs
-padding (8-byte timestamp, then fields of one size per column).
+``uint64_t timestamp`` [us], followed by its columns: ``float``, ``double``, ``bool`` or an
+integer type, each a value or a fixed-size array (``float[4] q``, PX4's topics); the messages are
+packed as their format lists the fields, with no padding (ULog readers read the fields in order).
 
 Why not pyulog's writer: ``ULog.write_ulog`` (pyulog 1.3.0) re-serialises a log that pyulog has
 parsed (its data and format objects are built from a file's bytes); a log made from arrays would
@@ -35,7 +36,10 @@ BLOCK_ROWS = 4096                                # data rows packed per block
 #: MAV_SEVERITY uses the same numbers 0..7
 LOG_LEVELS = tuple(ord("0") + i for i in range(8))
 
-FIELD_TYPES = {np.dtype("<f4"): "float", np.dtype("<f8"): "double"}
+FIELD_TYPES = {np.dtype("<f4"): "float", np.dtype("<f8"): "double", np.dtype("bool"): "bool",
+               np.dtype("i1"): "int8_t", np.dtype("u1"): "uint8_t", np.dtype("<i2"): "int16_t",
+               np.dtype("<u2"): "uint16_t", np.dtype("<i4"): "int32_t", np.dtype("<u4"): "uint32_t",
+               np.dtype("<i8"): "int64_t", np.dtype("<u8"): "uint64_t"}
 PARAM_TYPES = {int: ("int32_t", "<i"), float: ("float", "<f")}
 
 
@@ -49,7 +53,9 @@ class LoggedString(NamedTuple):
 
 @dataclass
 class Topic:
-    """A subscribed topic: its timestamps [us] and its columns (float32 or float64, one value per row)."""
+    """A subscribed topic: its timestamps [us] and its columns, one value per row (a 1-D array) or a
+    fixed-size array per row (2-D, ``(rows, n)``: the ULog field ``type[n] name``, which readers
+    such as pyulog expand to ``name[0]`` .. ``name[n-1]``); numeric types and bool."""
 
     name: str
     timestamp_us: np.ndarray
@@ -62,16 +68,17 @@ class Topic:
         if not self.columns:
             raise ValueError(f"topic {self.name!r} has no columns")
         n = len(self.timestamp_us)
-        fields: list[tuple[str, np.dtype]] = []
+        fields: list[tuple] = []                      # (name, dtype) or (name, dtype, (n,))
         for name, col in self.columns.items():
             check_name(name, f"field of {self.name!r}")
             if name == "timestamp" or name.startswith("_padding"):
                 raise ValueError(f"topic {self.name!r}: {name!r} is a reserved ULog field name")
-            if col.dtype not in FIELD_TYPES:
-                raise ValueError(f"topic {self.name!r}: column {name!r} is {col.dtype}, not float32 or float64")
+            if col.dtype not in FIELD_TYPES or col.ndim not in (1, 2):
+                raise ValueError(f"topic {self.name!r}: column {name!r} is {col.dtype} ({col.ndim}-D), not a "
+                                 "1-D or 2-D array of a ULog type (float32, float64, bool, integers)")
             if len(col) != n:
                 raise ValueError(f"topic {self.name!r}: column {name!r} has {len(col)} rows, the timestamps {n}")
-            fields.append((name, col.dtype))
+            fields.append((name, col.dtype) if col.ndim == 1 else (name, col.dtype, (col.shape[1],)))
         if n and (np.any(np.diff(self.timestamp_us.astype(np.int64)) < 0) or self.timestamp_us[0] < 0):
             raise ValueError(f"topic {self.name!r}: timestamps must be non-negative and non-decreasing")
         self._dtype = np.dtype([("timestamp", "<u8"), *fields])
@@ -81,9 +88,13 @@ class Topic:
     @property
     def format(self) -> str:
         """The ``F`` message's text: ``name:uint64_t timestamp;float a;double b;``."""
-        return f"{self.name}:" + "".join(
-            f"{'uint64_t' if name == 'timestamp' else FIELD_TYPES[self._dtype[name]]} {name};"
-            for name in self._dtype.names or ())
+        def field(name: str) -> str:
+            dt = self._dtype[name]
+            if dt.subdtype is None:
+                return f"{FIELD_TYPES[dt]} {name};"
+            base, shape = dt.subdtype
+            return f"{FIELD_TYPES[base]}[{shape[0]}] {name};"
+        return f"{self.name}:" + "".join(field(name) for name in self._dtype.names or ())
 
     @property
     def message_dtype(self) -> np.dtype:
@@ -160,30 +171,53 @@ def logged_string(s: LoggedString) -> bytes:
 def data_section(topics: Sequence[Topic], strings: Sequence[LoggedString]) -> Iterator[bytes]:
     """Subscriptions, then data and logged strings in time order, a block at a time.
 
-    The topics must share their timestamps (one row per loop iteration, every topic); a string
-    goes before the first row stamped at or after it (the firmware's .tlog has the same order)."""
-    t = topics[0].timestamp_us if topics else np.zeros(0, np.uint64)
-    for topic in topics[1:]:
-        if not np.array_equal(topic.timestamp_us, t):
-            raise ValueError(f"topic {topic.name!r} has other timestamps than {topics[0].name!r}")
+    Each topic has its own timestamps (a topic logged at a lower rate has fewer rows, as PX4's
+    logger writes a topic at its interval); at equal times the topics go in their order, and a
+    string goes before the rows stamped at or after it (the firmware's .tlog has the same order)."""
     yield b"".join(message("A", struct.pack("<BH", topic.multi_id, msg_id) + topic.name.encode())
                    for msg_id, topic in enumerate(topics))
     strings = sorted(strings, key=lambda s: s.time_us)          # stable: equal times keep their order
-    at = np.searchsorted(t, np.array([s.time_us for s in strings], dtype=np.int64), side="left")
-    k, n = 0, len(t)
-    for start in range(0, n, BLOCK_ROWS):
-        stop = min(start + BLOCK_ROWS, n)
-        rows = np.empty(stop - start, [(f"m{i}", topic.message_dtype) for i, topic in enumerate(topics)])
-        for i, topic in enumerate(topics):
-            rows[f"m{i}"] = topic.data_messages(i, start, stop)
-        cut = start
-        while k < len(strings) and at[k] < stop:
-            yield rows[cut - start:at[k] - start].tobytes()
-            yield logged_string(strings[k])
-            cut = int(at[k])
-            k += 1
-        yield rows[cut - start:].tobytes()
-    yield b"".join(logged_string(s) for s in strings[k:])      # after the last row
+    packed = [logged_string(s) for s in strings]
+    string_t = np.array([s.time_us for s in strings], dtype=np.int64)
+    stamps = [t.timestamp_us.astype(np.int64) for t in topics]
+    longest = max(stamps, key=len) if stamps else np.zeros(0, np.int64)
+    edges = [int(longest[i]) for i in range(BLOCK_ROWS, len(longest), BLOCK_ROWS)]
+    lo: int | None = None
+    for hi in [*edges, None]:                                  # blocks of time [lo, hi)
+        parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []   # (times, keys, message bytes)
+        for i, (topic, t) in enumerate(zip(topics, stamps)):
+            a = 0 if lo is None else int(np.searchsorted(t, lo, side="left"))
+            b = len(t) if hi is None else int(np.searchsorted(t, hi, side="left"))
+            if b > a:
+                raw = topic.data_messages(i, a, b).view(np.uint8).reshape(b - a, -1)
+                parts.append((t[a:b], np.full(b - a, i), raw))
+        sa = 0 if lo is None else int(np.searchsorted(string_t, lo, side="left"))
+        sb = len(strings) if hi is None else int(np.searchsorted(string_t, hi, side="left"))
+        yield _interleave(parts, string_t[sa:sb], packed[sa:sb])
+        lo = hi
+
+
+def _interleave(parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], string_t: np.ndarray,
+                strings: list[bytes]) -> bytes:
+    """The messages of ``parts`` (and the strings, before the rows of their time) in time order."""
+    times = np.concatenate([p[0] for p in parts] + [string_t])
+    keys = np.concatenate([p[1] for p in parts] + [np.full(len(strings), -1)])
+    sizes = np.concatenate([np.full(len(p[0]), p[2].shape[1]) for p in parts] + [np.array([len(x) for x in strings],
+                                                                                           dtype=np.int64)])
+    if not len(times):
+        return b""
+    order = np.lexsort((keys, times))
+    start = np.empty(len(order), np.int64)
+    start[order] = np.concatenate([[0], np.cumsum(sizes[order])[:-1]])
+    out = np.empty(int(sizes.sum()), np.uint8)
+    k = 0
+    for _, _, raw in parts:
+        n, size = raw.shape
+        out[start[k:k + n, None] + np.arange(size)] = raw
+        k += n
+    for j, text in enumerate(strings):
+        out[start[k + j]:start[k + j] + len(text)] = np.frombuffer(text, np.uint8)
+    return out.tobytes()
 
 
 def write(out: IO[bytes], topics: Sequence[Topic], strings: Sequence[LoggedString] = (),
