@@ -291,3 +291,22 @@ def test_arming_in_rtl_selected_on_the_ground_is_refused():
     session.offboard_start(east=0.0, height=1.0, kind="position", north=0.0)
     session.wait(seconds=1.0)
     session.safe()
+
+
+def test_rtl_to_stabilized_during_a_climb_stays_safe():
+    """Found by the stateful test, shrunk: in the air at 6.9 m, RTL/HOLD switches, then STABILIZED
+    while RTL climbed: the paper's height loop stopped the climb at once, the achieved thrust fell
+    to 0.35 x hover for 0.14 s at 7.8 m."""
+    session = GroundStationSession()
+    session.start(start="air", height_m=6.9)
+    session.safe()
+    session.rtl()
+    session.set_mode(mode=MODE_HOLD)
+    session.set_mode(mode=MODE_HOLD)
+    session.rtl()
+    session.wait(seconds=1.0)
+    session.set_mode(mode=MODE_HOLD)
+    session.rtl()
+    session.set_mode(mode=MODE_STABILIZED)
+    session.wait(seconds=0.3)
+    session.safe()

@@ -129,6 +129,13 @@ class PositionController:
         self.trajectory = Trajectory()
         self.vertical = VerticalTrajectory()
 
+    def release(self) -> None:
+        """Another loop flies now (the paper's height loop): when the position loops take over again,
+        their references start from the vehicle's state, not from where they were left, and the
+        velocity derivative from the first new sample (no kick). The integrators keep their trim."""
+        self.trajectory.kind = self.vertical.kind = ""
+        self._last_velocity = None
+
     def limits(self) -> Limits:
         p = self.params.values
         return Limits(p["MPC_XY_VEL_MAX"], p["MPC_Z_VEL_MAX_UP"], p["MPC_Z_VEL_MAX_DN"])

@@ -78,9 +78,12 @@ class VerticalTrajectory:
         self.z = self.v = self.a = 0.0
 
     def _start(self, kind: str, here: float, velocity: float) -> None:
-        """A new kind of target: from where the vehicle is, at its speed, unaccelerated."""
+        """A new kind of target: from where the vehicle is, at its speed; from another kind with the
+        reference's acceleration (as PX4's flight tasks start from the last setpoint's), from
+        nothing unaccelerated."""
         if self.kind != kind:
-            self.kind, self.z, self.v, self.a = kind, here, velocity, 0.0
+            self.a = self.a if self.kind else 0.0
+            self.kind, self.z, self.v = kind, here, velocity
 
     def _accelerate(self, v_des: float, dt: float, a_up: float, a_down: float, j_max: float) -> None:
         """Towards ``v_des`` with gain TRACK_Z, the acceleration within [-a_up, a_down] and slewed at j_max."""

@@ -8,6 +8,10 @@ As PX4's manual flight tasks, the sticks (already scaled by :mod:`fc_firmware.se
 * POSCTL: a horizontal velocity in the heading frame (full stick = MPC_VEL_MANUAL), the climb
   rate and the yaw rate; with a stick centred that axis holds the position where it was released.
 
+* the paper's height loop's modes (STABILIZED, attitude OFFBOARD), while the height is not yet
+  locked (:class:`fc_firmware.control.height.HeightLock`): the tilt and yaw rate directly, the
+  climb rate through the vertical velocity loop (:func:`braking_task`).
+
 Each task returns the trajectory setpoint, the hold point to keep for the next iteration, and the
 tilt to fly (ALTCTL) or None (POSCTL: the position controller's).
 """
@@ -58,3 +62,11 @@ def position_task(p: ParamTable, s: State, sticks: TiltSetpoint, hold: Hold
     hx, hy = (hold[0], hold[1]) if math.isfinite(hold[0]) and math.isfinite(hold[1]) else s.position_m[:2]
     sp = Setpoint((hx, hy, z), (NAN, NAN, vz), yaw_rate_rad_s=sticks.yaw_rate_rad_s)
     return sp, (hx, hy, hz), None
+
+
+def braking_task(sp: TiltSetpoint) -> tuple[Setpoint, tuple[float, float]]:
+    """The hand-over to the paper's height loop: the vertical velocity brought to ``sp``'s climb
+    rate along the velocity reference's ramp (never a position target: no flying back to where
+    the mode started), the tilt and yaw rate flown as given. Returns the setpoint and the tilt."""
+    return (Setpoint((NAN, NAN, NAN), (NAN, NAN, -sp.climb_m_s), (0.0, 0.0, NAN), NAN, sp.yaw_rate_rad_s),
+            (sp.roll_rad, sp.pitch_rad))

@@ -24,11 +24,12 @@ from fc_firmware.commander.commander import (FAILSAFES, INFO, MODE_ALTCTL, MODE_
                                    Verdict)
 from fc_firmware.commander.transitions import Request, Source
 from fc_firmware.commander import transitions
+from fc_firmware.control.height import HeightLock
 from fc_firmware.control.position import AttitudeSetpoint, Limits, PositionController, Setpoint, State
 from fc_firmware.vehicle.inner_loop import InnerLoop, Sample, StepOutput
 from fc_firmware.navigator.geofence import GeofenceMonitor
 from fc_firmware.land_detector.land_detector import LandDetector, LandInput
-from fc_firmware.setpoints.manual_tasks import altitude_task, position_task
+from fc_firmware.setpoints.manual_tasks import altitude_task, braking_task, position_task
 from fc_firmware.navigator.mission import items as mission_items
 from fc_firmware.navigator.mission.executor import Context as MissionContext, MissionExecutor, item_position
 from fc_firmware.navigator.mission.plan import ScenarioPlan
@@ -61,6 +62,7 @@ class Autopilot:
         self.commander = Commander(params)
         self.navigator = Navigator(params)
         self.position = PositionController(params)
+        self.height_lock = HeightLock()
         self.land = LandDetector(params)
         self.battery = BatterySim(params)
         self.drain = BatteryDrain(self.battery, params, BATTERY_EVERY)
@@ -246,11 +248,11 @@ class Autopilot:
         self._pos_out, self._nav = None, None
         sticks = c.sticks.setpoint if isinstance(c.sticks.setpoint, TiltSetpoint) else TiltSetpoint()
         if mode == MODE_STABILIZED:
-            return sticks, landed and not self._lifts(sticks)
+            return self._paper_height(sticks, landed, dt), landed and not self._lifts(sticks)
         if mode == MODE_OFFBOARD:
             sp = c.offboard.setpoint
             if isinstance(sp, TiltSetpoint):
-                return sp, landed and not self._lifts(sp)
+                return self._paper_height(sp, landed, dt), landed and not self._lifts(sp)
             return self._fly(sp, None, dt), landed and not _climbs(sp, self.state)
         if mode in (MODE_ALTCTL, MODE_POSCTL):
             if landed and not sticks.climb_m_s > STICK_TAKEOFF_M_S:
@@ -340,11 +342,25 @@ class Autopilot:
         self._traj = sp
         return TiltSetpoint(out.roll_rad, out.pitch_rad, out.yaw_rate_rad_s, 0.0, out.thrust_n)
 
+    def _paper_height(self, sp: TiltSetpoint, landed: bool, dt: float) -> TiltSetpoint:
+        """``sp`` for the paper's height loop once the height is locked; until then (just after the
+        position loops flew) the vertical velocity loop brakes to ``sp``'s climb rate."""
+        if sp.thrust_n is not None:
+            return sp                      # the thrust is given: no height loop
+        h = self.state_input.health
+        can_brake = not landed and (h is None or h.z)
+        if self.height_lock.update(self.position.vertical.v, self.state.velocity_m_s[2], sp.climb_m_s, can_brake):
+            self.position.release()
+            return sp
+        traj, tilt = braking_task(sp)
+        return self._fly(traj, None, dt, tilt)
+
     def _track_height(self, z_m: float) -> None:
         """While the position loops command the thrust, keep the paper's height loop (STABILIZED,
         attitude OFFBOARD) at the height flown, so switching to it holds that height instead of
         flying back to HGT_SP_M (a mode switch in the air)."""
         fc = self.fc
+        self.height_lock.release()
         fc.height_offset_m = -z_m - self.params["HGT_SP_M"]
         fc.height.start_at(z_m)
 
