@@ -10,12 +10,13 @@ import pytest
 from pymavlink.dialects.v20 import common as M
 
 from fc_firmware.commander.commander import MODE_HOLD
-from fc_firmware.estimation.inputs import SensorInput
-from fc_firmware.estimation.position import BAD_ACC_RESET_DELAY_US
+from fc_firmware.estimation.estimator import Estimator
+from fc_firmware.estimation.inputs import GpsInput, Reject, SensorInput
+from fc_firmware.estimation.position import BAD_ACC_RESET_DELAY_US, HEIGHT_RESET_WINDOW_US, HEIGHT_RESETS_MAX
 from fc_firmware.vehicle.state_input import StateInput
 from gcs_tools.engine import fly_to_memory
 
-from estimation_sim import Noise, estimator_params, fly_attitude, sensor_stream
+from estimation_sim import HOME, Noise, estimator_params, fly_attitude, sensor_stream
 
 STEP_AT_US = 10_000_000
 BARO_STEP_M = 20.0
@@ -146,3 +147,61 @@ command = "takeoff"
     assert np.abs(height[end] - hold_m).max() <= 0.5
     assert np.abs(d["down_est_m"][end] - d["down_true_m"][end]).max() <= 0.3
     assert np.all(d["nav_state"][d.t >= 5.0] == MODE_HOLD) and d["armed"][-1] == 1.0
+
+
+# -- stalls: no samples at all for a while (the plant or the firmware stopped) ----------------------------
+def stalled(hover, gap_s: float, drop_m: float, at_us: int = STEP_AT_US, stalls: int = 1, every_us: int = 3_000_000):
+    """The hover's estimator outputs with ``stalls`` stalls of ``gap_s`` from ``at_us`` on, ``every_us``
+    apart: no HIL_SENSOR or HIL_GPS within a stall (the samples skipped, as the firmware skips the
+    stale ones), and after each one the vehicle ``drop_m`` lower, at rest (it fell while nobody flew
+    it). Returns (position estimates, the true down at each, the first sample used after each stall)."""
+    params = estimator_params(Noise())
+    est = Estimator(params, HOME)
+    starts = [at_us + i * every_us for i in range(stalls)]
+    out, truth, firsts = [], [], []
+    k = -1
+    for e in sensor_stream(hover, Noise()):
+        t = e.time_us
+        if any(s <= t < s + gap_s * 1e6 for s in starts):
+            continue
+        fallen = drop_m * sum(t >= s + gap_s * 1e6 for s in starts)
+        if isinstance(e, GpsInput):
+            est.on_gps(e)
+            continue
+        k = int(np.searchsorted(hover.time_us, t))
+        used = est.on_sensor(e._replace(pressure_alt_m=e.pressure_alt_m - fallen)).baro is Reject.NONE
+        if used and len(firsts) < len(starts) and t >= starts[len(firsts)] + gap_s * 1e6:
+            firsts.append(len(out))           # (after a jump of more than 1 s the time base costs one sample)
+        out.append(est.output().position)
+        truth.append(hover.pos[k, 2] + fallen)
+    return out, np.array(truth), firsts
+
+
+@pytest.mark.parametrize("gap_s, drop_m", [(0.15, 0.05), (0.5, 0.8), (2.0, 5.0)])
+def test_after_a_stall_the_first_barometer_sample_is_fused_and_the_height_stays_within_1_m(hover, gap_s, drop_m):
+    """No samples for 150 ms / 500 ms / 2 s in a hover, the vehicle lower afterwards by what it fell
+    (at rest): the time no accelerometer sample covered widens the prior, so the first barometer
+    sample is fused, not rejected, and the height is within 1 m of the truth from then on (before:
+    after 2 s and 5 m, rejected for 0.5 s until the bad-acceleration reset, 5 m off meanwhile)."""
+    out, truth, (first,) = stalled(hover, gap_s, drop_m)
+    assert not out[first].baro_rejected
+    err = np.array([p.down_m for p in out]) - truth
+    assert np.abs(err[first:]).max() < 1.0, f"largest error {np.abs(err[first:]).max():.2f} m"
+    assert all(p.z_valid for p in out[first:])
+    if gap_s >= 0.5:                          # longer than a barometer sample's worth: counted as a reset
+        assert out[first].z_resets == out[first - 1].z_resets + 1
+        assert out[first].z_reset_delta_m == pytest.approx(drop_m, abs=0.5)
+    else:
+        assert out[first].z_resets == out[first - 1].z_resets
+
+
+def test_the_height_is_invalid_after_height_resets_max_resets_within_the_window_then_valid_again(hover):
+    """HEIGHT_RESETS_MAX 2 s stalls, 2.5 s apart, each followed by a height reset: the last makes the
+    height invalid (it keeps being reset: the estimate failsafe takes over), until the resets age
+    out of HEIGHT_RESET_WINDOW_US."""
+    out, truth, firsts = stalled(hover, 2.0, 1.0, at_us=1_000_000, stalls=HEIGHT_RESETS_MAX, every_us=2_500_000)
+    assert [out[i].z_resets - out[i - 1].z_resets for i in firsts] == [1] * HEIGHT_RESETS_MAX
+    assert all(p.z_valid for p in out[firsts[0]:firsts[-1]]) and not out[firsts[-1]].z_valid
+    t0 = out[firsts[0]].time_us
+    assert not any(p.z_valid for p in out[firsts[-1]:] if p.time_us - t0 <= HEIGHT_RESET_WINDOW_US)
+    assert out[-1].z_valid and out[-1].time_us - t0 > HEIGHT_RESET_WINDOW_US

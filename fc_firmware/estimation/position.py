@@ -97,6 +97,10 @@ BAD_ACC_RESET_DELAY_US = 500_000     # EKF2's bad_acc_reset_delay_us: the barome
 #                                      (the vertical acceleration wrong, not noise) resets the height to it
 BAD_ACC_BIAS_SIGMA_M_S2 = 1.0        # the bias uncertainty the start-up gains restart from after that reset (EKF2
 #                                      raises its accelerometer bias process noise after a bad vertical acceleration)
+GAP_ACC_SIGMA_M_S2 = GRAVITY_M_S2    # the vertical acceleration over time the accelerometer did not cover (a stall:
+#                                      no samples) is unknown, 1 sigma: from a free fall to twice the hover thrust
+HEIGHT_RESETS_MAX = 3                # this many height resets (the initialisation aside) within HEIGHT_RESET_WINDOW_US
+HEIGHT_RESET_WINDOW_US = 10_000_000  # make the height invalid until they age out (PX4 has no parameter for it)
 
 
 class PositionConfig(NamedTuple):
@@ -327,6 +331,28 @@ def rotate_to_ned(v: tuple[float, float, float], q: tuple[float, float, float, f
             2.0 * (q1 * q3 - q0 * q2) * x + 2.0 * (q2 * q3 + q0 * q1) * y + (q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3) * z)
 
 
+def gap_variance_m2(unpredicted_s: float) -> float:
+    """The height's variance added by ``unpredicted_s`` of time no accelerometer sample covered (a
+    stall): an unknown acceleration of GAP_ACC_SIGMA_M_S2 (1 sigma) over it, (sigma T^2 / 2)^2. A
+    prediction over such a gap would have grown the filter's covariance as much (EKF2 predicts its
+    covariance with every time step), so the first barometer sample after a stall is fused, not
+    rejected by its gate."""
+    if unpredicted_s <= 0.0:
+        return 0.0
+    half = 0.5 * GAP_ACC_SIGMA_M_S2 * unpredicted_s * unpredicted_s
+    return half * half
+
+
+def _widened(g: "Gains", gap_var_m2: float) -> tuple[float, float, float]:
+    """The position-only gain row of ``g`` with ``gap_var_m2`` added to the prior's position variance
+    (the velocity and bias rows' covariances with it unchanged)."""
+    if gap_var_m2 <= 0.0:
+        return g.k_p
+    s = g.s_p + gap_var_m2
+    k = g.k_p
+    return (k[0] * g.s_p + gap_var_m2) / s, k[1] * g.s_p / s, k[2] * g.s_p / s
+
+
 def timed_out(now_us: int, last_us: int, timeout_us: int) -> bool:
     """True if nothing happened within ``timeout_us`` before ``now_us`` (``last_us`` < 0: never)."""
     return last_us < 0 or now_us - last_us > timeout_us
@@ -417,6 +443,8 @@ class PositionEstimator:
         self._reject_sign = 0.0            # _time_good_vert_accel), and the sign of the last rejection
         self.bad_vert_accel_us = -1        # the last height reset for a bad vertical acceleration
         self._baro_kind = "baro"           # the start-up gains of the barometer: "baro", or "baro_bad_acc" after it
+        self._unpredicted_s = 0.0          # time the accelerometer did not cover since the last height fusion
+        self._reset_times_us: deque[int] = deque()   # the height resets within HEIGHT_RESET_WINDOW_US
         self.tilt_pending = False          # a GPS fusion changed the horizontal error state (see take_tilt)
         self.gps_used = self.gps_rejected = self.baro_used = 0   # counters
         self.gps_quality_fails = 0
@@ -477,6 +505,7 @@ class PositionEstimator:
         if time_us <= last:
             return
         dt = min((time_us - last) * 1e-6, DT_MAX_S)       # after a gap (accelerometer lost): one period's worth
+        self._unpredicted_s += (time_us - last) * 1e-6 - dt   # ... and the rest widens the next height fusion's prior
         an, ae, ad = rotate_to_ned(accel_m_s2, q)
         ad += GRAVITY_M_S2
         if self.xy_aided(time_us):
@@ -586,11 +615,12 @@ class PositionEstimator:
         if now < 0:
             return
         if not self.z_aided(now):           # lost (no barometer, or rejected for EKF2_NOAID_TOUT): reset to it
-            self._reset_height(z, now, bad_accel=False)
+            self._reset_height(z, now, bad_accel=False, first=self.last_z_aid_us < 0)
             return
         g = self._gain_now(self._baro_kind, self._baro_n or 1, self._baro_fusions)
         nu = z - d.pd
-        ratio = nu * nu / (self.config.baro_gate ** 2 * g.s_p)
+        gap_var = gap_variance_m2(self._unpredicted_s)
+        ratio = nu * nu / (self.config.baro_gate ** 2 * (g.s_p + gap_var))
         self.baro_innov, self.baro_ratio = nu, ratio
         self.baro_rejected = ratio > 1.0
         if self.baro_rejected:
@@ -604,7 +634,12 @@ class PositionEstimator:
             if timed_out(now, self._good_vert_accel_us, BAD_ACC_RESET_DELAY_US):
                 self._reset_height(z, now, bad_accel=True)
             return
-        k = g.k_p
+        if gap_var > 0.0:
+            self._unpredicted_s = 0.0
+            if gap_var > self.config.baro_noise_m ** 2:
+                self._restart_height(nu, g.s_p + gap_var, now)
+                return
+        k = _widened(g, gap_var)
         d.correct(k[0] * nu, k[1] * nu, k[2] * nu)
         self.last_z_aid_us = self._good_vert_accel_us = now
         self._reject_sign = 0.0
@@ -612,7 +647,39 @@ class PositionEstimator:
         self.baro_used += 1
         self._baro_fusions += 1
 
-    def _reset_height(self, z: float, now: int, bad_accel: bool) -> None:
+    def _restart_height(self, nu: float, s: float, now: int) -> None:
+        """After a stall that left the height less known than one barometer sample: the sample fused
+        with the widened prior (innovation variance ``s``; the gain nearly 1 after a long stall), the
+        start-up gains restart (they relearn the speed and bias), counted as a reset with its jump,
+        as EKF2 resets the height to the barometer when its data come back after a gap."""
+        dp = (s - self.config.baro_noise_m ** 2) / s * nu
+        self.d.correct(dp, 0.0, 0.0)
+        self._baro_fusions = 0
+        self._baro_kind = "baro"
+        self._count_reset(dp, now)
+        self.baro_used += 1
+
+    def _count_reset(self, delta_m: float, now: int, first: bool = False) -> None:
+        """A height reset (``first``: the initialisation, which does not count against the height's
+        validity): its jump, the counter, the innovation state cleared."""
+        self.z_reset_delta_m = delta_m
+        self.z_resets += 1
+        if not first:
+            self._reset_times_us.append(now)
+        self.last_z_aid_us = self._good_vert_accel_us = now
+        self._reject_sign = 0.0
+        self.baro_reject_since_us = -1
+        self.baro_innov, self.baro_ratio, self.baro_rejected = 0.0, 0.0, False
+
+    def height_unstable(self, now_us: int) -> bool:
+        """HEIGHT_RESETS_MAX height resets (after the initialisation) within HEIGHT_RESET_WINDOW_US:
+        the height keeps being pulled back, it is not valid until they age out."""
+        times = self._reset_times_us
+        while times and now_us - times[0] > HEIGHT_RESET_WINDOW_US:
+            times.popleft()
+        return len(times) >= HEIGHT_RESETS_MAX
+
+    def _reset_height(self, z: float, now: int, bad_accel: bool, first: bool = False) -> None:
         """EKF2's reset to the barometer: the height (at the horizon, carried to now) to ``z``, the
         vertical speed to 0 (nothing else measures it), counted with its jump; the start-up gains
         restart (after a bad vertical acceleration from a wider bias uncertainty, so the bias is
@@ -620,16 +687,12 @@ class PositionEstimator:
         d = self.d
         before = d.p
         d.reset(z, 0.0)
-        self.z_reset_delta_m = d.p - before
         self._baro_fusions = 0
         self._baro_kind = "baro_bad_acc" if bad_accel else "baro"
+        self._unpredicted_s = 0.0
         if bad_accel:
             self.bad_vert_accel_us = now
-        self.z_resets += 1
-        self.last_z_aid_us = self._good_vert_accel_us = now
-        self._reject_sign = 0.0
-        self.baro_reject_since_us = -1
-        self.baro_innov, self.baro_ratio, self.baro_rejected = 0.0, 0.0, False
+        self._count_reset(d.p - before, now, first)
 
     # --- GPS ------------------------------------------------------------------------------------
     def gps_quality_ok(self, fix_type: int, satellites: int, eph_cm: int) -> bool:
@@ -718,7 +781,7 @@ class PositionEstimator:
     def output(self) -> PositionEstimate:
         now = self._time_us
         n, e, d = self.n, self.e, self.d
-        xy, z = self.xy_aided(now), self.z_aided(now)
+        xy, z = self.xy_aided(now), self.z_aided(now) and not self.height_unstable(now)
         gx = self._gain_now("gps", self._gps_n, self._gps_fusions) if xy and self._gps_n else None
         gz = self._gain_now(self._baro_kind, self._baro_n, self._baro_fusions) if z and self._baro_n else None
         return PositionEstimate(
