@@ -2,11 +2,11 @@
 
 The onboard log is the project's ``.tlog`` (:mod:`fc_firmware.logger.flightlog`), written every
 iteration. A ground station asks for ULog (PX4's format), so on request (a LOG_REQUEST_LIST, or
-an FTP listing of ``/log``) the current ``.tlog`` is converted, as it stands, into a ULog snapshot
+the first FTP listing of ``/log``) the current ``.tlog`` is converted, as it stands, into a ULog snapshot
 beside it (``<log>.ulg``, ``quadsitl log export --format ulog``'s conversion with the parameters
 in effect). The conversion reads the whole log (numpy, a second or more for a long flight), so it
-runs in a child process (:mod:`gcs_tools.ulog_converter`, started with the firmware at a lower
-priority so that its imports are paid before a ground station waits), never in the loop: the loop
+runs in a child process (:mod:`gcs_tools.ulog_converter`, at a lower priority, started at the
+first request, so that a vehicle nobody downloads from, a fleet's say, costs nothing), never in the loop: the loop
 only looks whether the child has answered (a non-blocking read) and serves the finished file in bounded chunks per iteration
 (:mod:`fc_firmware.mavlink.log_service`, :mod:`fc_firmware.mavlink.ftp`). A snapshot is made again
 only when the ``.tlog`` has grown since the last; a download in progress keeps reading the
@@ -61,8 +61,7 @@ class SnapshotStore:
         self._made_from = -1                 # the .tlog's size when the current snapshot was started
         self._started_from = -1
         self.current: SnapshotFile | None = None
-        self.failures = 0
-        self._start()                        # warm: its imports are paid before the first request
+        self.failures = 0                    # the converter starts at the first request (refresh)
 
     def _start(self) -> bool:
         try:

@@ -33,8 +33,9 @@ class VehicleFiles:
         if path == (PARAM_DIR,):
             return [DirEntry(PARAM_FILE, len(param_pack.pack(self.table)))]
         if path == (LOG_DIR,):
-            if request:
-                self.logs.refresh()
+            if request and not self.logs.files():     # the first listing makes the snapshot; later ones
+                self.logs.refresh()                    # serve it unchanged (a log list makes a new one),
+                #                                        so a list, read, CRC sequence sees one file
             if self.logs.busy and not self.logs.files():
                 return NOT_READY               # the first conversion: answered when it is done
             return [DirEntry(name, f.size) for name, f in self._logs().items()]
