@@ -238,8 +238,11 @@ def test_listing_deferred_while_the_first_log_is_made():
     assert len(answers) == 1 and ftp.decode(answers[0].payload).data.startswith(b"Fvehicle1.ulg")
 
 
-def test_listing_answered_at_once_with_the_snapshot_there_is():
-    store = Store([Log(LOG_BYTES)], busy_for=3)        # a new one being made
+def test_listing_answered_at_once_with_the_snapshot_there_is_and_not_remade():
+    """With a snapshot there, an FTP listing serves it unchanged (a client's list, read and CRC see
+    one file); only the first listing, or a LOG_REQUEST_LIST, makes one."""
+    store = Store([Log(LOG_BYTES)])
     c = Client(server(store)[0])
-    assert c(Op.LIST_DIRECTORY, b"/log").data == f"Fvehicle1.ulg\t{len(LOG_BYTES)}\0".encode()
-    assert store.refreshes == 1
+    for _ in range(2):
+        assert c(Op.LIST_DIRECTORY, b"/log").data == f"Fvehicle1.ulg\t{len(LOG_BYTES)}\0".encode()
+    assert store.refreshes == 0

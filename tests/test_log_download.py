@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from conftest import SCENARIOS, ensure_stopped
-from gcs_fixtures import gcs_connection, start_vehicle
+from gcs_fixtures import gcs_connection, start_vehicle, wait_for
 from test_stock_clients import Console
 from fc_firmware.mavlink import ftp
 from fc_firmware.mavlink.ftp import Err, Op, Packet
@@ -95,7 +95,7 @@ def test_log_download_and_ftp_with_pymavlink(tmp_path):
     v = start_vehicle(SCENARIOS / "hover.toml", tmp_path)
     try:
         conn = gcs_connection(v, timeout=60)
-        time.sleep(2.0)
+        wait_for(conn, "ATTITUDE", lambda m: m.time_boot_ms >= 6000, timeout=60)   # 6 s flown: > 100 records below
         entry = log_list(conn)
         assert entry.num_logs == 1 and entry.id == 0 and entry.size > 10_000
         data = log_download(conn, entry)
