@@ -4,6 +4,11 @@
     quadsitl margins x250_step --att-pole 0.92
     quadsitl margins --poles                  # also the tilt poles: the paper's, or the fastest with 2 samples
 
+The tilt loop is computed for each tilt law with the firmware's gains for it: the fixed law's
+integral state controller (the paper's design; MIAC's with its estimate at the design inertia),
+PX4's cascade (ATT_MODE 3) and INDI (ATT_MODE 4); a second table says for each whether
+it tolerates 2 samples and 20 ms of extra transport delay.
+
 Each loop is the firmware's discrete design as the firmware builds it (its parameter table from the
 scenario file: airframe, loop period, VEH_DESIGN_T_US mapping; the gains from the firmware's own
 controller objects), around the linearised plant at hover with the airframe's first-order motor
@@ -21,20 +26,28 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
-from typing import Callable, Mapping, NamedTuple, Sequence
+from typing import TYPE_CHECKING, Callable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 from scipy import linalg, optimize, signal
+
+if TYPE_CHECKING:
+    from fc_firmware.control.cascade import CascadeGains
+    from fc_firmware.control.indi import IndiConfig
 
 #: the shipped scenarios whose airframe and loop rate the table covers (one per airframe and rate)
 SHIPPED = ("fig5_1x", "x250_step", "x250_step_250hz", "rotorpy_x_fig7")
 #: docs/control.md's generated tables (``quadsitl margins --docs`` rewrites them; tests/test_margins.py checks them)
 DOC = Path(__file__).resolve().parents[1] / "docs" / "control.md"
 BEGIN, END = "<!-- BEGIN MARGINS (generated: quadsitl margins --docs) -->", "<!-- END MARGINS -->"
+BEGIN_LAWS, END_LAWS = ("<!-- BEGIN TILT LAWS DELAY (generated: quadsitl margins --docs) -->",
+                        "<!-- END TILT LAWS DELAY -->")
 BEGIN_POLES, END_POLES = ("<!-- BEGIN TILT POLES (generated: quadsitl margins --docs) -->",
                           "<!-- END TILT POLES -->")
 #: the extra transport delay the designs should tolerate [samples]
 DELAY_REQUIRED = 2
+#: ... and the same time at every loop rate [s] (2 samples at 100 Hz)
+DELAY_REQUIRED_S = 0.02
 #: ... with damping left: with that delay the slowest closed-loop mode decays at least this fast
 #: (time constant [s]; merely stable is not enough: at the stability boundary the loop rings undamped)
 DECAY_MAX_S = 2.0
@@ -44,6 +57,10 @@ HEIGHT = "height (HGT), at u1"
 VERTICAL = "vertical position (MPC_Z), at u1"
 HORIZONTAL = "horizontal position (MPC_XY), at u2/u3"
 HORIZONTAL_REF = "horizontal position (MPC_XY), at the tilt reference"
+CASCADE_TILT = "roll/pitch tilt, PX4 cascade (ATT_MODE 3), at u2/u3"
+INDI_TILT = "roll/pitch tilt, INDI (ATT_MODE 4), at u2/u3"
+#: the tilt loops, one per law (the per-axis loops: pitch's too where the axes differ)
+TILT_LOOPS = (TILT, CASCADE_TILT, INDI_TILT)
 
 
 class Plant(NamedTuple):
@@ -213,6 +230,63 @@ def cascade(inner: Controller, outer: Controller) -> Controller:
     return Controller(Ac, Bc, Cc, Dc, Rc, inner.Dr * outer.Dr)
 
 
+def _linear_rows(n_states: int, n_meas: int) -> Callable[[int], np.ndarray]:
+    """Unit rows over (controller states, measurements, reference): the variables a law's equations
+    combine, for :func:`_controller` to split."""
+    eye = np.eye(n_states + n_meas + 1)
+    return lambda i: eye[i]
+
+
+def _controller(next_rows: Sequence[np.ndarray], u_row: np.ndarray, n_states: int) -> Controller:
+    """The controller whose next states and output are these rows over (states, measurements, reference)."""
+    nxt = np.array(next_rows)
+    m = u_row.size - n_states - 1
+    return Controller(nxt[:, :n_states], nxt[:, n_states:n_states + m], u_row[None, :n_states],
+                      u_row[None, n_states:n_states + m], nxt[:, -1:], float(u_row[-1]))
+
+
+def px4_cascade_controller(g: "CascadeGains", period_s: float) -> Controller:
+    """PX4's cascade (cascade.py) on y = (angle, rate), xc = (last rate, rate integrator), small signals
+    (the rate-setpoint limit and the integrator's attenuation and limits inactive):
+
+        rate_sp = Kp (r - angle),  e = rate_sp - rate,
+        u = P e + x_I - D (rate - last rate) / T + FF rate_sp,   x_I(k+1) = x_I + I e T."""
+    v = _linear_rows(2, 2)
+    last, x_i, angle, rate, r = (v(i) for i in range(5))
+    rate_sp = g.angle_p * (r - angle)
+    e = rate_sp - rate
+    u = g.rate_p * e + x_i - g.rate_d * (rate - last) / period_s + g.rate_ff * rate_sp
+    return _controller([rate, x_i + g.rate_i * period_s * e], u, 2)
+
+
+def indi_controller(cfg: "IndiConfig") -> Controller:
+    """INDI (indi.py) on y = (angle, rate), its own last output the achieved input (no saturation),
+    xc = (actuator model, last u, actuator filter (2), rate filter (2), last filtered rate):
+
+        mean = the actuator model's mean over the interval with the last u held (first-order, INDI_ACT_TAU_S),
+        u_f = LP(mean),  rate_f = LP(rate),  nu = K_att (r - angle) - K_rate rate,
+        u = u_f + (nu - (rate_f - last rate_f) / T) / G,
+
+    LP the firmware's second-order low-pass in direct form II transposed (its coefficients)."""
+    from fc_firmware.control.filters import SecondOrderLowPass
+
+    T, tau = cfg.period_s, cfg.act_tau_s
+    decay = math.exp(-T / tau) if tau > 0.0 else 0.0
+    share = tau / T * (1.0 - decay) if tau > 0.0 else 0.0       # of the start value in the interval's mean
+    lp = SecondOrderLowPass(cfg.filter_hz, T)
+    (b0, b1, b2), (a1, a2) = lp.b, lp.a
+    v = _linear_rows(7, 2)
+    act, last_u, fa1, fa2, fr1, fr2, last_rf, angle, rate, r = (v(i) for i in range(10))
+    mean = (1.0 - share) * last_u + share * act
+    u_f = b0 * mean + fa1
+    rate_f = b0 * rate + fr1
+    nu = cfg.att_k * (r - angle) - cfg.rate_k * rate
+    u = u_f + (nu - (rate_f - last_rf) / T) / cfg.effectiveness
+    return _controller([(1.0 - decay) * last_u + decay * act, u,
+                        b1 * mean - a1 * u_f + fa2, b2 * mean - a2 * u_f,
+                        b1 * rate - a1 * rate_f + fr2, b2 * rate - a2 * rate_f, rate_f], u, 7)
+
+
 def pdt1_controller(b0: float, b1: float, pole: float) -> Controller:
     """The paper's height loop (height.py, filters.py) on y = (z,): u1 - m g = G(z) (r - z),
     G = (b0 z + b1) / (z - pole) = b0 + (b1 + b0 pole) / (z - pole)."""
@@ -265,6 +339,10 @@ def firmware_loops(params: Mapping[str, float], plant: Plant, gains: tuple[float
         HORIZONTAL: close(*horizontal, (0, 1, 2, 3), cascade(tilt, outer), 2, T),
         HORIZONTAL_REF: close(inner.closed(), inner.R, (2, 3), outer, 2, T),
     }
+    if gains is None:        # the other tilt laws' loops, with the firmware's gains for them
+        cfg = fc.axes[axis].cfg
+        loops[CASCADE_TILT] = close(*tilt_plant(plant, T), (0, 1), px4_cascade_controller(cfg.cascade, T), 0, T)
+        loops[INDI_TILT] = close(*tilt_plant(plant, T), (0, 1), indi_controller(cfg.indi), 0, T)
     return loops
 
 
@@ -369,16 +447,26 @@ def load_case(name: str | Path) -> Case:
     return Case(sc.name, frame, 1e6 / sc.sample_period_us, p, plant, plant._replace(inertia_kg_m2=pl.jy_kg_m2))
 
 
-def case_rows(case: Case, gains: tuple[float, float, float] | None = None) -> list[tuple[str, Margins]]:
-    """(loop, margins) of every loop; the tilt loops once for roll and pitch when they are the same
+def case_loops(case: Case, gains: tuple[float, float, float] | None = None) -> list[tuple[str, Loop]]:
+    """(name, loop) of every loop; the tilt loops once for roll and pitch when they are the same
     (design and plant inertia), else the pitch axis's too (its horizontal loop flies north)."""
-    rows = [(name, margins(loop)) for name, loop in firmware_loops(case.params, case.plant, gains).items()]
+    loops = list(firmware_loops(case.params, case.plant, gains).items())
     if case.params["ATT_J_X"] == case.params["ATT_J_Y"] and case.plant == case.plant_pitch:
-        return rows
-    rows = [(name.replace("roll/pitch", "roll"), m) for name, m in rows]
+        return loops
+    loops = [(name.replace("roll/pitch", "roll"), loop) for name, loop in loops]
     pitch = firmware_loops(case.params, case.plant_pitch, gains, axis="pitch")
-    return rows + [(name.replace("roll/pitch", "pitch"), margins(pitch[name])) for name in (TILT, HORIZONTAL,
-                                                                                           HORIZONTAL_REF)]
+    return loops + [(name.replace("roll/pitch", "pitch"), pitch[name])
+                    for name in (*TILT_LOOPS, HORIZONTAL, HORIZONTAL_REF) if name in pitch]
+
+
+def case_rows(case: Case, gains: tuple[float, float, float] | None = None) -> list[tuple[str, Margins]]:
+    """(loop, margins) of every loop of :func:`case_loops`."""
+    return [(name, margins(loop)) for name, loop in case_loops(case, gains)]
+
+
+def is_tilt_law_loop(name: str) -> bool:
+    """Whether ``name`` (of :func:`case_loops`) is a tilt law's loop at the torque input (any axis)."""
+    return any(name == t.replace("roll/pitch", axis) for t in TILT_LOOPS for axis in ("roll/pitch", "roll", "pitch"))
 
 
 def _tilt(case: Case, pole: float) -> Loop:
@@ -396,11 +484,15 @@ def time_constant_s(loop: Loop, delay: int) -> float:
     return -loop.period_s / math.log(r) if r < 1.0 else math.inf
 
 
-def tilt_tolerates(case: Case, pole: float, required: int = DELAY_REQUIRED) -> bool:
-    """The tilt loop with triple pole ``pole`` stable with 0 .. ``required`` samples of extra delay,
-    its slowest mode's time constant at most DECAY_MAX_S with each."""
-    loop = _tilt(case, pole)
+def tolerates(loop: Loop, required: int = DELAY_REQUIRED) -> bool:
+    """``loop`` stable with 0 .. ``required`` samples of extra delay, its slowest mode's time constant
+    at most DECAY_MAX_S with each."""
     return all(time_constant_s(loop, n) <= DECAY_MAX_S for n in range(required + 1))
+
+
+def tilt_tolerates(case: Case, pole: float, required: int = DELAY_REQUIRED) -> bool:
+    """The tilt loop with triple pole ``pole`` tolerates ``required`` samples of extra delay (:func:`tolerates`)."""
+    return tolerates(_tilt(case, pole), required)
 
 
 def _at_loop_period(params: Mapping[str, float], pole: float) -> float:
@@ -475,6 +567,30 @@ def poles_markdown(cases: Sequence[Case], required: int = DELAY_REQUIRED) -> str
     return "\n".join(rows)
 
 
+def laws_markdown(cases: Sequence[Case], required: int = DELAY_REQUIRED) -> str:
+    """Per case and tilt law: its delay margin and whether it tolerates ``required`` samples and
+    DELAY_REQUIRED_S of extra delay (:func:`tolerates`: stable and damped, τ <= DECAY_MAX_S)."""
+    ms = DELAY_REQUIRED_S * 1e3
+    rows = [f"| airframe | rate | motor τ | tilt loop | delay margin [ms] | [samples] | whole samples (eig.) "
+            f"| τ with {required} samples [s] | tolerates {required} samples | tolerates {ms:g} ms |",
+            "|---|---:|---:|---|---:|---:|---:|---:|---|---|"]
+    for c in cases:
+        for name, loop in case_loops(c):
+            if not is_tilt_law_loop(name):
+                continue
+            m = margins(loop)
+            in_time = round(DELAY_REQUIRED_S / loop.period_s)
+            rows.append(f"| `{c.airframe}` | {c.rate_hz:g} Hz | {c.plant.motor_tau_s * 1e3:g} ms | {name} "
+                        f"| {m.delay_s * 1e3:.1f} | {m.delay_samples:.2f} | {m.delay_samples_max} "
+                        f"| {time_constant_s(loop, required):.2f} | {_yes(tolerates(loop, required))} "
+                        f"| {_yes(tolerates(loop, in_time))} ({in_time} samples) |")
+    return "\n".join(rows)
+
+
+def _yes(flag: bool) -> str:
+    return "**yes**" if flag else "**no**"
+
+
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("scenarios", nargs="*", default=list(SHIPPED),
                     help=f"scenario names or files (default: {' '.join(SHIPPED)})")
@@ -490,6 +606,7 @@ def render_docs(text: str, cases: Sequence[Case]) -> str:
     from gcs_tools.docgen import _section      # the generated sections' one splicer
 
     text = _section(text, BEGIN, END, table_markdown(cases))
+    text = _section(text, BEGIN_LAWS, END_LAWS, laws_markdown(cases))
     return _section(text, BEGIN_POLES, END_POLES, poles_markdown(cases))
 
 
@@ -501,6 +618,8 @@ def main(args: argparse.Namespace) -> int:
     if args.att_pole is not None:
         cases = [c._replace(params={**c.params, "ATT_POLE": args.att_pole}) for c in cases]
     print(table_markdown(cases))
+    print()
+    print(laws_markdown(cases))
     if args.poles:
         print()
         print(poles_markdown(cases))

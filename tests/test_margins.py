@@ -38,7 +38,8 @@ def rows(name):
     return dict(mg.case_rows(case(name)))
 
 
-ALL = [(s, loop) for s in mg.SHIPPED for loop in (mg.TILT, mg.HEIGHT, mg.VERTICAL, mg.HORIZONTAL, mg.HORIZONTAL_REF)]
+ALL = [(s, loop) for s in mg.SHIPPED for loop in (mg.TILT, mg.CASCADE_TILT, mg.INDI_TILT, mg.HEIGHT, mg.VERTICAL,
+                                                  mg.HORIZONTAL, mg.HORIZONTAL_REF)]
 
 
 def simulate(c: mg.Controller, y: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -60,6 +61,67 @@ def test_the_tilt_controller_model_is_the_firmwares_integral_state_controller():
     y, r = rng.normal(0.0, 0.05, (200, 2)), rng.normal(0.0, 0.1, 200)
     firmware = [isc.update(rk, yk[0], yk[1]) for yk, rk in zip(y, r)]
     assert np.allclose(simulate(mg.tilt_controller(*gains), y, r), firmware, rtol=0, atol=1e-12)
+
+
+def _tilt_axis(name: str, mode: int):
+    from fc_firmware.control.tilt_axis import AxisConfig, TiltAxis
+
+    axis = TiltAxis(AxisConfig.from_params(case(name).params, "ATT_J_X"))
+    axis.set_mode(mode, 0.0, 0.0)
+    return axis
+
+
+@pytest.mark.parametrize("name", mg.SHIPPED)
+@pytest.mark.parametrize("law", ["cascade", "indi"])
+def test_the_new_tilt_law_models_are_the_firmwares_controllers(name, law):
+    """PX4's cascade and INDI as the firmware flies them on each shipped airframe (its table: INDI's
+    actuator model the airframe's motor lag), fed from rest with small signals (the cascade's
+    integrator attenuation, 1 - (e / 400 deg/s)^2, is then 1 within 1e-9), INDI its own last output
+    as the achieved input: the margins' controller model sample by sample."""
+    from fc_firmware.control.tilt_axis import CASCADE, INDI
+
+    mode = CASCADE if law == "cascade" else INDI
+    axis = _tilt_axis(name, mode)
+    cfg = axis.cfg
+    model = mg.px4_cascade_controller(cfg.cascade, cfg.period_s) if law == "cascade" else mg.indi_controller(cfg.indi)
+    if law == "indi":
+        assert cfg.indi.act_tau_s == case(name).plant.motor_tau_s
+    rng = np.random.default_rng(RNG_SEED)
+    y, r = rng.normal(0.0, 1e-6, (300, 2)), rng.normal(0.0, 1e-6, 300)
+    y[0] = 0.0                   # at rest first: the firmware has no last rate before (the model's 0)
+    firmware, u = [], 0.0
+    for yk, rk in zip(y, r):
+        u, reason = axis.update(rk, yk[0], yk[1], u, 0)
+        assert reason is None and axis.mode == mode
+        firmware.append(u)
+    scale = np.max(np.abs(firmware))
+    assert scale > 1e-6                         # a real signal
+    assert np.allclose(simulate(model, y, r), firmware, rtol=0, atol=1e-9 * scale)     # rounding only
+
+
+def test_without_motor_lag_the_cascades_loop_has_its_designed_poles():
+    """paper_plus (no lag): the PX4 cascade's closed loop has the four poles its defaults were placed at
+    (to their rounding, as tests/test_tilt_laws.py), with the controller's own states."""
+    from fc_firmware.control.cascade import DESIGN_POLES
+
+    loop = loops("fig5_1x")[mg.CASCADE_TILT]
+    assert sorted(np.linalg.eigvals(loop.closed()).real) == pytest.approx(sorted(DESIGN_POLES), abs=1e-3)
+
+
+def test_with_the_right_inertia_and_no_lag_indis_loop_is_its_outer_design():
+    """paper_plus (no lag, the design inertia): INDI's inversion is exact, so the closed loop's poles are
+    the outer loop's double pole (indi.outer_gains) and the filters' and actuator model's own, which
+    the loop does not excite: the reference's response is the inverted double integrator's."""
+    from scipy import signal
+    loop = loops("fig5_1x")[mg.INDI_TILT]
+    p = case("fig5_1x").params
+    T = p["VEH_PERIOD_US"] * 1e-6
+    ka, kr = p["INDI_ATT_K"], p["INDI_RATE_K"]
+    a = np.array([[1.0, T], [0.0, 1.0]]) - np.outer([T * T / 2, T], [ka, kr])
+    outer = signal.dlti(a, np.array([[T * T / 2 * ka], [T * ka]]), np.array([[1.0, 0.0]]), np.zeros((1, 1)), dt=T)
+    ref = np.where(np.arange(200) >= 20, 0.1, 0.0)
+    _, expected, _ = signal.dlsim(outer, ref)
+    assert np.allclose(mg.response(loop, ref), expected[:, 0], atol=1e-12)
 
 
 def test_the_height_model_is_the_firmwares_height_controller():
@@ -217,6 +279,7 @@ def test_the_docs_tables_are_the_computed_ones():
     text = DOC.read_text()
     cases = [case(s) for s in mg.SHIPPED]
     assert _between(text, mg.BEGIN, mg.END) == mg.table_markdown(cases), "run: quadsitl margins --docs"
+    assert _between(text, mg.BEGIN_LAWS, mg.END_LAWS) == mg.laws_markdown(cases)
     assert _between(text, mg.BEGIN_POLES, mg.END_POLES) == mg.poles_markdown(cases)
 
 
