@@ -16,6 +16,7 @@ from gcs_tools import check as check_mod
 from gcs_tools import report
 from gcs_tools import safety
 from gcs_tools.logread import read_log
+from sitl_plant import scenario as scenario_mod
 
 STEP = '''[scenario]
 name = "{name}"
@@ -146,7 +147,6 @@ def test_bad_input_exits_2_before_flying(tmp_path):
 
 
 def test_default_is_the_shipped_scenarios_with_expectations():
-    from sitl_plant import scenario as scenario_mod
     names = [p.stem for p in check_mod.collect([])]
     assert names == [n for n in scenario_mod.shipped() if scenario_mod.load(scenario_mod.resolve(n)).expect]
     assert {"fig4", "fig5_1x", "fig5_2x", "fig5_4x", "fig7", "fig7_fixed", "fig9", "default", "flight"} <= set(names)
@@ -212,3 +212,78 @@ def test_check_of_the_shipped_scenarios_is_the_paper_as_a_ci_gate(tmp_path):
     suites = {s.get("name") for s in root.iter("testsuite")}
     assert {"fig4", "fig5_1x", "fig5_2x", "fig5_4x", "fig7", "fig7_fixed", "fig9", "default", "flight"} <= suites
     assert root.get("failures") == "0" and root.get("errors") == "0" and int(root.get("tests")) >= 50
+
+
+LAWS_STEP = '''[scenario]
+name = "{name}"
+duration_s = 2.0
+[plant]
+jx_kg_m2 = {jx}
+[firmware.params]
+VEH_ARM_START = 1
+ATT_J_X = 0.01
+REF_MODE = 1
+REF_AXES = 1
+REF_AMP_DEG = 10.0
+REF_START_S = 0.5
+'''
+OVERSHOOT = '''[[expect]]
+metric = "overshoot_pct"
+column = "roll_rad"
+unit = "deg"
+reference = 10.0
+step_s = 0.5
+{bounds}
+'''
+
+
+def test_check_laws_flies_each_scenario_with_each_law_and_judges_only_the_tables_for_it(tmp_path):
+    """Two scenarios written for the fixed law x three laws. ``ok`` (design inertia): the fixed law's
+    own 5 % overshoot bound (no ``laws``: its own law only), an event for every law, and a settling
+    bound of 0.05 s for the cascade alone (``laws = [3]``), which no law meets. ``heavy`` (4x inertia):
+    the paper's 8..25 % for its own law, INDI's < 1 % (``laws = [4]``). Only the cascade's ``ok``
+    fails; the logs say which law flew, and the measured overshoots show that the tables left out
+    would have failed (INDI's heavy step is below the paper's 8 %, the fixed law's above INDI's 1 %)."""
+    from fc_firmware.control.tilt_axis import CASCADE, FIXED, INDI, MODE_NAMES
+
+    sc = tmp_path / "sc"
+    sc.mkdir()
+    (sc / "ok.toml").write_text(LAWS_STEP.format(name="ok", jx=0.01) + OVERSHOOT.format(bounds="max = 5.0")
+                                + '[[expect]]\nmetric = "event"\ntext = "armed"\nlaws = [0, 3, 4]\n'
+                                + '[[expect]]\nmetric = "settling_time_s"\ncolumn = "roll_rad"\nunit = "deg"\n'
+                                  'reference = 10.0\nstep_s = 0.5\nband_pct = 2.0\nmax = 0.05\nlaws = [3]\n')
+    (sc / "heavy.toml").write_text(LAWS_STEP.format(name="heavy", jx=0.04) + OVERSHOOT.format(bounds="min = 8.0\nmax = 25.0")
+                                   + OVERSHOOT.format(bounds="max = 1.0\nlaws = [4]"))
+    out, js = tmp_path / "logs", tmp_path / "report.json"
+    laws = (FIXED, CASCADE, INDI)
+    res = quadsitl("check", str(sc), "--laws", "fixed,3,indi", "--jobs", "1", "--out", str(out), "--json", str(js))
+    assert res.returncode == 1, res.stderr
+    names = {(stem, law): f"{stem}-{MODE_NAMES[law]}" for stem in ("heavy", "ok") for law in laws}
+
+    # the per-law copies: ATT_MODE set, only the tables for that law (the checked expectations, then the safety ones)
+    for (stem, law), name in names.items():
+        copy = scenario_mod.load(out / "laws" / f"{name}.toml")
+        assert copy.name == name and copy.firmware["params"]["ATT_MODE"] == law
+    data = json.loads(js.read_text())
+    by_name = {s["name"]: s for s in data["scenarios"]}
+    assert sorted(by_name) == sorted(names.values())
+    n_safety = len(safety.INVARIANTS)
+    tables = {("ok", FIXED): ["overshoot", "event"], ("ok", CASCADE): ["event", "settling"], ("ok", INDI): ["event"],
+              ("heavy", FIXED): ["overshoot"], ("heavy", CASCADE): [], ("heavy", INDI): ["overshoot"]}
+    for key, name in names.items():
+        found = by_name[name]["expectations"]
+        assert len(found) == len(tables[key]) + n_safety, name
+        for expectation, kind in zip(found, tables[key]):
+            assert kind in expectation["expectation"], (name, expectation)
+        assert by_name[name]["flight"]["passed"]
+        assert by_name[name]["passed"] == (key != ("ok", CASCADE)), name
+        d = read_log(str(out / f"{name}.tlog"))
+        assert d["roll_mode"].min() == d["roll_mode"].max() == key[1]          # the law that flew
+    failed = [(s["name"], e["expectation"]) for s in data["scenarios"] for e in s["expectations"] if not e["passed"]]
+    assert len(failed) == 1 and failed[0][0] == names[("ok", CASCADE)] and "settling" in failed[0][1]
+    assert by_name[names[("ok", CASCADE)]]["expectations"][1]["measured"] > 0.05
+    # the tables a law was not judged by would have failed it
+    assert overshoot_pct(out / f"{names[('heavy', INDI)]}.tlog") < 8.0
+    assert overshoot_pct(out / f"{names[('heavy', FIXED)]}.tlog") > 1.0
+    assert "FAIL" in res.stdout and names[("ok", CASCADE)] in res.stdout
+
