@@ -227,6 +227,29 @@ def test_the_shipped_campaigns_load():
     assert next(a for a in c.axes if a.is_mode).values == (0, 1, 2, 3, 4) and c.repeats == 5   # every tilt law
 
 
+def test_fig5_laws_flies_the_fig5_scenarios_with_each_law():
+    """Each run of the shipped ``fig5_laws`` is fig5_1x, fig5_2x or fig5_4x with one tilt law: the same
+    plant, firmware table (ATT_MODE added), duration and seed, so the same lockstep flight as
+    ``quadsitl check fig5_* --laws all`` flies (docs/figures.md's table is its results)."""
+    from sitl_plant import scenario
+
+    c = cm.load(CAMPAIGNS / "fig5_laws.toml")
+    seen = set()
+    for run in cm.runs(c):
+        ratio, mode = run.values
+        data = cm.scenario_data(c, run)
+        path = SCENARIOS / f"fig5_{ratio:g}x.toml"
+        with open(path, "rb") as f:
+            shipped = tomllib.load(f)
+        assert data["plant"] == shipped["plant"]
+        assert data["firmware"]["params"] == {**shipped["firmware"]["params"], "ATT_MODE": mode}
+        assert set(data) - {"expect"} == set(shipped) - {"expect"}
+        assert data["scenario"]["duration_s"] == shipped["scenario"]["duration_s"]
+        assert run.seed == scenario.load(path).seed
+        seen.add((ratio, mode))
+    assert seen == {(r, m) for r in (1.0, 2.0, 4.0) for m in range(5)}
+
+
 # ---------------------------------------------------------------- one run, the results store, progress
 
 def test_memory_log_holds_what_read_log_reads_from_the_file(tmp_path):
