@@ -28,7 +28,8 @@ import pytest
 from pymavlink.dialects.v20 import common as M
 
 from conftest import ROOT, SCENARIOS, ensure_stopped, judge_shipped, run_sitl
-from fc_firmware.commander.commander import MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_STABILIZED
+from fc_firmware.commander.commander import MODE_ALTCTL, MODE_HOLD, MODE_LAND
+from fc_firmware.commander.modes import MODE_DESCEND
 from fc_firmware.vehicle.inner_loop import GRAVITY_M_S2
 from fc_firmware.parameters.param_table import make_param_table
 from gcs_tools.engine import fly_inprocess
@@ -268,7 +269,7 @@ def test_gps_loss_is_reported_within_0p5_s_and_the_position_modes_fall_back_by_c
 def test_barometer_nan_or_frozen_is_refused_within_0p5_s_and_the_height_lost_falls_back(fly, fault, reason):
     """The refused samples are reported (rate-limited) and counted in the log, "barometer lost"
     follows within 0.5 s, dead reckoning for EKF2_NOAID_TOUT, then "height estimate lost" and
-    STABILIZED (HOLD needs the height)."""
+    DESCEND (HOLD needs the height, and so does every mode but DESCEND)."""
     name = f"baro_{fault}"
     d = fly(name, fault_scenario(name, f'type = "baro_fault"\nfault = "{fault}"'))
     refused = first_text(d, "sensor input refused, not fused: HIL_SENSOR")
@@ -278,7 +279,7 @@ def test_barometer_nan_or_frozen_is_refused_within_0p5_s_and_the_height_lost_fal
     rejects = d["sensor_rejects"]
     assert rejects[at(d, FAULT_AT_S) - 1] == 0 and rejects[-1] >= (FAULT_FLIGHT_S - FAULT_AT_S) / 0.01 - 20
     t_fs = first_text(d, "height estimate lost:")
-    assert t_fs <= FAULT_AT_S + 5.5 and mode_after(d, t_fs + 0.05) == MODE_STABILIZED
+    assert t_fs <= FAULT_AT_S + 5.5 and mode_after(d, t_fs + 0.05) == MODE_DESCEND
     assert d["xy_valid"][at(d, t_fs + 0.05)] == 1.0 and d["z_valid"][at(d, t_fs + 0.05)] == 0.0
     assert_complete(d, FAULT_FLIGHT_S)
 
@@ -286,14 +287,14 @@ def test_barometer_nan_or_frozen_is_refused_within_0p5_s_and_the_height_lost_fal
 def test_accel_clipping_is_refused_within_0p5_s_and_without_it_position_and_height_are_lost(fly):
     """A full scale of 8 m/s^2 in hover (|f| = g): the z axis reads -8 exactly, sample after sample
     (stale), refused within 0.1 s, "accelerometer lost" within 0.5 s; without it nothing propagates
-    the position: lost at once, failsafe STABILIZED (COM_POSCTL_NAVL 0)."""
+    the position: lost at once, failsafe DESCEND (no height: whatever COM_POSCTL_NAVL)."""
     d = fly("clip", fault_scenario("clip", 'type = "accel_clipping"\nrange_m_s2 = 8.0'))
     refused = first_text(d, "sensor input refused")
     assert "accel stale" in next(s.text for s in d.statustexts if "sensor input refused" in s.text)
     lost = first_text(d, "accelerometer lost")
     assert FAULT_AT_S < refused < lost <= FAULT_AT_S + 0.5
     t_fs = first_text(d, "position and height estimate lost:")
-    assert t_fs <= FAULT_AT_S + 0.5 and mode_after(d, t_fs + 0.05) == MODE_STABILIZED
+    assert t_fs <= FAULT_AT_S + 0.5 and mode_after(d, t_fs + 0.05) == MODE_DESCEND
     assert d["att_valid"][at(d, 5.0):].min() == 1.0                                   # attitude from the gyro
     assert d["sensor_rejects"][-1] > 1000
     assert_complete(d, FAULT_FLIGHT_S)

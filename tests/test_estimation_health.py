@@ -36,13 +36,13 @@ def test_every_sensor_loss_is_reported_within_half_a_second():
 @pytest.mark.parametrize("needs, att, xy, z, navl, action", [
     (POSITION, True, True, True, 0, A.NONE),
     (POSITION, True, False, True, 0, A.ALTITUDE),
-    (POSITION, True, False, False, 0, A.STABILIZED),
+    (POSITION, True, False, False, 0, A.DESCEND),       # without a height: DESCEND whatever the parameter
     (POSITION, True, False, True, 1, A.LAND),
     (POSITION, True, False, False, 1, A.DESCEND),
     (ALTITUDE, True, False, True, 0, A.NONE),            # altitude hold does not need the position
-    (ALTITUDE, True, True, False, 0, A.STABILIZED),
+    (ALTITUDE, True, True, False, 0, A.DESCEND),
     (ALTITUDE, True, True, False, 1, A.DESCEND),
-    (ATTITUDE, True, False, False, 1, A.NONE),           # stabilised needs the attitude only
+    (ATTITUDE, True, False, False, 1, A.NONE),           # an attitude stream with its own thrust: the attitude only
     (ATTITUDE, False, True, True, 0, A.DESCEND),
     (POSITION, False, True, True, 1, A.DESCEND),
 ])

@@ -12,7 +12,7 @@ import itertools
 import pytest
 
 from fc_firmware.commander import transitions as tr
-from fc_firmware.commander.modes import (MODE_ALTCTL, MODE_FOLLOW, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_NAMES_PX4,
+from fc_firmware.commander.modes import (MODE_ALTCTL, MODE_DESCEND, MODE_FOLLOW, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_NAMES_PX4,
                                MODE_OFFBOARD, MODE_ORBIT, MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF)
 from fc_firmware.commander.transitions import Request, Source, State
 from gcs_tools import docgen
@@ -62,6 +62,10 @@ def test_an_accepted_mode_has_what_it_needs():
             assert s.xy_valid, (s, r, d)
         if d.mode == MODE_ALTCTL:
             assert s.z_valid, (s, r, d)
+        if d.mode != MODE_DESCEND and s.armed and not s.landed and r.source is Source.FAILSAFE:
+            assert s.z_valid, (s, r, d)              # a failsafe in the air flies on a height only if there is one
+        if d.mode == MODE_DESCEND and r.source is not Source.FAILSAFE:
+            assert s.armed and not s.landed and not s.z_valid, (s, r, d)   # a fallback only
         if d.mode == MODE_TAKEOFF:
             assert s.armed, (s, r, d)
         if r.source is not Source.FAILSAFE:
@@ -93,27 +97,43 @@ def test_failsafes_act_only_while_armed():
 
 
 def test_a_failsafe_in_the_air_always_acts():
-    """A failsafe's mode (HOLD, RTL, LAND, ALTCTL, STABILIZED) is never refused in the air: it may
-    only be replaced by a safer one the estimates allow."""
+    """A failsafe's mode (HOLD, RTL, LAND, ALTCTL, STABILIZED, DESCEND) is never refused in the air:
+    it may only be replaced by a safer one the estimates allow: LAND without a position, DESCEND
+    without a height (PX4's fallback chain ends in Descend)."""
     for s, r, d in CASES:
         if (r.source is Source.FAILSAFE and s.armed and not s.landed and not r.goto
-                and r.mode in (MODE_HOLD, MODE_RTL, MODE_LAND, MODE_ALTCTL, MODE_STABILIZED)):
+                and r.mode in (MODE_HOLD, MODE_RTL, MODE_LAND, MODE_ALTCTL, MODE_STABILIZED, MODE_DESCEND)):
             assert d.accepted, (s, r, d)
-            if not s.xy_valid and r.mode in (MODE_HOLD, MODE_RTL):
+            if not s.z_valid:
+                assert d.mode == MODE_DESCEND, (s, r, d)
+            elif not s.xy_valid and r.mode in (MODE_HOLD, MODE_RTL):
                 assert d.mode == MODE_LAND, (s, r, d)
 
 
 def test_land_is_always_possible_in_the_air():
-    """PX4 descends without horizontal control: no estimate or fence flag refuses LAND in the air."""
+    """PX4 descends without horizontal control: no estimate or fence flag refuses LAND in the air;
+    without a height it is DESCEND (PX4's Land cannot run without an altitude: Descend)."""
     for s, r, d in CASES:
         if r.mode == MODE_LAND and s.armed and not s.landed:
-            assert d == (True, MODE_LAND, ""), (s, r, d)
+            if s.z_valid:
+                assert d == (True, MODE_LAND, ""), (s, r, d)
+            else:
+                assert d.accepted and d.mode == MODE_DESCEND and "no height estimate" in d.reason, (s, r, d)
+
+
+def test_descend_is_a_fallback_only():
+    """Nobody but a failsafe or a LAND without a height enters DESCEND: asked for, it is refused
+    unless the vehicle flies without a height (then it is what LAND gives)."""
+    for s, r, d in CASES:
+        if r.mode == MODE_DESCEND and r.source is not Source.FAILSAFE:
+            assert d.accepted == (s.armed and not s.landed and not s.z_valid), (s, r, d)
 
 
 def test_rtl_without_a_position_lands():
     for s, r, d in CASES:
         if r.mode == MODE_RTL and s.armed and not s.landed and not s.xy_valid:
-            assert d.accepted and d.mode == MODE_LAND and "no position estimate" in d.reason, (s, r, d)
+            assert d.accepted and d.mode == (MODE_LAND if s.z_valid else MODE_DESCEND), (s, r, d)
+            assert "no position estimate" in d.reason or "no height estimate" in d.reason, (s, r, d)
 
 
 def test_a_goto_needs_the_air_and_a_target_inside_the_fence():

@@ -42,8 +42,10 @@ stated) the input returns; ``system_status`` is CRITICAL while one is in effect:
 * The onboard estimate (EST_SOURCE 1) lost what the mode needs, in the air
   (:func:`fc_firmware.estimation.health.estimate_failsafe`, COM_POSCTL_NAVL): without a position,
   the position modes fall back to ALTCTL (0) or LAND (1, horizontal position uncontrolled); without
-  a height, to STABILIZED; without an attitude, STABILIZED. Position modes are refused while the
-  position estimate is invalid.
+  a height (every mode needs it, STABILIZED's height loop too), or without an attitude, to
+  DESCEND (PX4's: reported as AUTO.LAND; a thrust below hover, level, until the land detector
+  confirms the landing, :mod:`fc_firmware.setpoints.descend`). Position modes are refused while
+  the position estimate is invalid.
 * Geofence breach (decided by fc_firmware.navigator.geofence): GF_ACTION (warn, HOLD, RTL, LAND, terminate).
 """
 from __future__ import annotations
@@ -54,7 +56,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fc_firmware.commander import transitions
 from fc_firmware.estimation.health import EstimateAction, ModeNeeds, estimate_failsafe
-from fc_firmware.commander.modes import (MODE_ALTCTL, MODE_AUTO, MODE_HOLD, MODE_LAND, MODE_MISSION,  # noqa: F401 (re-exported)
+from fc_firmware.commander.modes import (MODE_ALTCTL, MODE_AUTO, MODE_DESCEND, MODE_HOLD, MODE_LAND, MODE_MISSION,  # noqa: F401 (re-exported)
                                MODE_NAMES_PX4, MODE_OFFBOARD, MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF,
                                POSITION_MODES, STICK_MODES, mode_key, mode_of_custom, px4_custom_mode)
 from fc_firmware.parameters.params import Param, ParamGroup, ParamTable
@@ -322,13 +324,15 @@ class Commander:
             return
         mode = self.nav_mode
         offboard_attitude = mode == MODE_OFFBOARD and isinstance(self.offboard.setpoint, TiltSetpoint)
+        sp = self.offboard.setpoint
+        own_thrust = offboard_attitude and isinstance(sp, TiltSetpoint) and sp.thrust_n is not None
         needs = ModeNeeds(position=mode in POSITION_MODES or (mode == MODE_OFFBOARD and not offboard_attitude),
-                          altitude=mode != MODE_STABILIZED and not offboard_attitude)
+                          altitude=mode != MODE_DESCEND and not own_thrust)    # STABILIZED: the paper's height loop
         fs = estimate_failsafe(sit.armed and not sit.landed, needs, sit.attitude_valid, sit.xy_valid, sit.z_valid,
                                int(self.params["COM_POSCTL_NAVL"]))
         if fs.action is EstimateAction.NONE:
             return
-        target = {EstimateAction.ALTITUDE: MODE_ALTCTL, EstimateAction.LAND: MODE_LAND}.get(fs.action, MODE_STABILIZED)
+        target = {EstimateAction.ALTITUDE: MODE_ALTCTL, EstimateAction.LAND: MODE_LAND}.get(fs.action, MODE_DESCEND)
         if target != mode:
             self._failsafe("estimate", target, fs.reason, sit)
 

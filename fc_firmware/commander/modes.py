@@ -13,10 +13,15 @@ MODE_LAND = MODE_AUTO | SUB_LAND << 8
 MODE_MISSION = MODE_AUTO | SUB_MISSION << 8
 MODE_FOLLOW = MODE_AUTO | SUB_FOLLOW_TARGET << 8
 MODE_ORBIT = MODE_POSCTL | SUB_ORBIT << 8
+#: PX4's NAVIGATION_STATE_DESCEND: the landing without a height estimate, entered only by a failsafe and
+#: reported as AUTO.LAND (PX4's custom mode for it); a flag above the (main, sub) byte pair keeps it apart
+MODE_DESCEND = MODE_LAND | 1 << 16
 MODE_NAMES_PX4 = {MODE_STABILIZED: "STABILIZED", MODE_ALTCTL: "ALTCTL", MODE_POSCTL: "POSCTL",
                   MODE_OFFBOARD: "OFFBOARD", MODE_TAKEOFF: "AUTO.TAKEOFF", MODE_HOLD: "HOLD",
                   MODE_RTL: "AUTO.RTL", MODE_LAND: "AUTO.LAND", MODE_MISSION: "AUTO.MISSION",
-                  MODE_ORBIT: "ORBIT", MODE_FOLLOW: "AUTO.FOLLOW_TARGET"}
+                  MODE_ORBIT: "ORBIT", MODE_FOLLOW: "AUTO.FOLLOW_TARGET", MODE_DESCEND: "DESCEND"}
+#: the modes a ground station or a scenario may ask for (DESCEND is a failsafe's, as in PX4)
+REQUESTABLE_MODES = {key: name for key, name in MODE_NAMES_PX4.items() if key != MODE_DESCEND}
 STICK_MODES = (MODE_STABILIZED, MODE_ALTCTL, MODE_POSCTL)
 #: the modes whose setpoints come from the position controller (they need a position or a height estimate)
 POSITION_MODES = (MODE_POSCTL, MODE_TAKEOFF, MODE_HOLD, MODE_RTL, MODE_LAND, MODE_MISSION, MODE_ORBIT, MODE_FOLLOW)
@@ -24,7 +29,7 @@ POSITION_MODES = (MODE_POSCTL, MODE_TAKEOFF, MODE_HOLD, MODE_RTL, MODE_LAND, MOD
 
 def px4_custom_mode(mode: int) -> int:
     """HEARTBEAT custom_mode of a mode key: main mode in bits 16-23, sub mode in bits 24-31."""
-    return (mode & 0xFF) << 16 | (mode >> 8) << 24
+    return (mode & 0xFF) << 16 | ((mode >> 8) & 0xFF) << 24
 
 
 def mode_key(main_mode: int, sub_mode: int) -> int:

@@ -19,8 +19,8 @@ from __future__ import annotations
 from enum import Enum
 from typing import Callable, NamedTuple
 
-from fc_firmware.commander.modes import (MODE_ALTCTL, MODE_FOLLOW, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_NAMES_PX4,
-                               MODE_OFFBOARD, MODE_ORBIT, MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF)
+from fc_firmware.commander.modes import (MODE_ALTCTL, MODE_DESCEND, MODE_FOLLOW, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_NAMES_PX4,
+                               MODE_OFFBOARD, MODE_ORBIT, MODE_POSCTL, MODE_RTL, MODE_TAKEOFF)
 
 
 class Source(Enum):
@@ -88,11 +88,23 @@ def _no_xy(s: State, r: Request) -> bool:
     return not s.xy_valid
 
 
+def _no_z_in_air(s: State, r: Request) -> bool:
+    return s.armed and not s.landed and not s.z_valid
+
+
 RULES: tuple[Rule, ...] = (
     Rule(ANY, FAILSAFE_ONLY, "disarmed", _disarmed, REFUSE,
          "a failsafe acts only while armed (it must not outlive the next arming)"),
     Rule(ANY, FAILSAFE_ONLY, "armed, on the ground", _on_ground, MODE_HOLD,
          "on the ground a failsafe idles the rotors (HOLD, no position needed) until auto-disarm; it never takes off"),
+    Rule(ANY - {MODE_DESCEND}, FAILSAFE_ONLY, "no height estimate, in the air", _no_z_in_air, MODE_DESCEND,
+         "every mode but DESCEND holds or lands on the height (STABILIZED too: the paper's height loop); without "
+         "it PX4 descends (DESCEND: a thrust below hover, level, until the land detector confirms the landing)"),
+    Rule(frozenset({MODE_LAND}), OPERATOR_OR_NAVIGATOR, "no height estimate, in the air", _no_z_in_air,
+         MODE_DESCEND, "AUTO.LAND descends on the height; without it, DESCEND (PX4's Land falls back to Descend)"),
+    Rule(frozenset({MODE_DESCEND}), OPERATOR_OR_NAVIGATOR, "with a height, or not flying",
+         lambda s, r: not _no_z_in_air(s, r), REFUSE,
+         "DESCEND is the landing without a height, a fallback only (PX4); with a height AUTO.LAND lands"),
     Rule(frozenset({MODE_OFFBOARD}), OPERATOR_OR_NAVIGATOR, "no setpoint stream",
          lambda s, r: not s.offboard_fresh, REFUSE, "OFFBOARD is entered only with a fresh stream (PX4)"),
     Rule(frozenset({MODE_TAKEOFF}), OPERATOR_OR_NAVIGATOR, "disarmed", _disarmed, REFUSE,
@@ -120,8 +132,6 @@ RULES: tuple[Rule, ...] = (
          "a failsafe without a position lands (descends without horizontal control)"),
     Rule(frozenset({MODE_ALTCTL}), OPERATOR_OR_NAVIGATOR, "no height estimate", lambda s, r: not s.z_valid, REFUSE,
          "ALTCTL holds a height"),
-    Rule(frozenset({MODE_ALTCTL}), FAILSAFE_ONLY, "no height estimate", lambda s, r: not s.z_valid, MODE_STABILIZED,
-         "without a height the paper's height loop (STABILIZED, on the vertical rate) flies"),
     Rule(frozenset({MODE_MISSION}), OPERATOR_OR_NAVIGATOR, "no feasible mission stored",
          lambda s, r: not s.mission_ok, REFUSE, "nothing to fly"),
 )

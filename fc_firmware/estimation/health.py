@@ -7,12 +7,12 @@ sensor is reported within 0.5 s.
 
 Failsafe (PX4's mode fallback and ``COM_POSCTL_NAVL``): in the air, a mode that needs a
 horizontal position (POSCTL, the auto modes, offboard position) without one falls back, with
-``COM_POSCTL_NAVL`` = 0, to altitude hold if the height is known, else to stabilised (PX4's
-"Altitude/Manual"); with 1 to LAND if the height is known, else to a blind descent (PX4's
-"Land/Terminate", without termination). A mode that needs the height (ALTCTL) without it falls back
-to stabilised (0) or the descent (1). Without an attitude estimate nothing can be held: the
-descent, whatever the parameter. (The commander flies DESCEND as STABILIZED: a descent without a
-height is not implemented.)
+``COM_POSCTL_NAVL`` = 0, to altitude hold, with 1 to LAND. A mode that needs the height (every
+mode but an offboard attitude stream with its own thrust: STABILIZED flies the paper's height loop
+on it) without it falls back to DESCEND whatever the parameter (PX4's Descend: a thrust below
+hover, level, until the land detector confirms the landing; the vertical velocity loop at
+MPC_LAND_SPEED while a vertical velocity is known, :mod:`fc_firmware.setpoints.descend`). Without an
+attitude estimate nothing can be held: DESCEND too.
 """
 from __future__ import annotations
 
@@ -26,9 +26,8 @@ from fc_firmware.estimation.position import PositionEstimate, timed_out
 from fc_firmware.parameters.params import Param, ParamGroup
 
 PARAMS = ParamGroup("COM", [
-    Param("COM_POSCTL_NAVL", 0, 0, 1, "", "estimate loss in a mode that needs it: 0 altitude hold (stabilised "
-          "without height), 1 land (without height: stabilised too, the blind descent is not implemented)",
-          integer=True),
+    Param("COM_POSCTL_NAVL", 0, 0, 1, "", "position estimate loss in a mode that needs it: 0 altitude hold, "
+          "1 land (without a height estimate too: DESCEND, whatever this parameter)", integer=True),
 ])
 
 IMU_TIMEOUT_US = 200_000             # gyro, accelerometer
@@ -153,9 +152,8 @@ def sensor_health(now_us: int, att: AttitudeEstimate, pos: PositionEstimate, tim
 class EstimateAction(Enum):
     NONE = "none"
     ALTITUDE = "altitude hold"       # ALTCTL: height held, tilt from the sticks (or level)
-    STABILIZED = "stabilized"        # attitude only
     LAND = "land"                    # PX4's LAND: descend at MPC_LAND_SPEED on the height estimate
-    DESCEND = "descend"              # blind: level, thrust for a slow descent (no height known)
+    DESCEND = "descend"              # PX4's Descend: level, a thrust below hover (no height known)
 
 
 class ModeNeeds(NamedTuple):
@@ -178,12 +176,9 @@ def estimate_failsafe(in_air: bool, needs: ModeNeeds, attitude_ok: bool, xy_ok: 
     if not attitude_ok:
         return EstimateFailsafe(EstimateAction.DESCEND, "attitude estimate lost")
     if needs.position and not xy_ok:
-        if navl == 1:
-            action = EstimateAction.LAND if z_ok else EstimateAction.DESCEND
-        else:
-            action = EstimateAction.ALTITUDE if z_ok else EstimateAction.STABILIZED
-        return EstimateFailsafe(action, "position estimate lost" if z_ok else "position and height estimate lost")
+        if not z_ok:
+            return EstimateFailsafe(EstimateAction.DESCEND, "position and height estimate lost")
+        return EstimateFailsafe(EstimateAction.LAND if navl == 1 else EstimateAction.ALTITUDE, "position estimate lost")
     if needs.altitude and not z_ok:
-        return EstimateFailsafe(EstimateAction.DESCEND if navl == 1 else EstimateAction.STABILIZED,
-                                "height estimate lost")
+        return EstimateFailsafe(EstimateAction.DESCEND, "height estimate lost")
     return EstimateFailsafe(EstimateAction.NONE, "")

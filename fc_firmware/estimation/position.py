@@ -448,6 +448,7 @@ class PositionEstimator:
         self.tilt_pending = False          # a GPS fusion changed the horizontal error state (see take_tilt)
         self.gps_used = self.gps_rejected = self.baro_used = 0   # counters
         self.gps_quality_fails = 0
+        self.accel_down_m_s2 = NAN          # the last sample's vertical acceleration (NED, bias removed)
 
     def align_down(self, time_us: int, down_m: float, vd_m_s: float) -> None:
         """Start the height at ``down_m`` and the vertical speed at ``vd_m_s`` at ``time_us``, before
@@ -508,6 +509,7 @@ class PositionEstimator:
         self._unpredicted_s += (time_us - last) * 1e-6 - dt   # ... and the rest widens the next height fusion's prior
         an, ae, ad = rotate_to_ned(accel_m_s2, q)
         ad += GRAVITY_M_S2
+        self.accel_down_m_s2 = ad - self.d.b
         if self.xy_aided(time_us):
             self.n.predict(time_us, dt, an)
             self.e.predict(time_us, dt, ae)

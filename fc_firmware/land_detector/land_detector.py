@@ -36,6 +36,14 @@ sum on the firmware's 10 ms iteration grid: a stage is confirmed at the first up
 its delay, so with iteration period h the landed instant is late by at most 3 h, and by none when
 LNDMC_TRIG_TIME / 3 is a multiple of h.
 
+Without a vertical speed (the height estimate invalid: DESCEND), as PX4's detector without
+``v_z_valid``: the vertical movement is unknown, so the stages rest on the thrust and the rotation
+alone, and for longer: ground contact while the thrust is minimal (below LNDMC_LOW_T_THR) and the
+vehicle does not rotate (roll and pitch rate below LNDMC_ROT_MAX), maybe landed once that has held
+for NO_VZ_LANDED_S (PX4's 8 s), landed a stage later. A vehicle already landed stays landed while it
+holds. In the air only the ground takes the thrust that low (DESCEND's touchdown, see
+:mod:`fc_firmware.setpoints.descend`).
+
 Disarmed is landed, at once (all three stages).
 
 A non-finite speed or thrust fails the landed conditions (as PX4 treats an invalid velocity as
@@ -43,6 +51,7 @@ movement): a glitch can make a landed vehicle "in the air", never a flying one "
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 from fc_firmware.parameters.params import Param, ParamGroup, ParamTable
@@ -52,6 +61,8 @@ PARAMS = ParamGroup("LNDMC", [
     Param("LNDMC_XY_VEL_MAX", 1.5, 0.01, 20.0, "m/s", "horizontal speed below which the vehicle may be landed"),
     Param("LNDMC_TRIG_TIME", 0.9, 0.03, 10.0, "s",
           "total time through the three stages ground contact, maybe landed, landed (a third each)"),
+    Param("LNDMC_ROT_MAX", 20.0, 0.1, 270.0, "deg/s",
+          "roll and pitch rate above which the vehicle is rotating: not landed (used without a vertical speed)"),
     Param("LNDMC_LOW_T_THR", 0.3, 0.01, 0.9, "",
           "thrust below this fraction of the hover thrust is minimal (maybe landed), and low in the attitude "
           "modes (under the position controller low is below 0.6)"),
@@ -61,6 +72,8 @@ PARAMS = ParamGroup("LNDMC", [
 STAGES = 3
 #: low thrust (ground contact) under the position controller, as a fraction of hover (PX4 with a hover-thrust estimate)
 LOW_THRUST_HOVER_KNOWN = 0.6
+#: without a vertical speed: minimal thrust and no rotation this long before maybe landed (PX4's 8 s)
+NO_VZ_LANDED_S = 8.0
 
 
 class LandInput(NamedTuple):
@@ -73,6 +86,8 @@ class LandInput(NamedTuple):
     descending: bool                 # the controller commands a descent (e.g. LAND)
     climbing: bool                   # the controller commands a climb (e.g. take-off)
     climb_rate_control: bool = False  # the position controller commands the thrust (not an attitude mode)
+    vertical_speed_valid: bool = True  # the vertical speed is known (the height estimate valid)
+    tilt_rate_rad_s: float = 0.0     # norm of the roll and pitch rates (used without a vertical speed)
 
 
 class _RisingHysteresis:
@@ -111,12 +126,13 @@ class LandDetector:
         self._ground_contact = _RisingHysteresis()
         self._maybe_landed = _RisingHysteresis()
         self._landed = _RisingHysteresis()
+        self._quiet = _RisingHysteresis()      # without a vertical speed: minimal thrust, no rotation, NO_VZ_LANDED_S
         self.reset(landed=True)
 
     def reset(self, landed: bool) -> None:
         """Start over from ``landed`` (on the ground) or from the air (``landed=False``, a scenario
         that starts in flight); no stage timer runs."""
-        for stage in (self._ground_contact, self._maybe_landed, self._landed):
+        for stage in (self._ground_contact, self._maybe_landed, self._landed, self._quiet):
             stage.set(landed)
 
     @property
@@ -147,10 +163,23 @@ class LandDetector:
         stage_us = round(p["LNDMC_TRIG_TIME"] * 1e6 / STAGES)
         # comparisons written so that NaN fails them (see the module docstring)
         minimal_thrust = inp.thrust_ratio < p["LNDMC_LOW_T_THR"]
+        if not inp.vertical_speed_valid:
+            return self._update_without_vz(now_us, minimal_thrust, inp.tilt_rate_rad_s, stage_us)
+        self._quiet.set(False)
         low_thrust = inp.thrust_ratio < LOW_THRUST_HOVER_KNOWN if inp.climb_rate_control else minimal_thrust
         still = self.still(inp.vertical_speed_m_s, inp.horizontal_speed_m_s)
         intent = inp.descending or not inp.climb_rate_control or self._maybe_landed.state or self._landed.state
         contact = low_thrust and still and intent and not inp.climbing
         self._ground_contact.update(now_us, contact, stage_us)
         self._maybe_landed.update(now_us, self._ground_contact.state and minimal_thrust, stage_us)
+        return self._landed.update(now_us, self._maybe_landed.state, stage_us)
+
+    def _update_without_vz(self, now_us: int, minimal_thrust: bool, tilt_rate_rad_s: float, stage_us: int) -> bool:
+        """The stages without a vertical speed (module docstring)."""
+        quiet = minimal_thrust and tilt_rate_rad_s < math.radians(self.params["LNDMC_ROT_MAX"])
+        if quiet and self._maybe_landed.state:
+            self._quiet.set(True)               # already down: stays while it holds
+        self._ground_contact.update(now_us, quiet, stage_us)
+        self._quiet.update(now_us, quiet, round(NO_VZ_LANDED_S * 1e6))
+        self._maybe_landed.update(now_us, self._quiet.state, stage_us)
         return self._landed.update(now_us, self._maybe_landed.state, stage_us)

@@ -14,7 +14,8 @@ from typing import TYPE_CHECKING, Any, Callable, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fc_firmware.commander.commander import FORCE_DISARM, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_NAMES_PX4, MODE_RTL, Verdict, mode_key
+from fc_firmware.commander.commander import FORCE_DISARM, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_RTL, Verdict, mode_key
+from fc_firmware.commander.modes import REQUESTABLE_MODES
 from fc_firmware.mavlink import messages
 from fc_firmware.navigator.mission import items as mission_items
 from fc_firmware.parameters.params import ParamError
@@ -29,7 +30,7 @@ CMD_EXCITE = M.MAV_CMD_USER_2                # param1: 1 start the onboard squar
 MAX_TAKEOFF_M = 500.0                        # highest take-off altitude above home accepted
 MAX_GOTO_M = 10_000.0                        # farthest goto target accepted
 SUPPORTED_MODES = ", ".join(f"{name} {key & 0xFF}" + (f"/{key >> 8}" if key >> 8 else "")
-                            for key, name in MODE_NAMES_PX4.items())
+                            for key, name in REQUESTABLE_MODES.items())
 
 
 class Outcome(NamedTuple):

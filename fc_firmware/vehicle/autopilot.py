@@ -22,7 +22,7 @@ from fc_firmware.commander.battery import BatteryDrain, BatterySim, BatteryState
 from fc_firmware.commander.commander import (FAILSAFES, INFO, WARNING, MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_OFFBOARD,
                                    MODE_POSCTL, MODE_RTL, MODE_STABILIZED, MODE_TAKEOFF, Commander, Situation,
                                    Verdict)
-from fc_firmware.commander.modes import MODE_FOLLOW, MODE_ORBIT
+from fc_firmware.commander.modes import MODE_DESCEND, MODE_FOLLOW, MODE_ORBIT
 from fc_firmware.commander.motor_test import MotorTest
 from fc_firmware.commander.transitions import Request, Source
 from fc_firmware.commander import failure_injection
@@ -32,6 +32,7 @@ from fc_firmware.control.position import AttitudeSetpoint, Limits, PositionContr
 from fc_firmware.vehicle.inner_loop import InnerLoop, Sample, StepOutput
 from fc_firmware.navigator.geofence import GeofenceMonitor
 from fc_firmware.land_detector.land_detector import LandDetector, LandInput
+from fc_firmware.setpoints.descend import Descend
 from fc_firmware.setpoints.manual_tasks import altitude_task, braking_task, position_task
 from fc_firmware.setpoints import orbit as orbit_task
 from fc_firmware.setpoints.follow import FollowTarget, TargetFix
@@ -96,6 +97,7 @@ class Autopilot:
         self._plans_seen = -1                    # MissionStore.changes when the plans were last taken
         self._orbit: Orbit | None = None         # ORBIT: the circle flown
         self._follow: FollowTarget | None = None  # AUTO.FOLLOW_TARGET: the target followed
+        self._descend = Descend()                # DESCEND: the landing without a height
         self._target_fix: TargetFix | None = None  # the newest FOLLOW_TARGET fix
         self._scripted_target: TargetFix | None = None  # a scenario's moving target (its start and velocity)
         #: accepted failure injections, forwarded to the plant before the next answer (never read here)
@@ -310,10 +312,10 @@ class Autopilot:
             self._track_height(s.z_m)
         # the inertia estimate holds through a landing's descent: the ground holds the vehicle from the
         # touchdown until ground contact is confirmed, and those samples are no free response
-        landing = self._nav is not None and self._nav.descending
+        landing = (self._nav is not None and self._nav.descending) or self.commander.nav_mode == MODE_DESCEND
         test = None if self.fc.armed else self.motor_test.output(s.time_us)
         out = self.fc.step(s, setpoint, idle=idle, estimate=not (self.land.ground_contact or landing), motor_test=test)
-        self._update_land_detector(s.time_us, out)
+        self._update_land_detector(s, out)
         self._drain(out, dt)
         self.last = out._replace(nav=self._record())
         return self.last
@@ -344,6 +346,7 @@ class Autopilot:
         elif self._orbit is None:         # entered by another path than orbit(): the default orbit
             self._orbit = Orbit(self._default_orbit(), s)
         self._follow = FollowTarget(self.params, s, self._home_down()) if mode == MODE_FOLLOW else None
+        self._descend.reset()
         if self._follow is not None and self._target_fix is not None:
             self._follow.fix(self._target_fix)
 
@@ -372,6 +375,8 @@ class Autopilot:
             task = altitude_task if mode == MODE_ALTCTL else position_task
             traj, self._hold, tilt = task(self.params, self.state, sticks, self._hold)
             return self._fly(traj, None, dt, tilt), False
+        if mode == MODE_DESCEND:
+            return self._fly_descend(s.time_us, sticks, landed, dt)
         p = self.params.values
         cruise = Limits(p["MPC_XY_CRUISE"], p["MPC_Z_VEL_MAX_UP"], p["MPC_Z_VEL_MAX_DN"])
         if mode == MODE_ORBIT and self._orbit is not None:        # _enter starts both tasks
@@ -390,6 +395,20 @@ class Autopilot:
         if landed and (nav.task in (Task.LAND, Task.RTL_LAND, Task.IDLE) or mode == MODE_HOLD):
             return TiltSetpoint(), True
         return self._fly(nav.setpoint, nav.limits, dt), False
+
+    def _fly_descend(self, now_us: int, sticks: TiltSetpoint, landed: bool, dt: float) -> tuple[TiltSetpoint, bool]:
+        """DESCEND (:mod:`fc_firmware.setpoints.descend`): on the vertical velocity loop while a
+        vertical velocity is known, else a thrust below hover; idle once landed."""
+        if landed:
+            return TiltSetpoint(), True
+        h = self.state_input.health
+        p = self.params.values
+        cmd = self._descend.update(now_us, dt, p["MPC_LAND_SPEED"], h is None or h.z, self.state_input.accel_down_m_s2,
+                                   sticks, p["VEH_MASS"] * GRAVITY_M_S2, TOUCHDOWN_THRUST)
+        if cmd.velocity is not None:
+            return self._fly(cmd.velocity, None, dt, cmd.tilt), False
+        assert cmd.attitude is not None
+        return cmd.attitude, False
 
     def _fly_mission(self, now_us: int) -> NavOutput:
         """AUTO.MISSION: the executor's navigator output; its texts reported, its hand-over applied."""
@@ -482,18 +501,22 @@ class Autopilot:
         fc.height_offset_m = -z_m - self.params["HGT_SP_M"]
         fc.height.start_at(z_m)
 
-    def _update_land_detector(self, now_us: int, out: StepOutput) -> None:
+    def _update_land_detector(self, s: Sample, out: StepOutput) -> None:
         """A climb is commanded while a task climbs (take-off, RTL's climb) or the thrust exceeds
         CLIMB_THRUST x hover (a take-off from the ground in any mode: idling gives u1 = 0). A descent
         is commanded while a task lands or the position controller's velocity setpoint descends
-        faster than DESCENT_M_S (PX4: the trajectory's vertical velocity)."""
+        faster than DESCENT_M_S (PX4: the trajectory's vertical velocity). Without a height estimate
+        the vertical speed is not known (the detector then judges thrust and rotation)."""
         hover_n = self.params["VEH_MASS"] * GRAVITY_M_S2
         v, nav, u1, pos = self.state.velocity_m_s, self._nav, out.control.u1_n, self._pos_out
         climbing = bool(nav and nav.climbing) or u1 > CLIMB_THRUST * hover_n
         descending = bool(nav and nav.descending) or (pos is not None and pos.velocity_sp_m_s[2] > DESCENT_M_S)
-        self.land.update(now_us, LandInput(self.fc.armed, v[2], math.hypot(v[0], v[1]),
-                                           u1 / hover_n if self.fc.armed else 0.0,
-                                           descending, climbing, climb_rate_control=pos is not None))
+        h = self.state_input.health
+        self.land.update(s.time_us, LandInput(self.fc.armed, v[2], math.hypot(v[0], v[1]),
+                                              u1 / hover_n if self.fc.armed else 0.0,
+                                              descending, climbing, climb_rate_control=pos is not None,
+                                              vertical_speed_valid=h is None or h.z,
+                                              tilt_rate_rad_s=math.hypot(s.rate_rad_s[0], s.rate_rad_s[1])))
 
     def _drain(self, out: StepOutput, dt: float) -> None:
         c = out.control
@@ -529,7 +552,7 @@ class Autopilot:
         nav = self._nav
         if nav is not None and nav.task is Task.TAKEOFF:
             return LANDED_TAKEOFF
-        if nav is not None and nav.descending:
+        if (nav is not None and nav.descending) or self.commander.nav_mode == MODE_DESCEND:
             return LANDED_LANDING
         return LANDED_IN_AIR
 

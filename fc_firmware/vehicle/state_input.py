@@ -209,6 +209,15 @@ class StateInput:
                       not disturbed, not height_innovations_failing(now_us, pos))
 
     @property
+    def accel_down_m_s2(self) -> float:
+        """The vertical acceleration the accelerometer measured at the last sample (NED, gravity and
+        the estimated bias removed; onboard mode, the accelerometer not lost), else NaN."""
+        h, est = self._health, self.estimator
+        if not self.onboard or est is None or h is None or not h.accel:
+            return NAN
+        return est.position.accel_down_m_s2
+
+    @property
     def health(self) -> Health | None:
         """The estimate's health after the last sample (onboard mode), else None."""
         return self._health
