@@ -244,7 +244,7 @@ async def mission(api_port: int, grpc_port: int, out: dict) -> None:
 
 async def geofence(api_port: int, grpc_port: int, out: dict) -> None:
     """What MAVSDK's geofence example uploads: a +-0.0001 deg inclusion square about home and a
-    placeholder inclusion circle of radius 0; then arming inside the square."""
+    placeholder inclusion circle of radius 0 at latitude 0, longitude 0; then arming inside the square."""
     from mavsdk.geofence import Circle, FenceType, GeofenceData, Point, Polygon
     drone = System(mavsdk_server_address="127.0.0.1", port=grpc_port)
     await asyncio.wait_for(drone.connect(), 20)
@@ -256,7 +256,7 @@ async def geofence(api_port: int, grpc_port: int, out: dict) -> None:
         break
     square = [Point(lat - 0.0001, lon - 0.0001), Point(lat + 0.0001, lon - 0.0001),
               Point(lat + 0.0001, lon + 0.0001), Point(lat - 0.0001, lon + 0.0001)]
-    data = GeofenceData([Polygon(square, FenceType.INCLUSION)], [Circle(Point(lat, lon), 0.0, FenceType.INCLUSION)])
+    data = GeofenceData([Polygon(square, FenceType.INCLUSION)], [Circle(Point(0, 0), 0, FenceType.INCLUSION)])
     await drone.geofence.upload_geofence(data)
     out["uploaded"] = True
     await drone.action.arm()

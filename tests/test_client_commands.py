@@ -121,6 +121,20 @@ def test_a_polygon_with_a_zero_radius_circle_is_stored_and_the_circle_encloses_n
     assert not ap.inside_fence((30.0, 0.0, -2.0))                                   # the polygon holds
 
 
+
+def test_mavsdks_placeholder_circle_at_latitude_0_longitude_0_is_stored_and_ignored():
+    """MAVSDK's geofence example sends its placeholder as Circle(Point(0, 0), 0): thousands of km
+    from home, which is no matter for a circle that encloses nothing (PX4 stores the plan and drops
+    a zone that does not contain home); a real zone that far is still refused."""
+    gcs = on_ground()
+    square = [waypoint(n, e, 0, command=it.POLYGON_INCLUSION)._replace(param1=4.0)
+              for n, e in ((-11, -7), (11, -7), (11, 7), (-11, 7))]
+    placeholder = waypoint(0, 0, 0, command=it.CIRCLE_INCLUSION)._replace(param1=0.0, x=0, y=0)
+    assert gcs.upload(square + [placeholder], it.FENCE)[0] == M.MAV_MISSION_ACCEPTED
+    gcs.g.ap.step(level(10_000))
+    assert [z.inclusion and len(z.vertices) for z in gcs.g.ap.fence.zones] == [4]
+    assert gcs.upload(square + [placeholder._replace(param1=10.0)], it.FENCE)[0] == M.MAV_MISSION_INVALID_PARAM5_X
+
 # -- NAV_LOITER_UNLIM ---------------------------------------------------------------------------------
 def test_loiter_unlimited_holds_here_or_flies_to_its_position():
     gcs = in_air()

@@ -18,7 +18,8 @@ MAV_MISSION_INVALID_PARAM1..4  a parameter the command uses out of its range or 
                                fc_firmware.navigator.geofence); NaN means "default" where
                                MAVLink says so
 MAV_MISSION_INVALID_PARAM5_X   latitude outside +-90 deg or not finite, or the point farther
-                               from home than MAX_DISTANCE_M (GF_MAX_HOR_DIST when set)
+                               from home than MAX_DISTANCE_M (GF_MAX_HOR_DIST when set; not
+                               checked for a fence circle of radius 0, which encloses nothing)
 MAV_MISSION_INVALID_PARAM6_Y   longitude outside +-180 deg or not finite
 MAV_MISSION_INVALID_PARAM7     altitude not finite, or a flown height outside
                                [MIN_HEIGHT_M, MAX_HEIGHT_M] above home (GF_MAX_VER_DIST when set)
@@ -233,7 +234,7 @@ def _check_position(c: _Check, item: MissionItem, limits: Limits) -> None:
         c.need(abs(item.y) <= 180 * it.DEG_E7, M.MAV_MISSION_INVALID_PARAM6_Y,
                f"longitude {item.lon_deg:g} deg outside [-180, 180]")
         home = limits.home
-        if c.bad is None and home is not None:
+        if c.bad is None and home is not None and not _placeholder(item):
             north, east, _ = to_local(home, GeoPoint(item.lat_deg, item.lon_deg, home.alt_m))
             dist = math.hypot(north, east)
             c.need(dist <= limits.max_distance_m, M.MAV_MISSION_INVALID_PARAM5_X,
@@ -247,6 +248,12 @@ def _check_position(c: _Check, item: MissionItem, limits: Limits) -> None:
                     f"altitude {item.z:g} m AMSL ({height:.1f} m above home)")
             c.need(low <= height <= limits.max_height_m, M.MAV_MISSION_INVALID_PARAM7,
                    f"{what} outside [{low:g}, {limits.max_height_m:g}] m")
+
+
+def _placeholder(item: MissionItem) -> bool:
+    """A fence circle of radius 0: it encloses nothing wherever it is (MAVSDK's geofence example puts
+    its placeholder at latitude 0, longitude 0), so its distance from home is not checked."""
+    return item.command in (it.CIRCLE_INCLUSION, it.CIRCLE_EXCLUSION) and item.param1 == 0.0
 
 
 def _height(item: MissionItem, home: GeoPoint | None) -> float | None:
