@@ -483,13 +483,17 @@ class Autopilot:
         fc.height.start_at(z_m)
 
     def _update_land_detector(self, now_us: int, out: StepOutput) -> None:
-        """A climb is commanded while a task climbs (take-off, RTL's climb) or the thrust exceeds
-        CLIMB_THRUST x hover (a take-off from the ground in any mode: idling gives u1 = 0). A descent
+        """A climb is commanded while a task climbs (take-off, RTL's climb), the trajectory setpoint
+        the position loops fly asks to leave the ground (``_climbs``: an offboard position or velocity
+        target above, PX4's FlightTask::_checkTakeoff; the touchdown thrust at ground contact would
+        otherwise keep the thrust from ever showing it) or the thrust exceeds CLIMB_THRUST x hover
+        (a take-off from the ground in any mode: idling gives u1 = 0). A descent
         is commanded while a task lands or the position controller's velocity setpoint descends
         faster than DESCENT_M_S (PX4: the trajectory's vertical velocity)."""
         hover_n = self.params["VEH_MASS"] * GRAVITY_M_S2
         v, nav, u1, pos = self.state.velocity_m_s, self._nav, out.control.u1_n, self._pos_out
-        climbing = bool(nav and nav.climbing) or u1 > CLIMB_THRUST * hover_n
+        climbing = bool(nav and nav.climbing) or u1 > CLIMB_THRUST * hover_n \
+            or (pos is not None and self._traj is not None and _climbs(self._traj, self.state))
         descending = bool(nav and nav.descending) or (pos is not None and pos.velocity_sp_m_s[2] > DESCENT_M_S)
         self.land.update(now_us, LandInput(self.fc.armed, v[2], math.hypot(v[0], v[1]),
                                            u1 / hover_n if self.fc.armed else 0.0,
