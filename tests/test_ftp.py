@@ -25,7 +25,10 @@ class Log:
 
 class Store:
     def __init__(self, files=(), busy_for: int = 0) -> None:
-        self._files, self.busy_for, self.refreshes = list(files), busy_for, 0
+        self._files, self.busy_for, self.refreshes, self.prepared = list(files), busy_for, 0, 0
+
+    def prepare(self) -> None:
+        self.prepared += 1
 
     def refresh(self) -> None:
         self.refreshes += 1

@@ -91,3 +91,18 @@ def test_end_and_erase_stop_the_download():
     assert svc.transfers(300) == [] and store.files() == []
     request_list(svc)
     assert svc.transfers(300)[0].msg.num_logs == 0
+
+
+def test_a_ground_stations_heartbeat_readies_the_log_store_and_nothing_else_does():
+    """The converter is started when a GCS appears (its imports paid before the first log list),
+    not by a vehicle's or a companion's heartbeat, and not at start."""
+    from test_gcs_protocol import protocol, wire
+
+    g = protocol()
+    store = Store()
+    g.serve_logs(store)
+    g.handle(wire(M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, 12, 0, 0, 0, 3)), 0)
+    g.handle(wire(M.MAVLink_heartbeat_message(M.MAV_TYPE_ONBOARD_CONTROLLER, 8, 0, 0, 0, 3)), 0)
+    assert store.prepared == 0
+    g.handle(wire(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, 8, 0, 0, 0, 3)), 10_000)
+    assert store.prepared >= 1 and store.refreshes == 0

@@ -5,8 +5,9 @@ iteration. A ground station asks for ULog (PX4's format), so on request (a LOG_R
 the first FTP listing of ``/log``) the current ``.tlog`` is converted, as it stands, into a ULog snapshot
 beside it (``<log>.ulg``, ``quadsitl log export --format ulog``'s conversion with the parameters
 in effect). The conversion reads the whole log (numpy, a second or more for a long flight), so it
-runs in a child process (:mod:`gcs_tools.ulog_converter`, at a lower priority, started at the
-first request, so that a vehicle nobody downloads from, a fleet's say, costs nothing), never in the loop: the loop
+runs in a child process (:mod:`gcs_tools.ulog_converter`, at a lower priority, started when the
+first ground station's heartbeat comes, so that its imports are paid before the ground station
+asks, and a vehicle no ground station talks to costs nothing), never in the loop: the loop
 only looks whether the child has answered (a non-blocking read) and serves the finished file in bounded chunks per iteration
 (:mod:`fc_firmware.mavlink.log_service`, :mod:`fc_firmware.mavlink.ftp`). A snapshot is made again
 only when the ``.tlog`` has grown since the last; a download in progress keeps reading the
@@ -61,7 +62,7 @@ class SnapshotStore:
         self._made_from = -1                 # the .tlog's size when the current snapshot was started
         self._started_from = -1
         self.current: SnapshotFile | None = None
-        self.failures = 0                    # the converter starts at the first request (refresh)
+        self.failures = 0                    # the converter starts with the first GCS (prepare) or request
 
     def _start(self) -> bool:
         try:
@@ -76,6 +77,12 @@ class SnapshotStore:
         os.set_blocking(self._proc.stdout.fileno(), False)
         self._reply, self._waiting = b"", False
         return True
+
+    def prepare(self) -> None:
+        """A ground station is there: start the converter now (a second or more of imports on a busy
+        machine), so that the first log list does not wait for it."""
+        if self._proc is None:
+            self._start()
 
     def _write_params(self) -> None:
         values = dict(self.table.values)

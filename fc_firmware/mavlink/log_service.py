@@ -37,6 +37,9 @@ class LogFile(Protocol):
 
 
 class LogStore(Protocol):
+    def prepare(self) -> None:
+        """A ground station is there: get ready to answer soon (the shell's converter starts)."""
+
     def refresh(self) -> None:
         """Bring the served logs up to date (may start work that makes :attr:`busy` true)."""
 
@@ -52,6 +55,9 @@ class NoLogs:
     """A vehicle without an onboard log."""
 
     busy = False
+
+    def prepare(self) -> None:
+        pass
 
     def refresh(self) -> None:
         pass

@@ -189,6 +189,7 @@ class GroundStationProtocol:
     def _on_heartbeat(self, m: Any) -> list[Reply]:
         if m.type == M.MAV_TYPE_GCS:
             self.commander.gcs_heartbeat(self.time_us)
+            self.logs.store.prepare()            # ready before it asks for the logs (once; then a no-op)
         return []
 
     def _param_replies(self, answer: ParamAnswer) -> list[Reply]:
