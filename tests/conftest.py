@@ -17,6 +17,17 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "sitl_plant" / "scenarios"      # the shipped scenarios (package data)
 
 
+def pytest_collection_modifyitems(config, items) -> None:
+    """Under pytest-xdist (``--dist loadgroup``, the README's command): the tests of a module that share a
+    module-scoped fixture (a flight, a build, a cluster) go to one worker, so that it is made once; the
+    other tests are spread over the workers one by one. The same order on every worker (xdist checks it)."""
+    for item in items:
+        fixtures = getattr(item, "_fixtureinfo", None)
+        defs = fixtures.name2fixturedefs.values() if fixtures is not None else ()
+        if any(d[-1].scope == "module" for d in defs if d):
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+
+
 def ensure_stopped(*procs: subprocess.Popen) -> None:
     """Kill and reap any of ``procs`` still running (tests leave nothing behind)."""
     for proc in procs:

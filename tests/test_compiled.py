@@ -1,10 +1,14 @@
 """The optional compiled build (setup.py, mypyc): the same onboard logs, byte for byte."""
 from __future__ import annotations
 
+import fcntl
+import hashlib
 import os
 import shutil
 import subprocess
 import sys
+import tempfile
+import time
 import tomllib
 from pathlib import Path
 
@@ -17,13 +21,32 @@ from test_engine import SHORTENED_S
 PACKAGES = ("simlink", "fc_firmware", "sitl_plant", "gcs_tools")
 
 
-@pytest.fixture(scope="module")
-def compiled_tree(tmp_path_factory) -> Path:
-    """A copy of the sources with the per-iteration modules compiled in place (setup.py's list)."""
-    if not (shutil.which("cc") or shutil.which("gcc")):
-        pytest.skip("no C compiler on this machine: the compiled build needs one")
-    pytest.importorskip("mypyc")
-    tree = tmp_path_factory.mktemp("compiled")
+#: compiled trees kept between runs, one per hash of what the build reads (sources, interpreter, mypy, compiler)
+CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "quadsitl" / "compiled"
+KEEP_UNUSED_S = 2 * 86400.0           # entries unused this long are removed when a new one is made
+
+
+def _tree_files() -> list[Path]:
+    """What the compiled tree is made of: the four packages (no caches, no built modules) and setup's files."""
+    files = [f for name in PACKAGES for f in (ROOT / name).rglob("*")
+             if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".so"]
+    return sorted(files + [ROOT / name for name in ("setup.py", "pyproject.toml", "README.md")])
+
+
+def build_key() -> str:
+    """A hash of everything the build's result depends on: each file's path and bytes, the interpreter, mypy's
+    version and the C compiler's; a change of any of them makes a new build."""
+    import mypy.version
+
+    cc = subprocess.run([shutil.which("cc") or "gcc", "--version"], capture_output=True, text=True).stdout
+    h = hashlib.sha256(f"{sys.version}\n{sys.platform}\n{mypy.version.__version__}\n{cc}".encode())
+    for f in _tree_files():
+        h.update(str(f.relative_to(ROOT)).encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()[:24]
+
+
+def build_tree(tree: Path) -> None:
+    """setup.py's compiled build of a copy of the sources, in place in ``tree``."""
     for name in PACKAGES:
         shutil.copytree(ROOT / name, tree / name, ignore=shutil.ignore_patterns("__pycache__", "*.so"))
     for name in ("setup.py", "pyproject.toml", "README.md"):
@@ -32,6 +55,45 @@ def compiled_tree(tmp_path_factory) -> Path:
     res = subprocess.run([sys.executable, "setup.py", "-q", "build_ext", "--inplace"], cwd=tree, env=env,
                          capture_output=True, text=True, timeout=900)
     assert res.returncode == 0, res.stderr[-3000:]
+    shutil.rmtree(tree / "build", ignore_errors=True)       # the objects: only the modules are used
+
+
+def _prune(keep: Path) -> None:
+    """Remove the cache's entries (and left-over partial builds) unused for KEEP_UNUSED_S, except ``keep``."""
+    now = time.time()
+    for entry in CACHE.iterdir():
+        if entry.name.startswith(keep.name) or now - entry.stat().st_mtime <= KEEP_UNUSED_S:
+            continue
+        if entry.is_dir():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            entry.unlink(missing_ok=True)                   # an old entry's lock
+
+
+@pytest.fixture(scope="session")
+def compiled_tree() -> Path:
+    """A copy of the sources with the per-iteration modules compiled in place (setup.py's list), built once per
+    content: kept under the user cache, keyed by build_key(), so a run whose sources did not change reuses it.
+    Session-scoped and built under a file lock, so that the flights spread over pytest-xdist's workers and
+    those workers (and other checkouts) make each build only once;
+    a finished build is renamed into place, so a killed build leaves no entry."""
+    if not (shutil.which("cc") or shutil.which("gcc")):
+        pytest.skip("no C compiler on this machine: the compiled build needs one")
+    pytest.importorskip("mypyc")
+    CACHE.mkdir(parents=True, exist_ok=True)
+    key = build_key()
+    tree = CACHE / key
+    with open(CACHE / f"{key}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not tree.is_dir():
+            partial = Path(tempfile.mkdtemp(prefix=f"{key}.partial-", dir=CACHE))
+            try:
+                build_tree(partial)
+                partial.rename(tree)
+            finally:
+                shutil.rmtree(partial, ignore_errors=True)
+            _prune(tree)
+        os.utime(tree)                                      # in use: not pruned
     return tree
 
 

@@ -21,6 +21,7 @@ FORCE_DISARM = 21196
 
 
 @pytest.mark.realtime
+@pytest.mark.waits
 def test_mavsdk_takes_off_flies_offboard_velocity_and_position_goes_to_and_lands():
     r = run_mavsdk_flow("flight", timeout=150)
     assert r["health_s"] < 10.0                              # global position, home, armable
@@ -58,6 +59,7 @@ def bad_setpoint(conn, **fields):
 
 
 @pytest.mark.realtime
+@pytest.mark.waits
 def test_pymavlink_refusals_take_off_disarmed_disarm_in_air_bad_setpoints_and_forced_disarm(tmp_path):
     v = start_vehicle(SCENARIOS / "hover.toml", tmp_path, "--realtime", "--param", f"MIS_TAKEOFF_ALT={TAKEOFF_ALT_M:g}")
     conn = None

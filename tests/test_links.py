@@ -173,7 +173,8 @@ def test_run_reports_a_dead_plant(tmp_path):
                             cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
     try:
         time.sleep(2.0)
-        out = subprocess.run(["pgrep", "-f", f"sitl_plant.main {SCENARIOS / 'default.toml'}"],
+        # this run's own plant (its child): other tests fly default.toml at the same time under pytest-xdist
+        out = subprocess.run(["pgrep", "-P", str(proc.pid), "-f", "sitl_plant.main"],
                              capture_output=True, text=True).stdout.split()
         children = [int(p) for p in out]
         assert children, "plant process not found"

@@ -28,6 +28,7 @@ def run_example(name: str, tmp_path, timeout_s: float, exits: bool = True):
 
 
 @pytest.mark.realtime
+@pytest.mark.waits
 def test_do_orbit_example_circles_its_centre_at_10_m(tmp_path):
     r, d, t, n, e = run_example("do_orbit", tmp_path, 150)
     assert "--- Landing" in r["stdout"]
@@ -55,6 +56,7 @@ def test_do_orbit_example_circles_its_centre_at_10_m(tmp_path):
 
 
 @pytest.mark.realtime
+@pytest.mark.waits
 def test_follow_me_example_exits_0_and_the_vehicle_follows(tmp_path):
     r, d, t, n, e = run_example("follow_me_example", tmp_path, 120)
     assert "-- Landing" in r["stdout"]
@@ -69,6 +71,7 @@ def test_follow_me_example_exits_0_and_the_vehicle_follows(tmp_path):
 
 
 @pytest.mark.realtime
+@pytest.mark.waits
 def test_failure_injection_example_exits_0_and_the_gps_fails_in_the_flight(tmp_path):
     r, d, t, n, e = run_example("failure_injection", tmp_path, 240)
     out = "\n".join(r["stdout"])
@@ -82,6 +85,7 @@ def test_failure_injection_example_exits_0_and_the_gps_fails_in_the_flight(tmp_p
 
 
 @pytest.mark.realtime
+@pytest.mark.waits
 def test_highres_imu_example_prints_imu_samples(tmp_path):
     r, d, t, n, e = run_example("highres_imu", tmp_path, 25, exits=False)     # it prints until stopped
     out = r["stdout"]

@@ -16,6 +16,7 @@ M_PER_DEG_LAT = 111_320.0
 
 
 @pytest.mark.realtime
+@pytest.mark.waits
 def test_mavsdk_uploads_downloads_flies_pauses_resumes_and_returns():
     r = run_mavsdk_flow("mission", timeout=240)
     for up, down in zip(r["uploaded"], r["downloaded"], strict=True):
@@ -43,6 +44,7 @@ def east(m: float) -> float:
 
 
 @pytest.mark.realtime
+@pytest.mark.waits
 def test_mavproxy_loads_lists_sets_starts_and_clears_a_mission_and_refuses_a_bad_file(tmp_path):
     v = start_vehicle(SCENARIOS / "hover.toml", tmp_path, "--realtime", "--param", "COM_DISARM_LAND=0.5")
     con = Console(v.gcs_url, tmp_path)
