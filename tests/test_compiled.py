@@ -70,12 +70,12 @@ def _prune(keep: Path) -> None:
             entry.unlink(missing_ok=True)                   # an old entry's lock
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def compiled_tree() -> Path:
     """A copy of the sources with the per-iteration modules compiled in place (setup.py's list), built once per
     content: kept under the user cache, keyed by build_key(), so a run whose sources did not change reuses it.
-    Session-scoped and built under a file lock, so that the flights spread over pytest-xdist's workers and
-    those workers (and other checkouts) make each build only once;
+    Module-scoped: the module's tests go to one pytest-xdist worker (tests/conftest.py), which builds while the
+    other runs the rest. Built under a file lock, so that other checkouts' runs make each build only once;
     a finished build is renamed into place, so a killed build leaves no entry."""
     if not (shutil.which("cc") or shutil.which("gcc")):
         pytest.skip("no C compiler on this machine: the compiled build needs one")

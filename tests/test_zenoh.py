@@ -61,8 +61,16 @@ def start_bridge(vehicles, *extra):
         urls += ["--url", f"udpin:127.0.0.1:{v.api_port}"]
     proc = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "bridge", *urls, "--zenoh-listen", endpoint,
                              *extra], cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
-    time.sleep(1.0)
-    return proc, endpoint
+    deadline = time.monotonic() + 60.0        # the bridge's start-up (interpreter, zenoh) on a loaded machine
+    while True:                               # until its zenoh endpoint accepts connections
+        try:
+            __import__("socket").create_connection(("127.0.0.1", port), timeout=0.5).close()
+            return proc, endpoint
+        except OSError:
+            if proc.poll() is not None or time.monotonic() > deadline:
+                stop(proc)
+                raise AssertionError(f"the bridge did not listen on {endpoint}: {proc.stderr.read()[-3000:]}")
+            time.sleep(0.05)
 
 
 def stop(proc):
