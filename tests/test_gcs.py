@@ -178,9 +178,12 @@ def _fresh(conn):
         pass
 
 
+@pytest.mark.realtime
 def test_setpoint_is_followed_then_loss_triggers_hold(vehicle, conn):
     """OFFBOARD attitude at 10 deg roll; the stream stops: after SP_LOSS_T the vehicle switches to
-    HOLD (PX4's AUTO.LOITER), brakes from the speed the roll built up and holds still, level."""
+    HOLD (PX4's AUTO.LOITER), brakes from the speed the roll built up and holds still, level.
+    Realtime: it waits wall-clock seconds for the settling and the loss (the rule itself is tested
+    on synthetic time in test_commander.py and test_gcs_protocol.py)."""
     s = Streamer(vehicle, 10.0)
     try:
         time.sleep(0.5)
