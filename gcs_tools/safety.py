@@ -123,15 +123,27 @@ def forced_disarms_us(data: FlightData, cfg: SafetyConfig) -> list[int]:
     return sorted(out)
 
 
+SPIN_UP_US = 500_000      # after re-arming from a forced disarm, the rotors' spin-up from rest is exempt this long at most
+
+
 def _forced_mask(data: FlightData, cfg: SafetyConfig) -> np.ndarray:
-    """Samples from a forced disarm until the next arming."""
+    """Samples from a forced disarm until the next arming, and on until the rotors, stopped by the
+    disarm, have spun up to the thrust floor again (the motors' lag: at most SPIN_UP_US; a firmware
+    that keeps the thrust low after re-arming in the air is still caught)."""
     tus, armed = data.time_us, data["armed"] > 0.5
     arming = np.flatnonzero(armed[1:] & ~armed[:-1]) + 1
+    up = data["u1_ach_n"] >= THRUST_FLOOR * cfg.hover_thrust_n
     out = np.zeros(tus.size, dtype=bool)
     for t in forced_disarms_us(data, cfg):
         k = int(np.searchsorted(tus, t))
         later = arming[arming > k]
-        out[k:int(later[0]) if later.size else tus.size] = True
+        if not later.size:
+            out[k:] = True
+            continue
+        a = int(later[0])
+        limit = int(np.searchsorted(tus, tus[a] + SPIN_UP_US))
+        recovered = np.flatnonzero(up[a:limit])
+        out[k:a + int(recovered[0]) if recovered.size else limit] = True
     return out
 
 

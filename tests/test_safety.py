@@ -146,6 +146,12 @@ def test_thrust_below_half_hover_in_the_air_is_a_violation_except_after_a_forced
                      armed=steps((20, 1), (10, 0), (20, 1)))
     (v,) = safety.thrust_floor(rearmed, AIR._replace(forced_disarm_us=(20 * T_US,)))
     assert v.time_us == 35 * T_US                         # armed again: the floor holds again
+    spinning_up = flight(80, u1_ach_n=steps((20, HOVER_N), (10, 0.0), (3, 1.0), (47, HOVER_N)),
+                         armed=steps((20, 1), (10, 0), (50, 1)))   # re-armed in the air: 30 ms of rotor spin-up
+    assert safety.thrust_floor(spinning_up, AIR._replace(forced_disarm_us=(20 * T_US,))) == []
+    kept_low = flight(100, u1_ach_n=steps((20, HOVER_N), (10, 0.0), (70, 1.0)), armed=steps((20, 1), (10, 0), (70, 1)))
+    (v,) = safety.thrust_floor(kept_low, AIR._replace(forced_disarm_us=(20 * T_US,)))
+    assert v.time_us == 30 * T_US + safety.SPIN_UP_US   # re-armed but kept low: caught after the spin-up allowance
     free = flight(50, u1_ach_n=u1)
     assert len(safety.thrust_floor(free, CFG._replace(ground_below_start_m=None))) == 1   # free space
 

@@ -310,3 +310,21 @@ def test_rtl_to_stabilized_during_a_climb_stays_safe():
     session.set_mode(mode=MODE_STABILIZED)
     session.wait(seconds=0.3)
     session.safe()
+
+
+def test_offboard_position_after_a_forced_disarm_and_rearm_stays_safe():
+    """Found by the 10 000-session run, shrunk: in the air at 2 m, a forced disarm (it falls), an
+    offboard position target 1 m up, arm, the same target again: the thrust fell to 0.09 x hover
+    at 2.5 m above the ground in OFFBOARD."""
+    session = GroundStationSession()
+    session.start(start="air", height_m=2.0)
+    session.safe()
+    session.disarm(force=True)
+    session.safe()
+    session.offboard_start(east=0.0, height=1.0, kind="position", north=0.0)
+    session.safe()
+    session.arm()
+    session.safe()
+    session.offboard_start(east=0.0, height=1.0, kind="position", north=0.0)
+    session.safe()
+    session.teardown()
