@@ -147,6 +147,7 @@ def test_restore_handlers_undoes_stop_on_sigterm_and_stopping_for_a_caller_that_
     children it starts later (SIG_IGN is inherited across exec)."""
     from simlink.process import restore_handlers, stop_on_sigterm, stopping
     before = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    kernel_before = {signal.SIGTERM, signal.SIGINT} & _ignored_by_the_kernel(os.getpid())   # a nohup'd run ignores SIGINT
     old = stop_on_sigterm()
     try:
         assert old == before
@@ -155,4 +156,4 @@ def test_restore_handlers_undoes_stop_on_sigterm_and_stopping_for_a_caller_that_
     finally:
         restore_handlers(old)
     assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
-    assert not {signal.SIGTERM, signal.SIGINT} & _ignored_by_the_kernel(os.getpid())
+    assert {signal.SIGTERM, signal.SIGINT} & _ignored_by_the_kernel(os.getpid()) == kernel_before   # as it was
