@@ -263,46 +263,59 @@ def _decode(buf: bytes, payload: np.ndarray, others: list[tuple[int, int]], fram
         mine = ours & (records["array_id"] == array_id)
         times[array_id] = records["time_usec"][mine].astype(np.int64)
         rows[array_id] = records["data"][mine, :len(fields)].astype(np.float64)
-    events: list[tuple[int, str]] = []
-    texts: list[StatusText] = []
-    plans: list[LoggedPlan] = []
-    origin: tuple[float, float, float] | None = None
-    commands: list[LoggedMessage] = []
-    open_text: tuple[int, int] | None = None
+    logged = _Messages()
     mav = dialect.MAVLink(None)
     mav.robust_parsing = False
     for o, end in others:
         m = mav.decode(bytearray(buf[o + TIME_STAMP_LEN:end]))
         m._timestamp = struct.unpack(">Q", buf[o:o + TIME_STAMP_LEN])[0] * 1.0e-6
+        logged.add(m)
+    stamps_us, columns, incomplete = _rows(times, rows)
+    return logged.flight(stamps_us, columns, LogDamage(0, 0, 0, incomplete), frames)
+
+
+class _Messages:
+    """The log's messages other than the records, as both readers collect them: the plans, the
+    origin, the commands and acks, the STATUSTEXT chunks (each an event) joined into texts."""
+
+    def __init__(self) -> None:
+        self.events: list[tuple[int, str]] = []
+        self.texts: list[StatusText] = []
+        self.plans: list[LoggedPlan] = []
+        self.origin: tuple[float, float, float] | None = None
+        self.commands: list[LoggedMessage] = []
+        self._open_text: tuple[int, int] | None = None   # (id, chunk_seq) of a full chunk a next one may continue
+
+    def add(self, m: Any) -> None:
         kind = m.get_type()
         if kind == "MISSION_COUNT":
-            plans.append(LoggedPlan(int(round(m._timestamp * 1e6)), m.mission_type, []))
+            self.plans.append(LoggedPlan(int(round(m._timestamp * 1e6)), m.mission_type, []))
         elif kind == "MISSION_ITEM_INT":
-            if plans and plans[-1].mission_type == m.mission_type:
-                plans[-1].items.append(m)
+            if self.plans and self.plans[-1].mission_type == m.mission_type:
+                self.plans[-1].items.append(m)
         elif kind == "GPS_GLOBAL_ORIGIN":
-            origin = (m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3)
+            self.origin = (m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3)
         elif kind in COMMAND_TYPES:
-            commands.append(LoggedMessage(int(round(m._timestamp * 1e6)), m))
+            self.commands.append(LoggedMessage(int(round(m._timestamp * 1e6)), m))
         elif kind == "STATUSTEXT":
-            open_text = _statustext(m, events, texts, open_text)
-    stamps_us, columns, incomplete = _rows(times, rows)
-    return FlightData(stamps_us, columns, events, texts, plans, origin, commands, LogDamage(0, 0, 0, incomplete),
-                      frames)
+            self._statustext(m)
 
+    def _statustext(self, m: Any) -> None:
+        """One STATUSTEXT chunk added to ``events`` and joined into ``texts``."""
+        time_us = int(round(m._timestamp * 1e6))
+        self.events.append((time_us, m.text))
+        if self._open_text is not None and self._open_text == (m.id, m.chunk_seq - 1):
+            first = self.texts[-1]
+            self.texts[-1] = first._replace(text=first.text + m.text)
+        else:
+            self.texts.append(StatusText(time_us, m.severity, m.text))
+        full = m.id != 0 and len(m.text.encode(errors="replace")) >= STATUSTEXT_LEN
+        self._open_text = (m.id, m.chunk_seq) if full else None
 
-def _statustext(m: Any, events: list[tuple[int, str]], texts: list[StatusText],
-                open_text: tuple[int, int] | None) -> tuple[int, int] | None:
-    """One STATUSTEXT chunk added to ``events`` and joined into ``texts``; the open text it leaves."""
-    time_us = int(round(m._timestamp * 1e6))
-    events.append((time_us, m.text))
-    if open_text is not None and open_text == (m.id, m.chunk_seq - 1):
-        first = texts[-1]
-        texts[-1] = first._replace(text=first.text + m.text)
-    else:
-        texts.append(StatusText(time_us, m.severity, m.text))
-    full = m.id != 0 and len(m.text.encode(errors="replace")) >= STATUSTEXT_LEN
-    return (m.id, m.chunk_seq) if full else None
+    def flight(self, stamps_us: np.ndarray, columns: dict[str, np.ndarray], damage: LogDamage,
+               frames: int) -> FlightData:
+        return FlightData(stamps_us, columns, self.events, self.texts, self.plans, self.origin, self.commands,
+                          damage, frames)
 
 
 def read_log_pymavlink(path: str, progress: Callable[[int], None] | None = None) -> FlightData:
@@ -315,12 +328,7 @@ def read_log_pymavlink(path: str, progress: Callable[[int], None] | None = None)
     conn = mavutil.mavmmaplog(str(path))
     rows: dict[int, list] = {i: [] for i in ARRAYS}
     times: dict[int, list] = {i: [] for i in ARRAYS}
-    events: list[tuple[int, str]] = []
-    texts: list[StatusText] = []
-    open_text: tuple[int, int] | None = None      # (id, chunk_seq) of a full chunk that a next one may continue
-    plans: list[LoggedPlan] = []
-    origin: tuple[float, float, float] | None = None
-    commands: list[LoggedMessage] = []
+    logged = _Messages()
     damage = _DamageCounter()
     frames = 0
     kinds = list(conn.name_to_id)                 # every type in the log: the sequence numbers count the lost ones
@@ -331,29 +339,18 @@ def read_log_pymavlink(path: str, progress: Callable[[int], None] | None = None)
                 break
             frames += 1
             damage.frame(conn.offset, TIME_STAMP_LEN + len(m.get_msgbuf()), m.get_seq())
-            kind = m.get_type()
-            if kind == "MISSION_COUNT":
-                plans.append(LoggedPlan(int(round(m._timestamp * 1e6)), m.mission_type, []))
-            elif kind == "MISSION_ITEM_INT":
-                if plans and plans[-1].mission_type == m.mission_type:
-                    plans[-1].items.append(m)
-            elif kind == "GPS_GLOBAL_ORIGIN":
-                origin = (m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3)
-            elif kind in COMMAND_TYPES:
-                commands.append(LoggedMessage(int(round(m._timestamp * 1e6)), m))
-            elif kind == "STATUSTEXT":
-                open_text = _statustext(m, events, texts, open_text)
-            elif kind == "DEBUG_FLOAT_ARRAY" and m.name == LOG_NAME and m.array_id in ARRAYS:
+            if m.get_type() == "DEBUG_FLOAT_ARRAY" and m.name == LOG_NAME and m.array_id in ARRAYS:
                 times[m.array_id].append(m.time_usec)
                 rows[m.array_id].append(m.data[:len(ARRAYS[m.array_id])])
                 if progress is not None and m.array_id == CONTROL_ARRAY and len(rows[CONTROL_ARRAY]) % PROGRESS_RECORDS == 0:
                     progress(len(rows[CONTROL_ARRAY]))
+            else:
+                logged.add(m)
         size = conn.data_len
     finally:
         conn.close()
     stamps_us, columns, incomplete = _rows(times, rows)
-    return FlightData(stamps_us, columns, events, texts, plans, origin, commands, damage.result(size, incomplete),
-                      frames)
+    return logged.flight(stamps_us, columns, damage.result(size, incomplete), frames)
 
 
 def _rows(times: dict[int, Any], rows: dict[int, Any]) -> tuple[np.ndarray, dict[str, np.ndarray], int]:
