@@ -17,15 +17,40 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "sitl_plant" / "scenarios"      # the shipped scenarios (package data)
 
 
+# The longest tests and shared-flight modules (seconds on a quiet 2-core machine), started first under
+# pytest-xdist so that no worker is left running one of them alone at the end (longest-first scheduling):
+# a module's rank, never its result, depends on this list.
+LONG_FIRST = ("test_stateful_gcs", "test_rotorpy_flight", "test_compiled", "test_gcs", "test_dronekit",
+              "test_check", "test_zenoh", "test_log_download", "test_stock_clients", "test_campaign_cluster",
+              "test_flight_phases", "test_landing", "test_signing", "test_mavlink_wire", "test_estimation_flight")
+
+
+def pytest_configure(config) -> None:
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False      # xdist's own order (by test count): ours below instead
+
+
 def pytest_collection_modifyitems(config, items) -> None:
     """Under pytest-xdist (``--dist loadgroup``, the README's command): the tests of a module that share a
     module-scoped fixture (a flight, a build, a cluster) go to one worker, so that it is made once; the
-    other tests are spread over the workers one by one. The same order on every worker (xdist checks it)."""
+    other tests are spread over the workers one by one. The LONG_FIRST modules first, then the other
+    shared-fixture modules (more tests first), then the rest in collection order. The same order on every
+    worker (xdist checks it)."""
+    grouped: dict[str, int] = {}
     for item in items:
         fixtures = getattr(item, "_fixtureinfo", None)
         defs = fixtures.name2fixturedefs.values() if fixtures is not None else ()
         if any(d[-1].scope == "module" for d in defs if d):
             item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+            grouped[item.module.__name__] = grouped.get(item.module.__name__, 0) + 1
+
+    def rank(item) -> tuple[int, int]:
+        module = item.module.__name__
+        if module in LONG_FIRST:
+            return (0, LONG_FIRST.index(module))
+        return (1, -grouped[module]) if module in grouped else (2, 0)
+
+    items.sort(key=rank)
 
 
 def ensure_stopped(*procs: subprocess.Popen) -> None:

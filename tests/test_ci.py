@@ -1,7 +1,9 @@
 """`.ci/run` is the README's test command, character for character, and that command runs every test
-not marked slow exactly once (its three pytest invocations split the suite by marker)."""
-import re
+not marked slow exactly once (tests/run_suite.py's three pytest selections split the suite by marker)."""
+import subprocess
 
+import conftest
+import run_suite
 from conftest import ROOT
 
 
@@ -19,12 +21,51 @@ def test_ci_runs_exactly_the_readme_test_command():
     assert script == [readme_test_command()]
 
 
-def test_the_pytest_invocations_split_the_not_slow_tests_by_marker_without_overlap_or_gap():
-    selections = re.findall(r'python3 -m pytest -m "([^"]+)"', readme_test_command())
-    assert len(selections) >= 2
+def test_the_suite_runner_splits_the_not_slow_tests_by_marker_without_overlap_or_gap():
+    assert readme_test_command().endswith("python3 tests/run_suite.py")
+    selections = [part.marks for part in run_suite.PARTS]
+    assert len(selections) == 3
     for slow in (False, True):
         for realtime in (False, True):
             for waits in (False, True):
                 marks = {"slow": slow, "realtime": realtime, "waits": waits}
                 chosen = [s for s in selections if eval(s, {}, marks)]       # pytest's -m grammar is Python's here
                 assert len(chosen) == (0 if slow else 1), (marks, chosen)
+
+
+def test_the_suite_runner_reports_each_part_and_fails_with_the_first_failing_one(monkeypatch, capsys):
+    """The runner's own logic on stand-in pytest runs: the clients part starts first and in the background,
+    the lockstep part runs niced beside it, the wall-clock part alone after both; the exit status is
+    the first failing part's."""
+    calls = []
+
+    class Proc:
+        def __init__(self, cmd, **kw):
+            calls.append(("start", cmd[cmd.index("-m", 2) + 1]))
+            self.rc = None
+
+        def poll(self):
+            return self.rc
+
+        def wait(self):
+            calls.append(("wait", "clients"))
+            self.rc = 0
+            return 0
+
+    def run(cmd, **kw):
+        marks = cmd[cmd.index("-m", 2) + 1]
+        calls.append(("run", marks, kw.get("preexec_fn") is not None))
+        return subprocess.CompletedProcess(cmd, 1 if marks == run_suite.WALL_CLOCK.marks else 0)
+
+    monkeypatch.setattr(run_suite.subprocess, "Popen", Proc)
+    monkeypatch.setattr(run_suite.subprocess, "run", run)
+    assert run_suite.main(["--durations=5"]) == 1
+    assert calls == [("start", run_suite.CLIENTS.marks), ("run", run_suite.LOCKSTEP.marks, True),
+                     ("wait", "clients"), ("run", run_suite.WALL_CLOCK.marks, False)]
+    out = capsys.readouterr().out
+    assert "== lockstep: passed" in out and "== clients: passed" in out and "== wall-clock: FAILED (exit 1)" in out
+
+
+def test_the_longest_modules_are_scheduled_first_and_each_exists():
+    names = {p.stem for p in (ROOT / "tests").glob("test_*.py")}
+    assert set(conftest.LONG_FIRST) <= names, set(conftest.LONG_FIRST) - names
