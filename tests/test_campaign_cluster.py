@@ -261,7 +261,10 @@ def _sweep_cmd(c: cm.Campaign, out, *extra: str) -> list[str]:
     return [sys.executable, "-m", "gcs_tools.cli", "sweep", c.path, "--out", str(out), *extra]
 
 
-def _wait_rows(out, n: int, proc: subprocess.Popen, timeout_s: float = 120.0) -> None:
+HANG_S = 600.0      # a guard against a hang, not a bound: a loaded machine may take minutes where an idle one takes seconds
+
+
+def _wait_rows(out, n: int, proc: subprocess.Popen, timeout_s: float = HANG_S) -> None:
     """Until results.csv has ``n`` rows (or ``proc`` ended)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and proc.poll() is None:
@@ -272,10 +275,21 @@ def _wait_rows(out, n: int, proc: subprocess.Popen, timeout_s: float = 120.0) ->
     raise AssertionError(f"no {n} rows in {out} (exit {proc.poll()})")
 
 
+def _wait_listening(port: int, proc: subprocess.Popen) -> None:
+    deadline = time.monotonic() + HANG_S
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1.0).close()
+            return
+        except OSError:
+            time.sleep(0.1)
+    raise AssertionError(f"the scheduler never listened on {port} (exit {proc.poll()})")
+
+
 def _resume_completes(c: cm.Campaign, out, expected_here: int | None = None) -> None:
     before = {line.split(",")[0] for line in (out / "results.csv").read_text().splitlines()[1:]}
     res = subprocess.run(_sweep_cmd(c, out, "--resume", "--workers", "2"), capture_output=True, text=True,
-                         timeout=300, cwd=ROOT)
+                         timeout=HANG_S, cwd=ROOT)
     assert res.returncode == 0, res.stderr[-3000:]
     rows = table(out)
     assert sorted(r["run_id"] for r in rows) == list(range(c.total))                   # none lost, none twice
@@ -294,7 +308,7 @@ def test_ctrl_c_stops_the_campaign_and_resume_runs_only_what_is_missing(tmp_path
     try:
         _wait_rows(out, 3, proc)
         os.killpg(proc.pid, signal.SIGINT)          # Ctrl-C on a terminal: the whole group, workers too
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=HANG_S)
     finally:
         ensure_stopped(proc)
     assert proc.returncode == 130, err[-3000:]
@@ -313,21 +327,22 @@ def test_a_killed_scheduler_ends_the_campaign_and_resume_finishes_it(tmp_path):
                                   "--port", str(port), "--no-dashboard", "--dashboard-address", "127.0.0.1:0"],
                                  cwd=ROOT,
                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _wait_listening(port, scheduler)     # the workers' --death-timeout counts from their start: the scheduler first
     workers = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers", "2",
                                 "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard",
                                 "--dashboard-address", "127.0.0.1:0", "--death-timeout", "5"], cwd=ROOT,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     proc = None
     try:
-        proc = subprocess.Popen(_sweep_cmd(c, out, "--address", address, "--connect-timeout", "60"), cwd=ROOT,
+        proc = subprocess.Popen(_sweep_cmd(c, out, "--address", address, "--connect-timeout", str(HANG_S)), cwd=ROOT,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         _wait_rows(out, 3, proc)
         scheduler.kill()
         scheduler.wait()
-        _, err = proc.communicate(timeout=120)
+        _, err = proc.communicate(timeout=HANG_S)
         assert proc.returncode == 3, err[-3000:]
         assert "cluster was lost" in err and "--resume" in err
-        workers.wait(timeout=60)                      # the workers give up on their scheduler (--death-timeout)
+        workers.wait(timeout=HANG_S)                  # the workers give up on their scheduler (--death-timeout)
     finally:
         for p in (proc, scheduler):
             if p is not None:
