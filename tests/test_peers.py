@@ -38,9 +38,13 @@ def step_metrics(d, axis: str, t_step: float, amp_deg: float) -> tuple[float, fl
     return over, settle, x[-1] - amp_deg
 
 
+@pytest.mark.realtime
 def test_firmware_flies_a_plant_that_waits_only_10_ms_per_step(tmp_path):
     """The stand-in steps after 10 ms of wall time with or without an answer (motors stopped), as
-    RotorPy does: the firmware answers every sample in time, and the quad-X flies a 5 deg step."""
+    RotorPy does: the firmware answers every sample in time, and the quad-X flies a 5 deg step.
+    "In time" is a wall-clock deadline, so the test runs with the realtime ones, alone: beside a
+    CPU-bound test run a host can deschedule any process for longer than 10 ms (what a late answer
+    then costs: tests/test_stall_rules.py on synthetic time, tests/test_delay_robustness.py in lockstep)."""
     scenario = tmp_path / "peer_step.toml"
     scenario.write_text('[scenario]\nduration_s = 3.0\n[plant]\nairframe = "rotorpy_x"\n'
                         '[firmware.params]\nVEH_ARM_START = 1\nREF_MODE = 1\nREF_AXES = 1\n'
