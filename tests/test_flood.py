@@ -8,12 +8,14 @@ import sys
 import multiprocessing as mp
 import time
 
+import numpy as np
 import pytest
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as M
 
 from conftest import ROOT, SCENARIOS
+from fc_firmware.mavlink.commands import CMD_APPLY_INERTIA, CMD_EXCITE
 from gcs_fixtures import free_port, wait_for
 
 RATE = int(__import__("os").environ.get("FLOOD_RATE", "10000"))   # messages per second
@@ -30,14 +32,15 @@ def mixed_frames():
 
 
 def hostile_frames():
-    """PARAM_SET of unknown names and COMMAND_LONG with random ids and parameters (none that arm,
-    disarm or change the mode: the flight must stay what it is), seeded."""
+    """PARAM_SET of unknown names and COMMAND_LONG with random ids and parameters (none that arms,
+    disarms or changes the mode, the target or the control law: the flight must stay what it is), seeded."""
     mav = M.MAVLink(None, 200, 190)
     rng = __import__("random").Random(3)
     keep_out = {M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_TAKEOFF,
                 M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_DO_FLIGHTTERMINATION, M.MAV_CMD_MISSION_START,
                 M.MAV_CMD_DO_REPOSITION, M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, M.MAV_CMD_NAV_LOITER_UNLIM,
-                M.MAV_CMD_DO_PAUSE_CONTINUE}
+                M.MAV_CMD_DO_PAUSE_CONTINUE, M.MAV_CMD_DO_ORBIT, M.MAV_CMD_DO_LAND_START,
+                M.MAV_CMD_DO_SET_MISSION_CURRENT, CMD_APPLY_INERTIA, CMD_EXCITE}
     frames = []
     for k in range(512):
         if k % 2:
@@ -137,26 +140,47 @@ def machine_jitter_s(n=200, period_s=0.01):
     return late[int(0.99 * n)]
 
 
+HOVER_5M = """[scenario]
+duration_s = 16.0
+[plant]
+ground_z_m = 0.0
+[firmware.params]
+EST_SOURCE = 1
+EKF2_GPS_DELAY = 120
+MIS_TAKEOFF_ALT = 5.0
+[[firmware.schedule]]
+t_s = 1.0
+command = "arm"
+[[firmware.schedule]]
+t_s = 2.0
+command = "takeoff"
+"""
+SETTLE_S = 1.5           # after reaching 4.9 m, before the flood
+HOLD_M, TILT_MAX_DEG = 0.5, 10.0
+
+
 @pytest.mark.realtime
 def test_a_hostile_flood_does_not_starve_the_loop(tmp_path):
-    """20 000 PARAM_SET (unknown names) + random COMMAND_LONG a second for 4 s, in flight: the control
-    step comes first, the GCS links get their time budget and no more. The loop keeps its period
-    (p99 of the sample spacing error within a bound from this machine's jitter, measured just before),
-    the plant never stops the motors, the vehicle stays upright; the input beyond the budget is counted."""
+    """20 000 PARAM_SET (unknown names) + random COMMAND_LONG a second for 4 s, in a 5 m hover (onboard
+    estimator, position hold): the control step comes first, the GCS links get their time budget and no
+    more. The loop keeps its period (p99 of the sample spacing error within a bound from this machine's
+    jitter, measured just before), the plant never stops the motors, the vehicle holds its position and
+    height within 0.5 m and its tilt within 10 deg; the input beyond the budget is counted."""
     rate, flood_s = 20_000, 4.0
     jitter_s = machine_jitter_s()
     plant_stats, fc_stats, log = tmp_path / "p.json", tmp_path / "f.json", tmp_path / "f.tlog"
+    scenario = tmp_path / "hover5.toml"
+    scenario.write_text(HOVER_5M)
     gcs, api, fw_gcs, fw_api = (free_port() for _ in range(4))
-    run = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", str(SCENARIOS / "default.toml"), "--realtime",
-                            "--duration", "10", "--gcs", "--gcs-remote-port", str(gcs), "--api-remote-port", str(api),
+    run = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", str(scenario), "--realtime",
+                            "--gcs", "--gcs-remote-port", str(gcs), "--api-remote-port", str(api),
                             "--gcs-port", str(fw_gcs), "--api-port", str(fw_api), "--log", str(log),
-                            "--plant-stats", str(plant_stats), "--fc-stats", str(fc_stats), "--progress-s", "1e9",
-                            "--param", "REF_MODE=0"],
+                            "--plant-stats", str(plant_stats), "--fc-stats", str(fc_stats), "--progress-s", "1e9"],
                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs}", source_system=255, dialect="common")
     try:
-        wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1, timeout=30)
-        time.sleep(2.0)
+        wait_for(conn, "GLOBAL_POSITION_INT", lambda m: m.relative_alt >= 4900, timeout=60)
+        time.sleep(SETTLE_S)
         stop, count = mp.Event(), mp.Value("l", 0)
         th = mp.Process(target=flood, args=(fw_gcs, stop, count, rate, flood_s, True))
         th.start()
@@ -168,15 +192,22 @@ def test_a_hostile_flood_does_not_starve_the_loop(tmp_path):
     fc, plant = json.loads(fc_stats.read_text()), json.loads(plant_stats.read_text())
     from gcs_tools.logread import read_log
     d = read_log(log)
-    tilt = max(abs(x) for x in [*d["roll_rad"], *d["pitch_rad"]])
+    height = -d["down_true_m"]
+    hover = d.t >= d.t[np.argmax(height >= 4.9)] + SETTLE_S        # from the flood's start to the end
+    north, east = d["north_true_m"][hover], d["east_true_m"][hover]
+    drift = float(np.hypot(north - north[0], east - east[0]).max())
+    height_err = float(np.abs(height[hover] - 5.0).max())
+    tilt = float(np.degrees(np.maximum(np.abs(d["roll_true_rad"][hover]), np.abs(d["pitch_true_rad"][hover]))).max())
     bound_us = 2000 + 3 * jitter_s * 1e6
     print(f"hostile flood {count.value} msgs in {flood_s} s; machine jitter p99 {jitter_s * 1e3:.2f} ms; "
           f"fc period error p50/p99/max {fc['period_error_us_p50']:.0f}/{fc['period_error_us_p99']:.0f}/"
           f"{fc['period_error_us_max']:.0f} us (bound p99 {bound_us:.0f}), datagrams read {fc['gcs_datagrams']}, "
           f"budget exhausted {fc['gcs_budget_exhausted']}, kernel dropped {fc['gcs_kernel_dropped']}, "
           f"late answers {fc['late_answers']}, plant missed {plant['missed_commands']}, "
-          f"motor stops {plant['motor_stops']}, max tilt {math.degrees(tilt):.2f} deg")
+          f"motor stops {plant['motor_stops']}; over {hover.sum()} iterations: drift {drift:.3f} m, "
+          f"height error {height_err:.3f} m, max tilt {tilt:.2f} deg")
     assert plant["motor_stops"] == 0, (plant, err[-2000:])
     assert fc["gcs_budget_exhausted"] > 0 or fc["gcs_datagrams"] >= count.value, fc   # the budget was what bounded it
     assert fc["period_error_us_p99"] <= bound_us, fc
-    assert math.degrees(tilt) < 5.0
+    assert hover.sum() >= (flood_s + 1.0) * 100            # the window covers the flood
+    assert drift <= HOLD_M and height_err <= HOLD_M and tilt <= TILT_MAX_DEG
