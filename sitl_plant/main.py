@@ -19,11 +19,10 @@ from simlink.spin import parse_spin_us, policy_for, spin_text
 from sitl_plant import scenario as scenario_mod
 from sitl_plant.actuator_watch import ActuatorWatch
 from sitl_plant.lockstep import LockstepWait
+from sitl_plant.realtime_wait import WaitKind, next_wait
 from sitl_plant.simulator import Simulator
 
 BASE_PORT = 4560
-FINE_WAIT_NS = 1_500_000      # real time: the last 1.5 ms before a deadline are slept, not polled
-SPIN_WAIT_NS = 200_000        # ... and of those the last 0.2 ms polled (a sleeper wakes late on a VM)
 PLANT_SYSID, PLANT_COMPID = 1, 51   # as a PX4 simulator peer
 
 
@@ -198,18 +197,12 @@ class PlantProcess:
             self.send_late_ns.append(time.monotonic_ns() - (deadline - period_ns))   # vs the sample's instant
             self.gc.collect()         # slack: before the wait for the next deadline
             answered = False
-            while True:     # socket timeouts wait in whole milliseconds (poll): coarse wait on the socket,
-                now = time.monotonic_ns()          # then sleep the last stretch (nanosleep) to the deadline
-                remaining = deadline - now
-                if remaining <= 0:
+            while True:                 # slept to the deadline, the socket read at each wake (realtime_wait)
+                wait = next_wait(deadline - time.monotonic_ns())
+                if wait.kind is WaitKind.STEP:
                     break
-                if remaining > FINE_WAIT_NS:
-                    msgs = link.receive((remaining - FINE_WAIT_NS) / 1e9)
-                else:                              # the last SPIN_WAIT_NS polled: no wake-up latency
-                    if remaining > SPIN_WAIT_NS:
-                        time.sleep((remaining - SPIN_WAIT_NS) / 1e9)
-                    msgs = link.receive(0.0)
-                if self._take(msgs, t_us):
+                time.sleep(wait.ns / 1e9)
+                if self._take(link.receive(0.0), t_us):
                     answered = True
             if not answered:   # late (e.g. after a stall of the plant itself): what waits in the socket counts
                 answered = self._take(link.receive(0.0), t_us)
