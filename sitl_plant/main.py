@@ -197,12 +197,16 @@ class PlantProcess:
             self.send_late_ns.append(time.monotonic_ns() - (deadline - period_ns))   # vs the sample's instant
             self.gc.collect()         # slack: before the wait for the next deadline
             answered = False
-            while True:                 # slept to the deadline, the socket read at each wake (realtime_wait)
+            while True:                 # to the deadline, never polling (sitl_plant.realtime_wait)
                 wait = next_wait(deadline - time.monotonic_ns())
                 if wait.kind is WaitKind.STEP:
                     break
-                time.sleep(wait.ns / 1e9)
-                if self._take(link.receive(0.0), t_us):
+                if wait.kind is WaitKind.SOCKET:
+                    msgs = link.receive(wait.ns / 1e9)
+                else:
+                    time.sleep(wait.ns / 1e9)
+                    msgs = link.receive(0.0)
+                if self._take(msgs, t_us):
                     answered = True
             if not answered:   # late (e.g. after a stall of the plant itself): what waits in the socket counts
                 answered = self._take(link.receive(0.0), t_us)

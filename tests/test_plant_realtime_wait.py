@@ -1,5 +1,5 @@
-"""The real-time plant's wait to each deadline (sitl_plant.realtime_wait): slept, never polled, and
-not woken by the firmware's answer; checked on synthetic time (a fake clock and a fake link)."""
+"""The real-time plant's wait to each deadline (sitl_plant.realtime_wait): on the socket, then one short
+sleep, never polled; checked on synthetic time (a fake clock and a fake link)."""
 import argparse
 from types import SimpleNamespace
 
@@ -13,8 +13,8 @@ from sitl_plant.realtime_wait import FINE_WAIT_NS, WaitKind, next_wait
 POLL_COST_NS = 5_000          # what a read that does not wait costs on the fake clock
 
 
-def test_a_long_wait_is_slept_to_the_fine_margin_then_to_the_deadline():
-    assert next_wait(9_000_000) == (WaitKind.SLEEP, 9_000_000 - FINE_WAIT_NS)
+def test_a_long_wait_is_on_the_socket_to_the_fine_margin_then_slept_to_the_deadline():
+    assert next_wait(9_000_000) == (WaitKind.SOCKET, 9_000_000 - FINE_WAIT_NS)
     assert next_wait(FINE_WAIT_NS) == (WaitKind.SLEEP, FINE_WAIT_NS)
     assert next_wait(1) == (WaitKind.SLEEP, 1)
 
@@ -25,7 +25,8 @@ def test_the_deadline_reached_or_passed_is_a_step(remaining_ns):
 
 
 def test_the_waits_of_a_period_end_at_the_deadline_with_two_wake_ups():
-    """Followed from a full period: the sleeps add up to the deadline exactly, in two wake-ups."""
+    """Followed from a full period with nothing arriving: the waits add up to the deadline exactly, in
+    two wake-ups."""
     for period_ns in (10_000_000, 4_000_000, FINE_WAIT_NS, 1_000_000):
         now, sleeps = 0, 0
         while (w := next_wait(period_ns - now)).kind is not WaitKind.STEP:
@@ -103,14 +104,15 @@ def fly_realtime(monkeypatch, answer_after_ns: int, duration_s: float = 0.2):
 
 
 @pytest.mark.parametrize("answer_after_ns", [300_000, 5_000_000, 9_000_000])
-def test_a_real_time_period_is_slept_never_polled_nor_woken_by_the_answer(monkeypatch, answer_after_ns):
+def test_a_real_time_period_is_waited_never_polled(monkeypatch, answer_after_ns):
     proc, link, clock, period_ns = fly_realtime(monkeypatch, answer_after_ns)
     periods = len(link.sent_ns)
     assert periods == 20
     assert proc.missed_commands == 0                 # every answer before its deadline was taken
-    assert link.waits_on_socket == 0                 # the answer wakes nothing: the plant sleeps
-    assert clock.sleeps <= 2 * periods               # two wake-ups a period
-    assert link.reads <= 2 * periods                 # one read at each wake-up, no polling
+    assert clock.sleeps <= periods                   # one short sleep a period
+    assert link.waits_on_socket <= 2 * periods       # the answer, then the socket wait's end
+    polls = link.reads - link.waits_on_socket
+    assert polls <= periods                          # one read without waiting a period: after the sleep
     start = link.sent_ns[0]
     late = [t - (start + k * period_ns) for k, t in enumerate(link.sent_ns)]
     assert 0 <= min(late) and max(late) <= POLL_COST_NS   # each sample at its deadline (after the read)
