@@ -1,7 +1,7 @@
 """Commander: arming, modes, failsafes and the CRITICAL state on synthetic simulation time (pure)."""
 import pytest
 
-from fc_firmware.commander.commander import (MODE_HOLD, MODE_LAND, MODE_OFFBOARD, MODE_POSCTL, MODE_RTL, MODE_STABILIZED,
+from fc_firmware.commander.commander import (MODE_ALTCTL, MODE_HOLD, MODE_LAND, MODE_OFFBOARD, MODE_POSCTL, MODE_RTL, MODE_STABILIZED,
                                    MODE_TAKEOFF, Commander, Situation, mode_key, mode_of_custom, px4_custom_mode)
 from fc_firmware.parameters.param_table import make_param_table
 from fc_firmware.setpoints.types import TiltSetpoint
@@ -175,3 +175,23 @@ def test_critical_reflects_plant_and_fallback_only_while_armed():
     c = commander()
     assert c.critical(True, False, False) and c.critical(True, True, True)
     assert not c.critical(False, False, True) and not c.critical(True, True, False)
+
+
+@pytest.mark.parametrize("mode, sticks, navl, fallback", [
+    (MODE_HOLD, True, 0, MODE_LAND),          # an auto mode never falls back to ALTCTL (PX4: RTL -> Land)
+    (MODE_TAKEOFF, False, 0, MODE_LAND),
+    (MODE_POSCTL, True, 0, MODE_ALTCTL),      # the operator in POSCTL flies on in ALTCTL ...
+    (MODE_POSCTL, False, 0, MODE_LAND),       # ... only with sticks (ALTCTL needs them)
+    (MODE_POSCTL, True, 1, MODE_LAND),
+    (MODE_LAND, False, 0, MODE_LAND),         # LAND lands without a horizontal position: it stays
+])
+def test_the_position_lost_in_the_air_falls_back_as_pxs_mode_fallback(mode, sticks, navl, fallback):
+    c = commander(COM_POSCTL_NAVL=navl)
+    if sticks:
+        c.sticks.accept(TiltSetpoint(), 0, "test")
+    c.update(0, FLYING)
+    assert c.request_mode(mode, 0, FLYING).accepted
+    take_before = c.epoch
+    c.update(T, FLYING._replace(xy_valid=False))
+    assert c.nav_mode == fallback
+    assert (c.failsafe == "estimate") == (fallback != mode) and (c.epoch > take_before) == (fallback != mode)

@@ -28,7 +28,7 @@ import pytest
 from pymavlink.dialects.v20 import common as M
 
 from conftest import ROOT, SCENARIOS, ensure_stopped, judge_shipped, run_sitl
-from fc_firmware.commander.commander import MODE_ALTCTL, MODE_HOLD, MODE_LAND
+from fc_firmware.commander.commander import MODE_HOLD, MODE_LAND
 from fc_firmware.commander.modes import MODE_DESCEND
 from fc_firmware.vehicle.inner_loop import GRAVITY_M_S2
 from fc_firmware.parameters.param_table import make_param_table
@@ -242,12 +242,13 @@ def mode_after(d: FlightData, t_s: float) -> int:
     return int(d["nav_state"][at(d, t_s)])
 
 
-@pytest.mark.parametrize("navl, mode", [(0, MODE_ALTCTL), (1, MODE_LAND)])
+@pytest.mark.parametrize("navl, mode", [(0, MODE_LAND), (1, MODE_LAND)])
 @pytest.mark.parametrize("fault", ["lost", "no_fix"])
-def test_gps_loss_is_reported_within_0p5_s_and_the_position_modes_fall_back_by_com_posctl_navl(fly, fault, navl, mode):
+def test_gps_loss_is_reported_within_0p5_s_and_hold_falls_back_to_land(fly, fault, navl, mode):
     """GPS lost (or no fix) in HOLD: "GPS lost" within 0.5 s; dead reckoning for EKF2_NOAID_TOUT, then
-    "position estimate lost" and the fallback: ALTCTL (COM_POSCTL_NAVL 0) or LAND (1); GPS back
-    at 18 s: reported, the position estimate valid again."""
+    "position estimate lost" and the fallback: LAND whatever COM_POSCTL_NAVL (an auto mode: PX4's
+    RTL, which cannot run, then Land; only POSCTL may fall back to ALTCTL); GPS back at 18 s:
+    reported, the position estimate valid again."""
     name = f"gps_{fault}_{navl}"
     d = fly(name, fault_scenario(name, f'type = "gps_fault"\nfault = "{fault}"', navl,
                                  '[[events]]\nt_s = 18.0\ntype = "gps_fault"\nfault = "none"'))

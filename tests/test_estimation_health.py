@@ -33,27 +33,35 @@ def test_every_sensor_loss_is_reported_within_half_a_second():
     assert SensorTimeouts.at(BARO_TIMEOUT_US + 1, last).baro and not SensorTimeouts.at(BARO_TIMEOUT_US + 1, last).gps
 
 
-@pytest.mark.parametrize("needs, att, xy, z, navl, action", [
-    (POSITION, True, True, True, 0, A.NONE),
-    (POSITION, True, False, True, 0, A.ALTITUDE),
-    (POSITION, True, False, False, 0, A.DESCEND),       # without a height: DESCEND whatever the parameter
-    (POSITION, True, False, True, 1, A.LAND),
-    (POSITION, True, False, False, 1, A.DESCEND),
-    (ALTITUDE, True, False, True, 0, A.NONE),            # altitude hold does not need the position
-    (ALTITUDE, True, True, False, 0, A.DESCEND),
-    (ALTITUDE, True, True, False, 1, A.DESCEND),
-    (ATTITUDE, True, False, False, 1, A.NONE),           # an attitude stream with its own thrust: the attitude only
-    (ATTITUDE, False, True, True, 0, A.DESCEND),
-    (POSITION, False, True, True, 1, A.DESCEND),
+MANUAL = ModeNeeds(True, True, manual=True)         # POSCTL
+
+
+@pytest.mark.parametrize("needs, att, xy, z, navl, sticks, action", [
+    (POSITION, True, True, True, 0, True, A.NONE),
+    (POSITION, True, False, True, 0, True, A.LAND),        # an auto mode: PX4's RTL -> Land, with sticks too
+    (POSITION, True, False, True, 0, False, A.LAND),
+    (POSITION, True, False, False, 0, True, A.DESCEND),    # without a height: DESCEND whatever the parameter
+    (POSITION, True, False, True, 1, True, A.LAND),
+    (POSITION, True, False, False, 1, True, A.DESCEND),
+    (MANUAL, True, False, True, 0, True, A.ALTITUDE),      # POSCTL, COM_POSCTL_NAVL 0, sticks: ALTCTL can run
+    (MANUAL, True, False, True, 0, False, A.LAND),         # ... without sticks ALTCTL cannot: land
+    (MANUAL, True, False, True, 1, True, A.LAND),
+    (MANUAL, True, False, False, 0, True, A.DESCEND),
+    (ALTITUDE, True, False, True, 0, True, A.NONE),        # altitude hold does not need the position
+    (ALTITUDE, True, True, False, 0, True, A.DESCEND),
+    (ALTITUDE, True, True, False, 1, True, A.DESCEND),
+    (ATTITUDE, True, False, False, 1, True, A.NONE),       # an attitude stream with its own thrust: the attitude only
+    (ATTITUDE, False, True, True, 0, True, A.DESCEND),
+    (POSITION, False, True, True, 1, True, A.DESCEND),
 ])
-def test_estimate_failsafe_follows_com_posctl_navl(needs, att, xy, z, navl, action):
-    decision = estimate_failsafe(True, needs, att, xy, z, navl)
+def test_estimate_failsafe_follows_pxs_mode_fallback(needs, att, xy, z, navl, sticks, action):
+    decision = estimate_failsafe(True, needs, att, xy, z, navl, sticks)
     assert decision.action is action
     assert (decision.reason == "") == (action is A.NONE)
 
 
 def test_no_estimate_failsafe_on_the_ground():
-    assert estimate_failsafe(False, POSITION, False, False, False, 1).action is A.NONE
+    assert estimate_failsafe(False, MANUAL, False, False, False, 1, True).action is A.NONE
 
 
 def test_sys_status_bits():

@@ -40,8 +40,9 @@ stated) the input returns; ``system_status`` is CRITICAL while one is in effect:
 * Battery at BAT_CRIT_THR / BAT_EMERGEN_THR: COM_LOW_BAT_ACT (0 warn, 1 RTL at critical, 2 LAND
   at critical, 3 RTL at critical then LAND at emergency).
 * The onboard estimate (EST_SOURCE 1) lost what the mode needs, in the air
-  (:func:`fc_firmware.estimation.health.estimate_failsafe`, COM_POSCTL_NAVL): without a position,
-  the position modes fall back to ALTCTL (0) or LAND (1, horizontal position uncontrolled); without
+  (:func:`fc_firmware.estimation.health.estimate_failsafe`, PX4's mode fallback): without a position,
+  POSCTL falls back to ALTCTL with COM_POSCTL_NAVL 0 and sticks present, else, as every auto or
+  offboard position mode, to LAND (PX4's RTL cannot run, so Land: horizontal position uncontrolled); without
   a height (every mode needs it, STABILIZED's height loop too), or without an attitude, to
   DESCEND (PX4's: reported as AUTO.LAND; a thrust below hover, level, until the land detector
   confirms the landing, :mod:`fc_firmware.setpoints.descend`). Position modes are refused while
@@ -327,9 +328,10 @@ class Commander:
         sp = self.offboard.setpoint
         own_thrust = offboard_attitude and isinstance(sp, TiltSetpoint) and sp.thrust_n is not None
         needs = ModeNeeds(position=mode in POSITION_MODES or (mode == MODE_OFFBOARD and not offboard_attitude),
-                          altitude=mode != MODE_DESCEND and not own_thrust)    # STABILIZED: the paper's height loop
+                          altitude=mode != MODE_DESCEND and not own_thrust,    # STABILIZED: the paper's height loop
+                          manual=mode == MODE_POSCTL)
         fs = estimate_failsafe(sit.armed and not sit.landed, needs, sit.attitude_valid, sit.xy_valid, sit.z_valid,
-                               int(self.params["COM_POSCTL_NAVL"]))
+                               int(self.params["COM_POSCTL_NAVL"]), self.sticks.fresh(self._now_us, self.params["SP_LOSS_T"]))
         if fs.action is EstimateAction.NONE:
             return
         target = {EstimateAction.ALTITUDE: MODE_ALTCTL, EstimateAction.LAND: MODE_LAND}.get(fs.action, MODE_DESCEND)

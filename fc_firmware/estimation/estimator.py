@@ -7,8 +7,9 @@ arrival order; :meth:`Estimator.output` gives the estimates, :meth:`status` ESTI
 1. the validator judges each sensor; a sensor rejected is not used (counted);
 2. with a usable gyro, the attitude estimator steps (accelerometer and magnetometer where usable);
 3. with a usable accelerometer and a valid attitude, the position estimator predicts (and fuses a
-   GPS message whose time its delayed horizon has reached); with ``ATT_ACC_COMP`` and GPS aiding,
-   the tilt error GPS revealed is handed to the attitude estimator
+   GPS message whose time its delayed horizon has reached); with ``ATT_ACC_COMP`` and GPS velocity
+   fused within TILT_AID_TIMEOUT_US (:meth:`PositionEstimator.tilt_aided`: not the whole
+   ``EKF2_NOAID_TOUT`` of dead reckoning after a loss), the tilt error GPS revealed is handed to the attitude estimator
    (:meth:`PositionEstimator.take_tilt`, :meth:`AttitudeEstimator.correct_tilt`), which then does
    not use the accelerometer's gravity direction;
 4. a usable barometer is fused.
@@ -69,7 +70,7 @@ class Estimator:
         if v.gyro is NONE:
             self._gyro_us = t
             att_est, pos = self.attitude, self.position
-            tilt_aided = att_est.config.acc_comp and pos.xy_aided(t)
+            tilt_aided = att_est.config.acc_comp and pos.tilt_aided(t)
             att = att_est.update(t, s.gyro_rad_s, accel, s.mag_gauss if v.mag is NONE else None, tilt_aided)
             if att.valid and accel is not None:
                 pos.predict(t, accel, att.q)
@@ -87,7 +88,7 @@ class Estimator:
                                                 g.lon_e7, g.vn_cm_s * 0.01, g.ve_cm_s * 0.01):
             self._gps_us = g.time_us
             if self.position.tilt_pending and self.attitude.config.acc_comp \
-                    and self.position.xy_aided(self.sensor_check.last_us):
+                    and self.position.tilt_aided(self.sensor_check.last_us):
                 self._hand_over_tilt()
         return r
 

@@ -5,14 +5,20 @@ Timeouts: a sensor is lost when none of its samples was accepted within its time
 validators' decision, :mod:`fc_firmware.estimation.inputs`); each is short enough that a lost
 sensor is reported within 0.5 s.
 
-Failsafe (PX4's mode fallback and ``COM_POSCTL_NAVL``): in the air, a mode that needs a
-horizontal position (POSCTL, the auto modes, offboard position) without one falls back, with
-``COM_POSCTL_NAVL`` = 0, to altitude hold, with 1 to LAND. A mode that needs the height (every
-mode but an offboard attitude stream with its own thrust: STABILIZED flies the paper's height loop
-on it) without it falls back to DESCEND whatever the parameter (PX4's Descend: a thrust below
-hover, level, until the land detector confirms the landing; the vertical velocity loop at
-MPC_LAND_SPEED while a vertical velocity is known, :mod:`fc_firmware.setpoints.descend`). Without an
-attitude estimate nothing can be held: DESCEND too.
+Failsafe (PX4's mode fallback, ``Failsafe::checkModeFallback``, and its mode requirements): in the
+air, a mode that needs a horizontal position without one falls back as PX4's does. Only the
+operator's POSCTL, with ``COM_POSCTL_NAVL`` = 0 and a manual control signal (ALTCTL, like
+STABILIZED, needs one to run), falls back to altitude hold: the operator flies on. Every other
+mode that needs the position (the auto modes: take-off, hold, mission, RTL, orbit, follow; an
+offboard position or velocity stream), and POSCTL with ``COM_POSCTL_NAVL`` = 1 or without sticks,
+falls back to PX4's RTL, which cannot run without a position either, and so to LAND: a descent at
+MPC_LAND_SPEED on the height estimate without horizontal control (an altitude hold without
+anyone on the sticks would keep the vehicle in the air, drifting, with nothing to stop it). A
+mode that needs the height (every mode but an offboard attitude stream with its own thrust:
+STABILIZED flies the paper's height loop on it) without it falls back to DESCEND whatever the
+parameter (PX4's Descend: a thrust below hover, level, until the land detector confirms the
+landing; the vertical velocity loop at MPC_LAND_SPEED while a vertical velocity is known,
+:mod:`fc_firmware.setpoints.descend`). Without an attitude estimate nothing can be held: DESCEND too.
 """
 from __future__ import annotations
 
@@ -26,8 +32,9 @@ from fc_firmware.estimation.position import PositionEstimate, timed_out
 from fc_firmware.parameters.params import Param, ParamGroup
 
 PARAMS = ParamGroup("COM", [
-    Param("COM_POSCTL_NAVL", 0, 0, 1, "", "position estimate loss in a mode that needs it: 0 altitude hold, "
-          "1 land (without a height estimate too: DESCEND, whatever this parameter)", integer=True),
+    Param("COM_POSCTL_NAVL", 0, 0, 1, "", "position estimate loss in POSCTL: 0 altitude hold (with manual control; "
+          "without: land), 1 land; the auto and offboard modes land (without a height estimate: DESCEND, "
+          "whatever this parameter)", integer=True),
 ])
 
 IMU_TIMEOUT_US = 200_000             # gyro, accelerometer
@@ -161,6 +168,7 @@ class ModeNeeds(NamedTuple):
 
     position: bool                   # POSCTL, auto modes, offboard position / velocity
     altitude: bool                   # ALTCTL and every mode that needs position
+    manual: bool = False             # flown on the sticks (POSCTL): may fall back to ALTCTL, also on the sticks
 
 
 class EstimateFailsafe(NamedTuple):
@@ -169,8 +177,9 @@ class EstimateFailsafe(NamedTuple):
 
 
 def estimate_failsafe(in_air: bool, needs: ModeNeeds, attitude_ok: bool, xy_ok: bool, z_ok: bool,
-                      navl: int) -> EstimateFailsafe:
-    """The fallback on a lost estimate (module docstring); ``navl``: COM_POSCTL_NAVL."""
+                      navl: int, manual_control: bool) -> EstimateFailsafe:
+    """The fallback on a lost estimate (module docstring); ``navl``: COM_POSCTL_NAVL;
+    ``manual_control``: a MANUAL_CONTROL signal is present (ALTCTL can run)."""
     if not in_air:
         return EstimateFailsafe(EstimateAction.NONE, "")
     if not attitude_ok:
@@ -178,7 +187,9 @@ def estimate_failsafe(in_air: bool, needs: ModeNeeds, attitude_ok: bool, xy_ok: 
     if needs.position and not xy_ok:
         if not z_ok:
             return EstimateFailsafe(EstimateAction.DESCEND, "position and height estimate lost")
-        return EstimateFailsafe(EstimateAction.LAND if navl == 1 else EstimateAction.ALTITUDE, "position estimate lost")
+        altitude_hold = needs.manual and navl == 0 and manual_control
+        return EstimateFailsafe(EstimateAction.ALTITUDE if altitude_hold else EstimateAction.LAND,
+                                "position estimate lost")
     if needs.altitude and not z_ok:
         return EstimateFailsafe(EstimateAction.DESCEND, "height estimate lost")
     return EstimateFailsafe(EstimateAction.NONE, "")

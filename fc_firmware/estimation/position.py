@@ -51,7 +51,11 @@ Tilt error hand-over (``ATT_ACC_COMP``): horizontally ``b`` is mostly gravity le
 attitude's tilt error, which GPS velocity reveals; :meth:`take_tilt` hands it to the attitude
 estimator as a tilt correction after each GPS fusion (as EKF2 corrects its tilt from velocity
 innovations), and the filter forgets it. Inputs already in the delay buffer keep the error they were
-measured with (``moved``).
+measured with (``moved``). The tilt counts as GPS-aided (:meth:`PositionEstimator.tilt_aided`) only
+while GPS velocity is being fused, within TILT_AID_TIMEOUT_US of the last velocity fusion (a few
+GPS intervals), not for the whole ``EKF2_NOAID_TOUT`` the position dead-reckons after a loss: during
+that time nothing would correct the tilt, so the attitude estimator goes back to the accelerometer
+once GPS velocity stops.
 """
 from __future__ import annotations
 
@@ -353,6 +357,10 @@ def _widened(g: "Gains", gap_var_m2: float) -> tuple[float, float, float]:
     return (k[0] * g.s_p + gap_var_m2) / s, k[1] * g.s_p / s, k[2] * g.s_p / s
 
 
+TILT_AID_TIMEOUT_US = 500_000      # GPS velocity not fused this long: the tilt is no longer GPS-aided (2.5
+#                                    intervals at 5 Hz: one lost message is not a loss, two are, as GPS_TIMEOUT_US)
+
+
 def timed_out(now_us: int, last_us: int, timeout_us: int) -> bool:
     """True if nothing happened within ``timeout_us`` before ``now_us`` (``last_us`` < 0: never)."""
     return last_us < 0 or now_us - last_us > timeout_us
@@ -427,6 +435,7 @@ class PositionEstimator:
         self._last_gps_us = self._last_baro_us = -1       # message times, for the intervals
         self.last_xy_aid_us = self.last_z_aid_us = -1     # last fusion (or reset)
         self._last_xy_pos_us = -1                          # last GPS position fusion (or reset)
+        self._last_xy_vel_us = -1                          # last GPS velocity fusion (or reset)
         self._pending_gps: tuple[int, float, float, float, float] | None = None
         self._pending_baro: deque[tuple[int, float]] = deque()
         self._time_us = -1
@@ -489,6 +498,10 @@ class PositionEstimator:
     # --- validity -------------------------------------------------------------------------------
     def xy_aided(self, now_us: int) -> bool:
         return not timed_out(now_us, self.last_xy_aid_us, self.config.noaid_tout_us)
+
+    def tilt_aided(self, now_us: int) -> bool:
+        """GPS velocity was fused within TILT_AID_TIMEOUT_US: its tilt hand-over corrects the attitude."""
+        return self.xy_aided(now_us) and not timed_out(now_us, self._last_xy_vel_us, TILT_AID_TIMEOUT_US)
 
     def z_aided(self, now_us: int) -> bool:
         return not timed_out(now_us, self.last_z_aid_us, self.config.noaid_tout_us)
@@ -733,7 +746,7 @@ class PositionEstimator:
             e.reset(pe, ve)
             self._gps_fusions = 0
             self.xy_resets += 1
-            self.last_xy_aid_us = self._last_xy_pos_us = now
+            self.last_xy_aid_us = self._last_xy_pos_us = self._last_xy_vel_us = now
             self.gps_pos_innov, self.gps_vel_innov = (0.0, 0.0), (0.0, 0.0)
             self.gps_pos_ratio = self.gps_vel_ratio = 0.0
             self.gps_pos_rejected = self.gps_vel_rejected = False
@@ -771,6 +784,8 @@ class PositionEstimator:
             self.gps_rejected += 1
             return
         self.tilt_pending = True
+        if vel_ok:
+            self._last_xy_vel_us = now
         if pos_ok:
             self._last_xy_pos_us = now
         else:
