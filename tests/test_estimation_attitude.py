@@ -171,3 +171,32 @@ def test_without_a_magnetometer_the_attitude_initialises_level_after_half_a_seco
             assert not out.valid
     assert out is not None and out.valid
     assert scipy_quat(out.q).magnitude() < 1e-9             # level, yaw 0
+
+
+def _tilted_force(tilt_deg: float) -> tuple[float, float, float]:
+    """The specific force of a level multicopter accelerating north at g tan(tilt) (its thrust and
+    drag): the accelerometer's "down" is tilted by ``tilt_deg`` from the true one."""
+    t = math.radians(tilt_deg)
+    return (-9.80665 * math.sin(t), 0.0, -9.80665 * math.cos(t))
+
+
+@pytest.mark.parametrize("in_air", [False, True])
+def test_in_the_air_without_gps_the_accelerometer_corrects_the_tilt_but_learns_no_bias(in_air):
+    """At rest the specific force is gravity and the correction is learnt into the gyro bias; in
+    the air without GPS aiding it is thrust and drag (here an acceleration that tilts the
+    accelerometer's "down" by 3 deg): the tilt still follows the accelerometer, the bias learnt
+    before is kept (learning it would turn the acceleration into a bias, the runaway after a GPS
+    loss), heading included."""
+    p = make_param_table()
+    p.set("ATT_MAG_DECL", MAG_DECL_DEG)
+    est = AttitudeEstimator(p)
+    for s in _hover_samples(200, gyro=(0.004, -0.003, 0.002)):          # a bias to learn, on the ground
+        est.update(s.time_us, s.gyro_rad_s, s.accel_m_s2, s.mag_gauss)
+    learnt = est.output(0).gyro_bias_rad_s
+    assert all(b != 0.0 for b in learnt)
+    for s in _hover_samples(500, gyro=(0.004, -0.003, 0.002), start=200):
+        out = est.update(s.time_us, s.gyro_rad_s, _tilted_force(3.0), s.mag_gauss, gravity_observed=not in_air)
+    assert out.tilt_corrected
+    pitch_deg = math.degrees(scipy_quat(out.q).as_euler("ZYX")[1])
+    assert abs(pitch_deg) > 1.0                                          # towards the accelerometer's 3 deg
+    assert (out.gyro_bias_rad_s == learnt) == in_air and out.bias_learning != in_air

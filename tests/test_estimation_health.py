@@ -11,7 +11,7 @@ from fc_firmware.estimation.health import (BARO_TIMEOUT_US, GPS_TIMEOUT_US, IMU_
                                            EstimateAction, LastAccepted, ModeNeeds, SensorHealth, SensorTimeouts,
                                            estimate_failsafe)
 from fc_firmware.estimation.inputs import GpsInput
-from fc_firmware.estimation.position import timed_out
+from fc_firmware.estimation.position import TILT_AID_TIMEOUT_US, timed_out
 
 from estimation_sim import HOME, Noise, estimator_params, fly_attitude, sensor_stream
 
@@ -141,3 +141,24 @@ def test_without_an_accelerometer_the_position_and_height_are_not_valid_within_i
         valid[t - t0] = (out.xy_valid, out.z_valid)
     assert all(valid[dt] == (True, True) for dt in valid if dt <= IMU_TIMEOUT_US)
     assert all(valid[dt] == (False, False) for dt in valid if dt > IMU_TIMEOUT_US)
+
+
+def test_the_tilt_is_gps_aided_only_while_gps_velocity_is_fused(flown):
+    """GPS stops: the position dead-reckons for EKF2_NOAID_TOUT, but the tilt has no GPS velocity
+    to correct it after TILT_AID_TIMEOUT_US: the accelerometer corrects it from then on (not only
+    once the position is lost)."""
+    est, events = flown
+    est = copy.deepcopy(est)
+    est.in_air = True
+    last = [e for e in events if not isinstance(e, GpsInput)][-1]
+    t0 = est.sensor_check.last_us
+    corrected = {}
+    for k in range(1, 150):
+        t = t0 + 10_000 * k
+        d = 1e-4 * (k % 2)            # live readings (EST_STALE_N)
+        est.on_sensor(last._replace(time_us=t, **{f: getattr(last, f) + d for f in LIVE_FIELDS}))
+        out = est.output()
+        assert out.position.xy_valid                                  # dead reckoning
+        corrected[t - t0] = out.attitude.tilt_corrected
+    assert not any(v for dt, v in corrected.items() if dt < TILT_AID_TIMEOUT_US - 200_000)
+    assert all(v for dt, v in corrected.items() if dt > TILT_AID_TIMEOUT_US)

@@ -27,7 +27,18 @@ the measurements:
   it corrects nothing, and its test ratio (the larger deviation over its tolerance) exceeds 1;
 * gyro bias: the integral of the correction, ``b' = -ATT_W_GYRO_BIAS corr``, learnt only while the
   spin rate is below 10 deg/s (where the correction is not dominated by propagation error), each
-  axis limited to ``ATT_BIAS_MAX``.
+  axis limited to ``ATT_BIAS_MAX``. It learns only while a measurement observes the tilt: GPS
+  velocity (``tilt_aided``), or the accelerometer's gravity direction where the specific force is
+  gravity, at rest on the ground (``gravity_observed``, the caller's: not in the air). In the air
+  without GPS aiding the accelerometer measures thrust and drag (with no drag "level" whatever the
+  tilt; while accelerating, tilted by the acceleration over g): its correction still pulls the
+  tilt (with drag it converges in steady flight), but learnt as a bias it would turn every
+  acceleration into a bias error, which the controller, holding the estimate level, would turn
+  into a real tilt that accelerates the vehicle further: a runaway. The heading correction is not
+  learnt there either: the magnetometer's heading is measured through the tilt estimate (a tilt
+  error e leaks into it as about e tan(inclination)). The bias learnt while observed is kept.
+  PX4's ``attitude_estimator_q`` learns from every correction; EKF2 keeps the tilt observable
+  without GPS only with its fake position at rest.
 
 The quaternion is propagated from the previous sample to this one with the mean of the two gyro
 samples (trapezoidal rule): the plant's rates change linearly over a period with the command held,
@@ -235,12 +246,14 @@ class AttitudeEstimator:
         self._tilt_todo = self._tilt_rate = (0.0, 0.0)
 
     def update(self, time_us: int, gyro_rad_s: Vec3, accel_m_s2: Vec3 | None, mag_gauss: Vec3 | None,
-               tilt_aided: bool = False) -> AttitudeEstimate:
+               tilt_aided: bool = False, gravity_observed: bool = True) -> AttitudeEstimate:
         """Step to ``time_us`` with one IMU sample.
 
         ``accel_m_s2`` / ``mag_gauss``: None when not usable this sample (the correction is skipped).
         ``tilt_aided``: the tilt is corrected by :meth:`correct_tilt` (GPS velocity), so the
         accelerometer's gravity direction is not used (it still initialises the attitude).
+        ``gravity_observed``: the specific force is gravity (not in the air); with neither it nor
+        ``tilt_aided`` the corrections are applied but the bias learns nothing.
         """
         c = self.config
         gx, gy, gz = gyro_rad_s
@@ -310,7 +323,7 @@ class AttitudeEstimator:
                 cz += w * ez
 
         b = self.bias
-        learning = spin < BIAS_LEARN_MAX_RATE_RAD_S and c.w_gyro_bias > 0.0
+        learning = spin < BIAS_LEARN_MAX_RATE_RAD_S and c.w_gyro_bias > 0.0 and (gravity_observed or tilt_aided)
         if learning:
             kb, lim = c.w_gyro_bias * dt, c.bias_max_rad_s
             b[0] = min(max(b[0] - kb * cx, -lim), lim)

@@ -5,7 +5,9 @@ arrival order; :meth:`Estimator.output` gives the estimates, :meth:`status` ESTI
 :meth:`health` the SYS_STATUS sensor bits. Per HIL_SENSOR:
 
 1. the validator judges each sensor; a sensor rejected is not used (counted);
-2. with a usable gyro, the attitude estimator steps (accelerometer and magnetometer where usable);
+2. with a usable gyro, the attitude estimator steps (accelerometer and magnetometer where usable;
+   ``in_air``, the land detector's, set by the vehicle: in the air the accelerometer's correction
+   is not learnt into the gyro bias, :mod:`fc_firmware.estimation.attitude`);
 3. with a usable accelerometer and a valid attitude, the position estimator predicts (and fuses a
    GPS message whose time its delayed horizon has reached); with ``ATT_ACC_COMP`` and GPS velocity
    fused within TILT_AID_TIMEOUT_US (:meth:`PositionEstimator.tilt_aided`: not the whole
@@ -45,6 +47,7 @@ class Estimator:
         self.position = PositionEstimator(params, origin)
         self._gyro_us = self._accel_us = self._mag_us = self._baro_us = self._gps_us = -1
         self._accel_rejected_us = -1
+        self.in_air = False          # the land detector's (set by the vehicle): the accelerometer measures thrust
         self._out: EstimatorOutput | None = None     # output() until the next message (read several times a loop)
         self._timeouts: tuple[int, SensorTimeouts] | None = None     # likewise timeouts(now)
 
@@ -71,7 +74,8 @@ class Estimator:
             self._gyro_us = t
             att_est, pos = self.attitude, self.position
             tilt_aided = att_est.config.acc_comp and pos.tilt_aided(t)
-            att = att_est.update(t, s.gyro_rad_s, accel, s.mag_gauss if v.mag is NONE else None, tilt_aided)
+            att = att_est.update(t, s.gyro_rad_s, accel, s.mag_gauss if v.mag is NONE else None, tilt_aided,
+                                 gravity_observed=not self.in_air)
             if att.valid and accel is not None:
                 pos.predict(t, accel, att.q)
                 if tilt_aided and pos.tilt_pending:

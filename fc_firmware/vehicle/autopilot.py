@@ -521,6 +521,7 @@ class Autopilot:
                                               descending, climbing, climb_rate_control=pos is not None,
                                               vertical_speed_valid=h is None or h.z,
                                               tilt_rate_rad_s=math.hypot(s.rate_rad_s[0], s.rate_rad_s[1])))
+        self.state_input.set_in_air(self.fc.armed and not self.land.landed)
 
     def _drain(self, out: StepOutput, dt: float) -> None:
         c = out.control

@@ -176,6 +176,11 @@ class StateInput:
         return Sample(s.time_us, att.q, att.rate_rad_s, pos.down_m, (pos.north_m, pos.east_m),
                       (pos.vn_m_s, pos.ve_m_s, pos.vd_m_s))
 
+    def set_in_air(self, in_air: bool) -> None:
+        """The land detector's verdict for the onboard estimator (its accelerometer then measures thrust)."""
+        if self.estimator is not None:
+            self.estimator.in_air = in_air
+
     def _truth_with_gyro(self, m: Any) -> Sample | None:
         """EST_RATES_SRC 1: the last truth's attitude and position, the body rates of HIL_SENSOR ``m``."""
         if self.truth is None or self.origin is None:
