@@ -12,7 +12,8 @@ from pymavlink.dialects.v20 import common as M
 from fc_firmware.commander.commander import MODE_HOLD
 from fc_firmware.estimation.estimator import Estimator
 from fc_firmware.estimation.inputs import GpsInput, Reject, SensorInput
-from fc_firmware.estimation.position import BAD_ACC_RESET_DELAY_US, HEIGHT_RESET_WINDOW_US, HEIGHT_RESETS_MAX
+from fc_firmware.estimation.position import (BAD_ACC_RESET_DELAY_US, GRAVITY_M_S2, HEIGHT_RESET_WINDOW_US,
+                                            HEIGHT_RESETS_MAX)
 from fc_firmware.vehicle.state_input import StateInput
 from gcs_tools.engine import fly_to_memory
 
@@ -205,3 +206,46 @@ def test_the_height_is_invalid_after_height_resets_max_resets_within_the_window_
     t0 = out[firsts[0]].time_us
     assert not any(p.z_valid for p in out[firsts[-1]:] if p.time_us - t0 <= HEIGHT_RESET_WINDOW_US)
     assert out[-1].z_valid and out[-1].time_us - t0 > HEIGHT_RESET_WINDOW_US
+
+
+@pytest.mark.parametrize("gap_s", [0.5, 1.0])
+def test_after_a_stall_the_first_gps_message_is_fused_not_rejected(gap_s):
+    """Flying north at 5 m/s (level, no acceleration), no accelerometer sample for 0.5 s / 1 s: the
+    prediction covers only DT_MAX_S of it, so the position lags by about 5 m/s x the gap. That time
+    widens the GPS gates as it widens the barometer's prior, so the next GPS message is fused and,
+    the position less known than one fix, restarts it (before: position and velocity rejected for
+    EKF2_NOAID_TOUT, the estimate lagging meanwhile, then a reset)."""
+    from fc_firmware.estimation.position import PositionEstimator
+    from fc_firmware.parameters.param_table import make_param_table
+    from simlink.geo import to_global
+
+    p = make_param_table()
+    p.update({"EKF2_GPS_DELAY": 0})
+    pos = PositionEstimator(p, HOME)
+    speed = 5.0
+
+    def gps(t_us: int) -> None:
+        g = to_global(HOME, speed * t_us * 1e-6, 0.0, 0.0)
+        pos.fuse_gps(t_us, 3, 12, 50, round(g.lat_deg * 1e7), round(g.lon_deg * 1e7), speed, 0.0)
+
+    def fly(start_us: int, end_us: int) -> None:
+        for t in range(start_us, end_us, 10_000):
+            pos.predict(t, (0.0, 0.0, -GRAVITY_M_S2), (1.0, 0.0, 0.0, 0.0))
+            pos.fuse_baro(t, HOME.alt_m)
+            if t % 200_000 == 0:
+                gps(t)
+
+    gps(0)
+    fly(0, 10_000_000)
+    out = pos.output()
+    assert out.xy_valid and not out.gps_pos_rejected and abs(out.north_m - speed * 10.0) < 0.2
+    resets = out.xy_resets
+    resume = 10_000_000 + round(gap_s * 1e6) + 50_000    # between two GPS messages
+    fly(resume, resume + 10_000)                    # the first sample after the stall: the position lags
+    out = pos.output()
+    assert speed * out.time_us * 1e-6 - out.north_m > 0.8 * speed * gap_s
+    fly(resume + 10_000, resume + 250_000)          # ... and the next GPS message
+    out = pos.output()
+    assert not out.gps_pos_rejected and not out.gps_vel_rejected
+    assert out.xy_resets == resets + 1                # restarted from the fix (a gap longer than one fix's noise)
+    assert abs(out.north_m - speed * out.time_us * 1e-6) < 0.3

@@ -30,7 +30,12 @@ forward over the delay tau exactly (for this model the correction (dp, dv, db) a
 
 Innovation checks (EKF2): a measurement whose test ratio ``innovation^2 / (gate^2 * S)`` exceeds 1
 is rejected, horizontally for north and east together (the larger ratio counts); GPS position and
-velocity are judged apart, so a position glitch still lets velocity in. GPS is used only with a 3D
+velocity are judged apart, so a position glitch still lets velocity in. After a stall (time no
+accelerometer sample covered) S is widened by what an unknown acceleration of GAP_ACC_SIGMA_M_S2
+over that time adds to the position and velocity variances (:func:`gap_variance_m2`), for the
+barometer and for GPS alike, so the first measurements after it are fused, not rejected; a stall
+that left the position less known than one fix (gap variance above ``EKF2_GPS_P_NOISE``^2) restarts
+the horizontal state from the fix, counted as a reset (as the barometer's restart of the height). GPS is used only with a 3D
 fix, ``EKF2_REQ_NSATS`` satellites and ``eph`` <= ``EKF2_REQ_EPH``.
 
 Validity and resets. An axis is aided while a measurement was fused within ``EKF2_NOAID_TOUT``;
@@ -347,6 +352,14 @@ def gap_variance_m2(unpredicted_s: float) -> float:
     return half * half
 
 
+def gap_velocity_variance_m2_s2(unpredicted_s: float) -> float:
+    """The velocity's variance added likewise: (GAP_ACC_SIGMA_M_S2 T)^2."""
+    if unpredicted_s <= 0.0:
+        return 0.0
+    v = GAP_ACC_SIGMA_M_S2 * unpredicted_s
+    return v * v
+
+
 def _widened(g: "Gains", gap_var_m2: float) -> tuple[float, float, float]:
     """The position-only gain row of ``g`` with ``gap_var_m2`` added to the prior's position variance
     (the velocity and bias rows' covariances with it unchanged)."""
@@ -453,6 +466,7 @@ class PositionEstimator:
         self.bad_vert_accel_us = -1        # the last height reset for a bad vertical acceleration
         self._baro_kind = "baro"           # the start-up gains of the barometer: "baro", or "baro_bad_acc" after it
         self._unpredicted_s = 0.0          # time the accelerometer did not cover since the last height fusion
+        self._unpredicted_xy_s = 0.0       # ... since the last GPS fusion (widens its gates)
         self._reset_times_us: deque[int] = deque()   # the height resets within HEIGHT_RESET_WINDOW_US
         self.tilt_pending = False          # a GPS fusion changed the horizontal error state (see take_tilt)
         self.gps_used = self.gps_rejected = self.baro_used = 0   # counters
@@ -519,7 +533,9 @@ class PositionEstimator:
         if time_us <= last:
             return
         dt = min((time_us - last) * 1e-6, DT_MAX_S)       # after a gap (accelerometer lost): one period's worth
-        self._unpredicted_s += (time_us - last) * 1e-6 - dt   # ... and the rest widens the next height fusion's prior
+        gap_s = (time_us - last) * 1e-6 - dt
+        self._unpredicted_s += gap_s       # ... and the rest widens the next height fusion's prior
+        self._unpredicted_xy_s += gap_s    # ... and the next GPS fusion's gates
         an, ae, ad = rotate_to_ned(accel_m_s2, q)
         ad += GRAVITY_M_S2
         self.accel_down_m_s2 = ad - self.d.b
@@ -747,6 +763,7 @@ class PositionEstimator:
             self._gps_fusions = 0
             self.xy_resets += 1
             self.last_xy_aid_us = self._last_xy_pos_us = self._last_xy_vel_us = now
+            self._unpredicted_xy_s = 0.0
             self.gps_pos_innov, self.gps_vel_innov = (0.0, 0.0), (0.0, 0.0)
             self.gps_pos_ratio = self.gps_vel_ratio = 0.0
             self.gps_pos_rejected = self.gps_vel_rejected = False
@@ -756,11 +773,22 @@ class PositionEstimator:
         nun, nue = pn - n.pd, pe - e.pd
         nuvn, nuve = vn - n.vd, ve - e.vd
         self.gps_pos_innov, self.gps_vel_innov = (nun, nue), (nuvn, nuve)
-        pr = max(nun * nun, nue * nue) / (c.gps_p_gate ** 2 * g.s_p)
-        vr = max(nuvn * nuvn, nuve * nuve) / (c.gps_v_gate ** 2 * g.s_v)
+        gap = self._unpredicted_xy_s        # a stall: the prior less known, the gates widened as the barometer's
+        pr = max(nun * nun, nue * nue) / (c.gps_p_gate ** 2 * (g.s_p + gap_variance_m2(gap)))
+        vr = max(nuvn * nuvn, nuve * nuve) / (c.gps_v_gate ** 2 * (g.s_v + gap_velocity_variance_m2_s2(gap)))
         self.gps_pos_ratio, self.gps_vel_ratio = pr, vr
         pos_ok, vel_ok = pr <= 1.0, vr <= 1.0
         self.gps_pos_rejected, self.gps_vel_rejected = not pos_ok, not vel_ok
+        if pos_ok and vel_ok and gap_variance_m2(gap) > c.gps_p_noise_m ** 2:
+            # the stall left the position less known than one fix: restart from it (the barometer's restart)
+            n.reset(pn, vn)
+            e.reset(pe, ve)
+            self._gps_fusions = 0
+            self.xy_resets += 1
+            self._unpredicted_xy_s = 0.0
+            self.last_xy_aid_us = self._last_xy_pos_us = self._last_xy_vel_us = now
+            self.gps_used += 1
+            return
         if pos_ok and vel_ok:
             kp, kv = g.k_pp, g.k_pv
             n.correct(kp[0] * nun + kv[0] * nuvn, kp[1] * nun + kv[1] * nuvn, kp[2] * nun + kv[2] * nuvn)
@@ -784,6 +812,7 @@ class PositionEstimator:
             self.gps_rejected += 1
             return
         self.tilt_pending = True
+        self._unpredicted_xy_s = 0.0
         if vel_ok:
             self._last_xy_vel_us = now
         if pos_ok:
