@@ -11,7 +11,7 @@ from fc_firmware.estimation.health import (BARO_TIMEOUT_US, GPS_TIMEOUT_US, IMU_
                                            EstimateAction, LastAccepted, ModeNeeds, SensorHealth, SensorTimeouts,
                                            estimate_failsafe)
 from fc_firmware.estimation.inputs import GpsInput
-from fc_firmware.estimation.position import timed_out
+from fc_firmware.estimation.position import TILT_AID_TIMEOUT_US, timed_out
 
 from estimation_sim import HOME, Noise, estimator_params, fly_attitude, sensor_stream
 
@@ -33,27 +33,35 @@ def test_every_sensor_loss_is_reported_within_half_a_second():
     assert SensorTimeouts.at(BARO_TIMEOUT_US + 1, last).baro and not SensorTimeouts.at(BARO_TIMEOUT_US + 1, last).gps
 
 
-@pytest.mark.parametrize("needs, att, xy, z, navl, action", [
-    (POSITION, True, True, True, 0, A.NONE),
-    (POSITION, True, False, True, 0, A.ALTITUDE),
-    (POSITION, True, False, False, 0, A.DESCEND),       # without a height: DESCEND whatever the parameter
-    (POSITION, True, False, True, 1, A.LAND),
-    (POSITION, True, False, False, 1, A.DESCEND),
-    (ALTITUDE, True, False, True, 0, A.NONE),            # altitude hold does not need the position
-    (ALTITUDE, True, True, False, 0, A.DESCEND),
-    (ALTITUDE, True, True, False, 1, A.DESCEND),
-    (ATTITUDE, True, False, False, 1, A.NONE),           # an attitude stream with its own thrust: the attitude only
-    (ATTITUDE, False, True, True, 0, A.DESCEND),
-    (POSITION, False, True, True, 1, A.DESCEND),
+MANUAL = ModeNeeds(True, True, manual=True)         # POSCTL
+
+
+@pytest.mark.parametrize("needs, att, xy, z, navl, sticks, action", [
+    (POSITION, True, True, True, 0, True, A.NONE),
+    (POSITION, True, False, True, 0, True, A.LAND),        # an auto mode: PX4's RTL -> Land, with sticks too
+    (POSITION, True, False, True, 0, False, A.LAND),
+    (POSITION, True, False, False, 0, True, A.DESCEND),    # without a height: DESCEND whatever the parameter
+    (POSITION, True, False, True, 1, True, A.LAND),
+    (POSITION, True, False, False, 1, True, A.DESCEND),
+    (MANUAL, True, False, True, 0, True, A.ALTITUDE),      # POSCTL, COM_POSCTL_NAVL 0, sticks: ALTCTL can run
+    (MANUAL, True, False, True, 0, False, A.LAND),         # ... without sticks ALTCTL cannot: land
+    (MANUAL, True, False, True, 1, True, A.LAND),
+    (MANUAL, True, False, False, 0, True, A.DESCEND),
+    (ALTITUDE, True, False, True, 0, True, A.NONE),        # altitude hold does not need the position
+    (ALTITUDE, True, True, False, 0, True, A.DESCEND),
+    (ALTITUDE, True, True, False, 1, True, A.DESCEND),
+    (ATTITUDE, True, False, False, 1, True, A.NONE),       # an attitude stream with its own thrust: the attitude only
+    (ATTITUDE, False, True, True, 0, True, A.DESCEND),
+    (POSITION, False, True, True, 1, True, A.DESCEND),
 ])
-def test_estimate_failsafe_follows_com_posctl_navl(needs, att, xy, z, navl, action):
-    decision = estimate_failsafe(True, needs, att, xy, z, navl)
+def test_estimate_failsafe_follows_pxs_mode_fallback(needs, att, xy, z, navl, sticks, action):
+    decision = estimate_failsafe(True, needs, att, xy, z, navl, sticks)
     assert decision.action is action
     assert (decision.reason == "") == (action is A.NONE)
 
 
 def test_no_estimate_failsafe_on_the_ground():
-    assert estimate_failsafe(False, POSITION, False, False, False, 1).action is A.NONE
+    assert estimate_failsafe(False, MANUAL, False, False, False, 1, True).action is A.NONE
 
 
 def test_sys_status_bits():
@@ -133,3 +141,24 @@ def test_without_an_accelerometer_the_position_and_height_are_not_valid_within_i
         valid[t - t0] = (out.xy_valid, out.z_valid)
     assert all(valid[dt] == (True, True) for dt in valid if dt <= IMU_TIMEOUT_US)
     assert all(valid[dt] == (False, False) for dt in valid if dt > IMU_TIMEOUT_US)
+
+
+def test_the_tilt_is_gps_aided_only_while_gps_velocity_is_fused(flown):
+    """GPS stops: the position dead-reckons for EKF2_NOAID_TOUT, but the tilt has no GPS velocity
+    to correct it after TILT_AID_TIMEOUT_US: the accelerometer corrects it from then on (not only
+    once the position is lost)."""
+    est, events = flown
+    est = copy.deepcopy(est)
+    est.in_air = True
+    last = [e for e in events if not isinstance(e, GpsInput)][-1]
+    t0 = est.sensor_check.last_us
+    corrected = {}
+    for k in range(1, 150):
+        t = t0 + 10_000 * k
+        d = 1e-4 * (k % 2)            # live readings (EST_STALE_N)
+        est.on_sensor(last._replace(time_us=t, **{f: getattr(last, f) + d for f in LIVE_FIELDS}))
+        out = est.output()
+        assert out.position.xy_valid                                  # dead reckoning
+        corrected[t - t0] = out.attitude.tilt_corrected
+    assert not any(v for dt, v in corrected.items() if dt < TILT_AID_TIMEOUT_US - 200_000)
+    assert all(v for dt, v in corrected.items() if dt > TILT_AID_TIMEOUT_US)
