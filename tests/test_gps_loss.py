@@ -133,7 +133,7 @@ def test_gps_lost_in_hold_without_sticks_lands_and_disarms_near_the_loss(tmp_pat
     """No drag: nothing observes the tilt once GPS is gone, so the vehicle drifts; the fallback
     must bring it down. Bound: from the loss to the touchdown (T) the vehicle has its speed at the
     loss (v0) and accelerates at most g tan(tilt error) (no drag; a tilt error of at most
-    TILT_ERROR_MAX_DEG, the trim the velocity loop held before the position was lost included):
+    TILT_ERROR_MAX_DEG; LAND commands level):
     d <= v0 T + g tan(2 deg) T^2 / 2. The old fallback (ALTCTL, level, nobody on the sticks)
     accelerated away without end (262 m at 40 s)."""
     path, d = fly(tmp_path, "gps_loss_land", 32.0)
@@ -144,6 +144,10 @@ def test_gps_lost_in_hold_without_sticks_lands_and_disarms_near_the_loss(tmp_pat
     j = at(d, lost + 0.05)
     air = -d["down_true_m"] > 0.3
     assert np.all(d["nav_state"][j:][air[j:]] == MODE_LAND)                      # LAND until the touchdown
+    # without a horizontal position LAND commands level (PX4's Descend: zero horizontal acceleration), not
+    # the velocity loop on a dead-reckoned velocity nor the trim its integrator learnt against the GPS
+    ref = np.degrees(np.hypot(d["roll_ref_rad"], d["pitch_ref_rad"]))
+    assert ref[j:][air[j:]].max() < 0.01
     assert "landed: auto-disarm" in [m.text for m in d.statustexts]
     assert d["armed"][-1] == 0.0 and -d["down_true_m"][-1] < 0.05
     touchdown_s = d.t[np.flatnonzero((d.t > lost) & ~air)[0]]

@@ -472,8 +472,11 @@ class Autopilot:
         if self.land.landed:               # leaving the ground: start the integrators from zero
             self.position.reset()
         h = self.state_input.health
-        if h is not None and not h.xy:     # no horizontal estimate: horizontal position and speed uncontrolled
-            sp = sp._replace(position_m=(NAN, NAN, sp.position_m[2]), velocity_m_s=(NAN, NAN, sp.velocity_m_s[2]))
+        if h is not None and not h.xy:     # no horizontal estimate: horizontal position and speed uncontrolled,
+            # level (PX4's FlightTaskDescend: zero horizontal acceleration; no velocity loop on a dead-reckoned
+            # velocity, no integrator trim learnt against a tilt the estimate no longer sees)
+            sp = sp._replace(position_m=(NAN, NAN, sp.position_m[2]), velocity_m_s=(NAN, NAN, sp.velocity_m_s[2]),
+                             acceleration_m_s2=(0.0, 0.0, sp.acceleration_m_s2[2]))
         out = self.position.update(self.state, sp, dt, limits, tilt)
         self._pos_out = out
         self._traj = sp
