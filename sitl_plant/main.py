@@ -51,6 +51,7 @@ class PlantProcess:
         self.gc = slack_gc.SlackCollector()    # the cyclic collector, run while the firmware computes
         self.turnaround_ns = 0           # lockstep, summed: command read -> next sample sent
         self.send_late_ns: deque[int] = deque(maxlen=100_000)   # real time: sample sent after its instant
+        self.sent_a_period_late = 0    # real time: samples sent a whole period or more after their instant (the host's delay)
         self.wall_start = 0.0
         self._warned = 0
 
@@ -194,7 +195,9 @@ class PlantProcess:
             deadline = start + (self.vehicle.time_us // self.sc.sample_period_us + 1) * period_ns
             t_us = self._send_sample(link)
             watch.sent(time.monotonic_ns())
-            self.send_late_ns.append(time.monotonic_ns() - (deadline - period_ns))   # vs the sample's instant
+            late_ns = time.monotonic_ns() - (deadline - period_ns)   # vs the sample's instant
+            self.send_late_ns.append(late_ns)
+            self.sent_a_period_late += late_ns >= period_ns
             self.gc.collect()         # slack: before the wait for the next deadline
             answered = False
             while True:                 # to the deadline, never polling (sitl_plant.realtime_wait)
@@ -271,7 +274,7 @@ class PlantProcess:
             **self.gc.report(),
             "turnaround_us_mean": self.turnaround_ns / 1e3 / max(n, 1),
             "spin_us": spin_text(self.args.spin_us), **self.spin.state().report(),
-            **percentiles_us("send_late_us", self.send_late_ns),
+            **percentiles_us("send_late_us", self.send_late_ns), "sent_a_period_late": self.sent_a_period_late,
             "bad_frames": link.bad_frames, "rejected_nonfinite": self.check.rejected_nonfinite,
             "clamped": self.check.clamped, "stalls": self.stalls, "resends": self.wait.resends,
             "duplicate_answers": self.wait.duplicate_answers, "missed_commands": self.missed_commands,

@@ -9,9 +9,12 @@ import pytest
 
 from conftest import SCENARIOS, assert_safe
 from fc_firmware.commander.modes import MODE_FOLLOW, MODE_ORBIT
+from fc_firmware.parameters.param_table import make_param_table
 from gcs_fixtures import run_private
 from gcs_tools.logread import read_log
 from simlink.geo import PX4_SITL_HOME, GeoPoint, to_local
+
+P = make_param_table()
 
 # do_orbit.py's orbit: centre, radius 10 m, 2 m/s, at home + 10 m (it takes the altitude from telemetry)
 ORBIT_CENTRE = GeoPoint(47.398036222362471, 8.5450146439425509, PX4_SITL_HOME.alt_m + 10.0)
@@ -81,7 +84,13 @@ def test_failure_injection_example_exits_0_and_the_gps_fails_in_the_flight(tmp_p
     plant = next(tu for tu, text in texts if text == "plant event: gps fault lost (injected)")
     lost = next(tu for tu, text in texts if text.startswith("position estimate lost"))
     assert injected < plant <= injected + 20_000 < lost          # the next sample; the estimate lost later
-    assert np.asarray(d["down_true_m"])[t >= injected / 1e6].max() < -5.0  # still flying, never fell
+    down = np.asarray(d["down_true_m"])
+    assert down[(t >= injected / 1e6) & (t < lost / 1e6)].max() < -5.0   # flying on while dead-reckoning
+    # then PX4's fallback for an auto mode without a position: Land, a descent, never a fall
+    assert any(tu == lost and "failsafe AUTO.LAND" in text for tu, text in texts), texts[-20:]
+    after = t >= lost / 1e6
+    assert np.asarray(d["vd_true_m_s"])[after].max() <= P["MPC_Z_VEL_MAX_DN"] + 0.5
+    assert down[after].min() > down[(t >= lost / 1e6 - 0.5) & (t < lost / 1e6)].min() - 1.0  # no climb
 
 
 @pytest.mark.realtime
