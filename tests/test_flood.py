@@ -91,7 +91,7 @@ def test_flood_in_real_time_misses_no_sample_and_keeps_setpoint_latency(tmp_path
         th = mp.Process(target=flood, args=(fw_gcs, stop, count))
         th.start()
         time.sleep(0.5)
-        latencies = []
+        latencies, wakes = [], []
         rng = __import__("random").Random(7)
         for k in range(60):                    # OFFBOARD is not needed to see the reference: STABILIZED uses sticks
             roll = 2.0 + (k % 2) * 3.0
@@ -101,7 +101,10 @@ def test_flood_in_real_time_misses_no_sample_and_keeps_setpoint_latency(tmp_path
                 math.atan2(2 * (m.q[0] * m.q[1] + m.q[2] * m.q[3]), 1 - 2 * (m.q[1] ** 2 + m.q[2] ** 2))) - roll) < 0.05,
                 timeout=2)
             latencies.append(time.monotonic() - t0)
-            time.sleep(0.1 + rng.uniform(0.0, 0.01))     # a random phase within the 10 ms loop period
+            pause = 0.1 + rng.uniform(0.0, 0.01)           # a random phase within the 10 ms loop period
+            t1 = time.monotonic()
+            time.sleep(pause)
+            wakes.append(time.monotonic() - t1 - pause)    # this process's own scheduling delay, meanwhile
         stop.set()
         th.join()
         assert count.value >= 0.9 * RATE * (0.5 + 60 * 0.1)     # the flood really ran at ~10 k/s meanwhile
@@ -123,12 +126,14 @@ def test_flood_in_real_time_misses_no_sample_and_keeps_setpoint_latency(tmp_path
     # bounded by bench/realtime.py): timed by the firmware from reading each setpoint to sending the
     # plant the answer computed with it. End to end (the test's own clock, which adds transport both
     # ways and this process's scheduling under the flood): about T/2 + 1 ms on average; a setpoint
-    # held for one extra iteration would put the median at 1.5 T, so the median must stay below T.
+    # held for one extra iteration would put the median at 1.5 T, so the median must stay below T, plus
+    # the median delay with which the host woke this process in the same seconds (a loaded runner's).
     period_s = 0.01
     jitter_s = fc["period_error_us_max"] * 1e-6
     assert fc["setpoints_timed"] >= 60, fc
     assert fc["setpoint_latency_us_max"] * 1e-6 <= period_s + jitter_s, (fc["setpoint_latency_us_max"], jitter_s)
-    assert latencies[len(latencies) // 2] < period_s, latencies
+    wakes.sort()
+    assert latencies[len(latencies) // 2] < period_s + wakes[len(wakes) // 2], (latencies, wakes[len(wakes) // 2])
 
 
 def machine_jitter_s(n=200, period_s=0.01):
