@@ -3,29 +3,30 @@
     python3 tests/run_suite.py [pytest options, e.g. --durations=25]
 
 1. ``lockstep``: the lockstep and synthetic-time tests on both cores (pytest-xdist, ``-n 2 --dist
-   loadgroup``: a module's tests that share a module-scoped flight stay on one worker; the longest
-   modules first, ``tests/conftest.py``'s LONG_FIRST);
-2. ``clients``: the ``realtime`` tests marked ``waits``, four at a time. Each is a client session
-   (MAVSDK, MAVProxy, pymavlink) against its own 1x vehicle in its own network namespace; it mostly
-   waits on the wall clock and its bounds are mission and timeout bounds of tens of seconds;
+   loadgroup``: a module's tests that share a module-scoped flight stay on one worker);
+2. ``clients``, at the same time: the ``realtime`` tests marked ``waits``, four at a time. Each is a
+   client session (MAVSDK, MAVProxy, pymavlink) against its own 1x vehicle in its own network
+   namespace; it mostly waits on the wall clock (four together use about half a core) and its
+   bounds are mission and timeout bounds of tens of seconds, not jitter bounds, so it runs beside
+   the CPU-bound first part. The first part runs at a lower priority (``nice``) so that the
+   sessions' vehicles keep their period;
 3. ``wall-clock``: the other ``realtime`` tests (start-up times, detection windows, floods, stalls)
-   one at a time, alone: their bounds follow the jitter the run measures.
+   one at a time, alone, after the other two: their bounds follow the jitter the run measures.
 
-One after the other: run beside the first part, the second saved no time (measured: the lockstep
-part took as much longer as the client sessions took, the sessions' vehicles and MAVSDK servers use
-about half a core), so each part has the machine to itself. A summary line per part at the end;
-every part runs whatever the one before gave, and the exit status is the first failing part's
-(0: all passed).
+Each part's output is printed as it comes (the second's, which would interleave, once it is done);
+a summary line per part at the end. The exit status is the first failing part's (0: all passed).
 """
 from __future__ import annotations
 
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from typing import NamedTuple
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BACKGROUND_NICE = 5      # the lockstep part's niceness while the client sessions run beside it
 
 
 class Part(NamedTuple):
@@ -44,17 +45,41 @@ def command(part: Part, extra: list[str]) -> list[str]:
     return [sys.executable, "-m", "pytest", "-m", part.marks, "-q", *part.options, *extra]
 
 
+def announce(part: Part, cmd: list[str], note: str = "") -> None:
+    print(f"== {part.name}: {' '.join(cmd[1:])}{note}", flush=True)
+
+
 def main(extra: list[str]) -> int:
-    results: list[tuple[Part, int, float]] = []
+    walls: dict[str, tuple[int, float]] = {}
+    t0 = time.monotonic()
+    with tempfile.TemporaryFile(mode="w+") as out:
+        cmd = command(CLIENTS, extra)
+        announce(CLIENTS, cmd, f" (beside {LOCKSTEP.name}; its output when it is done)")
+        clients = subprocess.Popen(cmd, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
+        try:
+            cmd = command(LOCKSTEP, extra)
+            announce(LOCKSTEP, cmd, f" (nice {BACKGROUND_NICE})")
+            rc = subprocess.run(cmd, cwd=ROOT, preexec_fn=lambda: os.nice(BACKGROUND_NICE)).returncode
+            walls[LOCKSTEP.name] = (rc, time.monotonic() - t0)
+            if clients.poll() is None:
+                print(f"== waiting for {CLIENTS.name}", flush=True)
+            rc = clients.wait()
+            walls[CLIENTS.name] = (rc, time.monotonic() - t0)
+        finally:
+            if clients.poll() is None:           # interrupted: the sessions stop their own vehicles
+                clients.terminate()
+                clients.wait()
+        out.seek(0)
+        print(f"== {CLIENTS.name}'s output", flush=True)
+        sys.stdout.write(out.read())
+    t1 = time.monotonic()
+    cmd = command(WALL_CLOCK, extra)
+    announce(WALL_CLOCK, cmd, " (alone)")
+    walls[WALL_CLOCK.name] = (subprocess.run(cmd, cwd=ROOT).returncode, time.monotonic() - t1)
     for part in PARTS:
-        cmd = command(part, extra)
-        print(f"== {part.name}: {' '.join(cmd[1:])}", flush=True)
-        t0 = time.monotonic()
-        rc = subprocess.run(cmd, cwd=ROOT).returncode
-        results.append((part, rc, time.monotonic() - t0))
-    for part, rc, wall in results:
+        rc, wall = walls[part.name]
         print(f"== {part.name}: {'passed' if rc == 0 else f'FAILED (exit {rc})'} in {wall:.0f} s", flush=True)
-    return next((rc for _, rc, _ in results if rc != 0), 0)
+    return next((rc for rc, _ in walls.values() if rc != 0), 0)
 
 
 if __name__ == "__main__":

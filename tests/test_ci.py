@@ -33,21 +33,37 @@ def test_the_suite_runner_splits_the_not_slow_tests_by_marker_without_overlap_or
                 assert len(chosen) == (0 if slow else 1), (marks, chosen)
 
 
-def test_the_suite_runner_runs_every_part_in_order_and_fails_with_the_first_failing_one(monkeypatch, capsys):
-    """The runner's own logic on stand-in pytest runs: lockstep, clients, wall-clock, each whatever the
-    one before gave, the extra options passed on; the exit status is the first failing part's."""
+def test_the_suite_runner_reports_each_part_and_fails_with_the_first_failing_one(monkeypatch, capsys):
+    """The runner's own logic on stand-in pytest runs: the clients part starts first and in the background,
+    the lockstep part runs niced beside it, the wall-clock part alone after both; the exit status is
+    the first failing part's."""
     calls = []
+
+    class Proc:
+        def __init__(self, cmd, **kw):
+            calls.append(("start", cmd[cmd.index("-m", 2) + 1]))
+            self.rc = None
+
+        def poll(self):
+            return self.rc
+
+        def wait(self):
+            calls.append(("wait", "clients"))
+            self.rc = 0
+            return 0
 
     def run(cmd, **kw):
         marks = cmd[cmd.index("-m", 2) + 1]
-        calls.append((marks, cmd[-1]))
-        return subprocess.CompletedProcess(cmd, {run_suite.CLIENTS.marks: 3, run_suite.WALL_CLOCK.marks: 1}.get(marks, 0))
+        calls.append(("run", marks, kw.get("preexec_fn") is not None))
+        return subprocess.CompletedProcess(cmd, 1 if marks == run_suite.WALL_CLOCK.marks else 0)
 
+    monkeypatch.setattr(run_suite.subprocess, "Popen", Proc)
     monkeypatch.setattr(run_suite.subprocess, "run", run)
-    assert run_suite.main(["--durations=5"]) == 3
-    assert calls == [(part.marks, "--durations=5") for part in run_suite.PARTS]
+    assert run_suite.main(["--durations=5"]) == 1
+    assert calls == [("start", run_suite.CLIENTS.marks), ("run", run_suite.LOCKSTEP.marks, True),
+                     ("wait", "clients"), ("run", run_suite.WALL_CLOCK.marks, False)]
     out = capsys.readouterr().out
-    assert "== lockstep: passed" in out and "== clients: FAILED (exit 3)" in out and "== wall-clock: FAILED (exit 1)" in out
+    assert "== lockstep: passed" in out and "== clients: passed" in out and "== wall-clock: FAILED (exit 1)" in out
 
 
 def test_the_longest_modules_are_scheduled_first_and_each_exists():
