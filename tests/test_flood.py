@@ -17,6 +17,7 @@ from pymavlink.dialects.v20 import common as M
 from conftest import ROOT, SCENARIOS
 from fc_firmware.mavlink.commands import CMD_APPLY_INERTIA, CMD_EXCITE
 from gcs_fixtures import free_port, wait_for
+from test_stalls import SCENARIO as HOVER_5M
 
 RATE = int(__import__("os").environ.get("FLOOD_RATE", "10000"))   # messages per second
 FLOOD_S = 9.0
@@ -147,21 +148,6 @@ def machine_jitter_s(n=200, period_s=0.01):
     return late[int(0.99 * n)]
 
 
-HOVER_5M = """[scenario]
-duration_s = 16.0
-[plant]
-ground_z_m = 0.0
-[firmware.params]
-EST_SOURCE = 1
-EKF2_GPS_DELAY = 120
-MIS_TAKEOFF_ALT = 5.0
-[[firmware.schedule]]
-t_s = 1.0
-command = "arm"
-[[firmware.schedule]]
-t_s = 2.0
-command = "takeoff"
-"""
 SETTLE_S = 1.5           # after reaching 4.9 m, before the flood
 HOLD_M, TILT_MAX_DEG = 0.5, 10.0
 
@@ -177,10 +163,10 @@ def test_a_hostile_flood_does_not_starve_the_loop(tmp_path):
     jitter_s = machine_jitter_s()
     plant_stats, fc_stats, log = tmp_path / "p.json", tmp_path / "f.json", tmp_path / "f.tlog"
     scenario = tmp_path / "hover5.toml"
-    scenario.write_text(HOVER_5M)
+    scenario.write_text(HOVER_5M)                   # tests/test_stalls.py's hover at 5 m
     gcs, api, fw_gcs, fw_api = (free_port() for _ in range(4))
     run = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", str(scenario), "--realtime",
-                            "--gcs", "--gcs-remote-port", str(gcs), "--api-remote-port", str(api),
+                            "--duration", "16", "--gcs", "--gcs-remote-port", str(gcs), "--api-remote-port", str(api),
                             "--gcs-port", str(fw_gcs), "--api-port", str(fw_api), "--log", str(log),
                             "--plant-stats", str(plant_stats), "--fc-stats", str(fc_stats), "--progress-s", "1e9"],
                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
