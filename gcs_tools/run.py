@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import itertools
 import queue
 import signal
 import subprocess
@@ -10,7 +11,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import IO, Iterable, Sequence, TextIO
+from typing import IO, Callable, Iterable, NamedTuple, Sequence, TextIO
 
 from simlink.process import Terminate, logger, restore_handlers, stop_on_sigterm, stopping
 from fc_firmware.parameters.config import ConfigError, check_allocation, load_firmware_table
@@ -87,7 +88,7 @@ class ChildFailed(RuntimeError):
 #: what the processes' exit codes mean (sitl_plant.main.run, fc_firmware.main.run)
 EXIT_REASONS = {
     "plant": {2: "bad scenario", 3: "no firmware connected", 4: "firmware link lost", 5: "lockstep stalled",
-              130: "interrupted"},
+              6: "its stdin closed at the start gate", 130: "interrupted"},
     "firmware": {2: "bad configuration", 3: "cannot open its GCS links or reach the plant", 130: "interrupted"},
 }
 
@@ -99,7 +100,7 @@ def describe_exit(name: str, rc: int) -> str:
             return f"{name} exited with code {rc} (killed by {signal.Signals(-rc).name})"
         except ValueError:
             return f"{name} exited with code {rc} (killed by signal {-rc})"
-    reason = EXIT_REASONS.get(name, {}).get(rc)
+    reason = EXIT_REASONS.get(name.split()[-1], {}).get(rc)      # "plant", "vehicle 2's plant"
     return f"{name} exited with code {rc}" + (f" ({reason}; its message is above)" if reason else "")
 
 
@@ -171,6 +172,58 @@ def wait_for_line(lines: ChildLines, prefix: str, children: list[tuple[str, subp
 say = logger("quadsitl")          # one write per line (children share this stderr)
 
 
+class VehicleArgv(NamedTuple):
+    """What a vehicle of a run is started with."""
+    label: str                               # "" for a lone vehicle, else e.g. "vehicle 3's " (in messages)
+    plant: list[str]                         # the plant's arguments
+    firmware: Callable[[str], list[str]]     # the firmware's arguments, from the plant's address
+
+
+class Booted(NamedTuple):
+    plant: subprocess.Popen
+    fc: subprocess.Popen
+    address: str                             # the plant's host:port
+    boot_s: float                            # start of the boot -> the firmware connected
+
+
+Spawn = Callable[..., subprocess.Popen]      # (name, module, argv, **Popen keywords) -> the child
+
+
+def boot(vehicles: Sequence[VehicleArgv], spawn: Spawn, out: TextIO | None) -> list[Booted]:
+    """Start every vehicle and return once all fly; the plants' stdout lines go to ``out`` from then on.
+
+    Every plant is started, all listening, then every firmware, all connected (a child that exits
+    first is reported at once, naming what was awaited). One vehicle starts flying at its connection;
+    several are held at their plants' start gates until all are connected, then all get GO at once:
+    no vehicle's boot (imports, controller build: about 1.5 s of CPU each) runs beside another's
+    real-time flight. Prints "N vehicles built in X s; flying" for a fleet.
+    """
+    gate = len(vehicles) > 1
+    t0 = time.monotonic()
+    deadline = t0 + START_TIMEOUT_S
+    plants = [spawn("plant", "sitl_plant.main", v.plant + (["--start-gate"] if gate else []), stdout=subprocess.PIPE,
+                    stdin=subprocess.PIPE if gate else None, text=True) for v in vehicles]
+    watched = [(f"{v.label}plant", p) for v, p in zip(vehicles, plants)]
+    lines = [ChildLines(p.stdout) for p in plants]
+    # no boot race: each firmware starts once its plant listens
+    addresses = [wait_for_line(ln, "LISTENING", watched, deadline - time.monotonic(),
+                               f"{v.label or 'the '}plant to listen").split()[1] for v, ln in zip(vehicles, lines)]
+    fcs = [spawn("fc", "fc_firmware.main", v.firmware(a)) for v, a in zip(vehicles, addresses)]
+    watched += [(f"{v.label}firmware", p) for v, p in zip(vehicles, fcs)]
+    booted = []
+    for v, a, ln, plant, fc in zip(vehicles, addresses, lines, plants, fcs):
+        wait_for_line(ln, "CONNECTED", watched, deadline - time.monotonic(), f"{v.label or 'the '}firmware to connect")
+        ln.release(out)
+        booted.append(Booted(plant, fc, a, time.monotonic() - t0))
+    if gate:
+        for plant in plants:
+            assert plant.stdin is not None
+            plant.stdin.write("GO\n")
+            plant.stdin.close()
+        say(f"{len(vehicles)} vehicles built in {time.monotonic() - t0:.1f} s; flying")
+    return booted
+
+
 class Run:
     """Two child processes and their supervision."""
 
@@ -200,16 +253,16 @@ class Run:
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
-        if report and self.children:
-            codes = [f"{'firmware' if name == 'fc' else name} exit {p.returncode}" for name, p in self.children]
-            pairs = [", ".join(codes[i:i + 2]) for i in range(0, len(codes), 2)]
+        if report and self.children:      # vehicle k: its plant, the k-th started, and its firmware, the k-th
+            plants = [f"plant exit {p.returncode}" for name, p in self.children if name == "plant"]
+            fcs = [f"firmware exit {p.returncode}" for name, p in self.children if name == "fc"]
+            pairs = [", ".join(c for c in codes if c) for codes in itertools.zip_longest(plants, fcs)]
             say("stopped: " + (pairs[0] if len(pairs) == 1 else
                                "; ".join(f"vehicle {1 + self.args.instance + k}: {t}" for k, t in enumerate(pairs))))
 
-    def start(self, path: Path, sc: scenario_mod.Scenario, k: int = 0) -> tuple[subprocess.Popen, subprocess.Popen]:
+    def vehicle(self, path: Path, sc: scenario_mod.Scenario, k: int = 0) -> VehicleArgv:
         """Vehicle k of the run: a plant and a firmware (instance = --instance + k)."""
         a = self.args
-        t0 = time.monotonic()
         instance = a.instance + k
         plant_argv = [str(path), "--port", str(a.plant_port + k if a.plant_port else 0), "--instance", str(instance)]
         if a.duration is not None:
@@ -220,32 +273,34 @@ class Run:
         plant_argv += ["--spin-us", spin]
         if a.plant_stats:
             plant_argv += ["--stats", _nth(a.plant_stats, k, a.instances)]
-        plant = self._spawn("plant", "sitl_plant.main", plant_argv, stdout=subprocess.PIPE, text=True)
-        lines = ChildLines(plant.stdout)
-        line = wait_for_line(lines, "LISTENING", [("plant", plant)], what="the plant to listen")   # no boot race
-        address = line.split()[1]
         log = a.log or str(Path("logs") / f"{sc.name}.tlog")
         log = _nth(log, k, a.instances)
-        Path(log).parent.mkdir(parents=True, exist_ok=True)
-        fc_argv = ["--plant", address, "--scenario", str(path), "--log", log, "--once",
-                   "--instance", str(instance), "--progress-s", str(a.progress_s), "--spin-us", spin]
-        if a.realtime:
-            fc_argv.append("--realtime")
-        if not a.gcs:
-            fc_argv.append("--no-gcs")
-        fc_argv += port_argv(a, k)
-        for item in a.param:
-            fc_argv += ["--param", item]
-        if a.fc_stats:
-            fc_argv += ["--stats", _nth(a.fc_stats, k, a.instances)]
-        fc = self._spawn("fc", "fc_firmware.main", fc_argv)
-        # "CONNECTED ...": the firmware is up and flying; either child dying first is reported at once
-        wait_for_line(lines, "CONNECTED", [("plant", plant), ("firmware", fc)], what="the firmware to connect")
-        lines.release(sys.stdout)
-        say(f"vehicle {1 + instance}: plant on {address}, firmware log {log}; first sample "
-            f"{time.monotonic() - t0:.2f} s after start")
         self.logs.append(log)
-        return plant, fc
+
+        def firmware(address: str) -> list[str]:
+            Path(log).parent.mkdir(parents=True, exist_ok=True)
+            fc_argv = ["--plant", address, "--scenario", str(path), "--log", log, "--once",
+                       "--instance", str(instance), "--progress-s", str(a.progress_s), "--spin-us", spin]
+            if a.realtime:
+                fc_argv.append("--realtime")
+            if not a.gcs:
+                fc_argv.append("--no-gcs")
+            fc_argv += port_argv(a, k)
+            for item in a.param:
+                fc_argv += ["--param", item]
+            if a.fc_stats:
+                fc_argv += ["--stats", _nth(a.fc_stats, k, a.instances)]
+            return fc_argv
+        return VehicleArgv("" if a.instances == 1 else f"vehicle {1 + instance}'s ", plant_argv, firmware)
+
+    def start(self, path: Path, sc: scenario_mod.Scenario) -> list[tuple[subprocess.Popen, subprocess.Popen]]:
+        """Every vehicle of the run, flying (:func:`boot`)."""
+        booted = boot([self.vehicle(path, sc, k) for k in range(self.args.instances)], self._spawn, sys.stdout)
+        for k, (b, log) in enumerate(zip(booted, self.logs)):
+            say(f"vehicle {1 + self.args.instance + k}: plant on {b.address}, firmware log {log}; "
+                + (f"first sample {b.boot_s:.2f} s after start" if len(booted) == 1 else
+                   f"connected {b.boot_s:.2f} s after start"))
+        return [(b.plant, b.fc) for b in booted]
 
     @staticmethod
     def outcome(plant: subprocess.Popen, fc: subprocess.Popen) -> str | None:
@@ -372,7 +427,7 @@ def main(args: argparse.Namespace) -> int:
     old = stop_on_sigterm()    # the first SIGTERM / Ctrl-C stops the run; later ones cannot cut its cleanup short
     report = False
     try:
-        pairs = [run.start(path, sc, k) for k in range(args.instances)]
+        pairs = run.start(path, sc)
         rc = run.supervise(pairs)
         say(f"done: {sc.name}, log{'s' if len(run.logs) > 1 else ''} {', '.join(run.logs)}")
         return rc or judge(sc, expect, run.logs, args.duration)

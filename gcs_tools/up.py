@@ -18,7 +18,7 @@ from fc_firmware.parameters.config import ConfigError
 from sitl_plant import scenario as scenario_mod
 
 from gcs_tools.ports import add_port_arguments, port_argv
-from gcs_tools.run import ChildLines, resolve_scenario, validate, wait_for_line
+from gcs_tools.run import VehicleArgv, boot, resolve_scenario, validate
 
 
 say = logger("quadsitl up")          # one write per line (children share this stderr)
@@ -39,6 +39,31 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file for every vehicle (see quadsitl fc)")
 
 
+def _offset(base: int | None, default: int, k: int) -> int:
+    """Vehicle k's port: the given first port (or the default) + k."""
+    return (default if base is None else base) + k
+
+
+def vehicle_argv(a: argparse.Namespace, path: Path, k: int) -> VehicleArgv:
+    """Vehicle k (instance --instance-base + k): its plant's and its firmware's arguments."""
+    i = a.instance_base + k
+    plant_argv = [str(path), "--port", str(_offset(a.plant_port, 4560 + a.instance_base, k)),
+                  "--duration", str(a.duration)]
+    plant_argv += ["--realtime"] if a.realtime else ["--speed", str(a.speed)]
+
+    def firmware(address: str) -> list[str]:
+        fc_argv = ["--plant", address, "--scenario", str(path), "--instance", str(i),
+                   "--log", str(Path(a.log_dir) / f"vehicle{1 + i}.tlog"), "--progress-s", "1e9", *port_argv(a, k)]
+        if a.realtime:
+            fc_argv.append("--realtime")
+        if a.signing_key:
+            fc_argv += ["--signing-key", a.signing_key]
+        for item in a.param:
+            fc_argv += ["--param", item]
+        return fc_argv
+    return VehicleArgv(f"vehicle {1 + i}'s ", plant_argv, firmware)
+
+
 def main(a: argparse.Namespace) -> int:
     names = a.scenario or ["hover"]
     if len(names) not in (1, a.instances):
@@ -52,41 +77,23 @@ def main(a: argparse.Namespace) -> int:
         say(f"error: {exc}")
         return 2
     Path(a.log_dir).mkdir(parents=True, exist_ok=True)
+    children: list[subprocess.Popen] = []
     vehicles: dict[int, list[subprocess.Popen]] = {}
+
+    def spawn(name: str, module: str, argv: list[str], **kw) -> subprocess.Popen:
+        children.append(subprocess.Popen([sys.executable, "-u", "-m", module, *argv], **kw))
+        return children[-1]
 
     stop_on_sigterm()     # the first SIGTERM / Ctrl-C stops everything; later ones cannot cut the cleanup short
     try:
-        for k in range(a.instances):
+        specs = [vehicle_argv(a, paths[k if len(paths) > 1 else 0], k) for k in range(a.instances)]
+        for k, b in enumerate(boot(specs, spawn, None)):
             i = a.instance_base + k
-            path = paths[k if len(paths) > 1 else 0]
-            off = lambda base, dflt: (dflt if base is None else base) + k   # noqa: E731
-            plant_port = off(a.plant_port, 4560 + a.instance_base)
-            plant_argv = [str(path), "--port", str(plant_port), "--duration", str(a.duration)]
-            plant_argv += ["--realtime"] if a.realtime else ["--speed", str(a.speed)]
-            plant = subprocess.Popen([sys.executable, "-u", "-m", "sitl_plant.main", *plant_argv],
-                                     stdout=subprocess.PIPE, text=True)
-            vehicles[1 + i] = [plant]
-            lines = ChildLines(plant.stdout)
-            line = wait_for_line(lines, "LISTENING", [("plant", plant)], what=f"plant {i} to listen")
-            fc_argv = ["--plant", line.split()[1], "--scenario", str(path), "--instance", str(i),
-                       "--log", str(Path(a.log_dir) / f"vehicle{1 + i}.tlog"), "--progress-s", "1e9",
-                       *port_argv(a, k)]
-            if a.realtime:
-                fc_argv.append("--realtime")
-            if a.signing_key:
-                fc_argv += ["--signing-key", a.signing_key]
-            for item in a.param:
-                fc_argv += ["--param", item]
-            fc = subprocess.Popen([sys.executable, "-u", "-m", "fc_firmware.main", *fc_argv])
-            vehicles[1 + i] = [plant, fc]
-            # one vehicle boots at a time; either child dying first is reported at once
-            wait_for_line(lines, "CONNECTED", [("plant", plant), ("firmware", fc)],
-                          what=f"firmware {i} to connect to its plant")
-            lines.release(None)
-            gcs = off(a.gcs_remote_port, 14550 + a.instance_base)
-            api = off(a.api_remote_port, 14540 + a.instance_base)
+            vehicles[1 + i] = [b.plant, b.fc]
+            gcs = _offset(a.gcs_remote_port, 14550 + a.instance_base, k)
+            api = _offset(a.api_remote_port, 14540 + a.instance_base, k)
             print(f"vehicle {1 + i}: GCS udpin:127.0.0.1:{gcs} (MAVProxy --master=udp:127.0.0.1:{gcs}, QGC UDP {gcs}); "
-                  f"offboard udp://127.0.0.1:{api} (MAVSDK); plant tcp 127.0.0.1:{plant_port}", flush=True)
+                  f"offboard udp://127.0.0.1:{api} (MAVSDK); plant tcp {b.address}", flush=True)
         say(f"{len(vehicles)} vehicle(s) up ({'real time' if a.realtime else f'lockstep at {a.speed:g}x'}); "
             "Ctrl-C stops")
         alive = set(vehicles)
@@ -110,13 +117,11 @@ def main(a: argparse.Namespace) -> int:
         return 1
     finally:
         stopping()                # a second SIGTERM must not cut the cleanup short
-        for procs in vehicles.values():
-            for p in procs:
-                if p.poll() is None:
-                    p.terminate()
-        for procs in vehicles.values():
-            for p in procs:
-                try:
-                    p.wait(timeout=5)
-                except subprocess.TimeoutExpired:
-                    p.kill()
+        for p in children:
+            if p.poll() is None:
+                p.terminate()
+        for p in children:
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()

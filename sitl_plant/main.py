@@ -21,6 +21,7 @@ from sitl_plant.actuator_watch import ActuatorWatch
 from sitl_plant.lockstep import LockstepWait
 from sitl_plant.realtime_wait import WaitKind, next_wait
 from sitl_plant.simulator import Simulator
+from sitl_plant.start_gate import hold
 
 BASE_PORT = 4560
 PLANT_SYSID, PLANT_COMPID = 1, 51   # as a PX4 simulator peer
@@ -250,6 +251,11 @@ class PlantProcess:
         log(f"firmware connected from {peer[0]}:{peer[1]}")
         print(f"CONNECTED {peer[0]}:{peer[1]}", flush=True)
         link = MavStream(conn, PLANT_SYSID, PLANT_COMPID)
+        if self.args.start_gate and not hold(sys.stdin, log):
+            link.close()
+            return 6
+        if self.args.start_gate:
+            log("GO: the clock starts")
         slack_gc.start()
         self.wall_start = time.monotonic()
         try:
@@ -309,6 +315,10 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--spin-us", type=parse_spin_us, default=None, metavar="auto|US",
                     help="lockstep: poll for the answer before blocking: auto (default) only while polling pays, "
                          "US a fixed budget, 0 block at once")
+    ap.add_argument("--start-gate", action="store_true",
+                    help="after the firmware connected (CONNECTED printed) wait for a line GO on stdin before the "
+                         "first sample: the clock, the real-time pacing and the RTF figures start at GO (a fleet's "
+                         "supervisor releases all its vehicles at once); stdin closed first: exit 6")
     ap.add_argument("--px4-start", action="store_true",
                     help="lockstep start-up as PX4 SITL needs it: first sample at one period, samples at real time "
                          "without waiting until the first HIL_ACTUATOR_CONTROLS arrives, then lockstep")

@@ -3,7 +3,8 @@ from types import SimpleNamespace
 
 from fc_firmware.logger.loop_stats import Ring
 from fc_firmware.mavlink.rx_budget import RxBudget
-from fc_firmware.commander.plant_watch import Gap, LossAction, PlantWatch, loss_action, newest_ticks
+from fc_firmware.commander.plant_watch import (FIRST_SAMPLE_REPORT_S, Gap, LossAction, PlantWatch, loss_action,
+                                              newest_ticks)
 from sitl_plant.actuator_watch import ActuatorWatch
 
 MS = 1e-3
@@ -21,6 +22,33 @@ def test_a_short_gap_is_a_stall_ridden_out_and_a_long_one_a_loss_once():
     assert not w.check(1.5, 1.0).lost_now and w.check(1.5, 1.0).gap is Gap.LOST    # the action is due once
     assert w.heard(1.6) == 1.6 and w.losses == 1 and w.stalls == 1                 # the gap that ended
     assert w.check(1.65, 1.0).gap is Gap.NONE
+
+
+def test_the_wait_for_a_sessions_first_sample_is_neither_stall_nor_loss_and_reported_rarely():
+    w = PlantWatch(report_s=0.1)
+    w.check(10.0, 1.0)                                   # connected at 10 s: the wait starts
+    steps = [w.check(10.0 + k * 0.05, 1.0) for k in range(1, 401)]     # 20 s held, checked every 50 ms
+    assert all(s.gap is Gap.FIRST and not s.lost_now for s in steps)
+    reported = [round(s.silent_s, 2) for s in steps if s.report]
+    assert reported == [FIRST_SAMPLE_REPORT_S * k for k in range(1, 5)]     # one line every few seconds
+    assert w.stalls == 0 and w.losses == 0
+    assert w.heard(30.5) is None and w.first_wait_s == 20.5 and w.first_wait_reported
+    # from the first sample on, today's rules: a gap of COM_PLANT_LOSS_T is a loss
+    assert w.check(30.55, 1.0).gap is Gap.NONE
+    stall = w.check(30.7, 1.0)
+    assert stall.gap is Gap.STALL and stall.report and w.stalls == 1
+    assert w.check(31.5, 1.0).lost_now and w.losses == 1
+
+
+def test_a_new_session_waits_for_its_first_sample_again():
+    w = PlantWatch(report_s=0.1)
+    w.check(0.0, 1.0)
+    w.heard(0.01)
+    assert not w.first_wait_reported                     # a short wait: not worth a line
+    w.check(2.0, 1.0)                                    # the plant went away: lost
+    w.reset()                                            # a new session
+    w.check(3.0, 1.0)
+    assert w.check(5.0, 1.0).gap is Gap.FIRST and w.losses == 1
 
 
 def test_a_gap_under_the_report_time_is_not_reported_when_it_ends():

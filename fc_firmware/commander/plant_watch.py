@@ -11,6 +11,11 @@ samples return, never a disarm (PX4's commander: a sensor or estimator loss in t
 to a mode that can still fly, down to descending; only flight termination, when enabled, stops
 the rotors). On the ground an armed vehicle is disarmed (it is landed: PX4 may disarm there).
 In lockstep the simulation's time stands still while the plant is silent: only reported.
+
+Before a session's first sample the firmware waits calmly, however long (a fleet's plants are held
+at their start gate until every vehicle is built): reported every FIRST_SAMPLE_REPORT_S, never a
+stall nor a loss (PX4's simulator_mavlink, once the simulator's TCP connection is up, only waits
+for its first message; the vehicle's time starts with it). From the first sample on the rules above.
 """
 from __future__ import annotations
 
@@ -27,10 +32,12 @@ PARAMS = ParamGroup("COM", [
 ])
 
 REPORT_EVERY = 10        # after the first report, every 10th report interval of one gap
+FIRST_SAMPLE_REPORT_S = 5.0    # waiting for a session's first sample: one line this often at most
 
 
 class Gap(Enum):
     NONE = "none"            # a sample within the report time
+    FIRST = "first"          # no sample yet this session: waiting for the first, neither stall nor loss
     STALL = "stall"          # silent longer than the report time: ride it out
     LOST = "lost"            # silent for COM_PLANT_LOSS_T
 
@@ -56,6 +63,9 @@ class PlantWatch:
     def __init__(self, report_s: float) -> None:
         self.report_s = report_s
         self.last_heard_s: float | None = None
+        self.waiting_since_s: float | None = None     # the session's wait for its first sample began
+        self.first_wait_s = 0.0          # how long the session waited for its first sample [s]
+        self.first_wait_reported = False   # that wait was reported (then its end is worth a line too)
         self.reports = 0                 # report intervals of the current gap passed
         self.lost = False                # the current gap became a loss
         self.stalls = 0                  # gaps longer than the report time, ridden out or not
@@ -65,7 +75,10 @@ class PlantWatch:
     def heard(self, now_s: float) -> float | None:
         """A sample came at ``now_s``: the gap it ends [s] when that gap was reported, else None."""
         last, self.last_heard_s = self.last_heard_s, now_s
-        if last is None:
+        if last is None:                       # the session's first sample: the wait for it is no gap
+            self.first_wait_s = now_s - self.waiting_since_s if self.waiting_since_s is not None else 0.0
+            self.first_wait_reported = self.reports > 0
+            self.reports = 0
             return None
         gap = now_s - last
         self.longest_gap_s = max(self.longest_gap_s, gap)
@@ -75,8 +88,14 @@ class PlantWatch:
 
     def check(self, now_s: float, loss_s: float) -> WatchStep:
         """No sample read at ``now_s`` (the link drained): how long, and what it amounts to."""
-        if self.last_heard_s is None:          # no sample yet this session: the time starts now
-            self.last_heard_s = now_s
+        if self.last_heard_s is None:          # no sample yet this session: waiting for the first
+            if self.waiting_since_s is None:
+                self.waiting_since_s = now_s
+            waited = now_s - self.waiting_since_s
+            intervals = int(waited / FIRST_SAMPLE_REPORT_S)
+            report = intervals > self.reports
+            self.reports = max(self.reports, intervals)
+            return WatchStep(Gap.FIRST, waited, report)
         silent = now_s - self.last_heard_s
         if silent < self.report_s:
             return WatchStep(Gap.NONE, silent)
@@ -92,8 +111,9 @@ class PlantWatch:
         return WatchStep(Gap.LOST if self.lost else Gap.STALL, silent, report or lost_now, lost_now)
 
     def reset(self) -> None:
-        """A new plant session."""
-        self.last_heard_s = None
+        """A new plant session: waiting for its first sample (from the first check on)."""
+        self.last_heard_s = self.waiting_since_s = None
+        self.first_wait_s, self.first_wait_reported = 0.0, False
         self.reports, self.lost = 0, False
 
 

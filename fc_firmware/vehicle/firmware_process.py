@@ -356,7 +356,7 @@ class FirmwareProcess:
             everything.register(gl.sock, selectors.EVENT_READ, gl)
         timeout = self.args.sample_timeout_s
         self.watch.reset()
-        self.watch.check(time.monotonic(), math.inf)     # the silence is timed from the connection
+        self.watch.check(time.monotonic(), math.inf)     # the wait for the first sample is timed from the connection
         budget = self.links.budget
         try:
             while True:
@@ -391,7 +391,11 @@ class FirmwareProcess:
 
     def _heard(self) -> None:
         """Samples came: a reported gap has ended."""
+        first = self.watch.last_heard_s is None
         gap = self.watch.heard(time.monotonic())
+        if first and self.watch.first_wait_reported:
+            self.event(0, f"first plant sample after {self.watch.first_wait_s:.1f} s: flying",
+                       mavlink2.MAV_SEVERITY_INFO, logged=not self.args.lockstep)
         if gap is not None:
             self.event(self.last_time_us, f"plant samples back after {gap:.2f} s", mavlink2.MAV_SEVERITY_INFO,
                        logged=not self.args.lockstep)
@@ -421,6 +425,12 @@ class FirmwareProcess:
         step = self.watch.check(time.monotonic(), math.inf if lockstep else self.fc.params["COM_PLANT_LOSS_T"])
         if step.gap is Gap.NONE:
             return
+        if step.gap is Gap.FIRST:       # no sample yet this session: no stall, no loss (a held plant)
+            if step.report:
+                self.event(0, f"waiting for the first plant sample ({step.silent_s:.0f} s since the connection)",
+                           mavlink2.MAV_SEVERITY_INFO, logged=not lockstep)
+            self._idle()
+            return
         if step.report:
             # in lockstep simulation time is frozen: the flight does not see the stall, nor does its log
             what = ("lockstep stalled: time frozen" if lockstep else
@@ -430,6 +440,10 @@ class FirmwareProcess:
         self.gcs.plant_ok = False
         if step.lost_now:
             self._plant_lost()
+        self._idle()
+
+    def _idle(self) -> None:
+        """No sample to run: heartbeats on the wall clock (GCS links and plant), telemetry."""
         now = time.monotonic()
         if now - self._last_idle_heartbeat >= 1.0:   # heartbeat on the wall clock while idle
             self._last_idle_heartbeat = now
