@@ -8,8 +8,12 @@ A size passes with zero missed samples: no gap in the samples each firmware proc
 (`missed_samples`, the issue's criterion). Reported beside it, stricter: commands that reached
 the plant after the end of their 10 ms period (`missed_commands`, the plant then held the
 previous command for that period).
-CPU [% of one core] and RSS are read from /proc near the end of each run. The zenoh latency is
-publish (bridge) to receive (a subscriber in this process), from wall stamps the bridge adds.
+The boot (every vehicle built: all plants listening, all firmwares connected) is measured apart:
+the flight starts at the GO, the supervisor's line "N vehicles built in X s; flying" (a tree
+that boots the vehicles one after the other: its last "first sample" line). CPU [% of one core]
+and RSS are read from /proc over the flight, from 1 s after the GO to shortly before its end.
+The zenoh latency is publish (bridge) to receive (a subscriber in this process), from wall stamps
+the bridge adds.
 """
 from __future__ import annotations
 
@@ -49,6 +53,12 @@ def children(pid: int) -> list[int]:
     return [int(p) for p in out]
 
 
+def flying(lines: list[str], n: int) -> bool:
+    """The fleet flies: the supervisor's GO line (every vehicle built), or in a tree that boots the
+    vehicles one after the other the n-th vehicle's first sample."""
+    return any("vehicles built in" in ln for ln in lines) or sum("first sample" in ln for ln in lines) >= n
+
+
 def run_fleet(n: int, duration: float, base: int) -> dict:
     import zenoh
     from gcs_tools.bridge import zenoh_config
@@ -68,10 +78,11 @@ def run_fleet(n: int, duration: float, base: int) -> dict:
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         lines: list[str] = []
         threading.Thread(target=lambda: lines.extend(run.stderr), daemon=True).start()
-        deadline = time.monotonic() + 60
-        while sum("first sample" in ln for ln in lines) < n and time.monotonic() < deadline:
-            time.sleep(0.1)                    # vehicles boot one after the other
-        boot_s = time.monotonic() - t_launch
+        deadline = time.monotonic() + 120
+        while not flying(lines, n) and time.monotonic() < deadline and run.poll() is None:
+            time.sleep(0.05)
+        t_go = time.monotonic()
+        boot_s = t_go - t_launch
         lat = []
         session = zenoh.open(zenoh_config("peer", [], [f"tcp/127.0.0.1:{zport}"]))
         sub = session.declare_subscriber(
@@ -86,7 +97,7 @@ def run_fleet(n: int, duration: float, base: int) -> dict:
             except FileNotFoundError:
                 pass
         t_first = time.monotonic()
-        time.sleep(max(duration - boot_s - 4.0, 1.0))
+        time.sleep(max(t_go + duration - 1.5 - time.monotonic(), 0.5))      # the CPU window: the flight
         last = {}
         for pid in first:
             try:
@@ -108,7 +119,7 @@ def run_fleet(n: int, duration: float, base: int) -> dict:
         fc = [json.loads(Path(f"{tmp}/f-{k + 1}.json" if n > 1 else f"{tmp}/f.json").read_text()) for k in range(n)]
         lat.sort()
         return {
-            "n": n, "ok": run.returncode == 0,
+            "n": n, "ok": run.returncode == 0, "lost": sum("error: vehicle" in ln for ln in lines),
             "missed_commands": sum(p["missed_commands"] for p in plant),
             "missed_samples": sum(f["missed_samples"] for f in fc),
             "per_process": {k: (sum(c for c, _ in v) / len(v) if v else 0.0, max((r for _, r in v), default=0))
@@ -132,8 +143,10 @@ def main() -> None:
         pp = r["per_process"]
         lat = r["latency_ms"]
         passed = r["ok"] and r["missed_samples"] == 0
-        print(f"  N={n:2d} {'PASS' if passed else 'FAIL'} (boot {r['boot_s']:.1f} s): missed samples {r['missed_samples']}, late commands "
-              f"{r['missed_commands']} of {n * int(a.duration * 100)}; CPU total {r['total_cpu_pct']:.0f} % of a core; per process: "
+        samples = n * int(a.duration * 100)
+        print(f"  N={n:2d} {'PASS' if passed else 'FAIL'} (boot {r['boot_s']:.1f} s, then the flight:) missed samples "
+              f"{r['missed_samples']}, late commands {r['missed_commands']} of {samples} "
+              f"({100 * r['missed_commands'] / samples:.2f} %), vehicles lost {r['lost']}; CPU total {r['total_cpu_pct']:.0f} % of a core; per process: "
               f"plant {pp['plant'][0]:.1f} % / {pp['plant'][1] / 2**20:.0f} MiB, "
               f"fc {pp['fc'][0]:.1f} % / {pp['fc'][1] / 2**20:.0f} MiB, "
               f"bridge {pp['bridge'][0]:.1f} % / {pp['bridge'][1] / 2**20:.0f} MiB; "
