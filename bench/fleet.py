@@ -2,10 +2,10 @@
 
     python bench/fleet.py [--duration 60] [--sizes 1 2 4 8 12 16]
 
-For each fleet size N (until one fails): `quadsitl run default --instances N --realtime` for
+For each fleet size N (until one fails, or all with --keep-going): `quadsitl run default --instances N --realtime` for
 --duration simulated (= wall) seconds, with GCS links and one zenoh bridge for all vehicles.
 A size passes with zero missed samples: no gap in the samples each firmware processed
-(`missed_samples`, the issue's criterion). Reported beside it, stricter: commands that reached
+(`missed_samples`). Reported beside it, stricter: commands that reached
 the plant after the end of their 10 ms period (`missed_commands`, the plant then held the
 previous command for that period).
 The boot (every vehicle built: all plants listening, all firmwares connected) is measured apart:
@@ -134,6 +134,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 2, 4, 8, 12, 16])
+    ap.add_argument("--keep-going", action="store_true", help="fly every size, also after one failed")
     a = ap.parse_args()
     print(f"machine: {os.cpu_count()} cores; real time, {a.duration:g} s per fleet size", flush=True)
     best = 0
@@ -152,9 +153,10 @@ def main() -> None:
               f"bridge {pp['bridge'][0]:.1f} % / {pp['bridge'][1] / 2**20:.0f} MiB; "
               + (f"zenoh latency p50 {lat[0]:.2f} ms p99 {lat[1]:.2f} ms ({lat[2]} samples)" if lat else "no zenoh samples"),
               flush=True)
-        if not passed:
+        if passed:
+            best = max(best, n)
+        elif not a.keep_going:
             break
-        best = n
     print(f"largest real-time fleet with zero missed samples: {best} (goal >= 8)")
 
 

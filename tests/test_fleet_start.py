@@ -97,7 +97,9 @@ def test_a_firmware_held_at_a_real_time_plant_neither_stalls_nor_fails_safe_and_
     finally:
         ensure_stopped(plant, *([fc] if fc else []))
     assert plant.returncode == 0 and fc.returncode == 0, fc_err[-2000:]
-    assert "no plant sample for" not in fc_err and "lost" not in fc_err and "failsafe" not in fc_err, fc_err[-2000:]
+    held = fc_err[:fc_err.index("s: armed")]            # the default scenario arms at its first sample
+    assert "no plant sample for" not in held, held                        # the wait was no stall
+    assert "lost" not in fc_err and "failsafe" not in fc_err, fc_err[-2000:]    # nor a loss, then or after GO
     assert read_log(tmp_path / "f.tlog").t[-1] >= duration_s - 0.02       # flew after GO to the end
     stats = json.loads((tmp_path / "p.json").read_text())
     assert stats["wall_s"] < duration_s + HOLD_S / 2        # the plant's clock started at GO, not at the connection
