@@ -201,8 +201,11 @@ def boot(vehicles: Sequence[VehicleArgv], spawn: Spawn, out: TextIO | None) -> l
     gate = len(vehicles) > 1
     t0 = time.monotonic()
     deadline = t0 + START_TIMEOUT_S
-    plants = [spawn("plant", "sitl_plant.main", v.plant + (["--start-gate"] if gate else []), stdout=subprocess.PIPE,
-                    stdin=subprocess.PIPE if gate else None, text=True) for v in vehicles]
+    # a fleet's plants are held, and once released spread over the sample period (vehicle k at k/N of it):
+    # due all at one instant, every plant and every firmware would compete for the cores at once
+    held = [["--start-gate", "--start-phase", f"{k / len(vehicles):.4f}"] if gate else [] for k in range(len(vehicles))]
+    plants = [spawn("plant", "sitl_plant.main", v.plant + h, stdout=subprocess.PIPE,
+                    stdin=subprocess.PIPE if gate else None, text=True) for v, h in zip(vehicles, held)]
     watched = [(f"{v.label}plant", p) for v, p in zip(vehicles, plants)]
     lines = [ChildLines(p.stdout) for p in plants]
     # no boot race: each firmware starts once its plant listens

@@ -255,7 +255,9 @@ class PlantProcess:
             link.close()
             return 6
         if self.args.start_gate:
-            log("GO: the clock starts")
+            phase_s = self.args.start_phase * self.sc.sample_period_us / 1e6
+            time.sleep(phase_s)     # a fleet's plants spread over the period, not all due at one instant
+            log(f"GO: the clock starts ({phase_s * 1e3:.2f} ms after GO)")
         slack_gc.start()
         self.wall_start = time.monotonic()
         try:
@@ -319,6 +321,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="after the firmware connected (CONNECTED printed) wait for a line GO on stdin before the "
                          "first sample: the clock, the real-time pacing and the RTF figures start at GO (a fleet's "
                          "supervisor releases all its vehicles at once); stdin closed first: exit 6")
+    ap.add_argument("--start-phase", type=float, default=0.0, metavar="F",
+                    help="with --start-gate: start the clock F sample periods after GO (0 <= F < 1; a fleet's "
+                         "supervisor spreads its plants' samples over the period)")
     ap.add_argument("--px4-start", action="store_true",
                     help="lockstep start-up as PX4 SITL needs it: first sample at one period, samples at real time "
                          "without waiting until the first HIL_ACTUATOR_CONTROLS arrives, then lockstep")
@@ -328,6 +333,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="quadsitl plant", description=__doc__)
     add_arguments(ap)
     args = ap.parse_args(argv)
+    if not 0.0 <= args.start_phase < 1.0:
+        ap.error(f"--start-phase {args.start_phase:g}: a fraction of the sample period, 0 <= F < 1")
     return run(args)
 
 
