@@ -21,7 +21,7 @@ from sitl_plant.actuator_watch import ActuatorWatch
 from sitl_plant.lockstep import LockstepWait
 from sitl_plant.realtime_wait import WaitKind, next_wait
 from sitl_plant.simulator import Simulator
-from sitl_plant.start_gate import hold
+from sitl_plant.start_gate import HELD, hold
 
 BASE_PORT = 4560
 PLANT_SYSID, PLANT_COMPID = 1, 51   # as a PX4 simulator peer
@@ -249,6 +249,8 @@ class PlantProcess:
         finally:
             srv.close()
         log(f"firmware connected from {peer[0]}:{peer[1]}")
+        if self.args.start_gate:      # said before CONNECTED: the supervisor's GO follows it
+            log(HELD)
         print(f"CONNECTED {peer[0]}:{peer[1]}", flush=True)
         link = MavStream(conn, PLANT_SYSID, PLANT_COMPID)
         if self.args.start_gate and not hold(sys.stdin, log):

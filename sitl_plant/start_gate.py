@@ -8,12 +8,12 @@ from __future__ import annotations
 from typing import Callable, TextIO
 
 GO = "GO"
+HELD = "held at the start gate: the firmware is connected, waiting for GO on stdin (no sample sent yet)"
 
 
 def hold(stream: TextIO, log: Callable[[str], None]) -> bool:
     """Wait for a line ``GO`` on ``stream``: True when it came, False at end of file (the supervisor is
     gone: the caller stops). Other lines are reported and ignored."""
-    log("held at the start gate: the firmware is connected, waiting for GO on stdin (no sample sent yet)")
     for line in stream:
         if line.strip() == GO:
             return True

@@ -12,6 +12,7 @@ import pytest
 
 from conftest import ROOT, SCENARIOS, ensure_stopped
 from gcs_tools.logread import read_log
+from sitl_plant import scenario
 from sitl_plant.start_gate import hold
 
 HOLD_S = 1.5            # the firmware held at a real-time plant's gate: longer than COM_PLANT_LOSS_T (1 s)
@@ -20,7 +21,7 @@ HOLD_S = 1.5            # the firmware held at a real-time plant's gate: longer 
 def test_the_start_gate_opens_at_go_and_reports_other_lines():
     said: list[str] = []
     assert hold(io.StringIO("hello\nGO\nafter\n"), said.append)
-    assert "held at the start gate" in said[0] and "ignored 'hello'" in said[1] and len(said) == 2
+    assert len(said) == 1 and "ignored 'hello'" in said[0]
 
 
 def test_the_start_gate_stops_when_stdin_closes_first():
@@ -72,6 +73,9 @@ def test_a_lockstep_fleet_is_built_before_any_vehicle_flies(tmp_path):
               or "armed" in ln]
     assert len(held) == 2 and len(built) == 1 and flying, proc.stdout[-3000:]
     assert max(held) < min(flying)                # both connected and held before either plant sent a sample
+    period_ms = scenario.load(SCENARIOS / "default.toml").sample_period_us / 1e3
+    phases = sorted(ln.rsplit("(", 1)[1] for ln in out if "GO: the clock starts" in ln)
+    assert phases == [f"{0:.2f} ms after GO)", f"{period_ms / 2:.2f} ms after GO)"]    # spread over the period
     for k in (1, 2):
         assert read_log(tmp_path / f"f-{k}.tlog").t[-1] >= 1.98      # both vehicles flew the whole flight
 
