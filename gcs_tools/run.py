@@ -221,8 +221,11 @@ def boot(vehicles: Sequence[VehicleArgv], spawn: Spawn, out: TextIO | None) -> l
     if gate:
         for plant in plants:
             assert plant.stdin is not None
-            plant.stdin.write("GO\n")
-            plant.stdin.close()
+            try:
+                plant.stdin.write("GO\n")
+                plant.stdin.close()
+            except OSError:         # it died since its firmware connected: the supervision reports it
+                pass
         say(f"{len(vehicles)} vehicles built in {time.monotonic() - t0:.1f} s; flying")
     return booted
 
@@ -276,9 +279,7 @@ class Run:
         plant_argv += ["--spin-us", spin]
         if a.plant_stats:
             plant_argv += ["--stats", _nth(a.plant_stats, k, a.instances)]
-        log = a.log or str(Path("logs") / f"{sc.name}.tlog")
-        log = _nth(log, k, a.instances)
-        self.logs.append(log)
+        log = self.log_path(sc, k)
 
         def firmware(address: str) -> list[str]:
             Path(log).parent.mkdir(parents=True, exist_ok=True)
@@ -296,8 +297,13 @@ class Run:
             return fc_argv
         return VehicleArgv("" if a.instances == 1 else f"vehicle {1 + instance}'s ", plant_argv, firmware)
 
+    def log_path(self, sc: scenario_mod.Scenario, k: int) -> str:
+        """Vehicle k's onboard log."""
+        return _nth(self.args.log or str(Path("logs") / f"{sc.name}.tlog"), k, self.args.instances)
+
     def start(self, path: Path, sc: scenario_mod.Scenario) -> list[tuple[subprocess.Popen, subprocess.Popen]]:
         """Every vehicle of the run, flying (:func:`boot`)."""
+        self.logs = [self.log_path(sc, k) for k in range(self.args.instances)]
         booted = boot([self.vehicle(path, sc, k) for k in range(self.args.instances)], self._spawn, sys.stdout)
         for k, (b, log) in enumerate(zip(booted, self.logs)):
             say(f"vehicle {1 + self.args.instance + k}: plant on {b.address}, firmware log {log}; "
