@@ -2,6 +2,9 @@
 from __future__ import annotations
 
 import dataclasses
+import fcntl
+import hashlib
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -69,18 +72,28 @@ def run_sitl(scenario: str | Path, log: Path, *extra: str, timeout: float = 300.
 
 @pytest.fixture(scope="session")
 def flown(tmp_path_factory):
-    """Fly a shipped scenario once per session; returns its log path."""
+    """Fly a shipped scenario once per test run; returns its log path. Under pytest-xdist the workers
+    share the flights (a directory of the run's base, a file lock per flight): the one that needs a
+    flight first flies it, the others read its log."""
     cache: dict[tuple, Path] = {}
-    base = tmp_path_factory.mktemp("flights")
+    worker_base = tmp_path_factory.getbasetemp()
+    shared = worker_base.parent if os.environ.get("PYTEST_XDIST_WORKER") else worker_base
+    base = shared / "flights"
+    base.mkdir(exist_ok=True)
 
     def fly(name: str, *extra: str) -> Path:
         key = (name, extra)
         if key not in cache:
-            log = base / f"{name}-{len(cache)}.tlog"
-            res = run_sitl(SCENARIOS / f"{name}.toml", log, "--no-expect", *extra)   # judged by the tests
-            assert res.returncode == 0, f"run {name} failed:\n{res.stderr[-3000:]}"
-            from gcs_tools.logread import read_log
-            assert_safe(SCENARIOS / f"{name}.toml", read_log(str(log)), extra)   # every test flight is safe
+            stem = f"{name}-{hashlib.sha256(repr(extra).encode()).hexdigest()[:12]}"
+            log, done = base / f"{stem}.tlog", base / f"{stem}.safe"
+            with open(base / f"{stem}.lock", "w") as lock:
+                fcntl.flock(lock, fcntl.LOCK_EX)
+                if not done.exists():
+                    res = run_sitl(SCENARIOS / f"{name}.toml", log, "--no-expect", *extra)   # judged by the tests
+                    assert res.returncode == 0, f"run {name} failed:\n{res.stderr[-3000:]}"
+                    from gcs_tools.logread import read_log
+                    assert_safe(SCENARIOS / f"{name}.toml", read_log(str(log)), extra)   # every test flight is safe
+                    done.touch()
             cache[key] = log
         return cache[key]
 

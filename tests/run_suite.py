@@ -4,12 +4,12 @@
 
 1. ``lockstep``: the lockstep and synthetic-time tests on both cores (pytest-xdist, ``-n 2 --dist
    loadgroup``: a module's tests that share a module-scoped flight stay on one worker);
-2. ``clients``, at the same time: the ``realtime`` tests marked ``waits``, four at a time. Each is a
-   client session (MAVSDK, MAVProxy, pymavlink) against its own 1x vehicle in its own network
-   namespace; it mostly waits on the wall clock (four together use about half a core) and its
-   bounds are mission and timeout bounds of tens of seconds, not jitter bounds, so it runs beside
-   the CPU-bound first part. The first part runs at a lower priority (``nice``) so that the
-   sessions' vehicles keep their period;
+2. ``clients``, at the same time: the tests marked ``waits``, four at a time (``--dist loadgroup``).
+   Each is a client session (MAVSDK, MAVProxy, DroneKit, pymavlink, the CLI) against its own 1x
+   vehicle: lockstep paced at real time (``quadsitl up``), or real time in its own network
+   namespace; it mostly waits on the wall clock and its bounds are mission and timeout bounds of
+   tens of seconds, not jitter bounds, so it runs beside the CPU-bound first part. The first part
+   runs at a lower priority (``nice``) so that the sessions' vehicles keep their period;
 3. ``wall-clock``: the other ``realtime`` tests (start-up times, detection windows, floods, stalls)
    one at a time, alone, after the other two: their bounds follow the jitter the run measures.
 
@@ -33,16 +33,27 @@ class Part(NamedTuple):
     name: str
     marks: str               # pytest -m expression
     options: tuple[str, ...]
+    only_marked: str = ""    # collect only the test files that use this marker ("": all of them)
 
 
-LOCKSTEP = Part("lockstep", "not slow and not realtime", ("-n", "2", "--dist", "loadgroup"))
-CLIENTS = Part("clients", "realtime and waits and not slow", ("-n", "4", "--dist", "worksteal"))
-WALL_CLOCK = Part("wall-clock", "realtime and not waits and not slow", ())
+LOCKSTEP = Part("lockstep", "not slow and not realtime and not waits", ("-n", "2", "--dist", "loadgroup"))
+CLIENTS = Part("clients", "waits and not slow", ("-n", "4", "--dist", "loadgroup"), only_marked="waits")
+WALL_CLOCK = Part("wall-clock", "realtime and not waits and not slow", (), only_marked="realtime")
 PARTS = (LOCKSTEP, CLIENTS, WALL_CLOCK)
 
 
+def files_marked(mark: str) -> list[str]:
+    """The test files that use ``pytest.mark.<mark>`` (as a decorator or a module's ``pytestmark``): the
+    only ones a part selecting that marker needs to collect. Collecting all of them costs each pytest
+    process (each xdist worker too) about 10 s of CPU, mostly imports."""
+    tests = os.path.join(ROOT, "tests")
+    return sorted(os.path.join("tests", f) for f in os.listdir(tests) if f.startswith("test_") and f.endswith(".py")
+                  and f"pytest.mark.{mark}" in open(os.path.join(tests, f), encoding="utf-8").read())
+
+
 def command(part: Part, extra: list[str]) -> list[str]:
-    return [sys.executable, "-m", "pytest", "-m", part.marks, "-q", *part.options, *extra]
+    files = files_marked(part.only_marked) if part.only_marked else []
+    return [sys.executable, "-m", "pytest", "-m", part.marks, "-q", *part.options, *extra, *files]
 
 
 def announce(part: Part, cmd: list[str], note: str = "") -> None:

@@ -1,6 +1,7 @@
 """`.ci/run` is the README's test command, character for character, and that command runs every test
 not marked slow exactly once (tests/run_suite.py's three pytest selections split the suite by marker)."""
 import subprocess
+import sys
 
 import conftest
 import run_suite
@@ -31,6 +32,29 @@ def test_the_suite_runner_splits_the_not_slow_tests_by_marker_without_overlap_or
                 marks = {"slow": slow, "realtime": realtime, "waits": waits}
                 chosen = [s for s in selections if eval(s, {}, marks)]       # pytest's -m grammar is Python's here
                 assert len(chosen) == (0 if slow else 1), (marks, chosen)
+
+
+MARKS_PLUGIN = """
+def pytest_collection_modifyitems(items):
+    for item in items:
+        print("MARKS", item.nodeid.split("::")[0], *sorted({m.name for m in item.iter_markers()}))
+"""
+
+
+def test_the_parts_that_collect_only_their_marked_files_miss_no_test_so_marked(tmp_path):
+    """Every test that has a part's marker (by decorator, a module's ``pytestmark`` or any other way
+    pytest knows) is in one of the files that part collects."""
+    (tmp_path / "marks_plugin.py").write_text(MARKS_PLUGIN)
+    res = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q", "-p", "marks_plugin", "-s"],
+                         cwd=ROOT, env={**conftest.os.environ, "PYTHONPATH": str(tmp_path)},
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    rows = [line.split()[1:] for line in res.stdout.splitlines() if line.startswith("MARKS ")]
+    assert len(rows) > 1000
+    for part in run_suite.PARTS:
+        if part.only_marked:
+            needed = {row[0] for row in rows if part.only_marked in row[1:]}
+            assert needed and needed <= set(run_suite.files_marked(part.only_marked)), (part.name, needed)
 
 
 def test_the_suite_runner_reports_each_part_and_fails_with_the_first_failing_one(monkeypatch, capsys):

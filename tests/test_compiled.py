@@ -106,15 +106,25 @@ def test_the_compiled_build_compiles_what_setup_py_lists(compiled_tree):
         assert list(stem.parent.glob(stem.name + ".*.so")), f"{source} was not compiled"
 
 
+def compiled_env(tree: Path) -> dict[str, str]:
+    """The environment the compiled tree's flights run in (from ``tree`` as their working directory)."""
+    return {**os.environ, "PYTHONPATH": str(tree)}
+
+
+def test_the_flights_import_the_compiled_modules(compiled_tree):
+    """What every flight below imports, from the same directory and environment, is the compiled module."""
+    probe = subprocess.run([sys.executable, "-c", "import fc_firmware.vehicle.autopilot as m; print(m.__file__)"],
+                           cwd=compiled_tree, env=compiled_env(compiled_tree), capture_output=True, text=True,
+                           timeout=60)
+    assert probe.stdout.strip().endswith(".so"), probe.stdout + probe.stderr
+
+
 @pytest.mark.parametrize("name", scenario_mod.shipped())
 def test_compiled_logs_are_byte_identical(name, compiled_tree, flown, tmp_path):
     duration = SHORTENED_S.get(name)
     extra = ["--duration", str(duration)] if duration else []
     log = tmp_path / f"{name}.tlog"
-    env = {**os.environ, "PYTHONPATH": str(compiled_tree)}
-    probe = subprocess.run([sys.executable, "-c", "import fc_firmware.vehicle.autopilot as m; print(m.__file__)"],
-                           cwd=compiled_tree, env=env, capture_output=True, text=True, timeout=60)
-    assert probe.stdout.strip().endswith(".so"), probe.stdout + probe.stderr     # the compiled module runs
+    env = compiled_env(compiled_tree)
     compiled = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", name, "--inprocess", "--log", str(log),
                                  "--progress-s", "1000", *extra], cwd=compiled_tree, env=env,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)

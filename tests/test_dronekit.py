@@ -12,6 +12,10 @@ from gcs_fixtures import start_vehicle
 dronekit = pytest.importorskip("dronekit")
 from pymavlink import mavutil  # noqa: E402
 
+#: a client session on a 1x vehicle (``quadsitl up``, lockstep paced at real time) that mostly waits:
+#: it runs beside the lockstep part (tests/run_suite.py)
+pytestmark = pytest.mark.waits
+
 M = mavutil.mavlink
 POSITION_ONLY = 0b110111111000          # SET_POSITION_TARGET_LOCAL_NED: x, y, z used
 

@@ -42,6 +42,7 @@ def cli(vehicle, *args, timeout=60):
                           capture_output=True, text=True, cwd=ROOT, timeout=timeout)
 
 
+@pytest.mark.waits
 def test_heartbeat_says_px4_quadrotor_armed_stabilized(conn):
     hb = wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1)
     assert hb.type == M.MAV_TYPE_QUADROTOR and hb.autopilot == M.MAV_AUTOPILOT_PX4
@@ -49,6 +50,7 @@ def test_heartbeat_says_px4_quadrotor_armed_stabilized(conn):
     assert hb.custom_mode == MODE_STABILIZED << 16
 
 
+@pytest.mark.waits
 def test_parameter_list_has_every_index_once(conn):
     conn.mav.param_request_list_send(conn.target_system, 1)
     table = make_param_table()
@@ -66,6 +68,7 @@ def test_parameter_list_has_every_index_once(conn):
     assert m.param_id == table.name_at(3)
 
 
+@pytest.mark.waits
 def test_params_round_trip_with_the_cli(vehicle):
     assert cli(vehicle, "params", "get", "ATT_POLE").stdout.strip() == "ATT_POLE = 0.9"
     res = cli(vehicle, "params", "set", "SUP_ERR_DEG", "12.5")
@@ -78,12 +81,14 @@ def test_params_round_trip_with_the_cli(vehicle):
     assert len(listing) == len(make_param_table())
 
 
+@pytest.mark.waits
 def test_param_set_out_of_range_is_rejected_with_old_value_and_reason(vehicle):
     res = cli(vehicle, "params", "set", "ATT_POLE", "1.5")
     assert res.returncode == 1
     assert "outside allowed range" in res.stdout and "ATT_POLE = 0.9" in res.stdout
 
 
+@pytest.mark.waits
 def test_param_set_with_wrong_type_is_rejected(conn):
     raw = struct.unpack("<f", struct.pack("<i", 1))[0]
     conn.mav.param_set_send(conn.target_system, 1, b"ATT_POLE", raw, M.MAV_PARAM_TYPE_INT32)
@@ -98,6 +103,7 @@ def _ack(conn, cmd, *params):
     return wait_for(conn, "COMMAND_ACK", lambda m: m.command == cmd).result
 
 
+@pytest.mark.waits
 def test_every_command_gets_an_ack(conn):
     assert _ack(conn, M.MAV_CMD_DO_SET_SERVO, 1, 1500) == M.MAV_RESULT_UNSUPPORTED
     assert _ack(conn, 42424) == M.MAV_RESULT_UNSUPPORTED
@@ -131,6 +137,7 @@ def test_set_message_interval_changes_the_rate(conn):
     assert _ack(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 0) == M.MAV_RESULT_ACCEPTED
 
 
+@pytest.mark.waits
 def test_telemetry_streams_and_inertia_estimates(conn):
     for kind in ("SYS_STATUS", "ATTITUDE", "ATTITUDE_QUATERNION", "ATTITUDE_TARGET", "LOCAL_POSITION_NED",
                  "ACTUATOR_OUTPUT_STATUS"):
@@ -206,6 +213,7 @@ def test_setpoint_is_followed_then_loss_triggers_hold(vehicle, conn):
     assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_STABILIZED) == M.MAV_RESULT_ACCEPTED
 
 
+@pytest.mark.waits
 def test_offboard_without_setpoints_is_refused(conn):
     assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_OFFBOARD) == M.MAV_RESULT_TEMPORARILY_REJECTED
 
@@ -218,6 +226,7 @@ def test_offboard_without_setpoints_is_refused(conn):
     ((1.0, 0.0, 0.0, 0.0), 1.7, "thrust"),
     ((1.0, 0.0, 0.0, 0.0), math.inf, "thrust"),
 ])
+@pytest.mark.waits
 def test_bad_setpoints_are_rejected_without_effect(conn, q, thrust, why):
     before = wait_for(conn, "SYS_STATUS").errors_count3            # rejected setpoints
     conn.mav.set_attitude_target_send(0, conn.target_system, 1, 0b011, list(q), 0, 0, 0, thrust)
@@ -226,6 +235,7 @@ def test_bad_setpoints_are_rejected_without_effect(conn, q, thrust, why):
     assert abs(_roll_deg(conn)) < 1.0
 
 
+@pytest.mark.waits
 def test_apply_inertia_command_and_cli(vehicle, conn):
     assert _ack(conn, CMD_APPLY_INERTIA) == M.MAV_RESULT_ACCEPTED
     res = cli(vehicle, "apply-inertia")
@@ -258,6 +268,7 @@ def test_inertia_step_moves_est_jx(tmp_path):
     assert after == pytest.approx(0.03, rel=0.05)
 
 
+@pytest.mark.waits
 def test_manual_control_sticks_fly_in_stabilized(conn):
     assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_STABILIZED) == M.MAV_RESULT_ACCEPTED
     end = time.monotonic() + 2.0
@@ -275,6 +286,7 @@ def test_manual_control_sticks_fly_in_stabilized(conn):
     assert abs(_roll_deg(conn)) < 0.5
 
 
+@pytest.mark.waits
 def test_cli_arm_takeoff_setpoint_watch_and_land(tmp_path):
     """On the ground: arming idles (no climb); a take-off climbs to MIS_TAKEOFF_ALT; the setpoint
     CLI flies 10 deg roll in OFFBOARD; disarm in the air is refused; a landing disarms by itself."""
@@ -305,6 +317,7 @@ def test_cli_arm_takeoff_setpoint_watch_and_land(tmp_path):
         v.stop()
 
 
+@pytest.mark.waits
 def test_cli_excite_starts_and_stops_the_square_wave(vehicle):
     res = cli(vehicle, "excite", "start")
     assert res.returncode == 0 and "MAV_RESULT_ACCEPTED" in res.stdout

@@ -18,6 +18,10 @@ from test_stock_clients import Console
 from fc_firmware.mavlink import ftp
 from fc_firmware.mavlink.ftp import Err, Op, Packet
 
+#: a client session on a 1x vehicle (``quadsitl up``, lockstep paced at real time) that mostly waits:
+#: it runs beside the lockstep part (tests/run_suite.py)
+pytestmark = pytest.mark.waits
+
 pyulog = pytest.importorskip("pyulog")
 LIST_TIMEOUT_S = 120.0        # the conversion runs niced beside the flight: slow on a loaded machine
 

@@ -76,10 +76,14 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.realtime
 def test_firmware_flies_rotorpy_px4_multirotor(tmp_path):
     """RotorPy 3.0.0's PX4Multirotor (1 kg quad-X, PX4 motor order, 50 ms motor lag) hosting the
     firmware with the matching airframe, unmodified (its gyro gives the rates): MIAC self-tunes from
-    10 % and the ±5 deg square waves on roll and pitch are tracked."""
+    10 % and the ±5 deg square waves on roll and pitch are tracked. RotorPy waits 10 ms of wall time
+    for each answer, so "every step answered" is a wall-clock bound: the test runs alone, with the
+    realtime ones (a loaded run once left one step of 400 unanswered; the same flight in lockstep:
+    tests/test_rotorpy_flight.py)."""
     pytest.importorskip("rotorpy", reason="rotorpy not installed: python3 -m pip install --no-deps 'rotorpy==3.0.0'")
     from rotorpy.vehicles.px4_sihsim_quadx_params import quad_params     # RotorPy's inertia, for the check
 

@@ -13,6 +13,10 @@ from fc_firmware.mavlink import signing
 from conftest import ROOT
 from gcs_fixtures import gcs_connection, start_vehicle, wait_for, wait_text
 
+#: a client session on a 1x vehicle (``quadsitl up``, lockstep paced at real time) that mostly waits:
+#: it runs beside the lockstep part (tests/run_suite.py)
+pytestmark = pytest.mark.waits
+
 PASSPHRASE = "correct horse battery staple quadsitl"
 
 

@@ -12,6 +12,10 @@ import pytest
 from conftest import ROOT, SCENARIOS
 from gcs_fixtures import run_mavsdk_flow, start_vehicle
 
+#: a client session on a 1x vehicle (``quadsitl up``, lockstep paced at real time) that mostly waits:
+#: it runs beside the lockstep part (tests/run_suite.py)
+pytestmark = pytest.mark.waits
+
 
 @pytest.fixture
 def vehicle(tmp_path):
