@@ -115,7 +115,7 @@ def test_flood_in_real_time_misses_no_sample_and_keeps_setpoint_latency(tmp_path
     fc, plant = json.loads(fc_stats.read_text()), json.loads(plant_stats.read_text())
     # no sample missed that the plant sent in time: one the host kept the plant from sending for a whole
     # period arrives with the next, and the firmware answers the newer (stale_samples)
-    assert fc["missed_samples"] <= plant["sent_a_period_late"], (fc["missed_samples"], plant)
+    assert fc["missed_samples"] <= plant["sent_a_period_late"], (fc, plant)
     latencies.sort()
     print(f"flood {count.value} msgs; setpoint latency ms: p50 {1e3 * latencies[len(latencies) // 2]:.2f} "
           f"p90 {1e3 * latencies[int(0.9 * len(latencies))]:.2f} max {1e3 * latencies[-1]:.2f}; fc stats {fc}")
