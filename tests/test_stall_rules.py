@@ -3,7 +3,7 @@ from types import SimpleNamespace
 
 from fc_firmware.logger.loop_stats import Ring
 from fc_firmware.mavlink.rx_budget import RxBudget
-from fc_firmware.commander.plant_watch import Gap, LossAction, PlantWatch, loss_action, newest_ticks
+from fc_firmware.commander.plant_watch import Gap, LossAction, PlantWatch, Queued, batch_roles, loss_action
 from sitl_plant.actuator_watch import ActuatorWatch
 
 MS = 1e-3
@@ -45,19 +45,45 @@ def test_the_loss_action_never_disarms_in_the_air():
     assert loss_action(True, True, 2) is LossAction.DISARM and loss_action(False, False, 2) is LossAction.NONE
 
 
-def test_of_the_samples_queued_after_a_stall_only_the_newest_tick_runs():
+A, E, D, M = Queued.ANSWER, Queued.ESTIMATE, Queued.DROP, Queued.MESSAGE
+
+
+def test_of_the_samples_queued_after_a_stall_every_tick_is_estimated_and_only_the_newest_answered():
     kinds = ["HIL_STATE_QUATERNION", "HIL_GPS", "HIL_SENSOR", "HIL_STATE_QUATERNION", "HIL_SENSOR", "STATUSTEXT"]
     times = [10_000, 0, 10_000, 20_000, 20_000, 0]
-    assert newest_ticks(kinds, times, "HIL_SENSOR") == [True, True, False, True, True, True]
-    assert newest_ticks(kinds, times, "HIL_STATE_QUATERNION") == [False, True, True, True, True, True]
-    assert newest_ticks(["HIL_GPS"], [0], "HIL_SENSOR") == [True]
+    assert batch_roles(kinds, times, "HIL_SENSOR", 0) == [M, M, E, M, A, M]
+    assert batch_roles(kinds, times, "HIL_STATE_QUATERNION", 0) == [E, M, M, A, M, M]
+    assert batch_roles(["HIL_GPS"], [0], "HIL_SENSOR", 0) == [M]
+
+
+def test_two_hundred_queued_ticks_are_all_estimated_in_order_with_the_fixes_between_them():
+    """A 2 s stall at 100 Hz: every tick but the newest is fed, the GPS fixes stay in their place."""
+    kinds, times = [], []
+    for k in range(1, 201):
+        kinds += ["HIL_SENSOR"] + (["HIL_GPS"] if k % 10 == 0 else [])
+        times += [5_000_000 + k * 10_000] + ([0] if k % 10 == 0 else [])
+    roles = batch_roles(kinds, times, "HIL_SENSOR", 5_000_000)
+    assert roles.count(E) == 199 and roles.count(A) == 1 and roles.count(M) == 20 and D not in roles
+    assert roles[-2:] == [A, M]                                      # the newest, then the fix it carries
+    assert all(r is M for k, r in zip(kinds, roles) if k == "HIL_GPS")
+
+
+def test_a_tick_that_cannot_be_fed_in_order_is_dropped():
+    """A resent copy (of the newest, or of the sample the clock last ran), a sample from the past,
+    one behind the newest in the read: never fed (the clock would refuse them)."""
+    tick = "HIL_SENSOR"
+    assert batch_roles([tick, tick], [20_000, 20_000], tick, 10_000) == [D, A]          # a resent copy: the last runs
+    assert batch_roles([tick, tick], [10_000, 20_000], tick, 10_000) == [D, A]          # the one already run
+    assert batch_roles([tick, tick], [5_000, 20_000], tick, 10_000) == [D, A]           # from the past
+    assert batch_roles([tick, tick, tick], [30_000, 40_000, 35_000], tick, 20_000) == [E, A, D]
+    assert batch_roles([tick, tick, tick, tick], [30_000, 50_000, 40_000, 60_000], tick, 20_000) == [E, E, D, A]
 
 
 def test_a_sample_from_the_past_behind_a_newer_one_runs_no_iteration():
     """The newest in time runs, whatever the order of the read (a plant that re-sends an old sample)."""
     kinds = ["HIL_SENSOR", "HIL_GPS", "HIL_SENSOR"]
-    assert newest_ticks(kinds, [30_000, 0, 20_000], "HIL_SENSOR") == [True, True, False]
-    assert newest_ticks(kinds, [20_000, 0, 20_000], "HIL_SENSOR") == [False, True, True]      # equals: the last
+    assert batch_roles(kinds, [30_000, 0, 20_000], "HIL_SENSOR", 10_000) == [A, M, D]
+    assert batch_roles(kinds, [20_000, 0, 20_000], "HIL_SENSOR", 10_000) == [D, M, A]      # equals: the last
 
 
 def test_the_plant_holds_the_command_while_an_answer_is_late_and_stops_once_after_the_timeout():

@@ -11,6 +11,7 @@ samples return, never a disarm (PX4's commander: a sensor or estimator loss in t
 to a mode that can still fly, down to descending; only flight termination, when enabled, stops
 the rotors). On the ground an armed vehicle is disarmed (it is landed: PX4 may disarm there).
 In lockstep the simulation's time stands still while the plant is silent: only reported.
+When the samples come back, :func:`batch_roles` decides what each of those queued meanwhile does.
 """
 from __future__ import annotations
 
@@ -106,16 +107,40 @@ def loss_action(armed: bool, landed: bool, act: int) -> LossAction:
     return {0: LossAction.WARN, 1: LossAction.HOLD}.get(act, LossAction.LAND)
 
 
-def newest_ticks(kinds: list[str], times_us: list[int], tick: str) -> list[bool]:
-    """Which messages of one read to hand on (in order): of the ticks only the newest in time (the
-    last of equals), every other tick dropped.
+class Queued(Enum):
+    """What the loop does with one message of a read (:func:`batch_roles`)."""
 
-    After a stall the samples queued meanwhile arrive together; the loop answers the newest (the
-    plant applies the newest command anyway), the older ones are counted as stale, whatever their
-    order in the read (a sample from the past behind a newer one runs no iteration either). The
-    other messages (GPS fixes, texts, the truth before a sensor tick) are all handed on, in order."""
+    ANSWER = "answer"            # the newest tick: the full iteration (estimate, controllers), answered
+    ESTIMATE = "estimate"        # an older tick: through the sample clock and the state input only
+    DROP = "drop"                # a tick not after those before it (a resent copy, a sample from the past)
+    MESSAGE = "message"          # not a tick (a GPS fix, the truth before a sensor tick, a text): handed on
+
+
+def batch_roles(kinds: list[str], times_us: list[int], tick: str, last_us: int) -> list[Queued]:
+    """What each message of one read does, in order (``last_us``: the sample clock's time before it).
+
+    After a stall the samples queued meanwhile arrive together. As in PX4, where the estimator
+    consumes every IMU sample queued for it (EKF2 runs its prediction on each vehicle_imu, and
+    VehicleIMU integrates every queued sensor_gyro/sensor_accel sample) while the controllers run on
+    the newest estimate, every tick of the read goes through the clock and the state input in order
+    (the estimator predicts with it, fuses what it carries, the GPS fixes between the ticks in their
+    place), but only the newest in time (the last of equals) runs the controllers and is answered:
+    the plant applies the newest command anyway. A tick that is not after the clock and the ticks
+    fed before it (a resent copy, a sample from the past, one behind the newest in the read) is
+    dropped: it cannot be fed in order. The other messages are all handed on, in order."""
     ticks = [i for i, k in enumerate(kinds) if k == tick]
     if not ticks:
-        return [True] * len(kinds)
+        return [Queued.MESSAGE] * len(kinds)
     newest = max(ticks, key=lambda i: (times_us[i], i))
-    return [k != tick or i == newest for i, k in enumerate(kinds)]
+    roles, fed_us = [], last_us
+    for i, kind in enumerate(kinds):
+        if kind != tick:
+            roles.append(Queued.MESSAGE)
+        elif i == newest:
+            roles.append(Queued.ANSWER)
+        elif i < newest and fed_us < times_us[i] < times_us[newest]:
+            roles.append(Queued.ESTIMATE)
+            fed_us = times_us[i]
+        else:
+            roles.append(Queued.DROP)
+    return roles

@@ -22,8 +22,17 @@ class LoopStats:
         self.overruns = 0                       # iterations whose compute took longer than T
         self.late_answers = 0                   # iterations whose sample read -> answer sent took longer than T
         self.stale_samples = 0                  # samples skipped: a newer one was already waiting (after a stall)
+        self.caught_up_samples = 0              # of those, fed to the state input (the estimator) all the same
+        self.catch_up_ns_max = 0                # the longest such batch: its time, its samples
+        self.catch_up_max_samples = 0
         self.period_error_ns = Ring()           # real time: |sample spacing - T|
         self.setpoint_latency_ns = Ring()       # GCS setpoint read -> answer sent
+
+    def caught_up(self, samples: int, ns: int) -> None:
+        """``samples`` queued behind a newer one of the same read fed to the state input in ``ns``."""
+        self.caught_up_samples += samples
+        if ns > self.catch_up_ns_max:
+            self.catch_up_ns_max, self.catch_up_max_samples = ns, samples
 
     def summary(self, counters: dict[str, int]) -> dict:
         """The figures, with ``counters`` (e.g. the time base's) merged in."""
@@ -31,6 +40,8 @@ class LoopStats:
         return {"iterations": self.iterations, "compute_us_mean": (c.total() / len(c) / 1e3) if c else 0.0,
                 **percentiles_us("compute_us", c), **slow_tail("compute", c), "bad_samples": self.bad_samples, **counters,
                 "overruns": self.overruns, "late_answers": self.late_answers, "stale_samples": self.stale_samples,
+                "caught_up_samples": self.caught_up_samples, "catch_up_us_max": self.catch_up_ns_max / 1e3,
+                "catch_up_max_samples": self.catch_up_max_samples,
                 "turnaround_us_mean": self.turnaround_ns / 1e3 / max(self.iterations, 1),
                 "setpoints_timed": len(self.setpoint_latency_ns),
                 **percentiles_us("period_error_us", self.period_error_ns),

@@ -7,7 +7,7 @@ run (:mod:`fc_firmware.vehicle.sample_gate`), the schedule is applied,
 written, the plant answered; then telemetry is sent and the ground-station links are read within
 their wall-time budget (:mod:`fc_firmware.mavlink.rx_budget`). The plant's socket is always
 drained before the loop judges it silent (:mod:`fc_firmware.commander.plant_watch`); of the samples queued
-after a stall only the newest is answered. Everything here is wiring, timing statistics and I/O;
+after a stall every one is fed to the estimator in order, only the newest runs the controllers and is answered. Everything here is wiring, timing statistics and I/O;
 every decision lives in a pure unit.
 """
 from __future__ import annotations
@@ -35,7 +35,7 @@ from fc_firmware.mavlink.gcs_links import GcsLinks
 from fc_firmware.mavlink.protocol import GroundStationProtocol
 from fc_firmware.navigator.mission.storage import log_messages as mission_log_messages
 from fc_firmware.commander.commander import MODE_HOLD, MODE_LAND
-from fc_firmware.commander.plant_watch import Gap, LossAction, PlantWatch, loss_action, newest_ticks
+from fc_firmware.commander.plant_watch import Gap, LossAction, PlantWatch, Queued, batch_roles, loss_action
 from fc_firmware.vehicle.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, SampleTime
 from simlink import failures
 from simlink.framing import LinkClosed, MavStream
@@ -92,6 +92,7 @@ class FirmwareProcess:
         self._plant_link: MavStream | None = None
         self._last_answer: object | None = None
         self._last_wall_ns = 0
+        self._last_run_us = -1             # the sample the loop last ran (real-time spacing statistic)
         self._plans_logged = dict(ap.missions.revision)   # the plan revisions already in the log
         self.read_ns = 0                  # when the current sample was read (turnaround statistics)
         self.spin = policy_for(args.spin_us if args.lockstep else 0.0)   # real time never polls
@@ -146,50 +147,87 @@ class FirmwareProcess:
                            f"(#{si.rejected})", mavlink2.MAV_SEVERITY_WARNING)
 
     def handle_batch(self, link: PlantLink, msgs: list) -> None:
-        """The messages of one read from the plant, in order; of several ticks (samples queued during
-        a stall) only the newest runs an iteration, the older ones are counted as stale."""
+        """The messages of one read from the plant, in order (:func:`batch_roles`): of several ticks
+        (samples queued during a stall) every one goes through the clock and the state input (the
+        estimator), only the newest runs the controllers and is answered; the older ones are counted
+        as stale (the controllers never ran on them)."""
+        if len(msgs) == 1:
+            self.handle(link, msgs[0])
+            return
         tick = self.state_input.tick
-        keep = (newest_ticks([m.get_type() for m in msgs], [getattr(m, "time_usec", 0) for m in msgs], tick)
-                if len(msgs) > 1 else [True] * len(msgs))
-        newest = next((m.time_usec for m, k in zip(msgs, keep) if k and m.get_type() == tick), None)
-        for m, k in zip(msgs, keep):
-            if k:
+        roles = batch_roles([m.get_type() for m in msgs], [getattr(m, "time_usec", 0) for m in msgs], tick,
+                            self.clock.last_us)
+        newest = next((m.time_usec for m, r in zip(msgs, roles) if r is Queued.ANSWER), None)
+        fed, fed_ns = 0, 0
+        for m, r in zip(msgs, roles):
+            if r is Queued.ANSWER or r is Queued.MESSAGE:
                 self.handle(link, m)
-            elif m.time_usec != newest:     # not a resent copy of the newest: a sample never run (also missed)
+                continue
+            if r is Queued.ESTIMATE:
+                t0 = time.perf_counter_ns()
+                self.catch_up(m)
+                fed, fed_ns = fed + 1, fed_ns + time.perf_counter_ns() - t0
+            if m.time_usec != newest:     # not a resent copy of the newest: a sample the controllers never ran
                 self.stats.stale_samples += 1
+        if fed:
+            self.stats.caught_up(fed, fed_ns)
 
-    def iterate(self, link: PlantLink, m) -> None:
-        """One loop iteration on the tick ``m`` (HIL_STATE_QUATERNION, or HIL_SENSOR with EST_SOURCE 1);
-        always answers a sample it adopts."""
-        t_us = m.time_usec
+    def catch_up(self, m) -> None:
+        """A tick queued behind a newer one of the same read: through the sample clock and the state
+        input (onboard: the estimator predicts with it and fuses what it carries), in order; neither
+        the controllers nor the log nor an answer."""
+        if self._adopt(m.time_usec) is not SampleTime.NEW:
+            return
+        self.state_input.catch_up(m)
+        self._report_refused()
+        self._report_health(m.time_usec)
+
+    def _adopt(self, t_us: int) -> SampleTime:
+        """The sample clock's verdict on ``t_us``; a refused time and an odd spacing are reported."""
         period = self.fc.params.integer("VEH_PERIOD_US")
         last_us = self.clock.last_us
         step = self.clock.check(t_us, period)
         if step.verdict is SampleTime.REPEATED:
-            if self._last_answer is not None:   # the plant re-sent it (a frame was lost): answer again
-                link.send(self._last_answer)
-            return
+            return step.verdict
         if step.verdict is not SampleTime.NEW:
             self._refused(t_us, step, self.clock.implausible if step.verdict is SampleTime.IMPLAUSIBLE
                           else self.clock.out_of_order)
-            return
-        if not self.args.lockstep:      # real time: how regularly the samples (our loop ticks) arrive
-            now = time.monotonic_ns()
-            if self._last_wall_ns and t_us - last_us == period:
-                self.stats.period_error_ns.append(abs(now - self._last_wall_ns - period * 1000))
-            self._last_wall_ns = now
+            return step.verdict
         if step.resynced:
             self.event(t_us, f"sample time jumped {(t_us - last_us) / 1e6:.2f} s after a gap: time base re-synced",
                        mavlink2.MAV_SEVERITY_WARNING)
         if step.odd_spacing:
             self.event(t_us, f"sample spacing {t_us - last_us} us differs from VEH_PERIOD_US {period} us",
                        mavlink2.MAV_SEVERITY_WARNING)
+        return step.verdict
+
+    def _report_health(self, t_us: int) -> None:
+        """The state input's health changes since the last call, as events."""
+        for lost, text in self.state_input.health_notices():
+            self.event(t_us, text, mavlink2.MAV_SEVERITY_WARNING if lost else mavlink2.MAV_SEVERITY_INFO)
+
+    def iterate(self, link: PlantLink, m) -> None:
+        """One loop iteration on the tick ``m`` (HIL_STATE_QUATERNION, or HIL_SENSOR with EST_SOURCE 1);
+        always answers a sample it adopts."""
+        t_us = m.time_usec
+        period = self.fc.params.integer("VEH_PERIOD_US")
+        verdict = self._adopt(t_us)
+        if verdict is SampleTime.REPEATED:
+            if self._last_answer is not None:   # the plant re-sent it (a frame was lost): answer again
+                link.send(self._last_answer)
+            return
+        if verdict is not SampleTime.NEW:
+            return
+        if not self.args.lockstep:      # real time: how regularly the samples (our loop ticks) arrive
+            now = time.monotonic_ns()
+            if self._last_wall_ns and t_us - self._last_run_us == period:
+                self.stats.period_error_ns.append(abs(now - self._last_wall_ns - period * 1000))
+            self._last_wall_ns, self._last_run_us = now, t_us
         si = self.state_input
         sample = si.sample(m)
         self._report_refused()
         out: StepOutput | None = None
-        for lost, text in si.health_notices():
-            self.event(t_us, text, mavlink2.MAV_SEVERITY_WARNING if lost else mavlink2.MAV_SEVERITY_INFO)
+        self._report_health(t_us)
         if sample is None:   # hold the last command; count it
             self.stats.bad_samples += 1
             if report_due(self.stats.bad_samples):

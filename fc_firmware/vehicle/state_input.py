@@ -176,6 +176,14 @@ class StateInput:
         return Sample(s.time_us, att.q, att.rate_rad_s, pos.down_m, (pos.north_m, pos.east_m),
                       (pos.vn_m_s, pos.ve_m_s, pos.vd_m_s))
 
+    def catch_up(self, m: Any) -> None:
+        """A tick the controllers will not run on (queued behind a newer one, after a stall): onboard,
+        the estimator predicts with it and fuses what it carries, so that the newest estimate has seen
+        every sample (as PX4's EKF2 sees every IMU sample); on the plant's truth the newest state is the
+        state, an older one adds nothing (EST_SOURCE 0: not read)."""
+        if self.onboard:
+            self.sample(m)
+
     def set_in_air(self, in_air: bool) -> None:
         """The land detector's verdict for the onboard estimator (its accelerometer then measures thrust)."""
         if self.estimator is not None:
