@@ -12,13 +12,18 @@ from __future__ import annotations
 import json
 import math
 import re
+import socket
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
-from conftest import ensure_stopped
+from conftest import ROOT, ensure_stopped
+from fc_firmware.vehicle.inner_loop import GRAVITY_M_S2
 from gcs_tools.logread import read_log
 from late_plant import Hold, LatePlant
+from test_estimation_flight import PERIOD_US, StandInPlant
 from test_peers import start_firmware
 
 SCENARIO = """[scenario]
@@ -90,3 +95,65 @@ def test_samples_late_in_the_air_never_disarm(tmp_path):
           f"longest period error {fc['period_error_us_max'] / 1e3:.0f} ms, min height "
           f"{min(h for t, h in plant.heights if t >= first_us):.2f} m, longest catch-up "
           f"{fc['catch_up_us_max'] / 1e3:.1f} ms for {fc['catch_up_max_samples']} samples")
+
+
+def rolled(plant, t_us: int, roll_rad: float, rate_rad_s: float):
+    """The stand-in's HIL_SENSOR of a vehicle at rest but rolled by ``roll_rad`` (gravity and the field
+    seen in its body frame), its gyro reading ``rate_rad_s`` about x."""
+    m = plant.sensor(t_us)
+    c, s = math.cos(roll_rad), math.sin(roll_rad)
+    m.yacc, m.zacc = m.yacc - GRAVITY_M_S2 * s, m.zacc + GRAVITY_M_S2 * (1.0 - c)      # its noise kept
+    m.ymag, m.zmag = c * m.ymag + s * m.zmag, -s * m.ymag + c * m.zmag
+    m.xgyro += rate_rad_s
+    return m
+
+
+def test_the_samples_queued_in_one_read_all_reach_the_estimator_and_only_the_newest_is_answered(tmp_path):
+    """Deterministic (a scripted plant, no wall clock): after 1 s at rest, 2 s of samples in one write,
+    the vehicle rolling 0.2 rad/s meanwhile: the estimate answered on has rolled with it (not the one
+    of 2 s earlier), no time jump is refused, no sensor reported lost, one answer, the rest stale."""
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    srv.settimeout(30)
+    log, stats = tmp_path / "fc.tlog", tmp_path / "fc.json"
+    fc = subprocess.Popen([sys.executable, "-u", "-m", "fc_firmware.main", "--no-gcs", "--once",
+                           "--plant", f"127.0.0.1:{srv.getsockname()[1]}", "--log", str(log), "--stats", str(stats),
+                           "--param", "EST_SOURCE=1", "--param", "EKF2_GPS_DELAY=0"],
+                          cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    rate, at_rest, queued = 0.2, 100, 200
+    try:
+        conn, _ = srv.accept()
+        plant = StandInPlant(conn)
+        batch: list = []
+        for k in range(at_rest + queued):
+            t = k * PERIOD_US
+            roll = rate * max(k - at_rest, 0) * PERIOD_US / 1e6
+            msgs = [plant.truth(t)] + ([plant.gps(t)] if k % 10 == 0 else [])
+            msgs.append(rolled(plant, t, roll, rate if k > at_rest else 0.0))
+            if k < at_rest:
+                plant.send(*msgs)
+                plant.answer(t)
+            else:
+                batch += msgs
+        plant.send(*batch)
+        newest = plant.answer((at_rest + queued - 1) * PERIOD_US)
+        conn.close()
+        fc.wait(timeout=20)
+        err = fc.stderr.read()
+        assert fc.returncode == 0, err[-2000:]
+    finally:
+        ensure_stopped(fc)
+        srv.close()
+    assert newest.mode & 128 == 0 and len(plant.answers) == at_rest + 1       # disarmed on the bench; one answer
+    for text in ("ahead: ignored", "re-synced", " lost", "not fused"):
+        assert text not in err, (text, err[-2000:])
+    d = read_log(str(log))
+    assert d.time_us[-1] == newest.time_usec and len(d.time_us) == at_rest + 1
+    roll_deg = math.degrees(rate * (queued - 1) * PERIOD_US / 1e6)
+    assert abs(math.degrees(d["roll_est_rad"][-1]) - roll_deg) <= 1.0, (d["roll_est_rad"][-1], roll_deg)
+    summary = json.loads(stats.read_text())
+    assert summary["stale_samples"] == queued - 1 == summary["caught_up_samples"], summary
+    assert summary["missed_samples"] == 0 and summary["implausible_time"] == 0, summary
+    print(f"{queued - 1} samples caught up in {summary['catch_up_us_max'] / 1e3:.1f} ms, "
+          f"roll estimate {math.degrees(d['roll_est_rad'][-1]):.2f} deg against {roll_deg:.2f}")
