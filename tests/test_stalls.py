@@ -1,17 +1,29 @@
 """Real time: samples delivered late (a stalled plant, a stalled link) must never disarm the vehicle in the air.
 
 A real firmware process (onboard estimator) flies a stand-in plant that, hovering at 5 m, keeps
-150 ms, 500 ms or 2 s of samples back and then sends them all at once: the firmware rides the
-first two out (no mode change) and takes the loss failsafe (AUTO.LAND) on the third; it stays armed
-throughout and answers the newest of the queued samples, not each of them."""
+150 ms, then 500 ms, then 2 s of samples back (each after the vehicle has hovered again for 2 s)
+and sends each stretch all at once: the firmware rides the first two out (no mode change) and takes
+the loss failsafe (AUTO.LAND) on the third; it stays armed throughout and answers the newest of the
+queued samples, not each of them, but its estimator has seen every one of them: the estimate it
+answers on is as right as before the stall, not the one of 2 s earlier. One flight for the three, so that the wall-clock part of the
+suite flies it once."""
 from __future__ import annotations
 
 import json
+import math
+import re
+import socket
+import subprocess
+import sys
 
+import numpy as np
 import pytest
 
-from conftest import ensure_stopped
-from late_plant import LatePlant
+from conftest import ROOT, ensure_stopped
+from fc_firmware.vehicle.inner_loop import GRAVITY_M_S2
+from gcs_tools.logread import read_log
+from late_plant import Hold, LatePlant
+from test_estimation_flight import PERIOD_US, StandInPlant
 from test_peers import start_firmware
 
 SCENARIO = """[scenario]
@@ -29,15 +41,14 @@ command = "arm"
 t_s = 2.0
 command = "takeoff"
 """
-HOLD_AT_S = 10.0
+HOLDS = [Hold(10.0, 0.15), Hold(12.5, 0.5), Hold(15.5, 2.0)]    # COM_PLANT_LOSS_T 1 s: the third is a loss
 
 
 @pytest.mark.realtime
-@pytest.mark.parametrize("late_s", [0.15, 0.5, 2.0])
-def test_samples_late_in_the_air_never_disarm(tmp_path, late_s):
+def test_samples_late_in_the_air_never_disarm(tmp_path):
     scenario = tmp_path / "hover5.toml"
     scenario.write_text(SCENARIO)
-    plant = LatePlant(scenario, duration_s=HOLD_AT_S + late_s + 2.0, hold_at_s=HOLD_AT_S, late_s=late_s)
+    plant = LatePlant(scenario, duration_s=HOLDS[-1].at_s + HOLDS[-1].late_s + 2.0, holds=HOLDS)
     plant.start()
     stats = tmp_path / "fc.json"
     fw = start_firmware(plant.port, scenario, tmp_path / "fc.tlog", "--realtime", "--stats", str(stats))
@@ -47,17 +58,102 @@ def test_samples_late_in_the_air_never_disarm(tmp_path, late_s):
     finally:
         ensure_stopped(fw)
     assert fw.returncode == 0, err[-3000:]
-    height_at_hold = next(h for t, h in plant.heights if t >= HOLD_AT_S * 1e6)
-    assert height_at_hold > 4.0, height_at_hold              # hovering at 5 m when the samples stall
-    after = sorted(t for t in plant.answers if t > plant.late_times[0])
-    assert after and all(plant.answers[t] for t in after), err[-3000:]    # armed before, during and after
+    first_us = round(HOLDS[0].at_s * 1e6)
+    height_at_hold = next(h for t, h in plant.heights if t >= first_us)
+    assert height_at_hold > 4.0, height_at_hold              # hovering at 5 m when the samples first stall
     assert "disarm" not in err, err[-3000:]
-    assert min(h for t, h in plant.heights if t >= HOLD_AT_S * 1e6) > 2.0     # not fallen
-    late_answered = [t for t in plant.late_times if t in plant.answers]
-    assert len(late_answered) <= 0.25 * len(plant.late_times), (len(late_answered), len(plant.late_times))
+    assert min(h for t, h in plant.heights if t >= first_us) > 2.0     # not fallen
+    for hold, late in zip(HOLDS, plant.late_times):
+        assert late, hold
+        after = sorted(t for t in plant.answers if t > late[0])
+        assert after and all(plant.answers[t] for t in after), (hold, err[-3000:])   # armed during and after
+        late_answered = [t for t in late if t in plant.answers]
+        assert len(late_answered) <= 0.25 * len(late), (hold, len(late_answered), len(late))
+        print(f"late {hold.late_s} s at {hold.at_s} s: {len(late)} samples queued, {len(late_answered)} answered")
+    # the estimate the newest is answered on has seen the queued samples: no worse than in the hover before
+    d = read_log(str(tmp_path / "fc.tlog"))
+    tilt_err_deg = np.degrees(np.maximum(abs(d["roll_est_rad"] - d["roll_true_rad"]),
+                                         abs(d["pitch_est_rad"] - d["pitch_true_rad"])))
+    vd_err = abs(d["vd_est_m_s"] - d["vd_true_m_s"])
+    hover = (d.time_us >= first_us - 1_000_000) & (d.time_us < first_us)
+    for hold, late in zip(HOLDS, plant.late_times):
+        i = int(np.searchsorted(d.time_us, late[-1], side="right"))       # the first sample run after the stall
+        true_tilt = math.degrees(max(abs(d["roll_true_rad"][i]), abs(d["pitch_true_rad"][i])))
+        print(f"after {hold.late_s} s: tilt {true_tilt:.1f} deg, estimate off {tilt_err_deg[i]:.2f} deg "
+              f"(hover {tilt_err_deg[hover].max():.2f}), vd off {vd_err[i]:.2f} m/s")
+        assert tilt_err_deg[i] <= tilt_err_deg[hover].max() + 2.0, (hold, tilt_err_deg[i], true_tilt)
+        assert vd_err[i] <= 0.5, (hold, vd_err[i])
     fc = json.loads(stats.read_text())
-    assert fc["stale_samples"] >= 0.75 * len(plant.late_times) - 1, fc
-    lands = "failsafe AUTO.LAND" in err
-    assert lands == (late_s >= 1.0), err[-3000:]               # COM_PLANT_LOSS_T 1 s: ridden out below, LAND above
-    print(f"late {late_s} s: {len(plant.late_times)} samples queued, {len(late_answered)} answered, "
-          f"stale {fc['stale_samples']}, longest period error {fc['period_error_us_max'] / 1e3:.0f} ms")
+    queued = sum(map(len, plant.late_times))
+    assert fc["stale_samples"] >= 0.75 * queued - len(HOLDS), fc
+    # ridden out below COM_PLANT_LOSS_T, AUTO.LAND on the one above it, and only from then on (a loss
+    # is stamped with the firmware's time during the silence: the last sample it had before it)
+    lands = [float(t) for t in re.findall(r"t=([0-9.]+) s: [^\n]*failsafe AUTO\.LAND", err)]
+    before_third_us = max(t for t in plant.answers if t < plant.late_times[-1][0])
+    assert lands and min(lands) >= before_third_us / 1e6, (lands, before_third_us, err[-3000:])
+    print(f"stale {fc['stale_samples']} of {queued} queued, AUTO.LAND at {min(lands):.2f} s, "
+          f"longest period error {fc['period_error_us_max'] / 1e3:.0f} ms, min height "
+          f"{min(h for t, h in plant.heights if t >= first_us):.2f} m, longest catch-up "
+          f"{fc['catch_up_us_max'] / 1e3:.1f} ms for {fc['catch_up_max_samples']} samples")
+
+
+def rolled(plant, t_us: int, roll_rad: float, rate_rad_s: float):
+    """The stand-in's HIL_SENSOR of a vehicle at rest but rolled by ``roll_rad`` (gravity and the field
+    seen in its body frame), its gyro reading ``rate_rad_s`` about x."""
+    m = plant.sensor(t_us)
+    c, s = math.cos(roll_rad), math.sin(roll_rad)
+    m.yacc, m.zacc = m.yacc - GRAVITY_M_S2 * s, m.zacc + GRAVITY_M_S2 * (1.0 - c)      # its noise kept
+    m.ymag, m.zmag = c * m.ymag + s * m.zmag, -s * m.ymag + c * m.zmag
+    m.xgyro += rate_rad_s
+    return m
+
+
+def test_the_samples_queued_in_one_read_all_reach_the_estimator_and_only_the_newest_is_answered(tmp_path):
+    """Deterministic (a scripted plant, no wall clock): after 1 s at rest, 2 s of samples in one write,
+    the vehicle rolling 0.2 rad/s meanwhile: the estimate answered on has rolled with it (not the one
+    of 2 s earlier), no time jump is refused, no sensor reported lost, one answer, the rest stale."""
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    srv.settimeout(30)
+    log, stats = tmp_path / "fc.tlog", tmp_path / "fc.json"
+    fc = subprocess.Popen([sys.executable, "-u", "-m", "fc_firmware.main", "--no-gcs", "--once",
+                           "--plant", f"127.0.0.1:{srv.getsockname()[1]}", "--log", str(log), "--stats", str(stats),
+                           "--param", "EST_SOURCE=1", "--param", "EKF2_GPS_DELAY=0"],
+                          cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    rate, at_rest, queued = 0.2, 100, 200
+    try:
+        conn, _ = srv.accept()
+        plant = StandInPlant(conn)
+        batch: list = []
+        for k in range(at_rest + queued):
+            t = k * PERIOD_US
+            roll = rate * max(k - at_rest, 0) * PERIOD_US / 1e6
+            msgs = [plant.truth(t)] + ([plant.gps(t)] if k % 10 == 0 else [])
+            msgs.append(rolled(plant, t, roll, rate if k > at_rest else 0.0))
+            if k < at_rest:
+                plant.send(*msgs)
+                plant.answer(t)
+            else:
+                batch += msgs
+        plant.send(*batch)
+        newest = plant.answer((at_rest + queued - 1) * PERIOD_US)
+        conn.close()
+        fc.wait(timeout=20)
+        err = fc.stderr.read()
+        assert fc.returncode == 0, err[-2000:]
+    finally:
+        ensure_stopped(fc)
+        srv.close()
+    assert newest.mode & 128 == 0 and len(plant.answers) == at_rest + 1       # disarmed on the bench; one answer
+    for text in ("ahead: ignored", "re-synced", " lost", "not fused"):
+        assert text not in err, (text, err[-2000:])
+    d = read_log(str(log))
+    assert d.time_us[-1] == newest.time_usec and len(d.time_us) == at_rest + 1
+    roll_deg = math.degrees(rate * (queued - 1) * PERIOD_US / 1e6)
+    assert abs(math.degrees(d["roll_est_rad"][-1]) - roll_deg) <= 1.0, (d["roll_est_rad"][-1], roll_deg)
+    summary = json.loads(stats.read_text())
+    assert summary["stale_samples"] == queued - 1 == summary["caught_up_samples"], summary
+    assert summary["missed_samples"] == 0 and summary["implausible_time"] == 0, summary
+    print(f"{queued - 1} samples caught up in {summary['catch_up_us_max'] / 1e3:.1f} ms, "
+          f"roll estimate {math.degrees(d['roll_est_rad'][-1]):.2f} deg against {roll_deg:.2f}")
