@@ -1,6 +1,7 @@
 """Real-time loop jitter, memory over a long lockstep run, and start-up time.
 
-    python bench/realtime.py [--rt-duration 60] [--long-duration 600] [--rt-repeats 1]
+    python bench/realtime.py [--rt-duration 60] [--long-duration 600] [--rt-repeats 1] [--gcs] [--baseline-s S]
+                             [--only-idle]
 
 1. Real time, 100 Hz, `quadsitl run default --realtime`: the firmware's sample-period error
    (|wall spacing of consecutive samples - 10 ms|) p50/p99/max and missed samples, on an idle
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
+import socket
 import subprocess
 import sys
 import tempfile
@@ -89,18 +91,56 @@ class hogging:
             h.join()
 
 
-def rt_run(duration: float, hog: bool) -> dict:
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def ground_station(port: int, stop: threading.Event, received: list[int]) -> None:
+    """A GCS on UDP ``port``, as QGroundControl keeps one: a HEARTBEAT every second, every message read."""
+    from pymavlink import mavutil
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190,
+                                      dialect="common")
+    next_beat = 0.0
+    while not stop.is_set():
+        if time.monotonic() >= next_beat:
+            next_beat = time.monotonic() + 1.0
+            conn.mav.heartbeat_send(6, 8, 0, 0, 0)
+        if conn.recv_match(blocking=True, timeout=0.1) is not None:
+            received[0] += 1
+    conn.close()
+
+
+def rt_run(duration: float, hog: bool, gcs: bool = False, baseline_s: float | None = None) -> dict:
+    """A real-time run of the default scenario (with a ground station connected: ``gcs``), and the bare
+    loop's baseline for ``baseline_s`` (default: as long) after it."""
     with hogging(hog):
         with tempfile.TemporaryDirectory() as tmp:
-            subprocess.run([sys.executable, "-m", "gcs_tools.cli", "run", "default", "--realtime", "--duration",
-                            str(duration), "--log", f"{tmp}/r.tlog", "--fc-stats", f"{tmp}/f.json", "--plant-stats",
-                            f"{tmp}/p.json", "--progress-s", "1e9", "--no-expect"], cwd=ROOT, capture_output=True, check=True)
+            cmd = [sys.executable, "-m", "gcs_tools.cli", "run", "default", "--realtime", "--duration",
+                   str(duration), "--log", f"{tmp}/r.tlog", "--fc-stats", f"{tmp}/f.json", "--plant-stats",
+                   f"{tmp}/p.json", "--progress-s", "1e9", "--no-expect"]
+            stop, received = threading.Event(), [0]
+            station = None
+            if gcs:
+                port = free_udp_port()
+                cmd += ["--gcs", "--gcs-remote-port", str(port), "--gcs-port", str(free_udp_port()),
+                        "--api-remote-port", str(free_udp_port()), "--api-port", str(free_udp_port())]
+                station = threading.Thread(target=ground_station, args=(port, stop, received), daemon=True)
+                station.start()
+            try:
+                subprocess.run(cmd, cwd=ROOT, capture_output=True, check=True)
+            finally:
+                stop.set()
+                if station is not None:
+                    station.join()
             f = json.loads(Path(f"{tmp}/f.json").read_text())
             p = json.loads(Path(f"{tmp}/p.json").read_text())
     return {"p50": f["period_error_us_p50"], "p99": f["period_error_us_p99"], "max": f["period_error_us_max"],
             "missed": f["missed_samples"], "late": p["missed_commands"], "overruns": f["overruns"],
             "send": (p["send_late_us_p50"], p["send_late_us_p99"], p["send_late_us_max"]), "fc": f,
-            "baseline": bare_loop(duration, f["compute_us_mean"], hog)}
+            "gcs_messages": received[0] if gcs else None,
+            "baseline": bare_loop(duration if baseline_s is None else baseline_s, f["compute_us_mean"], hog)}
 
 
 def tail(stats: dict, name: str) -> str:
@@ -167,18 +207,26 @@ def main() -> None:
     ap.add_argument("--rt-duration", type=float, default=60.0)
     ap.add_argument("--long-duration", type=float, default=600.0)
     ap.add_argument("--rt-repeats", type=int, default=1, help="idle real-time runs (each reported; the median p99 judged)")
+    ap.add_argument("--gcs", action="store_true",
+                    help="a ground station connected in the idle real-time runs (HEARTBEAT every second, every message read)")
+    ap.add_argument("--baseline-s", type=float, help="the bare loop's duration (default: --rt-duration)")
+    ap.add_argument("--only-idle", action="store_true", help="only part 1, the idle real-time runs")
     a = ap.parse_args()
-    print(f"[1/4] real time, idle, {a.rt_duration:g} s x {a.rt_repeats} ...", flush=True)
-    idles = sorted((rt_run(a.rt_duration, False) for _ in range(a.rt_repeats)), key=lambda r: r["p99"])
+    print(f"[1/4] real time, idle{', a GCS connected' if a.gcs else ''}, {a.rt_duration:g} s x {a.rt_repeats} ...",
+          flush=True)
+    idles = sorted((rt_run(a.rt_duration, False, a.gcs, a.baseline_s) for _ in range(a.rt_repeats)),
+                   key=lambda r: r["p99"])
     idle = idles[len(idles) // 2]
-    print(f"[2/4] real time beside a CPU-bound process, {a.rt_duration:g} s ...", flush=True)
-    busy = rt_run(a.rt_duration, True)
-    print(f"[3/4] lockstep, {a.long_duration:g} simulated s ...", flush=True)
-    lr = long_run(a.long_duration)
-    print("[4/4] start-up ...", flush=True)
-    st = startup()
+    busy = lr = st = None
+    if not a.only_idle:
+        print(f"[2/4] real time beside a CPU-bound process, {a.rt_duration:g} s ...", flush=True)
+        busy = rt_run(a.rt_duration, True, baseline_s=a.baseline_s)
+        print(f"[3/4] lockstep, {a.long_duration:g} simulated s ...", flush=True)
+        lr = long_run(a.long_duration)
+        print("[4/4] start-up ...", flush=True)
+        st = startup()
     print()
-    for name, r in [*((f"idle {k + 1}", r) for k, r in enumerate(idles)), ("with CPU hog", busy)]:
+    for name, r in [*((f"idle {k + 1}", r) for k, r in enumerate(idles)), *([("with CPU hog", busy)] if busy else [])]:
         print(f"real time {name:13s} period error p50 {r['p50'] / 1e3:.3f} ms  p99 {r['p99'] / 1e3:.3f} ms  "
               f"max {r['max'] / 1e3:.3f} ms  missed samples {r['missed']}  late commands {r['late']}  "
               f"overruns {r['overruns']}; plant sent its samples late by p50/p99/max "
@@ -188,6 +236,16 @@ def main() -> None:
               f"{f['compute_over_500us']} over 0.5 ms, {f['compute_over_2000us']} over 2 ms; gc passes "
               f"{f['gc_gen0_passes']}+{f['gc_gen1_passes']}, longest {f['gc_us_max'] / 1e3:.3f} ms, after the answer)")
         print(f"  baseline: bare loop, same wake pattern and work   {tail(r['baseline'], 'compute_us')}")
+        if r["gcs_messages"] is not None:
+            print(f"  ground station: {r['gcs_messages']} messages received")
+    fi = idle["fc"]
+    print(f"goal: idle real-time firmware compute max <= 2 ms and p99.9 <= 0.5 ms: {fi['compute_us_max'] / 1e3:.3f} / "
+          f"{fi['compute_us_p999'] / 1e3:.3f} ms "
+          f"{'met' if fi['compute_us_max'] <= 2000 and fi['compute_us_p999'] <= 500 else 'not met'}")
+    print(f"goal: real-time p99 <= 0.5 ms idle (median of {len(idles)} runs: {idle['p99'] / 1e3:.3f} ms): "
+          f"{'met' if idle['p99'] <= 500 and idle['missed'] == 0 else 'not met'}")
+    if lr is None:
+        return
     for name, (s0, s1) in sorted(lr["rss"].items()):
         print(f"lockstep {a.long_duration:g} s: {name:5s} RSS start {s0:.1f} MiB, end {s1:.1f} MiB "
               f"(growth {s1 - s0:+.1f} MiB)")
@@ -198,14 +256,9 @@ def main() -> None:
           f"{f['gc_us_max'] / 1e3:.3f} ms), plant {p['gc_gen0_passes']}+{p['gc_gen1_passes']} (longest "
           f"{p['gc_us_max'] / 1e3:.3f} ms), in the slack time")
     print(f"start-up: quadsitl run to first sample {st:.2f} s (goal <= 2 s)")
-    fi = idle["fc"]
-    print(f"goal: idle real-time firmware compute max <= 2 ms and p99.9 <= 0.5 ms: {fi['compute_us_max'] / 1e3:.3f} / "
-          f"{fi['compute_us_p999'] / 1e3:.3f} ms "
-          f"{'met' if fi['compute_us_max'] <= 2000 and fi['compute_us_p999'] <= 500 else 'not met'}; lockstep "
-          f"the same for the plant: {p['physics_us_max'] / 1e3:.3f} / {p['physics_us_p999'] / 1e3:.3f} ms "
+    print(f"goal: lockstep plant physics max <= 2 ms and p99.9 <= 0.5 ms: {p['physics_us_max'] / 1e3:.3f} / "
+          f"{p['physics_us_p999'] / 1e3:.3f} ms "
           f"{'met' if p['physics_us_max'] <= 2000 and p['physics_us_p999'] <= 500 else 'not met'}")
-    print(f"goal: real-time p99 <= 0.5 ms idle (median of {len(idles)} runs: {idle['p99'] / 1e3:.3f} ms): "
-          f"{'met' if idle['p99'] <= 500 and idle['missed'] == 0 else 'not met'}")
 
 
 if __name__ == "__main__":

@@ -1,8 +1,10 @@
 """A running `quadsitl up` vehicle on free loopback ports, for ground-station tests."""
 from __future__ import annotations
 
+import io
 import json
 import os
+import selectors
 import signal
 import socket
 import subprocess
@@ -45,17 +47,51 @@ class Vehicle:
                 self.proc.wait()
 
 
+PORT_RACE = "Address already in use"
+START_ATTEMPTS = 3
+BOOT_TIMEOUT_S = 120.0          # a hang guard, not a bound
+
+
 def start_vehicle(scenario, log_dir, *extra, api_port: int | None = None) -> Vehicle:
-    """``api_port``: where the offboard API listens (default a free port; a client with a fixed port,
-    such as MAVSDK's examples on 14540, runs in a private network namespace)."""
-    gcs, api, fw_gcs, fw_api = (free_port() for _ in range(4))
-    api = api if api_port is None else api_port
-    plant = free_port(socket.SOCK_STREAM)
-    cmd = [sys.executable, "-m", "gcs_tools.cli", "up", "--scenario", str(scenario), "--log-dir", str(log_dir),
-           "--gcs-remote-port", str(gcs), "--api-remote-port", str(api), "--gcs-port", str(fw_gcs),
-           "--api-port", str(fw_api), "--plant-port", str(plant), *extra]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    return Vehicle(proc, gcs, api, fw_gcs)
+    """``quadsitl up`` on free loopback ports, returned once it is up (its ``vehicle 1: ...`` line).
+    ``api_port``: where the offboard API listens (default a free port; a client with a fixed port,
+    such as MAVSDK's examples on 14540, runs in a private network namespace). A port found free can
+    be taken by another process before the vehicle binds it (tests run side by side, and every UDP
+    socket that sends unbound gets an ephemeral port): then ``up`` exits naming the address in use,
+    and the vehicle is started again on other ports."""
+    for attempt in range(START_ATTEMPTS):
+        gcs, api, fw_gcs, fw_api = (free_port() for _ in range(4))
+        api = api if api_port is None else api_port
+        plant = free_port(socket.SOCK_STREAM)
+        cmd = [sys.executable, "-m", "gcs_tools.cli", "up", "--scenario", str(scenario), "--log-dir", str(log_dir),
+               "--gcs-remote-port", str(gcs), "--api-remote-port", str(api), "--gcs-port", str(fw_gcs),
+               "--api-port", str(fw_api), "--plant-port", str(plant), *extra]
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        v = Vehicle(proc, gcs, api, fw_gcs)
+        if _booted(proc) or attempt == START_ATTEMPTS - 1:
+            return v
+        err = proc.stderr.read() if proc.stderr else ""
+        if PORT_RACE not in err:               # another failure: the caller reports it
+            proc.stderr = io.StringIO(err)
+            return v
+    raise AssertionError("unreachable")
+
+
+def _booted(proc: subprocess.Popen) -> bool:
+    """Wait for ``up``'s first ``vehicle N:`` line: True, or False once it exited without one."""
+    assert proc.stdout is not None
+    deadline = time.monotonic() + BOOT_TIMEOUT_S
+    with selectors.DefaultSelector() as sel:
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        while time.monotonic() < deadline:
+            if sel.select(timeout=1.0):
+                line = proc.stdout.readline()
+                if line.startswith("vehicle "):
+                    return True
+                if not line:                   # end of file: it exited
+                    proc.wait()
+                    return False
+    return True                                # hung: the caller's own checks report it
 
 
 def gcs_connection(v: Vehicle, timeout: float = 20.0):
