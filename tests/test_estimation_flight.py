@@ -16,12 +16,15 @@ HIL_STATE_QUATERNION), independently of the ``[[expect]]`` engine, which judges 
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
+from typing import Callable, Iterator
 
 import numpy as np
 import pytest
@@ -344,6 +347,36 @@ def test_two_process_lockstep_with_est_source_1_gives_the_in_process_log(fly, tm
 
 # ------------------------------------------------------------------ bad sensor input, real firmware
 
+@contextlib.contextmanager
+def scripted_firmware(log: Path, stats: Path, *params: str) -> Iterator[tuple["StandInPlant", Callable[[], str]]]:
+    """A real firmware process on the onboard estimator (EST_SOURCE 1, EKF2_GPS_DELAY 0, ``params``
+    NAME=VALUE beside), connected to a :class:`StandInPlant` the test scripts sample by sample. Yields the
+    plant and ``finish()``: closes the link, waits for the firmware's clean exit and returns its stderr.
+    The firmware is stopped whatever happens."""
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    srv.settimeout(30)
+    extra = [x for item in ("EST_SOURCE=1", "EKF2_GPS_DELAY=0", *params) for x in ("--param", item)]
+    fc = subprocess.Popen([sys.executable, "-u", "-m", "fc_firmware.main", "--no-gcs", "--once",
+                           "--plant", f"127.0.0.1:{srv.getsockname()[1]}", "--log", str(log), "--stats", str(stats),
+                           *extra], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        conn, _ = srv.accept()
+
+        def finish() -> str:
+            conn.close()
+            fc.wait(timeout=20)
+            err = fc.stderr.read() if fc.stderr else ""
+            assert fc.returncode == 0, err[-2000:]
+            return err
+
+        yield StandInPlant(conn), finish
+    finally:
+        ensure_stopped(fc)
+        srv.close()
+
+
 class StandInPlant:
     """A plant on a socket: a vehicle at rest at home, level, with sensor noise, one sample per
     answer, in the plant's order (HIL_STATE_QUATERNION, [HIL_GPS], HIL_SENSOR)."""
@@ -401,18 +434,8 @@ def test_bad_sensor_input_to_a_real_firmware_is_refused_counted_and_never_fused(
     """NaN, inf and absurd values in HIL_SENSOR, absurd HIL_GPS, HIL_SENSOR and HIL_GPS with time going
     backwards: each refused with a STATUSTEXT naming it, counted (log column sensor_rejects, the
     stats), the estimate unmoved by it, every good sample answered with finite commands."""
-    srv = socket.socket()
-    srv.bind(("127.0.0.1", 0))
-    srv.listen(1)
-    srv.settimeout(30)
     log, stats = tmp_path / "fc.tlog", tmp_path / "fc.json"
-    fc = subprocess.Popen([sys.executable, "-u", "-m", "fc_firmware.main", "--no-gcs", "--once",
-                           "--plant", f"127.0.0.1:{srv.getsockname()[1]}", "--log", str(log), "--stats", str(stats),
-                           "--param", "EST_SOURCE=1", "--param", "EKF2_GPS_DELAY=0", "--param", "VEH_ARM_START=1"],
-                          cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    try:
-        conn, _ = srv.accept()
-        plant = StandInPlant(conn)
+    with scripted_firmware(log, stats, "VEH_ARM_START=1") as (plant, finish):
         expected_refusals = 0
         for k in range(300):
             t = k * PERIOD_US
@@ -432,13 +455,7 @@ def test_bad_sensor_input_to_a_real_firmware_is_refused_counted_and_never_fused(
             expected_refusals += k in BAD_SENSORS
             plant.send(*msgs)
             plant.answer(t)
-        conn.close()
-        fc.wait(timeout=20)
-        err = fc.stderr.read()
-        assert fc.returncode == 0, err[-2000:]
-    finally:
-        ensure_stopped(fc)
-        srv.close()
+        finish()
     d = read_log(log)
     texts = [s.text for s in d.statustexts if "sensor input refused" in s.text]
     for k, fields in BAD_SENSORS.items():

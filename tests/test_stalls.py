@@ -12,18 +12,15 @@ from __future__ import annotations
 import json
 import math
 import re
-import socket
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
-from conftest import ROOT, ensure_stopped
+from conftest import ensure_stopped
 from fc_firmware.vehicle.inner_loop import GRAVITY_M_S2
 from gcs_tools.logread import read_log
 from late_plant import Hold, LatePlant
-from test_estimation_flight import PERIOD_US, StandInPlant
+from test_estimation_flight import PERIOD_US, scripted_firmware
 from test_peers import start_firmware
 
 SCENARIO = """[scenario]
@@ -112,19 +109,9 @@ def test_the_samples_queued_in_one_read_all_reach_the_estimator_and_only_the_new
     """Deterministic (a scripted plant, no wall clock): after 1 s at rest, 2 s of samples in one write,
     the vehicle rolling 0.2 rad/s meanwhile: the estimate answered on has rolled with it (not the one
     of 2 s earlier), no time jump is refused, no sensor reported lost, one answer, the rest stale."""
-    srv = socket.socket()
-    srv.bind(("127.0.0.1", 0))
-    srv.listen(1)
-    srv.settimeout(30)
     log, stats = tmp_path / "fc.tlog", tmp_path / "fc.json"
-    fc = subprocess.Popen([sys.executable, "-u", "-m", "fc_firmware.main", "--no-gcs", "--once",
-                           "--plant", f"127.0.0.1:{srv.getsockname()[1]}", "--log", str(log), "--stats", str(stats),
-                           "--param", "EST_SOURCE=1", "--param", "EKF2_GPS_DELAY=0"],
-                          cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     rate, at_rest, queued = 0.2, 100, 200
-    try:
-        conn, _ = srv.accept()
-        plant = StandInPlant(conn)
+    with scripted_firmware(log, stats) as (plant, finish):
         batch: list = []
         for k in range(at_rest + queued):
             t = k * PERIOD_US
@@ -138,13 +125,7 @@ def test_the_samples_queued_in_one_read_all_reach_the_estimator_and_only_the_new
                 batch += msgs
         plant.send(*batch)
         newest = plant.answer((at_rest + queued - 1) * PERIOD_US)
-        conn.close()
-        fc.wait(timeout=20)
-        err = fc.stderr.read()
-        assert fc.returncode == 0, err[-2000:]
-    finally:
-        ensure_stopped(fc)
-        srv.close()
+        err = finish()
     assert newest.mode & 128 == 0 and len(plant.answers) == at_rest + 1       # disarmed on the bench; one answer
     for text in ("ahead: ignored", "re-synced", " lost", "not fused"):
         assert text not in err, (text, err[-2000:])
