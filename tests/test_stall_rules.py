@@ -139,10 +139,10 @@ def test_the_gcs_budget_is_time_not_a_count_and_reopens_each_iteration_or_period
     b = RxBudget()
     b.open(0)
     assert b.remaining_ns(0, 2 * ms, 10 * ms) == 2 * ms
-    assert not b.charge(1 * ms, input_left=False) and not b.used_up
+    assert not b.charge(1 * ms, input_left=False, handled=3) and not b.used_up
     assert b.remaining_ns(3 * ms, 2 * ms, 10 * ms) == 1 * ms          # two calls in one iteration share it
-    assert b.charge(1 * ms, input_left=True) and b.used_up and b.exhausted == 1
-    assert not b.charge(0, input_left=True) and b.exhausted == 1       # counted once per iteration
+    assert b.charge(1 * ms, input_left=True, handled=3) and b.used_up and b.exhausted == 1
+    assert not b.charge(0, input_left=True, handled=0) and b.exhausted == 1       # counted once per iteration
     assert b.reopens_in_ns(4 * ms, 10 * ms) == 6 * ms
     assert b.remaining_ns(10 * ms, 2 * ms, 10 * ms) == 2 * ms and not b.used_up   # no sample for a period
     b.open(12 * ms)
@@ -190,20 +190,20 @@ def test_gcs_serving_stops_at_the_budget_and_keeps_the_datagram_read(monkeypatch
     clock = iter(range(0, 10**9, 100_000))             # every clock read 0.1 ms later
     monkeypatch.setattr(gcs_links.time, "monotonic_ns", lambda: next(clock))
     links.budget.open(0)
-    links.serve(0, budget_ns=1_000_000, period_ns=10_000_000)
+    links.serve(0, budget_ns=2_000_000, period_ns=10_000_000)
     first = [m.k for m in handled]
-    assert 7 <= len(first) <= 10 and {k[0] for k in first} == {"gcs", "api"}     # by time, both links
+    assert 17 <= len(first) <= 20 and {k[0] for k in first} == {"gcs", "api"}    # by time, both links
     assert links.budget.exhausted == 1 and links.budget.used_up
     assert links.shed == 0                              # not yet a flood: nothing dropped
     assert len(reads) == len(first) + 1                 # ... and the one read when the budget ran out is held
     held = {reads[-1]}
     handled.clear()
     links.budget.open(20_000_000)                       # the next window: flooded (the last one ran out)
-    links.serve(0, budget_ns=1_000_000, period_ns=10_000_000)
+    links.serve(0, budget_ns=2_000_000, period_ns=10_000_000)
     nxt = [m.k for m in handled]
     (h,) = held
     assert next(k for k in nxt if k[0] == h[0]) == h    # ... handled first (of its link) at the next iteration
-    assert 3 <= len(nxt) <= 5 and 3 <= links.shed <= 6  # past half the budget the flood is shed, counted
+    assert 8 <= len(nxt) <= 10 and 8 <= links.shed <= 11  # past half the budget the flood is shed, counted
     assert len(set(first + nxt)) == len(first) + len(nxt)          # nothing handled twice
 
 
@@ -266,7 +266,7 @@ def test_without_a_flood_nothing_is_shed_a_slow_command_waits_instead():
     shedding starts only after a window ran out with input waiting, and stops once one drains."""
     from pymavlink.dialects.v20 import common as M
 
-    from fc_firmware.mavlink.rx_budget import SHED_FRACTION, Admission, RxBudget, admit
+    from fc_firmware.mavlink.rx_budget import FLOOD_MIN_DATAGRAMS, SHED_FRACTION, Admission, RxBudget, admit
 
     budget, period = 5_000_000, 10_000_000
     late = int(SHED_FRACTION * budget) + 1
@@ -275,15 +275,38 @@ def test_without_a_flood_nothing_is_shed_a_slow_command_waits_instead():
     assert not b.flooded
     assert admit(M.MAVLINK_MSG_ID_COMMAND_LONG, late, budget, b.flooded) is Admission.HANDLE
     assert admit(M.MAVLINK_MSG_ID_COMMAND_LONG, budget, budget, b.flooded) is Admission.STOP   # waits, not dropped
-    b.charge(budget, input_left=True)                         # this window ran out with input waiting
+    b.charge(budget, input_left=True, handled=FLOOD_MIN_DATAGRAMS)   # this window ran out with input waiting
     b.remaining_ns(period, budget, period)                    # the next window: flooded
     assert b.flooded
     assert admit(M.MAVLINK_MSG_ID_COMMAND_LONG, late, budget, b.flooded) is Admission.SHED
     b.note_shed()
-    b.charge(late, input_left=False)                          # drained, but it shed: still a flood
+    b.charge(late, input_left=False, handled=FLOOD_MIN_DATAGRAMS)    # drained, but it shed: still a flood
     b.remaining_ns(2 * period, budget, period)
     assert b.flooded
-    b.charge(1000, input_left=False)                          # a quiet window: the flood is over
+    b.charge(1000, input_left=False, handled=1)                       # a quiet window: the flood is over
     b.remaining_ns(3 * period, budget, period)
     assert not b.flooded
     assert admit(M.MAVLINK_MSG_ID_COMMAND_LONG, late, budget, b.flooded) is Admission.HANDLE
+
+
+def test_a_window_slowed_by_the_host_is_not_a_flood_and_sheds_nothing_after_it():
+    """The window ran out with input waiting after only a few datagrams (the loop descheduled while it
+    read, its wall time charged): the next window handles a command past half the budget (it would be
+    dropped without its COMMAND_ACK if that counted as a flood); a window that ran out after many
+    datagrams is one."""
+    from pymavlink.dialects.v20 import common as M
+
+    from fc_firmware.mavlink.rx_budget import FLOOD_MIN_DATAGRAMS, SHED_FRACTION, Admission, RxBudget, admit
+
+    budget, period = 5_000_000, 10_000_000
+    late = int(SHED_FRACTION * budget) + 1
+    b = RxBudget()
+    b.remaining_ns(0, budget, period)
+    b.charge(budget, input_left=True, handled=FLOOD_MIN_DATAGRAMS - 1)    # slowed: out of time after a few
+    b.remaining_ns(period, budget, period)
+    assert not b.flooded
+    assert admit(M.MAVLINK_MSG_ID_COMMAND_LONG, late, budget, b.flooded) is Admission.HANDLE
+    b.charge(budget, input_left=True, handled=FLOOD_MIN_DATAGRAMS)        # out of time after many: a flood
+    b.remaining_ns(2 * period, budget, period)
+    assert b.flooded
+    assert admit(M.MAVLINK_MSG_ID_COMMAND_LONG, late, budget, b.flooded) is Admission.SHED

@@ -63,6 +63,7 @@ class GcsLinks:
         start = time.monotonic_ns()
         left = self.budget.remaining_ns(start, budget_ns, period_ns)
         input_left = False
+        handled = 0
         for gl, data, addr in self._datagrams():
             action = admit(first_message_id(data), time.monotonic_ns() - start, left, self.budget.flooded)
             if action is Admission.STOP:
@@ -74,7 +75,9 @@ class GcsLinks:
                 self.budget.note_shed()
                 continue
             self._handle(gl, gl.parse(data, addr), now_us)
-        if self.budget.charge(time.monotonic_ns() - start, input_left) and report_due(self.budget.exhausted):
+            handled += 1
+        if (self.budget.charge(time.monotonic_ns() - start, input_left, handled)
+                and report_due(self.budget.exhausted)):
             self._log(f"GCS input beyond GCS_RX_BUDGET_US ({budget_ns // 1000} us) this iteration: the rest waits "
                       f"(#{self.budget.exhausted})")
         if self.shed > self._shed_reported and report_due(self.shed):

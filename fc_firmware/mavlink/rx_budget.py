@@ -9,13 +9,16 @@ no sample comes for a whole period (the plant silent), the budget opens again at
 the links stay served.
 
 Under a flood the budget also sheds (:func:`admit`): while the link is flooded (the previous
-window ran out with input still waiting, or shed), past ``SHED_FRACTION`` of the budget a datagram
+window ran out with input still waiting after at least ``FLOOD_MIN_DATAGRAMS`` datagrams, or
+shed), past ``SHED_FRACTION`` of the budget a datagram
 is still read but handled only if it carries what must not wait (a heartbeat, a setpoint: their
 header names them, no decoding needed); the others are dropped and counted. So a flood of
 PARAM_SET or COMMAND_LONG on the link of the setpoints costs them at most a period of latency,
 while the budget bounds the loop's work. Without a flood nothing is shed: a few commands whose
 handling is slow on a busy machine wait for the next window instead (a command dropped without
-its COMMAND_ACK would look to its client like a lost link).
+its COMMAND_ACK would look to its client like a lost link). A window that ran out after only a
+few datagrams was slowed, not flooded: the host descheduled the loop while it read (its wall time
+is charged), or what it handled was costly; the next one sheds nothing.
 """
 from __future__ import annotations
 
@@ -40,13 +43,15 @@ class RxBudget:
         self.exhausted = 0               # windows whose budget ran out with input still waiting
         self._exhausted_now = False
         self._shed_now = False
-        self.flooded = False             # the previous window ran out or shed: shedding allowed (admit)
+        self._handled_now = 0            # datagrams handled in the current window
+        self.flooded = False             # the previous window was flooded: shedding allowed (admit)
 
     def open(self, now_ns: int) -> None:
         """A new iteration (its sample answered) at ``now_ns``: a fresh budget."""
         if self.window_start_ns is not None:
-            self.flooded = self._exhausted_now or self._shed_now
+            self.flooded = (self._exhausted_now and self._handled_now >= FLOOD_MIN_DATAGRAMS) or self._shed_now
         self.window_start_ns, self.spent_ns, self._exhausted_now, self._shed_now = now_ns, 0, False, False
+        self._handled_now = 0
 
     def note_shed(self) -> None:
         """A datagram of this window was shed (the flood goes on into the next window)."""
@@ -58,10 +63,12 @@ class RxBudget:
             self.open(now_ns)
         return budget_ns - self.spent_ns
 
-    def charge(self, spent_ns: int, input_left: bool) -> bool:
-        """``spent_ns`` of the budget used; ``input_left``: the links stopped with input still waiting.
-        True when this is the first time the current window ran out (to count and report)."""
+    def charge(self, spent_ns: int, input_left: bool, handled: int) -> bool:
+        """``spent_ns`` of the budget used, ``handled`` datagrams handled meanwhile; ``input_left``: the
+        links stopped with input still waiting. True when this is the first time the current window
+        ran out (to count and report)."""
         self.spent_ns += spent_ns
+        self._handled_now += handled
         first = input_left and not self._exhausted_now
         if first:
             self._exhausted_now = True
@@ -80,6 +87,7 @@ class RxBudget:
 
 
 SHED_FRACTION = 0.5              # past this share of the budget only urgent datagrams are handled
+FLOOD_MIN_DATAGRAMS = 8          # a window that ran out after fewer was slowed (host, costly input), not flooded
 URGENT_IDS = frozenset({          # a datagram whose first message is one of these is never shed
     mavlink2.MAVLINK_MSG_ID_HEARTBEAT, mavlink2.MAVLINK_MSG_ID_MANUAL_CONTROL,
     mavlink2.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET, mavlink2.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
