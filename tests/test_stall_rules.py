@@ -310,3 +310,44 @@ def test_a_window_slowed_by_the_host_is_not_a_flood_and_sheds_nothing_after_it()
     b.remaining_ns(2 * period, budget, period)
     assert b.flooded
     assert admit(M.MAVLINK_MSG_ID_COMMAND_LONG, late, budget, b.flooded) is Admission.SHED
+
+
+def test_a_command_sent_right_after_an_ack_on_a_busy_machine_is_answered(monkeypatch):
+    """What a busy host did to a ground station's session: the loop is descheduled while it handles a
+    COMMAND_LONG (its ACK already sent), the client's next command arrives meanwhile and is read when
+    the budget has run out (held for the next window); the loop is descheduled again before that
+    window handles it. That command is handled (once), not shed as a flood's surplus."""
+    from fc_firmware.mavlink import gcs_links
+    from pymavlink.dialects.v20 import common as M
+
+    handled = []
+    proto = SimpleNamespace(handle=lambda m, now: handled.append(m.k) or [], counters=SimpleNamespace(
+        bad_frames=0, unsigned_rejected=0, gcs_dropped=0, rejected_commands=0), status_text=lambda *a: None)
+    links = gcs_links.GcsLinks(proto, lambda text: None)
+    frame = M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 4, 0, 0, 0, 0).pack(
+        M.MAVLink(None, 255, 190))
+
+    class Session:
+        name, bad_frames, unsigned_rejected, kernel_dropped = "gcs", 0, 0, 0
+
+        def __init__(self):
+            self.queue = ["first", "second"]
+
+        def read_datagram(self):
+            return (frame + self.queue.pop(0).encode(), ("h", 1)) if self.queue else None
+
+        def parse(self, data, addr):
+            # the frame is a COMMAND_LONG (what admission reads); what the stand-in protocol is handed, a tag
+            return [(SimpleNamespace(get_type=lambda: "PARAM_SET", k=data[len(frame):].decode()), addr)]
+
+    links.links = [Session()]
+    now = [0]
+    steps = iter([0, 100_000, 6_000_000, 6_100_000,       # window 1: descheduled 6 ms while handling the first
+                  20_000_000, 23_000_000, 23_100_000])     # window 2: 3 ms before the held one is admitted
+    monkeypatch.setattr(gcs_links.time, "monotonic_ns", lambda: now.__setitem__(0, next(steps, now[0])) or now[0])
+    links.budget.open(0)
+    links.serve(0, budget_ns=5_000_000, period_ns=10_000_000)
+    assert handled == ["first"] and links.budget.used_up          # the second read when the budget ran out: held
+    links.budget.open(20_000_000)
+    links.serve(0, budget_ns=5_000_000, period_ns=10_000_000)
+    assert handled == ["first", "second"] and links.shed == 0
