@@ -253,10 +253,10 @@ class PlantProcess:
             log(HELD)
         print(f"CONNECTED {peer[0]}:{peer[1]}", flush=True)
         link = MavStream(conn, PLANT_SYSID, PLANT_COMPID)
-        if self.args.start_gate and not hold(sys.stdin, log):
-            link.close()
-            return 6
         if self.args.start_gate:
+            if not hold(sys.stdin, log):
+                link.close()
+                return 6
             phase_s = self.args.start_phase * self.sc.sample_period_us / 1e6
             time.sleep(phase_s)     # a fleet's plants spread over the period, not all due at one instant
             log(f"GO: the clock starts ({phase_s * 1e3:.2f} ms after GO)")

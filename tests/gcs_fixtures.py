@@ -59,7 +59,9 @@ def start_vehicle(scenario, log_dir, *extra, api_port: int | None = None) -> Veh
     be taken by another process before the vehicle binds it (tests run side by side, and every UDP
     socket that sends unbound gets an ephemeral port): then ``up`` exits naming the address in use,
     and the vehicle is started again on other ports."""
-    for attempt in range(START_ATTEMPTS):
+    attempt = 0
+    while True:
+        attempt += 1
         gcs, api, fw_gcs, fw_api = (free_port() for _ in range(4))
         api = api if api_port is None else api_port
         plant = free_port(socket.SOCK_STREAM)
@@ -68,13 +70,12 @@ def start_vehicle(scenario, log_dir, *extra, api_port: int | None = None) -> Veh
                "--api-port", str(fw_api), "--plant-port", str(plant), *extra]
         proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         v = Vehicle(proc, gcs, api, fw_gcs)
-        if _booted(proc) or attempt == START_ATTEMPTS - 1:
+        if _booted(proc) or attempt == START_ATTEMPTS:
             return v
         err = proc.stderr.read() if proc.stderr else ""
         if PORT_RACE not in err:               # another failure: the caller reports it
             proc.stderr = io.StringIO(err)
             return v
-    raise AssertionError("unreachable")
 
 
 def _booted(proc: subprocess.Popen) -> bool:

@@ -176,15 +176,15 @@ class FirmwareProcess:
         """A tick queued behind a newer one of the same read: through the sample clock and the state
         input (onboard: the estimator predicts with it and fuses what it carries), in order; neither
         the controllers nor the log nor an answer."""
-        if self._adopt(m.time_usec) is not SampleTime.NEW:
+        if self._adopt(m.time_usec, self.fc.params.integer("VEH_PERIOD_US")) is not SampleTime.NEW:
             return
         self.state_input.catch_up(m)
         self._report_refused()
         self._report_health(m.time_usec)
 
-    def _adopt(self, t_us: int) -> SampleTime:
-        """The sample clock's verdict on ``t_us``; a refused time and an odd spacing are reported."""
-        period = self.fc.params.integer("VEH_PERIOD_US")
+    def _adopt(self, t_us: int, period: int) -> SampleTime:
+        """The sample clock's verdict on ``t_us`` (``period``: VEH_PERIOD_US); a refused time and an odd
+        spacing are reported."""
         last_us = self.clock.last_us
         step = self.clock.check(t_us, period)
         if step.verdict is SampleTime.REPEATED:
@@ -211,7 +211,7 @@ class FirmwareProcess:
         always answers a sample it adopts."""
         t_us = m.time_usec
         period = self.fc.params.integer("VEH_PERIOD_US")
-        verdict = self._adopt(t_us)
+        verdict = self._adopt(t_us, period)
         if verdict is SampleTime.REPEATED:
             if self._last_answer is not None:   # the plant re-sent it (a frame was lost): answer again
                 link.send(self._last_answer)
