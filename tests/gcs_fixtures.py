@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as M  # noqa: E402
 
 from conftest import ROOT  # noqa: E402
 
@@ -118,6 +119,15 @@ def wait_for(conn, kind, pred=lambda m: True, timeout=5.0):
         if m is not None and pred(m):
             return m
     raise AssertionError(f"no matching {kind} within {timeout} s")
+
+
+READY = M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_PREARM_CHECK
+
+
+def wait_ready(conn, timeout=20.0):
+    """The SYS_STATUS that reports the vehicle ready to fly a position mode: position known and the
+    pre-arm checks passing (what MAVSDK's health flags and QGroundControl's "Ready To Fly" read)."""
+    return wait_for(conn, "SYS_STATUS", lambda m: m.onboard_control_sensors_health & READY == READY, timeout)
 
 
 def wait_text(conn, pred=lambda text: True, timeout=5.0):

@@ -12,7 +12,7 @@ import time
 import pytest
 
 from conftest import SCENARIOS
-from gcs_fixtures import gcs_connection, run_mavsdk_flow, start_vehicle, wait_for, wait_text
+from gcs_fixtures import gcs_connection, run_mavsdk_flow, start_vehicle, wait_for, wait_ready, wait_text
 from pymavlink.dialects.v20 import common as M
 
 TAKEOFF_ALT_M = 1.5
@@ -45,6 +45,14 @@ def command(conn, cmd, *params, timeout=5.0):
     return wait_for(conn, "COMMAND_ACK", lambda m: m.command == cmd, timeout).result
 
 
+def accepted(conn, cmd, *params):
+    """True when ``cmd`` is ACCEPTED; a refusal fails with the vehicle's STATUSTEXT saying why."""
+    result = command(conn, cmd, *params)
+    if result != M.MAV_RESULT_ACCEPTED:
+        raise AssertionError(f"command {cmd} refused ({result}): {wait_text(conn, timeout=2.0)!r}")
+    return True
+
+
 def sys_status(conn):
     return wait_for(conn, "SYS_STATUS", timeout=3.0)
 
@@ -65,12 +73,12 @@ def test_pymavlink_refusals_take_off_disarmed_disarm_in_air_bad_setpoints_and_fo
     conn = None
     try:
         conn = gcs_connection(v)
-        wait_for(conn, "GLOBAL_POSITION_INT", timeout=5.0)
+        wait_ready(conn)                 # as an operator waits for "Ready To Fly"
         # take-off while disarmed: PX4 answers TEMPORARILY_REJECTED and says why
         assert command(conn, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7) == M.MAV_RESULT_TEMPORARILY_REJECTED
         assert "disarmed" in wait_text(conn, lambda t: "TAKEOFF" in t)
-        assert command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == M.MAV_RESULT_ACCEPTED
-        assert command(conn, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7) == M.MAV_RESULT_ACCEPTED
+        assert accepted(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        assert accepted(conn, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7)
         wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1 and m.custom_mode == HOLD, timeout=15.0)
         alt = wait_for(conn, "GLOBAL_POSITION_INT").relative_alt / 1000.0
         assert alt == pytest.approx(TAKEOFF_ALT_M, abs=0.3)
@@ -90,7 +98,10 @@ def test_pymavlink_refusals_take_off_disarmed_disarm_in_air_bad_setpoints_and_fo
         assert command(conn, M.MAV_CMD_DO_SET_MODE, 1.0, 6.0, 0.0) == M.MAV_RESULT_TEMPORARILY_REJECTED
         time.sleep(1.0)
         now = wait_for(conn, "LOCAL_POSITION_NED")
-        assert math.dist((now.x, now.y, now.z), (here.x, here.y, here.z)) < 0.3
+        # within the hold's own wander on the GPS-aided estimate early in the flight (up to ~0.5 m in
+        # this scenario's first seconds, its turn-on biases still being learnt), far from the metres a
+        # setpoint of MPC_XY_VEL_MAX or more would have flown in that second
+        assert math.dist((now.x, now.y, now.z), (here.x, here.y, here.z)) < 1.0
         assert wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1).custom_mode == HOLD
         # forced disarm in the air (PX4's magic number): ACCEPTED, disarmed at once
         assert command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, FORCE_DISARM) == M.MAV_RESULT_ACCEPTED

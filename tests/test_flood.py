@@ -92,20 +92,24 @@ def test_flood_in_real_time_misses_no_sample_and_keeps_setpoint_latency(tmp_path
         th = mp.Process(target=flood, args=(fw_gcs, stop, count))
         th.start()
         time.sleep(0.5)
-        latencies, wakes = [], []
+        latencies, lags, computed = [], [], []
         rng = __import__("random").Random(7)
+
+        def shows(roll_deg):
+            def pred(m):                       # every ATTITUDE_TARGET read: how late this process read it
+                lags.append(time.monotonic() - m.time_boot_ms * 1e-3)
+                return abs(math.degrees(math.atan2(2 * (m.q[0] * m.q[1] + m.q[2] * m.q[3]),
+                                                   1 - 2 * (m.q[1] ** 2 + m.q[2] ** 2))) - roll_deg) < 0.05
+            return pred
+
         for k in range(60):                    # OFFBOARD is not needed to see the reference: STABILIZED uses sticks
             roll = 2.0 + (k % 2) * 3.0
             t0 = time.monotonic()
             conn.mav.manual_control_send(1, 0, int(roll / 25.0 * 1000), 500, 0, 0)
-            wait_for(conn, "ATTITUDE_TARGET", lambda m: abs(math.degrees(
-                math.atan2(2 * (m.q[0] * m.q[1] + m.q[2] * m.q[3]), 1 - 2 * (m.q[1] ** 2 + m.q[2] ** 2))) - roll) < 0.05,
-                timeout=2)
+            m = wait_for(conn, "ATTITUDE_TARGET", shows(roll), timeout=2)
             latencies.append(time.monotonic() - t0)
-            pause = 0.1 + rng.uniform(0.0, 0.01)           # a random phase within the 10 ms loop period
-            t1 = time.monotonic()
-            time.sleep(pause)
-            wakes.append(time.monotonic() - t1 - pause)    # this process's own scheduling delay, meanwhile
+            computed.append((t0, m.time_boot_ms * 1e-3))
+            time.sleep(0.1 + rng.uniform(0.0, 0.01))       # a random phase within the 10 ms loop period
         stop.set()
         th.join()
         assert count.value >= 0.9 * RATE * (0.5 + 60 * 0.1)     # the flood really ran at ~10 k/s meanwhile
@@ -125,16 +129,21 @@ def test_flood_in_real_time_misses_no_sample_and_keeps_setpoint_latency(tmp_path
     # applied at the next iteration, so within one loop period -- the period this loop actually ran
     # at, T plus its worst tick jitter in this run (the firmware's own statistic; the jitter itself is
     # bounded by bench/realtime.py): timed by the firmware from reading each setpoint to sending the
-    # plant the answer computed with it. End to end (the test's own clock, which adds transport both
-    # ways and this process's scheduling under the flood): about T/2 + 1 ms on average; a setpoint
-    # held for one extra iteration would put the median at 1.5 T, so the median must stay below T, plus
-    # the median delay with which the host woke this process in the same seconds (a loaded runner's).
+    # plant the answer computed with it. End to end: from sending each setpoint to the iteration whose
+    # telemetry shows it, that iteration's time (ATTITUDE_TARGET.time_boot_ms, simulation time, which
+    # in real time runs with the wall clock) put on this process's clock by the least lag seen over
+    # all ATTITUDE_TARGETs read -- so what the host delays this process's reads by under the flood
+    # (a loaded runner's) is not counted, the firmware's read behind the flood is. The wait for the
+    # next iteration is T/2 on average; a setpoint held for one extra iteration would put the median
+    # at 1.5 T, so the median must stay below T.
     period_s = 0.01
     jitter_s = fc["period_error_us_max"] * 1e-6
     assert fc["setpoints_timed"] >= 60, fc
     assert fc["setpoint_latency_us_max"] * 1e-6 <= period_s + jitter_s, (fc["setpoint_latency_us_max"], jitter_s)
-    wakes.sort()
-    assert latencies[len(latencies) // 2] < period_s + wakes[len(wakes) // 2], (latencies, wakes[len(wakes) // 2])
+    offset_s = min(lags)
+    waits = sorted(t_computed + offset_s - t_sent for t_sent, t_computed in computed)
+    print(f"to the iteration showing it, ms: p50 {1e3 * waits[len(waits) // 2]:.2f} max {1e3 * waits[-1]:.2f}")
+    assert waits[len(waits) // 2] < period_s, (waits, offset_s)
 
 
 def machine_jitter_s(n=200, period_s=0.01):
