@@ -3,22 +3,18 @@
     python3 tests/run_suite.py [pytest options, e.g. --durations=25]
 
 1. ``lockstep``: the lockstep and synthetic-time tests on both cores (pytest-xdist, ``-n 2 --dist
-   loadgroup``: a module's tests that share a module-scoped flight stay on one worker), from start
-   to end at a lower priority (``nice``), its output as it comes;
-2. ``clients``, beside it: the tests marked ``waits``, four at a time (``--dist loadgroup``).
+   loadgroup``: a module's tests that share a module-scoped flight stay on one worker);
+2. ``clients``, at the same time: the tests marked ``waits``, four at a time (``--dist loadgroup``).
    Each is a client session (MAVSDK, MAVProxy, DroneKit, pymavlink, the CLI) against its own 1x
    vehicle: lockstep paced at real time (``quadsitl up``), or real time in its own network
    namespace; it mostly waits on the wall clock and its bounds are mission and timeout bounds of
-   tens of seconds, not jitter bounds;
-3. ``wall-clock``, beside the first once the second is done: the other ``realtime`` tests
-   (start-up times, detection windows, floods, stalls) one at a time. Their bounds follow the
-   jitter the same run measures, as they must on any loaded runner, and the part beside them
-   runs at the lower priority.
+   tens of seconds, not jitter bounds, so it runs beside the CPU-bound first part. The first part
+   runs at a lower priority (``nice``) so that the sessions' vehicles keep their period;
+3. ``wall-clock``: the other ``realtime`` tests (start-up times, detection windows, floods, stalls)
+   one at a time, alone, after the other two: their bounds follow the jitter the run measures.
 
-The real-time parts never run together, and neither competes with the lockstep part as an
-equal. The second's and third's output, which would interleave with the first's, is printed once
-the first is done; then a summary line per part. The exit status is the first failing part's (0:
-all passed).
+Each part's output is printed as it comes (the second's, which would interleave, once it is done);
+a summary line per part at the end. The exit status is the first failing part's (0: all passed).
 """
 from __future__ import annotations
 
@@ -30,7 +26,7 @@ import time
 from typing import NamedTuple
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-BACKGROUND_NICE = 5      # the lockstep part's niceness: the real-time parts beside it keep their period
+BACKGROUND_NICE = 5      # the lockstep part's niceness while the client sessions run beside it
 
 
 class Part(NamedTuple):
@@ -64,40 +60,37 @@ def announce(part: Part, cmd: list[str], note: str = "") -> None:
     print(f"== {part.name}: {' '.join(cmd[1:])}{note}", flush=True)
 
 
-def background() -> None:
-    """In the lockstep part's process (inherited by its workers and their children): a lower priority."""
-    os.nice(BACKGROUND_NICE)
-
-
 def main(extra: list[str]) -> int:
     walls: dict[str, tuple[int, float]] = {}
     t0 = time.monotonic()
-    with tempfile.TemporaryFile(mode="w+") as clients_out, tempfile.TemporaryFile(mode="w+") as wall_out:
-        cmd = command(LOCKSTEP, extra)
-        announce(LOCKSTEP, cmd, f" (nice {BACKGROUND_NICE}; its output as it comes)")
-        lockstep = subprocess.Popen(cmd, cwd=ROOT, preexec_fn=background)
-        foreground = None
+    with tempfile.TemporaryFile(mode="w+") as out:
+        cmd = command(CLIENTS, extra)
+        announce(CLIENTS, cmd, f" (beside {LOCKSTEP.name}; its output when it is done)")
+        clients = subprocess.Popen(cmd, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
         try:
-            for part, out in ((CLIENTS, clients_out), (WALL_CLOCK, wall_out)):
-                cmd = command(part, extra)
-                announce(part, cmd, f" (beside {LOCKSTEP.name}; its output when it is done)")
-                foreground = subprocess.Popen(cmd, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
-                walls[part.name] = (foreground.wait(), time.monotonic() - t0)
-                print(f"== {part.name}: done", flush=True)
-            walls[LOCKSTEP.name] = (lockstep.wait(), time.monotonic() - t0)
+            cmd = command(LOCKSTEP, extra)
+            announce(LOCKSTEP, cmd, f" (nice {BACKGROUND_NICE})")
+            rc = subprocess.run(cmd, cwd=ROOT, preexec_fn=lambda: os.nice(BACKGROUND_NICE)).returncode
+            walls[LOCKSTEP.name] = (rc, time.monotonic() - t0)
+            if clients.poll() is None:
+                print(f"== waiting for {CLIENTS.name}", flush=True)
+            rc = clients.wait()
+            walls[CLIENTS.name] = (rc, time.monotonic() - t0)
         finally:
-            for proc in (foreground, lockstep):  # interrupted: the sessions stop their own vehicles
-                if proc is not None and proc.poll() is None:
-                    proc.terminate()
-                    proc.wait()
-        for part, out in ((CLIENTS, clients_out), (WALL_CLOCK, wall_out)):
-            out.seek(0)
-            print(f"== {part.name}'s output", flush=True)
-            sys.stdout.write(out.read())
+            if clients.poll() is None:           # interrupted: the sessions stop their own vehicles
+                clients.terminate()
+                clients.wait()
+        out.seek(0)
+        print(f"== {CLIENTS.name}'s output", flush=True)
+        sys.stdout.write(out.read())
+    t1 = time.monotonic()
+    cmd = command(WALL_CLOCK, extra)
+    announce(WALL_CLOCK, cmd, " (alone)")
+    walls[WALL_CLOCK.name] = (subprocess.run(cmd, cwd=ROOT).returncode, time.monotonic() - t1)
     for part in PARTS:
         rc, wall = walls[part.name]
-        print(f"== {part.name}: {'passed' if rc == 0 else f'FAILED (exit {rc})'} after {wall:.0f} s", flush=True)
-    return next((walls[part.name][0] for part in PARTS if walls[part.name][0] != 0), 0)
+        print(f"== {part.name}: {'passed' if rc == 0 else f'FAILED (exit {rc})'} in {wall:.0f} s", flush=True)
+    return next((rc for rc, _ in walls.values() if rc != 0), 0)
 
 
 if __name__ == "__main__":

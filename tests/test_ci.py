@@ -58,30 +58,34 @@ def test_the_parts_that_collect_only_their_marked_files_miss_no_test_so_marked(t
 
 
 def test_the_suite_runner_reports_each_part_and_fails_with_the_first_failing_one(monkeypatch, capsys):
-    """The runner's own logic on stand-in pytest runs: the lockstep part starts first, niced, in the
-    background; the clients part beside it, then the wall-clock part once the clients part is done (the
-    real-time parts never together); the exit status is the first failing part's."""
+    """The runner's own logic on stand-in pytest runs: the clients part starts first and in the background,
+    the lockstep part runs niced beside it, the wall-clock part alone after both; the exit status is
+    the first failing part's."""
     calls = []
 
     class Proc:
         def __init__(self, cmd, **kw):
-            self.marks = cmd[cmd.index("-m", 2) + 1]
-            calls.append(("start", self.marks, kw.get("preexec_fn") is not None))
+            calls.append(("start", cmd[cmd.index("-m", 2) + 1]))
             self.rc = None
 
         def poll(self):
             return self.rc
 
         def wait(self):
-            calls.append(("wait", self.marks))
-            self.rc = 1 if self.marks == run_suite.WALL_CLOCK.marks else 0
-            return self.rc
+            calls.append(("wait", "clients"))
+            self.rc = 0
+            return 0
+
+    def run(cmd, **kw):
+        marks = cmd[cmd.index("-m", 2) + 1]
+        calls.append(("run", marks, kw.get("preexec_fn") is not None))
+        return subprocess.CompletedProcess(cmd, 1 if marks == run_suite.WALL_CLOCK.marks else 0)
 
     monkeypatch.setattr(run_suite.subprocess, "Popen", Proc)
+    monkeypatch.setattr(run_suite.subprocess, "run", run)
     assert run_suite.main(["--durations=5"]) == 1
-    lockstep, clients, wall = (p.marks for p in (run_suite.LOCKSTEP, run_suite.CLIENTS, run_suite.WALL_CLOCK))
-    assert calls == [("start", lockstep, True), ("start", clients, False), ("wait", clients),
-                     ("start", wall, False), ("wait", wall), ("wait", lockstep)]
+    assert calls == [("start", run_suite.CLIENTS.marks), ("run", run_suite.LOCKSTEP.marks, True),
+                     ("wait", "clients"), ("run", run_suite.WALL_CLOCK.marks, False)]
     out = capsys.readouterr().out
     assert "== lockstep: passed" in out and "== clients: passed" in out and "== wall-clock: FAILED (exit 1)" in out
 
