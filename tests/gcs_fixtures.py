@@ -96,9 +96,15 @@ def _booted(proc: subprocess.Popen) -> bool:
     return True                                # hung: the caller's own checks report it
 
 
+RCVBUF_BYTES = 4 << 20     # seconds of telemetry (the kernel caps it at net.core.rmem_max)
+
+
 def gcs_connection(v: Vehicle, timeout: float = 20.0):
-    """A pymavlink GCS connection that has seen the vehicle's heartbeat."""
+    """A pymavlink GCS connection that has seen the vehicle's heartbeat. Its socket buffer holds
+    seconds of telemetry: a test pauses reading (a CLI command runs, a sleep), and with the default
+    buffer (about 270 datagrams) the kernel would drop what comes next, an answer among it."""
     conn = mavutil.mavlink_connection(v.gcs_url, source_system=255, source_component=190, dialect="common")
+    conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         conn.mav.heartbeat_send(6, 8, 0, 0, 0)
@@ -110,6 +116,21 @@ def gcs_connection(v: Vehicle, timeout: float = 20.0):
     if v.proc.poll() is None:
         v.stop()
     raise AssertionError(f"no heartbeat from the vehicle on {v.gcs_url}; up stderr: {v.proc.stderr.read()[-4000:]}")
+
+
+def drain(conn) -> None:
+    """Read and drop what has come in: a ground station reads its link all along."""
+    while conn.recv_match(blocking=False):
+        pass
+
+
+def command_ack(conn, cmd, *params, timeout=5.0):
+    """COMMAND_LONG to the vehicle; its COMMAND_ACK's result. What came while the test did not read
+    is read first, so an ACK of an earlier identical command is not taken for this one's."""
+    drain(conn)
+    p = list(params) + [0.0] * (7 - len(params))
+    conn.mav.command_long_send(conn.target_system, conn.target_component, cmd, 0, *p)
+    return wait_for(conn, "COMMAND_ACK", lambda m: m.command == cmd, timeout).result
 
 
 def wait_for(conn, kind, pred=lambda m: True, timeout=5.0):

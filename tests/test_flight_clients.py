@@ -12,7 +12,7 @@ import time
 import pytest
 
 from conftest import SCENARIOS
-from gcs_fixtures import gcs_connection, run_mavsdk_flow, start_vehicle, wait_for, wait_ready, wait_text
+from gcs_fixtures import command_ack, gcs_connection, run_mavsdk_flow, start_vehicle, wait_for, wait_ready, wait_text
 from pymavlink.dialects.v20 import common as M
 
 TAKEOFF_ALT_M = 1.5
@@ -38,16 +38,9 @@ def test_mavsdk_takes_off_flies_offboard_velocity_and_position_goes_to_and_lands
     assert r["in_air_after_landing"] is False and r["disarmed"]
 
 
-def command(conn, cmd, *params, timeout=5.0):
-    """COMMAND_LONG to the vehicle; its COMMAND_ACK result."""
-    p = list(params) + [0.0] * (7 - len(params))
-    conn.mav.command_long_send(conn.target_system, conn.target_component, cmd, 0, *p)
-    return wait_for(conn, "COMMAND_ACK", lambda m: m.command == cmd, timeout).result
-
-
 def accepted(conn, cmd, *params):
     """True when ``cmd`` is ACCEPTED; a refusal fails with the vehicle's STATUSTEXT saying why."""
-    result = command(conn, cmd, *params)
+    result = command_ack(conn, cmd, *params)
     if result != M.MAV_RESULT_ACCEPTED:
         raise AssertionError(f"command {cmd} refused ({result}): {wait_text(conn, timeout=2.0)!r}")
     return True
@@ -75,7 +68,7 @@ def test_pymavlink_refusals_take_off_disarmed_disarm_in_air_bad_setpoints_and_fo
         conn = gcs_connection(v)
         wait_ready(conn)                 # as an operator waits for "Ready To Fly"
         # take-off while disarmed: PX4 answers TEMPORARILY_REJECTED and says why
-        assert command(conn, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7) == M.MAV_RESULT_TEMPORARILY_REJECTED
+        assert command_ack(conn, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7) == M.MAV_RESULT_TEMPORARILY_REJECTED
         assert "disarmed" in wait_text(conn, lambda t: "TAKEOFF" in t)
         assert accepted(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
         assert accepted(conn, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7)
@@ -83,7 +76,7 @@ def test_pymavlink_refusals_take_off_disarmed_disarm_in_air_bad_setpoints_and_fo
         alt = wait_for(conn, "GLOBAL_POSITION_INT").relative_alt / 1000.0
         assert alt == pytest.approx(TAKEOFF_ALT_M, abs=0.3)
         # disarm in the air: DENIED, still armed
-        assert command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 0.0) == M.MAV_RESULT_DENIED
+        assert command_ack(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 0.0) == M.MAV_RESULT_DENIED
         assert "in the air" in wait_text(conn, lambda t: t.startswith("disarm"))
         assert wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1).base_mode & 128
         # bad offboard setpoints: a STATUSTEXT each, counted in errors_count3, no effect
@@ -95,7 +88,7 @@ def test_pymavlink_refusals_take_off_disarmed_disarm_in_air_bad_setpoints_and_fo
         assert "MPC_XY_VEL_MAX" in wait_text(conn, lambda t: t.startswith("position target"))
         assert sys_status(conn).errors_count3 - before == 2
         # the rejected stream is no proof of life: OFFBOARD is refused, the vehicle holds where it was
-        assert command(conn, M.MAV_CMD_DO_SET_MODE, 1.0, 6.0, 0.0) == M.MAV_RESULT_TEMPORARILY_REJECTED
+        assert command_ack(conn, M.MAV_CMD_DO_SET_MODE, 1.0, 6.0, 0.0) == M.MAV_RESULT_TEMPORARILY_REJECTED
         time.sleep(1.0)
         now = wait_for(conn, "LOCAL_POSITION_NED")
         # within the hold's own wander on the GPS-aided estimate early in the flight (up to ~0.5 m in
@@ -104,7 +97,7 @@ def test_pymavlink_refusals_take_off_disarmed_disarm_in_air_bad_setpoints_and_fo
         assert math.dist((now.x, now.y, now.z), (here.x, here.y, here.z)) < 1.0
         assert wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1).custom_mode == HOLD
         # forced disarm in the air (PX4's magic number): ACCEPTED, disarmed at once
-        assert command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, FORCE_DISARM) == M.MAV_RESULT_ACCEPTED
+        assert command_ack(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, FORCE_DISARM) == M.MAV_RESULT_ACCEPTED
         assert not wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1).base_mode & 128
     finally:
         if conn is not None:

@@ -15,7 +15,7 @@ from fc_firmware.mavlink.commands import CMD_APPLY_INERTIA
 from simlink.rotation import euler_to_quat
 
 from conftest import ROOT, SCENARIOS
-from gcs_fixtures import gcs_connection, start_vehicle, wait_for, wait_text
+from gcs_fixtures import command_ack, drain, gcs_connection, start_vehicle, wait_for, wait_text
 
 
 @pytest.fixture
@@ -97,27 +97,21 @@ def test_param_set_with_wrong_type_is_rejected(conn):
     assert m.param_value == pytest.approx(0.9)
 
 
-def _ack(conn, cmd, *params):
-    p = list(params) + [0.0] * (7 - len(params))
-    conn.mav.command_long_send(conn.target_system, 1, cmd, 0, *p)
-    return wait_for(conn, "COMMAND_ACK", lambda m: m.command == cmd).result
-
-
 @pytest.mark.waits
 def test_every_command_gets_an_ack(conn):
-    assert _ack(conn, M.MAV_CMD_DO_SET_SERVO, 1, 1500) == M.MAV_RESULT_UNSUPPORTED
-    assert _ack(conn, 42424) == M.MAV_RESULT_UNSUPPORTED
-    assert _ack(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, math.nan) == M.MAV_RESULT_DENIED
-    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, 5) == M.MAV_RESULT_UNSUPPORTED        # ACRO
-    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, 4, 7) == M.MAV_RESULT_UNSUPPORTED     # AUTO.FOLLOW_TARGET
-    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, 4, 4) == M.MAV_RESULT_TEMPORARILY_REJECTED  # AUTO.MISSION: none stored
+    assert command_ack(conn, M.MAV_CMD_DO_SET_SERVO, 1, 1500) == M.MAV_RESULT_UNSUPPORTED
+    assert command_ack(conn, 42424) == M.MAV_RESULT_UNSUPPORTED
+    assert command_ack(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, math.nan) == M.MAV_RESULT_DENIED
+    assert command_ack(conn, M.MAV_CMD_DO_SET_MODE, 1, 5) == M.MAV_RESULT_UNSUPPORTED        # ACRO
+    assert command_ack(conn, M.MAV_CMD_DO_SET_MODE, 1, 4, 7) == M.MAV_RESULT_UNSUPPORTED     # AUTO.FOLLOW_TARGET
+    assert command_ack(conn, M.MAV_CMD_DO_SET_MODE, 1, 4, 4) == M.MAV_RESULT_TEMPORARILY_REJECTED  # AUTO.MISSION: none stored
     conn.mav.command_long_send(conn.target_system, 1, M.MAV_CMD_REQUEST_MESSAGE, 0,
                                M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
     av = wait_for(conn, "AUTOPILOT_VERSION")
     assert av.capabilities & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     assert av.capabilities & M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-    assert _ack(conn, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1) == M.MAV_RESULT_ACCEPTED
-    assert _ack(conn, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION) == M.MAV_RESULT_ACCEPTED
+    assert command_ack(conn, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1) == M.MAV_RESULT_ACCEPTED
+    assert command_ack(conn, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION) == M.MAV_RESULT_ACCEPTED
     wait_for(conn, "HOME_POSITION")
     conn.mav.mission_request_list_send(conn.target_system, 1, 0)
     assert wait_for(conn, "MISSION_COUNT").count == 0
@@ -127,14 +121,14 @@ def test_every_command_gets_an_ack(conn):
 def test_set_message_interval_changes_the_rate(conn):
     """The rate on the wall clock (bounds); the schedule itself is tested on synthetic time in
     test_gcs_protocol.py."""
-    assert _ack(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 20_000) == M.MAV_RESULT_ACCEPTED
+    assert command_ack(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 20_000) == M.MAV_RESULT_ACCEPTED
     wait_for(conn, "ATTITUDE")
     t0, n = time.monotonic(), 0
     while time.monotonic() - t0 < 2.0:
         if conn.recv_match(type="ATTITUDE", blocking=True, timeout=0.2):
             n += 1
     assert 60 <= n <= 120                    # 50 Hz for 2 s (real-time paced; bounds, not exact)
-    assert _ack(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 0) == M.MAV_RESULT_ACCEPTED
+    assert command_ack(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 0) == M.MAV_RESULT_ACCEPTED
 
 
 @pytest.mark.waits
@@ -180,11 +174,6 @@ class Streamer:
         self.conn.close()
 
 
-def _fresh(conn):
-    while conn.recv_match(blocking=False):
-        pass
-
-
 @pytest.mark.realtime
 def test_setpoint_is_followed_then_loss_triggers_hold(vehicle, conn):
     """OFFBOARD attitude at 10 deg roll; the stream stops: after SP_LOSS_T the vehicle switches to
@@ -194,12 +183,12 @@ def test_setpoint_is_followed_then_loss_triggers_hold(vehicle, conn):
     s = Streamer(vehicle, 10.0)
     try:
         time.sleep(0.5)
-        assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_OFFBOARD) == M.MAV_RESULT_ACCEPTED
+        assert command_ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_OFFBOARD) == M.MAV_RESULT_ACCEPTED
         hb = wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1 and m.custom_mode == MODE_OFFBOARD << 16,
                       timeout=3)
         assert hb.base_mode & M.MAV_MODE_FLAG_GUIDED_ENABLED
         time.sleep(1.0)                                   # settling time ~0.6 s at poles 0.9
-        _fresh(conn)
+        drain(conn)
         assert _roll_deg(conn) == pytest.approx(10.0, abs=0.5)
     finally:
         s.stop()
@@ -208,14 +197,14 @@ def test_setpoint_is_followed_then_loss_triggers_hold(vehicle, conn):
     hb = wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1)
     assert hb.custom_mode == px4_custom_mode(MODE_HOLD) == (4 << 16 | 3 << 24)      # PX4 AUTO.LOITER
     wait_for(conn, "LOCAL_POSITION_NED", lambda m: math.hypot(m.vx, m.vy) < 0.05, timeout=15)
-    _fresh(conn)
+    drain(conn)
     assert abs(_roll_deg(conn)) < 0.5
-    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_STABILIZED) == M.MAV_RESULT_ACCEPTED
+    assert command_ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_STABILIZED) == M.MAV_RESULT_ACCEPTED
 
 
 @pytest.mark.waits
 def test_offboard_without_setpoints_is_refused(conn):
-    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_OFFBOARD) == M.MAV_RESULT_TEMPORARILY_REJECTED
+    assert command_ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_OFFBOARD) == M.MAV_RESULT_TEMPORARILY_REJECTED
 
 
 @pytest.mark.parametrize("q,thrust,why", [
@@ -237,7 +226,7 @@ def test_bad_setpoints_are_rejected_without_effect(conn, q, thrust, why):
 
 @pytest.mark.waits
 def test_apply_inertia_command_and_cli(vehicle, conn):
-    assert _ack(conn, CMD_APPLY_INERTIA) == M.MAV_RESULT_ACCEPTED
+    assert command_ack(conn, CMD_APPLY_INERTIA) == M.MAV_RESULT_ACCEPTED
     res = cli(vehicle, "apply-inertia")
     assert res.returncode == 0 and "ATT_J_X =" in res.stdout
 
@@ -270,19 +259,19 @@ def test_inertia_step_moves_est_jx(tmp_path):
 
 @pytest.mark.waits
 def test_manual_control_sticks_fly_in_stabilized(conn):
-    assert _ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_STABILIZED) == M.MAV_RESULT_ACCEPTED
+    assert command_ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_STABILIZED) == M.MAV_RESULT_ACCEPTED
     end = time.monotonic() + 2.0
     while time.monotonic() < end:                       # y = 400: roll 0.4 x SP_MAN_TILT = 10 deg
         conn.mav.manual_control_send(conn.target_system, 0, 400, 500, 0, 0)
         time.sleep(0.05)
-    _fresh(conn)
+    drain(conn)
     assert _roll_deg(conn) == pytest.approx(10.0, abs=0.5)
     conn.mav.manual_control_send(conn.target_system, 0, 400, 1200, 0, 0)     # z out of range
     assert "z = 1200" in wait_text(conn, lambda t: "manual control" in t)
     text = wait_text(conn, lambda t: "manual control lost" in t, timeout=4)
     assert "level" in text
     time.sleep(1.5)
-    _fresh(conn)
+    drain(conn)
     assert abs(_roll_deg(conn)) < 0.5
 
 
@@ -297,7 +286,7 @@ def test_cli_arm_takeoff_setpoint_watch_and_land(tmp_path):
         conn = gcs_connection(v)
         time.sleep(1.0)
         assert wait_for(conn, "LOCAL_POSITION_NED").z > -0.05                   # idling on the ground
-        assert _ack(conn, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7) == M.MAV_RESULT_ACCEPTED   # NaN: MIS_TAKEOFF_ALT
+        assert command_ack(conn, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7) == M.MAV_RESULT_ACCEPTED   # NaN: MIS_TAKEOFF_ALT
         up = wait_for(conn, "LOCAL_POSITION_NED", lambda m: m.z < -2.3, timeout=10)
         assert up.z > -2.5 - 0.3
         res = cli(v, "setpoint", "--roll", "10", "--for", "3")
@@ -309,7 +298,7 @@ def test_cli_arm_takeoff_setpoint_watch_and_land(tmp_path):
         assert res.returncode == 0 and "Jx_hat" in res.stdout
         res = cli(v, "disarm")
         assert res.returncode == 1 and "MAV_RESULT_DENIED" in res.stdout
-        assert _ack(conn, M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_ACCEPTED
+        assert command_ack(conn, M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_ACCEPTED
         wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1
                  and not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, timeout=25)
         conn.close()
