@@ -96,3 +96,23 @@ def test_the_key_is_never_logged(signed_vehicle):
     err = v.proc.stderr.read()
     assert "signing required" in err
     assert PASSPHRASE not in err and key_hex not in err
+
+
+def test_a_stream_met_late_is_still_signed_by_the_clock():
+    """A vehicle that has sent few messages for minutes: its signing timestamp follows the clock, so a
+    client that enables signing now reads its heartbeat as signed (pymavlink refuses a new stream a
+    minute behind its own timestamp and takes a heartbeat unsigned)."""
+    key = hashlib.sha256(b"a passphrase").digest()
+    start_s = 1.8e9
+    for kept_up, signed in ((False, False), (True, True)):
+        vehicle = M.MAVLink(None, srcSystem=1, srcComponent=1)
+        signing.enable(vehicle, key, link_id=0, sign_outgoing=True)
+        vehicle.signing.timestamp = signing.clock_timestamp(start_s)
+        vehicle.heartbeat_encode(2, 12, 0, 0, 0).pack(vehicle)          # one message at the start
+        if kept_up:
+            signing.keep_up(vehicle, start_s + 120.0)
+        frame = vehicle.heartbeat_encode(2, 12, 0, 0, 0).pack(vehicle)   # two minutes later
+        client = M.MAVLink(None, srcSystem=255, srcComponent=190)
+        signing.enable(client, key, link_id=3, sign_outgoing=True)
+        client.signing.timestamp = signing.clock_timestamp(start_s + 120.0)
+        assert client.decode(bytearray(frame)).get_signed() is signed

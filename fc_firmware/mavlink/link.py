@@ -12,6 +12,7 @@ from __future__ import annotations
 import socket
 import struct
 import sys
+import time
 from typing import Any
 
 from fc_firmware.mavlink import signing
@@ -96,6 +97,8 @@ class UdpLink:
         return msgs
 
     def send(self, msg, to: tuple[str, int] | None = None) -> None:
+        if self.tx.signing.sign_outgoing:
+            signing.keep_up(self.tx, time.time())
         data = pack(msg, self.tx)
         for addr in ([to] if to else self.peers):
             try:

@@ -48,4 +48,17 @@ def enable(mav, key: bytes, link_id: int, sign_outgoing: bool) -> None:
     mav.signing.link_id = link_id
     mav.signing.sign_outgoing = sign_outgoing
     mav.signing.allow_unsigned_callback = allow_unsigned
-    mav.signing.timestamp = int((time.time() - MAVLINK_EPOCH_S) * 100_000)
+    mav.signing.timestamp = clock_timestamp(time.time())
+
+
+def clock_timestamp(unix_s: float) -> int:
+    """The signing timestamp of the clock reading ``unix_s``: 10 us units since MAVLINK_EPOCH_S."""
+    return int((unix_s - MAVLINK_EPOCH_S) * 100_000)
+
+
+def keep_up(mav, unix_s: float) -> None:
+    """Before a signed send at clock reading ``unix_s``: the timestamp follows the clock, not only +1
+    per message (MAVLink signing: a system that knows the time stamps with it), so a client that
+    meets the stream late does not take it for old (pymavlink refuses a new stream whose timestamp
+    is a minute behind its own, and then reads a heartbeat as unsigned)."""
+    mav.signing.timestamp = max(mav.signing.timestamp, clock_timestamp(unix_s))
