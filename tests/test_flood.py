@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import common as M
 
 from conftest import ROOT, SCENARIOS
 from fc_firmware.mavlink.commands import CMD_APPLY_INERTIA, CMD_EXCITE
+from simlink.rotation import quat_to_euler
 from gcs_fixtures import free_port, wait_for
 from test_stalls import SCENARIO as HOVER_5M
 
@@ -98,8 +99,7 @@ def test_flood_in_real_time_misses_no_sample_and_keeps_setpoint_latency(tmp_path
         def shows(roll_deg):
             def pred(m):                       # every ATTITUDE_TARGET read: how late this process read it
                 lags.append(time.monotonic() - m.time_boot_ms * 1e-3)
-                return abs(math.degrees(math.atan2(2 * (m.q[0] * m.q[1] + m.q[2] * m.q[3]),
-                                                   1 - 2 * (m.q[1] ** 2 + m.q[2] ** 2))) - roll_deg) < 0.05
+                return abs(math.degrees(quat_to_euler(*m.q)[0]) - roll_deg) < 0.05
             return pred
 
         for k in range(60):                    # OFFBOARD is not needed to see the reference: STABILIZED uses sticks
