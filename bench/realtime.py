@@ -6,7 +6,9 @@
 1. Real time, 100 Hz, `quadsitl run default --realtime`: the firmware's sample-period error
    (|wall spacing of consecutive samples - 10 ms|) p50/p99/max and missed samples, on an idle
    machine (--rt-repeats runs, each reported, the median judged) and again with a CPU-bound
-   process beside it; and how late the plant sent each sample after its instant (its pacing).
+   process beside it, at the default scheduling (`--sched auto`: SCHED_FIFO where permitted,
+   simlink.sched) and with `--sched normal` as its baseline; and how late the plant sent each
+   sample after its instant (its pacing).
    The firmware's compute time per iteration (p50/p99/p99.9/max) beside a baseline measured in
    the same run: a bare Python loop with the same sleep-and-wake pattern (100 Hz, sleep to the
    deadline) doing the same amount of work per wake (pure-Python arithmetic calibrated to the
@@ -112,14 +114,15 @@ def ground_station(port: int, stop: threading.Event, received: list[int]) -> Non
     conn.close()
 
 
-def rt_run(duration: float, hog: bool, gcs: bool = False, baseline_s: float | None = None) -> dict:
-    """A real-time run of the default scenario (with a ground station connected: ``gcs``), and the bare
-    loop's baseline for ``baseline_s`` (default: as long) after it."""
+def rt_run(duration: float, hog: bool, gcs: bool = False, baseline_s: float | None = None,
+           sched: str = "auto") -> dict:
+    """A real-time run of the default scenario (with a ground station connected: ``gcs``; ``quadsitl run
+    --sched sched``), and the bare loop's baseline for ``baseline_s`` (default: as long; 0: none) after it."""
     with hogging(hog):
         with tempfile.TemporaryDirectory() as tmp:
             cmd = [sys.executable, "-m", "gcs_tools.cli", "run", "default", "--realtime", "--duration",
                    str(duration), "--log", f"{tmp}/r.tlog", "--fc-stats", f"{tmp}/f.json", "--plant-stats",
-                   f"{tmp}/p.json", "--progress-s", "1e9", "--no-expect"]
+                   f"{tmp}/p.json", "--progress-s", "1e9", "--no-expect", "--sched", sched]
             stop, received = threading.Event(), [0]
             station = None
             if gcs:
@@ -139,8 +142,9 @@ def rt_run(duration: float, hog: bool, gcs: bool = False, baseline_s: float | No
     return {"p50": f["period_error_us_p50"], "p99": f["period_error_us_p99"], "max": f["period_error_us_max"],
             "missed": f["missed_samples"], "late": p["missed_commands"], "overruns": f["overruns"],
             "send": (p["send_late_us_p50"], p["send_late_us_p99"], p["send_late_us_max"]), "fc": f,
-            "gcs_messages": received[0] if gcs else None,
-            "baseline": bare_loop(duration if baseline_s is None else baseline_s, f["compute_us_mean"], hog)}
+            "gcs_messages": received[0] if gcs else None, "sched": (f["sched"], p["sched"]),
+            "baseline": bare_loop(duration if baseline_s is None else baseline_s, f["compute_us_mean"], hog)
+            if baseline_s != 0 else None}
 
 
 def tail(stats: dict, name: str) -> str:
@@ -217,25 +221,30 @@ def main() -> None:
     idles = sorted((rt_run(a.rt_duration, False, a.gcs, a.baseline_s) for _ in range(a.rt_repeats)),
                    key=lambda r: r["p99"])
     idle = idles[len(idles) // 2]
-    busy = lr = st = None
+    busy = busy_normal = lr = st = None
     if not a.only_idle:
-        print(f"[2/4] real time beside a CPU-bound process, {a.rt_duration:g} s ...", flush=True)
+        print(f"[2/4] real time beside a CPU-bound process, {a.rt_duration:g} s, at the default --sched auto, then "
+              "with --sched normal ...", flush=True)
         busy = rt_run(a.rt_duration, True, baseline_s=a.baseline_s)
+        busy_normal = rt_run(a.rt_duration, True, baseline_s=0, sched="normal")
         print(f"[3/4] lockstep, {a.long_duration:g} simulated s ...", flush=True)
         lr = long_run(a.long_duration)
         print("[4/4] start-up ...", flush=True)
         st = startup()
     print()
-    for name, r in [*((f"idle {k + 1}", r) for k, r in enumerate(idles)), *([("with CPU hog", busy)] if busy else [])]:
+    rows = [*((f"idle {k + 1}", r) for k, r in enumerate(idles)),
+            *([("with CPU hog", busy), ("hog, normal", busy_normal)] if busy and busy_normal else [])]
+    for name, r in rows:
         print(f"real time {name:13s} period error p50 {r['p50'] / 1e3:.3f} ms  p99 {r['p99'] / 1e3:.3f} ms  "
               f"max {r['max'] / 1e3:.3f} ms  missed samples {r['missed']}  late commands {r['late']}  "
               f"overruns {r['overruns']}; plant sent its samples late by p50/p99/max "
-              + "/".join(f"{v / 1e3:.3f}" for v in r["send"]) + " ms")
+              + "/".join(f"{v / 1e3:.3f}" for v in r["send"]) + f" ms; scheduler firmware/plant {'/'.join(r['sched'])}")
         f = r["fc"]
         print(f"  firmware compute p50/p99/p99.9/max {tail(f, 'compute_us')} (mean {f['compute_us_mean']:.0f} us; "
               f"{f['compute_over_500us']} over 0.5 ms, {f['compute_over_2000us']} over 2 ms; gc passes "
               f"{f['gc_gen0_passes']}+{f['gc_gen1_passes']}, longest {f['gc_us_max'] / 1e3:.3f} ms, after the answer)")
-        print(f"  baseline: bare loop, same wake pattern and work   {tail(r['baseline'], 'compute_us')}")
+        if r["baseline"] is not None:
+            print(f"  baseline: bare loop, same wake pattern and work   {tail(r['baseline'], 'compute_us')}")
         if r["gcs_messages"] is not None:
             print(f"  ground station: {r['gcs_messages']} messages received")
     fi = idle["fc"]
@@ -244,6 +253,11 @@ def main() -> None:
           f"{'met' if fi['compute_us_max'] <= 2000 and fi['compute_us_p999'] <= 500 else 'not met'}")
     print(f"goal: real-time p99 <= 0.5 ms idle (median of {len(idles)} runs: {idle['p99'] / 1e3:.3f} ms): "
           f"{'met' if idle['p99'] <= 500 and idle['missed'] == 0 else 'not met'}")
+    if busy is not None and busy_normal is not None:
+        print(f"goal: beside a CPU-bound process 0 missed samples and p99 <= 1 ms: {busy['missed']} missed, p99 "
+              f"{busy['p99'] / 1e3:.3f} ms {'met' if busy['missed'] == 0 and busy['p99'] <= 1000 else 'not met'} "
+              f"(scheduler {'/'.join(busy['sched'])}); with --sched normal {busy_normal['missed']} missed, p99 "
+              f"{busy_normal['p99'] / 1e3:.3f} ms (ratio {busy['p99'] / max(busy_normal['p99'], 1):.2f})")
     if lr is None:
         return
     for name, (s0, s1) in sorted(lr["rss"].items()):

@@ -24,6 +24,7 @@ from gcs_tools import expectations
 from gcs_tools import report as report_mod
 from gcs_tools.logread import FlightData
 from gcs_tools.ports import add_port_arguments, port_argv
+from simlink import sched
 from simlink.spin import parse_spin_us, spin_text
 
 DEFAULT_SCENARIO = "default"
@@ -277,6 +278,9 @@ class Run:
             plant_argv.append("--realtime")
         spin = spin_text(a.spin_us)
         plant_argv += ["--spin-us", spin]
+        fifo = sched.fifo_wanted(a.sched, a.realtime, a.instances)
+        if fifo:
+            plant_argv.append("--sched-fifo")
         if a.plant_stats:
             plant_argv += ["--stats", _nth(a.plant_stats, k, a.instances)]
         log = self.log_path(sc, k)
@@ -287,6 +291,8 @@ class Run:
                        "--instance", str(instance), "--progress-s", str(a.progress_s), "--spin-us", spin]
             if a.realtime:
                 fc_argv.append("--realtime")
+            if fifo:
+                fc_argv.append("--sched-fifo")
             if not a.gcs:
                 fc_argv.append("--no-gcs")
             fc_argv += port_argv(a, k)
@@ -415,6 +421,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--spin-us", type=parse_spin_us, default=None, metavar="auto|US",
                     help="lockstep: how long each process polls for its peer before blocking: auto (default) "
                          "only while polling pays, US a fixed budget, 0 block at once")
+    sched.add_argument(ap)
     ap.add_argument("--fc-stats", help="write the firmware's loop statistics (JSON) here")
     ap.add_argument("--plant-stats", help="write the plant's run statistics (JSON) here")
     ap.add_argument("--no-expect", action="store_true",
@@ -472,6 +479,8 @@ def run_inprocess(args: argparse.Namespace, path: Path, sc: scenario_mod.Scenari
     refused = [why for flag, why in INPROCESS_UNAVAILABLE.items() if getattr(args, flag) not in (None, False, 0)]
     if args.instances != 1:
         refused.append("--instances (one vehicle per in-process run)")
+    if args.sched == "fifo":
+        refused.append("--sched fifo (the engine flies in this command's own process, unpaced)")
     if refused:
         say(f"error: --inprocess cannot take {'; '.join(refused)}")
         return 2, None

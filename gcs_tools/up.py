@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from simlink.process import Terminate, logger, stop_on_sigterm, stopping
+from simlink import sched
 from fc_firmware.parameters.config import ConfigError
 from sitl_plant import scenario as scenario_mod
 
@@ -30,6 +31,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="scenario (default: hover); repeat to give vehicle k the k-th one")
     ap.add_argument("--realtime", action="store_true", help="free-running real time instead of paced lockstep")
     ap.add_argument("--speed", type=float, default=1.0, help="lockstep pacing, x real time (0: as fast as possible)")
+    sched.add_argument(ap)
     ap.add_argument("--log-dir", default="logs", help="firmware logs go to LOG_DIR/vehicle<sysid>.tlog")
     ap.add_argument("--instance-base", type=int, default=0, help="first instance number (port offset)")
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="firmware parameter override")
@@ -50,12 +52,17 @@ def vehicle_argv(a: argparse.Namespace, path: Path, k: int) -> VehicleArgv:
     plant_argv = [str(path), "--port", str(_offset(a.plant_port, 4560 + a.instance_base, k)),
                   "--duration", str(a.duration)]
     plant_argv += ["--realtime"] if a.realtime else ["--speed", str(a.speed)]
+    fifo = sched.fifo_wanted(a.sched, a.realtime or a.speed > 0, a.instances)
+    if fifo:
+        plant_argv.append("--sched-fifo")
 
     def firmware(address: str) -> list[str]:
         fc_argv = ["--plant", address, "--scenario", str(path), "--instance", str(i),
                    "--log", str(Path(a.log_dir) / f"vehicle{1 + i}.tlog"), "--progress-s", "1e9", *port_argv(a, k)]
         if a.realtime:
             fc_argv.append("--realtime")
+        if fifo:
+            fc_argv.append("--sched-fifo")
         if a.signing_key:
             fc_argv += ["--signing-key", a.signing_key]
         for item in a.param:

@@ -12,7 +12,7 @@ from collections import deque
 from pymavlink.dialects.v20 import common as mavlink2
 
 from simlink.framing import LinkClosed, MavStream
-from simlink import slack_gc
+from simlink import sched, slack_gc
 from simlink.process import Ring, Terminate, logger, percentiles_us, slow_tail, stop_on_sigterm, stopping
 from simlink.spin import parse_spin_us, policy_for, spin_text
 
@@ -34,6 +34,7 @@ class PlantProcess:
     def __init__(self, sc: scenario_mod.Scenario, args: argparse.Namespace) -> None:
         self.sc = sc
         self.args = args
+        self.sched = sched.Scheduling("normal", "normal")    # the loop's scheduler (``--sched-fifo``: simlink.sched)
         # PX4's start-up: the first sample one period after 0, none waits for an answer until a command comes
         self.sim_start_us = sc.sample_period_us if args.px4_start else 0
         self.sim = Simulator(sc, self.sim_start_us)
@@ -261,6 +262,9 @@ class PlantProcess:
             time.sleep(phase_s)     # a fleet's plants spread over the period, not all due at one instant
             log(f"GO: the clock starts ({phase_s * 1e3:.2f} ms after GO)")
         slack_gc.start()
+        if self.args.sched_fifo:
+            self.sched = sched.enter()
+            log(self.sched.text())
         self.wall_start = time.monotonic()
         try:
             (self.run_lockstep if self.args.mode == "lockstep" else self.run_realtime)(link)
@@ -283,7 +287,7 @@ class PlantProcess:
             **percentiles_us("physics_us", self.physics_ns), **slow_tail("physics", self.physics_ns),
             **self.gc.report(),
             "turnaround_us_mean": self.turnaround_ns / 1e3 / max(n, 1),
-            "spin_us": spin_text(self.args.spin_us), **self.spin.state().report(),
+            "spin_us": spin_text(self.args.spin_us), **self.spin.state().report(), "sched": self.sched.policy,
             **percentiles_us("send_late_us", self.send_late_ns), "sent_a_period_late": self.sent_a_period_late,
             "bad_frames": link.bad_frames, "rejected_nonfinite": self.check.rejected_nonfinite,
             "clamped": self.check.clamped, "stalls": self.stalls, "resends": self.wait.resends,
@@ -319,6 +323,10 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--spin-us", type=parse_spin_us, default=None, metavar="auto|US",
                     help="lockstep: poll for the answer before blocking: auto (default) only while polling pays, "
                          "US a fixed budget, 0 block at once")
+    ap.add_argument("--sched-fifo", action="store_true",
+                    help="run the loop under SCHED_FIFO (priority 1) where permitted, the normal scheduler otherwise, "
+                         "as PX4's POSIX build runs its tasks (quadsitl run/up pass it for one vehicle paced to the "
+                         "wall clock: simlink.sched)")
     ap.add_argument("--start-gate", action="store_true",
                     help="after the firmware connected (CONNECTED printed) wait for a line GO on stdin before the "
                          "first sample: the clock, the real-time pacing and the RTF figures start at GO (a fleet's "

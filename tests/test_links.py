@@ -189,16 +189,23 @@ def test_run_reports_a_dead_plant(tmp_path):
 
 @pytest.mark.realtime
 def test_realtime_run_paces_to_the_wall_clock(tmp_path):
-    """Real time is tested for bounds: 2 simulated s take about 2 wall s and the control result holds."""
-    log = tmp_path / "rt.tlog"
+    """Real time is tested for bounds: 2 simulated s take about 2 wall s and the control result holds.
+    Both processes ran under SCHED_FIFO where this machine permits it (simlink.sched), and said so."""
+    log, fc_stats, plant_stats = tmp_path / "rt.tlog", tmp_path / "fc.json", tmp_path / "plant.json"
     t0 = time.monotonic()
-    res = run_sitl(SCENARIOS / "fig4.toml", log, "--duration", "2", "--realtime")
+    res = run_sitl(SCENARIOS / "fig4.toml", log, "--duration", "2", "--realtime", "--fc-stats", str(fc_stats),
+                   "--plant-stats", str(plant_stats))
     wall = time.monotonic() - t0
     assert res.returncode == 0, res.stderr
     assert 1.95 <= wall <= 6.0
     d = read_log(log)
     assert len(d.time_us) >= 195                       # at most a few samples missed on a busy machine
     assert abs(d["roll_rad"][-1]) < 0.1
+    permitted = subprocess.run([sys.executable, "-c", "from simlink import sched; print(sched.enter().policy)"],
+                               cwd=ROOT, capture_output=True, text=True, timeout=60).stdout.strip()
+    got = [json.loads(f.read_text())["sched"] for f in (fc_stats, plant_stats)]
+    assert got == [permitted, permitted]
+    assert res.stderr.count("scheduling: ") == 2, res.stderr
 
 
 def test_motors_stay_at_zero_until_armed(tmp_path, fake_plant_server):

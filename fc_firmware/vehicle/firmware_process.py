@@ -40,7 +40,7 @@ from fc_firmware.vehicle.sample_gate import MAX_SAMPLE_JUMP_US, TimeBase, Sample
 from simlink import failures
 from simlink.framing import LinkClosed, MavStream
 from simlink.hil import ARMED_BIT, LOCKSTEP_FLAG
-from simlink import slack_gc
+from simlink import sched, slack_gc
 from simlink.process import logger
 from simlink.spin import policy_for, spin_text
 
@@ -66,6 +66,7 @@ class FirmwareProcess:
     def __init__(self, args: argparse.Namespace, ap: Autopilot,
                  schedule: list[ScheduledAction] | None = None) -> None:
         self.args = args
+        self.sched = sched.Scheduling("normal", "normal")    # the loop's scheduler (``--sched-fifo``: simlink.sched)
         self.ap = ap
         self.fc = ap.fc                    # the inner loop
         self.schedule = schedule_mod.Schedule(schedule)
@@ -356,6 +357,9 @@ class FirmwareProcess:
 
     def run(self) -> int:
         slack_gc.start()
+        if self.args.sched_fifo:
+            self.sched = sched.enter()
+            log(self.sched.text())
         while True:
             link = self.connect()
             try:
@@ -517,7 +521,7 @@ class FirmwareProcess:
                                          "sensor_input_refused": self.state_input.rejected,
                                          "gcs_faults": self.links.faults}),
                    "spin_us": spin_text(self.args.spin_us), **self.spin.state().report(), **self.gc.report(),
-                   **self.links.summary()}
+                   "sched": self.sched.policy, **self.links.summary()}
         log("done: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()))
         if self.args.stats:
             with open(self.args.stats, "w") as f:
