@@ -18,6 +18,7 @@ from fc_firmware.parameters.param_table import make_param_table
 from fc_firmware.mavlink import signing
 from fc_firmware.navigator.mission import plan as mission_plan
 from fc_firmware.parameters.params import ParamError
+from simlink import sched
 from simlink.process import Terminate, stop_on_sigterm, stopping
 from simlink.spin import parse_spin_us
 
@@ -43,10 +44,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--spin-us", type=parse_spin_us, default=None, metavar="auto|US",
                     help="lockstep: poll the links before blocking: auto (default) only while polling pays, "
                          "US a fixed budget, 0 block at once")
-    ap.add_argument("--sched-fifo", action="store_true",
-                    help="run the loop under SCHED_FIFO (priority 1) where permitted, the normal scheduler otherwise, "
-                         "as PX4's POSIX build runs its tasks (quadsitl run/up pass it for one vehicle paced to the "
-                         "wall clock: simlink.sched)")
+    sched.add_process_argument(ap)
     ap.add_argument("--no-gcs", dest="gcs", action="store_false", help="no ground-station links")
     ap.add_argument("--bind", default="127.0.0.1", help="address the GCS links bind to (default loopback only)")
     ap.add_argument("--gcs-port", type=int, help=f"GCS link port (default {GCS_PORT}+instance; 0: free port)")

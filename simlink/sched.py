@@ -53,6 +53,14 @@ def add_argument(ap: argparse.ArgumentParser) -> None:
                          "normal: never SCHED_FIFO")
 
 
+def add_process_argument(ap: argparse.ArgumentParser) -> None:
+    """``--sched-fifo`` of the plant and the firmware (the launchers pass it where :func:`fifo_wanted`)."""
+    ap.add_argument("--sched-fifo", action="store_true",
+                    help="run the loop under SCHED_FIFO (priority 1) where permitted, the normal scheduler otherwise, "
+                         "as PX4's POSIX build runs its tasks (quadsitl run/up pass it for one vehicle paced to the "
+                         "wall clock: simlink.sched)")
+
+
 class Scheduling(NamedTuple):
     """What a process got (its statistics' ``sched`` field, and its one line of log)."""
     policy: str            # "fifo" or "normal"

@@ -323,10 +323,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--spin-us", type=parse_spin_us, default=None, metavar="auto|US",
                     help="lockstep: poll for the answer before blocking: auto (default) only while polling pays, "
                          "US a fixed budget, 0 block at once")
-    ap.add_argument("--sched-fifo", action="store_true",
-                    help="run the loop under SCHED_FIFO (priority 1) where permitted, the normal scheduler otherwise, "
-                         "as PX4's POSIX build runs its tasks (quadsitl run/up pass it for one vehicle paced to the "
-                         "wall clock: simlink.sched)")
+    sched.add_process_argument(ap)
     ap.add_argument("--start-gate", action="store_true",
                     help="after the firmware connected (CONNECTED printed) wait for a line GO on stdin before the "
                          "first sample: the clock, the real-time pacing and the RTF figures start at GO (a fleet's "
