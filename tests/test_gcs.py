@@ -174,10 +174,25 @@ class Streamer:
         self.conn.close()
 
 
+def settled(conn, speed_m_s: float = 0.05, for_s: float = 1.0, timeout: float = 15.0):
+    """The LOCAL_POSITION_NED after the horizontal speed has stayed below ``speed_m_s`` for ``for_s`` of
+    the vehicle's time: still, not passing through zero speed at the end of the braking (still tilted)."""
+    since = None
+
+    def still(m):
+        nonlocal since
+        if math.hypot(m.vx, m.vy) >= speed_m_s:
+            since = None
+            return False
+        since = m.time_boot_ms if since is None else since
+        return m.time_boot_ms - since >= for_s * 1e3
+    return wait_for(conn, "LOCAL_POSITION_NED", still, timeout=timeout)
+
+
 @pytest.mark.realtime
 def test_setpoint_is_followed_then_loss_triggers_hold(vehicle, conn):
     """OFFBOARD attitude at 10 deg roll; the stream stops: after SP_LOSS_T the vehicle switches to
-    HOLD (PX4's AUTO.LOITER), brakes from the speed the roll built up and holds still, level.
+    HOLD (PX4's AUTO.LOITER), brakes from the speed the roll built up to its braking stop point and holds still, level.
     Realtime: it waits wall-clock seconds for the settling and the loss (the rule itself is tested
     on synthetic time in test_commander.py and test_gcs_protocol.py)."""
     s = Streamer(vehicle, 10.0)
@@ -196,7 +211,7 @@ def test_setpoint_is_followed_then_loss_triggers_hold(vehicle, conn):
     assert "failsafe HOLD" in text
     hb = wait_for(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1)
     assert hb.custom_mode == px4_custom_mode(MODE_HOLD) == (4 << 16 | 3 << 24)      # PX4 AUTO.LOITER
-    wait_for(conn, "LOCAL_POSITION_NED", lambda m: math.hypot(m.vx, m.vy) < 0.05, timeout=15)
+    settled(conn, timeout=15)
     drain(conn)
     assert abs(_roll_deg(conn)) < 0.5
     assert command_ack(conn, M.MAV_CMD_DO_SET_MODE, 1, MODE_STABILIZED) == M.MAV_RESULT_ACCEPTED

@@ -140,6 +140,19 @@ def test_navigator_tasks():
     assert land.task is Task.RTL_LAND and land.descending
 
 
+def test_loiter_holds_where_braking_stops_as_px4s_navigator():
+    """HOLD entered at speed: the point where braking at MPC_ACC_HOR, after the jerk-limited 0.6 s it
+    takes to build up, comes to rest (PX4's navigator); at rest, where the vehicle is."""
+    nav, a = Navigator(P), P["MPC_ACC_HOR"]
+    nav.loiter(State((10.0, -5.0, -8.0), (3.0, 4.0, -1.0), 0.2))
+    d = 0.6 * 5.0 + 5.0 ** 2 / (2.0 * a)              # 5 m/s: the delay's distance, then constant deceleration
+    assert nav.target_m == pytest.approx((10.0 + 0.6 * d, -5.0 + 0.8 * d, -8.0)) and nav.yaw_rad == 0.2
+    nav.loiter(State((1.0, 2.0, -3.0), (0.0, 0.0, 0.5), 0.0))
+    assert nav.target_m == (1.0, 2.0, -3.0)
+    nav.loiter(State((1.0, 2.0, -3.0), (2.0, 0.0, 0.0), 0.0), (7.0, 8.0, -9.0))   # a goto target is kept
+    assert nav.target_m == (7.0, 8.0, -9.0)
+
+
 def test_stick_tasks_hold_at_centre_and_fly_the_sticks_off_centre():
     s = state_at(3.0, 4.0, -2.0, math.pi / 2)          # facing east
     full_fwd = TiltSetpoint(pitch_rad=-math.radians(P["SP_MAN_TILT"]))

@@ -46,8 +46,8 @@ VELOCITY_ONLY = 0b0000_1111_1100_0111          # vx, vy, vz used
 class Vehicle:
     """The in-process flight as a ground station sees it: messages in, replies out, time moving on."""
 
-    def __init__(self) -> None:
-        self.flight = InProcessFlight(SCENARIO, "", progress_s=1e9)
+    def __init__(self, scenario=SCENARIO) -> None:
+        self.flight = InProcessFlight(scenario, "", progress_s=1e9)
         self.memory = MemoryLog()
         self.flight.fw.flog = self.memory        # type: ignore[assignment]
         self.mav = M.MAVLink(None, srcSystem=GCS_SYSTEM, srcComponent=GCS_COMPONENT)

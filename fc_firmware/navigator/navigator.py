@@ -7,7 +7,8 @@ limits of the mode, and says when it is done:
 =========  ==================================================================================
 TAKEOFF    climb straight up to MIS_TAKEOFF_ALT above home (or the commanded altitude), heading
            kept; done within NAV_ACC_RAD (vertically) of the target; the commander then loiters
-LOITER     hold a position and heading: where the mode was entered, or the goto target
+LOITER     hold a position and heading: where braking from the speed the mode was entered at
+           comes to rest (PX4's braking stop point: :func:`stopping_point`), or the goto target
            (MAV_CMD_DO_REPOSITION) flown to at MPC_XY_CRUISE
 LAND       descend over the entry position (MPC_Z_VEL_MAX_DN above MPC_LAND_ALT2, then MPC_LAND_SPEED); done when the land detector says
            landed (the commander disarms after COM_DISARM_LAND)
@@ -49,6 +50,20 @@ PARAMS = [
 ]
 
 NAN = math.nan
+BRAKE_DELAY_S = 0.6      # PX4's braking prediction: the deceleration builds up over this long at the jerk limit
+
+
+def stopping_point(s: State, accel_m_s2: float) -> tuple[float, float, float]:
+    """Where a multirotor braking from its horizontal velocity comes to rest, at its height now: along
+    its course, ``v (v / (2 a) + BRAKE_DELAY_S)`` ahead (PX4's navigator predicts its loiter point
+    this way, with ``a`` = MPC_ACC_HOR: holding where the mode was entered, the vehicle would
+    overshoot it and fly back)."""
+    vn, ve = s.velocity_m_s[0], s.velocity_m_s[1]
+    v = math.hypot(vn, ve)
+    if not v > 0.0:
+        return s.position_m
+    ahead = v / (2.0 * accel_m_s2) + BRAKE_DELAY_S            # distance / v
+    return (s.position_m[0] + vn * ahead, s.position_m[1] + ve * ahead, s.position_m[2])
 
 
 class Task(Enum):
@@ -113,9 +128,10 @@ class Navigator:
         self.yaw_rad = s.yaw_rad
 
     def loiter(self, s: State, target_m: tuple[float, float, float] | None = None, yaw_rad: float = NAN) -> None:
-        """Hold ``target_m`` (default: where the vehicle is) with ``yaw_rad`` (default: the heading now)."""
+        """Hold ``target_m`` (default: where braking from the speed now stops) with ``yaw_rad`` (default:
+        the heading now)."""
         self.task = Task.LOITER
-        self.target_m = s.position_m if target_m is None else target_m
+        self.target_m = stopping_point(s, self.params["MPC_ACC_HOR"]) if target_m is None else target_m
         self.yaw_rad = s.yaw_rad if not math.isfinite(yaw_rad) else yaw_rad
 
     def hold_target(self, s: State) -> None:
