@@ -200,10 +200,11 @@ target_m = [200.0, 0.0, -4.0]
 """
 
 
-def test_mission_clear_all_mid_leg_holds_where_the_vehicle_is_within_one_iteration(tmp_path):
+def test_mission_clear_all_mid_leg_holds_where_its_braking_stops_within_one_iteration(tmp_path):
     """MISSION_CLEAR_ALL through the vehicle's MAVLink protocol while flying to a far waypoint:
     AUTO.MISSION hands over to HOLD in the next iteration, says so, and the vehicle stops within
-    its braking distance instead of flying on to the deleted waypoint (PX4: loiter, reported)."""
+    its braking distance instead of flying on to the deleted waypoint, and holds where the braking
+    stops (PX4: loiter at the braking stop point, reported)."""
     from pymavlink.dialects.v20 import common as M
     scenario = tmp_path / "clear.toml"
     scenario.write_text(CLEAR_SCENARIO)
@@ -232,4 +233,5 @@ def test_mission_clear_all_mid_leg_holds_where_the_vehicle_is_within_one_iterati
     assert v > 2.0                                          # it was under way when the mission went
     north = d["north_m"]
     assert north[k:].max() < north[k] + v * v / (2.0 * a) + v * a / (2.0 * j) + 1.0    # braked, not flown on
-    assert abs(north[-1] - north[k]) < 0.5                  # and held where the mission went
+    stop = v * (v / (2.0 * a) + 0.6)                        # the braking stop point's distance (PX4's navigator)
+    assert abs(north[-1] - (north[k] + stop)) < 0.5         # and held there (the leg runs north)

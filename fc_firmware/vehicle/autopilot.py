@@ -331,8 +331,8 @@ class Autopilot:
         self.mission.activate(mode == MODE_MISSION)
         if mode == MODE_TAKEOFF:
             self._takeoff_task()
-        elif mode == MODE_HOLD:
-            nav.loiter(s)
+        elif mode == MODE_HOLD:       # where braking stops; a fence's HOLD at the crossing (PX4: short of the fence)
+            nav.loiter(s, s.position_m if self.commander.failsafe == "geofence" else None)
         elif mode == MODE_LAND:
             nav.land(s)
         elif mode == MODE_RTL:
