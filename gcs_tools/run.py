@@ -123,6 +123,7 @@ class ChildLines:
                     self._queue.put(line)
                 elif self._out is not None:
                     self._out.write(line)
+                    self._out.flush()        # a line as it comes, also through a pipe (a CI log, tee)
         self._queue.put(None)                     # end of file: the child is exiting
 
     def get(self, timeout_s: float) -> str | None:
@@ -140,6 +141,8 @@ class ChildLines:
                     break
                 if line is not None and out is not None:
                     out.write(line)
+            if out is not None:
+                out.flush()
 
 
 def wait_for_line(lines: ChildLines, prefix: str, children: list[tuple[str, subprocess.Popen]],

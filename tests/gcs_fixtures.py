@@ -71,7 +71,7 @@ def start_vehicle(scenario, log_dir, *extra, api_port: int | None = None) -> Veh
                "--api-port", str(fw_api), "--plant-port", str(plant), *extra]
         proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         v = Vehicle(proc, gcs, api, fw_gcs)
-        if _booted(proc) or attempt == START_ATTEMPTS:
+        if boot_outcome(proc) != EXITED or attempt == START_ATTEMPTS:
             return v
         err = proc.stderr.read() if proc.stderr else ""
         if PORT_RACE not in err:               # another failure: the caller reports it
@@ -79,21 +79,32 @@ def start_vehicle(scenario, log_dir, *extra, api_port: int | None = None) -> Veh
             return v
 
 
-def _booted(proc: subprocess.Popen) -> bool:
-    """Wait for ``up``'s first ``vehicle N:`` line: True, or False once it exited without one."""
+BOOTED, EXITED, HUNG = "booted", "exited", "hung"
+
+
+def boot_outcome(proc: subprocess.Popen, timeout_s: float = BOOT_TIMEOUT_S) -> str:
+    """Wait for ``up``'s first ``vehicle N:`` line: BOOTED, EXITED (end of its output without one) or
+    HUNG (neither within ``timeout_s``; the caller's own checks then report it). Reads the pipe's bytes
+    as they come: a buffered ``readline`` after ``select`` would miss a line that arrived in the same
+    read as the one before it (``up`` writes a plant's queued lines and its own in one flush), and wait
+    for output that may not come for minutes."""
     assert proc.stdout is not None
-    deadline = time.monotonic() + BOOT_TIMEOUT_S
+    fd = proc.stdout.fileno()
+    deadline = time.monotonic() + timeout_s
+    pending = b""
     with selectors.DefaultSelector() as sel:
-        sel.register(proc.stdout, selectors.EVENT_READ)
+        sel.register(fd, selectors.EVENT_READ)
         while time.monotonic() < deadline:
-            if sel.select(timeout=1.0):
-                line = proc.stdout.readline()
-                if line.startswith("vehicle "):
-                    return True
-                if not line:                   # end of file: it exited
-                    proc.wait()
-                    return False
-    return True                                # hung: the caller's own checks report it
+            if not sel.select(timeout=min(1.0, max(deadline - time.monotonic(), 0.0))):
+                continue
+            chunk = os.read(fd, 1 << 16)
+            if not chunk:                      # end of file: it exited
+                proc.wait()
+                return EXITED
+            *lines, pending = (pending + chunk).split(b"\n")
+            if any(line.startswith(b"vehicle ") for line in lines):
+                return BOOTED
+    return HUNG
 
 
 RCVBUF_BYTES = 4 << 20     # seconds of telemetry (the kernel caps it at net.core.rmem_max)

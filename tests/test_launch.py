@@ -170,6 +170,49 @@ def test_waiting_for_the_plant_returns_its_line_and_reports_its_death():
             p.wait()
 
 
+class FlushedText:
+    """A text stream that keeps what had been flushed (all a pipe's reader would see)."""
+
+    def __init__(self) -> None:
+        self.written, self.flushed = "", ""
+
+    def write(self, text: str) -> int:
+        self.written += text
+        return len(text)
+
+    def flush(self) -> None:
+        self.flushed = self.written
+
+
+def _flushed(out: FlushedText, text: str, guard_s: float = 30.0) -> bool:
+    deadline = time.monotonic() + guard_s              # a hang guard: the lines come in milliseconds
+    while text not in out.flushed and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return text in out.flushed
+
+
+def test_a_childs_lines_pass_on_as_they_come_also_into_a_pipe():
+    """``run``'s and ``up``'s plant lines (its progress) reach their own stdout at once, not when a
+    pipe's buffer fills (a CI log, ``| tee``): the lines queued until the release, and each later one."""
+    from gcs_tools.run import ChildLines
+    child = subprocess.Popen([sys.executable, "-c", "import sys; print('READY'); print('queued', flush=True); "
+                              "sys.stdin.readline(); print('t=   1.00 s', flush=True); sys.stdin.readline()"],
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    assert child.stdin is not None
+    try:
+        lines = ChildLines(child.stdout)
+        assert lines.get(30) == "READY\n"
+        out = FlushedText()
+        lines.release(out)                                  # type: ignore[arg-type]
+        assert _flushed(out, "queued\n")
+        child.stdin.write("go\n")
+        child.stdin.flush()
+        assert _flushed(out, "queued\nt=   1.00 s\n")      # the child still running: no end-of-file flush
+    finally:
+        child.kill()
+        child.wait()
+
+
 def test_sigterm_to_the_process_group_stops_everything_cleanly(tmp_path):
     """`kill -- -PGID` (service managers, CI runners): every process gets SIGTERM at once, and the
     launcher's own stop must not cut the children's closing short."""
