@@ -86,8 +86,9 @@ def boot_outcome(proc: subprocess.Popen, timeout_s: float = BOOT_TIMEOUT_S) -> s
     """Wait for ``up``'s first ``vehicle N:`` line: BOOTED, EXITED (end of its output without one) or
     HUNG (neither within ``timeout_s``; the caller's own checks then report it). Reads the pipe's bytes
     as they come: a buffered ``readline`` after ``select`` would miss a line that arrived in the same
-    read as the one before it (``up`` writes a plant's queued lines and its own in one flush), and wait
-    for output that may not come for minutes."""
+    read as the one before it (the firmware's first status line, written into the same pipe, and
+    ``up``'s own), and wait for output that may not come for minutes (``up`` runs its firmware with
+    status lines off)."""
     assert proc.stdout is not None
     fd = proc.stdout.fileno()
     deadline = time.monotonic() + timeout_s

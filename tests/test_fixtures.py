@@ -16,7 +16,7 @@ def _up_like(code: str) -> subprocess.Popen:
 
 
 @pytest.mark.parametrize("code, outcome", [
-    # the plant's queued progress line and up's own line in one write (one flush), then silence
+    # the firmware's first status line and up's own line in one read, then silence
     ("import sys; sys.stdout.write('t=   0.00 s\\nvehicle 1: GCS udpin:127.0.0.1:1\\n'); sys.stdout.flush(); "
      "sys.stdin.readline()", BOOTED),
     # the line split over two writes

@@ -192,8 +192,8 @@ def _flushed(out: FlushedText, text: str, guard_s: float = 30.0) -> bool:
 
 
 def test_a_childs_lines_pass_on_as_they_come_also_into_a_pipe():
-    """``run``'s and ``up``'s plant lines (its progress) reach their own stdout at once, not when a
-    pipe's buffer fills (a CI log, ``| tee``): the lines queued until the release, and each later one."""
+    """What ``run`` and ``up`` pass on of a child's stdout reaches their own at once, not when a pipe's
+    buffer fills (a CI log, ``| tee``): the lines queued until the release, and each later one."""
     from gcs_tools.run import ChildLines
     child = subprocess.Popen([sys.executable, "-c", "import sys; print('READY'); print('queued', flush=True); "
                               "sys.stdin.readline(); print('t=   1.00 s', flush=True); sys.stdin.readline()"],
