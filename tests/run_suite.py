@@ -13,6 +13,13 @@
 3. ``wall-clock``: the other ``realtime`` tests (start-up times, detection windows, floods, stalls)
    one at a time, alone, after the other two: their bounds follow the jitter the run measures.
 
+Bytecode: where the environment says PYTHONDONTWRITEBYTECODE (container images often do), every
+Python process of the run would compile the project's modules from source again: each pytest
+worker its ~110 test modules (~6 s of CPU), each of the hundreds of firmware, plant and CLI
+processes the tests start its ~0.3 s. The runner then lets its parts write bytecode, but into a
+temporary directory of its own (PYTHONPYCACHEPREFIX), removed at the end: nothing is written
+into the tree or left behind. An environment that writes bytecode as usual is left as it is.
+
 Each part's output is printed as it comes (the second's, which would interleave, once it is done);
 a summary line per part at the end. The exit status is the first failing part's (0: all passed).
 """
@@ -56,21 +63,35 @@ def command(part: Part, extra: list[str]) -> list[str]:
     return [sys.executable, "-m", "pytest", "-m", part.marks, "-q", *part.options, *extra, *files]
 
 
+def part_env(cache_dir: str) -> dict[str, str]:
+    """The parts' environment: this one, but with bytecode written to ``cache_dir`` where it says not to write
+    bytecode at all (the module docstring)."""
+    env = dict(os.environ)
+    if env.pop("PYTHONDONTWRITEBYTECODE", ""):
+        env["PYTHONPYCACHEPREFIX"] = cache_dir
+    return env
+
+
 def announce(part: Part, cmd: list[str], note: str = "") -> None:
     print(f"== {part.name}: {' '.join(cmd[1:])}{note}", flush=True)
 
 
 def main(extra: list[str]) -> int:
+    with tempfile.TemporaryDirectory(prefix="quadsitl-bytecode-") as cache_dir:
+        return run_parts(extra, part_env(cache_dir))
+
+
+def run_parts(extra: list[str], env: dict[str, str]) -> int:
     walls: dict[str, tuple[int, float]] = {}
     t0 = time.monotonic()
     with tempfile.TemporaryFile(mode="w+") as out:
         cmd = command(CLIENTS, extra)
         announce(CLIENTS, cmd, f" (beside {LOCKSTEP.name}; its output when it is done)")
-        clients = subprocess.Popen(cmd, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
+        clients = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT)
         try:
             cmd = command(LOCKSTEP, extra)
             announce(LOCKSTEP, cmd, f" (nice {BACKGROUND_NICE})")
-            rc = subprocess.run(cmd, cwd=ROOT, preexec_fn=lambda: os.nice(BACKGROUND_NICE)).returncode
+            rc = subprocess.run(cmd, cwd=ROOT, env=env, preexec_fn=lambda: os.nice(BACKGROUND_NICE)).returncode
             walls[LOCKSTEP.name] = (rc, time.monotonic() - t0)
             if clients.poll() is None:
                 print(f"== waiting for {CLIENTS.name}", flush=True)
@@ -86,7 +107,7 @@ def main(extra: list[str]) -> int:
     t1 = time.monotonic()
     cmd = command(WALL_CLOCK, extra)
     announce(WALL_CLOCK, cmd, " (alone)")
-    walls[WALL_CLOCK.name] = (subprocess.run(cmd, cwd=ROOT).returncode, time.monotonic() - t1)
+    walls[WALL_CLOCK.name] = (subprocess.run(cmd, cwd=ROOT, env=env).returncode, time.monotonic() - t1)
     for part in PARTS:
         rc, wall = walls[part.name]
         print(f"== {part.name}: {'passed' if rc == 0 else f'FAILED (exit {rc})'} in {wall:.0f} s", flush=True)

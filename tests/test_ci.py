@@ -1,5 +1,6 @@
 """`.ci/run` is the README's test command, character for character, and that command runs every test
 not marked slow exactly once (tests/run_suite.py's three pytest selections split the suite by marker)."""
+import os
 import subprocess
 import sys
 
@@ -88,6 +89,21 @@ def test_the_suite_runner_reports_each_part_and_fails_with_the_first_failing_one
                      ("wait", "clients"), ("run", run_suite.WALL_CLOCK.marks, False)]
     out = capsys.readouterr().out
     assert "== lockstep: passed" in out and "== clients: passed" in out and "== wall-clock: FAILED (exit 1)" in out
+
+
+def test_the_parts_write_bytecode_only_into_the_runners_own_directory(monkeypatch, tmp_path):
+    """Where the environment forbids bytecode, the parts write it into the runner's directory (not the tree);
+    where it does not, their environment is this one; the rest of the environment is passed on either way."""
+    monkeypatch.setenv("QUADSITL_PROBE", "kept")
+    monkeypatch.setenv("PYTHONDONTWRITEBYTECODE", "1")
+    env = run_suite.part_env(str(tmp_path))
+    assert "PYTHONDONTWRITEBYTECODE" not in env and env["PYTHONPYCACHEPREFIX"] == str(tmp_path)
+    assert env["QUADSITL_PROBE"] == "kept"
+    probe = [sys.executable, "-c", "import sys; print(sys.dont_write_bytecode, sys.pycache_prefix)"]
+    assert subprocess.run(probe, env=env, capture_output=True, text=True).stdout.split() == ["False", str(tmp_path)]
+    monkeypatch.delenv("PYTHONDONTWRITEBYTECODE")
+    monkeypatch.delenv("PYTHONPYCACHEPREFIX", raising=False)
+    assert run_suite.part_env(str(tmp_path)) == dict(os.environ)
 
 
 def test_the_longest_modules_are_scheduled_first_and_each_exists():
