@@ -4,7 +4,9 @@ Hypothesis' rule-based state machine sends random sequences of the requests a gr
 makes — arm, disarm (plain and forced), take-off, goto inside and outside the fence, land, RTL,
 hold, mode changes, offboard streams started and stopped, mission and fence uploads, mission
 start — at random times, to a vehicle flown in this process (plant and firmware, the in-process
-engine, deterministic). After every step the flight so far is judged by the flight-safety monitor
+engine, deterministic). The starts (on the ground, or in the air at 2 to 10 m after a take-off, with or
+without a fence) are flown once each in a process and kept; a session flies on from a copy of its
+start, which flies exactly as the vehicle it was copied from would. After every step the flight so far is judged by the flight-safety monitor
 (gcs_tools.safety, the same one `quadsitl check` runs on every flight), and every command
 addressed to the vehicle must have had exactly one COMMAND_ACK. A failing sequence is shrunk by
 hypothesis to a minimal one, to be kept as a regression test below.
@@ -13,9 +15,13 @@ CI runs ``STATEFUL_EXAMPLES`` sequences (200); ``pytest -m slow`` runs 10 000.
 """
 from __future__ import annotations
 
+import copy
+import copyreg
 import math
 import os
+import struct
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
@@ -116,12 +122,29 @@ class Vehicle:
 TALLY = {"sequences": 0, "steps": 0, "commands": 0, "flown_s": 0.0, "airborne_s": 0.0}
 
 
+# The link's packers (struct.Struct, immutable) are rebuilt in a copy; everything else of a flight copies as is.
+copyreg.pickle(struct.Struct, lambda packer: (struct.Struct, (packer.format,)))
+ON_THE_GROUND = ("ground", 0.0)
+STARTS: dict[tuple[str, float], Vehicle] = {}    # each start flown so far in this process, kept as it ended
+
+
+def copy_of(key: tuple[str, float]) -> Vehicle:
+    """A copy of the vehicle kept for ``key``: a copy flies on exactly as the vehicle it was copied from
+    would (test_a_copied_start_flies_on_as_the_original), so a session from a copy is the session from a fresh
+    start, without flying the start again."""
+    kept = STARTS[key]
+    records = {id(r): r for rows in kept.memory.rows.values() for r in rows}    # immutable: shared, not rebuilt
+    return copy.deepcopy(kept, records)
+
+
 class GroundStationSession(RuleBasedStateMachine):
     """One vehicle, one ground station, ``STEPS`` random requests at random times."""
 
     def __init__(self) -> None:
         super().__init__()
-        self.v = Vehicle()
+        if ON_THE_GROUND not in STARTS:
+            STARTS[ON_THE_GROUND] = Vehicle()
+        self.v = copy_of(ON_THE_GROUND)
         TALLY["sequences"] += 1
 
     def teardown(self):
@@ -131,15 +154,22 @@ class GroundStationSession(RuleBasedStateMachine):
         TALLY["airborne_s"] += float(((d["landed_state"] != 1) & (d["armed"] > 0.5)).sum()) * 0.01
 
     # -- the start, and time --------------------------------------------------------------------
-    @initialize(start=st.sampled_from(("air", "ground", "air with a fence")), height_m=st.floats(2.0, 10.0))
+    @initialize(start=st.sampled_from(("air", "ground", "air with a fence")), height_m=st.integers(2, 10))
     def start(self, start, height_m):
-        """Most sessions start in the air (arm, take off, settle), where most can go wrong."""
+        """Most sessions start in the air (arm, take off, settle), where most can go wrong. Each start (its
+        height in whole metres) is flown once in a process; later sessions fly on from a copy of it."""
+        if start == "ground":
+            return                                # as __init__ made it
+        key = (start, float(height_m))
+        if key in STARTS:
+            self.v = copy_of(key)
+            return
         if start == "air with a fence":
             self.upload_fence(inclusion=True)
-        if start != "ground":
-            self.arm()
-            self.takeoff(height_m)
-            self.v.iterate(round((2.0 + height_m) * 100))
+        self.arm()
+        self.takeoff(height_m)
+        self.v.iterate(round((2.0 + height_m) * 100))
+        STARTS[key] = copy.deepcopy(self.v)
 
     @rule(seconds=st.sampled_from((1.0, 0.3, 3.0, 6.0)))
     def wait(self, seconds):
@@ -259,6 +289,35 @@ def test_random_ground_station_sessions_stay_safe():
 @pytest.mark.slow
 def test_ten_thousand_random_ground_station_sessions_stay_safe():
     run_sessions(10_000)
+
+
+def test_a_copied_start_flies_on_as_the_original():
+    """What lets sessions fly on from a kept start: a copy of a vehicle in the air, sent the same requests
+    at the same times as the vehicle it was copied from, logs the same flight, every column and message."""
+    session = GroundStationSession()
+    session.start(start="air with a fence", height_m=3.5)
+    twin = copy_of(("air with a fence", 3.5))
+    assert twin is not session.v and twin.flight is not session.v.flight
+    home_m = session.v.flight.fw.ap.home_amsl_m()
+    assert home_m is not None
+    results = []
+    for v in (session.v, twin):
+        replies = []
+        for north_m in (20.0, 40.0):              # inside the fence, then outside it (refused)
+            replies += v.command(M.MAV_CMD_DO_REPOSITION, -1.0, 1.0, 0.0, math.nan,
+                                 *(c * 1e-7 for c in v.geo(north_m, 0.0)), home_m + 5.0)
+            v.iterate(300)
+        replies += v.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+        v.iterate(900)
+        results.append([r.result for r in replies if r.get_type() == "COMMAND_ACK"])
+    assert results[0] == results[1] == [M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_TEMPORARILY_REJECTED, M.MAV_RESULT_ACCEPTED]
+    a, b = session.v.memory.data(), twin.memory.data()
+    assert len(a.t) == len(b.t) == session.v.now_us // 10_000
+    for name in a.columns:
+        assert np.array_equal(a[name], b[name], equal_nan=True), name
+    assert a.statustexts == b.statustexts and any("AUTO.RTL" in s.text for s in a.statustexts)
+    assert a["north_m"].max() > 15.0
+    assert (session.v.commands, session.v.acks, session.v.bad_acks) == (twin.commands, twin.acks, [])
 
 
 # -- sequences hypothesis found and shrank, kept as regression tests -------------------------------------
