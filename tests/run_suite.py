@@ -18,7 +18,9 @@ Python process of the run would compile the project's modules from source again:
 worker its ~110 test modules (~6 s of CPU), each of the hundreds of firmware, plant and CLI
 processes the tests start its ~0.3 s. The runner then lets its parts write bytecode, but into a
 temporary directory of its own (PYTHONPYCACHEPREFIX), removed at the end: nothing is written
-into the tree or left behind. An environment that writes bytecode as usual is left as it is.
+into the tree or left behind (the libraries' modules are compiled into it too, once per run: a
+prefix is where Python then looks for all bytecode). An environment that writes bytecode as
+usual is left as it is.
 
 Each part's output is printed as it comes (the second's, which would interleave, once it is done);
 a summary line per part at the end. The exit status is the first failing part's (0: all passed).
