@@ -4,12 +4,13 @@ Hypothesis' rule-based state machine sends random sequences of the requests a gr
 makes — arm, disarm (plain and forced), take-off, goto inside and outside the fence, land, RTL,
 hold, mode changes, offboard streams started and stopped, mission and fence uploads, mission
 start — at random times, to a vehicle flown in this process (plant and firmware, the in-process
-engine, deterministic). The starts (on the ground, or in the air at 2 to 10 m after a take-off, with or
-without a fence) are flown once each in a process and kept; a session flies on from a copy of its
-start, which flies exactly as the vehicle it was copied from would. After every step the flight so far is judged by the flight-safety monitor
-(gcs_tools.safety, the same one `quadsitl check` runs on every flight), and every command
-addressed to the vehicle must have had exactly one COMMAND_ACK. A failing sequence is shrunk by
-hypothesis to a minimal one, to be kept as a regression test below.
+engine, deterministic). The starts (on the ground, or in the air at 2 to 10 m after a take-off,
+with or without a fence) are flown once each in a process and kept; a session flies on from a copy
+of its start, which flies exactly as the vehicle it was copied from would. After every step the
+flight so far is judged by the flight-safety monitor (gcs_tools.safety, the same one `quadsitl
+check` runs on every flight), and every command addressed to the vehicle must have had exactly one
+COMMAND_ACK. A failing sequence is shrunk by hypothesis to a minimal one, to be kept as a
+regression test below.
 
 CI runs ``STATEFUL_EXAMPLES`` sequences (200); ``pytest -m slow`` runs 10 000.
 """
