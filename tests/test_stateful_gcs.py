@@ -129,13 +129,16 @@ ON_THE_GROUND = ("ground", 0.0)
 STARTS: dict[tuple[str, float], Vehicle] = {}    # each start flown so far in this process, kept as it ended
 
 
+def copied(vehicle: Vehicle) -> Vehicle:
+    """A copy of ``vehicle`` that flies on exactly as it would (test_a_copied_start_flies_on_as_the_original),
+    so a session from a copy of a start is the session from a fresh start, without flying the start again."""
+    records = {id(r): r for rows in vehicle.memory.rows.values() for r in rows}   # immutable: shared, not rebuilt
+    return copy.deepcopy(vehicle, records)
+
+
 def copy_of(key: tuple[str, float]) -> Vehicle:
-    """A copy of the vehicle kept for ``key``: a copy flies on exactly as the vehicle it was copied from
-    would (test_a_copied_start_flies_on_as_the_original), so a session from a copy is the session from a fresh
-    start, without flying the start again."""
-    kept = STARTS[key]
-    records = {id(r): r for rows in kept.memory.rows.values() for r in rows}    # immutable: shared, not rebuilt
-    return copy.deepcopy(kept, records)
+    """A copy of the vehicle kept for ``key``."""
+    return copied(STARTS[key])
 
 
 class GroundStationSession(RuleBasedStateMachine):
@@ -170,7 +173,7 @@ class GroundStationSession(RuleBasedStateMachine):
         self.arm()
         self.takeoff(height_m)
         self.v.iterate(round((2.0 + height_m) * 100))
-        STARTS[key] = copy.deepcopy(self.v)
+        STARTS[key] = copied(self.v)
 
     @rule(seconds=st.sampled_from((1.0, 0.3, 3.0, 6.0)))
     def wait(self, seconds):
