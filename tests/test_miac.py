@@ -83,3 +83,49 @@ def drive_on(est, J, u_seq):
     """More held input after :func:`drive` (the state restarts at rest: phi stays 0, y = 0)."""
     for u in u_seq:
         est.update(est._phi[0], u, 0)
+
+
+
+def drive_with_gap(est, J, u_seq, skipped_at: int, skipped: int, restart: bool) -> list[float]:
+    """:func:`drive`, but the loop does not run on ``skipped`` samples before sample ``skipped_at`` (queued
+    behind a newer one and caught up, or stalled): the plant holds the last input over them, the
+    estimator never sees them; ``restart``: it is told before the next sample it sees (as the inner
+    loop tells it), else it takes that sample as one period after the last. Returns J_hat after each sample."""
+    x = np.zeros(2)
+    u_prev = 0.0
+    j_hat = []
+
+    def advance(x, u):
+        return np.array([x[0] + T * x[1] + T * T * L / (2 * J) * u, x[1] + T * L / J * u])
+
+    for k, u in enumerate(u_seq):
+        if k == skipped_at:
+            for _ in range(skipped):                 # the held input over the skipped intervals
+                x = advance(x, u_prev)
+            if restart:
+                est.restart()
+        est.update(x[0], u_prev, 0)
+        j_hat.append(est.inertia)
+        x = advance(x, u)
+        u_prev = u
+    return j_hat
+
+
+@pytest.mark.parametrize("skipped", [1, 3])
+def test_a_gap_in_the_samples_restarts_the_regression_and_leaves_the_estimate_where_exact_data_put_it(skipped):
+    """Exact data, converged: samples the loop never ran on (the input held over them) move nothing
+    once the estimator restarts its history there (no update spans the gap: two samples without one,
+    then the regression goes on from samples one period apart); taking the first samples after the
+    gap as one period apart, as before, throws the estimate off by percent."""
+    J = 0.01
+    u_seq = np.random.default_rng(5).normal(0, 0.5, 1300)
+    whole = drive(estimator(), J, u_seq[:1000])
+    assert whole.inertia == pytest.approx(J, rel=1e-5)       # only the forgotten prior remains
+    restarted = estimator()
+    j_hat = drive_with_gap(restarted, J, u_seq, 1000, skipped, restart=True)
+    assert max(abs(j - J) for j in j_hat[1000:]) <= abs(whole.inertia - J)
+    assert restarted.restarts == 1 and restarted.rls.updates == whole.rls.updates + 300 - 2
+    spanned = estimator()
+    j_spanned = drive_with_gap(spanned, J, u_seq, 1000, skipped, restart=False)
+    assert max(abs(j - J) for j in j_spanned[1000:]) > 0.01 * J      # what the restart prevents
+    assert spanned.restarts == 0 and spanned.rls.updates == whole.rls.updates + 300

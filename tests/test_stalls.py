@@ -12,13 +12,16 @@ from __future__ import annotations
 import json
 import math
 import re
+import time
 
 import numpy as np
 import pytest
 
-from conftest import ensure_stopped
+from conftest import SCENARIOS, ensure_stopped
 from fc_firmware.vehicle.inner_loop import GRAVITY_M_S2
+from gcs_tools.engine import ANSWER, InProcessFlight
 from gcs_tools.logread import read_log
+from simlink.wire import through_wire
 from late_plant import Hold, LatePlant
 from test_estimation_flight import PERIOD_US, scripted_firmware
 from test_peers import start_firmware
@@ -138,3 +141,49 @@ def test_the_samples_queued_in_one_read_all_reach_the_estimator_and_only_the_new
     assert summary["missed_samples"] == 0 and summary["implausible_time"] == 0, summary
     print(f"{queued - 1} samples caught up in {summary['catch_up_us_max'] / 1e3:.1f} ms, "
           f"roll estimate {math.degrees(d['roll_est_rad'][-1]):.2f} deg against {roll_deg:.2f}")
+
+
+def fly_with_queued_samples(name: str, log: str, queued_us: set[int]) -> int:
+    """``name`` flown by the in-process engine (deterministic), except that each sample in ``queued_us`` reaches
+    the firmware in one read with the next, as after a late answer in real time: the plant holds the last
+    command over its period, the firmware catches it up and answers only the next. Returns the stale count."""
+    flight = InProcessFlight(SCENARIOS / f"{name}.toml", log, progress_s=1e9)
+    fw, box, pending = flight.fw, flight.box, []
+    try:
+        while not flight.done:
+            out = flight.sample()
+            msgs = [through_wire(m) for m in (*out.messages, *out.texts) if type(m).id not in flight.ignored]
+            if out.time_us in queued_us:
+                pending = msgs
+            else:
+                fw.read_ns = time.perf_counter_ns()
+                fw.handle_batch(box, pending + msgs)
+                pending = []
+                flight.command(next(m for m in box.sent if type(m) is ANSWER and m.time_usec == out.time_us))
+                box.sent.clear()
+            flight.step()
+    finally:
+        fw.close()
+    return fw.stats.stale_samples
+
+
+def test_a_sample_queued_behind_the_next_leaves_miacs_inertia_estimate_where_it_was(tmp_path):
+    """MIAC on the default scenario (J 0.01, then 0.04 / 0.03 from 10 s), a sample now and then queued behind
+    the next (the controllers never run on it): the estimate's regression restarts there instead of spanning
+    the gap as one period, so J_hat stays in the scenario's 2 % band around the true inertia, within 0.5 % of
+    the flight without queued samples; spanning the gap threw it 9 % off for seconds."""
+    queued = {5_000_000, 7_820_000, 15_500_000, 18_000_000}
+    clean, gapped = str(tmp_path / "clean.tlog"), str(tmp_path / "gapped.tlog")
+    assert fly_with_queued_samples("default", clean, set()) == 0
+    assert fly_with_queued_samples("default", gapped, queued) == len(queued)
+    a, b = read_log(clean), read_log(gapped)
+    assert len(b.time_us) == len(a.time_us) - len(queued)
+    kept = np.isin(a.time_us, b.time_us)
+    for axis, j_after in (("roll", 0.04), ("pitch", 0.03)):
+        j_clean, j = a[f"{axis}_j_hat"][kept], b[f"{axis}_j_hat"]
+        t = b.time_us
+        for lo, hi, j_true in ((3.0, 10.0, 0.01), (13.0, 20.0, j_after)):
+            window = (t >= lo * 1e6) & (t < hi * 1e6)
+            off = np.abs(j[window] - j_true) / j_true
+            assert off.max() <= 0.02, (axis, lo, off.max(), t[window][np.argmax(off)])
+        assert np.max(np.abs(j - j_clean) / j_clean) <= 0.005, axis

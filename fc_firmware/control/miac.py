@@ -20,7 +20,10 @@ psi = (u(k-1), u(k-2)) with u(k-1) ~ u(k-2) excites only b1 + b2, and forgetting
 covariance up along b1 - b2, whose gain lets noise and an unmodelled transport delay drift the
 estimate), while the input was limited (the model does not hold then), and while the
 estimator is frozen; (b1 + b2) is projected so J_hat stays in [J_MIN, J_MAX];
-the RLS covariance trace is bounded.
+the RLS covariance trace is bounded. After samples the loop did not run on (a stall, samples queued
+and caught up) the difference y(k) and the regressors would span the gap as if it were one period,
+a wrong regression: the history restarts (:meth:`InertiaEstimator.restart`), so the next update
+is two samples later, from samples one period apart again; the estimate and its covariance are kept.
 """
 from __future__ import annotations
 
@@ -64,7 +67,9 @@ class InertiaEstimator:
         self._tail = 0.0             # tail mean of the last interval's input (= its u when held)
         self._lim = [0, 0]           # input limit flags of u(k-1), u(k-2)
         self._samples = 0
+        self._run = 0                # samples one period apart in the history (since the start or a restart)
         self.skipped = 0
+        self.restarts = 0
         self.raw_inertia = self._inertia_of(self.rls.theta)
 
     def _inertia_of(self, theta) -> float:
@@ -99,9 +104,10 @@ class InertiaEstimator:
         self._lim = [limited_prev, self._lim[0]]
         self.excitation_n += self.exc_alpha * (abs(u_prev_n) - self.excitation_n)
         y = phi_rad - 2.0 * self._phi[0] + self._phi[1]
-        enough_history = self._samples >= 2
+        enough_history = self._run >= 2
         self._phi = [phi_rad, self._phi[0]]
         self._samples += 1
+        self._run += 1
         u1, u2 = self._u
         self.energy_n2 += self.exc_alpha * ((u1 - u2) * (u1 - u2) - self.energy_n2)
         if not enough_history or self.frozen or hold:
@@ -113,6 +119,12 @@ class InertiaEstimator:
         self.rls.update(u1, u2, y)
         self._project()
         return True
+
+    def restart(self) -> None:
+        """The next sample does not follow the last one by one period (samples were skipped): the
+        regression restarts with it (no update until two more samples); estimate and covariance kept."""
+        self._run = 0
+        self.restarts += 1
 
     def _project(self) -> None:
         """Keep b1 + b2 within [T^2 L / J_MAX, T^2 L / J_MIN], shifting both equally."""

@@ -50,9 +50,11 @@ class MotorModel:
         self.head1, self.tail1 = _weights(1.0 / tau_s, period_s)
         self.head2, self.tail2 = _weights(2.0 / tau_s, period_s)
         self.omega = [0.0, 0.0, 0.0, 0.0]
+        self.cmd = [0.0, 0.0, 0.0, 0.0]      # the last interval's command
 
     def take_state(self, other: "MotorModel") -> None:
         self.omega = list(other.omega)
+        self.cmd = list(other.cmd)
 
     def interval(self, cmd: Sequence[float]) -> tuple[list[float], list[float]]:
         """The rotors' (head, tail) means of omega^2 over the interval ``cmd`` is held for; advances the model."""
@@ -63,4 +65,12 @@ class MotorModel:
             head.append(cc + cd * self.head1 + dd * self.head2)
             tail.append(cc + cd * self.tail1 + dd * self.tail2)
             self.omega[i] = c + dl * self.decay
+        self.cmd = list(cmd)
         return head, tail
+
+    def hold(self, intervals: int) -> None:
+        """The last command held for ``intervals`` more intervals (samples the loop did not run on:
+        the rotors kept it): advances the model without an interval's means."""
+        fade = self.decay ** intervals
+        for i, c in enumerate(self.cmd):
+            self.omega[i] = c + (self.omega[i] - c) * fade

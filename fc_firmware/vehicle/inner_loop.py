@@ -61,6 +61,7 @@ class InnerLoop:
         self.params = params
         self.armed = False
         self.iteration = 0
+        self._last_step_us: int | None = None      # the sample time of the last iteration
         self.fallback = False          # supervisor fell back to the fixed law (latched until ATT_MODE is set)
         self._mode_param: float | None = None
         self._revision = -1
@@ -153,6 +154,17 @@ class InnerLoop:
         self._events.append(f"applied Jx={jx:.5f} Jy={jy:.5f} to ATT_J_X/ATT_J_Y")
         return jx, jy
 
+    def _skipped(self, samples: int) -> None:
+        """The loop did not run on the ``samples`` samples before this one (a stall; samples queued behind
+        a newer one, of which only the newest runs the controllers). MIAC's regression would span the gap
+        as if it were one period, so it restarts; the rotors held the last command meanwhile, so the motor
+        model holds it too. (Sample times a little off the period, or a plant faster than VEH_PERIOD_US,
+        skip nothing: the firmware reports an odd spacing where it adopts the sample.)"""
+        for axis in self.axes.values():
+            axis.estimator.restart()
+        if self.motors is not None:
+            self.motors.hold(samples)
+
     # -- one loop iteration --------------------------------------------------------------------
     def step(self, s: Sample, setpoint: TiltSetpoint = TiltSetpoint(), idle: bool = False,
              estimate: bool = True, motor_test: tuple[float, float, float, float] | None = None) -> StepOutput:
@@ -165,6 +177,11 @@ class InnerLoop:
         p = self.params.values
         if self.params.revision != self._revision:
             self.configure()
+        if self._last_step_us is not None:
+            skipped = round((s.time_us - self._last_step_us) / p["VEH_PERIOD_US"]) - 1
+            if skipped > 0:
+                self._skipped(skipped)
+        self._last_step_us = s.time_us
         if self.iteration == 0 and p["VEH_ARM_START"]:
             self.arm()                  # started in the air: the height loop starts bumpless where the
             self.height.start_at(s.z_m)  # vehicle is (hover thrust, no kick), as PX4's position control
