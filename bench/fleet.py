@@ -1,13 +1,15 @@
 """Fleet capacity in real time, per-process CPU and memory, and zenoh latency of the inertia stream.
 
-    python bench/fleet.py [--duration 60] [--sizes 1 2 4 8 12 16]
+    python bench/fleet.py [--duration 60] [--sizes 1 2 4 8 12 16] [--sched auto|fifo|normal]
 
 For each fleet size N (until one fails, or all with --keep-going): `quadsitl run default --instances N --realtime` for
 --duration simulated (= wall) seconds, with GCS links and one zenoh bridge for all vehicles.
-A size passes with zero missed samples: no gap in the samples each firmware processed
-(`missed_samples`). Reported beside it, stricter: commands that reached
-the plant after the end of their 10 ms period (`missed_commands`, the plant then held the
-previous command for that period).
+A size passes with zero missed samples (no gap in the samples each firmware processed,
+`missed_samples`) and the run's own verdict (every vehicle's expectations, none lost). Reported
+beside it, stricter: commands that reached the plant after the end of their 10 ms period
+(`missed_commands`, the plant then held the previous command for that period), and the largest
+size that also kept them at 1 % or below. ``--sched`` is `quadsitl run`'s (auto: the normal
+scheduler for a fleet; fifo: SCHED_FIFO where permitted).
 The boot (every vehicle built: all plants listening, all firmwares connected) is measured apart:
 the flight starts at the GO, the supervisor's line "N vehicles built in X s; flying" (a tree
 that boots the vehicles one after the other: its last "first sample" line). CPU [% of one core]
@@ -59,18 +61,19 @@ def flying(lines: list[str], n: int) -> bool:
     return any("vehicles built in" in ln for ln in lines) or sum("first sample" in ln for ln in lines) >= n
 
 
-def run_fleet(n: int, duration: float, base: int) -> dict:
+def run_fleet(n: int, duration: float, base: int, sched: str = "auto") -> dict:
     import zenoh
     from gcs_tools.bridge import zenoh_config
     with tempfile.TemporaryDirectory() as tmp:
         zport = base + 900
         t_launch = time.monotonic()
+        verdict = open(f"{tmp}/verdict.txt", "w+")       # the run's expectations table (its stdout)
         run = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", "default", "--instances", str(n),
                                 "--realtime", "--duration", str(duration), "--gcs", "--gcs-remote-port", str(base),
                                 "--api-remote-port", str(base + 100), "--gcs-port", str(base + 200),
                                 "--api-port", str(base + 300),
                                 "--log", f"{tmp}/f.tlog", "--plant-stats", f"{tmp}/p.json", "--fc-stats", f"{tmp}/f.json",
-                                "--progress-s", "1e9"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                "--progress-s", "1e9", "--sched", sched], cwd=ROOT, stdout=verdict, stderr=subprocess.PIPE,
                                text=True)
         urls = [x for i in range(n) for x in ("--url", f"udpin:127.0.0.1:{base + i}")]
         bridge = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "bridge", *urls, "--zenoh-listen",
@@ -107,7 +110,10 @@ def run_fleet(n: int, duration: float, base: int) -> dict:
         span = time.monotonic() - t_first
         run.wait(timeout=duration + 120)
         if run.returncode != 0:
-            print("".join(lines[-30:]), file=sys.stderr)
+            verdict.seek(0)
+            failed = [ln for ln in verdict.read().splitlines() if "FAIL" in ln]
+            print("".join(ln for ln in lines[-30:] if "done:" not in ln) + "\n".join(failed), file=sys.stderr)
+        verdict.close()
         sub.undeclare()
         session.close()
         bridge.terminate()
@@ -135,19 +141,22 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 2, 4, 8, 12, 16])
     ap.add_argument("--keep-going", action="store_true", help="fly every size, also after one failed")
+    ap.add_argument("--sched", choices=("auto", "fifo", "normal"), default="auto", help="quadsitl run's --sched")
     a = ap.parse_args()
-    print(f"machine: {os.cpu_count()} cores; real time, {a.duration:g} s per fleet size", flush=True)
-    best = 0
+    print(f"machine: {os.cpu_count()} cores; real time, {a.duration:g} s per fleet size, --sched {a.sched}",
+          flush=True)
+    best = best_strict = 0
     for n in a.sizes:
         print(f"[N={n}] flying ...", flush=True)
-        r = run_fleet(n, a.duration, 24550 + 20 * n)
+        r = run_fleet(n, a.duration, 24550 + 20 * n, a.sched)
         pp = r["per_process"]
         lat = r["latency_ms"]
         passed = r["ok"] and r["missed_samples"] == 0
         samples = n * int(a.duration * 100)
         print(f"  N={n:2d} {'PASS' if passed else 'FAIL'} (boot {r['boot_s']:.1f} s, then the flight:) missed samples "
               f"{r['missed_samples']}, late commands {r['missed_commands']} of {samples} "
-              f"({100 * r['missed_commands'] / samples:.2f} %), vehicles lost {r['lost']}; CPU total {r['total_cpu_pct']:.0f} % of a core; per process: "
+              f"({100 * r['missed_commands'] / samples:.2f} %), vehicles lost {r['lost']}, "
+              f"the run's verdict {'PASS' if r['ok'] else 'FAIL'} (expectations); CPU total {r['total_cpu_pct']:.0f} % of a core; per process: "
               f"plant {pp['plant'][0]:.1f} % / {pp['plant'][1] / 2**20:.0f} MiB, "
               f"fc {pp['fc'][0]:.1f} % / {pp['fc'][1] / 2**20:.0f} MiB, "
               f"bridge {pp['bridge'][0]:.1f} % / {pp['bridge'][1] / 2**20:.0f} MiB; "
@@ -155,9 +164,12 @@ def main() -> None:
               flush=True)
         if passed:
             best = max(best, n)
+            if r["missed_commands"] <= 0.01 * samples and r["lost"] == 0:
+                best_strict = max(best_strict, n)
         elif not a.keep_going:
             break
-    print(f"largest real-time fleet with zero missed samples: {best} (goal >= 8)")
+    print(f"largest real-time fleet with zero missed samples: {best} (goal >= 8); "
+          f"with late commands <= 1 % and no vehicle lost too: {best_strict} (goal 16)")
 
 
 if __name__ == "__main__":
