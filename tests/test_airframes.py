@@ -155,7 +155,6 @@ def test_firmware_motor_model_means_against_quadrature():
         assert m.omega[i] == pytest.approx(w(T), rel=1e-12)
 
 
-
 def test_firmware_motor_model_holds_the_last_command_over_skipped_intervals():
     """hold(n): the rotors kept the last command for n more intervals (samples the loop skipped): the
     exact lag profile at (n + 1) T from the interval's start, then the next interval starts from there."""
@@ -174,6 +173,7 @@ def test_firmware_motor_model_holds_the_last_command_over_skipped_intervals():
     assert m.interval([0.0] * 4) == pytest.approx(stepped.interval([0.0] * 4), rel=1e-12)
     m.hold(0)                                   # nothing skipped: nothing moves
     assert m.omega == pytest.approx(stepped.omega, rel=1e-12)
+
 
 def test_scenario_airframe_reaches_the_firmware_as_parameters(tmp_path):
     f = tmp_path / "x.toml"

@@ -85,7 +85,6 @@ def drive_on(est, J, u_seq):
         est.update(est._phi[0], u, 0)
 
 
-
 def drive_with_gap(est, J, u_seq, skipped_at: int, skipped: int, restart: bool) -> list[float]:
     """:func:`drive`, but the loop does not run on ``skipped`` samples before sample ``skipped_at`` (queued
     behind a newer one and caught up, or stalled): the plant holds the last input over them, the
