@@ -8,7 +8,7 @@ A size passes with zero missed samples (no gap in the samples each firmware proc
 `missed_samples`) and the run's own verdict (every vehicle's expectations, none lost). Reported
 beside it, stricter: commands that reached the plant after the end of their 10 ms period
 (`missed_commands`, the plant then held the previous command for that period), and the largest
-size that also kept them at 1 % or below. ``--sched`` is `quadsitl run`'s (auto: the normal
+size that also kept them at 1 % or below with no vehicle lost. ``--sched`` is `quadsitl run`'s (auto: the normal
 scheduler for a fleet; fifo: SCHED_FIFO where permitted).
 The boot (every vehicle built: all plants listening, all firmwares connected) is measured apart:
 the flight starts at the GO, the supervisor's line "N vehicles built in X s; flying" (a tree
@@ -31,6 +31,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from simlink import sched  # noqa: E402
 CLK = os.sysconf("SC_CLK_TCK")
 
 
@@ -61,20 +62,21 @@ def flying(lines: list[str], n: int) -> bool:
     return any("vehicles built in" in ln for ln in lines) or sum("first sample" in ln for ln in lines) >= n
 
 
-def run_fleet(n: int, duration: float, base: int, sched: str = "auto") -> dict:
+def run_fleet(n: int, duration: float, base: int, scheduler: str = "auto") -> dict:
     import zenoh
     from gcs_tools.bridge import zenoh_config
     with tempfile.TemporaryDirectory() as tmp:
         zport = base + 900
         t_launch = time.monotonic()
-        verdict = open(f"{tmp}/verdict.txt", "w+")       # the run's expectations table (its stdout)
-        run = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", "default", "--instances", str(n),
-                                "--realtime", "--duration", str(duration), "--gcs", "--gcs-remote-port", str(base),
-                                "--api-remote-port", str(base + 100), "--gcs-port", str(base + 200),
-                                "--api-port", str(base + 300),
-                                "--log", f"{tmp}/f.tlog", "--plant-stats", f"{tmp}/p.json", "--fc-stats", f"{tmp}/f.json",
-                                "--progress-s", "1e9", "--sched", sched], cwd=ROOT, stdout=verdict, stderr=subprocess.PIPE,
-                               text=True)
+        verdict = Path(tmp) / "verdict.txt"              # the run's expectations table (its stdout)
+        with open(verdict, "w") as out:                 # the child keeps its own descriptor
+            run = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", "default", "--instances", str(n),
+                                    "--realtime", "--duration", str(duration), "--gcs", "--gcs-remote-port", str(base),
+                                    "--api-remote-port", str(base + 100), "--gcs-port", str(base + 200),
+                                    "--api-port", str(base + 300),
+                                    "--log", f"{tmp}/f.tlog", "--plant-stats", f"{tmp}/p.json", "--fc-stats", f"{tmp}/f.json",
+                                    "--progress-s", "1e9", "--sched", scheduler], cwd=ROOT, stdout=out, stderr=subprocess.PIPE,
+                                   text=True)
         urls = [x for i in range(n) for x in ("--url", f"udpin:127.0.0.1:{base + i}")]
         bridge = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "bridge", *urls, "--zenoh-listen",
                                    f"tcp/127.0.0.1:{zport}", "--stamp-wall"], cwd=ROOT,
@@ -110,10 +112,8 @@ def run_fleet(n: int, duration: float, base: int, sched: str = "auto") -> dict:
         span = time.monotonic() - t_first
         run.wait(timeout=duration + 120)
         if run.returncode != 0:
-            verdict.seek(0)
-            failed = [ln for ln in verdict.read().splitlines() if "FAIL" in ln]
+            failed = [ln for ln in verdict.read_text().splitlines() if "FAIL" in ln]
             print("".join(ln for ln in lines[-30:] if "done:" not in ln) + "\n".join(failed), file=sys.stderr)
-        verdict.close()
         sub.undeclare()
         session.close()
         bridge.terminate()
@@ -141,7 +141,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 2, 4, 8, 12, 16])
     ap.add_argument("--keep-going", action="store_true", help="fly every size, also after one failed")
-    ap.add_argument("--sched", choices=("auto", "fifo", "normal"), default="auto", help="quadsitl run's --sched")
+    ap.add_argument("--sched", choices=sched.CHOICES, default="auto", help="quadsitl run's --sched")
     a = ap.parse_args()
     print(f"machine: {os.cpu_count()} cores; real time, {a.duration:g} s per fleet size, --sched {a.sched}",
           flush=True)

@@ -155,23 +155,25 @@ def test_firmware_motor_model_means_against_quadrature():
         assert m.omega[i] == pytest.approx(w(T), rel=1e-12)
 
 
-def test_firmware_motor_model_holds_the_last_command_over_skipped_intervals():
-    """hold(n): the rotors kept the last command for n more intervals (samples the loop skipped): the
+def test_firmware_motor_model_keeps_the_last_command_over_skipped_intervals():
+    """keep_command(n): the rotors kept the last command for n more intervals (samples the loop skipped): the
     exact lag profile at (n + 1) T from the interval's start, then the next interval starts from there."""
     tau, T, n = 0.05, 0.01, 3
     m = MotorModel(tau, T)
     m.omega = [100.0, 700.0, 400.0, 0.0]
     w0, cmd = list(m.omega), [700.0, 100.0, 400.0, 600.0]
     m.interval(cmd)
-    m.hold(n)
+    m.keep_command(n)
     for i in range(4):
         assert m.omega[i] == pytest.approx(cmd[i] + (w0[i] - cmd[i]) * math.exp(-(n + 1) * T / tau), rel=1e-12)
     stepped = MotorModel(tau, T)
     stepped.omega = list(w0)
     for _ in range(n + 1):
         stepped.interval(cmd)
-    assert m.interval([0.0] * 4) == pytest.approx(stepped.interval([0.0] * 4), rel=1e-12)
-    m.hold(0)                                   # nothing skipped: nothing moves
+    head, tail = m.interval([0.0] * 4)
+    head_s, tail_s = stepped.interval([0.0] * 4)
+    assert head + tail == pytest.approx(head_s + tail_s, rel=1e-12)
+    m.keep_command(0)                           # nothing skipped: nothing moves
     assert m.omega == pytest.approx(stepped.omega, rel=1e-12)
 
 

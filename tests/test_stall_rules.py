@@ -351,3 +351,75 @@ def test_a_command_sent_right_after_an_ack_on_a_busy_machine_is_answered(monkeyp
     links.budget.open(20_000_000)
     links.serve(0, budget_ns=5_000_000, period_ns=10_000_000)
     assert handled == ["first", "second"] and links.shed == 0
+
+
+def test_the_samples_between_two_times_are_their_whole_periods_less_one():
+    """One rule for the sample clock's missed count and the loop's restart of MIAC's regression: a spacing of
+    one period, a little off it (jitter) or below it skips nothing; 2, 3 periods skip 1, 2; a spacing that is
+    not a whole number of periods counts only its whole ones (a plant at 1.5 T skips nothing)."""
+    from fc_firmware.vehicle.inner_loop import samples_between
+    from fc_firmware.vehicle.sample_gate import TimeBase
+    T = 10_000
+    cases = {T: 0, T - 1: 0, T + 1: 0, 14_999: 0, 15_000: 0, 19_999: 0, 2 * T: 1, 25_000: 1, 3 * T: 2, 0: 0, -T: 0}
+    assert {gap: samples_between(gap, T) for gap in cases} == cases
+    for gap, n in cases.items():
+        if gap > 0:
+            clock = TimeBase()
+            clock.check(1_000_000, T)
+            assert clock.check(1_000_000 + gap, T).missed == n, gap
+
+
+def _loop_flying_square_waves():
+    """An InnerLoop armed in the air on MIAC, fed a vehicle that answers its roll input as the discrete double
+    integrator it is designed for (J = ATT_J_X), pitch and yaw at rest."""
+    from fc_firmware.parameters.param_table import make_param_table
+    from fc_firmware.vehicle.inner_loop import InnerLoop, Sample
+    from simlink.rotation import euler_to_quat
+    p = make_param_table()
+    p.update({"VEH_ARM_START": 1, "ATT_MODE": 1, "REF_MODE": 2})
+    loop = InnerLoop(p)
+    T, L, J = p["VEH_PERIOD_US"] * 1e-6, p["VEH_ARM_L"], p["ATT_J_X"]
+    state = {"phi": 0.0, "rate": 0.0}
+
+    def step(t_us: int, run: bool = True) -> None:
+        if run:
+            out = loop.step(Sample(t_us, euler_to_quat(state["phi"], 0.0, 0.0), (state["rate"], 0.0, 0.0), 0.0))
+            state["u"] = out.control.u2_n
+        u = state.get("u", 0.0)                  # skipped: the rotors keep the last command
+        state["phi"] += T * state["rate"] + T * T * L / (2 * J) * u
+        state["rate"] += T * L / J * u
+
+    return loop, step, round(T * 1e6)
+
+
+def test_the_loop_restarts_miacs_regression_after_a_gap_and_only_then():
+    loop, step, T_US = _loop_flying_square_waves()
+    for k in range(300):
+        step(k * T_US)
+    est = loop.roll.estimator
+    assert est.restarts == 0 and est.rls.updates > 200            # no gap, no restart: every sample one period on
+    updates = est.rls.updates
+    step(300 * T_US, run=False)                                  # one sample the loop never ran on
+    for k in range(301, 304):
+        step(k * T_US)
+    assert est.restarts == 1 and loop.pitch.estimator.restarts == 1
+    assert est.rls.updates == updates + 1                        # 301, 302 restart the history; 303 updates
+
+
+def test_a_disarm_in_between_restarts_the_regression_at_the_rearm():
+    """Disarmed, the estimators do not run; armed again, their first update is two samples later (its history
+    starts afresh), not one spanning the pause."""
+    loop, step, T_US = _loop_flying_square_waves()
+    for k in range(100):
+        step(k * T_US)
+    est = loop.roll.estimator
+    loop.disarm()
+    for k in range(100, 150):
+        step(k * T_US)
+    loop.arm()
+    updates = est.rls.updates
+    step(150 * T_US)
+    step(151 * T_US)
+    assert est.rls.updates == updates and est.restarts == 1
+    step(152 * T_US)
+    assert est.rls.updates == updates + 1

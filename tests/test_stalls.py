@@ -207,5 +207,5 @@ def test_behind_a_motor_lag_the_rotor_model_holds_the_last_command_over_the_gap(
     fly_with_queued_samples("rotorpy_x_fig7", str(tmp_path / "clean.tlog"), set())
     a = read_log(str(tmp_path / "clean.tlog"))
     assert worst_after_gaps(str(tmp_path / "held.tlog")) <= 3e-4
-    monkeypatch.setattr(motors.MotorModel, "hold", lambda self, intervals: None)
+    monkeypatch.setattr(motors.MotorModel, "keep_command", lambda self, intervals: None)
     assert worst_after_gaps(str(tmp_path / "not_held.tlog")) > 3e-4        # what the hold is for

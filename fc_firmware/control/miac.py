@@ -121,10 +121,12 @@ class InertiaEstimator:
         return True
 
     def restart(self) -> None:
-        """The next sample does not follow the last one by one period (samples were skipped): the
-        regression restarts with it (no update until two more samples); estimate and covariance kept."""
+        """The next sample does not follow the last one by one period (samples were skipped, or the
+        estimator did not run on them): the regression restarts with it (no update until two more
+        samples); estimate and covariance kept. ``restarts`` counts the restarts of a history."""
+        if self._run:
+            self.restarts += 1
         self._run = 0
-        self.restarts += 1
 
     def _project(self) -> None:
         """Keep b1 + b2 within [T^2 L / J_MAX, T^2 L / J_MIN], shifting both equally."""

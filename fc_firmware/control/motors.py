@@ -68,8 +68,8 @@ class MotorModel:
         self.cmd = list(cmd)
         return head, tail
 
-    def hold(self, intervals: int) -> None:
-        """The last command held for ``intervals`` more intervals (samples the loop did not run on:
+    def keep_command(self, intervals: int) -> None:
+        """The last command kept for ``intervals`` more intervals (samples the loop did not run on:
         the rotors kept it): advances the model without an interval's means."""
         fade = self.decay ** intervals
         for i, c in enumerate(self.cmd):

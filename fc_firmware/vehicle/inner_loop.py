@@ -30,6 +30,14 @@ PARAMS = ParamGroup("VEH", [
     Param("VEH_ARM_START", 0, 0, 1, "", "1: arm on the first plant sample (scenario start)", integer=True),
 ])
 
+def samples_between(gap_us: int, period_us: int) -> int:
+    """The samples of period ``period_us`` between two sample times ``gap_us`` apart: 0 for one period or
+    less, else the whole periods of the gap less one (a spacing that is not a whole number of periods counts
+    only its whole ones). The sample clock counts them missed (sample_gate), the loop restarts MIAC's
+    regression after them (:meth:`InnerLoop.step`): one rule."""
+    return max(gap_us // period_us - 1, 0)
+
+
 HEIGHT_OFFSET_MAX_M = 100.0   # how far climb commands may move the height reference from HGT_SP_M
 AXIS_DESIGN_PARAM = {"roll": "ATT_J_X", "pitch": "ATT_J_Y"}
 
@@ -154,16 +162,18 @@ class InnerLoop:
         self._events.append(f"applied Jx={jx:.5f} Jy={jy:.5f} to ATT_J_X/ATT_J_Y")
         return jx, jy
 
-    def _skipped(self, samples: int) -> None:
+    def _after_gap(self, samples: int) -> None:
         """The loop did not run on the ``samples`` samples before this one (a stall; samples queued behind
-        a newer one, of which only the newest runs the controllers). MIAC's regression would span the gap
-        as if it were one period, so it restarts; the rotors held the last command meanwhile, so the motor
-        model holds it too. (Sample times a little off the period, or a plant faster than VEH_PERIOD_US,
-        skip nothing: the firmware reports an odd spacing where it adopts the sample.)"""
+        a newer one, of which only the newest runs the controllers): MIAC's regression would span the gap
+        as if it were one period, so it restarts; the rotors kept the last command meanwhile, and so does
+        the motor model."""
+        self._restart_estimators()
+        if self.motors is not None:
+            self.motors.keep_command(samples)
+
+    def _restart_estimators(self) -> None:
         for axis in self.axes.values():
             axis.estimator.restart()
-        if self.motors is not None:
-            self.motors.hold(samples)
 
     # -- one loop iteration --------------------------------------------------------------------
     def step(self, s: Sample, setpoint: TiltSetpoint = TiltSetpoint(), idle: bool = False,
@@ -178,9 +188,9 @@ class InnerLoop:
         if self.params.revision != self._revision:
             self.configure()
         if self._last_step_us is not None:
-            skipped = round((s.time_us - self._last_step_us) / p["VEH_PERIOD_US"]) - 1
-            if skipped > 0:
-                self._skipped(skipped)
+            skipped = samples_between(s.time_us - self._last_step_us, int(p["VEH_PERIOD_US"]))
+            if skipped:
+                self._after_gap(skipped)
         self._last_step_us = s.time_us
         if self.iteration == 0 and p["VEH_ARM_START"]:
             self.arm()                  # started in the air: the height loop starts bumpless where the
@@ -203,6 +213,8 @@ class InnerLoop:
         for axis, angle, rate, ref in ((self.roll, phi, dphi, ref_roll), (self.pitch, theta, dtheta, ref_pitch)):
             if axis.mode != mode:
                 axis.set_mode(mode, angle, rate, ref)
+        if not self.armed or idle:          # the estimators do not see this sample: they start afresh after it
+            self._restart_estimators()
         if self.armed and idle:
             u1 = u2 = u3 = u4 = 0.0
             self.height_offset_m = 0.0      # a later climb in STABILIZED starts from the ground

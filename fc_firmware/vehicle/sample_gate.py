@@ -22,7 +22,7 @@ import math
 from enum import Enum
 from typing import Any, NamedTuple
 
-from fc_firmware.vehicle.inner_loop import Sample
+from fc_firmware.vehicle.inner_loop import Sample, samples_between
 from simlink.geo import GeoPoint, to_local
 
 MAX_SAMPLE_JUMP_US = 1_000_000
@@ -78,7 +78,7 @@ class TimeBase:
         missed, odd = 0, False
         if last >= 0:
             gap = time_us - last
-            missed = max(gap // period_us - 1, 0)
+            missed = samples_between(gap, period_us)
             if gap % period_us and not self._spacing_reported:
                 self._spacing_reported = odd = True
         self.missed += missed
