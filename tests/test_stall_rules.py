@@ -423,3 +423,45 @@ def test_a_disarm_in_between_restarts_the_regression_at_the_rearm():
     assert est.rls.updates == updates and est.restarts == 1
     step(152 * T_US)
     assert est.rls.updates == updates + 1
+
+
+
+def test_in_real_time_an_answer_sent_after_its_period_restarts_the_regression_and_in_lockstep_not(tmp_path):
+    """The firmware process on the in-process engine's default flight; the sample at 5 s read (stamped) 20 ms
+    before its iteration (a slow iteration): in real time the plant's period ended before the answer and it
+    kept the previous command, so MIAC's regression restarts (a late answer counted); in lockstep the plant
+    waits for the answer: a late answer counted, nothing restarted."""
+    import time
+    import types
+
+    import pytest
+    from conftest import SCENARIOS
+    from gcs_tools import engine
+
+    stamped_early = types.SimpleNamespace(perf_counter_ns=lambda: time.perf_counter_ns() - 20_000_000)
+
+    def late_at_5_s(realtime: bool) -> tuple[int, int, int]:
+        flight = engine.InProcessFlight(SCENARIOS / "default.toml", str(tmp_path / f"{realtime}.tlog"),
+                                        duration_s=5.2, progress_s=1e9)
+        flight.fw.args.lockstep = not realtime
+        est = flight.fw.fc.roll.estimator
+        before = (0, 0)
+        while not flight.done:
+            out = flight.sample()
+            if out.time_us == 5_000_000:
+                before = (est.restarts, est.rls.updates)
+                with pytest.MonkeyPatch.context() as mp:
+                    mp.setattr(engine, "time", stamped_early)
+                    answer = flight.firmware(out)
+            else:
+                answer = flight.firmware(out)
+            flight.command(answer)
+            flight.step()
+        flight.fw.close()
+        return flight.fw.stats.late_answers, est.restarts - before[0], est.rls.updates - before[1]
+
+    late, restarts, updates = late_at_5_s(realtime=True)
+    assert (late, restarts) == (1, 1)
+    late_l, restarts_l, updates_l = late_at_5_s(realtime=False)
+    assert (late_l, restarts_l) == (1, 0)
+    assert updates == updates_l - 2          # the two regressions on the interval the plant flew on the old command
