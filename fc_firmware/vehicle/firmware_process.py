@@ -273,8 +273,6 @@ class FirmwareProcess:
         self.stats.turnaround_ns += sent_ns - self.read_ns
         if sent_ns - self.read_ns > period * 1000:
             self.stats.late_answers += 1
-            if not self.args.lockstep:   # the plant's period ended first: it kept the previous command over it
-                self.fc.answer_missed_its_period()
         self.links.budget.open(time.monotonic_ns())      # the GCS links' share of this iteration starts now
         setpoint_read_ns = self.links.take_setpoint_read_ns() if out is not None else None
         if setpoint_read_ns is not None:     # this iteration applied it

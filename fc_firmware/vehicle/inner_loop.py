@@ -171,12 +171,6 @@ class InnerLoop:
         if self.motors is not None:
             self.motors.keep_command(samples)
 
-    def answer_missed_its_period(self) -> None:
-        """The answer to the last sample left more than a period after the sample came (real time): the
-        plant kept the previous command over that interval, not this one, so the two regressions that would
-        use its input restart instead (the motor model's error from it fades with the lag)."""
-        self._restart_estimators()
-
     def _restart_estimators(self) -> None:
         for axis in self.axes.values():
             axis.estimator.restart()
