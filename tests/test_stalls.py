@@ -209,3 +209,29 @@ def test_behind_a_motor_lag_the_rotor_model_holds_the_last_command_over_the_gap(
     assert worst_after_gaps(str(tmp_path / "held.tlog")) <= 3e-4
     monkeypatch.setattr(motors.MotorModel, "keep_command", lambda self, intervals: None)
     assert worst_after_gaps(str(tmp_path / "not_held.tlog")) > 3e-4        # what the hold is for
+
+
+def test_answers_late_at_the_plant_leave_miacs_estimate_within_2_percent(tmp_path):
+    """default, 40 answers (seeded, 3–20 s) that reach the plant after their period: it keeps the previous command
+    over those intervals while the firmware's regression takes its own (nothing in the sample times shows it).
+    Between two samples the command changes little: Ĵ within 2 % of the flight without late answers (1.7 %)."""
+    rng = np.random.default_rng(1)
+    late = {int(k) * 10_000 for k in rng.choice(np.arange(300, 2000), 40, replace=False)}
+
+    def fly(log: str, late_us: set[int]):
+        flight = InProcessFlight(SCENARIOS / "default.toml", log, progress_s=1e9)
+        try:
+            while not flight.done:
+                out = flight.sample()
+                answer = flight.firmware(out)
+                if out.time_us not in late_us:       # late: the plant keeps the previous command
+                    flight.command(answer)
+                flight.step()
+        finally:
+            flight.fw.close()
+        return read_log(log)
+
+    a, b = fly(str(tmp_path / "clean.tlog"), set()), fly(str(tmp_path / "late.tlog"), late)
+    after = a.time_us >= 3_000_000
+    for c in ("roll_j_hat", "pitch_j_hat"):
+        assert np.max(np.abs(b[c][after] - a[c][after]) / a[c][after]) <= 0.02, c
