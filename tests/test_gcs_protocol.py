@@ -144,3 +144,19 @@ def test_non_finite_command_parameters_are_denied_with_a_reason():
     replies = command(g, M.MAV_CMD_COMPONENT_ARM_DISARM, math.nan)
     assert acks(replies) == [M.MAV_RESULT_DENIED] and not g.fc.armed
     assert texts(r.msg for r in replies) == [f"command {M.MAV_CMD_COMPONENT_ARM_DISARM}: param1 not finite"]
+
+
+def test_the_default_streams_start_staggered_at_their_own_rates():
+    """No iteration carries every stream of a rate: over 10 s at 100 Hz at most 2 streams fall due in one
+    iteration (started together, 19 did, every whole second), and each stream keeps its interval's rate."""
+    from fc_firmware.mavlink.streams import DEFAULT_INTERVALS_US, StreamSchedule
+    s = StreamSchedule()
+    sent: dict[int, int] = {}
+    most = 0
+    for k in range(1000):
+        due = s.due(k * 10_000)
+        most = max(most, len(due))
+        for msg_id in due:
+            sent[msg_id] = sent.get(msg_id, 0) + 1
+    assert most <= 2
+    assert sent == {m: 10_000_000 // i for m, i in DEFAULT_INTERVALS_US.items() if i > 0}

@@ -4,7 +4,11 @@ A stream whose default interval is -1 is off until a client sets its rate (the I
 interval 0 restores the default.
 
 Intervals are in simulation time, so lockstep runs stream at the same simulated rates at any
-speed. A stream cannot be faster than the loop: an interval below the loop period is clamped to
+speed. The streams start staggered, each ``STAGGER_US`` after the one before it in the table (modulo
+its interval), so that no iteration sends them all: started together, every stream of a rate fell due
+in the same iteration (all the 1 Hz ones at each whole second), whose telemetry then took several
+times an iteration's mean; in real time beside other vehicles the samples behind those iterations
+came late (a 16-vehicle fleet: 29 % of its skipped samples in the first four of each second's 100). A stream cannot be faster than the loop: an interval below the loop period is clamped to
 it, and the actual interval is reported back (MESSAGE_INTERVAL, as PX4 does).
 """
 from __future__ import annotations
@@ -46,6 +50,11 @@ DEFAULT_INTERVALS_US = {
 }
 
 
+STAGGER_US = 10_000      # the start of each stream after the one before it (one loop period at 100 Hz)
+#: each stream's start within its interval: its place in the table times STAGGER_US
+START_PHASE_US = {msg_id: i * STAGGER_US for i, msg_id in enumerate(DEFAULT_INTERVALS_US)}
+
+
 class IntervalChange(NamedTuple):
     accepted: bool
     interval_us: int            # in effect after the request (-1 disabled)
@@ -55,7 +64,8 @@ class IntervalChange(NamedTuple):
 class StreamSchedule:
     def __init__(self) -> None:
         self.intervals_us = dict(DEFAULT_INTERVALS_US)
-        self._next_due: dict[int, int] = {}
+        self._next_due: dict[int, int | None] = {}     # None: at the next call (an interval just set)
+        self._started = False
 
     def interval(self, msg_id: int) -> int:
         """Interval in effect [us]: -1 disabled, 0 not a stream (MESSAGE_INTERVAL's convention)."""
@@ -75,18 +85,25 @@ class StreamSchedule:
             if value < period_us:
                 value, clamped = period_us, True
         self.intervals_us[msg_id] = value
-        self._next_due.pop(msg_id, None)
+        self._next_due[msg_id] = None       # a stream a client sets starts at once, not staggered
         return IntervalChange(True, value, clamped)
 
     def due(self, now_us: int) -> list[int]:
         """Message ids due at ``now_us``. Each is next due one interval after its previous due time
         (so an interval that is not a multiple of the loop period keeps its mean rate), or one
         interval from now after a pause that skipped whole intervals (no burst to catch up)."""
+        if not self._started:           # the first call: each stream's first time, staggered
+            self._started = True
+            for msg_id, interval in self.intervals_us.items():
+                if interval > 0 and msg_id not in self._next_due:
+                    self._next_due[msg_id] = now_us + START_PHASE_US[msg_id] % interval
         out = []
         for msg_id, interval in self.intervals_us.items():
             if interval <= 0:
                 continue
-            due = self._next_due.get(msg_id, now_us)
+            due = self._next_due.get(msg_id)
+            if due is None:
+                due = now_us
             if now_us >= due:
                 due += interval
                 self._next_due[msg_id] = due if due > now_us else now_us + interval
