@@ -143,28 +143,44 @@ def test_the_samples_queued_in_one_read_all_reach_the_estimator_and_only_the_new
           f"roll estimate {math.degrees(d['roll_est_rad'][-1]):.2f} deg against {roll_deg:.2f}")
 
 
-def fly_with_queued_samples(name: str, log: str, queued_us: set[int]) -> int:
+
+def fly_scripted(name: str, log: str, queued_us: set[int] = frozenset(), late_us: set[int] = frozenset()) -> int:
     """``name`` flown by the in-process engine (deterministic), except that each sample in ``queued_us`` reaches
-    the firmware in one read with the next, as after a late answer in real time: the plant holds the last
-    command over its period, the firmware catches it up and answers only the next. Returns the stale count."""
+    the firmware in one read with the next, as after a late answer in real time (the plant holds the last
+    command over its period, the firmware catches it up and answers only the next), and that each answer to a
+    sample in ``late_us`` reaches the plant after its period (the plant keeps the previous command over it;
+    nothing in the sample times shows it). Returns the stale count."""
     flight = InProcessFlight(SCENARIOS / f"{name}.toml", log, progress_s=1e9)
     fw, box, pending = flight.fw, flight.box, []
     try:
         while not flight.done:
             out = flight.sample()
-            msgs = [through_wire(m) for m in (*out.messages, *out.texts) if type(m).id not in flight.ignored]
             if out.time_us in queued_us:
-                pending = msgs
-            else:
+                pending = [through_wire(m) for m in (*out.messages, *out.texts) if type(m).id not in flight.ignored]
+            elif pending:
                 fw.read_ns = time.perf_counter_ns()
-                fw.handle_batch(box, pending + msgs)
+                fw.handle_batch(box, pending + [through_wire(m) for m in (*out.messages, *out.texts)
+                                                if type(m).id not in flight.ignored])
                 pending = []
                 flight.command(next(m for m in box.sent if type(m) is ANSWER and m.time_usec == out.time_us))
                 box.sent.clear()
+            else:
+                answer = flight.firmware(out)
+                if out.time_us not in late_us:
+                    flight.command(answer)
             flight.step()
     finally:
         fw.close()
     return fw.stats.stale_samples
+
+
+def j_hat_off(clean, other, from_us: int) -> float:
+    """The largest relative difference of roll and pitch J_hat between two logs of a flight, on the samples
+    both have from ``from_us`` on."""
+    kept = np.isin(clean.time_us, other.time_us)
+    a = {c: clean[c][kept] for c in ("roll_j_hat", "pitch_j_hat")}
+    after = other.time_us >= from_us
+    return max(float(np.max(np.abs(other[c][after] - a[c][after]) / a[c][after])) for c in a)
 
 
 def test_a_sample_queued_behind_the_next_leaves_miacs_inertia_estimate_where_it_was(tmp_path):
@@ -174,19 +190,17 @@ def test_a_sample_queued_behind_the_next_leaves_miacs_inertia_estimate_where_it_
     the flight without queued samples; spanning the gap threw it 9 % off for seconds."""
     queued = {5_000_000, 7_820_000, 15_500_000, 18_000_000}
     clean, gapped = str(tmp_path / "clean.tlog"), str(tmp_path / "gapped.tlog")
-    assert fly_with_queued_samples("default", clean, set()) == 0
-    assert fly_with_queued_samples("default", gapped, queued) == len(queued)
+    assert fly_scripted("default", clean) == 0
+    assert fly_scripted("default", gapped, queued) == len(queued)
     a, b = read_log(clean), read_log(gapped)
     assert len(b.time_us) == len(a.time_us) - len(queued)
-    kept = np.isin(a.time_us, b.time_us)
+    t = b.time_us
     for axis, j_after in (("roll", 0.04), ("pitch", 0.03)):
-        j_clean, j = a[f"{axis}_j_hat"][kept], b[f"{axis}_j_hat"]
-        t = b.time_us
         for lo, hi, j_true in ((3.0, 10.0, 0.01), (13.0, 20.0, j_after)):
             window = (t >= lo * 1e6) & (t < hi * 1e6)
-            off = np.abs(j[window] - j_true) / j_true
+            off = np.abs(b[f"{axis}_j_hat"][window] - j_true) / j_true
             assert off.max() <= 0.02, (axis, lo, off.max(), t[window][np.argmax(off)])
-        assert np.max(np.abs(j - j_clean) / j_clean) <= 0.005, axis
+    assert j_hat_off(a, b, 0) <= 0.005
 
 
 def test_behind_a_motor_lag_the_rotor_model_holds_the_last_command_over_the_gap(tmp_path, monkeypatch):
@@ -198,13 +212,10 @@ def test_behind_a_motor_lag_the_rotor_model_holds_the_last_command_over_the_gap(
     queued = {4_000_000, 5_500_000, 7_000_000}
 
     def worst_after_gaps(log: str) -> float:
-        assert fly_with_queued_samples("rotorpy_x_fig7", log, queued) == len(queued)
-        b = read_log(log)
-        kept, after = np.isin(a.time_us, b.time_us), b.time_us >= min(queued)
-        return max(float(np.max(np.abs(b[c][after] - a[c][kept][after]) / a[c][kept][after]))
-                   for c in ("roll_j_hat", "pitch_j_hat"))
+        assert fly_scripted("rotorpy_x_fig7", log, queued) == len(queued)
+        return j_hat_off(a, read_log(log), min(queued))
 
-    fly_with_queued_samples("rotorpy_x_fig7", str(tmp_path / "clean.tlog"), set())
+    fly_scripted("rotorpy_x_fig7", str(tmp_path / "clean.tlog"))
     a = read_log(str(tmp_path / "clean.tlog"))
     assert worst_after_gaps(str(tmp_path / "held.tlog")) <= 3e-4
     monkeypatch.setattr(motors.MotorModel, "keep_command", lambda self, intervals: None)
@@ -217,21 +228,7 @@ def test_answers_late_at_the_plant_leave_miacs_estimate_within_2_percent(tmp_pat
     Between two samples the command changes little: Ĵ within 2 % of the flight without late answers (1.7 %)."""
     rng = np.random.default_rng(1)
     late = {int(k) * 10_000 for k in rng.choice(np.arange(300, 2000), 40, replace=False)}
-
-    def fly(log: str, late_us: set[int]):
-        flight = InProcessFlight(SCENARIOS / "default.toml", log, progress_s=1e9)
-        try:
-            while not flight.done:
-                out = flight.sample()
-                answer = flight.firmware(out)
-                if out.time_us not in late_us:       # late: the plant keeps the previous command
-                    flight.command(answer)
-                flight.step()
-        finally:
-            flight.fw.close()
-        return read_log(log)
-
-    a, b = fly(str(tmp_path / "clean.tlog"), set()), fly(str(tmp_path / "late.tlog"), late)
-    after = a.time_us >= 3_000_000
-    for c in ("roll_j_hat", "pitch_j_hat"):
-        assert np.max(np.abs(b[c][after] - a[c][after]) / a[c][after]) <= 0.02, c
+    clean, delayed = str(tmp_path / "clean.tlog"), str(tmp_path / "late.tlog")
+    fly_scripted("default", clean)
+    fly_scripted("default", delayed, late_us=late)
+    assert j_hat_off(read_log(clean), read_log(delayed), 3_000_000) <= 0.02

@@ -3,13 +3,14 @@
 A stream whose default interval is -1 is off until a client sets its rate (the IMU streams);
 interval 0 restores the default.
 
-Intervals are in simulation time, so lockstep runs stream at the same simulated rates at any
-speed. The streams start staggered, each ``STAGGER_US`` after the one before it in the table (modulo
-its interval), so that no iteration sends them all: started together, every stream of a rate fell due
-in the same iteration (all the 1 Hz ones at each whole second), whose telemetry then took several
-times an iteration's mean; in real time beside other vehicles the samples behind those iterations
-came late (a 16-vehicle fleet: 29 % of its skipped samples in the first four of each second's 100). A stream cannot be faster than the loop: an interval below the loop period is clamped to
-it, and the actual interval is reported back (MESSAGE_INTERVAL, as PX4 does).
+Intervals are in simulation time, so lockstep runs stream at the same simulated rates at any speed.
+The streams start staggered, each ``STAGGER_US`` after the one before it in the table (modulo its
+interval), so that no iteration sends them all: started together, every stream of a rate fell due in
+the same iteration (all the 1 Hz ones at each whole second), whose telemetry then took several times
+an iteration's mean; in real time beside other vehicles the samples behind those iterations came
+late (a 16-vehicle fleet: 29 % of its skipped samples in the first four of each second's 100). A
+stream cannot be faster than the loop: an interval below the loop period is clamped to it, and the
+actual interval is reported back (MESSAGE_INTERVAL, as PX4 does).
 """
 from __future__ import annotations
 
@@ -65,7 +66,7 @@ class StreamSchedule:
     def __init__(self) -> None:
         self.intervals_us = dict(DEFAULT_INTERVALS_US)
         self._next_due: dict[int, int | None] = {}     # None: at the next call (an interval just set)
-        self._started = False
+        self._started = False       # the first call sets every stream's first time, staggered (once, not per call)
 
     def interval(self, msg_id: int) -> int:
         """Interval in effect [us]: -1 disabled, 0 not a stream (MESSAGE_INTERVAL's convention)."""
@@ -92,7 +93,7 @@ class StreamSchedule:
         """Message ids due at ``now_us``. Each is next due one interval after its previous due time
         (so an interval that is not a multiple of the loop period keeps its mean rate), or one
         interval from now after a pause that skipped whole intervals (no burst to catch up)."""
-        if not self._started:           # the first call: each stream's first time, staggered
+        if not self._started:
             self._started = True
             for msg_id, interval in self.intervals_us.items():
                 if interval > 0 and msg_id not in self._next_due:
