@@ -151,7 +151,12 @@ class MavStream:
         return self.framer.bad
 
     def send(self, *msgs) -> None:
-        self.sock.sendall(b"".join(pack(m, self.mav) for m in msgs))
+        """Send ``msgs`` in one write. Raises :class:`LinkClosed` when the peer has gone (the write
+        hit a closed connection: EPIPE or ECONNRESET), as :meth:`receive` does at the end of the stream."""
+        try:
+            self.sock.sendall(b"".join(pack(m, self.mav) for m in msgs))
+        except (ConnectionResetError, BrokenPipeError) as exc:
+            raise LinkClosed(str(exc)) from None
 
     def receive(self, timeout_s: float | None, spin_s: float = 0.0) -> list:
         """Messages that arrive within ``timeout_s`` (at least one read); on a quiet timeout, what a

@@ -122,6 +122,28 @@ def test_firmware_survives_bad_samples_and_holds_last_command(tmp_path, fake_pla
     assert any("invalid sample" in text for _, text in d.events)
 
 
+def test_a_plant_gone_while_the_firmware_answers_is_a_closed_link_not_an_error(tmp_path, fake_plant_server):
+    """A plant that sends a sample and goes away (a fleet's plant ending its flight while its firmware
+    is still behind): the firmware's answer reaches a closed socket and its next send fails (EPIPE or
+    ECONNRESET). That is the plant link closing, as an end of stream is: with --once the firmware
+    exits 0 with "plant link closed", not 3 with a broken pipe."""
+    port = fake_plant_server.getsockname()[1]
+    fc = start("fc_firmware.main", "--no-gcs", "--plant", f"127.0.0.1:{port}", "--once", "--log",
+               str(tmp_path / "fc.tlog"), stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
+    try:
+        fake_plant_server.settimeout(20)
+        conn, _ = fake_plant_server.accept()
+        link = MavStream(conn, 1, 51)
+        receive_until(link, "HEARTBEAT")     # what the firmware sent at connect is read: the close is a FIN
+        link.send(mavlink2.MAVLink_hil_state_quaternion_message(0, [1.0, 0.0, 0.0, 0.0], 0, 0, 0, 0, 0, 488000,
+                                                                0, 0, 0, 0, 0, 0, 0, 0))
+        link.close()                         # gone before the answer: it and the heartbeat after it hit a closed peer
+        _, err = fc.communicate(timeout=20)
+    finally:
+        ensure_stopped(fc)
+    assert fc.returncode == 0 and "plant link closed" in err and "error:" not in err, err
+
+
 def test_log_complete_after_sigterm(tmp_path, fake_plant_server):
     port = fake_plant_server.getsockname()[1]
     log = tmp_path / "fc.tlog"
