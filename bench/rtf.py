@@ -224,9 +224,12 @@ def main() -> None:
                     help="interleaved repeats of every measurement; medians are reported (min-max beside)")
     ap.add_argument("--load-duration", type=float, default=20.0,
                     help="simulated seconds per run beside the CPU-bound processes (0: skip that part)")
-    ap.add_argument("--load-repeats", type=int, default=2, help="interleaved rounds beside 0, 1, 2 busy processes")
+    ap.add_argument("--load-repeats", type=int, default=2,
+                    help="interleaved rounds beside 0, 1, 2 busy processes (0: skip the waiting beside other work)")
     ap.add_argument("--only-load", action="store_true", help="measure only the waiting beside other work")
     a = ap.parse_args()
+    if a.load_repeats < 0 or (a.only_load and (a.load_repeats == 0 or a.load_duration <= 0)):
+        ap.error("--load-repeats must be >= 0; --only-load needs --load-repeats >= 1 and --load-duration > 0")
     if a.only_load:
         print_load(beside_load(a.scenario, a.load_duration, a.load_repeats))
         return
@@ -250,7 +253,8 @@ def main() -> None:
     pos = runs["position"][pos_order[len(pos_order) // 2]]
     pos_rtfs = [x["plant"]["rtf"] for x in runs["position"]]
     rtf_block, mav_rt, raw_rt, poll_rt = med["block"], med["mavlink"], med["raw"], med["raw-poll"]
-    load = beside_load(a.scenario, a.load_duration, a.load_repeats) if a.load_duration > 0 else None
+    load = (beside_load(a.scenario, a.load_duration, a.load_repeats)
+            if a.load_duration > 0 and a.load_repeats > 0 else None)
     print("MAVLink encode/decode cost ...", flush=True)
     generic_us, mav_us = mavlink_cost_us()
     it_us = 1e6 * PERIOD_S / rtf
