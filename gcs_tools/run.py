@@ -6,8 +6,11 @@ import difflib
 import itertools
 import queue
 import signal
+import json
+import os
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -30,6 +33,9 @@ from simlink.spin import parse_spin_us, spin_text
 DEFAULT_SCENARIO = "default"
 START_TIMEOUT_S = 90.0        # last resort: the firmware gives up connecting after 30 s, the plant after 60 s
 POLL_S = 0.02                 # how often a waiting launcher looks at its children
+#: a real-time run whose commands reached the plants after their period more often than this did not
+#: keep real time (the bound docs/benchmarks.md holds fleets to)
+LATE_FRACTION_KEPT = 0.01
 
 
 def resolve_scenario(name: str) -> Path:
@@ -241,6 +247,9 @@ class Run:
         self.args = args
         self.children: list[tuple[str, subprocess.Popen]] = []
         self.logs: list[str] = []
+        # real time: each plant's stats (its pacing), in a directory of the run's own unless --plant-stats names them
+        self._stats_dir = (tempfile.TemporaryDirectory(prefix="quadsitl-pacing-")
+                           if args.realtime and not args.plant_stats else None)
 
     def _spawn(self, name: str, module: str, argv: list[str], **kw) -> subprocess.Popen:
         cmd = [sys.executable, "-u", "-m", module, *argv]
@@ -284,8 +293,9 @@ class Run:
         fifo = sched.fifo_wanted(a.sched, a.realtime, a.instances)
         if fifo:
             plant_argv.append("--sched-fifo")
-        if a.plant_stats:
-            plant_argv += ["--stats", _nth(a.plant_stats, k, a.instances)]
+        stats = self.plant_stats_path(k)
+        if stats:
+            plant_argv += ["--stats", stats]
         log = self.log_path(sc, k)
 
         def firmware(address: str) -> list[str]:
@@ -305,6 +315,35 @@ class Run:
                 fc_argv += ["--stats", _nth(a.fc_stats, k, a.instances)]
             return fc_argv
         return VehicleArgv("" if a.instances == 1 else f"vehicle {1 + instance}'s ", plant_argv, firmware)
+
+    def plant_stats_path(self, k: int) -> str | None:
+        """Where vehicle k's plant writes its stats: --plant-stats, or in real time the run's own directory."""
+        if self.args.plant_stats:
+            return _nth(self.args.plant_stats, k, self.args.instances)
+        if self._stats_dir is not None:
+            return os.path.join(self._stats_dir.name, f"plant-{k + 1}.json")
+        return None
+
+    def real_time_note(self) -> str | None:
+        """After a real-time flight: :func:`real_time_note` on the plants' stats (None in lockstep, or
+        when a plant wrote none)."""
+        if not self.args.realtime:
+            return None
+        pacing = []
+        for k in range(self.args.instances):
+            path = self.plant_stats_path(k)
+            if path is None:
+                return None
+            try:
+                stats = json.loads(Path(path).read_text())
+                pacing.append(PlantPacing(int(stats["samples"]), int(stats["missed_commands"])))
+            except (OSError, ValueError, KeyError, TypeError):      # a plant that died wrote none
+                return None
+        return real_time_note(pacing, 1 + self.args.instance, os.cpu_count() or 1)
+
+    def close(self) -> None:
+        if self._stats_dir is not None:
+            self._stats_dir.cleanup()
 
     def log_path(self, sc: scenario_mod.Scenario, k: int) -> str:
         """Vehicle k's onboard log."""
@@ -371,6 +410,30 @@ def _nth(path: str, k: int, n: int) -> str:
         return path
     p = Path(path)
     return str(p.with_name(f"{p.stem}-{k + 1}{p.suffix}"))
+
+
+class PlantPacing(NamedTuple):
+    """What one vehicle's plant reports of a real-time flight (its stats file)."""
+    samples: int
+    late_commands: int          # commands that reached the plant after their sample's period
+
+
+def real_time_note(pacing: Sequence[PlantPacing], first_vehicle: int, cores: int) -> str | None:
+    """None if the real-time run kept real time (late commands at most :data:`LATE_FRACTION_KEPT` of
+    the samples, every vehicle), else the note ``run`` prints before its verdict: the flight the
+    expectations judge is not the one the machine was asked to fly."""
+    samples = sum(v.samples for v in pacing)
+    late = sum(v.late_commands for v in pacing)
+    if samples <= 0 or all(v.late_commands <= LATE_FRACTION_KEPT * v.samples for v in pacing):
+        return None
+    k, worst = max(enumerate(pacing), key=lambda kv: kv[1].late_commands / max(kv[1].samples, 1))
+    who = (f"; worst vehicle {first_vehicle + k}: {100 * worst.late_commands / max(worst.samples, 1):.1f} %"
+           if len(pacing) > 1 else "")
+    return (f"real time not kept: {late} of {samples} commands reached the plant{'s' if len(pacing) > 1 else ''} "
+            f"after their period ({100 * late / samples:.1f} %{who}; each held the previous command for it). "
+            f"The machine did not give {len(pacing)} vehicle{'s' if len(pacing) > 1 else ''} the CPU real time "
+            f"needs ({cores} cores here): failed expectations may be the machine's, not the controller's. "
+            f"Fly fewer vehicles, fly in lockstep, or see docs/benchmarks.md (fleets in real time)")
 
 
 def judged(sc: scenario_mod.Scenario, duration_s: float | None) -> tuple[expectations.Expectation, ...]:
@@ -449,6 +512,9 @@ def main(args: argparse.Namespace) -> int:
         pairs = run.start(path, sc)
         rc = run.supervise(pairs)
         say(f"done: {sc.name}, log{'s' if len(run.logs) > 1 else ''} {', '.join(run.logs)}")
+        note = run.real_time_note()
+        if note:
+            say(f"note: {note}")
         return rc or judge(sc, expect, run.logs, args.duration)
     except ChildFailed as exc:
         report = True
@@ -461,6 +527,7 @@ def main(args: argparse.Namespace) -> int:
     finally:
         stopping()
         run.stop_all(report=report)
+        run.close()
         restore_handlers(old)
 
 

@@ -14,6 +14,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fc_firmware.logger.flightlog import ARRAYS
 from simlink.framing import MavStream
 from gcs_tools.logread import read_log
+from gcs_tools.run import LATE_FRACTION_KEPT
 from simlink.hil import ARMED_BIT
 
 from conftest import ROOT, SCENARIOS, ensure_stopped, run_sitl
@@ -227,6 +228,9 @@ def test_realtime_run_paces_to_the_wall_clock(tmp_path):
                                cwd=ROOT, capture_output=True, text=True, timeout=60).stdout.strip()
     got = [json.loads(f.read_text())["sched"] for f in (fc_stats, plant_stats)]
     assert got == [permitted, permitted]
+    pacing = json.loads(plant_stats.read_text())       # the note on real time follows the plant's own counts
+    kept = pacing["missed_commands"] <= LATE_FRACTION_KEPT * pacing["samples"]
+    assert ("real time not kept" not in res.stderr) == kept, res.stderr
     assert res.stderr.count("scheduling: ") == 2, res.stderr
 
 
