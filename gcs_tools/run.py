@@ -4,10 +4,10 @@ from __future__ import annotations
 import argparse
 import difflib
 import itertools
-import queue
-import signal
 import json
 import os
+import queue
+import signal
 import subprocess
 import sys
 import tempfile
@@ -430,7 +430,7 @@ def real_time_note(pacing: Sequence[PlantPacing], first_vehicle: int, cores: int
     who = (f"; worst vehicle {first_vehicle + k}: {100 * worst.late_commands / max(worst.samples, 1):.1f} %"
            if len(pacing) > 1 else "")
     return (f"real time not kept: {late} of {samples} commands reached the plant{'s' if len(pacing) > 1 else ''} "
-            f"after their period ({100 * late / samples:.1f} %{who}; each held the previous command for it). "
+            f"after their period ({100 * late / samples:.1f} %{who}), each time flying on with the previous one. "
             f"The machine did not give {len(pacing)} vehicle{'s' if len(pacing) > 1 else ''} the CPU real time "
             f"needs ({cores} cores here): failed expectations may be the machine's, not the controller's. "
             f"Fly fewer vehicles, fly in lockstep, or see docs/benchmarks.md (fleets in real time)")

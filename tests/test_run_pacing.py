@@ -5,7 +5,6 @@ a flight whose firmware is stopped for a while shows it end to end, with the pla
 """
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -39,7 +38,7 @@ def test_one_vehicle_over_the_bound_is_enough_and_the_note_names_the_worst():
 
 def test_a_single_vehicle_note_names_no_worst():
     note = real_time_note([PlantPacing(300, 30)], 1, 2)
-    assert note is not None and "30 of 300 commands reached the plant after their period (10.0 %;" in note
+    assert note is not None and "30 of 300 commands reached the plant after their period (10.0 %)," in note
     assert "worst" not in note and "1 vehicle the CPU" in note
 
 
