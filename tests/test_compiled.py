@@ -151,8 +151,8 @@ def documented_compile_command() -> str:
 def test_the_documented_compiled_install_works_in_a_fresh_virtual_environment(tmp_path):
     """Exactly the documented command, from a copy of the clone, in a new virtual environment with its
     own pip and nothing else (the packages come from the configured index); then the compiled modules
-    are the ones imported. Minutes: the dependencies, then the C compiler (23 min on 2 cores under a load
-    average of 15-20 from other jobs)."""
+    are the ones imported. Minutes: the dependencies, then the C compiler (130 s on a quiet 2-core machine,
+    23 min under a load average of 15-20 from other jobs)."""
     if not (shutil.which("cc") or shutil.which("gcc")):
         pytest.skip("no C compiler on this machine: the compiled build needs one")
     src, venv = tmp_path / "src", tmp_path / "venv"
