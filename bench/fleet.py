@@ -1,6 +1,6 @@
 """Fleet capacity in real time, per-process CPU and memory, and zenoh latency of the inertia stream.
 
-    python bench/fleet.py [--duration 60] [--sizes 1 2 4 8 12 16] [--sched auto|fifo|normal]
+    python bench/fleet.py [--duration 60] [--sizes 1 2 4 8 12 16] [--sched auto|fifo|normal] [--baseline-s 20]
 
 For each fleet size N (until one fails, or all with --keep-going): `quadsitl run default --instances N --realtime` for
 --duration simulated (= wall) seconds, with GCS links and one zenoh bridge for all vehicles.
@@ -15,7 +15,10 @@ the flight starts at the GO, the supervisor's line "N vehicles built in X s; fly
 that boots the vehicles one after the other: its last "first sample" line). CPU [% of one core]
 and RSS are read from /proc over the flight, from 1 s after the GO to shortly before its end.
 The zenoh latency is publish (bridge) to receive (a subscriber in this process), from wall stamps
-the bridge adds.
+the bridge adds. The baseline, in the same run: what one vehicle's plant and firmware take flying
+alone (the N=1 size, or a --baseline-s flight first), and each size's demand at that cost
+(N x it + the bridge) beside the machine's cores: a fleet whose demand is above them cannot keep
+real time here, whatever the scheduler.
 """
 from __future__ import annotations
 
@@ -142,14 +145,25 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 2, 4, 8, 12, 16])
     ap.add_argument("--keep-going", action="store_true", help="fly every size, also after one failed")
     ap.add_argument("--sched", choices=sched.CHOICES, default="auto", help="quadsitl run's --sched")
+    ap.add_argument("--baseline-s", type=float, default=20.0,
+                    help="the one-vehicle flight that measures what a vehicle needs alone, when --sizes has no 1")
     a = ap.parse_args()
-    print(f"machine: {os.cpu_count()} cores; real time, {a.duration:g} s per fleet size, --sched {a.sched}",
-          flush=True)
+    cores = os.cpu_count() or 1
+    print(f"machine: {cores} cores; real time, {a.duration:g} s per fleet size, --sched {a.sched}", flush=True)
+    alone = None          # CPU [% of a core] one vehicle's plant and firmware take when it flies alone
+    if 1 not in a.sizes:
+        print(f"[baseline] one vehicle alone, {a.baseline_s:g} s ...", flush=True)
+        pp = run_fleet(1, a.baseline_s, 24550, a.sched)["per_process"]
+        alone = pp["plant"][0] + pp["fc"][0]
+        print(f"  a vehicle alone: plant {pp['plant'][0]:.1f} % + fc {pp['fc'][0]:.1f} % = {alone:.1f} % of a core",
+              flush=True)
     best = best_strict = 0
     for n in a.sizes:
         print(f"[N={n}] flying ...", flush=True)
         r = run_fleet(n, a.duration, 24550 + 20 * n, a.sched)
         pp = r["per_process"]
+        if n == 1:
+            alone = pp["plant"][0] + pp["fc"][0]
         lat = r["latency_ms"]
         passed = r["ok"] and r["missed_samples"] == 0
         samples = n * int(a.duration * 100)
@@ -162,6 +176,9 @@ def main() -> None:
               f"bridge {pp['bridge'][0]:.1f} % / {pp['bridge'][1] / 2**20:.0f} MiB; "
               + (f"zenoh latency p50 {lat[0]:.2f} ms p99 {lat[1]:.2f} ms ({lat[2]} samples)" if lat else "no zenoh samples"),
               flush=True)
+        if alone is not None:       # what the fleet would need if each vehicle ran as it does alone
+            print(f"       demand at a vehicle's cost alone: {n} x {alone:.1f} % + the bridge {pp['bridge'][0]:.1f} % = "
+                  f"{n * alone + pp['bridge'][0]:.0f} % of the {100 * cores} % this machine has", flush=True)
         if passed:
             best = max(best, n)
             if r["missed_commands"] <= 0.01 * samples and r["lost"] == 0:
@@ -170,6 +187,9 @@ def main() -> None:
             break
     print(f"largest real-time fleet with zero missed samples: {best} (goal >= 8); "
           f"with late commands <= 1 % and no vehicle lost too: {best_strict} (goal 16)")
+    if alone:
+        print(f"vehicles this machine carries at a vehicle's cost alone ({alone:.1f} % of a core): "
+              f"{int(100 * cores // alone)} (all {100 * cores} %, nothing left for the bridge or anything else)")
 
 
 if __name__ == "__main__":
