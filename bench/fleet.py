@@ -141,13 +141,15 @@ def run_fleet(n: int, duration: float, base: int, scheduler: str = "auto") -> di
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--duration", type=float, default=60.0)
-    ap.add_argument("--sizes", type=int, nargs="+", default=[1, 2, 4, 8, 12, 16])
+    ap.add_argument("--duration", type=float, default=60.0, help="real-time seconds each fleet flies")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1, 2, 4, 8, 12, 16], help="fleet sizes, in order")
     ap.add_argument("--keep-going", action="store_true", help="fly every size, also after one failed")
     ap.add_argument("--sched", choices=sched.CHOICES, default="auto", help="quadsitl run's --sched")
     ap.add_argument("--baseline-s", type=float, default=20.0,
                     help="the one-vehicle flight that measures what a vehicle needs alone, when --sizes has no 1")
     a = ap.parse_args()
+    if a.baseline_s <= 0 or a.duration <= 0 or any(n < 1 for n in a.sizes):
+        ap.error("--duration and --baseline-s must be > 0, every size >= 1")
     cores = os.cpu_count() or 1
     print(f"machine: {cores} cores; real time, {a.duration:g} s per fleet size, --sched {a.sched}", flush=True)
     alone = None          # CPU [% of a core] one vehicle's plant and firmware take when it flies alone
@@ -176,7 +178,7 @@ def main() -> None:
               f"bridge {pp['bridge'][0]:.1f} % / {pp['bridge'][1] / 2**20:.0f} MiB; "
               + (f"zenoh latency p50 {lat[0]:.2f} ms p99 {lat[1]:.2f} ms ({lat[2]} samples)" if lat else "no zenoh samples"),
               flush=True)
-        if alone is not None:       # what the fleet would need if each vehicle ran as it does alone
+        if alone is not None and n > 1:       # what the fleet would need if each vehicle ran as it does alone
             print(f"       demand at a vehicle's cost alone: {n} x {alone:.1f} % + the bridge {pp['bridge'][0]:.1f} % = "
                   f"{n * alone + pp['bridge'][0]:.0f} % of the {100 * cores} % this machine has", flush=True)
         if passed:
@@ -187,9 +189,10 @@ def main() -> None:
             break
     print(f"largest real-time fleet with zero missed samples: {best} (goal >= 8); "
           f"with late commands <= 1 % and no vehicle lost too: {best_strict} (goal 16)")
-    if alone:
-        print(f"vehicles this machine carries at a vehicle's cost alone ({alone:.1f} % of a core): "
-              f"{int(100 * cores // alone)} (all {100 * cores} %, nothing left for the bridge or anything else)")
+    if alone is not None and alone > 0:
+        print(f"at a vehicle's cost alone ({alone:.1f} % of a core) this machine carries at most "
+              f"{int(100 * cores // alone)} vehicles (an upper bound: all {100 * cores} % of the cores, nothing for the "
+              f"bridge; the queueing makes commands late well before it)")
 
 
 if __name__ == "__main__":

@@ -228,8 +228,10 @@ def main() -> None:
                     help="interleaved rounds beside 0, 1, 2 busy processes (0: skip the waiting beside other work)")
     ap.add_argument("--only-load", action="store_true", help="measure only the waiting beside other work")
     a = ap.parse_args()
-    if a.load_repeats < 0 or (a.only_load and (a.load_repeats == 0 or a.load_duration <= 0)):
-        ap.error("--load-repeats must be >= 0; --only-load needs --load-repeats >= 1 and --load-duration > 0")
+    if a.load_repeats < 0:
+        ap.error("--load-repeats must be >= 0")
+    if a.only_load and (a.load_repeats == 0 or a.load_duration <= 0):
+        ap.error("--only-load needs --load-repeats >= 1 and --load-duration > 0")
     if a.only_load:
         print_load(beside_load(a.scenario, a.load_duration, a.load_repeats))
         return

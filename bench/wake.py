@@ -9,15 +9,18 @@ scenario in the in-process engine (plant sample, firmware with its hand-over and
 command, physics: the work of one vehicle's period) and times each iteration's CPU
 (``time.thread_time_ns``)
 
-  * back to back (no sleep), the lockstep pattern;
+  * back to back (no sleep), the lockstep pattern: the last of four iterations in a row;
   * after sleeps of --sleeps-ms, the real-time pattern: ``sleep``, then four iterations one after
     the other, each timed (#1 is what a real-time loop pays every period; #2-#4 show how fast the
     cost falls back once the loop runs again);
 
+the sleep lengths (0 included) interleaved round by round, in an order rotated each round, so a
+drift of the machine's speed or of the flight's phase falls on every one alike,
+
 for the pure-Python tree and the compiled build (mypyc, built from this tree into a temporary
 directory like bench/inprocess.py does, or taken from --compiled-tree), each in a fresh process.
-The baseline, in the same run: a bare loop of pure-Python arithmetic (a small footprint: a few
-functions and no objects kept) timed the same way, so a host that slows all code after a sleep
+The baseline, in the same run: a bare loop of pure-Python arithmetic (a small footprint: one
+function, two floats) timed the same way and interleaved with the iterations, so a host that slows all code after a sleep
 is told apart from one that slows code in proportion to what it touches.
 Prints p50 figures [us] and the ratios against back to back.
 """
@@ -51,28 +54,35 @@ def arithmetic():
         x = x * 0.5 + k * 1e-3
     return x
 
-def timed(fn, sleep_s, n):
-    per = [[] for _ in range(n)]
-    for _ in range(rounds):
-        if sleep_s:
-            time.sleep(sleep_s)
-        for j in range(n):
-            t0 = time.thread_time_ns()
-            fn()
-            per[j].append(time.thread_time_ns() - t0)
-    return [statistics.median(p) / 1e3 for p in per]
+def measure(kinds, sleeps_s, n):
+    # CPU of n calls in a row after each sleep (0: none), per kind; the (kind, sleep) pairs interleaved
+    # round by round, in an order rotated each round: a drift of the machine's speed or of the flight's
+    # phase falls on every pair alike
+    pairs = [(kind, s) for kind in kinds for s in sleeps_s]
+    per = {pair: [[] for _ in range(n)] for pair in pairs}
+    for r in range(rounds):
+        for kind, sleep_s in pairs[r % len(pairs):] + pairs[:r % len(pairs)]:
+            fn = kinds[kind]
+            for _ in range(n):            # warm: whatever ran before (the other kind, a sleep) is behind
+                fn()
+            if sleep_s:
+                time.sleep(sleep_s)
+            for j in range(n):
+                t0 = time.thread_time_ns()
+                fn()
+                per[kind, sleep_s][j].append(time.thread_time_ns() - t0)
+    return {kind: {f"{s * 1e3:g}": [statistics.median(v) / 1e3 for v in per[kind, s]] for s in sleeps_s}
+            for kind in kinds}
 
-duration_s = (WARM + rounds * AFTER * (1 + len(sleeps))) / 100 + 1
+duration_s = (WARM + rounds * 2 * AFTER * (1 + len(sleeps))) / 100 + 1
 flight = InProcessFlight(scenario, log, progress_s=1e9, duration_s=duration_s)
 quiet_gc()
 def iteration():
     out = flight.sample(); answer = flight.firmware(out); flight.command(answer); flight.step()
 for _ in range(WARM):
     iteration()
-res = {"iteration": {"0": timed(iteration, 0.0, AFTER)}, "arithmetic": {"0": timed(arithmetic, 0.0, AFTER)}}
-for s in sleeps:
-    res["iteration"][f"{s * 1e3:g}"] = timed(iteration, s, AFTER)
-    res["arithmetic"][f"{s * 1e3:g}"] = timed(arithmetic, s, AFTER)
+    arithmetic()
+res = measure({"iteration": iteration, "arithmetic": arithmetic}, [0.0, *sleeps], AFTER)
 flight.fw.close()
 print(json.dumps(res))
 """
@@ -90,8 +100,8 @@ def child(tree: Path, scenario: Path, log: Path, rounds: int, sleeps: list[float
 def show(build: str, res: dict) -> None:
     for what in ("iteration", "arithmetic"):
         rows = res[what]
-        base = rows["0"][0]
-        print(f"  {build:8s} {what:10s} back to back {base:6.0f} us")
+        base = rows["0"][-1]       # the last of the calls in a row without a sleep: the steady state
+        print(f"  {build:8s} {what:10s} back to back {base:6.0f} us (the {len(rows['0'])}th in a row)")
         for sleep_ms, per in rows.items():
             if sleep_ms == "0":
                 continue
@@ -130,7 +140,7 @@ def main() -> int:
         if "compiled" in results:
             longest = f"{max(a.sleeps_ms):g}"
             p, c = results["pure"]["iteration"], results["compiled"]["iteration"]
-            print(f"compiled / pure, CPU per iteration: back to back {c['0'][0] / p['0'][0]:.2f}; "
+            print(f"compiled / pure, CPU per iteration: back to back {c['0'][-1] / p['0'][-1]:.2f}; "
                   f"after {longest} ms asleep {c[longest][0] / p[longest][0]:.2f}")
     return 0
 

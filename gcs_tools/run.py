@@ -33,8 +33,8 @@ from simlink.spin import parse_spin_us, spin_text
 DEFAULT_SCENARIO = "default"
 START_TIMEOUT_S = 90.0        # last resort: the firmware gives up connecting after 30 s, the plant after 60 s
 POLL_S = 0.02                 # how often a waiting launcher looks at its children
-#: a real-time run whose commands reached the plants after their period more often than this did not
-#: keep real time (the bound docs/benchmarks.md holds fleets to)
+#: a real-time run in which any vehicle's plant had no command in time for more than this fraction of its
+#: samples did not keep real time (per vehicle; bench/fleet.py holds a fleet's total to the same 1 %)
 LATE_FRACTION_KEPT = 0.01
 
 
@@ -415,7 +415,7 @@ def _nth(path: str, k: int, n: int) -> str:
 class PlantPacing(NamedTuple):
     """What one vehicle's plant reports of a real-time flight (its stats file)."""
     samples: int
-    late_commands: int          # commands that reached the plant after their sample's period
+    late_commands: int          # samples whose command did not reach the plant within their period (late or never)
 
 
 def real_time_note(pacing: Sequence[PlantPacing], first_vehicle: int, cores: int) -> str | None:
@@ -429,11 +429,12 @@ def real_time_note(pacing: Sequence[PlantPacing], first_vehicle: int, cores: int
     k, worst = max(enumerate(pacing), key=lambda kv: kv[1].late_commands / max(kv[1].samples, 1))
     who = (f"; worst vehicle {first_vehicle + k}: {100 * worst.late_commands / max(worst.samples, 1):.1f} %"
            if len(pacing) > 1 else "")
-    return (f"real time not kept: {late} of {samples} commands reached the plant{'s' if len(pacing) > 1 else ''} "
-            f"after their period ({100 * late / samples:.1f} %{who}), each time flying on with the previous one. "
-            f"The machine did not give {len(pacing)} vehicle{'s' if len(pacing) > 1 else ''} the CPU real time "
-            f"needs ({cores} cores here): failed expectations may be the machine's, not the controller's. "
-            f"Fly fewer vehicles, fly in lockstep, or see docs/benchmarks.md (fleets in real time)")
+    plural = "s" if len(pacing) > 1 else ""
+    return (f"real time not kept: the plant{plural} had no command in time for {late} of {samples} samples "
+            f"({100 * late / samples:.1f} %{who}) and held the previous one. The machine did not give "
+            f"{len(pacing)} vehicle{plural} the CPU time real time needs ({cores} cores here): failed expectations "
+            f"may be the machine's, not the controller's. Fly fewer vehicles, fly in lockstep, or see "
+            f"docs/benchmarks.md (fleets in real time).")
 
 
 def judged(sc: scenario_mod.Scenario, duration_s: float | None) -> tuple[expectations.Expectation, ...]:

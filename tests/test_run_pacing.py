@@ -30,7 +30,7 @@ def test_one_vehicle_over_the_bound_is_enough_and_the_note_names_the_worst():
     fleet = [PlantPacing(2000, 3), PlantPacing(2000, 21), PlantPacing(1000, 400)]
     note = real_time_note(fleet, 5, 2)
     assert note is not None
-    assert "424 of 5000 commands reached the plants after their period (8.5 %" in note
+    assert "the plants had no command in time for 424 of 5000 samples (8.5 %" in note
     assert "worst vehicle 7: 40.0 %" in note           # the third of vehicles 5, 6, 7
     assert "3 vehicles" in note and "2 cores here" in note
     assert real_time_note([PlantPacing(2000, 0), PlantPacing(2000, 21)], 1, 2) is not None   # 1.05 %
@@ -38,7 +38,7 @@ def test_one_vehicle_over_the_bound_is_enough_and_the_note_names_the_worst():
 
 def test_a_single_vehicle_note_names_no_worst():
     note = real_time_note([PlantPacing(300, 30)], 1, 2)
-    assert note is not None and "30 of 300 commands reached the plant after their period (10.0 %)," in note
+    assert note is not None and "the plant had no command in time for 30 of 300 samples (10.0 %)" in note
     assert "worst" not in note and "1 vehicle the CPU" in note
 
 
@@ -60,13 +60,19 @@ def test_a_stopped_firmware_makes_run_say_real_time_was_not_kept(tmp_path):
     try:
         deadline = time.monotonic() + 30
         fc = None
+        plant_argv: list[str] = []
         while fc is None and time.monotonic() < deadline and run.poll() is None:
             for pid in _children(run.pid):
                 with open(f"/proc/{pid}/cmdline", "rb") as f:
-                    if b"fc_firmware.main" in f.read():
-                        fc = pid
+                    argv = f.read().decode().split("\0")
+                if "fc_firmware.main" in argv:
+                    fc = pid
+                elif "sitl_plant.main" in argv:
+                    plant_argv = argv
             time.sleep(0.05)
         assert fc is not None, "no firmware started"
+        stats = plant_argv[plant_argv.index("--stats") + 1]       # the run's own directory, in TMPDIR
+        assert stats.startswith(str(tmp_path / "quadsitl-pacing-")), plant_argv
         time.sleep(1.0)
         os.kill(fc, signal.SIGSTOP)
         time.sleep(0.4)
@@ -81,5 +87,5 @@ def test_a_stopped_firmware_makes_run_say_real_time_was_not_kept(tmp_path):
     assert late > LATE_FRACTION_KEPT * samples, done          # 0.4 s of 3 s: about 13 %
     note = [line for line in err.splitlines() if "real time not kept" in line]
     assert len(note) == 1, err
-    assert f"{late} of {samples} commands reached the plant after their period" in note[0]
+    assert f"the plant had no command in time for {late} of {samples} samples" in note[0]
     assert not [p.name for p in tmp_path.iterdir() if p.name.startswith("quadsitl-pacing-")]
