@@ -35,7 +35,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from simlink import sched  # noqa: E402
+from gcs_tools.run import LATE_FRACTION_KEPT  # noqa: E402
 CLK = os.sysconf("SC_CLK_TCK")
+
+
+def vehicle_cpu(per_process: dict) -> float:
+    """A vehicle's CPU [% of a core]: its plant's and its firmware's (run_fleet's per-process averages)."""
+    return per_process["plant"][0] + per_process["fc"][0]
 
 
 def proc_sample(pid: int) -> tuple[float, int, str]:
@@ -156,7 +162,7 @@ def main() -> None:
     if 1 not in a.sizes:
         print(f"[baseline] one vehicle alone, {a.baseline_s:g} s ...", flush=True)
         pp = run_fleet(1, a.baseline_s, 24550, a.sched)["per_process"]
-        alone = pp["plant"][0] + pp["fc"][0]
+        alone = vehicle_cpu(pp)
         print(f"  a vehicle alone: plant {pp['plant'][0]:.1f} % + fc {pp['fc'][0]:.1f} % = {alone:.1f} % of a core",
               flush=True)
     best = best_strict = 0
@@ -165,7 +171,7 @@ def main() -> None:
         r = run_fleet(n, a.duration, 24550 + 20 * n, a.sched)
         pp = r["per_process"]
         if n == 1:
-            alone = pp["plant"][0] + pp["fc"][0]
+            alone = vehicle_cpu(pp)
         lat = r["latency_ms"]
         passed = r["ok"] and r["missed_samples"] == 0
         samples = n * int(a.duration * 100)
@@ -183,7 +189,7 @@ def main() -> None:
                   f"{n * alone + pp['bridge'][0]:.0f} % of the {100 * cores} % this machine has", flush=True)
         if passed:
             best = max(best, n)
-            if r["missed_commands"] <= 0.01 * samples and r["lost"] == 0:
+            if r["missed_commands"] <= LATE_FRACTION_KEPT * samples and r["lost"] == 0:
                 best_strict = max(best_strict, n)
         elif not a.keep_going:
             break

@@ -324,9 +324,9 @@ class Run:
             return os.path.join(self._stats_dir.name, f"plant-{k + 1}.json")
         return None
 
-    def real_time_note(self) -> str | None:
-        """After a real-time flight: :func:`real_time_note` on the plants' stats (None in lockstep, or
-        when a plant wrote none)."""
+    def pacing(self) -> list[PlantPacing] | None:
+        """After a real-time flight: each plant's pacing from its stats (None in lockstep, or when a
+        plant wrote none)."""
         if not self.args.realtime:
             return None
         pacing = []
@@ -339,7 +339,7 @@ class Run:
                 pacing.append(PlantPacing(int(stats["samples"]), int(stats["missed_commands"])))
             except (OSError, ValueError, KeyError, TypeError):      # a plant that died wrote none
                 return None
-        return real_time_note(pacing, 1 + self.args.instance, os.cpu_count() or 1)
+        return pacing
 
     def close(self) -> None:
         if self._stats_dir is not None:
@@ -513,7 +513,8 @@ def main(args: argparse.Namespace) -> int:
         pairs = run.start(path, sc)
         rc = run.supervise(pairs)
         say(f"done: {sc.name}, log{'s' if len(run.logs) > 1 else ''} {', '.join(run.logs)}")
-        note = run.real_time_note()
+        pacing = run.pacing()
+        note = real_time_note(pacing, 1 + args.instance, os.cpu_count() or 1) if pacing else None
         if note:
             say(f"note: {note}")
         return rc or judge(sc, expect, run.logs, args.duration)

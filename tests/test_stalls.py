@@ -143,7 +143,6 @@ def test_the_samples_queued_in_one_read_all_reach_the_estimator_and_only_the_new
           f"roll estimate {math.degrees(d['roll_est_rad'][-1]):.2f} deg against {roll_deg:.2f}")
 
 
-
 def fly_scripted(name: str, log: str, queued_us: set[int] = frozenset(), late_us: set[int] = frozenset()) -> int:
     """``name`` flown by the in-process engine (deterministic), except that each sample in ``queued_us`` reaches
     the firmware in one read with the next, as after a late answer in real time (the plant holds the last
@@ -152,15 +151,17 @@ def fly_scripted(name: str, log: str, queued_us: set[int] = frozenset(), late_us
     nothing in the sample times shows it). Returns the stale count."""
     flight = InProcessFlight(SCENARIOS / f"{name}.toml", log, progress_s=1e9)
     fw, box, pending = flight.fw, flight.box, []
+
+    def wired(out) -> list:         # the sample's messages as the firmware's link decodes them
+        return [through_wire(m) for m in (*out.messages, *out.texts) if type(m).id not in flight.ignored]
     try:
         while not flight.done:
             out = flight.sample()
             if out.time_us in queued_us:
-                pending = [through_wire(m) for m in (*out.messages, *out.texts) if type(m).id not in flight.ignored]
+                pending = wired(out)
             elif pending:
                 fw.read_ns = time.perf_counter_ns()
-                fw.handle_batch(box, pending + [through_wire(m) for m in (*out.messages, *out.texts)
-                                                if type(m).id not in flight.ignored])
+                fw.handle_batch(box, pending + wired(out))
                 pending = []
                 flight.command(next(m for m in box.sent if type(m) is ANSWER and m.time_usec == out.time_us))
                 box.sent.clear()

@@ -30,6 +30,7 @@ PARAMS = ParamGroup("VEH", [
     Param("VEH_ARM_START", 0, 0, 1, "", "1: arm on the first plant sample (scenario start)", integer=True),
 ])
 
+
 def samples_between(gap_us: int, period_us: int) -> int:
     """The samples of period ``period_us`` between two sample times ``gap_us`` apart: 0 for one period or
     less, else the whole periods of the gap less one (a spacing that is not a whole number of periods counts
