@@ -106,3 +106,35 @@ def test_a_ground_stations_heartbeat_readies_the_log_store_and_nothing_else_does
     assert store.prepared == 0
     g.handle(wire(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, 8, 0, 0, 0, 3)), 10_000)
     assert store.prepared >= 1 and store.refreshes == 0
+
+
+def test_the_converter_starts_without_forking_the_firmware_and_lowers_its_own_priority(tmp_path, monkeypatch):
+    """The log store's converter child: spawned without a preexec_fn (one would make Python fork the
+    whole firmware inside its loop, not vfork), and it runs below the firmware all the same."""
+    import os
+    import subprocess
+    import time
+
+    from fc_firmware.logger import log_store
+    from fc_firmware.parameters.param_table import make_param_table
+    from gcs_tools.ulog_converter import NICENESS
+
+    spawned: list[dict] = []
+    real_popen = subprocess.Popen
+
+    def recording_popen(*args, **kwargs):
+        spawned.append(kwargs)
+        return real_popen(*args, **kwargs)
+
+    monkeypatch.setattr(log_store.subprocess, "Popen", recording_popen)
+    store = log_store.SnapshotStore(str(tmp_path / "f.tlog"), make_param_table(), lambda text: None)
+    store.prepare()
+    try:
+        assert len(spawned) == 1 and spawned[0].get("preexec_fn") is None
+        pid = store._proc.pid
+        deadline = time.monotonic() + 30
+        while os.getpriority(os.PRIO_PROCESS, pid) != os.getpriority(os.PRIO_PROCESS, 0) + NICENESS:
+            assert time.monotonic() < deadline, "the converter did not lower its priority"
+            time.sleep(0.02)
+    finally:
+        store.close()

@@ -5,7 +5,7 @@ iteration. A ground station asks for ULog (PX4's format), so on request (a LOG_R
 the first FTP listing of ``/log``) the current ``.tlog`` is converted, as it stands, into a ULog snapshot
 beside it (``<log>.ulg``, ``quadsitl log export --format ulog``'s conversion with the parameters
 in effect). The conversion reads the whole log (numpy, a second or more for a long flight), so it
-runs in a child process (:mod:`gcs_tools.ulog_converter`, at a lower priority, started when the
+runs in a child process (:mod:`gcs_tools.ulog_converter`, which lowers its own priority, started when the
 first ground station's heartbeat comes, so that its imports are paid before the ground station
 asks, and a vehicle no ground station talks to costs nothing), never in the loop: the loop
 only looks whether the child has answered (a non-blocking read) and serves the finished file in bounded chunks per iteration
@@ -42,10 +42,6 @@ class SnapshotFile:
         self._f.close()
 
 
-def _lower_priority() -> None:
-    os.nice(5)
-
-
 class SnapshotStore:
     """The onboard log's ULog snapshot, remade on request (see the module docstring)."""
 
@@ -66,9 +62,10 @@ class SnapshotStore:
 
     def _start(self) -> bool:
         try:
+            # no preexec_fn (the child lowers its own priority): with one, Python must fork the whole
+            # firmware instead of vfork-ing, 20 ms inside the loop instead of under 1 ms (docs/benchmarks.md)
             self._proc = subprocess.Popen([sys.executable, "-m", "gcs_tools.ulog_converter"], stdin=subprocess.PIPE,
-                                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                          preexec_fn=_lower_priority)
+                                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
         except OSError as exc:
             self._failed(f"cannot start the ULog converter: {exc}")
             self._proc = None
