@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -39,9 +40,29 @@ from gcs_tools.run import LATE_FRACTION_KEPT  # noqa: E402
 CLK = os.sysconf("SC_CLK_TCK")
 
 
-def vehicle_cpu(per_process: dict) -> float:
-    """A vehicle's CPU [% of a core]: its plant's and its firmware's (run_fleet's per-process averages)."""
-    return per_process["plant"][0] + per_process["fc"][0]
+def vehicle_cpu(per_process: dict, n: int = 1) -> float:
+    """A vehicle's CPU [% of a core]: its plant's and its firmware's (run_fleet's per-process averages),
+    or its share of the in-process engine's of ``n`` vehicles."""
+    return per_process["plant"][0] + per_process["fc"][0] + per_process["engine"][0] / n
+
+
+#: an in-process real-time run's "done:" line: its late periods, late samples and stalls
+DONE_COUNTS = re.compile(r"late periods (\d+) of (\d+), late samples (\d+) of (\d+), stalls (\d+)")
+
+
+def late_samples(lines: list[str]) -> int | None:
+    """The late samples an in-process real-time run counted (its "done:" line), None without one."""
+    found = next((m for m in map(DONE_COUNTS.search, lines) if m), None)
+    return int(found.group(3)) if found else None
+
+
+def present(per_process: dict) -> list[str]:
+    """The kinds of process a run had (plant and fc, or engine; the bridge)."""
+    return [k for k in ("plant", "fc", "engine", "bridge") if per_process[k][1]]
+
+
+def cpu_parts(per_process: dict) -> str:
+    return " + ".join(f"{k} {per_process[k][0]:.1f} %" for k in present(per_process) if k != "bridge")
 
 
 def proc_sample(pid: int) -> tuple[float, int, str]:
@@ -56,7 +77,8 @@ def proc_sample(pid: int) -> tuple[float, int, str]:
                 rss = int(line.split()[1]) * 1024
     with open(f"/proc/{pid}/cmdline", "rb") as f:
         cmd = f.read().split(b"\0")
-    name = "plant" if b"sitl_plant.main" in cmd else "fc" if b"fc_firmware.main" in cmd else "bridge"
+    name = ("plant" if b"sitl_plant.main" in cmd else "fc" if b"fc_firmware.main" in cmd
+            else "engine" if b"--inprocess" in cmd else "bridge")
     return cpu, rss, name
 
 
@@ -65,13 +87,16 @@ def children(pid: int) -> list[int]:
     return [int(p) for p in out]
 
 
-def flying(lines: list[str], n: int) -> bool:
+def flying(lines: list[str], n: int, inprocess: bool = False) -> bool:
     """The fleet flies: the supervisor's GO line (every vehicle built), or in a tree that boots the
-    vehicles one after the other the n-th vehicle's first sample."""
+    vehicles one after the other the n-th vehicle's first sample; in process the n-th vehicle's
+    line (they fly once all are built)."""
+    if inprocess:
+        return sum("in-process, real time" in ln for ln in lines) >= n
     return any("vehicles built in" in ln for ln in lines) or sum("first sample" in ln for ln in lines) >= n
 
 
-def run_fleet(n: int, duration: float, base: int, scheduler: str = "auto") -> dict:
+def run_fleet(n: int, duration: float, base: int, scheduler: str = "auto", inprocess: bool = False) -> dict:
     import zenoh
     from gcs_tools.bridge import zenoh_config
     with tempfile.TemporaryDirectory() as tmp:
@@ -79,12 +104,13 @@ def run_fleet(n: int, duration: float, base: int, scheduler: str = "auto") -> di
         t_launch = time.monotonic()
         verdict = Path(tmp) / "verdict.txt"              # the run's expectations table (its stdout)
         with open(verdict, "w") as out:                 # the child keeps its own descriptor
+            mode = ["--inprocess"] if inprocess else ["--plant-stats", f"{tmp}/p.json", "--sched", scheduler]
             run = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "run", "default", "--instances", str(n),
                                     "--realtime", "--duration", str(duration), "--gcs", "--gcs-remote-port", str(base),
                                     "--api-remote-port", str(base + 100), "--gcs-port", str(base + 200),
-                                    "--api-port", str(base + 300),
-                                    "--log", f"{tmp}/f.tlog", "--plant-stats", f"{tmp}/p.json", "--fc-stats", f"{tmp}/f.json",
-                                    "--progress-s", "1e9", "--sched", scheduler], cwd=ROOT, stdout=out, stderr=subprocess.PIPE,
+                                    "--api-port", str(base + 300), *mode,
+                                    "--log", f"{tmp}/f.tlog", "--fc-stats", f"{tmp}/f.json",
+                                    "--progress-s", "1e9"], cwd=ROOT, stdout=out, stderr=subprocess.PIPE,
                                    text=True)
         urls = [x for i in range(n) for x in ("--url", f"udpin:127.0.0.1:{base + i}")]
         bridge = subprocess.Popen([sys.executable, "-m", "gcs_tools.cli", "bridge", *urls, "--zenoh-listen",
@@ -93,7 +119,7 @@ def run_fleet(n: int, duration: float, base: int, scheduler: str = "auto") -> di
         lines: list[str] = []
         threading.Thread(target=lambda: lines.extend(run.stderr), daemon=True).start()
         deadline = time.monotonic() + 120
-        while not flying(lines, n) and time.monotonic() < deadline and run.poll() is None:
+        while not flying(lines, n, inprocess) and time.monotonic() < deadline and run.poll() is None:
             time.sleep(0.05)
         t_go = time.monotonic()
         boot_s = t_go - t_launch
@@ -104,7 +130,7 @@ def run_fleet(n: int, duration: float, base: int, scheduler: str = "auto") -> di
         t_start = time.monotonic()
         first = {}
         time.sleep(1.0)
-        pids = children(run.pid) + [bridge.pid]
+        pids = children(run.pid) + [run.pid, bridge.pid]
         for pid in pids:
             try:
                 first[pid] = proc_sample(pid)
@@ -127,15 +153,22 @@ def run_fleet(n: int, duration: float, base: int, scheduler: str = "auto") -> di
         session.close()
         bridge.terminate()
         bridge.wait()
-        per = {"plant": [], "fc": [], "bridge": []}
+        per: dict[str, list] = {"plant": [], "fc": [], "engine": [], "bridge": []}
         for pid, (cpu1, rss, name) in last.items():
-            per[name].append((100.0 * (cpu1 - first[pid][0]) / span, rss))
-        plant = [json.loads(Path(f"{tmp}/p-{k + 1}.json" if n > 1 else f"{tmp}/p.json").read_text()) for k in range(n)]
+            if name != "bridge" or pid == bridge.pid:          # not the two-process run's supervisor
+                per[name].append((100.0 * (cpu1 - first[pid][0]) / span, rss))
         fc = [json.loads(Path(f"{tmp}/f-{k + 1}.json" if n > 1 else f"{tmp}/f.json").read_text()) for k in range(n)]
+        if inprocess:       # a late sample in process: its answer and step ended after the next sample was due
+            counted = late_samples(lines)
+            late = n * int(duration * 100) if counted is None else counted
+        else:
+            plant = [json.loads(Path(f"{tmp}/p-{k + 1}.json" if n > 1 else f"{tmp}/p.json").read_text())
+                     for k in range(n)]
+            late = sum(p["missed_commands"] for p in plant)
         lat.sort()
         return {
             "n": n, "ok": run.returncode == 0, "lost": sum("error: vehicle" in ln for ln in lines),
-            "missed_commands": sum(p["missed_commands"] for p in plant),
+            "missed_commands": late,
             "missed_samples": sum(f["missed_samples"] for f in fc),
             "per_process": {k: (sum(c for c, _ in v) / len(v) if v else 0.0, max((r for _, r in v), default=0))
                             for k, v in per.items()},
@@ -151,24 +184,26 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 2, 4, 8, 12, 16], help="fleet sizes, in order")
     ap.add_argument("--keep-going", action="store_true", help="fly every size, also after one failed")
     ap.add_argument("--sched", choices=sched.CHOICES, default="auto", help="quadsitl run's --sched")
+    ap.add_argument("--inprocess", action="store_true",
+                    help="every fleet in one process (quadsitl run --inprocess --realtime), not two per vehicle")
     ap.add_argument("--baseline-s", type=float, default=20.0,
                     help="the one-vehicle flight that measures what a vehicle needs alone, when --sizes has no 1")
     a = ap.parse_args()
     if a.baseline_s <= 0 or a.duration <= 0 or any(n < 1 for n in a.sizes):
         ap.error("--duration and --baseline-s must be > 0, every size >= 1")
     cores = os.cpu_count() or 1
-    print(f"machine: {cores} cores; real time, {a.duration:g} s per fleet size, --sched {a.sched}", flush=True)
+    mode = "in process (one process for the fleet)" if a.inprocess else f"two processes a vehicle, --sched {a.sched}"
+    print(f"machine: {cores} cores; real time, {a.duration:g} s per fleet size, {mode}", flush=True)
     alone = None          # CPU [% of a core] one vehicle's plant and firmware take when it flies alone
     if 1 not in a.sizes:
         print(f"[baseline] one vehicle alone, {a.baseline_s:g} s ...", flush=True)
-        pp = run_fleet(1, a.baseline_s, 24550, a.sched)["per_process"]
+        pp = run_fleet(1, a.baseline_s, 24550, a.sched, a.inprocess)["per_process"]
         alone = vehicle_cpu(pp)
-        print(f"  a vehicle alone: plant {pp['plant'][0]:.1f} % + fc {pp['fc'][0]:.1f} % = {alone:.1f} % of a core",
-              flush=True)
+        print(f"  a vehicle alone: {cpu_parts(pp)} = {alone:.1f} % of a core", flush=True)
     best = best_strict = 0
     for n in a.sizes:
         print(f"[N={n}] flying ...", flush=True)
-        r = run_fleet(n, a.duration, 24550 + 20 * n, a.sched)
+        r = run_fleet(n, a.duration, 24550 + 20 * n, a.sched, a.inprocess)
         pp = r["per_process"]
         if n == 1:
             alone = vehicle_cpu(pp)
@@ -179,12 +214,10 @@ def main() -> None:
               f"{r['missed_samples']}, late commands {r['missed_commands']} of {samples} "
               f"({100 * r['missed_commands'] / samples:.2f} %), vehicles lost {r['lost']}, "
               f"the run's verdict {'PASS' if r['ok'] else 'FAIL'} (expectations); CPU total {r['total_cpu_pct']:.0f} % of a core; per process: "
-              f"plant {pp['plant'][0]:.1f} % / {pp['plant'][1] / 2**20:.0f} MiB, "
-              f"fc {pp['fc'][0]:.1f} % / {pp['fc'][1] / 2**20:.0f} MiB, "
-              f"bridge {pp['bridge'][0]:.1f} % / {pp['bridge'][1] / 2**20:.0f} MiB; "
+              + ", ".join(f"{k} {pp[k][0]:.1f} % / {pp[k][1] / 2**20:.0f} MiB" for k in present(pp)) + "; "
               + (f"zenoh latency p50 {lat[0]:.2f} ms p99 {lat[1]:.2f} ms ({lat[2]} samples)" if lat else "no zenoh samples"),
               flush=True)
-        if alone is not None and n > 1:       # what the fleet would need if each vehicle ran as it does alone
+        if alone is not None and n > 1 and not a.inprocess:   # the fleet's need if each vehicle ran as alone
             print(f"       demand at a vehicle's cost alone: {n} x {alone:.1f} % + the bridge {pp['bridge'][0]:.1f} % = "
                   f"{n * alone + pp['bridge'][0]:.0f} % of the {100 * cores} % this machine has", flush=True)
         if passed:
@@ -195,7 +228,7 @@ def main() -> None:
             break
     print(f"largest real-time fleet with zero missed samples: {best} (goal >= 8); "
           f"with late commands <= 1 % and no vehicle lost too: {best_strict} (goal 16)")
-    if alone is not None and alone > 0:
+    if alone is not None and alone > 0 and not a.inprocess:
         print(f"at a vehicle's cost alone ({alone:.1f} % of a core) this machine carries at most "
               f"{int(100 * cores // alone)} vehicles (an upper bound: all {100 * cores} % of the cores, nothing for the "
               f"bridge; the queueing makes commands late well before it)")

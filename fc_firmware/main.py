@@ -81,17 +81,23 @@ def main(argv: list[str] | None = None) -> int:
     return run(ap.parse_args(argv))
 
 
-def run(args: argparse.Namespace) -> int:
+def instance_defaults(args: argparse.Namespace) -> None:
+    """The plant address and the GCS ports not given, from the instance (PX4's SITL layout)."""
     i = args.instance
-    if not 0 <= i <= 254:
-        log(f"error: --instance {i}: must be 0..254 (MAVLink system id 1 + instance)")
-        return 2
     if args.plant is None:
         args.plant = f"127.0.0.1:{BASE_PLANT_PORT + i}"
     args.gcs_port = GCS_PORT + i if args.gcs_port is None else args.gcs_port
     args.api_port = API_PORT + i if args.api_port is None else args.api_port
     args.gcs_remote = args.gcs_remote or f"127.0.0.1:{GCS_REMOTE_PORT + i}"
     args.api_remote = args.api_remote or f"127.0.0.1:{API_REMOTE_PORT + i}"
+
+
+def run(args: argparse.Namespace) -> int:
+    i = args.instance
+    if not 0 <= i <= 254:
+        log(f"error: --instance {i}: must be 0..254 (MAVLink system id 1 + instance)")
+        return 2
+    instance_defaults(args)
     try:
         fc, schedule = build_controller(args)
     except (ConfigError, ParamError) as exc:

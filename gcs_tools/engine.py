@@ -8,8 +8,12 @@ decodes (float32 fields, integer time, chars as bytes), in the order the plant s
 firmware computes the same numbers and its onboard log is byte-identical to the two-process
 lockstep log of the same scenario (``tests/test_engine.py`` asserts it for every shipped scenario).
 
-What the two-process path has and this one has not: the ground-station links (``--gcs``), real
-time, and the plant's resend of a lost sample (nothing is lost here).
+In real time (``quadsitl run --inprocess --realtime``, :class:`RealTimeFleet`) a whole fleet flies
+in this one process, each vehicle with its ground-station links if asked (``--gcs``): one wake-up a
+period for all of them. What the two-process path has and this one has not: the plant's resend of
+a lost sample (nothing is lost here), a vehicle whose firmware is a process of its own (a peer
+simulator's, a crash that stays one vehicle's), and the lockstep GCS links (``--gcs`` needs
+``--realtime`` here: lockstep would run the links as fast as the flight).
 """
 from __future__ import annotations
 
@@ -18,7 +22,7 @@ import copy
 import math
 import time
 from pathlib import Path
-from typing import NamedTuple, Sequence
+from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
@@ -28,7 +32,9 @@ from fc_firmware.parameters.config import ConfigError
 from fc_firmware.vehicle.firmware_process import FirmwareProcess
 from fc_firmware.parameters.params import ParamError
 from fc_firmware.logger.flightlog import ARRAYS, CONTROL_ARRAY
+from fc_firmware.mavlink.signing import SigningError
 from gcs_tools.logread import COMMAND_TYPES, FlightData, LoggedMessage, LoggedPlan, StatusText
+from gcs_tools.pacer import Pacer, PacerCounts
 from simlink.framing import statustext
 from simlink import slack_gc
 from simlink.process import logger
@@ -72,17 +78,24 @@ class Mailbox:
 
 
 def firmware_args(path: Path, log: str, params: Sequence[str], progress_s: float, instance: int = 0,
-                  stats: str | None = None) -> argparse.Namespace:
-    """The firmware's command line for this flight, parsed by its own parser (same defaults)."""
+                  stats: str | None = None, gcs: Sequence[str] | None = None,
+                  realtime: bool = False) -> argparse.Namespace:
+    """The firmware's command line for this flight, parsed by its own parser (same defaults): no GCS
+    links, unless ``gcs`` gives their options (``[]``: the default ports of the instance)."""
     ap = argparse.ArgumentParser(prog="quadsitl fc")
     fc_main.add_arguments(ap)
-    argv = ["--scenario", str(path), "--log", log, "--once", "--no-gcs", "--instance", str(instance),
+    argv = ["--scenario", str(path), "--log", log, "--once", "--instance", str(instance),
             "--progress-s", str(progress_s)]
+    argv += ["--no-gcs"] if gcs is None else list(gcs)
+    if realtime:
+        argv.append("--realtime")
     for item in params:
         argv += ["--param", item]
     if stats:
         argv += ["--stats", stats]
-    return ap.parse_args(argv)
+    args = ap.parse_args(argv)
+    fc_main.instance_defaults(args)
+    return args
 
 
 class MemoryLog:
@@ -154,10 +167,11 @@ class InProcessFlight:
     plant refuses."""
 
     def __init__(self, path: Path, log: str, params: Sequence[str] = (), duration_s: float | None = None,
-                 progress_s: float = 1.0, instance: int = 0, stats: str | None = None) -> None:
+                 progress_s: float = 1.0, instance: int = 0, stats: str | None = None,
+                 gcs: Sequence[str] | None = None, realtime: bool = False) -> None:
         try:
             sc = scenario_mod.load(path)
-            args = firmware_args(path, log, params, progress_s, instance, stats)
+            args = firmware_args(path, log, params, progress_s, instance, stats, gcs, realtime)
             ap, schedule = fc_main.build_controller(args)
         except (scenario_mod.ScenarioError, ConfigError, ParamError) as exc:
             raise FlightFailed(str(exc)) from None
@@ -166,7 +180,10 @@ class InProcessFlight:
         self.log = log
         self.duration_us = sc.duration_us if duration_s is None else round(duration_s * 1e6)
         self.sim = Simulator(sc)
-        self.fw = FirmwareProcess(args, ap, schedule)
+        try:
+            self.fw = FirmwareProcess(args, ap, schedule)
+        except (OSError, SigningError) as exc:     # a GCS link's port taken, a bad signing key
+            raise FlightFailed(f"vehicle {1 + instance}'s GCS links: {exc}") from None
         self.box = Mailbox()
         self.ignored = self.fw.ignored_plant_ids     # what the firmware's link would only CRC-check
         self.sensors_read = bool(self.fw.state_input.reads - {"HIL_STATE_QUATERNION"})
@@ -242,6 +259,75 @@ def fly_inprocess(path: Path, log: str, params: Sequence[str] = (), duration_s: 
     Raises :class:`FlightFailed` with the reason for a scenario or parameter the firmware or the
     plant refuses, or a sample the firmware does not answer."""
     return InProcessFlight(path, log, params, duration_s, progress_s, instance, stats).run()
+
+
+class VehiclePacing(NamedTuple):
+    """A vehicle of a real-time in-process flight: its samples, and those whose answer and step ended
+    after the next sample was due (in the two-process real time: a command late at its plant)."""
+    samples: int
+    late: int
+
+
+class RealTimeSummary(NamedTuple):
+    flights: list[FlightSummary]
+    vehicles: list[VehiclePacing]
+    rounds: PacerCounts
+
+
+class RealTimeFleet:
+    """Vehicles flown in this process in real time (``quadsitl run --inprocess --realtime``).
+
+    Each round, at the wall-clock time it is due (:class:`gcs_tools.pacer.Pacer`), every vehicle
+    in turn takes its sample, its firmware answers (and serves its GCS links, as after every answer)
+    and its plant steps. So the process wakes once a period for the whole fleet and runs the
+    vehicles back to back on warm caches, where two processes per vehicle wake three to four times
+    a period each and pay a cold start every time (docs/benchmarks.md). The vehicles' clocks and
+    logs are simulation time, as in every mode; a round that ends after the next is due is counted
+    late for each vehicle whose part ended after it.
+
+    ``clock_ns`` and ``sleep_s`` are the wall clock (a test's synthetic clock replaces them)."""
+
+    def __init__(self, flights: Sequence[InProcessFlight], clock_ns: Callable[[], int] = time.monotonic_ns,
+                 sleep_s: Callable[[float], None] = time.sleep) -> None:
+        periods = {f.scenario.sample_period_us for f in flights}
+        if len(periods) != 1:
+            raise FlightFailed(f"the vehicles of a real-time in-process flight share one sample period, "
+                               f"got {sorted(periods)} us")
+        self.flights = list(flights)
+        self.period_ns = periods.pop() * 1000
+        self.clock_ns, self.sleep_s = clock_ns, sleep_s
+        self.late = [0] * len(flights)
+
+    def run(self) -> RealTimeSummary:
+        """Fly every vehicle to its end; close their logs and links (also when a step raises)."""
+        clock, flights = self.clock_ns, self.flights
+        slack_gc.start()
+        start = time.monotonic()
+        pacer = Pacer(self.period_ns, clock())
+        try:
+            while True:
+                flying = [(k, f) for k, f in enumerate(flights) if not f.done]
+                if not flying:
+                    break
+                wait = pacer.wait_ns(clock())
+                if wait:
+                    self.sleep_s(wait / 1e9)
+                deadline = pacer.due_ns + self.period_ns
+                for k, f in flying:
+                    f.command(f.firmware(f.sample()))
+                    f.step()
+                    if clock() > deadline:
+                        self.late[k] += 1
+                pacer.finished(clock())
+        finally:
+            for f in flights:
+                f.fw.close()
+            slack_gc.stop()
+        wall = time.monotonic() - start
+        summaries = [FlightSummary(f.scenario.name, f.log, f.sim.time_us / 1e6, wall,
+                                   f.sim.time_us // f.scenario.sample_period_us, f.plant_warnings) for f in flights]
+        return RealTimeSummary(summaries, [VehiclePacing(s.samples, n) for s, n in zip(summaries, self.late)],
+                               pacer.counts)
 
 
 class TeeLog:

@@ -26,6 +26,7 @@ from sitl_plant import scenario as scenario_mod
 from gcs_tools import expectations
 from gcs_tools import report as report_mod
 from gcs_tools.logread import FlightData
+from gcs_tools.pacer import RESYNC_NS, PacerCounts
 from gcs_tools.ports import add_port_arguments, port_argv
 from simlink import sched
 from simlink.spin import parse_spin_us, spin_text
@@ -474,7 +475,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     ap.add_argument("--realtime", action="store_true", help="real time instead of lockstep")
     ap.add_argument("--inprocess", action="store_true",
-                    help="plant and firmware in this one process, no sockets (same log, byte for byte; no GCS links)")
+                    help="plant and firmware in this one process, no sockets (same log, byte for byte); "
+                         "with --realtime every vehicle of --instances in it, with its GCS links if --gcs")
     ap.add_argument("--log", help="firmware log path (default: logs/<scenario name>.tlog)")
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="firmware parameter override")
     ap.add_argument("--instance", type=int, default=0, help="instance number of the first vehicle (system id 1+i)")
@@ -505,7 +507,7 @@ def main(args: argparse.Namespace) -> int:
     expect = () if args.no_expect else judged(sc, args.duration)
     if args.inprocess:
         rc, data = run_inprocess(args, path, sc, keep=bool(expect))
-        return rc or judge(sc, expect, [args.log or str(Path("logs") / f"{sc.name}.tlog")], args.duration, data)
+        return rc or judge(sc, expect, inprocess_logs(args, sc), args.duration, data)
     run = Run(args)
     old = stop_on_sigterm()    # the first SIGTERM / Ctrl-C stops the run; later ones cannot cut its cleanup short
     report = False
@@ -534,11 +536,14 @@ def main(args: argparse.Namespace) -> int:
 
 
 #: what the in-process engine cannot do (the two-process path can): option -> why
-INPROCESS_UNAVAILABLE = {"gcs": "--gcs (the GCS links need the firmware process: fly without --inprocess)",
-                         "realtime": "--realtime (the in-process engine is lockstep only)",
-                         "plant_stats": "--plant-stats (there is no plant process)",
+INPROCESS_UNAVAILABLE = {"plant_stats": "--plant-stats (there is no plant process)",
                          "plant_port": "--plant-port (there is no plant link)",
                          "spin_us": "--spin-us (no peer to poll for)"}
+#: what it does only in real time: option -> why not in lockstep
+INPROCESS_REALTIME_ONLY = {"gcs": "--gcs without --realtime (in-process lockstep is unpaced: the links would "
+                                  "run as fast as the flight; add --realtime, or fly without --inprocess)",
+                           "instances": "--instances without --realtime (one vehicle per in-process lockstep run; "
+                                        "with --realtime the fleet flies in this process)"}
 
 
 def run_inprocess(args: argparse.Namespace, path: Path, sc: scenario_mod.Scenario,
@@ -549,13 +554,15 @@ def run_inprocess(args: argparse.Namespace, path: Path, sc: scenario_mod.Scenari
     from gcs_tools import engine
 
     refused = [why for flag, why in INPROCESS_UNAVAILABLE.items() if getattr(args, flag) not in (None, False, 0)]
-    if args.instances != 1:
-        refused.append("--instances (one vehicle per in-process run)")
+    if not args.realtime:
+        refused += [why for flag, why in INPROCESS_REALTIME_ONLY.items() if getattr(args, flag) not in (None, False, 1)]
     if args.sched == "fifo":
-        refused.append("--sched fifo (the engine flies in this command's own process, unpaced)")
+        refused.append("--sched fifo (the engine flies in this command's own process)")
     if refused:
         say(f"error: --inprocess cannot take {'; '.join(refused)}")
         return 2, None
+    if args.realtime:
+        return run_inprocess_realtime(args, path, sc, keep)
     log = args.log or str(Path("logs") / f"{sc.name}.tlog")
     say(f"vehicle {1 + args.instance}: in-process engine (no GCS links), firmware log {log}")
     data = None
@@ -575,3 +582,73 @@ def run_inprocess(args: argparse.Namespace, path: Path, sc: scenario_mod.Scenari
     say(f"done: {sc.name}, log {log}; {summary.sim_time_s:g} s simulated in {summary.wall_s:.2f} s "
         f"(real-time factor {summary.rtf:.0f}x)")
     return 0, data
+
+
+def inprocess_logs(args: argparse.Namespace, sc: scenario_mod.Scenario) -> list[str]:
+    """The onboard logs of an in-process flight's vehicles (as the two-process run names them)."""
+    return [_nth(args.log or str(Path("logs") / f"{sc.name}.tlog"), k, args.instances) for k in range(args.instances)]
+
+
+def run_inprocess_realtime(args: argparse.Namespace, path: Path, sc: scenario_mod.Scenario,
+                           keep: bool = False) -> tuple[int, FlightData | None]:
+    """``quadsitl run --inprocess --realtime``: every vehicle in this process, paced to the wall clock
+    (:class:`gcs_tools.engine.RealTimeFleet`), with its GCS links if ``--gcs``. With ``keep`` and one
+    vehicle, its log's contents kept in memory for the verdict."""
+    from gcs_tools import engine
+
+    logs = inprocess_logs(args, sc)
+    flights = []
+    data_of: engine.MemoryLog | None = None
+    try:
+        for k, log in enumerate(logs):
+            stats = _nth(args.fc_stats, k, args.instances) if args.fc_stats else None
+            flight = engine.InProcessFlight(path, log, args.param, args.duration, args.progress_s,
+                                            args.instance + k, stats, port_argv(args, k) if args.gcs else None,
+                                            realtime=True)
+            flights.append(flight)
+            say(f"vehicle {1 + args.instance + k}: in-process, real time, firmware log {log}"
+                + ("; GCS links open" if args.gcs else ""))
+        if keep and len(flights) == 1:
+            data_of = engine.MemoryLog()
+            flights[0].fw.flog = engine.TeeLog(flights[0].fw.flog, data_of)
+        fleet = engine.RealTimeFleet(flights)
+    except engine.FlightFailed as exc:
+        for f in flights:
+            f.fw.close()
+        say(f"error: {exc}")
+        return 1, None
+    old = stop_on_sigterm()
+    try:
+        summary = fleet.run()
+    except engine.FlightFailed as exc:
+        say(f"error: {exc}")
+        return 1, None
+    except (Terminate, KeyboardInterrupt):
+        say("interrupted")
+        return 130, None
+    finally:
+        stopping()
+        restore_handlers(old)
+    first, rounds = summary.flights[0], summary.rounds
+    samples, late = sum(v.samples for v in summary.vehicles), sum(v.late for v in summary.vehicles)
+    say(f"done: {sc.name}, log{'s' if len(logs) > 1 else ''} {', '.join(logs)}; {first.sim_time_s:g} s simulated "
+        f"in {first.wall_s:.2f} s, {len(logs)} vehicle{'s' if len(logs) > 1 else ''} in real time: "
+        f"late periods {rounds.late} of {rounds.rounds}, late samples {late} of {samples}, stalls {rounds.resyncs}")
+    note = inprocess_real_time_note(summary.rounds, os.cpu_count() or 1)
+    if note:
+        say(f"note: {note}")
+    return 0, data_of.data() if data_of is not None else None
+
+
+def inprocess_real_time_note(rounds: PacerCounts, cores: int) -> str | None:
+    """None if an in-process real-time flight kept real time (late rounds at most
+    :data:`LATE_FRACTION_KEPT` of them, and no stall skipped), else the note ``run`` prints. Its
+    flights are unchanged (each vehicle's plant always has its firmware's answer): only the wall clock
+    was not kept, which a ground station sees."""
+    if rounds.rounds <= 0 or (rounds.late <= LATE_FRACTION_KEPT * rounds.rounds and not rounds.resyncs):
+        return None
+    stalls = (f"; {rounds.resyncs} stall{'s' if rounds.resyncs > 1 else ''} longer than "
+              f"{RESYNC_NS / 1e9:g} s paused the vehicles' time ({rounds.skipped} periods)" if rounds.resyncs else "")
+    return (f"real time not kept: {rounds.late} of {rounds.rounds} periods ended after the next was due "
+            f"({100 * rounds.late / rounds.rounds:.1f} %){stalls}. The flights are unchanged (simulation time), "
+            f"but a ground station saw them run slower than real time ({cores} cores here).")
