@@ -40,10 +40,11 @@ from gcs_tools.run import LATE_FRACTION_KEPT  # noqa: E402
 CLK = os.sysconf("SC_CLK_TCK")
 
 
-def vehicle_cpu(per_process: dict, n: int = 1) -> float:
-    """A vehicle's CPU [% of a core]: its plant's and its firmware's (run_fleet's per-process averages),
-    or its share of the in-process engine's of ``n`` vehicles."""
-    return per_process["plant"][0] + per_process["fc"][0] + per_process["engine"][0] / n
+def vehicle_cpu(r: dict) -> float:
+    """A vehicle's CPU [% of a core] in run_fleet's result ``r``: its plant's and its firmware's (the
+    per-process averages), or in process its share of all the engine processes took."""
+    pp = r["per_process"]
+    return pp["plant"][0] + pp["fc"][0] + r["engine_cpu_pct"] / r["n"]
 
 
 #: an in-process real-time run's "done:" line: its late periods, late samples and stalls
@@ -173,6 +174,7 @@ def run_fleet(n: int, duration: float, base: int, scheduler: str = "auto", inpro
             "per_process": {k: (sum(c for c, _ in v) / len(v) if v else 0.0, max((r for _, r in v), default=0))
                             for k, v in per.items()},
             "total_cpu_pct": sum(c for v in per.values() for c, _ in v),
+            "engine_cpu_pct": sum(c for c, _ in per["engine"]), "engine_processes": len(per["engine"]),
             "latency_ms": (lat[len(lat) // 2] / 1e6, lat[int(0.99 * len(lat))] / 1e6, len(lat)) if lat else None,
             "fc_p99_us": max(f["compute_us_p99"] for f in fc), "elapsed": time.monotonic() - t_start, "boot_s": boot_s,
         }
@@ -197,8 +199,8 @@ def main() -> None:
     alone = None          # CPU [% of a core] one vehicle's plant and firmware take when it flies alone
     if 1 not in a.sizes:
         print(f"[baseline] one vehicle alone, {a.baseline_s:g} s ...", flush=True)
-        pp = run_fleet(1, a.baseline_s, 24550, a.sched, a.inprocess)["per_process"]
-        alone = vehicle_cpu(pp)
+        r = run_fleet(1, a.baseline_s, 24550, a.sched, a.inprocess)
+        pp, alone = r["per_process"], vehicle_cpu(r)
         print(f"  a vehicle alone: {cpu_parts(pp)} = {alone:.1f} % of a core", flush=True)
     best = best_strict = 0
     for n in a.sizes:
@@ -206,7 +208,7 @@ def main() -> None:
         r = run_fleet(n, a.duration, 24550 + 20 * n, a.sched, a.inprocess)
         pp = r["per_process"]
         if n == 1:
-            alone = vehicle_cpu(pp)
+            alone = vehicle_cpu(r)
         lat = r["latency_ms"]
         passed = r["ok"] and r["missed_samples"] == 0
         samples = n * int(a.duration * 100)
@@ -214,7 +216,9 @@ def main() -> None:
               f"{r['missed_samples']}, late commands {r['missed_commands']} of {samples} "
               f"({100 * r['missed_commands'] / samples:.2f} %), vehicles lost {r['lost']}, "
               f"the run's verdict {'PASS' if r['ok'] else 'FAIL'} (expectations); CPU total {r['total_cpu_pct']:.0f} % of a core; per process: "
-              + ", ".join(f"{k} {pp[k][0]:.1f} % / {pp[k][1] / 2**20:.0f} MiB" for k in present(pp)) + "; "
+              + ", ".join(f"{k} {pp[k][0]:.1f} % / {pp[k][1] / 2**20:.0f} MiB" if k != "engine" else
+                          f"engine {r['engine_cpu_pct']:.1f} % in {r['engine_processes']} processes / "
+                          f"{pp[k][1] / 2**20:.0f} MiB at most" for k in present(pp)) + "; "
               + (f"zenoh latency p50 {lat[0]:.2f} ms p99 {lat[1]:.2f} ms ({lat[2]} samples)" if lat else "no zenoh samples"),
               flush=True)
         if alone is not None and n > 1 and not a.inprocess:   # the fleet's need if each vehicle ran as alone

@@ -32,6 +32,7 @@ from fc_firmware.parameters.config import ConfigError
 from fc_firmware.vehicle.firmware_process import FirmwareProcess
 from fc_firmware.parameters.params import ParamError
 from fc_firmware.logger.flightlog import ARRAYS, CONTROL_ARRAY
+from fc_firmware.logger.log_store import UlogConverter
 from fc_firmware.mavlink.signing import SigningError
 from gcs_tools.logread import COMMAND_TYPES, FlightData, LoggedMessage, LoggedPlan, StatusText
 from gcs_tools.pacer import Pacer, PacerCounts
@@ -168,7 +169,8 @@ class InProcessFlight:
 
     def __init__(self, path: Path, log: str, params: Sequence[str] = (), duration_s: float | None = None,
                  progress_s: float = 1.0, instance: int = 0, stats: str | None = None,
-                 gcs: Sequence[str] | None = None, realtime: bool = False) -> None:
+                 gcs: Sequence[str] | None = None, realtime: bool = False,
+                 converter: UlogConverter | None = None) -> None:
         try:
             sc = scenario_mod.load(path)
             args = firmware_args(path, log, params, progress_s, instance, stats, gcs, realtime)
@@ -181,7 +183,7 @@ class InProcessFlight:
         self.duration_us = sc.duration_us if duration_s is None else round(duration_s * 1e6)
         self.sim = Simulator(sc)
         try:
-            self.fw = FirmwareProcess(args, ap, schedule)
+            self.fw = FirmwareProcess(args, ap, schedule, converter)
         except (OSError, SigningError) as exc:     # a GCS link's port taken, a bad signing key
             raise FlightFailed(f"vehicle {1 + instance}'s GCS links: {exc}") from None
         self.box = Mailbox()
@@ -274,6 +276,28 @@ class RealTimeSummary(NamedTuple):
     rounds: PacerCounts
 
 
+#: the vehicles one real-time engine process flies before the fleet is shared out between processes
+#: (16 took 4-7 ms of each 10 ms period on the 2-core development machine, p99 up to 11.6 ms)
+VEHICLES_PER_PROCESS = 8
+
+
+def processes_for(vehicles: int, cores: int) -> int:
+    """How many processes fly a real-time in-process fleet: one per ``VEHICLES_PER_PROCESS`` vehicles,
+    at most one per core (one process wakes once a period for all its vehicles: fewer is cheaper)."""
+    return max(1, min(cores, -(-vehicles // VEHICLES_PER_PROCESS)))
+
+
+def shares(vehicles: int, processes: int) -> list[range]:
+    """The vehicles (0..vehicles-1) in ``processes`` contiguous shares, as even as they divide."""
+    base, extra = divmod(vehicles, processes)
+    out, start = [], 0
+    for p in range(processes):
+        n = base + (p < extra)
+        out.append(range(start, start + n))
+        start += n
+    return out
+
+
 class RealTimeFleet:
     """Vehicles flown in this process in real time (``quadsitl run --inprocess --realtime``).
 
@@ -298,12 +322,13 @@ class RealTimeFleet:
         self.clock_ns, self.sleep_s = clock_ns, sleep_s
         self.late = [0] * len(flights)
 
-    def run(self) -> RealTimeSummary:
-        """Fly every vehicle to its end; close their logs and links (also when a step raises)."""
+    def run(self, start_ns: int | None = None) -> RealTimeSummary:
+        """Fly every vehicle to its end, the first round due at ``start_ns`` on ``clock_ns`` (default:
+        now); close their logs and links (also when a step raises)."""
         clock, flights = self.clock_ns, self.flights
         slack_gc.start()
         start = time.monotonic()
-        pacer = Pacer(self.period_ns, clock())
+        pacer = Pacer(self.period_ns, clock() if start_ns is None else start_ns)
         try:
             while True:
                 flying = [(k, f) for k, f in enumerate(flights) if not f.done]

@@ -84,9 +84,12 @@ def test_run_inprocess_flies_and_refuses_what_it_cannot_do(tmp_path):
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert res.returncode == 0, res.stderr[-2000:]
     assert "real-time factor" in res.stderr and log.stat().st_size > 1000
-    res = subprocess.run(cmd + ["--gcs"], capture_output=True, text=True, timeout=60, cwd=ROOT)
-    assert res.returncode == 2
-    assert "--inprocess cannot take --gcs" in res.stderr and "Traceback" not in res.stderr
+    for extra, refused in ((["--gcs"], "--gcs without --realtime"), (["--instances", "2"], "--instances without --realtime"),
+                           (["--realtime", "--plant-stats", str(tmp_path / "p.json")], "--plant-stats"),
+                           (["--realtime", "--sched", "fifo"], "--sched fifo")):
+        res = subprocess.run(cmd + extra, capture_output=True, text=True, timeout=60, cwd=ROOT)
+        assert res.returncode == 2, extra
+        assert f"--inprocess cannot take {refused}" in res.stderr and "Traceback" not in res.stderr, res.stderr
 
 
 def test_a_lockstep_stall_is_reported_but_kept_out_of_the_log(tmp_path):

@@ -14,7 +14,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from conftest import ROOT, SCENARIOS, ensure_stopped
-from gcs_tools.engine import FlightFailed, InProcessFlight, RealTimeFleet, fly_inprocess
+from gcs_tools.engine import FlightFailed, InProcessFlight, RealTimeFleet, fly_inprocess, processes_for, shares
 from gcs_tools.pacer import RESYNC_NS, PacerCounts
 from gcs_tools.run import inprocess_real_time_note
 
@@ -250,3 +250,69 @@ def test_an_inprocess_fleet_stopped_for_a_second_says_its_time_paused(tmp_path):
     reference = tmp_path / "ls.tlog"
     fly_inprocess(SCENARIO, str(reference), duration_s=3.0, progress_s=1000)
     assert log.read_bytes() == reference.read_bytes()
+
+
+@pytest.mark.parametrize("vehicles, cores, processes", [(1, 2, 1), (8, 2, 1), (9, 2, 2), (16, 2, 2), (40, 2, 2),
+                                                         (16, 8, 2), (17, 8, 3), (16, 1, 1)])
+def test_a_fleet_takes_a_process_per_eight_vehicles_but_no_more_than_the_cores(vehicles, cores, processes):
+    assert processes_for(vehicles, cores) == processes
+
+
+@pytest.mark.parametrize("vehicles, processes", [(16, 2), (10, 3), (3, 3), (1, 1)])
+def test_shares_cover_every_vehicle_once_in_order_and_differ_by_at_most_one(vehicles, processes):
+    parts = shares(vehicles, processes)
+    assert len(parts) == processes and [k for part in parts for k in part] == list(range(vehicles))
+    assert max(map(len, parts)) - min(map(len, parts)) <= 1
+
+
+def test_a_fleet_in_two_worker_processes_flies_each_vehicle_as_lockstep_does(tmp_path):
+    """Nine vehicles (two processes on two cores or more; one process on one core): every log
+    byte-identical to the lockstep in-process flight of its instance, the run's counts over all of
+    them. Real time paces the flight, but nothing here depends on how well it kept time."""
+    n, duration = 9, 1.0
+    r = subprocess.run([sys.executable, "-m", "gcs_tools.cli", "run", "default", "--inprocess", "--realtime",
+                        "--instances", str(n), "--duration", str(duration), "--log", str(tmp_path / "rt.tlog"),
+                        "--progress-s", "1000"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    done = next(line for line in r.stderr.splitlines() if line.startswith("quadsitl: done:"))
+    processes = processes_for(n, os.cpu_count() or 1)
+    assert (f"{n} vehicles ({processes} processes) in real time" if processes > 1 else f"{n} vehicles in real time") in done
+    samples = round(duration * 1e9 / PERIOD_NS)
+    assert "late samples" in done and f" of {n * samples}, stalls" in done and f" of {processes * samples}, late" in done
+    for k in (0, 4, 5, 8):                       # both ends of both shares
+        ref = tmp_path / f"ls-{k}.tlog"
+        fly_inprocess(SCENARIO, str(ref), duration_s=duration, progress_s=1000, instance=k)
+        assert (tmp_path / f"rt-{k + 1}.tlog").read_bytes() == ref.read_bytes(), k
+
+
+def test_a_vehicle_whose_gcs_port_is_taken_fails_the_fleet_naming_it_and_leaves_nothing_running(tmp_path):
+    """Ten vehicles (two worker processes where there are two cores), vehicle 7's GCS port taken: the
+    run exits 1 naming it, and no process of the run (its cmdline names tmp_path) is left."""
+    gcs = free_pair()
+    while not all(_free(gcs + k) for k in range(20)):     # the ten vehicles' GCS and API link ports
+        gcs = free_pair()
+    api = gcs + 10
+    taken = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    taken.bind(("127.0.0.1", gcs + 6))               # vehicle 7's GCS link port
+    try:
+        r = subprocess.run([sys.executable, "-m", "gcs_tools.cli", "run", "default", "--inprocess", "--realtime",
+                            "--instances", "10", "--gcs", "--duration", "2", "--log", str(tmp_path / "rt.tlog"),
+                            "--gcs-port", str(gcs), "--api-port", str(api), "--gcs-remote-port", str(api),
+                            "--api-remote-port", str(api)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    finally:
+        taken.close()
+    assert r.returncode == 1, r.stderr
+    assert "error: vehicle 7's GCS links: [Errno 98] Address already in use" in r.stderr, r.stderr
+    left = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
+    assert not left
+
+
+def _free(port: int) -> bool:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind(("127.0.0.1", port))
+        return True
+    except OSError:
+        return False
+    finally:
+        s.close()

@@ -131,10 +131,69 @@ def test_the_converter_starts_without_forking_the_firmware_and_lowers_its_own_pr
     store.prepare()
     try:
         assert len(spawned) == 1 and spawned[0].get("preexec_fn") is None
-        pid = store._proc.pid
+        pid = store.converter._proc.pid
         deadline = time.monotonic() + 30
         while os.getpriority(os.PRIO_PROCESS, pid) != os.getpriority(os.PRIO_PROCESS, 0) + NICENESS:
             assert time.monotonic() < deadline, "the converter did not lower its priority"
             time.sleep(0.02)
     finally:
         store.close()
+
+
+def test_stores_sharing_one_converter_each_get_their_own_snapshot_and_both_hear_of_its_death(tmp_path, monkeypatch):
+    """An in-process fleet's log stores share one converter child: two requests in a row are answered
+    in order, each store serving the snapshot of its own log; the child killed while both wait fails
+    both (reported), and the next request starts it again."""
+    import subprocess
+    import time
+
+    from conftest import SCENARIOS
+    from fc_firmware.logger import log_store
+    from fc_firmware.parameters.param_table import make_param_table
+    from gcs_tools.engine import fly_inprocess
+    from gcs_tools.logread import read_log
+    from pyulog import ULog
+
+    spawned = []
+    real_popen = subprocess.Popen
+    monkeypatch.setattr(log_store.subprocess, "Popen", lambda *a, **kw: spawned.append(a) or real_popen(*a, **kw))
+    tlogs = []
+    for k, duration in enumerate((0.5, 1.0)):
+        tlogs.append(tmp_path / f"v{k}.tlog")
+        fly_inprocess(SCENARIOS / "default.toml", str(tlogs[-1]), duration_s=duration, progress_s=1000, instance=k)
+    converter = log_store.UlogConverter()
+    said: list[str] = []
+    stores = [log_store.SnapshotStore(str(t), make_param_table(), said.append, converter) for t in tlogs]
+
+    def settle() -> None:
+        deadline = time.monotonic() + 120
+        while any(s.busy for s in stores):
+            assert time.monotonic() < deadline, "no answer from the converter"
+            time.sleep(0.05)
+    try:
+        for s in stores:
+            s.refresh()
+        settle()
+        assert len(spawned) == 1 and not said
+        for s, t in zip(stores, tlogs):
+            files = s.files()
+            assert len(files) == 1 and files[0].name == t.with_suffix(".ulg").name
+            last_us = int(read_log(str(t)).time_us[-1])      # 0.49 s and 0.99 s: this store's own log, not the other's
+            att = ULog(str(t.with_suffix(".ulg"))).get_dataset("vehicle_attitude")
+            assert last_us - 50_000 <= int(att.data["timestamp"][-1]) <= last_us
+        for t in tlogs:                                            # grown: both ask again, then the child dies
+            with open(t, "ab") as f:
+                f.write(b"\0")
+        for s in stores:
+            s.refresh()
+        converter._proc.kill()
+        settle()
+        assert [s.failures for s in stores] == [1, 1] and all("stopped" in text for text in said)
+        stores[0].erase()
+        stores[0].refresh()                                        # started again
+        assert len(spawned) == 2
+        settle()
+    finally:
+        for s in stores:
+            s.close()
+        converter.close()

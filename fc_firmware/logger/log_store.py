@@ -11,7 +11,9 @@ asks, and a vehicle no ground station talks to costs nothing), never in the loop
 only looks whether the child has answered (a non-blocking read) and serves the finished file in bounded chunks per iteration
 (:mod:`fc_firmware.mavlink.log_service`, :mod:`fc_firmware.mavlink.ftp`). A snapshot is made again
 only when the ``.tlog`` has grown since the last; a download in progress keeps reading the
-snapshot it started on (an open file survives its replacement).
+snapshot it started on (an open file survives its replacement). One converter serves every store
+of its process (:class:`UlogConverter`: an in-process fleet's vehicles share one, answered in the
+order they asked), so that sixteen vehicles do not start sixteen.
 """
 from __future__ import annotations
 
@@ -20,6 +22,7 @@ import os
 import subprocess
 import sys
 import time
+from collections import deque
 from pathlib import Path
 from typing import Callable
 
@@ -42,44 +45,122 @@ class SnapshotFile:
         self._f.close()
 
 
-class SnapshotStore:
-    """The onboard log's ULog snapshot, remade on request (see the module docstring)."""
+class UlogConverter:
+    """The converter child (:mod:`gcs_tools.ulog_converter`) and the stores waiting for its answers,
+    in the order they asked (it answers one request after the other)."""
 
-    def __init__(self, tlog: str, table: ParamTable, log: Callable[[str], None]) -> None:
-        self.tlog = Path(tlog)
-        self.ulog = self.tlog.with_suffix(".ulg")
-        self._tmp = self.ulog.with_name(f".{self.ulog.name}.new")
-        self._params = self.tlog.with_name(f".{self.tlog.stem}.params.json")
-        self.table = table
-        self._log = log
+    def __init__(self) -> None:
         self._proc: subprocess.Popen | None = None
         self._reply = b""
-        self._waiting = False                # a request sent, its answer not read yet
-        self._made_from = -1                 # the .tlog's size when the current snapshot was started
-        self._started_from = -1
-        self.current: SnapshotFile | None = None
-        self.failures = 0                    # the converter starts with the first GCS (prepare) or request
+        self._waiting: deque[SnapshotStore] = deque()
 
-    def _start(self) -> bool:
+    @property
+    def running(self) -> bool:
+        return self._proc is not None and self._proc.poll() is None
+
+    def start(self) -> str | None:
+        """Start the child unless it runs; the reason when it cannot be started."""
+        if self.running:
+            return None
+        self._lost()
         try:
             # no preexec_fn (the child lowers its own priority): with one, Python must fork the whole
             # firmware instead of vfork-ing, 20 ms inside the loop instead of under 1 ms (docs/benchmarks.md)
             self._proc = subprocess.Popen([sys.executable, "-m", "gcs_tools.ulog_converter"], stdin=subprocess.PIPE,
                                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
         except OSError as exc:
-            self._failed(f"cannot start the ULog converter: {exc}")
             self._proc = None
-            return False
+            return f"cannot start the ULog converter: {exc}"
         assert self._proc.stdout is not None
         os.set_blocking(self._proc.stdout.fileno(), False)
-        self._reply, self._waiting = b"", False
-        return True
+        self._reply = b""
+        return None
+
+    def ask(self, store: SnapshotStore, request: dict) -> str | None:
+        """Send ``store``'s request (its answer goes to :meth:`SnapshotStore.answered`); the reason when
+        it could not be sent (the child is then stopped: started again at the next request)."""
+        error = self.start()
+        if error:
+            return error
+        assert self._proc is not None and self._proc.stdin is not None
+        try:
+            self._proc.stdin.write(json.dumps(request).encode() + b"\n")
+            self._proc.stdin.flush()
+        except OSError as exc:
+            self._proc.kill()
+            self._lost()
+            return f"cannot ask the ULog converter: {exc}"
+        self._waiting.append(store)
+        return None
+
+    def poll(self) -> None:
+        """Hand the answers that have come to the stores that asked (never blocks)."""
+        proc = self._proc
+        if not self._waiting or proc is None or proc.stdout is None:
+            return
+        try:
+            chunk = proc.stdout.read()
+        except OSError:
+            chunk = None
+        if chunk:
+            self._reply += chunk
+        elif chunk == b"" or proc.poll() is not None:    # end of its output: it died
+            self._lost(f"the ULog converter stopped ({proc.poll()})")
+            return
+        while b"\n" in self._reply and self._waiting:
+            line, _, self._reply = self._reply.partition(b"\n")
+            self._waiting.popleft().answered(line.decode(errors="replace").strip())
+
+    def _lost(self, why: str = "") -> None:
+        """The child is gone: every store still waiting gets ``why`` as its failure."""
+        proc, self._proc = self._proc, None
+        if proc is not None and proc.stdout is not None:
+            proc.stdout.close()
+        waiting, self._waiting = self._waiting, deque()
+        for store in waiting:
+            store.lost(why or "the ULog converter stopped")
+
+    def close(self) -> None:
+        proc, self._proc = self._proc, None
+        self._waiting.clear()
+        if proc is not None:
+            if proc.stdin is not None:
+                proc.stdin.close()
+            try:
+                proc.wait(timeout=2)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            if proc.stdout is not None:
+                proc.stdout.close()
+
+
+class SnapshotStore:
+    """The onboard log's ULog snapshot, remade on request (see the module docstring), by ``converter``
+    (shared with other stores of the process) or a converter of its own."""
+
+    def __init__(self, tlog: str, table: ParamTable, log: Callable[[str], None],
+                 converter: UlogConverter | None = None) -> None:
+        self.tlog = Path(tlog)
+        self.ulog = self.tlog.with_suffix(".ulg")
+        self._tmp = self.ulog.with_name(f".{self.ulog.name}.new")
+        self._params = self.tlog.with_name(f".{self.tlog.stem}.params.json")
+        self.table = table
+        self._log = log
+        self.converter = converter or UlogConverter()
+        self._owns_converter = converter is None
+        self._waiting = False                # a request sent, its answer not read yet
+        self._made_from = -1                 # the .tlog's size when the current snapshot was started
+        self._started_from = -1
+        self.current: SnapshotFile | None = None
+        self.failures = 0                    # the converter starts with the first GCS (prepare) or request
 
     def prepare(self) -> None:
         """A ground station is there: start the converter now (a second or more of imports on a busy
         machine), so that the first log list does not wait for it."""
-        if self._proc is None:
-            self._start()
+        error = self.converter.start()
+        if error:
+            self._failed(error)
 
     def _write_params(self) -> None:
         values = dict(self.table.values)
@@ -96,18 +177,14 @@ class SnapshotStore:
             return
         if size == self._made_from or size == 0:
             return
-        if (self._proc is None or self._proc.poll() is not None) and not self._start():
-            return
-        assert self._proc is not None and self._proc.stdin is not None
         try:
             self._write_params()
-            self._proc.stdin.write(json.dumps({"log": str(self.tlog), "out": str(self._tmp),
-                                               "params": str(self._params)}).encode() + b"\n")
-            self._proc.stdin.flush()
-        except OSError as exc:               # the converter gone: started again at the next request
-            self._failed(f"cannot ask the ULog converter: {exc}")
-            self._proc.kill()
-            self._proc = None
+        except OSError as exc:
+            self._failed(f"cannot write the parameters for the ULog converter: {exc}")
+            return
+        error = self.converter.ask(self, {"log": str(self.tlog), "out": str(self._tmp), "params": str(self._params)})
+        if error:
+            self._failed(error)
             return
         self._waiting, self._started_from = True, size
 
@@ -115,27 +192,15 @@ class SnapshotStore:
         self.failures += 1
         self._log(f"log download: {text}")
 
-    def _poll(self) -> None:
-        """Read the converter's answer if it has come (never blocks)."""
-        proc = self._proc
-        if not self._waiting or proc is None or proc.stdout is None:
-            return
-        try:
-            chunk = proc.stdout.read()
-        except OSError:
-            chunk = None
-        if chunk:
-            self._reply += chunk
-        elif chunk == b"" or proc.poll() is not None:    # end of its output: it died
-            self._waiting, self._proc = False, None
-            self._failed(f"the ULog converter stopped ({proc.poll()})")
-            return
-        if b"\n" not in self._reply:
-            return
-        line, _, self._reply = self._reply.partition(b"\n")
+    def lost(self, why: str) -> None:
+        """The converter went before it answered this store's request."""
+        self._waiting = False
+        self._failed(why)
+
+    def answered(self, answer: str) -> None:
+        """The converter's answer to this store's request: ``ok`` (the snapshot is made) or the error."""
         self._waiting = False
         self._made_from = self._started_from          # failed or not: not again until the log grows
-        answer = line.decode(errors="replace").strip()
         if answer != "ok":
             self._failed(f"ULog conversion: {answer}")
             return
@@ -147,11 +212,13 @@ class SnapshotStore:
 
     @property
     def busy(self) -> bool:
-        self._poll()
+        if self._waiting:
+            self.converter.poll()
         return self._waiting
 
     def files(self) -> list[SnapshotFile]:
-        self._poll()
+        if self._waiting:
+            self.converter.poll()
         return [self.current] if self.current is not None else []
 
     def erase(self) -> None:
@@ -164,14 +231,6 @@ class SnapshotStore:
             pass
 
     def close(self) -> None:
-        proc, self._proc = self._proc, None
-        if proc is not None:
-            if proc.stdin is not None:
-                proc.stdin.close()
-            try:
-                proc.wait(timeout=2)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-            if proc.stdout is not None:
-                proc.stdout.close()
+        """Close the converter if it is the store's own (a shared one is closed by its owner)."""
+        if self._owns_converter:
+            self.converter.close()

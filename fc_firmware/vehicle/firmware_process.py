@@ -29,7 +29,7 @@ from fc_firmware.control.tilt_axis import MODE_NAMES
 from fc_firmware.vehicle.autopilot import Autopilot
 from fc_firmware.vehicle.inner_loop import StepOutput
 from fc_firmware.logger.flightlog import FlightLog, LogSink
-from fc_firmware.logger.log_store import SnapshotStore
+from fc_firmware.logger.log_store import SnapshotStore, UlogConverter
 from fc_firmware.logger.loop_stats import LoopStats, report_due
 from fc_firmware.mavlink.gcs_links import GcsLinks
 from fc_firmware.mavlink.protocol import GroundStationProtocol
@@ -64,7 +64,9 @@ SENSOR_MESSAGES = {"HIL_SENSOR": mavlink2.MAVLINK_MSG_ID_HIL_SENSOR, "HIL_GPS": 
 
 class FirmwareProcess:
     def __init__(self, args: argparse.Namespace, ap: Autopilot,
-                 schedule: list[ScheduledAction] | None = None) -> None:
+                 schedule: list[ScheduledAction] | None = None, converter: UlogConverter | None = None) -> None:
+        """``converter``: the ULog converter of the process, shared by its firmwares (an in-process fleet);
+        by default the log store starts its own."""
         self.args = args
         self.sched = sched.Scheduling("normal", "normal")    # the loop's scheduler (``--sched-fifo``: simlink.sched)
         self.ap = ap
@@ -79,7 +81,7 @@ class FirmwareProcess:
                             self.system_id, args.signing_key)
         self._last_idle_heartbeat = 0.0
         self.flog: LogSink | None = FlightLog(args.log, self.system_id) if args.log else None
-        self.log_store = SnapshotStore(args.log, ap.params, log) if args.log and args.gcs else None
+        self.log_store = SnapshotStore(args.log, ap.params, log, converter) if args.log and args.gcs else None
         if self.log_store is not None:      # log download and FTP /log serve the onboard log as ULog
             self.gcs.serve_logs(self.log_store)
         self._log_full = False               # --log-max-mb reached: control records stop, events go on
