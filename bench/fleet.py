@@ -1,9 +1,12 @@
 """Fleet capacity in real time, per-process CPU and memory, and zenoh latency of the inertia stream.
 
-    python bench/fleet.py [--duration 60] [--sizes 1 2 4 8 12 16] [--sched auto|fifo|normal] [--baseline-s 20]
+    python bench/fleet.py [--duration 60] [--sizes 1 2 4 8 12 16] [--sched auto|fifo|normal] [--baseline-s 20] [--inprocess]
 
 For each fleet size N (until one fails, or all with --keep-going): `quadsitl run default --instances N --realtime` for
---duration simulated (= wall) seconds, with GCS links and one zenoh bridge for all vehicles.
+--duration simulated (= wall) seconds, with GCS links and one zenoh bridge for all vehicles;
+with --inprocess, `quadsitl run ... --inprocess` (the vehicles in one process per eight, at most
+one per core; a late command there is a sample whose answer and step ended after the next sample
+was due, from the run's "done:" line).
 A size passes with zero missed samples (no gap in the samples each firmware processed,
 `missed_samples`) and the run's own verdict (every vehicle's expectations, none lost). Reported
 beside it, stricter: commands that reached the plant after the end of their 10 ms period
@@ -187,14 +190,16 @@ def main() -> None:
     ap.add_argument("--keep-going", action="store_true", help="fly every size, also after one failed")
     ap.add_argument("--sched", choices=sched.CHOICES, default="auto", help="quadsitl run's --sched")
     ap.add_argument("--inprocess", action="store_true",
-                    help="every fleet in one process (quadsitl run --inprocess --realtime), not two per vehicle")
+                    help="fly in process (quadsitl run --inprocess --realtime: a process per 8 vehicles, "
+                         "at most one per core), not two processes per vehicle")
     ap.add_argument("--baseline-s", type=float, default=20.0,
                     help="the one-vehicle flight that measures what a vehicle needs alone, when --sizes has no 1")
     a = ap.parse_args()
     if a.baseline_s <= 0 or a.duration <= 0 or any(n < 1 for n in a.sizes):
         ap.error("--duration and --baseline-s must be > 0, every size >= 1")
     cores = os.cpu_count() or 1
-    mode = "in process (one process for the fleet)" if a.inprocess else f"two processes a vehicle, --sched {a.sched}"
+    mode = ("in process (quadsitl run --inprocess: a process per 8 vehicles, at most one per core)" if a.inprocess
+            else f"two processes a vehicle, --sched {a.sched}")
     print(f"machine: {cores} cores; real time, {a.duration:g} s per fleet size, {mode}", flush=True)
     alone = None          # CPU [% of a core] one vehicle's plant and firmware take when it flies alone
     if 1 not in a.sizes:
