@@ -14,7 +14,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Callable, Iterable, NamedTuple, Sequence, TextIO
+from typing import IO, Callable, Iterable, NamedTuple, Sequence, TextIO
 
 from simlink.process import Terminate, logger, restore_handlers, stop_on_sigterm, stopping
 from fc_firmware.parameters.config import ConfigError, check_allocation, load_firmware_table
@@ -30,9 +30,6 @@ from gcs_tools.pacer import RESYNC_NS, PacerCounts
 from gcs_tools.ports import add_port_arguments, port_argv
 from simlink import sched
 from simlink.spin import parse_spin_us, spin_text
-
-if TYPE_CHECKING:
-    from gcs_tools.engine import RealTimeSummary
 
 DEFAULT_SCENARIO = "default"
 START_TIMEOUT_S = 90.0        # last resort: the firmware gives up connecting after 30 s, the plant after 60 s
@@ -588,9 +585,6 @@ def run_inprocess(args: argparse.Namespace, path: Path, sc: scenario_mod.Scenari
     return 0, data
 
 
-GO_LEAD_NS = 50_000_000       # an in-process fleet's workers start this long after the last is built
-
-
 def inprocess_logs(args: argparse.Namespace, sc: scenario_mod.Scenario) -> list[str]:
     """The onboard logs of an in-process flight's vehicles (as the two-process run names them)."""
     return [_nth(args.log or str(Path("logs") / f"{sc.name}.tlog"), k, args.instances) for k in range(args.instances)]
@@ -598,20 +592,19 @@ def inprocess_logs(args: argparse.Namespace, sc: scenario_mod.Scenario) -> list[
 
 def run_inprocess_realtime(args: argparse.Namespace, path: Path, sc: scenario_mod.Scenario,
                            keep: bool = False) -> tuple[int, FlightData | None]:
-    """``quadsitl run --inprocess --realtime``: the vehicles in as few processes as the cores allow
-    (:func:`gcs_tools.engine.processes_for`: this one, or one worker per share of the fleet), each
-    paced to the wall clock (:class:`gcs_tools.engine.RealTimeFleet`), with its GCS links if
-    ``--gcs``. With ``keep`` and one vehicle, its log's contents kept in memory for the verdict."""
-    from gcs_tools import engine
+    """``quadsitl run --inprocess --realtime``: the vehicles flown in process and paced to the wall
+    clock (:mod:`gcs_tools.inprocess_fleet`), each with its GCS links if ``--gcs``. With ``keep`` and
+    one vehicle, its log's contents kept in memory for the verdict."""
+    from gcs_tools import engine, inprocess_fleet
 
     logs = inprocess_logs(args, sc)
-    shares = engine.shares(len(logs), engine.processes_for(len(logs), os.cpu_count() or 1))
+    vehicles = [inprocess_fleet.FleetVehicle(path, log, args.instance + k, port_argv(args, k) if args.gcs else None,
+                                             tuple(args.param), _nth(args.fc_stats, k, args.instances)
+                                             if args.fc_stats else None, args.progress_s, args.duration)
+                for k, log in enumerate(logs)]
     old = stop_on_sigterm()
     try:
-        if len(shares) == 1:
-            summary, data = _fly_share(args, path, logs, shares[0], keep and len(logs) == 1)
-        else:
-            summary, data = _fly_in_workers(args, path, logs, shares), None
+        flown = inprocess_fleet.fly(vehicles, keep=keep and len(vehicles) == 1)
     except engine.FlightFailed as exc:
         say(f"error: {exc}")
         return 1, None
@@ -621,123 +614,17 @@ def run_inprocess_realtime(args: argparse.Namespace, path: Path, sc: scenario_mo
     finally:
         stopping()
         restore_handlers(old)
+    summary = flown.summary
     first, rounds = summary.flights[0], summary.rounds
     samples, late = sum(v.samples for v in summary.vehicles), sum(v.late for v in summary.vehicles)
-    workers = f" ({len(shares)} processes)" if len(shares) > 1 else ""
+    workers = f" ({flown.processes} processes)" if flown.processes > 1 else ""
     say(f"done: {sc.name}, log{'s' if len(logs) > 1 else ''} {', '.join(logs)}; {first.sim_time_s:g} s simulated "
         f"in {first.wall_s:.2f} s, {len(logs)} vehicle{'s' if len(logs) > 1 else ''}{workers} in real time: "
         f"late periods {rounds.late} of {rounds.rounds}, late samples {late} of {samples}, stalls {rounds.resyncs}")
     note = inprocess_real_time_note(summary.rounds, os.cpu_count() or 1)
     if note:
         say(f"note: {note}")
-    return 0, data
-
-
-def _fly_share(args: argparse.Namespace, path: Path, logs: list[str], share: range, keep: bool,
-               go: Callable[[], int | None] = lambda: None) -> tuple[RealTimeSummary, FlightData | None]:
-    """Fly vehicles ``share`` (indices into the run's vehicles) in this process, in real time, once
-    built from the time ``go()`` returns (None: at once)."""
-    from gcs_tools import engine
-
-    flights: list[engine.InProcessFlight] = []
-    data_of: engine.MemoryLog | None = None
-    converter = engine.UlogConverter()       # these vehicles' log downloads: one converter child for all
-    try:
-        for k in share:
-            stats = _nth(args.fc_stats, k, args.instances) if args.fc_stats else None
-            flights.append(engine.InProcessFlight(path, logs[k], args.param, args.duration, args.progress_s,
-                                                  args.instance + k, stats, port_argv(args, k) if args.gcs else None,
-                                                  realtime=True, converter=converter))
-            say(f"vehicle {1 + args.instance + k}: in-process, real time, firmware log {logs[k]}"
-                + ("; GCS links open" if args.gcs else ""))
-        if keep:
-            data_of = engine.MemoryLog()
-            flights[0].fw.flog = engine.TeeLog(flights[0].fw.flog, data_of)
-        fleet = engine.RealTimeFleet(flights)
-    except BaseException:
-        for f in flights:
-            f.fw.close()
-        converter.close()
-        raise
-    try:
-        summary = fleet.run(go())
-    finally:
-        converter.close()
-    return summary, data_of.data() if data_of is not None else None
-
-
-def _fly_in_workers(args: argparse.Namespace, path: Path, logs: list[str], shares: list[range]) -> RealTimeSummary:
-    """Each share of the vehicles flown by a worker process of its own (forked: nothing to import
-    again). Once every worker has built its vehicles, all start together, worker w's rounds due
-    w / W of a period after the first's (due at one instant, they would compete for the cores at
-    once); their summaries merged in vehicle order. A worker's failure is the run's; an interrupted
-    run stops every worker (each closes its logs and links) before it returns."""
-    import multiprocessing
-
-    from gcs_tools import engine
-
-    ctx = multiprocessing.get_context("fork")
-    pipes, workers = [], []
-    for share in shares:
-        ours, theirs = ctx.Pipe()
-        w = ctx.Process(target=_worker, args=(args, path, logs, share, theirs), daemon=True)
-        w.start()
-        theirs.close()
-        pipes.append(ours)
-        workers.append(w)
-    results: list[tuple[str, object]] = []
-    try:
-        built = [_receive(ours) for ours in pipes]        # ("built", "") from each, or its failure
-        if all(kind == "built" for kind, _ in built):
-            period_ns = scenario_mod.load(path).sample_period_us * 1000
-            start = time.monotonic_ns() + GO_LEAD_NS
-            for n, ours in enumerate(pipes):
-                ours.send(start + n * period_ns // len(pipes))
-            results = [_receive(ours) for ours in pipes]
-        else:
-            results = built
-    finally:
-        for w in workers:
-            if w.is_alive() and not all(r[0] == "ok" for r in results):
-                w.terminate()
-        for w in workers:
-            w.join()
-    for kind, value in results:
-        if kind == "interrupted":
-            raise KeyboardInterrupt
-        if kind == "error":
-            raise engine.FlightFailed(str(value))
-    summaries = [value for _, value in results if isinstance(value, engine.RealTimeSummary)]
-    rounds = engine.PacerCounts(*(sum(field) for field in zip(*(s.rounds for s in summaries))))
-    return engine.RealTimeSummary([f for s in summaries for f in s.flights],
-                                  [v for s in summaries for v in s.vehicles], rounds)
-
-
-def _receive(conn) -> tuple[str, object]:
-    try:
-        return conn.recv()
-    except EOFError:              # the worker died without a word
-        return ("error", "a worker process of the fleet died")
-
-
-def _worker(args: argparse.Namespace, path: Path, logs: list[str], share: range, conn) -> None:
-    """A fleet worker: build ``share``, send ("built", ""), fly from the start time it is sent, send
-    ("ok", summary); or ("error", why), ("interrupted", "")."""
-    from gcs_tools import engine
-
-    def go() -> int:
-        conn.send(("built", ""))
-        return int(conn.recv())
-
-    try:
-        summary, _ = _fly_share(args, path, logs, share, False, go)
-        conn.send(("ok", summary))
-    except engine.FlightFailed as exc:
-        conn.send(("error", str(exc)))
-    except (Terminate, KeyboardInterrupt):
-        conn.send(("interrupted", ""))
-    finally:
-        conn.close()
+    return 0, flown.data
 
 
 def inprocess_real_time_note(rounds: PacerCounts, cores: int) -> str | None:

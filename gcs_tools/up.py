@@ -3,7 +3,8 @@
 Instance i: plant on TCP 127.0.0.1:4560+i, firmware with system id 1+i, GCS link UDP
 18570+i -> 14550+i, offboard link 14580+i -> 14540+i (PX4's SITL layout). Lockstep paced to
 --speed x real time by default (as Gazebo paces PX4), or --realtime. A vehicle that dies is
-reported and the others keep flying; Ctrl-C or SIGTERM stops all.
+reported and the others keep flying; Ctrl-C or SIGTERM stops all. ``--inprocess``: the vehicles in
+process, in real time, on the same ports (gcs_tools.inprocess_fleet).
 """
 from __future__ import annotations
 
@@ -30,6 +31,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--scenario", action="append", default=None,
                     help="scenario (default: hover); repeat to give vehicle k the k-th one")
     ap.add_argument("--realtime", action="store_true", help="free-running real time instead of paced lockstep")
+    ap.add_argument("--inprocess", action="store_true",
+                    help="every vehicle in process, in real time (a process per 8 vehicles, at most one per core; "
+                         "docs/running.md): a fleet at a fraction of the CPU")
     ap.add_argument("--speed", type=float, default=1.0, help="lockstep pacing, x real time (0: as fast as possible)")
     sched.add_argument(ap)
     ap.add_argument("--log-dir", default="logs", help="firmware logs go to LOG_DIR/vehicle<sysid>.tlog")
@@ -71,6 +75,51 @@ def vehicle_argv(a: argparse.Namespace, path: Path, k: int) -> VehicleArgv:
     return VehicleArgv(f"vehicle {1 + i}'s ", plant_argv, firmware)
 
 
+def vehicle_line(a: argparse.Namespace, k: int, extra: str = "") -> str:
+    """Vehicle k's line on stdout once it flies: where a ground station and an offboard API find it."""
+    gcs = _offset(a.gcs_remote_port, 14550 + a.instance_base, k)
+    api = _offset(a.api_remote_port, 14540 + a.instance_base, k)
+    return (f"vehicle {1 + a.instance_base + k}: GCS udpin:127.0.0.1:{gcs} (MAVProxy --master=udp:127.0.0.1:{gcs}, "
+            f"QGC UDP {gcs}); offboard udp://127.0.0.1:{api} (MAVSDK){extra}")
+
+
+def up_inprocess(a: argparse.Namespace, paths: list[Path]) -> int:
+    """``quadsitl up --inprocess``: the vehicles in process, in real time (gcs_tools.inprocess_fleet),
+    until stopped or --duration. Lockstep at 1x is the same flight paced the same way (every step has
+    its answer), so the default --speed 1 is taken as real time; another speed is refused."""
+    from gcs_tools import engine, inprocess_fleet
+
+    refused = [why for asked, why in ((not a.realtime and a.speed != 1.0, f"--speed {a.speed:g} (it flies in real time)"),
+                                      (a.plant_port is not None, "--plant-port (there is no plant link)"),
+                                      (a.sched == "fifo", "--sched fifo")) if asked]
+    if refused:
+        say(f"error: --inprocess cannot take {'; '.join(refused)}")
+        return 2
+    signing = ["--signing-key", a.signing_key] if a.signing_key else []
+    vehicles = [inprocess_fleet.FleetVehicle(paths[k if len(paths) > 1 else 0],
+                                             str(Path(a.log_dir) / f"vehicle{1 + a.instance_base + k}.tlog"),
+                                             a.instance_base + k, [*port_argv(a, k), *signing], tuple(a.param), None,
+                                             1e9, a.duration) for k in range(a.instances)]
+
+    def started() -> None:
+        for k in range(a.instances):
+            print(vehicle_line(a, k, "; in process"), flush=True)
+        say(f"{a.instances} vehicle(s) up (in process, real time); Ctrl-C stops")
+
+    stop_on_sigterm()
+    try:
+        inprocess_fleet.fly(vehicles, started=started)
+        return 0
+    except engine.FlightFailed as exc:
+        say(f"error: {exc}")
+        return 1
+    except (Terminate, KeyboardInterrupt):
+        say("stopping")
+        return 0
+    finally:
+        stopping()
+
+
 def main(a: argparse.Namespace) -> int:
     names = a.scenario or ["hover"]
     if len(names) not in (1, a.instances):
@@ -84,6 +133,8 @@ def main(a: argparse.Namespace) -> int:
         say(f"error: {exc}")
         return 2
     Path(a.log_dir).mkdir(parents=True, exist_ok=True)
+    if a.inprocess:
+        return up_inprocess(a, paths)
     children: list[subprocess.Popen] = []
     vehicles: dict[int, list[subprocess.Popen]] = {}
 
@@ -95,12 +146,8 @@ def main(a: argparse.Namespace) -> int:
     try:
         specs = [vehicle_argv(a, paths[k if len(paths) > 1 else 0], k) for k in range(a.instances)]
         for k, b in enumerate(boot(specs, spawn, None)):
-            i = a.instance_base + k
-            vehicles[1 + i] = [b.plant, b.fc]
-            gcs = _offset(a.gcs_remote_port, 14550 + a.instance_base, k)
-            api = _offset(a.api_remote_port, 14540 + a.instance_base, k)
-            print(f"vehicle {1 + i}: GCS udpin:127.0.0.1:{gcs} (MAVProxy --master=udp:127.0.0.1:{gcs}, QGC UDP {gcs}); "
-                  f"offboard udp://127.0.0.1:{api} (MAVSDK); plant tcp {b.address}", flush=True)
+            vehicles[1 + a.instance_base + k] = [b.plant, b.fc]
+            print(vehicle_line(a, k, f"; plant tcp {b.address}"), flush=True)
         say(f"{len(vehicles)} vehicle(s) up ({'real time' if a.realtime else f'lockstep at {a.speed:g}x'}); "
             "Ctrl-C stops")
         alive = set(vehicles)

@@ -65,10 +65,10 @@ def start_vehicle(scenario, log_dir, *extra, api_port: int | None = None) -> Veh
         attempt += 1
         gcs, api, fw_gcs, fw_api = (free_port() for _ in range(4))
         api = api if api_port is None else api_port
-        plant = free_port(socket.SOCK_STREAM)
+        plant = [] if "--inprocess" in extra else ["--plant-port", str(free_port(socket.SOCK_STREAM))]
         cmd = [sys.executable, "-m", "gcs_tools.cli", "up", "--scenario", str(scenario), "--log-dir", str(log_dir),
                "--gcs-remote-port", str(gcs), "--api-remote-port", str(api), "--gcs-port", str(fw_gcs),
-               "--api-port", str(fw_api), "--plant-port", str(plant), *extra]
+               "--api-port", str(fw_api), *plant, *extra]
         proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         v = Vehicle(proc, gcs, api, fw_gcs)
         if boot_outcome(proc) != EXITED or attempt == START_ATTEMPTS:

@@ -268,9 +268,10 @@ def main() -> None:
     import tempfile
     out: dict = {}
     flow = sys.argv[1] if len(sys.argv) > 1 else "attitude"
+    up_options = sys.argv[2:]        # more `quadsitl up` options, e.g. --inprocess
     with tempfile.TemporaryDirectory() as tmp:
         params = {"flight": FLIGHT_PARAMS, "mission": MISSION_PARAMS}.get(flow, ())
-        v = start_vehicle(SCENARIO, tmp, *params)
+        v = start_vehicle(SCENARIO, tmp, *params, *up_options)
         grpc = free_port(__import__("socket").SOCK_STREAM)
         server = os.path.join(os.path.dirname(mavsdk.__file__), "bin", "mavsdk_server")
         srv = subprocess.Popen([server, "-p", str(grpc), f"udpin://127.0.0.1:{v.api_port}"],

@@ -316,3 +316,17 @@ def _free(port: int) -> bool:
         return False
     finally:
         s.close()
+
+
+@pytest.mark.parametrize("options, code, said", [
+    (["--speed", "2"], 2, "--inprocess cannot take --speed 2 (it flies in real time)"),
+    (["--plant-port", "4560"], 2, "--inprocess cannot take --plant-port"),
+    (["--instances", "2", "--scenario", "default", "--scenario", "x250_step_250hz"], 1,
+     "share one sample period, got [4000, 10000] us"),
+])
+def test_up_inprocess_refuses_what_it_cannot_fly_before_opening_anything(tmp_path, options, code, said):
+    r = subprocess.run([sys.executable, "-m", "gcs_tools.cli", "up", "--inprocess", "--duration", "1",
+                        "--log-dir", str(tmp_path), "--gcs-port", "0", "--api-port", "0", *options],
+                       cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == code and said in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr

@@ -22,8 +22,10 @@ FORCE_DISARM = 21196
 
 @pytest.mark.realtime
 @pytest.mark.waits
-def test_mavsdk_takes_off_flies_offboard_velocity_and_position_goes_to_and_lands():
-    r = run_mavsdk_flow("flight", timeout=150)
+@pytest.mark.parametrize("engine", ["two-process", "inprocess"])
+def test_mavsdk_takes_off_flies_offboard_velocity_and_position_goes_to_and_lands(engine):
+    """The same MAVSDK session against a vehicle of `quadsitl up --realtime`, and of `up --inprocess`."""
+    r = run_mavsdk_flow("flight" + (" --inprocess" if engine == "inprocess" else ""), timeout=150)
     assert r["health_s"] < 10.0                              # global position, home, armable
     assert r["home"][0] == pytest.approx(47.397742) and r["home"][2] == pytest.approx(488.0, abs=0.5)
     assert r["in_air_after_arming"] is False                 # arming idles on the ground

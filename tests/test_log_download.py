@@ -95,8 +95,9 @@ class FtpClient:
         return bytes(out)
 
 
-def test_log_download_and_ftp_with_pymavlink(tmp_path):
-    v = start_vehicle(SCENARIOS / "hover.toml", tmp_path)
+@pytest.mark.parametrize("up_options", [(), ("--inprocess",)], ids=["two-process", "inprocess"])
+def test_log_download_and_ftp_with_pymavlink(tmp_path, up_options):
+    v = start_vehicle(SCENARIOS / "hover.toml", tmp_path, *up_options)
     try:
         conn = gcs_connection(v, timeout=60)
         wait_for(conn, "ATTITUDE", lambda m: m.time_boot_ms >= 6000, timeout=60)   # 6 s flown: > 100 records below
