@@ -8,9 +8,10 @@ decodes (float32 fields, integer time, chars as bytes), in the order the plant s
 firmware computes the same numbers and its onboard log is byte-identical to the two-process
 lockstep log of the same scenario (``tests/test_engine.py`` asserts it for every shipped scenario).
 
-In real time (``quadsitl run --inprocess --realtime``, :class:`RealTimeFleet`) a whole fleet flies
-in this one process, each vehicle with its ground-station links if asked (``--gcs``): one wake-up a
-period for all of them. What the two-process path has and this one has not: the plant's resend of
+In real time (:class:`RealTimeFleet`: ``quadsitl run --inprocess --realtime``, ``quadsitl up
+--inprocess``) a fleet flies in one process, or in a few (:mod:`gcs_tools.inprocess_fleet`), each
+vehicle with its ground-station links if asked: one wake-up a period for all of a process's
+vehicles. What the two-process path has and this one has not: the plant's resend of
 a lost sample (nothing is lost here), a vehicle whose firmware is a process of its own (a peer
 simulator's, a crash that stays one vehicle's), and the lockstep GCS links (``--gcs`` needs
 ``--realtime`` here: lockstep would run the links as fast as the flight).
@@ -276,30 +277,8 @@ class RealTimeSummary(NamedTuple):
     rounds: PacerCounts
 
 
-#: the vehicles one real-time engine process flies before the fleet is shared out between processes
-#: (16 took 4-7 ms of each 10 ms period on the 2-core development machine, p99 up to 11.6 ms)
-VEHICLES_PER_PROCESS = 8
-
-
-def processes_for(vehicles: int, cores: int) -> int:
-    """How many processes fly a real-time in-process fleet: one per ``VEHICLES_PER_PROCESS`` vehicles,
-    at most one per core (one process wakes once a period for all its vehicles: fewer is cheaper)."""
-    return max(1, min(cores, -(-vehicles // VEHICLES_PER_PROCESS)))
-
-
-def shares(vehicles: int, processes: int) -> list[range]:
-    """The vehicles (0..vehicles-1) in ``processes`` contiguous shares, as even as they divide."""
-    base, extra = divmod(vehicles, processes)
-    out, start = [], 0
-    for p in range(processes):
-        n = base + (p < extra)
-        out.append(range(start, start + n))
-        start += n
-    return out
-
-
 class RealTimeFleet:
-    """Vehicles flown in this process in real time (``quadsitl run --inprocess --realtime``).
+    """Vehicles flown in this process in real time (one process of :mod:`gcs_tools.inprocess_fleet`).
 
     Each round, at the wall-clock time it is due (:class:`gcs_tools.pacer.Pacer`), every vehicle
     in turn takes its sample, its firmware answers (and serves its GCS links, as after every answer)

@@ -1,8 +1,8 @@
 """An in-process real-time fleet: its vehicles shared out between worker processes (shell).
 
 ``quadsitl run --inprocess --realtime`` and ``quadsitl up --inprocess`` fly their vehicles here:
-in one process per ``engine.VEHICLES_PER_PROCESS`` vehicles, at most one per core
-(:func:`gcs_tools.engine.processes_for`), each process a :class:`gcs_tools.engine.RealTimeFleet`.
+in one process per ``VEHICLES_PER_PROCESS`` vehicles, at most one per core (:func:`processes_for`),
+each process a :class:`gcs_tools.engine.RealTimeFleet`.
 With more than one, the workers are forked (nothing to import again); once every worker has built
 its vehicles, all start together, worker w's rounds due w / W of a period after the first's (due
 at one instant, they would compete for the cores at once), and their summaries are merged in
@@ -23,6 +23,29 @@ from sitl_plant import scenario as scenario_mod
 
 say = logger("quadsitl")
 GO_LEAD_NS = 50_000_000       # the workers start this long after the last is built
+
+
+#: the vehicles one real-time engine process flies before the fleet is shared out between processes
+#: (16 took 4-7 ms of each 10 ms period on the 2-core development machine, p99 up to 11.6 ms)
+VEHICLES_PER_PROCESS = 8
+
+
+def processes_for(vehicles: int, cores: int) -> int:
+    """How many processes fly a real-time in-process fleet: one per ``VEHICLES_PER_PROCESS`` vehicles,
+    at most one per core (one process wakes once a period for all its vehicles: fewer is cheaper)."""
+    return max(1, min(cores, -(-vehicles // VEHICLES_PER_PROCESS)))
+
+
+def shares(vehicles: int, processes: int) -> list[range]:
+    """The vehicles (0..vehicles-1) in ``processes`` contiguous shares, as even as they divide."""
+    base, extra = divmod(vehicles, processes)
+    out, start = [], 0
+    for p in range(processes):
+        n = base + (p < extra)
+        out.append(range(start, start + n))
+        start += n
+    return out
+
 
 
 class FleetVehicle(NamedTuple):
@@ -58,7 +81,7 @@ def fly(vehicles: Sequence[FleetVehicle], keep: bool = False, cores: int | None 
     if len(periods) > 1:
         raise engine.FlightFailed(f"the vehicles of a real-time in-process fleet share one sample period, "
                                   f"got {sorted(periods)} us")
-    parts = engine.shares(len(vehicles), engine.processes_for(len(vehicles), cores or os.cpu_count() or 1))
+    parts = shares(len(vehicles), processes_for(len(vehicles), cores or os.cpu_count() or 1))
     if len(parts) == 1:
         def go() -> None:
             started()

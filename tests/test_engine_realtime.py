@@ -14,7 +14,8 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from conftest import ROOT, SCENARIOS, ensure_stopped
-from gcs_tools.engine import FlightFailed, InProcessFlight, RealTimeFleet, fly_inprocess, processes_for, shares
+from gcs_tools.engine import FlightFailed, InProcessFlight, RealTimeFleet, fly_inprocess
+from gcs_tools.inprocess_fleet import processes_for, shares
 from gcs_tools.pacer import RESYNC_NS, PacerCounts
 from gcs_tools.run import inprocess_real_time_note
 
