@@ -65,7 +65,7 @@ class UlogConverter:
         self._lost()
         try:
             # no preexec_fn (the child lowers its own priority): with one, Python must fork the whole
-            # firmware instead of vfork-ing, 20 ms inside the loop instead of under 1 ms (docs/benchmarks.md)
+            # firmware instead of vfork-ing, 6-12 ms inside the loop instead of under 1 ms (docs/benchmarks.md)
             self._proc = subprocess.Popen([sys.executable, "-m", "gcs_tools.ulog_converter"], stdin=subprocess.PIPE,
                                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
         except OSError as exc:
