@@ -51,7 +51,7 @@ def vehicle_cpu(r: dict) -> float:
 
 
 #: an in-process real-time run's "done:" line: its late periods, late samples and stalls
-DONE_COUNTS = re.compile(r"late periods (\d+) of (\d+), late samples (\d+) of (\d+), stalls (\d+)")
+DONE_COUNTS = re.compile(r"late periods (\d+) of (\d+)[^,]*, late samples (\d+) of (\d+), stalls (\d+)")
 
 
 def late_samples(lines: list[str]) -> int | None:

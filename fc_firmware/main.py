@@ -81,9 +81,15 @@ def main(argv: list[str] | None = None) -> int:
     return run(ap.parse_args(argv))
 
 
+MAX_INSTANCE = 254            # MAVLink system ids are 1..255: instance i is system 1 + i
+
+
 def instance_defaults(args: argparse.Namespace) -> None:
-    """The plant address and the GCS ports not given, from the instance (PX4's SITL layout)."""
+    """The plant address and the GCS ports not given, from the instance (PX4's SITL layout); a
+    ConfigError for an instance out of range."""
     i = args.instance
+    if not 0 <= i <= MAX_INSTANCE:
+        raise ConfigError(f"--instance {i}: must be 0..{MAX_INSTANCE} (MAVLink system id 1 + instance)")
     if args.plant is None:
         args.plant = f"127.0.0.1:{BASE_PLANT_PORT + i}"
     args.gcs_port = GCS_PORT + i if args.gcs_port is None else args.gcs_port
@@ -93,11 +99,11 @@ def instance_defaults(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    i = args.instance
-    if not 0 <= i <= 254:
-        log(f"error: --instance {i}: must be 0..254 (MAVLink system id 1 + instance)")
+    try:
+        instance_defaults(args)
+    except ConfigError as exc:
+        log(f"error: {exc}")
         return 2
-    instance_defaults(args)
     try:
         fc, schedule = build_controller(args)
     except (ConfigError, ParamError) as exc:

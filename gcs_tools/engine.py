@@ -186,7 +186,8 @@ class InProcessFlight:
         try:
             self.fw = FirmwareProcess(args, ap, schedule, converter)
         except (OSError, SigningError) as exc:     # a GCS link's port taken, a bad signing key
-            raise FlightFailed(f"vehicle {1 + instance}'s GCS links: {exc}") from None
+            raise FlightFailed(f"vehicle {1 + instance}'s GCS links (UDP {args.bind}:{args.gcs_port} and "
+                               f":{args.api_port}): {exc}") from None
         self.box = Mailbox()
         self.ignored = self.fw.ignored_plant_ids     # what the firmware's link would only CRC-check
         self.sensors_read = bool(self.fw.state_input.reads - {"HIL_STATE_QUATERNION"})

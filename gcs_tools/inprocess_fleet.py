@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 from typing import Callable, NamedTuple, Sequence
 
+from fc_firmware.main import MAX_INSTANCE
 from gcs_tools import engine
 from gcs_tools.logread import FlightData
 from simlink.process import Terminate, logger
@@ -66,22 +67,36 @@ class Flown(NamedTuple):
     data: FlightData | None      # the first vehicle's log contents, if kept
 
 
+def refusal(vehicles: Sequence[FleetVehicle]) -> str | None:
+    """Why ``vehicles`` cannot fly as one in-process real-time fleet (None: they can): none, an
+    instance out of range, scenarios of different sample periods (one schedule paces them all)."""
+    if not vehicles:
+        return "no vehicles (--instances must be at least 1)"
+    bad = [v.instance for v in vehicles if not 0 <= v.instance <= MAX_INSTANCE]
+    if bad:
+        return f"instance {bad[0]}: must be 0..{MAX_INSTANCE} (MAVLink system id 1 + instance)"
+    periods: dict[int, list[str]] = {}
+    for path in dict.fromkeys(v.path for v in vehicles):
+        try:
+            periods.setdefault(scenario_mod.load(path).sample_period_us, []).append(Path(path).stem)
+        except scenario_mod.ScenarioError as exc:
+            return str(exc)
+    if len(periods) > 1:
+        return ("the vehicles of a real-time in-process fleet share one sample period, got "
+                + "; ".join(f"{us} us ({', '.join(names)})" for us, names in sorted(periods.items())))
+    return None
+
+
 def fly(vehicles: Sequence[FleetVehicle], keep: bool = False, cores: int | None = None,
         started: Callable[[], None] = lambda: None) -> Flown:
     """Fly ``vehicles`` in real time to their ends (see the module docstring), calling ``started()``
     once all are built and flying; with ``keep`` (one process) the first vehicle's log contents kept
     in memory too. Raises :class:`gcs_tools.engine.FlightFailed`; Terminate or KeyboardInterrupt
     when stopped."""
-    periods = set()
-    for path in {v.path for v in vehicles}:
-        try:
-            periods.add(scenario_mod.load(path).sample_period_us)
-        except scenario_mod.ScenarioError as exc:
-            raise engine.FlightFailed(str(exc)) from None
-    if len(periods) > 1:
-        raise engine.FlightFailed(f"the vehicles of a real-time in-process fleet share one sample period, "
-                                  f"got {sorted(periods)} us")
-    parts = shares(len(vehicles), processes_for(len(vehicles), cores or os.cpu_count() or 1))
+    why = refusal(vehicles)
+    if why:
+        raise engine.FlightFailed(why)
+    parts = shares(len(vehicles), processes_for(len(vehicles), cores or len(os.sched_getaffinity(0))))
     if len(parts) == 1:
         def go() -> None:
             started()
@@ -123,57 +138,88 @@ def _fly_share(vehicles: Sequence[FleetVehicle], keep: bool,
 
 def _fly_in_workers(vehicles: Sequence[FleetVehicle], parts: list[range],
                     started: Callable[[], None]) -> engine.RealTimeSummary:
-    """Each part of the vehicles flown by a worker process of its own (the module docstring)."""
+    """Each part of the vehicles flown by a worker process of its own (the module docstring). The
+    workers' messages are read as they come, from whichever sends: the first failure or death stops
+    them all at once, as a signal to this process does."""
     import multiprocessing
+    from multiprocessing.connection import wait
 
     ctx = multiprocessing.get_context("fork")
     pipes, workers = [], []
-    for part in parts:
-        ours, theirs = ctx.Pipe()
-        w = ctx.Process(target=_worker, args=([vehicles[k] for k in part], theirs), daemon=True)
-        w.start()
-        theirs.close()
-        pipes.append(ours)
-        workers.append(w)
-    results: list[tuple[str, object]] = []
     try:
-        built = [_receive(ours) for ours in pipes]        # ("built", "") from each, or its failure
-        if all(kind == "built" for kind, _ in built):
-            period_ns = scenario_mod.load(vehicles[0].path).sample_period_us * 1000
-            start = time.monotonic_ns() + GO_LEAD_NS
-            for n, ours in enumerate(pipes):
-                ours.send(start + n * period_ns // len(pipes))
-            started()
-            results = [_receive(ours) for ours in pipes]
-        else:
-            results = built
+        for part in parts:
+            ours, theirs = ctx.Pipe()
+            w = ctx.Process(target=_worker, args=([vehicles[k] for k in part], theirs), daemon=True)
+            w.start()
+            theirs.close()
+            pipes.append(ours)
+            workers.append(w)
+        labels = [_label([vehicles[k] for k in part]) for part in parts]
+
+        def gather(expected: str) -> list[object]:
+            """Each worker's next message, which must be ``expected``; FlightFailed, or KeyboardInterrupt
+            for an interrupted worker, at the first that is not."""
+            got: dict[int, object] = {}
+            while len(got) < len(pipes):
+                ready = wait([c for n, c in enumerate(pipes) if n not in got])
+                for n in [n for n, c in enumerate(pipes) if c in ready]:
+                    try:
+                        kind, value = pipes[n].recv()
+                    except EOFError:
+                        kind, value = "error", f"the worker process of {labels[n]} died (exit {_exit(workers[n])})"
+                    if kind == "interrupted":
+                        raise KeyboardInterrupt
+                    if kind != expected:
+                        raise engine.FlightFailed(str(value))
+                    got[n] = value
+            return [got[n] for n in range(len(pipes))]
+
+        gather("built")
+        period_ns = scenario_mod.load(vehicles[0].path).sample_period_us * 1000
+        start = time.monotonic_ns() + GO_LEAD_NS
+        for n, ours in enumerate(pipes):
+            ours.send(start + n * period_ns // len(pipes))
+        started()
+        summaries = [s for s in gather("ok") if isinstance(s, engine.RealTimeSummary)]
     finally:
-        for w in workers:
-            if w.is_alive() and not all(r[0] == "ok" for r in results):
-                w.terminate()
-        for w in workers:
-            w.join()
-    for kind, value in results:
-        if kind == "interrupted":
-            raise KeyboardInterrupt
-        if kind == "error":
-            raise engine.FlightFailed(str(value))
-    summaries = [value for _, value in results if isinstance(value, engine.RealTimeSummary)]
+        _stop(workers)
+        for ours in pipes:
+            ours.close()
     rounds = engine.PacerCounts(*(sum(field) for field in zip(*(s.rounds for s in summaries))))
     return engine.RealTimeSummary([f for s in summaries for f in s.flights],
                                   [v for s in summaries for v in s.vehicles], rounds)
 
 
-def _receive(conn) -> tuple[str, object]:
-    try:
-        return conn.recv()
-    except EOFError:              # the worker died without a word
-        return ("error", "a worker process of the fleet died")
+def _label(vehicles: Sequence[FleetVehicle]) -> str:
+    ids = [1 + v.instance for v in vehicles]
+    return f"vehicles {ids[0]}-{ids[-1]}" if len(ids) > 1 else f"vehicle {ids[0]}"
+
+
+def _exit(worker) -> object:
+    worker.join(timeout=1.0)
+    return worker.exitcode
+
+
+STOP_WAIT_S = 10.0        # a stopped worker closes its logs and links within this, else it is killed
+
+
+def _stop(workers: list) -> None:
+    """Every worker still running asked to stop (SIGTERM: it closes its logs and links), then reaped."""
+    for w in workers:
+        if w.is_alive():
+            w.terminate()
+    for w in workers:
+        w.join(timeout=STOP_WAIT_S)
+        if w.is_alive():
+            w.kill()
+            w.join()
 
 
 def _worker(vehicles: Sequence[FleetVehicle], conn) -> None:
     """A fleet worker: build ``vehicles``, send ("built", ""), fly from the start time it is sent,
     send ("ok", summary); or ("error", why), ("interrupted", "")."""
+    _stop_with_parent()
+
     def go() -> int:
         conn.send(("built", ""))
         return int(conn.recv())
@@ -183,7 +229,21 @@ def _worker(vehicles: Sequence[FleetVehicle], conn) -> None:
         conn.send(("ok", summary))
     except engine.FlightFailed as exc:
         conn.send(("error", str(exc)))
-    except (Terminate, KeyboardInterrupt):
+    except (Terminate, KeyboardInterrupt, EOFError):      # EOFError: the parent gone before GO
         conn.send(("interrupted", ""))
+    except Exception as exc:          # a fault, not an input: reported as the fleet's failure, not a traceback
+        conn.send(("error", f"{_label(vehicles)}: {exc!r}"))
     finally:
         conn.close()
+
+
+def _stop_with_parent() -> None:
+    """A worker gets SIGTERM when its parent dies (Linux ``PR_SET_PDEATHSIG``): a fleet whose command
+    was killed does not fly on with its ports bound. Elsewhere a no-op."""
+    import ctypes
+    import signal
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM))          # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass

@@ -10,8 +10,10 @@ to the due time, runs the round, and tells the pacer when it finished:
 * a late round's successors are due at once (no sleep) until the schedule is caught up, so a short
   stall costs no simulation time;
 * a stall longer than ``RESYNC_NS`` (the process stopped, the machine swapping) is not caught up:
-  the schedule restarts from the current wall-clock time and the rounds it would have run late are
-  counted as **skipped** (time as the vehicles see it simply paused, as a stopped SITL's does).
+  the schedule skips ahead on its own grid to the first due time not yet past, and the rounds it
+  passes over are counted as **skipped** (time as the vehicles see it simply paused, as a stopped
+  SITL's does). On its own grid, so that the phase it was started at stays (a fleet's processes
+  are started at staggered phases).
 """
 from __future__ import annotations
 
@@ -23,8 +25,8 @@ RESYNC_NS = 500_000_000     # behind by more than this: restart the schedule fro
 class PacerCounts(NamedTuple):
     rounds: int             # rounds finished
     late: int               # of them, finished after the next round was due
-    resyncs: int            # times the schedule restarted from the wall clock
-    skipped: int            # rounds not caught up at those restarts (periods the vehicles did not see)
+    resyncs: int            # times the schedule skipped ahead after a stall
+    skipped: int            # rounds passed over then (periods the vehicles did not see)
 
 
 class Pacer:
@@ -44,14 +46,15 @@ class Pacer:
         return self._origin_ns + self._k * self.period_ns
 
     def wait_ns(self, now_ns: int) -> int:
-        """How long to sleep before the next round (0: run it now). Restarts a schedule that fell more
-        than ``RESYNC_NS`` behind from ``now_ns``."""
+        """How long to sleep before the next round (0: run it now). A schedule that fell more than
+        ``RESYNC_NS`` behind skips to its first due time at or after ``now_ns``."""
         behind = now_ns - self.due_ns
         if behind > RESYNC_NS:
+            passed = -(-behind // self.period_ns)       # whole periods, up to a due time not yet past
             self._resyncs += 1
-            self._skipped += behind // self.period_ns
-            self._origin_ns, self._k = now_ns, 0
-            return 0
+            self._skipped += passed
+            self._k += passed
+            return self.due_ns - now_ns
         return max(0, -behind)
 
     def finished(self, now_ns: int) -> bool:

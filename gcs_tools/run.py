@@ -602,6 +602,10 @@ def run_inprocess_realtime(args: argparse.Namespace, path: Path, sc: scenario_mo
                                              tuple(args.param), _nth(args.fc_stats, k, args.instances)
                                              if args.fc_stats else None, args.progress_s, args.duration)
                 for k, log in enumerate(logs)]
+    why = inprocess_fleet.refusal(vehicles)
+    if why:
+        say(f"error: {why}")
+        return 2, None
     old = stop_on_sigterm()
     try:
         flown = inprocess_fleet.fly(vehicles, keep=keep and len(vehicles) == 1)
@@ -618,9 +622,11 @@ def run_inprocess_realtime(args: argparse.Namespace, path: Path, sc: scenario_mo
     first, rounds = summary.flights[0], summary.rounds
     samples, late = sum(v.samples for v in summary.vehicles), sum(v.late for v in summary.vehicles)
     workers = f" ({flown.processes} processes)" if flown.processes > 1 else ""
+    each = f" (the {flown.processes} processes' periods together)" if flown.processes > 1 else ""
     say(f"done: {sc.name}, log{'s' if len(logs) > 1 else ''} {', '.join(logs)}; {first.sim_time_s:g} s simulated "
         f"in {first.wall_s:.2f} s, {len(logs)} vehicle{'s' if len(logs) > 1 else ''}{workers} in real time: "
-        f"late periods {rounds.late} of {rounds.rounds}, late samples {late} of {samples}, stalls {rounds.resyncs}")
+        f"late periods {rounds.late} of {rounds.rounds}{each}, late samples {late} of {samples}, "
+        f"stalls {rounds.resyncs}")
     note = inprocess_real_time_note(summary.rounds, os.cpu_count() or 1)
     if note:
         say(f"note: {note}")

@@ -18,6 +18,12 @@ NICENESS = 5        # added to the firmware's: below its loop
 
 
 def convert(request: str) -> str:
+    """The answer to one request: ``ok`` or ``error: why``, always one line (the firmware routes the
+    answers by line, in the order asked)."""
+    return " ".join(_convert(request).splitlines())
+
+
+def _convert(request: str) -> str:
     from gcs_tools.logexport import ExportError, export      # imported once, by main, before any request
     try:
         r = json.loads(request)

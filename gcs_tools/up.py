@@ -100,6 +100,10 @@ def up_inprocess(a: argparse.Namespace, paths: list[Path]) -> int:
                                              str(Path(a.log_dir) / f"vehicle{1 + a.instance_base + k}.tlog"),
                                              a.instance_base + k, [*port_argv(a, k), *signing], tuple(a.param), None,
                                              1e9, a.duration) for k in range(a.instances)]
+    why = inprocess_fleet.refusal(vehicles)
+    if why:
+        say(f"error: {why}")
+        return 2
 
     def started() -> None:
         for k in range(a.instances):

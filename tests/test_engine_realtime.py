@@ -106,8 +106,9 @@ def test_a_stall_past_the_resync_bound_pauses_the_vehicles_time_instead_of_racin
     clock = SyntheticClock(cost_ns=c, stall_at=second_vehicles_read(r), stall_ns=stall)
     summary = fleet_of(tmp_path, 2, clock).run()
     # round r+1's wait read comes at D + 5c + S, behind its due time D + P by more than the bound:
-    # the schedule restarts there, the (5c + S - P) // P periods in between are skipped, not raced
-    skipped = (5 * c + stall - PERIOD_NS) // PERIOD_NS
+    # the schedule skips to its first due time not yet past, ceil((5c + S - P) / P) periods later,
+    # instead of racing them
+    skipped = -(-(5 * c + stall - PERIOD_NS) // PERIOD_NS)
     assert summary.rounds == PacerCounts(SAMPLES, 1, 1, skipped)
     assert [v.late for v in summary.vehicles] == [0, 1]
     assert rt_logs(tmp_path, 2) == lockstep_logs
@@ -279,7 +280,9 @@ def test_a_fleet_in_two_worker_processes_flies_each_vehicle_as_lockstep_does(tmp
     processes = processes_for(n, os.cpu_count() or 1)
     assert (f"{n} vehicles ({processes} processes) in real time" if processes > 1 else f"{n} vehicles in real time") in done
     samples = round(duration * 1e9 / PERIOD_NS)
-    assert "late samples" in done and f" of {n * samples}, stalls" in done and f" of {processes * samples}, late" in done
+    assert f" of {n * samples}, stalls" in done
+    assert (f"of {processes * samples} (the {processes} processes' periods together), late" if processes > 1
+            else f"of {samples}, late") in done
     for k in (0, 4, 5, 8):                       # both ends of both shares
         ref = tmp_path / f"ls-{k}.tlog"
         fly_inprocess(SCENARIO, str(ref), duration_s=duration, progress_s=1000, instance=k)
@@ -303,7 +306,8 @@ def test_a_vehicle_whose_gcs_port_is_taken_fails_the_fleet_naming_it_and_leaves_
     finally:
         taken.close()
     assert r.returncode == 1, r.stderr
-    assert "error: vehicle 7's GCS links: [Errno 98] Address already in use" in r.stderr, r.stderr
+    assert (f"error: vehicle 7's GCS links (UDP 127.0.0.1:{gcs + 6} and :{api + 6}): [Errno 98] Address already in use"
+            in r.stderr), r.stderr
     left = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
     assert not left
 
@@ -322,12 +326,83 @@ def _free(port: int) -> bool:
 @pytest.mark.parametrize("options, code, said", [
     (["--speed", "2"], 2, "--inprocess cannot take --speed 2 (it flies in real time)"),
     (["--plant-port", "4560"], 2, "--inprocess cannot take --plant-port"),
-    (["--instances", "2", "--scenario", "default", "--scenario", "x250_step_250hz"], 1,
-     "share one sample period, got [4000, 10000] us"),
+    (["--instances", "2", "--scenario", "default", "--scenario", "x250_step_250hz"], 2,
+     "share one sample period, got 4000 us (x250_step_250hz); 10000 us (default)"),
+    (["--instances", "2", "--instance-base", "254"], 2, "error: instance 255: must be 0..254"),
+    (["--instances", "0"], 2, "no vehicles (--instances must be at least 1)"),
 ])
 def test_up_inprocess_refuses_what_it_cannot_fly_before_opening_anything(tmp_path, options, code, said):
     r = subprocess.run([sys.executable, "-m", "gcs_tools.cli", "up", "--inprocess", "--duration", "1",
                         "--log-dir", str(tmp_path), "--gcs-port", "0", "--api-port", "0", *options],
                        cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert r.returncode == code and said in r.stderr, r.stderr
-    assert "Traceback" not in r.stderr
+    assert "Traceback" not in r.stderr and not list(tmp_path.iterdir())     # no log, no snapshot begun
+
+
+TWO_WORKERS = pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="a fleet takes two processes only on two cores")
+
+
+def _start_nine(tmp_path, duration: str = "30") -> subprocess.Popen:
+    """Nine vehicles in real time: two worker processes (vehicles 1-5 and 6-9) under this command."""
+    cmd = [sys.executable, "-m", "gcs_tools.cli", "run", "default", "--inprocess", "--realtime", "--instances", "9",
+           "--duration", duration, "--log", str(tmp_path / "rt.tlog"), "--progress-s", "1000", "--no-expect"]
+    return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def _read_until(run: subprocess.Popen, text: str, seen: list[str]) -> None:
+    assert run.stderr is not None
+    for line in iter(run.stderr.readline, ""):
+        seen.append(line)
+        if text in line:
+            return
+    raise AssertionError("".join(seen[-20:]))
+
+
+def _nothing_left(tmp_path) -> list[str]:
+    return subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
+
+
+@TWO_WORKERS
+@pytest.mark.realtime
+@pytest.mark.parametrize("when", ["building", "flying"])
+def test_a_fleet_in_workers_stops_on_a_sigterm_to_its_command_alone(tmp_path, when):
+    """SIGTERM to the command only (a supervisor's, `kill PID`; not the terminal's Ctrl-C to the
+    whole group): every worker stops, while they build or while they fly, and the run says so."""
+    run = _start_nine(tmp_path / when)
+    seen: list[str] = []
+    try:
+        _read_until(run, "vehicle 1: in-process" if when == "building" else "vehicle 9: in-process", seen)
+        if when == "flying":
+            time.sleep(1.5)
+        t0 = time.monotonic()
+        run.send_signal(signal.SIGTERM)
+        _, err = run.communicate(timeout=30)
+        stopped_s = time.monotonic() - t0
+    finally:
+        ensure_stopped(run)
+    assert run.returncode == 130 and "interrupted" in err, "".join(seen) + err
+    assert stopped_s < 15.0, stopped_s           # a hang guard: the 30 s flight did not run out
+    assert not _nothing_left(tmp_path / when)
+
+
+@TWO_WORKERS
+@pytest.mark.realtime
+def test_a_worker_that_dies_fails_the_fleet_at_once_naming_its_vehicles(tmp_path):
+    run = _start_nine(tmp_path)
+    seen: list[str] = []
+    try:
+        _read_until(run, "vehicle 9: in-process", seen)
+        time.sleep(1.0)
+        workers = sorted(int(p) for p in subprocess.run(["pgrep", "-P", str(run.pid)], capture_output=True,
+                                                          text=True).stdout.split())
+        assert len(workers) == 2, workers
+        os.kill(workers[1], signal.SIGKILL)       # the second: vehicles 6-9
+        t0 = time.monotonic()
+        _, err = run.communicate(timeout=30)
+        failed_s = time.monotonic() - t0
+    finally:
+        ensure_stopped(run)
+    assert run.returncode == 1, err
+    assert "error: the worker process of vehicles 6-9 died (exit -9)" in err, err
+    assert failed_s < 15.0, failed_s
+    assert not _nothing_left(tmp_path)

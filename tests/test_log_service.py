@@ -189,10 +189,12 @@ def test_stores_sharing_one_converter_each_get_their_own_snapshot_and_both_hear_
         converter._proc.kill()
         settle()
         assert [s.failures for s in stores] == [1, 1] and all("stopped" in text for text in said)
+        assert converter._proc is None                            # the dead child reaped, not left a zombie
         stores[0].erase()
-        stores[0].refresh()                                        # started again
+        stores[0].refresh()                                        # started again ...
         assert len(spawned) == 2
         settle()
+        assert stores[0].failures == 1 and len(stores[0].files()) == 1   # ... and it answers
     finally:
         for s in stores:
             s.close()

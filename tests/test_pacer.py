@@ -45,15 +45,15 @@ def test_a_short_stall_is_caught_up_round_by_round():
     assert p.counts.late == 4 and p.counts.resyncs == 0     # rounds 1..4 ended after their successor was due
 
 
-def test_a_stall_longer_than_the_resync_bound_restarts_the_schedule_from_now():
-    p = Pacer(PERIOD, start_ns=0)
-    p.finished(0)
-    now = PERIOD + RESYNC_NS + 3 * PERIOD + 5    # round 1 due at PERIOD: behind by RESYNC_NS + 3 periods + 5 ns
-    assert p.wait_ns(now) == 0
-    assert p.due_ns == now                       # the schedule starts again here
-    assert p.counts == PacerCounts(1, 0, 1, RESYNC_NS // PERIOD + 3)
-    assert p.finished(now + 1) is False
-    assert p.wait_ns(now + 1) == PERIOD - 1
+def test_a_stall_longer_than_the_resync_bound_skips_ahead_on_the_schedules_own_grid():
+    p = Pacer(PERIOD, start_ns=7)
+    p.finished(7)
+    now = 7 + PERIOD + RESYNC_NS + 3 * PERIOD + 5   # round 1 due at 7 + PERIOD: behind by RESYNC_NS + 3 periods + 5 ns
+    passed = RESYNC_NS // PERIOD + 4                # to the first due time not yet past
+    assert p.wait_ns(now) == PERIOD - 5             # sleep to it: the phase (7 ns) kept
+    assert p.due_ns == 7 + (1 + passed) * PERIOD and (p.due_ns - 7) % PERIOD == 0
+    assert p.counts == PacerCounts(1, 0, 1, passed)
+    assert p.finished(p.due_ns + 1) is False
 
 
 def test_just_at_the_resync_bound_is_still_caught_up():

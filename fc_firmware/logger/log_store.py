@@ -87,7 +87,6 @@ class UlogConverter:
             self._proc.stdin.write(json.dumps(request).encode() + b"\n")
             self._proc.stdin.flush()
         except OSError as exc:
-            self._proc.kill()
             self._lost()
             return f"cannot ask the ULog converter: {exc}"
         self._waiting.append(store)
@@ -112,10 +111,19 @@ class UlogConverter:
             self._waiting.popleft().answered(line.decode(errors="replace").strip())
 
     def _lost(self, why: str = "") -> None:
-        """The child is gone: every store still waiting gets ``why`` as its failure."""
+        """The child is gone (or given up: then killed), and reaped: every store still waiting gets
+        ``why`` as its failure."""
         proc, self._proc = self._proc, None
-        if proc is not None and proc.stdout is not None:
-            proc.stdout.close()
+        if proc is not None:
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait()
+            for pipe in (proc.stdin, proc.stdout):
+                if pipe is not None:
+                    try:
+                        pipe.close()
+                    except OSError:       # a write into the dead child still buffered
+                        pass
         waiting, self._waiting = self._waiting, deque()
         for store in waiting:
             store.lost(why or "the ULog converter stopped")
