@@ -362,8 +362,11 @@ def _nothing_left(tmp_path) -> list[str]:
     return subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
 
 
+# The two tests below bound nothing but a hang (a stop that did not happen lets the 30 s flight run
+# out): they wait on the wall clock, as the client sessions do, and run beside the lockstep part.
 @TWO_WORKERS
 @pytest.mark.realtime
+@pytest.mark.waits
 @pytest.mark.parametrize("when", ["building", "flying"])
 def test_a_fleet_in_workers_stops_on_a_sigterm_to_its_command_alone(tmp_path, when):
     """SIGTERM to the command only (a supervisor's, `kill PID`; not the terminal's Ctrl-C to the
@@ -387,6 +390,7 @@ def test_a_fleet_in_workers_stops_on_a_sigterm_to_its_command_alone(tmp_path, wh
 
 @TWO_WORKERS
 @pytest.mark.realtime
+@pytest.mark.waits
 def test_a_worker_that_dies_fails_the_fleet_at_once_naming_its_vehicles(tmp_path):
     run = _start_nine(tmp_path)
     seen: list[str] = []
