@@ -145,15 +145,17 @@ def _fly_in_workers(vehicles: Sequence[FleetVehicle], parts: list[range],
     from multiprocessing.connection import wait
 
     ctx = multiprocessing.get_context("fork")
-    pipes, workers = [], []
+    pipes: list = []
+    workers: list = []
     try:
         for part in parts:
             ours, theirs = ctx.Pipe()
-            w = ctx.Process(target=_worker, args=([vehicles[k] for k in part], theirs), daemon=True)
+            pipes.append(ours)
+            w = ctx.Process(target=_worker, args=([vehicles[k] for k in part], theirs, pipes, os.getpid()),
+                            daemon=True)
+            workers.append(w)            # before start: a signal now still finds it in _stop
             w.start()
             theirs.close()
-            pipes.append(ours)
-            workers.append(w)
         labels = [_label([vehicles[k] for k in part]) for part in parts]
 
         def gather(expected: str) -> list[object]:
@@ -204,21 +206,30 @@ STOP_WAIT_S = 10.0        # a stopped worker closes its logs and links within th
 
 
 def _stop(workers: list) -> None:
-    """Every worker still running asked to stop (SIGTERM: it closes its logs and links), then reaped."""
+    """Every worker still running asked to stop (SIGTERM, and SIGCONT for one that is stopped: it
+    closes its logs and links), then reaped; those still running after ``STOP_WAIT_S`` in all, killed."""
+    import signal
     for w in workers:
-        if w.is_alive():
+        if w.pid is not None and w.is_alive():
             w.terminate()
+            os.kill(w.pid, signal.SIGCONT)
+    deadline = time.monotonic() + STOP_WAIT_S
     for w in workers:
-        w.join(timeout=STOP_WAIT_S)
+        if w.pid is None:                # never started
+            continue
+        w.join(timeout=max(deadline - time.monotonic(), 0.0))
         if w.is_alive():
             w.kill()
             w.join()
 
 
-def _worker(vehicles: Sequence[FleetVehicle], conn) -> None:
+def _worker(vehicles: Sequence[FleetVehicle], conn, parents_ends: list, parent: int) -> None:
     """A fleet worker: build ``vehicles``, send ("built", ""), fly from the start time it is sent,
-    send ("ok", summary); or ("error", why), ("interrupted", "")."""
-    _stop_with_parent()
+    send ("ok", summary); or ("error", why), ("interrupted", ""). ``parents_ends``: the parent's
+    ends of the pipes forked so far (closed here: they are not this worker's)."""
+    for end in parents_ends:
+        end.close()
+    _stop_with_parent(parent)
 
     def go() -> int:
         conn.send(("built", ""))
@@ -237,13 +248,16 @@ def _worker(vehicles: Sequence[FleetVehicle], conn) -> None:
         conn.close()
 
 
-def _stop_with_parent() -> None:
+def _stop_with_parent(parent: int) -> None:
     """A worker gets SIGTERM when its parent dies (Linux ``PR_SET_PDEATHSIG``): a fleet whose command
-    was killed does not fly on with its ports bound. Elsewhere a no-op."""
+    was killed does not fly on with its ports bound. A parent already gone before the call: stop
+    now. Elsewhere a no-op."""
     import ctypes
     import signal
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(1, int(signal.SIGTERM))          # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
-        pass
+        return
+    if os.getppid() != parent:
+        os.kill(os.getpid(), signal.SIGTERM)

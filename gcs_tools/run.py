@@ -627,7 +627,7 @@ def run_inprocess_realtime(args: argparse.Namespace, path: Path, sc: scenario_mo
         f"in {first.wall_s:.2f} s, {len(logs)} vehicle{'s' if len(logs) > 1 else ''}{workers} in real time: "
         f"late periods {rounds.late} of {rounds.rounds}{each}, late samples {late} of {samples}, "
         f"stalls {rounds.resyncs}")
-    note = inprocess_real_time_note(summary.rounds, os.cpu_count() or 1)
+    note = inprocess_real_time_note(summary.rounds, len(os.sched_getaffinity(0)))
     if note:
         say(f"note: {note}")
     return 0, flown.data

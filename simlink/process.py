@@ -14,8 +14,11 @@ import numpy as np
 STATS_WINDOW = 100_000          # samples kept per wall-clock statistic (a bounded ring)
 
 
-class Terminate(Exception):
-    """Raised in the main thread on SIGTERM, so ``finally`` blocks close logs and links."""
+class Terminate(BaseException):
+    """Raised in the main thread on SIGTERM, so ``finally`` blocks close logs and links. A
+    ``BaseException``, as ``KeyboardInterrupt`` (SIGINT's) is: the loops' fault barriers (``except
+    Exception``: a GCS message that trips a handler is counted and the flight goes on) must not
+    swallow the stop, which would leave the process flying with the signal already spent."""
 
 
 _stopping = False

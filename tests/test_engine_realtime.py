@@ -15,7 +15,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from conftest import ROOT, SCENARIOS, ensure_stopped
 from gcs_tools.engine import FlightFailed, InProcessFlight, RealTimeFleet, fly_inprocess
-from gcs_tools.inprocess_fleet import processes_for, shares
+from gcs_tools.inprocess_fleet import STOP_WAIT_S, processes_for, shares
 from gcs_tools.pacer import RESYNC_NS, PacerCounts
 from gcs_tools.run import inprocess_real_time_note
 
@@ -386,6 +386,34 @@ def test_a_fleet_in_workers_stops_on_a_sigterm_to_its_command_alone(tmp_path, wh
     assert run.returncode == 130 and "interrupted" in err, "".join(seen) + err
     assert stopped_s < 15.0, stopped_s           # a hang guard: the 30 s flight did not run out
     assert not _nothing_left(tmp_path / when)
+
+
+@TWO_WORKERS
+@pytest.mark.realtime
+@pytest.mark.waits
+def test_a_stop_reaches_a_stopped_worker_too_and_every_vehicle_closes_its_log(tmp_path):
+    """One worker SIGSTOPped (a debugger, a job-control stop), then SIGTERM to the command: the
+    stopped worker is continued and stops as the other does, every firmware's closing line printed
+    (none killed after the stop's wait)."""
+    run = _start_nine(tmp_path)
+    seen: list[str] = []
+    try:
+        _read_until(run, "vehicle 9: in-process", seen)
+        time.sleep(1.0)
+        workers = sorted(int(p) for p in subprocess.run(["pgrep", "-P", str(run.pid)], capture_output=True,
+                                                          text=True).stdout.split())
+        os.kill(workers[1], signal.SIGSTOP)
+        time.sleep(0.5)
+        t0 = time.monotonic()
+        run.send_signal(signal.SIGTERM)
+        _, err = run.communicate(timeout=30)
+        stopped_s = time.monotonic() - t0
+    finally:
+        ensure_stopped(run)
+    assert run.returncode == 130, err
+    assert sum(line.startswith("fc: done:") for line in seen + err.splitlines()) == 9, err
+    assert stopped_s < STOP_WAIT_S, stopped_s         # not the kill after the wait
+    assert not _nothing_left(tmp_path)
 
 
 @TWO_WORKERS

@@ -157,3 +157,26 @@ def test_restore_handlers_undoes_stop_on_sigterm_and_stopping_for_a_caller_that_
         restore_handlers(old)
     assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
     assert {signal.SIGTERM, signal.SIGINT} & _ignored_by_the_kernel(os.getpid()) == kernel_before   # as it was
+
+
+def test_a_sigterm_inside_a_gcs_fault_barrier_still_stops_the_process():
+    """The GCS links count a handler's fault and fly on (``except Exception``); the stop that SIGTERM
+    raises in the middle of one must pass through: the signal is spent once raised (later ones are
+    ignored), so swallowed it would leave the process flying."""
+    from fc_firmware.mavlink.gcs_links import GcsLinks
+    from simlink.process import Terminate, restore_handlers, stop_on_sigterm
+
+    class Protocol:
+        def telemetry(self, now_us):
+            os.kill(os.getpid(), signal.SIGTERM)      # arrives while the links are sending
+            return []
+
+    links = GcsLinks(Protocol(), lambda text: None)   # type: ignore[arg-type]
+    links.links.append(object())                       # type: ignore[arg-type]  (a link: telemetry is sent)
+    old = stop_on_sigterm()
+    try:
+        with pytest.raises(Terminate):
+            links.send_telemetry(0)
+        assert links.faults == 0
+    finally:
+        restore_handlers(old)
