@@ -2,6 +2,7 @@
 to the wall clock. The schedule and its counts on a synthetic clock; the flights against lockstep."""
 from __future__ import annotations
 
+import contextlib
 import os
 import selectors
 import signal
@@ -358,6 +359,36 @@ def _read_until(run: subprocess.Popen, text: str, seen: list[str]) -> None:
     raise AssertionError("".join(seen[-20:]))
 
 
+@contextlib.contextmanager
+def _nine_flying(tmp_path):
+    """The nine vehicles flying for a second: (the command, its stderr lines so far, its two
+    workers); stopped at the end whatever the test did."""
+    run = _start_nine(tmp_path)
+    seen: list[str] = []
+    try:
+        _read_until(run, "vehicle 9: in-process", seen)
+        time.sleep(1.0)
+        workers = _workers_of(run)
+        assert len(workers) == 2, workers
+        yield run, seen, workers
+    finally:
+        ensure_stopped(run)
+
+
+def _workers_of(run: subprocess.Popen) -> list[int]:
+    """The command's worker processes, in the order they were forked."""
+    return sorted(int(p) for p in subprocess.run(["pgrep", "-P", str(run.pid)], capture_output=True,
+                                                 text=True).stdout.split())
+
+
+def _stop_and_time(run: subprocess.Popen) -> tuple[str, float]:
+    """SIGTERM to the command alone: the rest of its stderr, and how long it took to end."""
+    t0 = time.monotonic()
+    run.send_signal(signal.SIGTERM)
+    _, err = run.communicate(timeout=30)
+    return err, time.monotonic() - t0
+
+
 def _nothing_left(tmp_path) -> list[str]:
     return subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
 
@@ -377,10 +408,7 @@ def test_a_fleet_in_workers_stops_on_a_sigterm_to_its_command_alone(tmp_path, wh
         _read_until(run, "vehicle 1: in-process" if when == "building" else "vehicle 9: in-process", seen)
         if when == "flying":
             time.sleep(1.5)
-        t0 = time.monotonic()
-        run.send_signal(signal.SIGTERM)
-        _, err = run.communicate(timeout=30)
-        stopped_s = time.monotonic() - t0
+        err, stopped_s = _stop_and_time(run)
     finally:
         ensure_stopped(run)
     assert run.returncode == 130 and "interrupted" in err, "".join(seen) + err
@@ -395,21 +423,10 @@ def test_a_stop_reaches_a_stopped_worker_too_and_every_vehicle_closes_its_log(tm
     """One worker SIGSTOPped (a debugger, a job-control stop), then SIGTERM to the command: the
     stopped worker is continued and stops as the other does, every firmware's closing line printed
     (none killed after the stop's wait)."""
-    run = _start_nine(tmp_path)
-    seen: list[str] = []
-    try:
-        _read_until(run, "vehicle 9: in-process", seen)
-        time.sleep(1.0)
-        workers = sorted(int(p) for p in subprocess.run(["pgrep", "-P", str(run.pid)], capture_output=True,
-                                                          text=True).stdout.split())
+    with _nine_flying(tmp_path) as (run, seen, workers):
         os.kill(workers[1], signal.SIGSTOP)
         time.sleep(0.5)
-        t0 = time.monotonic()
-        run.send_signal(signal.SIGTERM)
-        _, err = run.communicate(timeout=30)
-        stopped_s = time.monotonic() - t0
-    finally:
-        ensure_stopped(run)
+        err, stopped_s = _stop_and_time(run)
     assert run.returncode == 130, err
     assert sum(line.startswith("fc: done:") for line in seen + err.splitlines()) == 9, err
     assert stopped_s < STOP_WAIT_S, stopped_s         # not the kill after the wait
@@ -420,20 +437,11 @@ def test_a_stop_reaches_a_stopped_worker_too_and_every_vehicle_closes_its_log(tm
 @pytest.mark.realtime
 @pytest.mark.waits
 def test_a_worker_that_dies_fails_the_fleet_at_once_naming_its_vehicles(tmp_path):
-    run = _start_nine(tmp_path)
-    seen: list[str] = []
-    try:
-        _read_until(run, "vehicle 9: in-process", seen)
-        time.sleep(1.0)
-        workers = sorted(int(p) for p in subprocess.run(["pgrep", "-P", str(run.pid)], capture_output=True,
-                                                          text=True).stdout.split())
-        assert len(workers) == 2, workers
+    with _nine_flying(tmp_path) as (run, _, workers):
         os.kill(workers[1], signal.SIGKILL)       # the second: vehicles 6-9
         t0 = time.monotonic()
         _, err = run.communicate(timeout=30)
         failed_s = time.monotonic() - t0
-    finally:
-        ensure_stopped(run)
     assert run.returncode == 1, err
     assert "error: the worker process of vehicles 6-9 died (exit -9)" in err, err
     assert failed_s < 15.0, failed_s
