@@ -70,8 +70,7 @@ def main(argv=None) -> int:
 
         def fly_until(t_s: float) -> None:
             while flight.sim.time_us < t_s * 1e6:
-                flight.command(flight.firmware(flight.sample()))
-                flight.step()
+                flight.fly_one_period()
 
         fly_until(2.0)
         command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)

@@ -78,7 +78,7 @@ duration_s = (WARM + rounds * 2 * AFTER * (1 + len(sleeps))) / 100 + 1
 flight = InProcessFlight(scenario, log, progress_s=1e9, duration_s=duration_s)
 quiet_gc()
 def iteration():
-    out = flight.sample(); answer = flight.firmware(out); flight.command(answer); flight.step()
+    flight.fly_one_period()
 for _ in range(WARM):
     iteration()
     arithmetic()

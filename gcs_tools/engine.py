@@ -233,6 +233,17 @@ class InProcessFlight:
         """The physics: one sample period."""
         self.sim.step()
 
+    def fly_one_period(self) -> None:
+        """One sample period: the plant's sample, the firmware's answer to it, the physics step."""
+        self.command(self.firmware(self.sample()))
+        self.sim.step()
+
+    def summary(self, wall_s: float) -> FlightSummary:
+        """The flight so far, flown in ``wall_s`` of wall clock."""
+        sc = self.scenario
+        return FlightSummary(sc.name, self.log, self.sim.time_us / 1e6, wall_s,
+                             self.sim.time_us // sc.sample_period_us, self.plant_warnings)
+
     def run(self, timeout_s: float | None = None) -> FlightSummary:
         """Fly to the end; close the log (also when a step raises). A flight still going after
         ``timeout_s`` wall-clock seconds raises :class:`FlightFailed`."""
@@ -242,8 +253,7 @@ class InProcessFlight:
         n = 0
         try:
             while not self.done:
-                self.command(self.firmware(self.sample()))
-                self.step()
+                self.fly_one_period()
                 n += 1
                 if n % TIMEOUT_CHECK_SAMPLES == 0 and time.monotonic() > deadline:
                     raise FlightFailed(f"timed out: still flying after {timeout_s:g} s wall clock "
@@ -251,9 +261,7 @@ class InProcessFlight:
         finally:
             self.fw.close()
             slack_gc.stop()
-        sc = self.scenario
-        return FlightSummary(sc.name, self.log, self.sim.time_us / 1e6, time.monotonic() - start,
-                             self.sim.time_us // sc.sample_period_us, self.plant_warnings)
+        return self.summary(time.monotonic() - start)
 
 
 def fly_inprocess(path: Path, log: str, params: Sequence[str] = (), duration_s: float | None = None,
@@ -319,8 +327,7 @@ class RealTimeFleet:
                     self.sleep_s(wait / 1e9)
                 deadline = pacer.due_ns + self.period_ns
                 for k, f in flying:
-                    f.command(f.firmware(f.sample()))
-                    f.step()
+                    f.fly_one_period()
                     if clock() > deadline:
                         self.late[k] += 1
                 pacer.finished(clock())
@@ -329,8 +336,7 @@ class RealTimeFleet:
                 f.fw.close()
             slack_gc.stop()
         wall = time.monotonic() - start
-        summaries = [FlightSummary(f.scenario.name, f.log, f.sim.time_us / 1e6, wall,
-                                   f.sim.time_us // f.scenario.sample_period_us, f.plant_warnings) for f in flights]
+        summaries = [f.summary(wall) for f in flights]
         return RealTimeSummary(summaries, [VehiclePacing(s.samples, n) for s, n in zip(summaries, self.late)],
                                pacer.counts)
 

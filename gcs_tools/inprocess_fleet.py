@@ -89,13 +89,10 @@ def refusal(vehicles: Sequence[FleetVehicle]) -> str | None:
 
 def fly(vehicles: Sequence[FleetVehicle], keep: bool = False, cores: int | None = None,
         started: Callable[[], None] = lambda: None) -> Flown:
-    """Fly ``vehicles`` in real time to their ends (see the module docstring), calling ``started()``
-    once all are built and flying; with ``keep`` (one process) the first vehicle's log contents kept
-    in memory too. Raises :class:`gcs_tools.engine.FlightFailed`; Terminate or KeyboardInterrupt
-    when stopped."""
-    why = refusal(vehicles)
-    if why:
-        raise engine.FlightFailed(why)
+    """Fly ``vehicles`` (as :func:`refusal` passed them) in real time to their ends (see the module
+    docstring), calling ``started()`` once all are built and flying; with ``keep`` (one process) the
+    first vehicle's log contents kept in memory too. Raises :class:`gcs_tools.engine.FlightFailed`;
+    Terminate or KeyboardInterrupt when stopped."""
     parts = shares(len(vehicles), processes_for(len(vehicles), cores or len(os.sched_getaffinity(0))))
     if len(parts) == 1:
         def go() -> None:

@@ -539,11 +539,6 @@ def main(args: argparse.Namespace) -> int:
 INPROCESS_UNAVAILABLE = {"plant_stats": "--plant-stats (there is no plant process)",
                          "plant_port": "--plant-port (there is no plant link)",
                          "spin_us": "--spin-us (no peer to poll for)"}
-#: what it does only in real time: option -> why not in lockstep
-INPROCESS_REALTIME_ONLY = {"gcs": "--gcs without --realtime (in-process lockstep is unpaced: the links would "
-                                  "run as fast as the flight; add --realtime, or fly without --inprocess)",
-                           "instances": "--instances without --realtime (one vehicle per in-process lockstep run; "
-                                        "with --realtime the fleet flies in this process)"}
 
 
 def run_inprocess(args: argparse.Namespace, path: Path, sc: scenario_mod.Scenario,
@@ -554,9 +549,12 @@ def run_inprocess(args: argparse.Namespace, path: Path, sc: scenario_mod.Scenari
     from gcs_tools import engine
 
     refused = [why for flag, why in INPROCESS_UNAVAILABLE.items() if getattr(args, flag) not in (None, False, 0)]
-    if not args.realtime:
-        asked = {"gcs": args.gcs, "instances": args.instances != 1}
-        refused += [why for flag, why in INPROCESS_REALTIME_ONLY.items() if asked[flag]]
+    if not args.realtime:         # what it does only in real time
+        refused += [why for asked, why in (
+            (args.gcs, "--gcs without --realtime (in-process lockstep is unpaced: the links would run as fast as "
+                       "the flight; add --realtime, or fly without --inprocess)"),
+            (args.instances != 1, "--instances without --realtime (one vehicle per in-process lockstep run; "
+                                  "with --realtime the fleet flies in this process)")) if asked]
     if args.sched == "fifo":
         refused.append("--sched fifo (the engine flies in this command's own process)")
     if refused:
