@@ -156,8 +156,9 @@ def _fly_in_workers(vehicles: Sequence[FleetVehicle], parts: list[range],
         labels = [_label([vehicles[k] for k in part]) for part in parts]
 
         def gather(expected: str) -> list[object]:
-            """Each worker's next message, which must be ``expected``; FlightFailed, or KeyboardInterrupt
-            for an interrupted worker, at the first that is not."""
+            """Each worker's next message, which must be ``expected``; FlightFailed at the first that is
+            not. A worker interrupted while this process was not (a signal to it alone) fails the fleet
+            naming its vehicles: a signal to the command, or to its group, reaches this process first."""
             got: dict[int, object] = {}
             while len(got) < len(pipes):
                 ready = wait([c for n, c in enumerate(pipes) if n not in got])
@@ -167,7 +168,7 @@ def _fly_in_workers(vehicles: Sequence[FleetVehicle], parts: list[range],
                     except EOFError:
                         kind, value = "error", f"the worker process of {labels[n]} died (exit {_exit(workers[n])})"
                     if kind == "interrupted":
-                        raise KeyboardInterrupt
+                        kind, value = "error", f"the worker process of {labels[n]} was stopped by a signal to it"
                     if kind != expected:
                         raise engine.FlightFailed(str(value))
                     got[n] = value

@@ -92,12 +92,26 @@ class WireLayout:
 
     def pack_values(self, values, mav) -> bytes:
         """The frame of a message whose field values are given flat in wire order (:attr:`wire_fields`;
-        arrays expanded, chars as bytes): no message object built (the onboard log's hot path)."""
-        payload = self.struct.pack(*values).rstrip(b"\x00") or b"\x00"   # MAVLink 2 truncates trailing zeros
+        arrays expanded, chars as bytes): no message object built."""
+        return self.frame(self.struct.pack(*values), mav)
+
+    def frame(self, payload: bytes, mav) -> bytes:
+        """The frame of the packed ``payload`` (the whole payload, or any prefix of it whose rest is
+        zeros: MAVLink 2 truncates trailing zeros) with ``mav``'s system, component and sequence number."""
+        payload = payload.rstrip(b"\x00") or b"\x00"
         head = _HEADER.pack(STX_V2, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
                             self.msg_id & 0xFFFF, self.msg_id >> 16)
         frame = head + payload
         return frame + struct.pack("<H", _crc16(memoryview(frame)[1:], self.crc_extra))
+
+    def prefix_struct(self, last_array_length: int) -> struct.Struct:
+        """The payload's struct cut after ``last_array_length`` elements of its last field, an array
+        (DEBUG_FLOAT_ARRAY's data): what :meth:`frame` takes for a message whose array's rest is zeros
+        (packs only the values given: the onboard log's hot path)."""
+        field, n = self._pack_fields[-1]
+        fmt = self.struct.format
+        assert n and 0 <= last_array_length <= n and fmt.endswith(f"{n}f"), (field, n, fmt)
+        return struct.Struct(fmt[:-len(f"{n}f")] + f"{last_array_length}f")
 
     def checked_crc(self, buf, start: int, total: int) -> int | None:
         """The CRC of the unsigned MAVLink 2 frame ``buf[start:start + total]`` if it is valid, else None."""

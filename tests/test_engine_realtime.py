@@ -436,13 +436,17 @@ def test_a_stop_reaches_a_stopped_worker_too_and_every_vehicle_closes_its_log(tm
 @TWO_WORKERS
 @pytest.mark.realtime
 @pytest.mark.waits
-def test_a_worker_that_dies_fails_the_fleet_at_once_naming_its_vehicles(tmp_path):
+@pytest.mark.parametrize("sig, why", [(signal.SIGKILL, "died (exit -9)"),
+                                      (signal.SIGTERM, "was stopped by a signal to it")])
+def test_a_worker_that_dies_or_is_stopped_alone_fails_the_fleet_at_once_naming_its_vehicles(tmp_path, sig, why):
+    """A worker killed, or sent SIGTERM by itself (the command was not: it is no interruption of
+    the fleet's), fails the fleet (exit 1), naming the worker's vehicles; the other worker stops too."""
     with _nine_flying(tmp_path) as (run, _, workers):
-        os.kill(workers[1], signal.SIGKILL)       # the second: vehicles 6-9
+        os.kill(workers[1], sig)       # the second: vehicles 6-9
         t0 = time.monotonic()
         _, err = run.communicate(timeout=30)
         failed_s = time.monotonic() - t0
     assert run.returncode == 1, err
-    assert "error: the worker process of vehicles 6-9 died (exit -9)" in err, err
+    assert f"error: the worker process of vehicles 6-9 {why}" in err, err
     assert failed_s < 15.0, failed_s
     assert not _nothing_left(tmp_path)

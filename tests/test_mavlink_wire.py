@@ -2,6 +2,7 @@
 import math
 import struct
 
+import pytest
 from hypothesis import given, settings, strategies as st
 from pymavlink.dialects.v20 import common as M
 
@@ -130,17 +131,22 @@ def test_ignored_messages_are_crc_checked_and_counted_not_built():
     assert framer.ignored == 1 and framer.bad >= 1
 
 
-def test_the_log_packs_its_arrays_as_pymavlink_does(tmp_path):
+@pytest.mark.parametrize("control, adapt, nav, estimation", [
+    (tuple(float(i) for i in range(29)), (0.5,) * 36, (1.0, float("nan")) + (2.0,) * 20, None),
+    # values ending in zeros (MAVLink 2 truncates the payload's trailing zeros), all zeros, all 58 used
+    ((1.0,) + (0.0,) * 28, (0.0,) * 36, (-0.0,) * 22, tuple(float(i) for i in range(1, 59)))])
+def test_the_log_packs_its_arrays_as_pymavlink_does(tmp_path, control, adapt, nav, estimation):
     """FlightLog packs DEBUG_FLOAT_ARRAY straight from the values: the bytes are pymavlink's."""
     from fc_firmware.logger.flightlog import FlightLog
     log = FlightLog(str(tmp_path / "x.tlog"))
-    control, adapt, nav = tuple(float(i) for i in range(29)), (0.5,) * 36, (1.0, float("nan")) + (2.0,) * 20
-    log.record(123_456, control, adapt, nav)
+    log.record(123_456, control, adapt, nav, estimation)
     log.close()
     data = (tmp_path / "x.tlog").read_bytes()
     ref = M.MAVLink(None, srcSystem=1, srcComponent=1)
     expected = b""
-    for array_id, values in ((1, control), (2, adapt), (3, nav)):
+    for array_id, values in ((1, control), (2, adapt), (3, nav), (4, estimation or ())):
+        if not values:
+            continue
         msg = M.MAVLink_debug_float_array_message(123_456, b"FC", array_id, list(values) + [0.0] * (58 - len(values)))
         expected += struct.pack(">Q", 123_456) + msg.pack(ref)
         ref.seq = (ref.seq + 1) % 256                     # the log's frames carry consecutive sequence numbers

@@ -34,7 +34,6 @@ CONTROL_ARRAY, ADAPT_ARRAY, NAV_ARRAY, ESTIMATION_ARRAY = 1, 2, 3, 4
 ARRAYS = {CONTROL_ARRAY: CONTROL_FIELDS, ADAPT_ARRAY: ADAPT_FIELDS, NAV_ARRAY: NAV_FIELDS,
           ESTIMATION_ARRAY: ESTIMATION_FIELDS}
 MAX_FIELDS = 58  # DEBUG_FLOAT_ARRAY.data length
-ZEROS = (0.0,) * MAX_FIELDS
 NAME_RAW = LOG_NAME.encode()
 assert all(len(f) <= MAX_FIELDS for f in ARRAYS.values())
 
@@ -69,6 +68,8 @@ class FlightLog:
         # DEBUG_FLOAT_ARRAY in wire order: time_usec, array_id, name, then data[58], an extension field
         assert self._layout.wire_fields == (("time_usec", 0), ("array_id", 0), ("_name_raw", 0),
                                             ("data", MAX_FIELDS))
+        # by the number of values: the payload up to the last of them (the zeros after it are truncated)
+        self._structs = [self._layout.prefix_struct(n) for n in range(MAX_FIELDS + 1)]
 
     def _add(self, time_us: int, msg) -> None:
         self._pending.append(struct.pack(">Q", time_us) + pack(msg, self._mav))
@@ -80,9 +81,9 @@ class FlightLog:
         arrays = ((CONTROL_ARRAY, control), (ADAPT_ARRAY, adapt)) + (((NAV_ARRAY, nav),) if nav is not None else ())
         if estimation is not None:
             arrays += ((ESTIMATION_ARRAY, estimation),)
-        stamp, mav, layout = struct.pack(">Q", time_us), self._mav, self._layout
+        stamp, mav, layout, structs = struct.pack(">Q", time_us), self._mav, self._layout, self._structs
         for array_id, values in arrays:      # packed straight from the values (same bytes as pymavlink)
-            frame = layout.pack_values((time_us, array_id, NAME_RAW, *values, *ZEROS[len(values):]), mav)
+            frame = layout.frame(structs[len(values)].pack(time_us, array_id, NAME_RAW, *values), mav)
             mav.seq = (mav.seq + 1) % 256
             self._pending.append(stamp + frame)
         self.flush()
