@@ -81,9 +81,10 @@ class Mailbox:
 
 def firmware_args(path: Path, log: str, params: Sequence[str], progress_s: float, instance: int = 0,
                   stats: str | None = None, gcs: Sequence[str] | None = None,
-                  realtime: bool = False) -> argparse.Namespace:
+                  realtime: bool = False, named: bool = False) -> argparse.Namespace:
     """The firmware's command line for this flight, parsed by its own parser (same defaults): no GCS
-    links, unless ``gcs`` gives their options (``[]``: the default ports of the instance)."""
+    links, unless ``gcs`` gives their options (``[]``: the default ports of the instance); with
+    ``named``, status lines that begin with the vehicle (one of a fleet)."""
     ap = argparse.ArgumentParser(prog="quadsitl fc")
     fc_main.add_arguments(ap)
     argv = ["--scenario", str(path), "--log", log, "--once", "--instance", str(instance),
@@ -91,6 +92,8 @@ def firmware_args(path: Path, log: str, params: Sequence[str], progress_s: float
     argv += ["--no-gcs"] if gcs is None else list(gcs)
     if realtime:
         argv.append("--realtime")
+    if named:
+        argv.append("--name-vehicle")
     for item in params:
         argv += ["--param", item]
     if stats:
@@ -171,10 +174,10 @@ class InProcessFlight:
     def __init__(self, path: Path, log: str, params: Sequence[str] = (), duration_s: float | None = None,
                  progress_s: float = 1.0, instance: int = 0, stats: str | None = None,
                  gcs: Sequence[str] | None = None, realtime: bool = False,
-                 converter: UlogConverter | None = None) -> None:
+                 converter: UlogConverter | None = None, named: bool = False) -> None:
         try:
             sc = scenario_mod.load(path)
-            args = firmware_args(path, log, params, progress_s, instance, stats, gcs, realtime)
+            args = firmware_args(path, log, params, progress_s, instance, stats, gcs, realtime, named)
             ap, schedule = fc_main.build_controller(args)
         except (scenario_mod.ScenarioError, ConfigError, ParamError) as exc:
             raise FlightFailed(str(exc)) from None
@@ -309,6 +312,13 @@ class RealTimeFleet:
         self.period_ns = periods.pop() * 1000
         self.clock_ns, self.sleep_s = clock_ns, sleep_s
         self.late = [0] * len(flights)
+        self.pacer: Pacer | None = None          # the schedule, once flying
+
+    def pacing(self) -> tuple[PacerCounts, list[VehiclePacing]]:
+        """The rounds and each vehicle's samples so far (what a stopped fleet reports)."""
+        rounds = self.pacer.counts if self.pacer is not None else PacerCounts(0, 0, 0, 0)
+        return rounds, [VehiclePacing(f.sim.time_us // f.scenario.sample_period_us, n)
+                        for f, n in zip(self.flights, self.late)]
 
     def run(self, start_ns: int | None = None) -> RealTimeSummary:
         """Fly every vehicle to its end, the first round due at ``start_ns`` on ``clock_ns`` (default:
@@ -316,7 +326,7 @@ class RealTimeFleet:
         clock, flights = self.clock_ns, self.flights
         slack_gc.start()
         start = time.monotonic()
-        pacer = Pacer(self.period_ns, clock() if start_ns is None else start_ns)
+        pacer = self.pacer = Pacer(self.period_ns, clock() if start_ns is None else start_ns)
         try:
             while True:
                 flying = [(k, f) for k, f in enumerate(flights) if not f.done]
@@ -336,9 +346,15 @@ class RealTimeFleet:
                 f.fw.close()
             slack_gc.stop()
         wall = time.monotonic() - start
-        summaries = [f.summary(wall) for f in flights]
-        return RealTimeSummary(summaries, [VehiclePacing(s.samples, n) for s, n in zip(summaries, self.late)],
-                               pacer.counts)
+        rounds, vehicles = self.pacing()
+        return RealTimeSummary([f.summary(wall) for f in flights], vehicles, rounds)
+
+
+def pacing_text(rounds: PacerCounts, vehicles: Sequence[VehiclePacing], rounds_note: str = "") -> str:
+    """How a real-time in-process flight kept its schedule, as ``run`` and a stopped fleet print it
+    (``rounds_note`` follows the rounds)."""
+    return (f"late periods {rounds.late} of {rounds.rounds}{rounds_note}, late samples "
+            f"{sum(v.late for v in vehicles)} of {sum(v.samples for v in vehicles)}, stalls {rounds.resyncs}")
 
 
 class TeeLog:

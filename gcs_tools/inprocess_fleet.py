@@ -59,6 +59,7 @@ class FleetVehicle(NamedTuple):
     stats: str | None            # --fc-stats file
     progress_s: float
     duration_s: float | None     # None: the scenario's
+    named: bool = False          # its status lines begin with "vehicle N: " (one of several)
 
 
 class Flown(NamedTuple):
@@ -113,7 +114,8 @@ def _fly_share(vehicles: Sequence[FleetVehicle], keep: bool,
     try:
         for v in vehicles:
             flights.append(engine.InProcessFlight(v.path, v.log, v.params, v.duration_s, v.progress_s, v.instance,
-                                                  v.stats, v.gcs, realtime=True, converter=converter))
+                                                  v.stats, v.gcs, realtime=True, converter=converter,
+                                                  named=v.named))
             say(f"vehicle {1 + v.instance}: in-process, real time, firmware log {v.log}"
                 + ("; GCS links open" if v.gcs is not None else ""))
         if keep:
@@ -128,6 +130,9 @@ def _fly_share(vehicles: Sequence[FleetVehicle], keep: bool,
         raise
     try:
         summary = fleet.run(start_ns)
+    except (Terminate, KeyboardInterrupt):      # stopped: how real time was kept until then
+        say(f"{_label(vehicles)} stopped: {engine.pacing_text(*fleet.pacing())}")
+        raise
     finally:
         converter.close()
     return summary, data_of.data() if data_of is not None else None

@@ -303,6 +303,8 @@ class Run:
             Path(log).parent.mkdir(parents=True, exist_ok=True)
             fc_argv = ["--plant", address, "--scenario", str(path), "--log", log, "--once",
                        "--instance", str(instance), "--progress-s", str(a.progress_s), "--spin-us", spin]
+            if a.instances > 1:
+                fc_argv.append("--name-vehicle")     # the vehicles' status lines, interleaved, say whose they are
             if a.realtime:
                 fc_argv.append("--realtime")
             if fifo:
@@ -598,7 +600,8 @@ def run_inprocess_realtime(args: argparse.Namespace, path: Path, sc: scenario_mo
     logs = inprocess_logs(args, sc)
     vehicles = [inprocess_fleet.FleetVehicle(path, log, args.instance + k, port_argv(args, k) if args.gcs else None,
                                              tuple(args.param), _nth(args.fc_stats, k, args.instances)
-                                             if args.fc_stats else None, args.progress_s, args.duration)
+                                             if args.fc_stats else None, args.progress_s, args.duration,
+                                             named=len(logs) > 1)
                 for k, log in enumerate(logs)]
     why = inprocess_fleet.refusal(vehicles)
     if why:
@@ -617,14 +620,12 @@ def run_inprocess_realtime(args: argparse.Namespace, path: Path, sc: scenario_mo
         stopping()
         restore_handlers(old)
     summary = flown.summary
-    first, rounds = summary.flights[0], summary.rounds
-    samples, late = sum(v.samples for v in summary.vehicles), sum(v.late for v in summary.vehicles)
+    first = summary.flights[0]
     workers = f" ({flown.processes} processes)" if flown.processes > 1 else ""
     each = f" (the {flown.processes} processes' periods together)" if flown.processes > 1 else ""
     say(f"done: {sc.name}, log{'s' if len(logs) > 1 else ''} {', '.join(logs)}; {first.sim_time_s:g} s simulated "
         f"in {first.wall_s:.2f} s, {len(logs)} vehicle{'s' if len(logs) > 1 else ''}{workers} in real time: "
-        f"late periods {rounds.late} of {rounds.rounds}{each}, late samples {late} of {samples}, "
-        f"stalls {rounds.resyncs}")
+        f"{engine.pacing_text(summary.rounds, summary.vehicles, each)}")
     note = inprocess_real_time_note(summary.rounds, len(os.sched_getaffinity(0)))
     if note:
         say(f"note: {note}")

@@ -154,3 +154,32 @@ def test_run_inprocess_judges_the_flight_without_reading_its_log_back(tmp_path, 
     assert cli.main(["run", "fig5_1x", "--inprocess", "--log", str(tmp_path / "again.tlog"),
                      "--progress-s", "1000"]) == 0
     assert read_back in capsys.readouterr().out
+
+
+class _Writes:
+    """A stdout that keeps each write as it was made."""
+
+    def __init__(self) -> None:
+        self.writes: list[str] = []
+
+    def write(self, text: str) -> int:
+        self.writes.append(text)
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+
+@pytest.mark.parametrize("named, prefix", [(False, "t="), (True, "vehicle 3: t=")])
+def test_status_lines_name_the_vehicle_only_when_asked_each_in_one_write(tmp_path, monkeypatch, named, prefix):
+    """A fleet's vehicles print their status lines into one output: each then begins with its
+    vehicle (the firmware's --name-vehicle), and each line is one write with its newline (two
+    processes writing into one pipe interleave between writes); a vehicle alone keeps the plain line."""
+    from gcs_tools.engine import InProcessFlight
+    out = _Writes()
+    monkeypatch.setattr(sys, "stdout", out)
+    InProcessFlight(SCENARIOS / "default.toml", str(tmp_path / "n.tlog"), duration_s=2.0, progress_s=1.0,
+                    instance=2, named=named).run()
+    status = [w for w in out.writes if "Jx_hat=" in w]
+    assert len(status) == 2, out.writes                                                  # t = 0 and 1 s
+    assert all(w.startswith(prefix) and w.endswith(" armed\n") and w.count("\n") == 1 for w in status), status

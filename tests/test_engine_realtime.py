@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import selectors
 import signal
 import socket
@@ -15,7 +16,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from conftest import ROOT, SCENARIOS, ensure_stopped
-from gcs_tools.engine import FlightFailed, InProcessFlight, RealTimeFleet, fly_inprocess
+from gcs_tools.engine import FlightFailed, InProcessFlight, RealTimeFleet, VehiclePacing, fly_inprocess, pacing_text
 from gcs_tools.inprocess_fleet import STOP_WAIT_S, processes_for, shares
 from gcs_tools.pacer import RESYNC_NS, PacerCounts
 from gcs_tools.run import inprocess_real_time_note
@@ -87,6 +88,33 @@ def test_a_fleet_on_time_sleeps_the_rest_of_every_period_and_flies_the_lockstep_
     # left of the period (P - 5c), every later round P - 4c: the fleet keeps the wall clock
     assert clock.slept_ns == (PERIOD_NS - 5 * c) + (SAMPLES - 2) * (PERIOD_NS - 4 * c)
     assert rt_logs(tmp_path, 2) == lockstep_logs       # simulation time: the same flights, byte for byte
+
+
+
+class Interrupted(SyntheticClock):
+    """A synthetic clock whose ``sleeps``-th sleep is interrupted (Ctrl-C while the fleet waits)."""
+
+    def __init__(self, sleeps: int) -> None:
+        super().__init__(cost_ns=100_000)
+        self.sleeps_left = sleeps
+
+    def sleep(self, s: float) -> None:
+        self.sleeps_left -= 1
+        if self.sleeps_left == 0:
+            raise KeyboardInterrupt
+        super().sleep(s)
+
+
+def test_a_fleet_stopped_midway_reports_its_rounds_and_samples_so_far(tmp_path):
+    """What a stopped fleet prints (``vehicles 1-2 stopped: ...``) comes from its pacing so far: round 0
+    runs at once, rounds 1..9 each after a sleep, and the tenth sleep is interrupted."""
+    fleet = fleet_of(tmp_path, 2, Interrupted(sleeps=10))
+    assert fleet.pacing() == (PacerCounts(0, 0, 0, 0), [VehiclePacing(0, 0), VehiclePacing(0, 0)])
+    with pytest.raises(KeyboardInterrupt):
+        fleet.run()
+    rounds, vehicles = fleet.pacing()
+    assert rounds == PacerCounts(10, 0, 0, 0) and vehicles == [VehiclePacing(10, 0), VehiclePacing(10, 0)]
+    assert pacing_text(rounds, vehicles, " (note)") == "late periods 0 of 10 (note), late samples 0 of 20, stalls 0"
 
 
 def test_a_stall_makes_rounds_late_until_caught_up_and_leaves_the_flights_unchanged(tmp_path, lockstep_logs):
@@ -414,6 +442,14 @@ def test_a_fleet_in_workers_stops_on_a_sigterm_to_its_command_alone(tmp_path, wh
     assert run.returncode == 130 and "interrupted" in err, "".join(seen) + err
     assert stopped_s < 15.0, stopped_s           # a hang guard: the 30 s flight did not run out
     assert not _nothing_left(tmp_path / when)
+    if when == "flying":                         # each worker says how its vehicles kept real time until then
+        for label, n in (("vehicles 1-5", 5), ("vehicles 6-9", 4)):
+            line = next(ln for ln in err.splitlines() if ln.startswith(f"quadsitl: {label} stopped: late periods"))
+            counts = re.search(r"late periods \d+ of (\d+), late samples \d+ of (\d+), stalls \d+$", line)
+            assert counts, line
+            rounds, samples = int(counts[1]), int(counts[2])
+            # every round flies each vehicle one period; the round the stop cut short, some of them
+            assert rounds > 0 and n * rounds <= samples <= n * (rounds + 1), line
 
 
 @TWO_WORKERS

@@ -63,7 +63,7 @@ def test_a_held_plant_sends_nothing_and_stops_cleanly_when_its_supervisor_is_gon
 
 def test_a_lockstep_fleet_is_built_before_any_vehicle_flies(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "gcs_tools.cli", "run", "default", "--instances", "2",
-                           "--duration", "2", "--log", str(tmp_path / "f.tlog"), "--progress-s", "1e9"],
+                           "--duration", "2", "--log", str(tmp_path / "f.tlog"), "--progress-s", "1"],
                           cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=300)
     out = proc.stdout.splitlines()
     assert proc.returncode == 0, proc.stdout[-3000:]
@@ -78,6 +78,10 @@ def test_a_lockstep_fleet_is_built_before_any_vehicle_flies(tmp_path):
     assert phases == [f"{0:.2f} ms after GO)", f"{period_ms / 2:.2f} ms after GO)"]    # spread over the period
     for k in (1, 2):
         assert read_log(tmp_path / f"f-{k}.tlog").t[-1] >= 1.98      # both vehicles flew the whole flight
+    status = [ln for ln in out if "Jx_hat=" in ln]               # the firmwares' status lines, interleaved
+    for k in (1, 2):                                             # each names its vehicle: t = 0, 1 s (2 s: the end)
+        assert sum(ln.startswith(f"vehicle {k}: t=") for ln in status) >= 2, status
+    assert all(ln.startswith(("vehicle 1: t=", "vehicle 2: t=")) for ln in status), status
 
 
 @pytest.mark.realtime

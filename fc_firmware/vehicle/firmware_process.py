@@ -18,6 +18,7 @@ import math
 import os
 import selectors
 import socket
+import sys
 import time
 from typing import Protocol
 
@@ -74,6 +75,7 @@ class FirmwareProcess:
         self.schedule = schedule_mod.Schedule(schedule)
         self.clock = TimeBase()
         self.system_id = 1 + args.instance
+        self._status_prefix = f"vehicle {self.system_id}: " if getattr(args, "name_vehicle", False) else ""
         self.gcs = GroundStationProtocol(ap, system_id=self.system_id)
         self.links = GcsLinks(self.gcs, log, self._log_message)
         if args.gcs:
@@ -335,11 +337,14 @@ class FirmwareProcess:
         if t_us >= self._next_print_us:
             self._next_print_us = t_us + round(self.args.progress_s * 1e6)
             c = out.control
-            print(f"t={t_us / 1e6:7.2f} s  {MODE_NAMES[self.fc.active_mode]:5s}"
-                  f"  roll={math.degrees(c.roll_rad):6.2f} deg  pitch={math.degrees(c.pitch_rad):6.2f} deg"
-                  f"  ref=({math.degrees(c.roll_ref_rad):5.1f}, {math.degrees(c.pitch_ref_rad):5.1f}) deg"
-                  f"  Jx_hat={self.fc.roll.estimator.inertia:.4f}  Jy_hat={self.fc.pitch.estimator.inertia:.4f} kg m^2"
-                  f"  z={c.z_m:6.3f} m  {'armed' if self.fc.armed else 'disarmed'}", flush=True)
+            # one write with its newline (print writes the newline apart): a fleet's firmwares share a pipe
+            sys.stdout.write(f"{self._status_prefix}t={t_us / 1e6:7.2f} s  {MODE_NAMES[self.fc.active_mode]:5s}"
+                             f"  roll={math.degrees(c.roll_rad):6.2f} deg  pitch={math.degrees(c.pitch_rad):6.2f} deg"
+                             f"  ref=({math.degrees(c.roll_ref_rad):5.1f}, {math.degrees(c.pitch_ref_rad):5.1f}) deg"
+                             f"  Jx_hat={self.fc.roll.estimator.inertia:.4f}"
+                             f"  Jy_hat={self.fc.pitch.estimator.inertia:.4f} kg m^2"
+                             f"  z={c.z_m:6.3f} m  {'armed' if self.fc.armed else 'disarmed'}\n")
+            sys.stdout.flush()
 
     def connect(self) -> MavStream:
         host, _, port = self.args.plant.rpartition(":")
