@@ -41,7 +41,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--connect-timeout-s", type=float, default=30.0, help="wait this long for the plant")
     ap.add_argument("--progress-s", type=float, default=1.0, help="print a status line every this many simulated s")
     ap.add_argument("--name-vehicle", action="store_true",
-                    help="begin each status line with 'vehicle N: ' (N: the system id), as a fleet's vehicles do")
+                    help="begin each status line with 'vehicle N: ' and name the vehicle in the closing statistics "
+                         "line (N: the system id), as a fleet's vehicles do")
     ap.add_argument("--stats", help="write loop statistics (JSON) here at the end")
     ap.add_argument("--spin-us", type=parse_spin_us, default=None, metavar="auto|US",
                     help="lockstep: poll the links before blocking: auto (default) only while polling pays, "

@@ -285,6 +285,8 @@ class Run:
         a = self.args
         instance = a.instance + k
         plant_argv = [str(path), "--port", str(a.plant_port + k if a.plant_port else 0), "--instance", str(instance)]
+        if a.instances > 1:
+            plant_argv.append("--name-vehicle")     # the fleet's closing lines say whose they are
         if a.duration is not None:
             plant_argv += ["--duration", str(a.duration)]
         if a.realtime:
@@ -304,7 +306,7 @@ class Run:
             fc_argv = ["--plant", address, "--scenario", str(path), "--log", log, "--once",
                        "--instance", str(instance), "--progress-s", str(a.progress_s), "--spin-us", spin]
             if a.instances > 1:
-                fc_argv.append("--name-vehicle")     # the vehicles' status lines, interleaved, say whose they are
+                fc_argv.append("--name-vehicle")     # the vehicles' status and closing lines say whose they are
             if a.realtime:
                 fc_argv.append("--realtime")
             if fifo:

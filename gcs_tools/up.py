@@ -59,10 +59,13 @@ def vehicle_argv(a: argparse.Namespace, path: Path, k: int) -> VehicleArgv:
     fifo = sched.fifo_wanted(a.sched, a.realtime or a.speed > 0, a.instances)
     if fifo:
         plant_argv.append("--sched-fifo")
+    named = ["--name-vehicle"] if a.instances > 1 else []     # a fleet's closing lines say whose they are
+    plant_argv += ["--instance", str(i), *named]
 
     def firmware(address: str) -> list[str]:
         fc_argv = ["--plant", address, "--scenario", str(path), "--instance", str(i),
-                   "--log", str(Path(a.log_dir) / f"vehicle{1 + i}.tlog"), "--progress-s", "1e9", *port_argv(a, k)]
+                   "--log", str(Path(a.log_dir) / f"vehicle{1 + i}.tlog"), "--progress-s", "1e9", *port_argv(a, k),
+                   *named]
         if a.realtime:
             fc_argv.append("--realtime")
         if fifo:
@@ -99,7 +102,7 @@ def up_inprocess(a: argparse.Namespace, paths: list[Path]) -> int:
     vehicles = [inprocess_fleet.FleetVehicle(paths[k if len(paths) > 1 else 0],
                                              str(Path(a.log_dir) / f"vehicle{1 + a.instance_base + k}.tlog"),
                                              a.instance_base + k, [*port_argv(a, k), *signing], tuple(a.param), None,
-                                             1e9, a.duration) for k in range(a.instances)]
+                                             1e9, a.duration, named=a.instances > 1) for k in range(a.instances)]
     why = inprocess_fleet.refusal(vehicles)
     if why:
         say(f"error: {why}")

@@ -6,7 +6,7 @@ import gc
 import signal
 import sys
 from array import array
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any, Callable, Iterable, Iterator, Mapping
 
 import numpy as np
 
@@ -138,6 +138,14 @@ def logger(prefix: str) -> Callable[[str], None]:
         sys.stderr.write(f"{prefix}: {msg}\n")
         sys.stderr.flush()
     return log
+
+
+def done_text(stats: Mapping[str, object], vehicle: int | None = None) -> str:
+    """A process's closing line of statistics: ``done: [vehicle=N, ]name=value, ...`` (floats to 4
+    significant digits); ``vehicle`` named when the process is one of a fleet's."""
+    items = ([f"vehicle={vehicle}"] if vehicle is not None else []) + [
+        f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in stats.items()]
+    return "done: " + ", ".join(items)
 
 
 #: the loops allocate short-lived, acyclic objects (reference counting frees them at once); the

@@ -13,7 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from simlink.framing import LinkClosed, MavStream
 from simlink import sched, slack_gc
-from simlink.process import Ring, Terminate, logger, percentiles_us, slow_tail, stop_on_sigterm, stopping
+from simlink.process import Ring, Terminate, done_text, logger, percentiles_us, slow_tail, stop_on_sigterm, stopping
 from simlink.spin import parse_spin_us, policy_for, spin_text
 
 from sitl_plant import scenario as scenario_mod
@@ -294,7 +294,7 @@ class PlantProcess:
             "duplicate_answers": self.wait.duplicate_answers, "missed_commands": self.missed_commands,
             "motor_stops": self.answers.stops, "longest_answer_gap_s": self.answers.longest_gap_ns / 1e9,
         }
-        log("done: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in stats.items()))
+        log(done_text(stats, 1 + self.args.instance if getattr(self.args, "name_vehicle", False) else None))
         if self.args.stats:
             with open(self.args.stats, "w") as f:
                 json.dump(stats, f, indent=1)
@@ -305,6 +305,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="scenario TOML file or shipped name, e.g. fig4 (default: built-in defaults)")
     ap.add_argument("--instance", type=int, default=0, help="instance i: listens on 4560+i (default 0)")
     ap.add_argument("--port", type=int, help="TCP port (overrides 4560+instance; 0 picks a free port)")
+    ap.add_argument("--name-vehicle", action="store_true",
+                    help="name the vehicle (1 + instance) in the closing statistics line, as a fleet's plants do")
     ap.add_argument("--bind", default="127.0.0.1", help="address to listen on (default loopback only)")
     ap.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's duration_s)")
     ap.add_argument("--realtime", dest="mode", action="store_const", const="realtime", default="lockstep",

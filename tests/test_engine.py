@@ -171,7 +171,7 @@ class _Writes:
 
 
 @pytest.mark.parametrize("named, prefix", [(False, "t="), (True, "vehicle 3: t=")])
-def test_status_lines_name_the_vehicle_only_when_asked_each_in_one_write(tmp_path, monkeypatch, named, prefix):
+def test_status_and_closing_lines_name_the_vehicle_only_when_asked_each_in_one_write(tmp_path, monkeypatch, capsys, named, prefix):
     """A fleet's vehicles print their status lines into one output: each then begins with its
     vehicle (the firmware's --name-vehicle), and each line is one write with its newline (two
     processes writing into one pipe interleave between writes); a vehicle alone keeps the plain line."""
@@ -183,3 +183,5 @@ def test_status_lines_name_the_vehicle_only_when_asked_each_in_one_write(tmp_pat
     status = [w for w in out.writes if "Jx_hat=" in w]
     assert len(status) == 2, out.writes                                                  # t = 0 and 1 s
     assert all(w.startswith(prefix) and w.endswith(" armed\n") and w.count("\n") == 1 for w in status), status
+    done = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("fc: done: ")]
+    assert len(done) == 1 and done[0].startswith("fc: done: vehicle=3, " if named else "fc: done: iterations="), done

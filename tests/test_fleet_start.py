@@ -82,6 +82,9 @@ def test_a_lockstep_fleet_is_built_before_any_vehicle_flies(tmp_path):
     for k in (1, 2):                                             # each names its vehicle: t = 0, 1 s (2 s: the end)
         assert sum(ln.startswith(f"vehicle {k}: t=") for ln in status) >= 2, status
     assert all(ln.startswith(("vehicle 1: t=", "vehicle 2: t=")) for ln in status), status
+    for who in ("fc", "plant"):                                  # and so do their closing lines
+        done = sorted(ln.split(",")[0] for ln in out if ln.startswith(f"{who}: done: "))
+        assert done == [f"{who}: done: vehicle=1", f"{who}: done: vehicle=2"], done
 
 
 @pytest.mark.realtime
@@ -111,3 +114,27 @@ def test_a_firmware_held_at_a_real_time_plant_neither_stalls_nor_fails_safe_and_
     assert read_log(tmp_path / "f.tlog").t[-1] >= duration_s - 0.02       # flew after GO to the end
     stats = json.loads((tmp_path / "p.json").read_text())
     assert stats["wall_s"] < duration_s + HOLD_S / 2        # the plant's clock started at GO, not at the connection
+
+
+@pytest.mark.parametrize("command", ["run", "up"])
+@pytest.mark.parametrize("instances", [1, 3])
+def test_a_fleets_plants_and_firmwares_are_told_to_name_their_vehicle(tmp_path, command, instances):
+    """Several vehicles print into one output: each plant and firmware of a fleet names its vehicle
+    (``--name-vehicle``, with the plant's own instance); a vehicle alone does not."""
+    import argparse
+    from gcs_tools import run as run_mod, up as up_mod
+    ap = argparse.ArgumentParser()
+    path = SCENARIOS / "default.toml"
+    if command == "run":
+        run_mod.add_arguments(ap)
+        a = ap.parse_args(["default", "--instances", str(instances), "--log", str(tmp_path / "r.tlog")])
+        vehicles = [run_mod.Run(a).vehicle(path, scenario.load(path), k) for k in range(instances)]
+    else:
+        up_mod.add_arguments(ap)
+        a = ap.parse_args(["--instances", str(instances), "--log-dir", str(tmp_path)])
+        vehicles = [up_mod.vehicle_argv(a, path, k) for k in range(instances)]
+    for k, v in enumerate(vehicles):
+        fw = v.firmware("127.0.0.1:4560")
+        assert ("--name-vehicle" in v.plant, "--name-vehicle" in fw) == (instances > 1, instances > 1), (v.plant, fw)
+        assert v.plant[v.plant.index("--instance") + 1] == fw[fw.index("--instance") + 1] == str(k)
+

@@ -3,7 +3,7 @@ import math
 import random
 from fractions import Fraction
 
-from simlink.process import percentiles_us, slow_tail
+from simlink.process import done_text, percentiles_us, slow_tail
 
 
 def nearest_rank(values, q):
@@ -180,3 +180,13 @@ def test_a_sigterm_inside_a_gcs_fault_barrier_still_stops_the_process():
         assert links.faults == 0
     finally:
         restore_handlers(old)
+
+
+def test_the_closing_line_names_the_vehicle_only_when_given_and_keeps_its_fields_parseable():
+    stats = {"iterations": 200, "compute_us_mean": 110.04, "sched": "normal"}
+    assert done_text(stats) == "done: iterations=200, compute_us_mean=110, sched=normal"
+    line = done_text(stats, 2)
+    assert line == "done: vehicle=2, iterations=200, compute_us_mean=110, sched=normal"
+    fields = dict(item.split("=", 1) for item in line.removeprefix("done: ").split(", "))
+    assert fields == {"vehicle": "2", "iterations": "200", "compute_us_mean": "110", "sched": "normal"}
+

@@ -42,7 +42,7 @@ from simlink import failures
 from simlink.framing import LinkClosed, MavStream
 from simlink.hil import ARMED_BIT, LOCKSTEP_FLAG
 from simlink import sched, slack_gc
-from simlink.process import logger
+from simlink.process import done_text, logger
 from simlink.spin import policy_for, spin_text
 
 
@@ -529,7 +529,7 @@ class FirmwareProcess:
                                          "gcs_faults": self.links.faults}),
                    "spin_us": spin_text(self.args.spin_us), **self.spin.state().report(), **self.gc.report(),
                    "sched": self.sched.policy, **self.links.summary()}
-        log("done: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()))
+        log(done_text(summary, self.system_id if self._status_prefix else None))
         if self.args.stats:
             with open(self.args.stats, "w") as f:
                 json.dump(summary, f, indent=1)
