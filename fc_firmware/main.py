@@ -87,12 +87,18 @@ def main(argv: list[str] | None = None) -> int:
 MAX_INSTANCE = 254            # MAVLink system ids are 1..255: instance i is system 1 + i
 
 
+def instance_refusal(i: int) -> str | None:
+    """Why ``i`` is no instance (None: it is one)."""
+    return None if 0 <= i <= MAX_INSTANCE else f"instance {i}: must be 0..{MAX_INSTANCE} (MAVLink system id 1 + instance)"
+
+
 def instance_defaults(args: argparse.Namespace) -> None:
     """The plant address and the GCS ports not given, from the instance (PX4's SITL layout); a
     ConfigError for an instance out of range."""
     i = args.instance
-    if not 0 <= i <= MAX_INSTANCE:
-        raise ConfigError(f"--instance {i}: must be 0..{MAX_INSTANCE} (MAVLink system id 1 + instance)")
+    why = instance_refusal(i)
+    if why:
+        raise ConfigError(f"--{why}")
     if args.plant is None:
         args.plant = f"127.0.0.1:{BASE_PLANT_PORT + i}"
     args.gcs_port = GCS_PORT + i if args.gcs_port is None else args.gcs_port

@@ -241,11 +241,15 @@ class InProcessFlight:
         self.command(self.firmware(self.sample()))
         self.sim.step()
 
+    @property
+    def samples(self) -> int:
+        """The sample periods flown so far."""
+        return self.sim.time_us // self.scenario.sample_period_us
+
     def summary(self, wall_s: float) -> FlightSummary:
         """The flight so far, flown in ``wall_s`` of wall clock."""
-        sc = self.scenario
-        return FlightSummary(sc.name, self.log, self.sim.time_us / 1e6, wall_s,
-                             self.sim.time_us // sc.sample_period_us, self.plant_warnings)
+        return FlightSummary(self.scenario.name, self.log, self.sim.time_us / 1e6, wall_s, self.samples,
+                             self.plant_warnings)
 
     def run(self, timeout_s: float | None = None) -> FlightSummary:
         """Fly to the end; close the log (also when a step raises). A flight still going after
@@ -317,8 +321,7 @@ class RealTimeFleet:
     def pacing(self) -> tuple[PacerCounts, list[VehiclePacing]]:
         """The rounds and each vehicle's samples so far (what a stopped fleet reports)."""
         rounds = self.pacer.counts if self.pacer is not None else PacerCounts(0, 0, 0, 0)
-        return rounds, [VehiclePacing(f.sim.time_us // f.scenario.sample_period_us, n)
-                        for f, n in zip(self.flights, self.late)]
+        return rounds, [VehiclePacing(f.samples, n) for f, n in zip(self.flights, self.late)]
 
     def run(self, start_ns: int | None = None) -> RealTimeSummary:
         """Fly every vehicle to its end, the first round due at ``start_ns`` on ``clock_ns`` (default:

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Callable, NamedTuple, Sequence
 
-from fc_firmware.main import MAX_INSTANCE
+from fc_firmware.main import instance_refusal
 from gcs_tools import engine
 from gcs_tools.logread import FlightData
 from simlink.process import Terminate, logger
@@ -73,9 +73,9 @@ def refusal(vehicles: Sequence[FleetVehicle]) -> str | None:
     instance out of range, scenarios of different sample periods (one schedule paces them all)."""
     if not vehicles:
         return "no vehicles (--instances must be at least 1)"
-    bad = [v.instance for v in vehicles if not 0 <= v.instance <= MAX_INSTANCE]
+    bad = [why for why in map(instance_refusal, (v.instance for v in vehicles)) if why]
     if bad:
-        return f"instance {bad[0]}: must be 0..{MAX_INSTANCE} (MAVLink system id 1 + instance)"
+        return bad[0]
     periods: dict[int, list[str]] = {}
     for path in dict.fromkeys(v.path for v in vehicles):
         try:

@@ -284,9 +284,9 @@ class Run:
         """Vehicle k of the run: a plant and a firmware (instance = --instance + k)."""
         a = self.args
         instance = a.instance + k
-        plant_argv = [str(path), "--port", str(a.plant_port + k if a.plant_port else 0), "--instance", str(instance)]
-        if a.instances > 1:
-            plant_argv.append("--name-vehicle")     # the fleet's closing lines say whose they are
+        named = ["--name-vehicle"] if a.instances > 1 else []     # a fleet's lines say whose they are
+        plant_argv = [str(path), "--port", str(a.plant_port + k if a.plant_port else 0), "--instance", str(instance),
+                      *named]
         if a.duration is not None:
             plant_argv += ["--duration", str(a.duration)]
         if a.realtime:
@@ -304,9 +304,7 @@ class Run:
         def firmware(address: str) -> list[str]:
             Path(log).parent.mkdir(parents=True, exist_ok=True)
             fc_argv = ["--plant", address, "--scenario", str(path), "--log", log, "--once",
-                       "--instance", str(instance), "--progress-s", str(a.progress_s), "--spin-us", spin]
-            if a.instances > 1:
-                fc_argv.append("--name-vehicle")     # the vehicles' status and closing lines say whose they are
+                       "--instance", str(instance), "--progress-s", str(a.progress_s), "--spin-us", spin, *named]
             if a.realtime:
                 fc_argv.append("--realtime")
             if fifo:

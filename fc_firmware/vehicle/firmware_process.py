@@ -75,7 +75,8 @@ class FirmwareProcess:
         self.schedule = schedule_mod.Schedule(schedule)
         self.clock = TimeBase()
         self.system_id = 1 + args.instance
-        self._status_prefix = f"vehicle {self.system_id}: " if getattr(args, "name_vehicle", False) else ""
+        self._named = self.system_id if getattr(args, "name_vehicle", False) else None   # one of a fleet: named
+        self._status_prefix = f"vehicle {self._named}: " if self._named is not None else ""
         self.gcs = GroundStationProtocol(ap, system_id=self.system_id)
         self.links = GcsLinks(self.gcs, log, self._log_message)
         if args.gcs:
@@ -529,7 +530,7 @@ class FirmwareProcess:
                                          "gcs_faults": self.links.faults}),
                    "spin_us": spin_text(self.args.spin_us), **self.spin.state().report(), **self.gc.report(),
                    "sched": self.sched.policy, **self.links.summary()}
-        log(done_text(summary, self.system_id if self._status_prefix else None))
+        log(done_text(summary, self._named))
         if self.args.stats:
             with open(self.args.stats, "w") as f:
                 json.dump(summary, f, indent=1)
